@@ -16,8 +16,8 @@
 //!   at low frequency, scaled up by `1 + K_susp / K_tyre` for the roll the tyres
 //!   add under the suspension.
 
-use skyloop_plant::sensors::{Channel, SensorFrame};
-use skyloop_plant::vehicle_params::VehicleParams;
+use skyloop_core::channel::{Channel, SensorFrame};
+use crate::calibration::Calibration;
 
 /// What the controller knows of the car each cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -80,9 +80,9 @@ pub struct Estimator {
 }
 
 impl Estimator {
-    /// An estimator for `vehicle`.
-    pub fn new(p: EstimatorParams, vehicle: &VehicleParams) -> Self {
-        let axle_roll = |a: &skyloop_plant::vehicle_params::AxleParams| {
+    /// An estimator for the calibrated vehicle.
+    pub fn new(p: EstimatorParams, vehicle: &Calibration) -> Self {
+        let axle_roll = |a: &crate::calibration::AxleCalibration| {
             let b2 = a.track_m * a.track_m;
             (b2 * (a.spring_rate_n_per_m / 2.0 + a.anti_roll_bar_rate_n_per_m), b2 * a.tyre_stiffness_n_per_m / 2.0)
         };
@@ -90,8 +90,8 @@ impl Estimator {
         let (sr, tr) = axle_roll(&vehicle.rear);
         Estimator {
             p,
-            corner_x_m: [0, 1, 2, 3].map(|i| vehicle.corner_x_m(i)),
-            corner_y_m: [0, 1, 2, 3].map(|i| vehicle.corner_y_m(i)),
+            corner_x_m: vehicle.corner_x_m(),
+            corner_y_m: vehicle.corner_y_m(),
             cg_to_front_m: vehicle.cg_to_front_axle_m,
             cg_to_rear_m: vehicle.cg_to_rear_axle_m,
             roll_gain: 1.0 + (sf + sr) / (tf + tr),

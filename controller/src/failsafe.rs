@@ -8,7 +8,8 @@
 //! comes back after `recover_cycles` consecutive good cycles. A frame whose
 //! end-to-end check failed on the bus (corrupt, repeated, lost) counts as bad.
 
-use skyloop_plant::sensors::{Channel, SensorFrame, CHANNELS};
+use skyloop_core::channel::{Channel, SensorFrame, CHANNELS};
+use skyloop_core::failsafe::FailsafeCode;
 
 /// Why the fail-safe is engaged.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,15 +29,15 @@ pub enum Fault {
 }
 
 impl Fault {
-    /// A short code for recordings: 1 dropout, 2 not finite, 3 out of range, 4 frozen, 5 timeout.
-    pub fn code(self) -> u8 {
+    /// The code a command carries on the wire and in recordings.
+    pub fn code(self) -> FailsafeCode {
         match self {
-            Fault::Dropout(_) => 1,
-            Fault::NotFinite(_) => 2,
-            Fault::OutOfRange(_) => 3,
-            Fault::FrozenAliveCounter => 4,
-            Fault::Timeout => 5,
-            Fault::Link => 6,
+            Fault::Dropout(_) => FailsafeCode::Dropout,
+            Fault::NotFinite(_) => FailsafeCode::NotFinite,
+            Fault::OutOfRange(_) => FailsafeCode::OutOfRange,
+            Fault::FrozenAliveCounter => FailsafeCode::FrozenAliveCounter,
+            Fault::Timeout => FailsafeCode::Timeout,
+            Fault::Link => FailsafeCode::Link,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Force to current: an inverse of the MR damper model.
 //!
-//! The controller carries its own copy of the damper model (the ECU's damper
-//! map), driven each cycle by the measured deflection, the estimated compression
+//! The controller runs its own damper model ([`crate::damper_map`], on the ECU's
+//! calibration), driven each cycle by the measured deflection, the estimated compression
 //! rate and the current it commanded. For a desired force it then finds, by
 //! bisection over `[0, current_max_a]`, the effective current whose one-cycle-ahead
 //! force prediction equals it; force is monotonic in current (a property the plant
@@ -9,7 +9,7 @@
 //! give at this velocity (one that would need the damper to push, not resist)
 //! gets the end of the range nearest to it, which is 0 A for a force of the wrong sign.
 
-use skyloop_plant::damper::{MrParams, MrState, MrStepper};
+use crate::damper_map::{DamperMap, DamperModelState};
 
 /// Bisection steps: 2 A / 2^16 = 30 uA, below any driver's resolution.
 const BISECTION_STEPS: usize = 16;
@@ -17,33 +17,28 @@ const BISECTION_STEPS: usize = 16;
 /// The damper observer and inverse of one corner.
 #[derive(Debug, Clone, Copy)]
 pub struct InverseDamper {
-    params: MrParams,
-    stepper: MrStepper,
-    state: MrState,
+    params: DamperMap,
+    step_s: f64,
+    state: DamperModelState,
 }
 
 impl InverseDamper {
     /// An inverse for `params` at a cycle of `dt_s`.
-    pub fn new(params: MrParams, dt_s: f64) -> Self {
-        InverseDamper { params, stepper: MrStepper::new(&params, dt_s), state: MrState::at_rest(&params, 0.0) }
+    pub fn new(params: DamperMap, dt_s: f64) -> Self {
+        InverseDamper { params, step_s: dt_s, state: DamperModelState::default() }
     }
 
     /// Advances the observer over the last cycle.
     pub fn observe(&mut self, deflection_m: f64, rate_mps: f64, current_cmd_a: f64) {
-        self.stepper.advance(&self.params, &mut self.state, deflection_m, rate_mps, current_cmd_a);
+        self.params.advance(&mut self.state, self.step_s, deflection_m, rate_mps, current_cmd_a);
     }
 
     /// The predicted force one cycle ahead at effective current `current_a`.
     pub fn predict_force_n(&self, deflection_m: f64, rate_mps: f64, current_a: f64) -> f64 {
         let mut s = self.state;
-        s.current_eff_a = self.params.clamp_current_a(current_a);
-        let x = deflection_m + rate_mps * self.stepper_step_s();
-        // The vehicle sees k1 x only (see skyloop_plant::vehicle).
-        self.stepper.advance(&self.params, &mut s, x, rate_mps, current_a) + self.params.k1_n_per_m * self.params.x0_m
-    }
-
-    fn stepper_step_s(&self) -> f64 {
-        self.stepper.step_s()
+        s.current_eff_a = self.params.clamp_a(current_a);
+        let x = deflection_m + rate_mps * self.step_s;
+        self.params.advance(&mut s, self.step_s, x, rate_mps, current_a)
     }
 
     /// The current that gives `force_n` (N, positive resisting compression) next cycle.
@@ -77,11 +72,11 @@ impl InverseDamper {
     pub fn lead_command_a(&self, target_a: f64, dt_s: f64) -> f64 {
         let now = self.state.current_eff_a;
         let reach = 1.0 - (-self.params.eta_per_s * dt_s).exp();
-        self.params.clamp_current_a(now + (target_a - now) / reach)
+        self.params.clamp_a(now + (target_a - now) / reach)
     }
 
     /// The damper parameters.
-    pub fn params(&self) -> &MrParams {
+    pub fn params(&self) -> &DamperMap {
         &self.params
     }
 }

@@ -13,10 +13,13 @@
 //!    `[0, current_max_a]`, respecting that the damper can only dissipate.
 //!
 //! The step is deterministic and allocates nothing. Like `skyloop-plant` this is a
-//! pure library; it reads the plant crate's parameter and sensor-frame types
-//! (the ECU's copy of the vehicle geometry and damper map), never its state.
+//! pure library, and it does not depend on the plant: it reads sensor frames
+//! (`skyloop-core`) and its own [`calibration`], the vehicle and damper as the ECU
+//! knows them, which a schedule may set apart from the car under test.
 #![warn(missing_docs)]
 
+pub mod calibration;
+pub mod damper_map;
 pub mod estimator;
 pub mod failsafe;
 pub mod inverse;
@@ -26,8 +29,7 @@ pub mod nnpid;
 pub mod pid;
 pub mod skyhook;
 
-use skyloop_plant::damper::MrParams;
-use skyloop_plant::vehicle_params::VehicleParams;
+use calibration::Calibration;
 
 use estimator::{Estimate, Estimator, EstimatorParams};
 use failsafe::{ControllerInput, Failsafe, FailsafeParams, Fault};
@@ -96,14 +98,14 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// A controller for `vehicle` with four `damper`s, optionally with trained weights.
-    pub fn new(p: ControllerParams, vehicle: &VehicleParams, damper: &MrParams, weights: Option<Network>) -> Self {
-        let corner_y_m = [0, 1, 2, 3].map(|i| vehicle.corner_y_m(i));
+    /// A controller for the calibrated vehicle and dampers, optionally with trained weights.
+    pub fn new(p: ControllerParams, calibration: &Calibration, weights: Option<Network>) -> Self {
+        let corner_y_m = calibration.corner_y_m();
         Controller {
             p,
             failsafe: Failsafe::new(p.failsafe),
-            estimator: Estimator::new(p.estimator, vehicle),
-            inverse: [InverseDamper::new(*damper, p.dt_s); 4],
+            estimator: Estimator::new(p.estimator, calibration),
+            inverse: [InverseDamper::new(calibration.damper, p.dt_s); 4],
             nnpid: NnPid::new(p.nnpid, weights),
             corner_y_m,
             sum_y2_m2: corner_y_m.iter().map(|y| y * y).sum(),

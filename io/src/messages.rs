@@ -5,7 +5,7 @@
 //! the machine that runs both ends.
 
 use iceoryx2::prelude::ZeroCopySend;
-use skyloop_plant::sensors::CHANNELS;
+use skyloop_core::channel::CHANNELS;
 
 /// A sensor frame, plant to controller.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -17,7 +17,7 @@ pub struct SensorMsg {
     pub published_ns: u64,
     /// Simulated time (s).
     pub time_s: f64,
-    /// Channel values in `skyloop_plant::sensors::Channel::ALL` order.
+    /// Channel values in `skyloop_core::channel::Channel::ALL` order.
     pub values: [f64; CHANNELS],
     /// Bit `i` set when channel `i` delivered a value.
     pub valid: u32,

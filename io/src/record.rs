@@ -34,7 +34,7 @@ use std::time::{Duration, Instant};
 use crossbeam::queue::ArrayQueue;
 use serde::Serialize;
 use serde_json::{json, Map};
-use skyloop_plant::sensors::{Channel, CHANNELS};
+use skyloop_core::channel::{Channel, CHANNELS};
 
 /// Take-ups one cycle records; the loop counts any beyond.
 pub const MAX_TAKE_UPS: usize = 3;

@@ -26,7 +26,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::params::{parse_toml, read_file, Checker, ParamError};
+use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 use crate::poly::Poly;
 
 /// A checked Spencer MR damper parameter set, SI units.

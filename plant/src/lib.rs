@@ -21,7 +21,6 @@
 pub mod comfort;
 pub mod damper;
 pub mod manoeuvre;
-pub mod params;
 pub mod poly;
 pub mod road;
 pub mod sensors;
@@ -29,4 +28,4 @@ pub mod spectrum;
 pub mod vehicle;
 pub mod vehicle_params;
 
-pub use params::ParamError;
+pub use skyloop_core::params::{self, ParamError};

@@ -1,6 +1,6 @@
 //! Polynomials of small, fixed degree, evaluated without allocation.
 
-use crate::params::{Checker, ParamError};
+use skyloop_core::params::{Checker, ParamError};
 
 /// The most coefficients a parameter polynomial may have (degree 3).
 pub const MAX_COEFFS: usize = 4;

@@ -5,7 +5,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::damper::PassiveDamper;
-use crate::params::{parse_toml, read_file, Checker, ParamError};
+use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 
 /// Standard gravity (m/s^2), ISO 80000-3.
 pub const GRAVITY_MPS2: f64 = 9.80665;

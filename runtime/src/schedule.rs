@@ -14,6 +14,7 @@ use skyloop_controller::failsafe::FailsafeParams;
 use skyloop_controller::nn::Network;
 use skyloop_controller::nnpid::NnPidParams;
 use skyloop_controller::skyhook::{Skyhook, SkyhookLaw};
+use skyloop_controller::calibration::Calibration;
 use skyloop_controller::{ControllerParams, Law};
 use skyloop_plant::damper::MrParams;
 use skyloop_plant::manoeuvre::{Manoeuvre, Scenario};
@@ -79,6 +80,8 @@ pub struct Schedule {
     pub controller: ControllerKind,
     /// Its parameters.
     pub controller_params: ControllerParams,
+    /// The ECU's calibration (vehicle and damper as the controller knows them).
+    pub calibration: Calibration,
     /// Trained weights, when the file names them.
     pub weights: Option<Network>,
     /// The weights file.
@@ -332,6 +335,7 @@ struct RawSensors {
 #[serde(deny_unknown_fields)]
 struct RawController {
     law: String,
+    calibration: PathBuf,
     weights: Option<PathBuf>,
     lag_compensation: Option<bool>,
     #[serde(default)]
@@ -644,6 +648,10 @@ impl Schedule {
             frozen_cycles: rc.failsafe.frozen_cycles.unwrap_or(fd.frozen_cycles).max(1),
             recover_cycles: rc.failsafe.recover_cycles.unwrap_or(fd.recover_cycles),
         };
+        let calibration = Calibration::load(&dir.join(&rc.calibration))?;
+        if passive_current_a > calibration.damper.current_max_a {
+            return Err(fcfg.error("passive_current_a", format!("is above the calibration's damper current_max_a of {} A", calibration.damper.current_max_a)));
+        }
         let weights_path = rc.weights.as_ref().map(|w| dir.join(w));
         let weights = match &weights_path {
             Some(w) => Some(Network::load(w).map_err(|problem| cc.error("weights", problem))?),
@@ -674,6 +682,7 @@ impl Schedule {
                 estimator: EstimatorParams::default(),
                 lag_compensation: rc.lag_compensation.unwrap_or(false),
             },
+            calibration,
             weights,
             weights_path,
             random_road,

@@ -83,7 +83,7 @@ pub fn controller_for(schedule: &Schedule, kind: ControllerKind) -> Option<Contr
         ControllerKind::Skyhook => skyloop_controller::Law::Skyhook,
         ControllerKind::NnPid => skyloop_controller::Law::NnPid,
     };
-    Some(Controller::new(p, &schedule.vehicle, &schedule.mr_damper, schedule.weights))
+    Some(Controller::new(p, &schedule.calibration, schedule.weights))
 }
 
 /// The true state as an estimate, for `ideal_sensors`.

@@ -90,7 +90,7 @@ fn controller_step_allocates_nothing() {
         estimator: EstimatorParams::default(),
         lag_compensation: true,
     };
-    let mut c = Controller::new(p, &v, &table1(), None);
+    let mut c = Controller::new(p, &skyloop_tests::ecu_calibration(), None);
     let mut s = plant.static_equilibrium(0.3);
     let mut cmd = [0.3; 4];
     COUNT.with(|c| c.set(0));

@@ -9,7 +9,7 @@
 //! signal's range (or NaN) is refused before sending: the channel goes out with
 //! its valid bit cleared and the refusal is counted.
 
-use skyloop_plant::sensors::CHANNELS;
+use skyloop_core::channel::CHANNELS;
 
 use super::codec::{Database, DbcError, MessageCodec};
 use super::e2e::{crc8, LinkCounters, Sequence, Verdict};

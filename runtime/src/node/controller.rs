@@ -195,7 +195,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
                 current_cmd_a: cmd.current_cmd_a,
                 desired_force_n: cmd.desired_force_n,
                 gains: cmd.gains,
-                failsafe: cmd.failsafe.map(|f| f.code()).unwrap_or(0),
+                failsafe: skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
                 reserved: [0; 7],
             };
             match bus.as_mut() {

@@ -7,7 +7,7 @@ use skyloop_controller::nnpid::NnPidParams;
 use skyloop_controller::skyhook::{Skyhook, SkyhookLaw};
 use skyloop_controller::{Controller, ControllerParams, Law};
 use skyloop_plant::sensors::{Channel, SensorFrame, CHANNELS};
-use skyloop_tests::{light_bus, table1};
+
 
 fn controller() -> Controller {
     let p = ControllerParams {
@@ -19,7 +19,7 @@ fn controller() -> Controller {
         estimator: EstimatorParams::default(),
         lag_compensation: false,
     };
-    Controller::new(p, &light_bus(), &table1(), None)
+    Controller::new(p, &skyloop_tests::ecu_calibration(), None)
 }
 
 fn good(k: u32) -> ControllerInput {

@@ -1,11 +1,12 @@
 //! The inverse damper map against the forward model: a round trip.
 
 use skyloop_controller::inverse::InverseDamper;
-use skyloop_tests::{spencer, table1};
+use skyloop_tests::{ecu_calibration_for, spencer, table1};
 
 #[test]
 fn inverse_then_forward_returns_the_requested_force() {
-    for p in [table1(), spencer()] {
+    for mr in [table1(), spencer()] {
+        let p = ecu_calibration_for(&mr).damper;
         let mut inv = InverseDamper::new(p, 1e-3);
         let mut checked = 0;
         for k in 0..3000 {
@@ -34,5 +35,37 @@ fn inverse_then_forward_returns_the_requested_force() {
             assert_eq!(inv.current_for_a(wrong_side, x, v), 0.0);
         }
         assert!(checked > 1000);
+    }
+}
+
+/// The ECU's damper model is its own code: checked here against the plant's
+/// Spencer damper integrated ten times finer, on the same drive, both dampers.
+#[test]
+fn ecu_damper_map_follows_the_plant_damper_integrated_finer() {
+    use skyloop_plant::damper::{MrState, MrStepper};
+    for mr in [table1(), spencer()] {
+        let map = ecu_calibration_for(&mr).damper;
+        let mut ecu = skyloop_controller::damper_map::DamperModelState::default();
+        let fine = MrStepper::new(&mr, 1e-4);
+        let mut plant = MrState::at_rest(&mr, 0.0);
+        let (mut worst, mut peak) = (0.0f64, 0.0f64);
+        for k in 0..3000 {
+            let i_cmd = 0.2 + 0.8 * (k as f64 * 2e-3).sin().abs();
+            let mut f_plant = 0.0;
+            for j in 1..=10 {
+                let t = k as f64 * 1e-3 + j as f64 * 1e-4;
+                let x = 0.02 * (8.17 * t).sin();
+                let v = 0.02 * 8.17 * (8.17 * t).cos();
+                f_plant = fine.advance(&mr, &mut plant, x, v, i_cmd) + mr.k1_n_per_m * mr.x0_m;
+            }
+            let t = (k + 1) as f64 * 1e-3;
+            let f_ecu = map.advance(&mut ecu, 1e-3, 0.02 * (8.17 * t).sin(), 0.02 * 8.17 * (8.17 * t).cos(), i_cmd);
+            if k > 500 {
+                worst = worst.max((f_ecu - f_plant).abs());
+                peak = peak.max(f_plant.abs());
+            }
+        }
+        eprintln!("ECU damper map vs plant at 0.1 ms: worst {worst:.1} N of {peak:.0} N peak");
+        assert!(worst < 0.08 * peak, "ECU model off the plant's by {worst} N of {peak} N peak");
     }
 }
