@@ -68,6 +68,9 @@ pub struct LinkCounters {
     pub lost: u64,
     /// Messages that arrived too late to use.
     pub stale: u64,
+    /// Commands answering no frame the receiver sent (ahead of it, before its
+    /// start, or older than it keeps): forged, foreign or misrouted.
+    pub unmatched: u64,
     /// Cycles with nothing at all.
     pub timeouts: u64,
     /// Values out of their signal's range, refused before sending.

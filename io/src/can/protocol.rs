@@ -248,6 +248,40 @@ pub struct CommandOnBus {
     pub kernel_rx_ns: Option<u64>,
 }
 
+/// How many of its latest sensor frames the plant keeps the send time of: a
+/// command answering an older one cannot be matched.
+pub const ANSWER_WINDOW: u64 = 16;
+
+impl Layout {
+    /// Bits of a command's `answers` field: the sensor frame's 4-bit counter on
+    /// classic CAN, the low 32 bits of its cycle on CAN FD.
+    pub fn answer_bits(self) -> u32 {
+        match self {
+            Layout::Classic => 4,
+            Layout::Fd => 32,
+        }
+    }
+}
+
+/// The sensor cycle a command's `answers` field names, given the last cycle the
+/// plant sent (`None` before its first frame): the newest cycle at or before it
+/// whose low `bits` bits equal `answers`. `None` when that is no frame the plant
+/// sent within its last [`ANSWER_WINDOW`]: before the start, ahead of the plant
+/// (a forged or foreign frame), too old, or a value wider than the field.
+#[inline]
+pub fn answered_cycle(last_sent: Option<u64>, answers: u64, bits: u32) -> Option<u64> {
+    let k = last_sent?;
+    let mask = if bits >= 64 { u64::MAX } else { (1u64 << bits) - 1 };
+    if answers & !mask != 0 {
+        return None;
+    }
+    let back = k.wrapping_sub(answers) & mask;
+    if back >= ANSWER_WINDOW || back > k {
+        return None;
+    }
+    Some(k - back)
+}
+
 /// Encoder and decoder of the damper command.
 #[derive(Debug, Clone)]
 pub struct CommandWire {
@@ -349,4 +383,60 @@ pub fn bus_load(payloads: &[usize], fd: bool, period_s: f64, bitrate: f64, data_
             (nominal / bitrate + if fd { data / data_bitrate } else { 0.0 }) / period_s
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_classic_counter_at_the_start_of_a_run() {
+        // Frames 0..=k sent: counter a names k - ((k - a) mod 16), if that was sent.
+        for k in 0..40u64 {
+            for a in 0..16u64 {
+                let want = (0..=k).rev().take(16).find(|c| c % 16 == a);
+                assert_eq!(answered_cycle(Some(k), a, 4), want, "k {k} answers {a}");
+            }
+        }
+    }
+
+    #[test]
+    fn classic_counters_after_a_wrap() {
+        let k = 1_000_003u64; // counter 3
+        assert_eq!(answered_cycle(Some(k), 3, 4), Some(k));
+        assert_eq!(answered_cycle(Some(k), 2, 4), Some(k - 1));
+        assert_eq!(answered_cycle(Some(k), 4, 4), Some(k - 15));
+        assert_eq!(answered_cycle(Some(k), 16, 4), None, "wider than the field");
+    }
+
+    #[test]
+    fn fd_answers_at_the_start_after_a_wrap_and_from_a_foreign_sender() {
+        assert_eq!(answered_cycle(None, 0, 32), None, "nothing sent yet");
+        assert_eq!(answered_cycle(Some(0), 0, 32), Some(0));
+        assert_eq!(answered_cycle(Some(3), 3, 32), Some(3));
+        assert_eq!(answered_cycle(Some(3), 0, 32), Some(0));
+        // Ahead of the plant: the old `k - ((k - a) & mask)` wrapped to about u64::MAX here.
+        for a in [4u64, 5, 100, 0xFFFF_FFF0, 0xFFFF_FFFF] {
+            assert_eq!(answered_cycle(Some(3), a, 32), None, "answers {a} ahead of frame 3");
+        }
+        // After the 32-bit field wrapped.
+        let k = (1u64 << 32) + 5;
+        assert_eq!(answered_cycle(Some(k), 5, 32), Some(k));
+        assert_eq!(answered_cycle(Some(k), 0xFFFF_FFFF, 32), Some(k - 6));
+        assert_eq!(answered_cycle(Some(k), 6, 32), None, "ahead by one");
+        // Older than the plant keeps.
+        assert_eq!(answered_cycle(Some(1000), 1000 - ANSWER_WINDOW, 32), None);
+        assert_eq!(answered_cycle(Some(1000), 1000 - ANSWER_WINDOW + 1, 32), Some(1000 - ANSWER_WINDOW + 1));
+        // A spread of foreign values never names a frame the plant did not send.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..10_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let (k, a) = (x % 5000, (x >> 20) & 0xFFFF_FFFF);
+            if let Some(c) = answered_cycle(Some(k), a, 32) {
+                assert!(c <= k && k - c < ANSWER_WINDOW && c & 0xFFFF_FFFF == a);
+            }
+        }
+    }
 }

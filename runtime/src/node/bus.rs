@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::ValueEnum;
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
-use skyloop_io::can::protocol::{bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::protocol::{answered_cycle, bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES};
 use skyloop_io::can::socket::{realtime_ns, CanPort};
 use skyloop_io::can::SKYLOOP_DBC;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
@@ -77,7 +77,7 @@ pub struct PlantCan {
     /// What was received and refused.
     pub counters: LinkCounters,
     sent_ns: [u64; 16],
-    last_sent: u64,
+    last_sent: Option<u64>,
     frames: [([u8; 64], u16, usize); MAX_SENSOR_MESSAGES],
     faults: Vec<CanFault>,
     stale_after_ns: u64,
@@ -104,7 +104,7 @@ impl PlantCan {
             seq: Sequence::default(),
             counters: LinkCounters::default(),
             sent_ns: [0; 16],
-            last_sent: 0,
+            last_sent: None,
             frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES],
             faults: schedule.can.faults.clone(),
             stale_after_ns: schedule.can.stale_after_ns,
@@ -117,7 +117,7 @@ impl PlantCan {
         let n = self.sensor.encode(&m.values, m.valid, cycle, &mut self.counters, &mut self.frames);
         let fault = CanFault::at(&self.faults, true, cycle);
         self.sent_ns[(cycle & 15) as usize] = now_ns();
-        self.last_sent = cycle;
+        self.last_sent = Some(cycle);
         let fd = self.sensor.layout().is_fd();
         for k in 0..n {
             let (ref mut data, id, len) = self.frames[k];
@@ -128,7 +128,7 @@ impl PlantCan {
     /// Command frames so far that failed a check (corrupt, stale or repeated).
     #[inline]
     pub fn bad_frames(&self) -> u64 {
-        self.counters.corrupt + self.counters.stale + self.counters.repeated
+        self.counters.corrupt + self.counters.stale + self.counters.repeated + self.counters.unmatched
     }
 
     /// The next command on the bus, if any.
@@ -142,8 +142,11 @@ impl PlantCan {
             if !c.link_ok {
                 return Some(FromBus::Bad);
             }
-            let k = self.last_sent;
-            let cycle = if self.sensor.layout().is_fd() { k - ((k.wrapping_sub(c.answers)) & 0xFFFF_FFFF) } else { k - ((k.wrapping_sub(c.answers)) & 0x0F) };
+            let Some(cycle) = answered_cycle(self.last_sent, c.answers, self.sensor.layout().answer_bits()) else {
+                // It answers no frame this plant sent: never take it up.
+                self.counters.unmatched += 1;
+                return Some(FromBus::Bad);
+            };
             let sent = self.sent_ns[(cycle & 15) as usize];
             let rx = kernel_rx_monotonic(c.kernel_rx_ns);
             if rx.saturating_sub(sent) > self.stale_after_ns {
