@@ -42,25 +42,111 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ParamError> {
     parse_toml(path, &read_file(path)?)
 }
 
+/// The largest parameter or schedule file read (bytes): every shipped file is
+/// under 8 KiB, so 1 MiB leaves room for long comments and refuses anything that
+/// is not a parameter file before it costs memory.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
+
+/// The most characters of a value echoed in an error message.
+const MAX_ECHO_CHARS: usize = 80;
+
 /// Reads a parameter file as text.
 pub fn read_file(path: &Path) -> Result<String, ParamError> {
-    std::fs::read_to_string(path).map_err(|e| ParamError {
-        file: path.to_path_buf(),
-        line: None,
-        key: String::new(),
-        problem: format!("cannot read: {e}"),
+    let whole = |problem: String| ParamError { file: path.to_path_buf(), line: None, key: String::new(), problem };
+    let meta = std::fs::metadata(path).map_err(|e| whole(format!("cannot read: {e}")))?;
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(whole(format!("is {} bytes, more than the {MAX_FILE_BYTES} a parameter file may have", meta.len())));
+    }
+    std::fs::read_to_string(path).map_err(|e| whole(format!("cannot read: {e}")))
+}
+
+/// Parses TOML text that came from `path` (used for errors only). The error is
+/// one line: toml's message with the line of its span and the key on that line.
+pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ParamError> {
+    toml::from_str(text).map_err(|e| {
+        let mut line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        let mut key = line.map(|l| key_at_line(text, l)).unwrap_or_default();
+        // Tagged tables are read whole, so serde points at the table: find the field in it.
+        if let Some(field) = e.message().strip_prefix("unknown field `").and_then(|r| r.split('`').next()) {
+            let dotted = if key.is_empty() { field.to_string() } else { format!("{key}.{field}") };
+            if let Some(l) = key_line(text, &dotted) {
+                (line, key) = (Some(l), dotted);
+            }
+        }
+        // Likewise for a value: find the key in the table that holds it.
+        if let Some(value) = e.message().strip_prefix("unknown variant `").and_then(|r| r.split('`').next()) {
+            if let Some((l, k)) = value_line(text, &key, value) {
+                (line, key) = (Some(l), k);
+            }
+        }
+        ParamError { file: path.to_path_buf(), line, key, problem: one_line(e.message()) }
     })
 }
 
-/// Parses TOML text that came from `path` (used for errors only).
-pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ParamError> {
-    toml::from_str(text).map_err(|e| ParamError {
-        file: path.to_path_buf(),
-        // toml's message carries the line and column itself.
-        line: None,
-        key: String::new(),
-        problem: e.to_string().trim_end().replace('\n', "\n  "),
-    })
+/// Text for a one-line message: line breaks folded, long values cut.
+pub fn one_line(text: &str) -> String {
+    let folded = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    if folded.chars().count() > 4 * MAX_ECHO_CHARS {
+        let cut: String = folded.chars().take(4 * MAX_ECHO_CHARS).collect();
+        format!("{cut}...")
+    } else {
+        folded
+    }
+}
+
+/// A value as an error message echoes it: at most 80 characters.
+pub fn echo(value: &str) -> String {
+    if value.chars().count() > MAX_ECHO_CHARS {
+        let cut: String = value.chars().take(MAX_ECHO_CHARS).collect();
+        format!("{cut}...")
+    } else {
+        value.to_string()
+    }
+}
+
+/// The line and dotted key of the first `key = "value"` in `table` (or, for an
+/// array of tables, in any of its entries).
+fn value_line(text: &str, table: &str, value: &str) -> Option<(usize, String)> {
+    let mut current = String::new();
+    let quoted = format!("\"{value}\"");
+    for (n, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if l.starts_with('[') {
+            current = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            continue;
+        }
+        if current == table {
+            if let Some((k, v)) = l.split_once('=') {
+                if v.trim() == quoted || v.trim().starts_with(&format!("{quoted} ")) {
+                    let k = k.trim();
+                    return Some((n + 1, if table.is_empty() { k.to_string() } else { format!("{table}.{k}") }));
+                }
+            }
+        }
+    }
+    None
+}
+
+/// The dotted key assigned on 1-based `line` of TOML `text` (with its table
+/// header), or the header itself when the line is one; empty when neither.
+fn key_at_line(text: &str, line: usize) -> String {
+    let mut table = String::new();
+    for (n, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if l.starts_with('[') {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            if n + 1 == line {
+                return table;
+            }
+        } else if n + 1 == line {
+            let key = l.split('=').next().unwrap_or("").trim().trim_matches('"');
+            if key.is_empty() || !l.contains('=') {
+                return table;
+            }
+            return if table.is_empty() { key.to_string() } else { format!("{table}.{key}") };
+        }
+    }
+    String::new()
 }
 
 /// Checks values of one file against their allowed ranges, naming file and key.
@@ -102,7 +188,7 @@ impl<'a> Checker<'a> {
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must be a finite number, got {v}")))
+            Err(self.error(key, format!("must be a finite number, got {}", echo(&v.to_string()))))
         }
     }
 
@@ -112,7 +198,7 @@ impl<'a> Checker<'a> {
         if v > 0.0 {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must be greater than zero, got {v}")))
+            Err(self.error(key, format!("must be greater than zero, got {}", echo(&v.to_string()))))
         }
     }
 
@@ -122,7 +208,16 @@ impl<'a> Checker<'a> {
         if v >= 0.0 {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must not be negative, got {v}")))
+            Err(self.error(key, format!("must not be negative, got {}", echo(&v.to_string()))))
+        }
+    }
+
+    /// A whole number in `[lo, hi]`.
+    pub fn count(&self, key: &str, v: u64, lo: u64, hi: u64) -> Result<u64, ParamError> {
+        if (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(self.error(key, format!("must lie in [{lo}, {hi}], got {v}")))
         }
     }
 
@@ -132,26 +227,37 @@ impl<'a> Checker<'a> {
         if (lo..=hi).contains(&v) {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must lie in [{lo}, {hi}], got {v}")))
+            Err(self.error(key, format!("must lie in [{lo}, {hi}], got {}", echo(&v.to_string()))))
         }
     }
 }
 
 /// The 1-based line where dotted `key` is assigned in TOML `text`: the last part
-/// is the key, the rest its table header. Keys inside arrays of tables and
-/// indexed keys (`c0[1]`) report the line of their base key, or none.
+/// is the key, the rest its table header; `task[1]` names the second
+/// `[[...task]]` table. An indexed last part (`c0[1]`) reports its base key.
 pub fn key_line(text: &str, dotted: &str) -> Option<usize> {
-    let base = dotted.split('[').next().unwrap_or(dotted);
-    let (table, key) = match base.rfind('.') {
-        Some(i) => (&base[..i], &base[i + 1..]),
-        None => ("", base),
+    let (table, key) = match dotted.rfind('.') {
+        Some(i) => (&dotted[..i], &dotted[i + 1..]),
+        None => ("", dotted),
     };
+    let key = key.split('[').next().unwrap_or(key);
     let mut current = String::new();
+    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for (n, raw) in text.lines().enumerate() {
         let line = raw.trim();
+        if let Some(h) = line.strip_prefix("[[") {
+            let name = h.trim_end_matches(']').trim().to_string();
+            let k = seen.entry(name.clone()).or_insert(0);
+            current = format!("{name}[{k}]");
+            *k += 1;
+            if current == dotted || (current == format!("{table}.{key}") && !dotted.contains('[')) {
+                return Some(n + 1);
+            }
+            continue;
+        }
         if line.starts_with('[') {
             current = line.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-            if current == base {
+            if current == dotted {
                 // The key names a whole table.
                 return Some(n + 1);
             }
@@ -166,4 +272,52 @@ pub fn key_line(text: &str, dotted: &str) -> Option<usize> {
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TEXT: &str = "duration_s = 5.0\n[road]\nkind = \"flat\"\n[[realtime.task]]\nname = \"plant\"\n[[realtime.task]]\nname = \"controller\"\npriority = 120\n";
+
+    #[test]
+    fn key_lines_find_tables_keys_and_array_entries() {
+        assert_eq!(key_line(TEXT, "duration_s"), Some(1));
+        assert_eq!(key_line(TEXT, "road"), Some(2));
+        assert_eq!(key_line(TEXT, "road.kind"), Some(3));
+        assert_eq!(key_line(TEXT, "realtime.task[1].priority"), Some(8));
+        assert_eq!(key_line(TEXT, "realtime.task[0].name"), Some(5));
+        assert_eq!(key_line(TEXT, "realtime.task[1]"), Some(6));
+        assert_eq!(key_line(TEXT, "road.speed_kmh"), None);
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Small {
+        duration_s: f64,
+        road: Road,
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+    #[allow(dead_code)]
+    enum Road {
+        Flat,
+        Sine { amplitude_m: f64 },
+    }
+
+    #[test]
+    fn toml_errors_are_one_line_with_line_and_key() {
+        let e = parse_toml::<Small>(Path::new("s.toml"), "duration_s = 1.0\n[road]\nkind = \"flta\"\n").unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert_eq!(e.key, "road.kind");
+        assert!(e.problem.contains("flta") && e.problem.contains("flat"), "{e}");
+        assert!(!e.to_string().contains('\n'));
+        let e = parse_toml::<Small>(Path::new("s.toml"), "duration_s = 1.0\n[road]\nkind = \"sine\"\namplitude = 2\n").unwrap_err();
+        assert_eq!(e.line, Some(4), "{e}");
+        assert!(e.problem.contains("amplitude"), "{e}");
+        let e = parse_toml::<Small>(Path::new("s.toml"), &format!("duration_s = {}\n", "9".repeat(5000))).unwrap_err();
+        assert!(e.to_string().len() < 600, "{}", e.to_string().len());
+    }
 }

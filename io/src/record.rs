@@ -1,7 +1,7 @@
 //! The MCAP recorder.
 //!
 //! The real-time loop hands one [`CycleRecord`] per cycle to a bounded lock-free
-//! queue (crossbeam `ArrayQueue`); a normal-priority thread drains it every 10 ms
+//! queue (crossbeam `ArrayQueue`); a normal-priority thread drains it every logger period (10 ms by default)
 //! and writes four JSON channels, each with its JSON Schema, so that any MCAP
 //! reader decodes them without skyloop:
 //!
@@ -120,6 +120,22 @@ pub struct CycleRecord {
 }
 
 impl CycleRecord {
+    /// The record of cycle `cycle`, woken at `wall_ns` with `wake_latency_ns`; nothing taken up yet.
+    #[inline]
+    pub fn at(cycle: u64, wall_ns: u64, wake_latency_ns: i64) -> Self {
+        CycleRecord {
+            cycle,
+            wall_ns,
+            wake_latency_ns,
+            e2e_latency_ns: -1,
+            controller_exec_ns: -1,
+            taken_up_cycle: -1,
+            taken_up_task_cycle: -1,
+            command_cycle: -1,
+            ..CycleRecord::default()
+        }
+    }
+
     /// Notes a take-up; false when the record has no room left for it.
     #[inline]
     pub fn add_take_up(&mut self, t: TakeUp) -> bool {
@@ -152,8 +168,9 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts a recorder writing `path`, with a queue of `capacity` records.
-    pub fn start(path: &Path, capacity: usize, run_name: &str) -> Result<Self, String> {
+    /// Starts a recorder writing `path`, with a queue of `capacity` records
+    /// drained every `drain_period_ns`.
+    pub fn start(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64) -> Result<Self, String> {
         let file = File::create(path).map_err(|e| format!("{}: cannot create: {e}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             // zstd's fastest level, in this thread: no compression workers competing
@@ -173,7 +190,7 @@ impl Recorder {
         let shown = path.display().to_string();
         let handle = std::thread::Builder::new()
             .name("skyloop-mcap".into())
-            .spawn(move || drain(writer, channels, q, s).map_err(|e| format!("{shown}: {e}")))
+            .spawn(move || drain(writer, channels, q, s, Duration::from_nanos(drain_period_ns)).map_err(|e| format!("{shown}: {e}")))
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
         Ok(Recorder { queue, dropped: Arc::new(AtomicU64::new(0)), stop, handle: Some(handle), path: path.to_path_buf() })
     }
@@ -450,6 +467,7 @@ fn drain(
     ch: Channels,
     q: Arc<ArrayQueue<CycleRecord>>,
     stop: Arc<AtomicBool>,
+    period: Duration,
 ) -> Result<u64, String> {
     let mut written = 0u64;
     let mut take_up_seq = 0u32;
@@ -469,7 +487,7 @@ fn drain(
             w.flush().map_err(|e| e.to_string())?;
             last_flush = Instant::now();
         }
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(period);
     }
     w.finish().map_err(|e| e.to_string())?;
     Ok(written)

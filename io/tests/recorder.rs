@@ -20,7 +20,7 @@ fn push_waiting_through_a_tiny_queue_loses_nothing() {
     let path = std::env::temp_dir().join(format!("skyloop-recorder-wait-{}.mcap", std::process::id()));
     // Four places against 5000 records: the writer, which naps 10 ms between
     // drains, is far behind most of the time.
-    let rec = Recorder::start(&path, 4, "test").unwrap();
+    let rec = Recorder::start(&path, 4, "test", 10_000_000).unwrap();
     for k in 0..5000 {
         rec.push_waiting(record(k));
     }
@@ -34,7 +34,7 @@ fn push_waiting_through_a_tiny_queue_loses_nothing() {
 #[test]
 fn push_on_a_full_queue_counts_every_drop() {
     let path = std::env::temp_dir().join(format!("skyloop-recorder-drop-{}.mcap", std::process::id()));
-    let rec = Recorder::start(&path, 4, "test").unwrap();
+    let rec = Recorder::start(&path, 4, "test", 10_000_000).unwrap();
     for k in 0..5000 {
         rec.push(record(k));
     }

@@ -37,7 +37,7 @@ pub const N_MAX_CYCLES_PER_M: f64 = 10.0;
 pub const GRID_SPACING_M: f64 = 0.02;
 
 /// An ISO 8608 road class.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 pub enum RoadClass {
     /// Very good.
     A,
@@ -167,9 +167,11 @@ impl Profile {
 }
 
 /// Which tracks a discrete event lies on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Tracks {
     /// Both tracks.
+    #[default]
     Both,
     /// Left track only.
     Left,

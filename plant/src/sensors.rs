@@ -34,7 +34,8 @@ pub struct ChannelSpec {
 }
 
 /// What a faulty channel does.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum FaultMode {
     /// Holds the value it had when the fault began.
     Stuck,
@@ -59,16 +60,14 @@ pub struct Fault {
 
 impl Fault {
     /// Checks a fault entry (`channel`, `mode`, `start_s`, `end_s`) of a parameter file.
-    pub fn check(t: &Checker<'_>, channel: &str, mode: &str, start_s: f64, end_s: f64) -> Result<Self, ParamError> {
-        let channel = Channel::from_name(channel).ok_or_else(|| t.error("channel", format!("unknown channel `{channel}`")))?;
-        let mode = match mode {
-            "stuck" => FaultMode::Stuck,
-            "dropout" => FaultMode::Dropout,
-            "nan" => FaultMode::Nan,
-            other => return Err(t.error("mode", format!("unknown mode `{other}`; use stuck, dropout or nan"))),
-        };
-        let start_s = t.non_negative("start_s", start_s)?;
-        let end_s = t.finite("end_s", end_s)?;
+    pub fn check(t: &Checker<'_>, channel: &str, mode: FaultMode, start_s: f64, end_s: f64) -> Result<Self, ParamError> {
+        let channel = Channel::from_name(channel).ok_or_else(|| {
+            let names: Vec<_> = Channel::ALL.iter().map(|c| c.name()).collect();
+            t.error("channel", format!("unknown channel `{}`; known: {}", skyloop_core::params::echo(channel), names.join(", ")))
+        })?;
+        // A fault window lies within the longest run (3600 s).
+        let start_s = t.within("start_s", start_s, 0.0, 3600.0)?;
+        let end_s = t.within("end_s", end_s, 0.0, 3600.0)?;
         if end_s <= start_s {
             return Err(t.error("end_s", "must be after start_s"));
         }
@@ -116,13 +115,13 @@ struct RawChannel {
 }
 
 /// A `[[fault]]` entry as written in a file, before [`Fault::check`].
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawFault {
     /// Channel name.
     pub channel: String,
     /// `stuck`, `dropout` or `nan`.
-    pub mode: String,
+    pub mode: FaultMode,
     /// Start (s).
     pub start_s: f64,
     /// End (s).
@@ -153,7 +152,7 @@ impl SensorParams {
             return Err(c.error("fault", format!("at most {MAX_FAULTS} faults, got {}", raw.fault.len())));
         }
         for (k, f) in raw.fault.iter().enumerate() {
-            p.faults[k] = Some(Fault::check(&c.table(&format!("fault[{k}]")), &f.channel, &f.mode, f.start_s, f.end_s)?);
+            p.faults[k] = Some(Fault::check(&c.table(&format!("fault[{k}]")), &f.channel, f.mode, f.start_s, f.end_s)?);
         }
         Ok(p)
     }

@@ -1,20 +1,24 @@
-//! skyloop-runtime: time, tasks, processes and statistics, and the `skyloop`
-//! command line that wires plant, controller and io together.
+//! skyloop-runtime: the executor of a skyloop run. It owns time, tasks,
+//! processes and statistics; the `skyloop` command (crate `skyloop-cli`) is a
+//! thin layer on top.
 //!
-//! - [`commands`]: one module per subcommand.
-//! - [`schedule`]: run files; [`sim`]: the one-process closed loop; [`ride`]: its figures.
-//! - [`plot`]: PNG and SVG charts.
-//! - [`builtin`]: parameter files compiled into the binary, so the commands run
-//!   from any directory.
+//! - [`schedule`]: run files, loaded in two phases and resolved once per run.
+//! - [`closed_loop`]: the plant task and the controller task, and the
+//!   one-process loop that steps them ([`closed_loop::simulate`]).
+//! - [`node`]: the plant and controller processes, built from a pacing
+//!   ([`node::pacing`]: clock or lockstep) and a link ([`node::link`]: shared
+//!   memory or CAN).
+//! - [`supervisor`]: spawns, starts, watches and summarises the two nodes.
+//! - [`rt`]: clock, absolute sleeps and real-time set-up; [`timing`]:
+//!   histograms; [`alloc_count`]: proof that the loops allocate nothing;
+//!   [`ride`]: ride and handling figures.
 #![warn(missing_docs)]
 
 pub mod alloc_count;
-pub mod builtin;
-pub mod commands;
-pub mod plot;
+pub mod closed_loop;
 pub mod node;
 pub mod ride;
 pub mod rt;
 pub mod schedule;
-pub mod sim;
+pub mod supervisor;
 pub mod timing;

@@ -3,7 +3,7 @@
 use serde::Serialize;
 use skyloop_plant::comfort::wk_weighted_rms;
 
-use crate::sim::Trace;
+use crate::closed_loop::Trace;
 
 /// The `ride` block of `summary.json`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]

@@ -16,9 +16,11 @@ use super::e2e::{crc8, LinkCounters, Sequence, Verdict};
 use super::socket::Received;
 
 /// Frame layout on the bus.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Layout {
     /// Classic CAN, 8-byte frames.
+    #[default]
     Classic,
     /// CAN FD, 64-byte frames.
     Fd,

@@ -4,7 +4,6 @@
 //! heartbeats stay on shared memory.
 
 use anyhow::{Context, Result};
-use clap::ValueEnum;
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
 use skyloop_io::can::protocol::{answered_cycle, bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES};
@@ -14,16 +13,6 @@ use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use crate::rt::{now_ns, spin_until};
 use crate::schedule::{CanFault, CanFaultKind, Schedule};
-
-/// Which transport carries sensor frames and commands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Transport {
-    /// iceoryx2 shared memory.
-    Shm,
-    /// SocketCAN.
-    Can,
-}
 
 fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
     let db = Database::parse(std::path::Path::new("io/dbc/skyloop.dbc"), SKYLOOP_DBC)?;

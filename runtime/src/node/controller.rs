@@ -1,29 +1,34 @@
-//! The controller node: wakes on its own period and phase, reads the newest
-//! sensor frame (waiting for it, when the plant woke late, until 150 us before
-//! the plant's next step), runs the controller and publishes the damper command
-//! with its timing. In lockstep it answers every frame as soon as it arrives.
+//! The controller node: runs the controller task on the frames the plant sends.
+//!
+//! In realtime it wakes on its own period and phase, takes the newest frame
+//! (waiting for it, when the plant woke late, until 150 us before the plant's
+//! next step), processes it and publishes the damper command with its timing. A
+//! controller N times slower answers every N-th frame, the ones the plant counts
+//! as due. In lockstep it answers every frame as soon as it arrives.
 
 use anyhow::{bail, Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use skyloop_controller::failsafe::ControllerInput;
+use skyloop_core::channel::SensorFrame;
+use skyloop_core::failsafe::wire_number;
+use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::messages::{CommandMsg, ControlMsg, HeartbeatMsg, SensorMsg};
-use skyloop_io::shm::{latest, send, Link};
-use skyloop_plant::sensors::SensorFrame;
+use skyloop_io::shm::{latest, ControllerPorts, Link};
 
-use super::bus::{ControllerCan, Transport};
-use super::{Mode, NodeArgs};
-use crate::commands::simulate::pick_controller;
+use super::bus::ControllerCan;
+use super::link::{ControllerLink, ShmController};
+use super::{write_result, NodeArgs};
+use crate::alloc_count;
+use crate::closed_loop::ControllerTask;
 use crate::rt::{self, now_ns, sleep_until, spin_until};
-use crate::schedule::{Delay, Schedule};
-use crate::sim::controller_for;
+use crate::schedule::{Delay, Mode, Schedule, Task, Transport};
 use crate::timing::{Hist, Stats};
-use crate::{alloc_count, node::plant::write_result};
 
 /// How long before the plant's next step the controller gives up waiting for a late frame (ns).
 const FRAME_WAIT_MARGIN_NS: u64 = 150_000;
 
 /// What the controller node leaves in `controller.json`.
-#[derive(Debug, Serialize, serde::Deserialize, Clone)]
+#[derive(Debug, Serialize, Deserialize, Clone)]
 pub struct ControllerResult {
     /// Cycles run.
     pub cycles: u64,
@@ -45,64 +50,134 @@ pub struct ControllerResult {
     pub send_failures: u64,
     /// Set-up notes.
     pub notes: Vec<String>,
-    /// The CAN link's receive counters, with `--transport can`.
-    pub can: Option<skyloop_io::can::e2e::LinkCounters>,
+    /// The CAN link's receive counters, with `transport = "can"`.
+    pub can: Option<LinkCounters>,
 }
 
-/// The newest sensor frame on shared memory or the bus, with its link check.
-#[inline]
-fn poll_sensor(ports: &skyloop_io::shm::ControllerPorts, bus: &mut Option<ControllerCan>) -> Option<(SensorMsg, bool)> {
-    match bus.as_mut() {
-        None => alloc_count::in_transport(|| latest(&ports.sensor)).map(|m| (m, true)),
-        Some(b) => alloc_count::in_transport(|| b.poll()).map(|f| {
-            (
-                SensorMsg {
-                    cycle: f.cycle,
-                    published_ns: 0,
-                    time_s: f.cycle as f64 * 1e-3,
-                    values: f.values,
-                    valid: f.valid,
-                    alive_counter: f.counter,
-                    reserved: [0; 3],
-                },
-                f.link_ok,
-            )
-        }),
+/// One activation: when it woke and how late (ns).
+struct Wake {
+    woke_ns: u64,
+    latency_ns: i64,
+}
+
+/// The pacing of the controller's loop.
+trait ControllerPacing {
+    /// Waits for the next activation and its frame (into `newest`); `None` ends the loop.
+    fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake>;
+    /// After the activation: periods skipped because it ran past them.
+    fn finish(&mut self) -> u64;
+}
+
+/// Own period and phase on the wall clock.
+struct Clock {
+    planned_ns: u64,
+    task: Task,
+    ratio: u64,
+}
+
+impl ControllerPacing for Clock {
+    #[inline]
+    fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
+        sleep_until(self.planned_ns);
+        let woke_ns = now_ns();
+        // Take the newest frame; if this period's has not come yet (the plant woke
+        // late, or skipped a period and runs a frame behind), wait for it until the
+        // period's deadline margin, then make do.
+        let until = woke_ns + self.task.period_ns.saturating_sub(self.task.phase_ns).saturating_sub(FRAME_WAIT_MARGIN_NS);
+        loop {
+            if let Some(m) = link.poll_sensor() {
+                *newest = Some(m);
+            }
+            let fresh = newest.is_some_and(|m| Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0);
+            if fresh || now_ns() >= until || rt::stop_requested() {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        Some(Wake { woke_ns, latency_ns: woke_ns as i64 - self.planned_ns as i64 })
+    }
+
+    #[inline]
+    fn finish(&mut self) -> u64 {
+        self.planned_ns += self.task.period_ns;
+        let now = now_ns();
+        if now <= self.planned_ns {
+            return 0;
+        }
+        let skipped = (now - self.planned_ns) / self.task.period_ns + 1;
+        self.planned_ns += skipped * self.task.period_ns;
+        skipped
     }
 }
 
-fn frame_of(m: &SensorMsg) -> SensorFrame {
-    SensorFrame { time_s: m.time_s, values: m.values, valid: m.valid }
+/// Every frame as soon as it arrives.
+struct Lockstep;
+
+impl ControllerPacing for Lockstep {
+    #[inline]
+    fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
+        let mut spins = 0u32;
+        loop {
+            if let Some(m) = link.poll_sensor() {
+                *newest = Some(m);
+                if Some(m.0.cycle) != node.last_cycle {
+                    return Some(Wake { woke_ns: now_ns(), latency_ns: 0 });
+                }
+            }
+            spins = spins.wrapping_add(1);
+            if spins % 4096 == 0 && (rt::stop_requested() || node.supervisor_stopped()) {
+                return None;
+            }
+            // Lockstep is not real time: leave the cores to whoever has work.
+            std::thread::yield_now();
+        }
+    }
+
+    fn finish(&mut self) -> u64 {
+        0
+    }
+}
+
+/// The controller node while it runs.
+struct ControllerNode<'a> {
+    schedule: &'a Schedule,
+    ports: &'a ControllerPorts,
+    task: ControllerTask,
+    last_cycle: Option<u64>,
+    wake: Hist,
+    exec: Hist,
+    activations: u64,
+    commands: u64,
+    send_failures: u64,
+    /// The period index since the start, skipped wake-ups counted: what
+    /// `[[inject]]` cycles and a command's `task_cycle` mean.
+    task_cycle: u64,
+    skipped_periods: u64,
 }
 
 /// Runs the controller node.
 pub fn run(args: &NodeArgs) -> Result<()> {
-    let schedule = Schedule::load(&args.schedule)?.shortened(args.duration_s)?;
-    let kind = pick_controller(args.controller.as_deref(), &schedule)?;
-    let Some(mut controller) = controller_for(&schedule, kind) else {
+    let schedule = Schedule::load(&args.schedule)?;
+    let Some(task) = ControllerTask::new(&schedule, schedule.controller) else {
         bail!("the passive car has no controller to run");
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
     rt::handle_stop_signals();
     let link = Link::open(&args.run_id, "skyloop-controller")?;
     let ports = link.controller_ports()?;
+    let run = &schedule.run;
     // The bus is open before the node says it is ready, so that no frame of the run passes it by.
-    let mut bus = match args.transport {
-        Transport::Can => Some(ControllerCan::open(&args.can_iface, &schedule)?),
+    let mut bus = match run.transport {
+        Transport::Can => Some(ControllerCan::open(&run.can_iface, &schedule)?),
         Transport::Shm => None,
     };
-    let task = schedule.realtime.controller;
-    // Plant frames per controller period: a slower controller answers every
-    // `ratio`-th frame, the ones the plant counts as due.
-    let ratio = (task.period_ns / schedule.realtime.plant.period_ns).max(1);
-    let delays = schedule.realtime.controller_delays.clone();
-    let setup = if args.mode == Mode::Realtime { Some(rt::make_realtime(task.priority, task.cpu)) } else { None };
+    let t = schedule.realtime.controller;
+    let setup = (run.mode == Mode::Realtime).then(|| rt::make_realtime(t.priority, t.cpu));
     let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
     for n in &notes {
         eprintln!("controller: {n}");
     }
     let policy = setup.as_ref().map(|s| s.policy.clone()).unwrap_or_else(|| "none (lockstep)".into());
-    let heartbeat = |state: u32, cycle: u64, p99_us: f64, misses: u64| super::heartbeat(&ports.heartbeat, HeartbeatMsg::CONTROLLER, state, cycle, p99_us, misses);
     let start_ns = if args.standalone {
         now_ns()
     } else {
@@ -111,140 +186,117 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             None => return Ok(()),
         }
     };
-
-    let (mut wake, mut exec) = (Hist::new(), Hist::new());
-    let (mut j, mut commands, mut send_failures) = (0u64, 0u64, 0u64);
-    // The period index since the start, skipped wake-ups counted: what `[[inject]]`
-    // cycles and a command's `task_cycle` mean. `j` counts activations.
-    let (mut task_cycle, mut skipped_periods) = (0u64, 0u64);
-    let mut last_cycle: Option<u64> = None;
-    let mut newest: Option<(SensorMsg, bool)> = None;
-    let mut planned = start_ns + task.phase_ns;
-    sleep_until(planned.min(start_ns));
-    alloc_count::watch();
-    loop {
-        if rt::stop_requested() {
-            break;
-        }
-        if let Some(c) = alloc_count::in_transport(|| latest(&ports.control)) {
-            if c.command == ControlMsg::STOP {
-                break;
-            }
-        }
-        let (woke, wake_ns) = match args.mode {
-            Mode::Realtime => {
-                sleep_until(planned);
-                let t = now_ns();
-                (t, t as i64 - planned as i64)
-            }
-            Mode::Lockstep => {
-                // Answer each frame as soon as it arrives; look at run control now and then.
-                let mut spins = 0u32;
-                loop {
-                    if let Some(m) = poll_sensor(&ports, &mut bus) {
-                        newest = Some(m);
-                        if Some(m.0.cycle) != last_cycle {
-                            break;
-                        }
-                    }
-                    spins = spins.wrapping_add(1);
-                    if spins % 4096 == 0 && (rt::stop_requested() || alloc_count::in_transport(|| latest(&ports.control)).map(|c| c.command == ControlMsg::STOP).unwrap_or(false)) {
-                        break;
-                    }
-                    // Lockstep is not real time: leave the cores to whoever has work.
-                    std::thread::yield_now();
-                }
-                (now_ns(), 0)
-            }
-        };
-        if args.mode == Mode::Realtime {
-            // Take the newest frame; if this period's has not come yet (the plant woke
-            // late, or skipped a period and runs a frame behind), wait for it until the
-            // period's deadline margin, then make do.
-            let wait_until = woke + task.period_ns.saturating_sub(task.phase_ns).saturating_sub(FRAME_WAIT_MARGIN_NS);
-            loop {
-                if let Some(m) = poll_sensor(&ports, &mut bus) {
-                    newest = Some(m);
-                }
-                let fresh = newest.map(|m| Some(m.0.cycle) != last_cycle && m.0.cycle % ratio == 0).unwrap_or(false);
-                if fresh || now_ns() >= wait_until || rt::stop_requested() {
-                    break;
-                }
-                std::hint::spin_loop();
-            }
-        }
-        if let Some((m, link_ok)) = newest {
-            let fresh = Some(m.cycle) != last_cycle;
-            if args.mode == Mode::Lockstep && !fresh {
-                break;
-            }
-            let cmd = controller.step(&ControllerInput { frame: frame_of(&m), alive_counter: m.alive_counter, fresh, link_ok: link_ok || !fresh });
-            last_cycle = Some(m.cycle);
-            let extra = Delay::at(&delays, task_cycle);
-            if extra > 0 {
-                spin_until(now_ns() + extra);
-            }
-            let exec_ns = now_ns() - woke;
-            let msg = CommandMsg {
-                cycle: m.cycle,
-                sensor_published_ns: m.published_ns,
-                sent_ns: now_ns(),
-                wake_latency_ns: wake_ns,
-                exec_ns,
-                task_cycle,
-                current_cmd_a: cmd.current_cmd_a,
-                desired_force_n: cmd.desired_force_n,
-                gains: cmd.gains,
-                failsafe: skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
-                reserved: [0; 7],
-            };
-            match bus.as_mut() {
-                Some(b) => {
-                    b.send(m.cycle, &msg.current_cmd_a, msg.failsafe);
-                    commands += 1;
-                }
-                None => {
-                    if alloc_count::in_transport(|| send(&ports.command, msg)).is_ok() {
-                        commands += 1;
-                    } else {
-                        send_failures += 1;
-                    }
-                }
-            }
-            exec.record_ns(exec_ns as i64);
-        }
-        wake.record_ns(wake_ns);
-        if j % 100 == 0 {
-            heartbeat(HeartbeatMsg::RUNNING, j, wake.p99_us(), 0);
-        }
-        j += 1;
-        task_cycle += 1;
-        if args.mode == Mode::Realtime {
-            planned += task.period_ns;
-            let now = now_ns();
-            if now > planned {
-                // Skip the wake-ups already missed.
-                let skipped = (now - planned) / task.period_ns + 1;
-                planned += skipped * task.period_ns;
-                task_cycle += skipped;
-                skipped_periods += skipped;
-            }
-        }
+    let mut node = ControllerNode {
+        schedule: &schedule,
+        ports: &ports,
+        task,
+        last_cycle: None,
+        wake: Hist::new(),
+        exec: Hist::new(),
+        activations: 0,
+        commands: 0,
+        send_failures: 0,
+        task_cycle: 0,
+        skipped_periods: 0,
+    };
+    let ratio = schedule.realtime.ratio();
+    let mut clock = Clock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
+    sleep_until(start_ns);
+    match (run.mode, bus.as_mut()) {
+        (Mode::Realtime, None) => node.run_loop(&mut clock, &mut ShmController(&ports)),
+        (Mode::Realtime, Some(b)) => node.run_loop(&mut clock, b),
+        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep, &mut ShmController(&ports)),
+        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep, b),
     }
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
-    heartbeat(HeartbeatMsg::DONE, j, wake.p99_us(), 0);
+    node.heartbeat(HeartbeatMsg::DONE);
     let result = ControllerResult {
-        cycles: j,
-        commands,
-        skipped_periods,
-        wake_latency_us: wake.stats_us(),
-        exec_us: exec.stats_us(),
+        cycles: node.activations,
+        commands: node.commands,
+        skipped_periods: node.skipped_periods,
+        wake_latency_us: node.wake.stats_us(),
+        exec_us: node.exec.stats_us(),
         sched_policy: policy,
         rt_allocations,
         transport_allocations,
-        send_failures,
+        send_failures: node.send_failures,
         notes,
         can: bus.as_ref().map(|b| b.counters),
     };
     write_result(&args.out.join("controller.json"), &result)
+}
+
+fn frame_of(m: &SensorMsg) -> SensorFrame {
+    SensorFrame { time_s: m.time_s, values: m.values, valid: m.valid }
+}
+
+impl ControllerNode<'_> {
+    /// The loop: until the supervisor or a signal stops it.
+    fn run_loop<P: ControllerPacing, L: ControllerLink>(&mut self, pacing: &mut P, link: &mut L) {
+        alloc_count::watch();
+        let mut newest: Option<(SensorMsg, bool)> = None;
+        while !rt::stop_requested() && !self.supervisor_stopped() {
+            let Some(wake) = pacing.next(self, link, &mut newest) else {
+                break;
+            };
+            if let Some((m, link_ok)) = newest {
+                let fresh = Some(m.cycle) != self.last_cycle;
+                if !fresh && self.schedule.run.mode == Mode::Lockstep {
+                    break;
+                }
+                self.answer(&m, link_ok, fresh, &wake, link);
+            }
+            self.wake.record_ns(wake.latency_ns);
+            if self.activations % 100 == 0 {
+                self.heartbeat(HeartbeatMsg::RUNNING);
+            }
+            self.activations += 1;
+            self.task_cycle += 1;
+            let skipped = pacing.finish();
+            self.task_cycle += skipped;
+            self.skipped_periods += skipped;
+        }
+    }
+
+    /// Processes frame `m` and sends the command that answers it.
+    #[inline]
+    fn answer<L: ControllerLink>(&mut self, m: &SensorMsg, link_ok: bool, fresh: bool, wake: &Wake, link: &mut L) {
+        let input = ControllerInput { frame: frame_of(m), alive_counter: m.alive_counter, fresh, link_ok: link_ok || !fresh };
+        let cmd = self.task.process(&input);
+        self.last_cycle = Some(m.cycle);
+        let extra = Delay::at(&self.schedule.realtime.controller_delays, self.task_cycle);
+        if extra > 0 {
+            spin_until(now_ns() + extra);
+        }
+        let exec_ns = now_ns() - wake.woke_ns;
+        let msg = CommandMsg {
+            cycle: m.cycle,
+            sensor_published_ns: m.published_ns,
+            sent_ns: now_ns(),
+            wake_latency_ns: wake.latency_ns,
+            exec_ns,
+            task_cycle: self.task_cycle,
+            current_cmd_a: cmd.current_cmd_a,
+            desired_force_n: cmd.desired_force_n,
+            gains: cmd.gains,
+            failsafe: wire_number(cmd.failsafe.map(|f| f.code())),
+            reserved: [0; 7],
+        };
+        if link.send_command(&msg) {
+            self.commands += 1;
+        } else {
+            self.send_failures += 1;
+        }
+        self.exec.record_ns(exec_ns as i64);
+    }
+
+    #[inline]
+    fn heartbeat(&self, state: u32) {
+        super::heartbeat(&self.ports.heartbeat, HeartbeatMsg::CONTROLLER, state, self.activations, self.wake.p99_us(), 0);
+    }
+
+    #[inline]
+    fn supervisor_stopped(&self) -> bool {
+        alloc_count::in_transport(|| latest(&self.ports.control)).is_some_and(|c| c.command == ControlMsg::STOP)
+    }
 }

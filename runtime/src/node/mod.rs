@@ -3,62 +3,36 @@
 
 pub mod bus;
 pub mod controller;
+pub mod link;
+pub mod pacing;
 pub mod plant;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use clap::{Args, ValueEnum};
+use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-/// How the loops are paced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// Against the wall clock: absolute-time wake-ups, deadlines, misses.
-    Realtime,
-    /// As fast as possible, the plant waiting for each command: deterministic.
-    Lockstep,
-}
-
-impl Mode {
-    /// The name in summaries.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-        }
-    }
-}
-
-/// Arguments both nodes take.
-#[derive(Debug, Clone, Args)]
+/// What both nodes are started with. Everything else, pacing and transport
+/// included, is in the (resolved) schedule.
+#[derive(Debug, Clone)]
 pub struct NodeArgs {
-    /// The schedule.
+    /// The schedule: the supervisor's resolved one, or any schedule with `standalone`.
     pub schedule: PathBuf,
     /// The run id that scopes the iceoryx2 services.
-    #[arg(long)]
     pub run_id: String,
-    /// Pacing.
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-    pub mode: Mode,
     /// Folder for results.
-    #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Override the schedule's controller.
-    #[arg(long)]
-    pub controller: Option<String>,
-    /// Run only the first S seconds of the schedule.
-    #[arg(long, value_name = "S")]
-    pub duration_s: Option<f64>,
-    /// Transport of sensor frames and commands.
-    #[arg(long, value_enum, default_value_t = bus::Transport::Shm)]
-    pub transport: bus::Transport,
-    /// The SocketCAN interface for `--transport can`.
-    #[arg(long, value_name = "IFACE", default_value = "vcan0")]
-    pub can_iface: String,
     /// Start at once instead of waiting for a supervisor.
-    #[arg(long)]
     pub standalone: bool,
+}
+
+/// Writes a node's result file whole: under a temporary name, then renamed, so
+/// that no reader ever sees half of it.
+pub fn write_result(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
 /// A notable moment of a run.

@@ -18,7 +18,7 @@ fn skyloop(args: &[&str]) -> Output {
 }
 
 fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules")
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -28,10 +28,12 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A variant of a shipped schedule, written beside it so its relative paths hold.
+/// A variant of a shipped schedule in a scratch folder, its parameter paths
+/// made absolute so they resolve from there.
 fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
-    let text = std::fs::read_to_string(schedules().join(base)).unwrap();
-    let path = schedules().join(format!(".test_{}_{name}.toml", std::process::id()));
+    let dir = schedules();
+    let text = std::fs::read_to_string(dir.join(base)).unwrap().replace("\"../", &format!("\"{}/../", dir.display()));
+    let path = scratch(&format!("schedule_{name}")).join(format!("{name}.toml"));
     std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
     path
 }

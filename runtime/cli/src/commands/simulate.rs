@@ -7,9 +7,9 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 
-use crate::ride::Ride;
-use crate::schedule::{ControllerKind, Schedule};
-use crate::sim::{simulate, Trace};
+use skyloop_runtime::ride::Ride;
+use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_runtime::closed_loop::{simulate, Trace};
 
 /// Arguments of `skyloop simulate`.
 #[derive(Debug, Args)]
@@ -47,9 +47,9 @@ pub struct Summary {
 pub fn pick_controller(flag: Option<&str>, schedule: &Schedule) -> Result<ControllerKind> {
     match flag {
         None => Ok(schedule.controller),
-        Some(name) => match ControllerKind::parse(name) {
-            Some(k) => Ok(k),
-            None => bail!("--controller: `{name}`: use passive, skyhook or nnpid"),
+        Some(name) => match name.parse::<ControllerKind>() {
+            Ok(k) => Ok(k),
+            Err(e) => bail!("--controller: {e}"),
         },
     }
 }

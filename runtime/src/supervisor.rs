@@ -1,9 +1,10 @@
-//! `skyloop run`: the supervisor. It spawns the plant and the controller as
-//! processes of their own (`skyloop plant-node`, `skyloop controller-node`),
-//! waits until both report ready over iceoryx2, starts them on a common time
-//! base, watches them, and collects `summary.json`, `run.mcap` and a printed
-//! report. A controller that dies is reported with its exit status while the
-//! plant goes on under its fail-safe; the summary then says the run degraded.
+//! The supervisor of a run: resolves the schedule once and writes it into the
+//! run folder, spawns the plant and the controller as processes of their own
+//! (`skyloop plant-node`, `skyloop controller-node`) on that file, waits until
+//! both report ready over iceoryx2, starts them on a common time base, watches
+//! them, and collects their results into `summary.json`. A controller that dies
+//! is reported with its exit status while the plant goes on under its
+//! fail-safe; the summary then says the run degraded.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -11,44 +12,29 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use clap::Args;
 use serde::Serialize;
 use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
 use skyloop_io::shm::{latest, send, Link};
 
-use super::simulate::{pick_controller, write_json};
 use crate::node::controller::ControllerResult;
 use crate::node::plant::PlantResult;
-use crate::node::bus::Transport;
-use crate::node::{Event, Mode};
+use crate::node::Event;
 use crate::ride::Ride;
 use crate::rt::now_ns;
-use crate::schedule::{ControllerKind, Schedule};
-use crate::timing::{table_header, table_row, Stats};
+use crate::schedule::{ControllerKind, Override, RunOptions, Schedule, Transport};
+use crate::timing::Stats;
 
-/// Arguments of `skyloop run`.
-#[derive(Debug, Args)]
-pub struct RunArgs {
-    /// The schedule.
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RunRequest {
+    /// The schedule file.
     pub schedule: PathBuf,
-    /// Pacing.
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-    pub mode: Mode,
-    /// Output folder (default out/run/<schedule name>).
-    #[arg(long, value_name = "DIR")]
+    /// Overrides of its keys.
+    pub overrides: Vec<Override>,
+    /// Pacing, transport, interface, length.
+    pub run: RunOptions,
+    /// The run folder (default out/run/<schedule name>).
     pub out: Option<PathBuf>,
-    /// Override the schedule's controller.
-    #[arg(long)]
-    pub controller: Option<String>,
-    /// Override the schedule's duration (s).
-    #[arg(long, value_name = "S")]
-    pub duration_s: Option<f64>,
-    /// Transport of sensor frames and commands (run control stays on shared memory).
-    #[arg(long, value_enum, default_value_t = Transport::Shm)]
-    pub transport: Transport,
-    /// The SocketCAN interface for `--transport can`.
-    #[arg(long, value_name = "IFACE", default_value = "vcan0")]
-    pub can_iface: String,
 }
 
 /// `summary.json` of a run.
@@ -172,22 +158,18 @@ pub struct ProcessEnd {
     pub success: bool,
 }
 
-fn spawn(role: &str, args: &RunArgs, schedule: &Path, run_id: &str, out: &Path) -> Result<Child> {
+fn spawn(role: &str, resolved: &Path, run_id: &str, out: &Path) -> Result<Child> {
     let exe = std::env::current_exe().context("cannot find the skyloop executable")?;
-    let mut cmd = Command::new(exe);
-    cmd.arg(role).arg(schedule).arg("--run-id").arg(run_id).arg("--mode").arg(args.mode.name()).arg("--out").arg(out);
-    if let Some(c) = &args.controller {
-        cmd.arg("--controller").arg(c);
-    }
-    if let Some(d) = args.duration_s {
-        cmd.arg("--duration-s").arg(d.to_string());
-    }
-    cmd.arg("--transport").arg(match args.transport {
-        Transport::Shm => "shm",
-        Transport::Can => "can",
-    });
-    cmd.arg("--can-iface").arg(&args.can_iface);
-    cmd.stdin(Stdio::null()).spawn().with_context(|| format!("cannot start the {role} process"))
+    Command::new(exe)
+        .arg(role)
+        .arg(resolved)
+        .arg("--run-id")
+        .arg(run_id)
+        .arg("--out")
+        .arg(out)
+        .stdin(Stdio::null())
+        .spawn()
+        .with_context(|| format!("cannot start the {role} process"))
 }
 
 fn ended(child: &mut Child) -> Option<ProcessEnd> {
@@ -210,20 +192,18 @@ fn wait_end(child: &mut Child, within: Duration) -> ProcessEnd {
     ProcessEnd { pid: child.id(), status: format!("{status} (killed by the supervisor after {within:?})"), success: false }
 }
 
-/// Runs the command.
-pub fn run(args: &RunArgs) -> Result<()> {
-    if let Some(d) = args.duration_s {
-        if !d.is_finite() || d <= 0.0 {
-            bail!("--duration-s: must be a finite number greater than zero, got {d}");
-        }
-    }
-    let schedule = Schedule::load(&args.schedule)?.shortened(args.duration_s)?;
-    let kind = pick_controller(args.controller.as_deref(), &schedule)?;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
+/// Runs a schedule: returns its summary and the run folder, where
+/// `summary.json` has been written.
+pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
+    let resolved = Schedule::resolve(&req.schedule, &req.overrides, Some(req.run.clone()))?;
+    let schedule = &resolved.schedule;
+    let kind = schedule.controller;
+    let out = req.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     for stale in ["plant.json", "controller.json", "summary.json"] {
         let _ = std::fs::remove_file(out.join(stale));
     }
+    let resolved_path = resolved.write(&out)?;
     let run_id = format!("{}-{}", std::process::id(), now_ns() % 1_000_000_000_000);
     let link = Link::open(&run_id, "skyloop-supervisor")?;
     if link.cleaned_dead_nodes > 0 {
@@ -232,9 +212,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let ports = link.supervisor_ports()?;
     // Ctrl-C stops the nodes through run control, and the summary is still written.
     crate::rt::handle_stop_signals();
-    let mut plant = spawn("plant-node", args, &args.schedule, &run_id, &out)?;
-    let mut controller = if kind != ControllerKind::Passive { Some(spawn("controller-node", args, &args.schedule, &run_id, &out)?) } else { None };
-    write_json(&out.join("pids.json"), &serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}))?;
+    let mut plant = spawn("plant-node", &resolved_path, &run_id, &out)?;
+    let mut controller = if kind != ControllerKind::Passive { Some(spawn("controller-node", &resolved_path, &run_id, &out)?) } else { None };
+    std::fs::write(out.join("pids.json"), serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}).to_string())
+        .with_context(|| format!("{}: cannot write", out.join("pids.json").display()))?;
 
     // Both ready, then a common start 100 ms ahead.
     let mut ready = [false, controller.is_none()];
@@ -309,16 +290,24 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
     }
     processes.plant = Some(plant_end.clone());
-
     let plant_result: Option<PlantResult> = read_json(&out.join("plant.json"));
     let controller_result: Option<ControllerResult> = read_json(&out.join("controller.json"));
     let Some(p) = plant_result else {
         bail!("the plant process ended ({}) without results in {}", plant_end.status, out.join("plant.json").display());
     };
+    let summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
+    crate::node::write_result(&out.join("summary.json"), &summary)?;
+    if !plant_end.success {
+        bail!("the plant process failed: {}", plant_end.status);
+    }
+    Ok((summary, out))
+}
+
+fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult, c: Option<ControllerResult>, processes: Processes) -> RunSummary {
     let mut reasons = Vec::new();
-    if let Some(c) = &processes.controller {
-        if !c.success {
-            reasons.push(format!("controller process ended: {}", c.status));
+    if let Some(end) = &processes.controller {
+        if !end.success {
+            reasons.push(format!("controller process ended: {}", end.status));
         }
     }
     if p.plant_failsafe_cycles > 0 {
@@ -333,9 +322,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if p.take_ups_unrecorded > 0 {
         reasons.push(format!("{} command take-ups missing from /plant/take_up", p.take_ups_unrecorded));
     }
-    let summary = RunSummary {
-        schedule: schedule.path.display().to_string(),
-        mode: args.mode.name(),
+    if p.unmatched_commands > 0 {
+        reasons.push(format!("{} commands refused: they answer no frame the plant sent", p.unmatched_commands));
+    }
+    let run = &schedule.run;
+    RunSummary {
+        schedule: source.display().to_string(),
+        mode: run.mode.name(),
         controller: p.controller.clone(),
         run_id,
         duration_s: p.cycles as f64 * 1e-3,
@@ -343,68 +336,35 @@ pub fn run(args: &RunArgs) -> Result<()> {
         ride: p.ride,
         timing: Timing {
             wake_latency_us: p.wake_latency_us,
-            controller_wake_latency_us: controller_result.as_ref().map(|c| c.wake_latency_us).unwrap_or(p.controller_wake_latency_us),
+            controller_wake_latency_us: c.as_ref().map(|c| c.wake_latency_us).unwrap_or(p.controller_wake_latency_us),
             e2e_latency_us: p.e2e_latency_us,
-            exec_us: ExecTimes { plant: p.exec_plant_us, controller: controller_result.as_ref().map(|c| c.exec_us).unwrap_or(p.exec_controller_us) },
+            exec_us: ExecTimes { plant: p.exec_plant_us, controller: c.as_ref().map(|c| c.exec_us).unwrap_or(p.exec_controller_us) },
             command_age_cycles: p.command_age_cycles,
             cycles: p.cycles,
             overruns: p.overruns,
             deadline_misses: p.deadline_misses,
-            controller_skipped_periods: controller_result.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
+            controller_skipped_periods: c.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
             sched_policy: p.sched_policy.clone(),
-            controller_sched_policy: controller_result.as_ref().map(|c| c.sched_policy.clone()).unwrap_or_else(|| "-".into()),
-            rt_allocations: [p.rt_allocations, controller_result.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
-            transport_allocations: [p.transport_allocations, controller_result.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
+            controller_sched_policy: c.as_ref().map(|c| c.sched_policy.clone()).unwrap_or_else(|| "-".into()),
+            rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
+            transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
         },
         recording: Recording { file: "run.mcap".into(), records: p.records_written, dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
         events: p.events.clone(),
         processes,
-        transport: args.transport,
-        can: (args.transport == Transport::Can).then(|| CanSummary {
-            iface: args.can_iface.clone(),
-            bus_load: crate::node::bus::load_of(&schedule).unwrap_or(f64::NAN),
+        transport: run.transport,
+        can: (run.transport == Transport::Can).then(|| CanSummary {
+            iface: run.can_iface.clone(),
+            bus_load: crate::node::bus::load_of(schedule).unwrap_or(f64::NAN),
             plant: p.can,
-            controller: controller_result.as_ref().and_then(|c| c.can),
+            controller: c.as_ref().and_then(|c| c.can),
         }),
-    };
-    write_json(&out.join("summary.json"), &summary)?;
-    report(&summary, &out);
-    if !plant_end.success {
-        bail!("the plant process failed: {}", plant_end.status);
     }
-    Ok(())
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
     std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str(&t).ok())
 }
 
-fn report(s: &RunSummary, out: &Path) {
-    let t = &s.timing;
-    println!("{} {} with {}: {} cycles, policy {} / {}", s.schedule, s.mode, s.controller, s.cycles, t.sched_policy, t.controller_sched_policy);
-    println!("{}", table_header());
-    println!("{}", table_row("wake latency, plant", &t.wake_latency_us));
-    println!("{}", table_row("wake latency, controller", &t.controller_wake_latency_us));
-    println!("{}", table_row("execution, plant", &t.exec_us.plant));
-    println!("{}", table_row("execution, controller", &t.exec_us.controller));
-    println!("{}", table_row("end-to-end latency", &t.e2e_latency_us));
-    println!(
-        "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops {:?} (iceoryx2: {:?})",
-        t.overruns, t.deadline_misses, s.recording.records, s.recording.dropped, t.rt_allocations, t.transport_allocations
-    );
-    for (name, v) in s.ride.named() {
-        println!("{name:<26} {v:>12.5}");
-    }
-    if let Some(c) = &s.can {
-        println!("can {}: bus load {:.1} %; plant received {:?}; controller received {:?}", c.iface, c.bus_load * 100.0, c.plant, c.controller);
-    }
-    if s.degraded {
-        println!("DEGRADED: {}", s.degraded_reasons.join("; "));
-        for e in &s.events {
-            println!("  cycle {} ({:.3} s): {}", e.cycle, e.time_s, e.what);
-        }
-    }
-    println!("wrote {}", out.join("summary.json").display());
-}

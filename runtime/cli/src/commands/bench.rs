@@ -19,9 +19,9 @@ use iceoryx2::prelude::*;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 use skyloop_io::shm::{latest, send, Link};
 
-use crate::rt::{self, now_ns, sleep_until};
-use crate::schedule::Schedule;
-use crate::timing::{Hist, Stats};
+use skyloop_runtime::rt::{self, now_ns, sleep_until};
+use skyloop_runtime::schedule::Schedule;
+use skyloop_runtime::timing::{Hist, Stats};
 
 /// Arguments of `skyloop bench`.
 #[derive(Debug, Args)]
@@ -124,7 +124,7 @@ fn spawn_can_echo(kind: &str, args: &BenchArgs) -> Result<Child> {
 }
 
 fn bench_can(args: &BenchArgs) -> Result<()> {
-    use crate::node::bus::{FromBus, PlantCan};
+    use skyloop_runtime::node::bus::{FromBus, PlantCan};
     use skyloop_io::can::socket::CanPort;
     let schedule = Schedule::load(&args.schedule)?;
     let fd = schedule.can.layout.is_fd();
@@ -378,7 +378,7 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
             }
         }
         EchoKind::Can => {
-            use crate::node::bus::ControllerCan;
+            use skyloop_runtime::node::bus::ControllerCan;
             let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
             let mut ctl = ControllerCan::open(&args.can_iface, &schedule)?;
             let mut answered = 0;
@@ -441,7 +441,7 @@ fn bench_lockstep(args: &BenchArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     println!("lockstep throughput, {} ({} s simulated)", schedule.name, schedule.duration_s);
     let started = Instant::now();
-    let _ = crate::sim::simulate(&schedule, schedule.controller, None);
+    let _ = skyloop_runtime::closed_loop::simulate(&schedule, schedule.controller, None);
     let one_process = schedule.duration_s / started.elapsed().as_secs_f64();
     let out = std::env::temp_dir().join(format!("skyloop-bench-{}", std::process::id()));
     let exe = std::env::current_exe()?;

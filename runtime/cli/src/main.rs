@@ -1,12 +1,19 @@
 //! The `skyloop` command line: parses arguments and hands each subcommand to
-//! `skyloop_runtime::commands`.
+//! its module in `commands`, which calls into `skyloop_runtime`.
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+use clap::Args;
+use commands::{bench, compare, damper_bench, road, run, simulate, train};
 use skyloop_runtime::alloc_count::CountingAlloc;
-use skyloop_runtime::commands::{bench, compare, damper_bench, road, run, simulate, train};
 use skyloop_runtime::node::{self, NodeArgs};
+
+mod builtin;
+mod commands;
+mod plot;
 
 // Counts allocations of the real-time threads that ask for it (see alloc_count).
 #[global_allocator]
@@ -35,14 +42,38 @@ enum Command {
     /// Run a schedule in real time (or lockstep): plant and controller as processes over iceoryx2.
     Run(run::RunArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
-    PlantNode(NodeArgs),
+    PlantNode(NodeCli),
     /// The controller process of a run (started by `run`, or alone on a bench with --standalone).
-    ControllerNode(NodeArgs),
+    ControllerNode(NodeCli),
     /// Benchmarks, each beside a baseline measured in the same call.
     Bench(bench::BenchArgs),
     /// The echo side of `bench` (internal).
     #[command(hide = true)]
     BenchEcho(bench::EchoArgs),
+}
+
+/// Arguments both nodes take. Pacing, transport and every other setting come
+/// from the schedule: the supervisor's resolved one (its `[run]` table says how),
+/// or on a bench any schedule with `--standalone`.
+#[derive(Debug, Clone, Args)]
+struct NodeCli {
+    /// The schedule.
+    schedule: PathBuf,
+    /// The run id that scopes the iceoryx2 services.
+    #[arg(long)]
+    run_id: String,
+    /// Folder for results.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Start at once instead of waiting for a supervisor.
+    #[arg(long)]
+    standalone: bool,
+}
+
+impl NodeCli {
+    fn node_args(&self) -> NodeArgs {
+        NodeArgs { schedule: self.schedule.clone(), run_id: self.run_id.clone(), out: self.out.clone(), standalone: self.standalone }
+    }
 }
 
 fn main() -> ExitCode {
@@ -54,8 +85,8 @@ fn main() -> ExitCode {
         Command::Compare(a) => compare::run(a),
         Command::Train(a) => train::run(a),
         Command::Run(a) => run::run(a),
-        Command::PlantNode(a) => node::plant::run(a),
-        Command::ControllerNode(a) => node::controller::run(a),
+        Command::PlantNode(a) => node::plant::run(&a.node_args()),
+        Command::ControllerNode(a) => node::controller::run(&a.node_args()),
         Command::Bench(a) => bench::run(a),
         Command::BenchEcho(a) => bench::echo(a),
     };

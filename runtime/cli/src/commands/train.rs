@@ -12,9 +12,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::ride::Ride;
-use crate::schedule::{ControllerKind, Schedule};
-use crate::sim::{controller_for, simulate};
+use skyloop_runtime::ride::Ride;
+use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_runtime::closed_loop::{simulate, ControllerTask};
 
 /// Arguments of `skyloop train`.
 #[derive(Debug, Args)]
@@ -44,10 +44,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         }
         schedules.push(s);
     }
-    let mut controller = controller_for(&schedules[0], ControllerKind::NnPid).context("an NN-PID controller")?;
+    let mut controller = ControllerTask::new(&schedules[0], ControllerKind::NnPid).context("an NN-PID controller")?.finish();
     for epoch in 0..args.epochs {
         for s in &schedules {
-            let road_seed = s.random_road.map(|r| r.1).unwrap_or(0);
+            let road_seed = s.random_road.map(|r| r.seed).unwrap_or(0);
             let mut s = s.with_road_seed(road_seed.wrapping_add(1_000_003 * (epoch as u64 + 1)));
             s.seed = s.seed.wrapping_add(1000 * (epoch as u64 + 1));
             let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller));
@@ -59,7 +59,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 ride.body_accel_wk_rms_mps2,
                 ride.roll_angle_peak_rad
             );
-            let fresh = controller_for(&s, ControllerKind::NnPid).context("an NN-PID controller")?;
+            let fresh = ControllerTask::new(&s, ControllerKind::NnPid).context("an NN-PID controller")?.finish();
             controller = fresh.with_network(*controller.network());
         }
     }

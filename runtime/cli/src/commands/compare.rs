@@ -12,8 +12,8 @@ use skyloop_plant::spectrum::welch;
 
 use super::simulate::{run_one, write_json, Summary};
 use crate::plot::{self, Panel, Series};
-use crate::schedule::{ControllerKind, Schedule};
-use crate::sim::Trace;
+use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_runtime::closed_loop::Trace;
 
 /// Arguments of `skyloop compare`.
 #[derive(Debug, Args)]

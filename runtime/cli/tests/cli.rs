@@ -9,7 +9,7 @@ fn skyloop(args: &[&str]) -> Output {
 }
 
 fn params(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/params").join(name).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../plant/params").join(name).display().to_string()
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -120,7 +120,7 @@ fn bad_arguments_are_refused() {
 }
 
 fn schedule(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules").join(name).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules").join(name).display().to_string()
 }
 
 #[test]
@@ -155,28 +155,60 @@ fn compare_writes_a_table_and_plots() {
     }
 }
 
+/// A variant of a shipped schedule in a scratch folder, its parameter paths
+/// made absolute so they resolve from there.
+fn variant_text(text: &str, name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let path = scratch(name);
+    std::fs::write(&path, text.replace("\"../", &format!("\"{}/../", dir.display()))).unwrap();
+    path
+}
+
 #[test]
 fn bad_schedule_names_file_line_and_key() {
     let text = std::fs::read_to_string(schedule("ride_grade_b_80kmh.toml")).unwrap();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
+    let task = |extra: &str| format!("{text}\n[[realtime.task]]\nname = \"controller\"\n{extra}\n");
     let cases = [
-        (text.replace("speed_kmh = 80.0", "speed_kmh = -80.0"), "key `road.speed_kmh`: must not be negative"),
-        (text.replace("class = \"B\"", "class = \"Q\""), "key `road.class`: `Q`: use A to H"),
-        (text.replace("duration_s = 40.0", "duration_s = 40.0\ndurations = 3"), "unknown field `durations`"),
-        (text.replace("law = \"nnpid\"", "law = \"fuzzy\""), "key `controller.law`: `fuzzy`"),
+        (text.replace("speed_kmh = 80.0", "speed_kmh = -80.0"), "speed_kmh", "key `road.speed_kmh`: must lie in [0, 216], got -80"),
+        (text.replace("class = \"B\"", "class = \"Q\""), "class", "key `road.class`: unknown variant `Q`"),
+        (text.replace("kind = \"iso8608\"", "kind = \"iso8068\""), "kind = \"iso8068", "key `road.kind`: unknown variant `iso8068`, expected one of"),
+        (text.replace("duration_s = 40.0", "duration_s = 40.0\ndurations = 3"), "durations", "unknown field `durations`"),
+        (text.replace("law = \"nnpid\"", "law = \"fuzzy\""), "law = \"fuzzy", "key `controller.law`: unknown variant `fuzzy`"),
+        (task("period_us = 1000\npriority = 120"), "priority = 120", "key `realtime.task[0].priority`: must lie in [1, 99], got 120"),
+        (task("period_us = 4611686018427387904"), "period_us = 46", "key `realtime.task[0].period_us`: must lie in [1000, 1000000], got 4611686018427387904"),
+        (task("period_us = 18446744073710000"), "period_us = 18", "key `realtime.task[0].period_us`: must lie in [1000, 1000000]"),
+        (task("period_us = 2000\ncpu = 1024"), "cpu = 1024", "key `realtime.task[0].cpu`: this machine has CPUs 0 to"),
+        (task("period_us = 2000\nphase_us = 2000"), "phase_us", "key `realtime.task[0].phase_us`: must lie in [0, 1999], got 2000"),
+        (format!("{text}\n[realtime]\ncommand_timeout_cycles = 0\n"), "command_timeout_cycles", "key `realtime.command_timeout_cycles`: must lie in [1, 10000], got 0"),
+        (format!("{text}\n[[inject]]\nkind = \"delay\"\ntask = \"plant\"\nextra_us = 500\nfrom_cycle = 10\nto_cycle = 5\n"), "to_cycle", "key `inject[0].to_cycle`: must lie in [from_cycle, 3600000], got 5"),
     ];
-    for (k, (bad, want)) in cases.iter().enumerate() {
-        // Next to the shipped schedules, so the relative parameter paths resolve.
-        let path = dir.join(format!(".bad_{}_{k}.toml", std::process::id()));
-        std::fs::write(&path, bad).unwrap();
+    for (k, (bad, line_has, want)) in cases.iter().enumerate() {
+        let path = variant_text(bad, &format!("bad_{k}.toml"));
         let o = skyloop(&["simulate", path.to_str().unwrap(), "--out", scratch("never").to_str().unwrap()]);
-        std::fs::remove_file(&path).ok();
-        assert_eq!(o.status.code(), Some(2));
+        assert_eq!(o.status.code(), Some(2), "case {k}");
         let e = stderr(&o);
-        assert!(e.contains(&format!(".bad_{}_{k}.toml", std::process::id())) && e.contains(want), "{e}");
-        if k != 2 {
-            let line = bad.lines().position(|l| l.contains(want.split('`').nth(1).unwrap().rsplit('.').next().unwrap())).unwrap() + 1;
-            assert!(e.contains(&format!(".toml:{line}: key")), "line {line}: {e}");
-        }
+        assert!(e.contains(&format!("bad_{k}.toml")) && e.contains(want), "case {k}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
+        let line = bad.lines().enumerate().filter(|(_, l)| l.contains(line_has)).map(|(n, _)| n + 1).last().unwrap();
+        assert!(e.contains(&format!(".toml:{line}: key")), "case {k}, line {line}: {e}");
     }
+}
+
+#[test]
+fn overrides_and_run_options_reach_the_nodes_through_the_resolved_schedule() {
+    let out = scratch("resolved");
+    let o = skyloop(&[
+        "run", &schedule("snaking_50kmh.toml"), "--mode", "lockstep", "--duration-s", "0.5", "--set", "controller.law=skyhook",
+        "--set", "controller.skyhook.c_sky_ns_per_m=4000", "--out", out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let resolved = std::fs::read_to_string(out.join("schedule.resolved.toml")).unwrap();
+    assert!(resolved.contains("law = \"skyhook\"") && resolved.contains("c_sky_ns_per_m = 4000"), "{resolved}");
+    assert!(resolved.contains("mode = \"lockstep\"") && resolved.contains("duration_s = 0.5"), "{resolved}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["controller"], "skyhook");
+    assert_eq!(summary["cycles"], 500);
+    let bad = skyloop(&["run", &schedule("snaking_50kmh.toml"), "--set", "controller.lawz=skyhook", "--out", out.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("controller.lawz") && stderr(&bad).contains("unknown field `lawz`"), "{}", stderr(&bad));
 }

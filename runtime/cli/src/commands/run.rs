@@ -1,0 +1,84 @@
+//! `skyloop run`: hands the schedule, its overrides and the run options to the
+//! supervisor (`skyloop_runtime::supervisor`) and prints the report.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use clap::Args;
+use skyloop_runtime::schedule::{Mode, Override, RunOptions, Transport};
+use skyloop_runtime::supervisor::{self, RunRequest, RunSummary};
+use skyloop_runtime::timing::{table_header, table_row};
+
+/// Arguments of `skyloop run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The schedule.
+    pub schedule: PathBuf,
+    /// Pacing: realtime or lockstep.
+    #[arg(long, default_value = "realtime")]
+    pub mode: Mode,
+    /// Output folder (default out/run/<schedule name>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Override the schedule's controller (the same as --set controller.law=K).
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Run only the first S seconds; the road stays the whole schedule's.
+    #[arg(long, value_name = "S")]
+    pub duration_s: Option<f64>,
+    /// Transport of sensor frames and commands: shm or can (run control stays on shared memory).
+    #[arg(long, default_value = "shm")]
+    pub transport: Transport,
+    /// The SocketCAN interface for `--transport can`.
+    #[arg(long, value_name = "IFACE", default_value = "vcan0")]
+    pub can_iface: String,
+    /// Set any schedule key, e.g. `--set road.seed=3` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<Override>,
+}
+
+/// Runs the command.
+pub fn run(args: &RunArgs) -> Result<()> {
+    let mut overrides = Vec::new();
+    if let Some(c) = &args.controller {
+        overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.clone()) });
+    }
+    overrides.extend(args.set.iter().cloned());
+    let req = RunRequest {
+        schedule: args.schedule.clone(),
+        overrides,
+        run: RunOptions { mode: args.mode, transport: args.transport, can_iface: args.can_iface.clone(), duration_s: args.duration_s },
+        out: args.out.clone(),
+    };
+    let (summary, out) = supervisor::run(&req)?;
+    report(&summary, &out);
+    Ok(())
+}
+
+fn report(s: &RunSummary, out: &Path) {
+    let t = &s.timing;
+    println!("{} {} with {}: {} cycles, policy {} / {}", s.schedule, s.mode, s.controller, s.cycles, t.sched_policy, t.controller_sched_policy);
+    println!("{}", table_header());
+    println!("{}", table_row("wake latency, plant", &t.wake_latency_us));
+    println!("{}", table_row("wake latency, controller", &t.controller_wake_latency_us));
+    println!("{}", table_row("execution, plant", &t.exec_us.plant));
+    println!("{}", table_row("execution, controller", &t.exec_us.controller));
+    println!("{}", table_row("end-to-end latency", &t.e2e_latency_us));
+    println!(
+        "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops {:?} (iceoryx2: {:?})",
+        t.overruns, t.deadline_misses, s.recording.records, s.recording.dropped, t.rt_allocations, t.transport_allocations
+    );
+    for (name, v) in s.ride.named() {
+        println!("{name:<26} {v:>12.5}");
+    }
+    if let Some(c) = &s.can {
+        println!("can {}: bus load {:.1} %; plant received {:?}; controller received {:?}", c.iface, c.bus_load * 100.0, c.plant, c.controller);
+    }
+    if s.degraded {
+        println!("DEGRADED: {}", s.degraded_reasons.join("; "));
+        for e in &s.events {
+            println!("  cycle {} ({:.3} s): {}", e.cycle, e.time_s, e.what);
+        }
+    }
+    println!("wrote {}", out.join("summary.json").display());
+}

@@ -1,0 +1,98 @@
+//! The plant task: the vehicle on its road with its sensors, one 1 ms step at a time.
+
+use skyloop_controller::estimator::Estimate;
+use skyloop_core::channel::SensorFrame;
+use skyloop_plant::damper::Damper;
+use skyloop_plant::manoeuvre::Scenario;
+use skyloop_plant::sensors::Sensors;
+use skyloop_plant::vehicle::{IntegrationParams, Plant, State};
+
+use super::Trace;
+use crate::ride::Ride;
+use crate::schedule::{ControllerKind, Schedule};
+
+/// The plant task of a run.
+pub struct PlantTask {
+    plant: Plant,
+    sensors: Sensors,
+    scenario: Scenario,
+    state: State,
+    trace: Trace,
+    dt_s: f64,
+    passive_current_a: f64,
+}
+
+/// What a finished plant task leaves.
+pub struct PlantOutcome {
+    /// Every cycle's figures.
+    pub trace: Trace,
+    /// The ride figures of that trace.
+    pub ride: Ride,
+}
+
+impl PlantTask {
+    /// The plant for a schedule: the passive car, or four MR dampers under a
+    /// controller, settled at static equilibrium under the passive current.
+    pub fn new(schedule: &Schedule, kind: ControllerKind) -> Self {
+        let plant = match kind {
+            ControllerKind::Passive => Plant::passive(schedule.vehicle, IntegrationParams::default()),
+            _ => Plant::new(schedule.vehicle, [Damper::Mr(schedule.mr_damper); 4], IntegrationParams::default()),
+        };
+        let passive_current_a = schedule.controller_params.failsafe.passive_current_a;
+        PlantTask {
+            state: plant.static_equilibrium(passive_current_a),
+            dt_s: plant.integration().step_s,
+            sensors: Sensors::new(schedule.sensors, &schedule.vehicle, schedule.seed),
+            scenario: schedule.scenario.clone(),
+            trace: Trace::with_capacity(schedule.cycles() as usize),
+            plant,
+            passive_current_a,
+        }
+    }
+
+    /// The fail-safe passive current (A).
+    pub fn passive_current_a(&self) -> f64 {
+        self.passive_current_a
+    }
+
+    /// One step under damper commands `current_a`; returns the sensor frame sampled after it.
+    #[inline]
+    pub fn step(&mut self, current_a: [f64; 4]) -> SensorFrame {
+        let input = self.scenario.input(self.state.time_s, self.dt_s, &self.state, current_a);
+        self.plant.step(&mut self.state, &input);
+        self.trace.push(&self.state, current_a);
+        self.sensors.sample(&self.state, input.steer_angle_rad, input.speed_mps)
+    }
+
+    /// The state after the last step.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The true state as the controller's estimate, for `sensors.ideal`.
+    pub fn ideal_estimate(&self) -> Estimate {
+        let (v, s) = (&self.plant.vehicle, &self.state);
+        let mut e = Estimate {
+            heave_accel_mps2: s.out.heave_accel_mps2,
+            heave_rate_mps: s.heave_rate_mps,
+            roll_rad: s.roll_rad,
+            roll_rate_radps: s.roll_rate_radps,
+            pitch_rate_radps: s.pitch_rate_radps,
+            deflection_m: s.out.deflection_m,
+            deflection_rate_mps: s.out.deflection_rate_mps,
+            ..Estimate::default()
+        };
+        for i in 0..4 {
+            e.body_corner_velocity_mps[i] = s.heave_rate_mps + v.corner_y_m(i) * s.roll_rate_radps * s.roll_rad.cos()
+                - v.corner_x_m(i) * s.pitch_rate_radps * s.pitch_rad.cos();
+            e.wheel_velocity_mps[i] = s.wheel_rate_mps[i];
+        }
+        e
+    }
+
+    /// Ends the task: its trace and ride figures.
+    pub fn finish(self) -> PlantOutcome {
+        let ride = Ride::of(&self.trace, self.dt_s);
+        PlantOutcome { trace: self.trace, ride }
+    }
+}

@@ -1,0 +1,61 @@
+//! What every plant cycle leaves for the summary and the plots.
+
+use skyloop_plant::vehicle::State;
+
+/// What every cycle leaves for the summary and the plots.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    /// Time (s).
+    pub time_s: Vec<f64>,
+    /// Body heave acceleration at the CG (m/s^2).
+    pub heave_accel_mps2: Vec<f64>,
+    /// Pitch acceleration (rad/s^2).
+    pub pitch_accel_radps2: Vec<f64>,
+    /// Roll acceleration (rad/s^2).
+    pub roll_accel_radps2: Vec<f64>,
+    /// Roll angle (rad).
+    pub roll_rad: Vec<f64>,
+    /// Yaw rate (rad/s).
+    pub yaw_rate_radps: Vec<f64>,
+    /// Tyre forces (N).
+    pub tyre_force_n: Vec<[f64; 4]>,
+    /// Suspension deflections (m).
+    pub deflection_m: Vec<[f64; 4]>,
+    /// Commands applied (A).
+    pub current_a: Vec<[f64; 4]>,
+    /// Cycles with the fail-safe engaged.
+    pub failsafe_cycles: u64,
+}
+
+impl Trace {
+    /// An empty trace with room for `n` cycles, so that pushing never allocates.
+    pub fn with_capacity(n: usize) -> Self {
+        Trace {
+            time_s: Vec::with_capacity(n),
+            heave_accel_mps2: Vec::with_capacity(n),
+            pitch_accel_radps2: Vec::with_capacity(n),
+            roll_accel_radps2: Vec::with_capacity(n),
+            roll_rad: Vec::with_capacity(n),
+            yaw_rate_radps: Vec::with_capacity(n),
+            tyre_force_n: Vec::with_capacity(n),
+            deflection_m: Vec::with_capacity(n),
+            current_a: Vec::with_capacity(n),
+            failsafe_cycles: 0,
+        }
+    }
+
+    /// Appends one cycle; never allocates while within the capacity.
+    #[inline]
+    pub fn push(&mut self, s: &State, current_a: [f64; 4]) {
+        self.time_s.push(s.time_s);
+        self.heave_accel_mps2.push(s.out.heave_accel_mps2);
+        self.pitch_accel_radps2.push(s.out.pitch_accel_radps2);
+        self.roll_accel_radps2.push(s.out.roll_accel_radps2);
+        self.roll_rad.push(s.roll_rad);
+        self.yaw_rate_radps.push(s.yaw_rate_radps);
+        self.tyre_force_n.push(s.out.tyre_force_n);
+        self.deflection_m.push(s.out.deflection_m);
+        self.current_a.push(current_a);
+    }
+}
+

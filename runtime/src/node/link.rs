@@ -1,0 +1,128 @@
+//! The link between the nodes for sensor frames and commands, as a type the
+//! loops are built from: iceoryx2 shared memory, or CAN (see [`super::bus`]).
+
+use skyloop_io::can::e2e::LinkCounters;
+use skyloop_io::messages::{CommandMsg, SensorMsg};
+use skyloop_io::shm::{latest, send, ControllerPorts, PlantPorts};
+
+use super::bus::{ControllerCan, FromBus, PlantCan};
+use crate::alloc_count::in_transport;
+
+/// The plant's end: sends sensor frames, receives commands.
+pub trait PlantLink {
+    /// Sends sensor frame `cycle`.
+    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg);
+    /// The newest command that passed the link's checks, if one is waiting.
+    fn poll_command(&mut self) -> Option<CommandMsg>;
+    /// Command frames refused by the link's checks so far.
+    fn bad_frames(&self) -> u64;
+    /// The link's receive counters, where it keeps them.
+    fn counters(&self) -> Option<LinkCounters>;
+}
+
+/// The controller's end: receives sensor frames, sends commands.
+pub trait ControllerLink {
+    /// The newest sensor frame waiting, with whether it passed the link's checks.
+    fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)>;
+    /// Sends a command; false when the transport refused it.
+    fn send_command(&mut self, msg: &CommandMsg) -> bool;
+    /// The link's receive counters, where it keeps them.
+    fn counters(&self) -> Option<LinkCounters>;
+}
+
+/// The plant's end on shared memory.
+pub struct ShmPlant<'a>(pub &'a PlantPorts);
+
+impl PlantLink for ShmPlant<'_> {
+    #[inline]
+    fn send_sensor(&mut self, _cycle: u64, msg: &SensorMsg) {
+        let _ = in_transport(|| send(&self.0.sensor, *msg));
+    }
+
+    #[inline]
+    fn poll_command(&mut self) -> Option<CommandMsg> {
+        in_transport(|| latest(&self.0.command))
+    }
+
+    fn bad_frames(&self) -> u64 {
+        0
+    }
+
+    fn counters(&self) -> Option<LinkCounters> {
+        None
+    }
+}
+
+impl PlantLink for PlantCan {
+    #[inline]
+    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
+        PlantCan::send_sensor(self, cycle, msg)
+    }
+
+    #[inline]
+    fn poll_command(&mut self) -> Option<CommandMsg> {
+        let mut newest = None;
+        while let Some(f) = in_transport(|| self.poll()) {
+            if let FromBus::Command(c) = f {
+                newest = Some(c);
+            }
+        }
+        newest
+    }
+
+    #[inline]
+    fn bad_frames(&self) -> u64 {
+        PlantCan::bad_frames(self)
+    }
+
+    fn counters(&self) -> Option<LinkCounters> {
+        Some(self.counters)
+    }
+}
+
+/// The controller's end on shared memory.
+pub struct ShmController<'a>(pub &'a ControllerPorts);
+
+impl ControllerLink for ShmController<'_> {
+    #[inline]
+    fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)> {
+        in_transport(|| latest(&self.0.sensor)).map(|m| (m, true))
+    }
+
+    #[inline]
+    fn send_command(&mut self, msg: &CommandMsg) -> bool {
+        in_transport(|| send(&self.0.command, *msg)).is_ok()
+    }
+
+    fn counters(&self) -> Option<LinkCounters> {
+        None
+    }
+}
+
+impl ControllerLink for ControllerCan {
+    #[inline]
+    fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)> {
+        in_transport(|| self.poll()).map(|f| {
+            let msg = SensorMsg {
+                cycle: f.cycle,
+                published_ns: 0,
+                time_s: f.cycle as f64 * 1e-3,
+                values: f.values,
+                valid: f.valid,
+                alive_counter: f.counter,
+                reserved: [0; 3],
+            };
+            (msg, f.link_ok)
+        })
+    }
+
+    #[inline]
+    fn send_command(&mut self, msg: &CommandMsg) -> bool {
+        self.send(msg.cycle, &msg.current_cmd_a, msg.failsafe);
+        true
+    }
+
+    fn counters(&self) -> Option<LinkCounters> {
+        Some(self.counters)
+    }
+}

@@ -1,0 +1,189 @@
+//! How a node's loop is paced, as a type the loop is built from: against the
+//! wall clock ([`Clock`]) or in lockstep with the other node ([`Lockstep`]).
+
+use skyloop_io::record::{CycleRecord, Recorder};
+
+use crate::rt::{now_ns, sleep_until};
+use crate::schedule::Overrun;
+
+/// Margin before the next wake-up at which the plant stops watching for a command (ns).
+const WATCH_GUARD_NS: u64 = 30_000;
+/// How long lockstep waits for a command before calling the controller silent (ns).
+pub const LOCKSTEP_TIMEOUT_NS: u64 = 500_000_000;
+/// How long it waits per cycle while the controller is silent, so that an answer
+/// that comes back brings the two into step again (ns).
+pub const LOCKSTEP_SILENT_WAIT_NS: u64 = 50_000_000;
+
+/// Why a loop stopped before its last cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// The supervisor sent STOP.
+    Supervisor,
+    /// `overrun = "stop"` after this many overruns in a row.
+    Overruns(u32),
+}
+
+impl StopReason {
+    /// Said in events and summaries.
+    pub fn describe(self) -> String {
+        match self {
+            StopReason::Signal => "stopped by a signal".into(),
+            StopReason::Supervisor => "stopped by the supervisor".into(),
+            StopReason::Overruns(n) => format!("{n} consecutive overruns (overrun = \"stop\")"),
+        }
+    }
+}
+
+/// The pacing of the plant's loop.
+pub trait PlantPacing {
+    /// Waits for the cycle's start; returns the wake-up time and its latency (ns).
+    fn start(&mut self) -> (u64, i64);
+    /// Until when to watch for the answer to this cycle's frame.
+    fn watch_deadline(&self, now_ns: u64) -> u64;
+    /// Between two looks at the link while watching.
+    fn pause(&self);
+    /// Whether a bad command frame ends the watch (nothing else will come for it).
+    fn bad_frame_ends_watch(&self) -> bool;
+    /// Notes how the watch ended; true when the controller has just fallen silent.
+    fn watched(&mut self, answered: bool, behind: bool) -> bool;
+    /// Hands a record to the recorder.
+    fn record(&self, recorder: &Recorder, r: CycleRecord);
+    /// After the cycle's work: the next period; a reason when the loop must stop.
+    fn finish_cycle(&mut self) -> Option<StopReason>;
+    /// Cycles whose work ran past the next wake-up.
+    fn overruns(&self) -> u64;
+}
+
+/// Absolute-time wake-ups on `CLOCK_MONOTONIC`, with an overrun policy.
+pub struct Clock {
+    planned_ns: u64,
+    period_ns: u64,
+    policy: Overrun,
+    overruns: u64,
+    in_a_row: u32,
+}
+
+impl Clock {
+    /// Cycle 0 at `start_ns`, then every `period_ns`.
+    pub fn new(start_ns: u64, period_ns: u64, policy: Overrun) -> Self {
+        Clock { planned_ns: start_ns, period_ns, policy, overruns: 0, in_a_row: 0 }
+    }
+}
+
+impl PlantPacing for Clock {
+    #[inline]
+    fn start(&mut self) -> (u64, i64) {
+        sleep_until(self.planned_ns);
+        let woke = now_ns();
+        (woke, woke as i64 - self.planned_ns as i64)
+    }
+
+    #[inline]
+    fn watch_deadline(&self, _now_ns: u64) -> u64 {
+        // Until just before the next step, where a missing answer is a deadline
+        // miss: watching longer would delay that step.
+        self.planned_ns + self.period_ns - WATCH_GUARD_NS
+    }
+
+    #[inline]
+    fn pause(&self) {
+        std::hint::spin_loop();
+    }
+
+    fn bad_frame_ends_watch(&self) -> bool {
+        false
+    }
+
+    fn watched(&mut self, _answered: bool, _behind: bool) -> bool {
+        false
+    }
+
+    #[inline]
+    fn record(&self, recorder: &Recorder, r: CycleRecord) {
+        recorder.push(r);
+    }
+
+    #[inline]
+    fn finish_cycle(&mut self) -> Option<StopReason> {
+        self.planned_ns += self.period_ns;
+        let now = now_ns();
+        if now <= self.planned_ns {
+            self.in_a_row = 0;
+            return None;
+        }
+        // The cycle's work ran past the next wake-up.
+        self.overruns += 1;
+        self.in_a_row += 1;
+        match self.policy {
+            Overrun::Skip => {
+                let behind = (now - self.planned_ns) / self.period_ns + 1;
+                self.planned_ns += behind * self.period_ns;
+                None
+            }
+            Overrun::CatchUp => None,
+            Overrun::Stop(n) => (self.in_a_row >= n).then_some(StopReason::Overruns(n)),
+        }
+    }
+
+    fn overruns(&self) -> u64 {
+        self.overruns
+    }
+}
+
+/// No clock: the plant waits for each answer before its next step.
+#[derive(Default)]
+pub struct Lockstep {
+    silent: bool,
+}
+
+impl PlantPacing for Lockstep {
+    #[inline]
+    fn start(&mut self) -> (u64, i64) {
+        (now_ns(), 0)
+    }
+
+    #[inline]
+    fn watch_deadline(&self, now_ns: u64) -> u64 {
+        now_ns + if self.silent { LOCKSTEP_SILENT_WAIT_NS } else { LOCKSTEP_TIMEOUT_NS }
+    }
+
+    #[inline]
+    fn pause(&self) {
+        // Two processes and the recorder share two cores: let the others in.
+        std::thread::yield_now();
+    }
+
+    fn bad_frame_ends_watch(&self) -> bool {
+        true
+    }
+
+    #[inline]
+    fn watched(&mut self, answered: bool, behind: bool) -> bool {
+        // After one full timeout, wait only briefly until the controller answers again.
+        if answered {
+            self.silent = false;
+            false
+        } else if !self.silent && behind {
+            self.silent = true;
+            true
+        } else {
+            false
+        }
+    }
+
+    #[inline]
+    fn record(&self, recorder: &Recorder, r: CycleRecord) {
+        // Lockstep runs faster than the recorder writes: wait instead of dropping.
+        recorder.push_waiting(r);
+    }
+
+    fn finish_cycle(&mut self) -> Option<StopReason> {
+        None
+    }
+
+    fn overruns(&self) -> u64 {
+        0
+    }
+}

@@ -1,0 +1,242 @@
+//! `[controller]`: the control law, its parameters, the ECU's calibration and
+//! trained weights.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use skyloop_controller::calibration::Calibration;
+use skyloop_controller::estimator::EstimatorParams;
+use skyloop_controller::failsafe::FailsafeParams;
+use skyloop_controller::nn::{Network, MAX_HIDDEN};
+use skyloop_controller::nnpid::NnPidParams;
+use skyloop_controller::skyhook::{Skyhook, SkyhookLaw};
+use skyloop_controller::{ControllerParams, Law};
+use skyloop_core::params::{Checker, ParamError};
+
+use super::limits::COUNTER_MAX_CYCLES;
+
+/// Which controller a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// The vehicle's passive dampers, no controller.
+    Passive,
+    /// MR dampers under the sky-hook reference alone.
+    Skyhook,
+    /// MR dampers under the NN-PID over sky-hook.
+    NnPid,
+}
+
+impl ControllerKind {
+    /// Every kind, in the order `compare` shows them.
+    pub const ALL: [ControllerKind; 3] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid];
+
+    /// The name used in schedules and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Passive => "passive",
+            ControllerKind::Skyhook => "skyhook",
+            ControllerKind::NnPid => "nnpid",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("`{s}`: use passive, skyhook or nnpid"))
+    }
+}
+
+/// Default sky-hook damping (N s/m); see `schedules/README.md`.
+pub const DEFAULT_C_SKY_NS_PER_M: f64 = 6000.0;
+
+/// The `[controller]` table.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawController {
+    law: ControllerKind,
+    calibration: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    weights: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    lag_compensation: Option<bool>,
+    #[serde(default)]
+    skyhook: RawSkyhook,
+    #[serde(default)]
+    nnpid: RawNnPid,
+    #[serde(default)]
+    failsafe: RawFailsafe,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum SkyhookLawName {
+    OnOff,
+    Continuous,
+    Groundhook,
+    Hybrid,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSkyhook {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    law: Option<SkyhookLawName>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    c_sky_ns_per_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    c_ground_ns_per_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hybrid_alpha: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNnPid {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hidden: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    theta0: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    learning_rate: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    adapt: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    roll_gain_max: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heave_gain_max: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    roll_error_scale_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heave_error_scale_mps2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    roll_moment_max_nm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heave_force_max_n: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    roll_lowpass_hz: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFailsafe {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    passive_current_a: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    timeout_cycles: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    frozen_cycles: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    recover_cycles: Option<u32>,
+}
+
+/// The checked controller section.
+pub(crate) struct CheckedController {
+    /// The law named.
+    pub kind: ControllerKind,
+    /// Its parameters.
+    pub params: ControllerParams,
+    /// The ECU's calibration.
+    pub calibration: Calibration,
+    /// Trained weights, when named.
+    pub weights: Option<Network>,
+}
+
+impl RawController {
+    /// Paths of the files it names, made relative to `dir` (for a resolved schedule).
+    pub fn anchor(&mut self, dir: &Path) {
+        self.calibration = super::absolute(dir, &self.calibration);
+        if let Some(w) = &mut self.weights {
+            *w = super::absolute(dir, w);
+        }
+    }
+
+    /// Checks the table; `seed` is the schedule's (the network's initial weights).
+    pub fn check(&self, c: &Checker<'_>, seed: u64) -> Result<CheckedController, ParamError> {
+        let calibration = Calibration::load(&self.calibration)?;
+        let skyhook = self.skyhook(&c.table("skyhook"))?;
+        let nc = c.table("nnpid");
+        let n = &self.nnpid;
+        let d = NnPidParams::default();
+        let gains = |key: &str, v: Option<[f64; 3]>, dflt: &[f64]| -> Result<[f64; 3], ParamError> {
+            let g = v.unwrap_or([dflt[0], dflt[1], dflt[2]]);
+            for (i, x) in g.iter().enumerate() {
+                nc.within(&format!("{key}[{i}]"), *x, 0.0, 1e7)?;
+            }
+            Ok(g)
+        };
+        let roll_g = gains("roll_gain_max", n.roll_gain_max, &d.gain_max[..3])?;
+        let heave_g = gains("heave_gain_max", n.heave_gain_max, &d.gain_max[3..])?;
+        let hidden = nc.count("hidden", n.hidden.unwrap_or(d.hidden) as u64, 1, MAX_HIDDEN as u64)? as usize;
+        let nnpid = NnPidParams {
+            dt_s: 1e-3,
+            hidden,
+            theta0: nc.within("theta0", n.theta0.unwrap_or(d.theta0), 1e-6, 100.0)?,
+            learning_rate: nc.within("learning_rate", n.learning_rate.unwrap_or(d.learning_rate), 0.0, 10.0)?,
+            adapt: n.adapt.unwrap_or(d.adapt),
+            gain_max: [roll_g[0], roll_g[1], roll_g[2], heave_g[0], heave_g[1], heave_g[2]],
+            roll_error_scale_rad: nc.within("roll_error_scale_rad", n.roll_error_scale_rad.unwrap_or(d.roll_error_scale_rad), 1e-6, 1.0)?,
+            heave_error_scale_mps2: nc.within("heave_error_scale_mps2", n.heave_error_scale_mps2.unwrap_or(d.heave_error_scale_mps2), 1e-6, 100.0)?,
+            rate_scale_s: d.rate_scale_s,
+            roll_moment_max_nm: nc.within("roll_moment_max_nm", n.roll_moment_max_nm.unwrap_or(d.roll_moment_max_nm), 1e-3, 1e6)?,
+            heave_force_max_n: nc.within("heave_force_max_n", n.heave_force_max_n.unwrap_or(d.heave_force_max_n), 1e-3, 1e6)?,
+            roll_lowpass_hz: nc.within("roll_lowpass_hz", n.roll_lowpass_hz.unwrap_or(d.roll_lowpass_hz), 0.0, 100.0)?,
+            seed,
+        };
+        let fc = c.table("failsafe");
+        let fd = FailsafeParams::default();
+        let f = &self.failsafe;
+        let max_a = calibration.damper.current_max_a;
+        let cycles = |key: &str, v: Option<u32>, dflt: u32| -> Result<u32, ParamError> {
+            Ok(fc.count(key, v.unwrap_or(dflt) as u64, 1, COUNTER_MAX_CYCLES)? as u32)
+        };
+        let failsafe = FailsafeParams {
+            passive_current_a: fc.within("passive_current_a", f.passive_current_a.unwrap_or(fd.passive_current_a), 0.0, max_a)?,
+            timeout_cycles: cycles("timeout_cycles", f.timeout_cycles, fd.timeout_cycles)?,
+            frozen_cycles: cycles("frozen_cycles", f.frozen_cycles, fd.frozen_cycles)?,
+            recover_cycles: cycles("recover_cycles", f.recover_cycles, fd.recover_cycles)?,
+        };
+        let weights = match &self.weights {
+            Some(w) => Some(Network::load(w).map_err(|problem| c.error("weights", problem))?),
+            None => None,
+        };
+        if let (Some(w), Some(h)) = (&weights, n.hidden) {
+            if w.hidden() != h {
+                return Err(nc.error("hidden", format!("the weights file has {} hidden units", w.hidden())));
+            }
+        }
+        Ok(CheckedController {
+            kind: self.law,
+            params: ControllerParams {
+                law: if self.law == ControllerKind::NnPid { Law::NnPid } else { Law::Skyhook },
+                dt_s: 1e-3,
+                skyhook,
+                nnpid,
+                failsafe,
+                estimator: EstimatorParams::default(),
+                lag_compensation: self.lag_compensation.unwrap_or(false),
+            },
+            calibration,
+            weights,
+        })
+    }
+
+    fn skyhook(&self, c: &Checker<'_>) -> Result<Skyhook, ParamError> {
+        let s = &self.skyhook;
+        let law = match s.law.unwrap_or(SkyhookLawName::Continuous) {
+            SkyhookLawName::OnOff => SkyhookLaw::OnOff,
+            SkyhookLawName::Continuous => SkyhookLaw::Continuous,
+            SkyhookLawName::Groundhook => SkyhookLaw::Groundhook,
+            SkyhookLawName::Hybrid => SkyhookLaw::Hybrid { alpha: c.within("hybrid_alpha", s.hybrid_alpha.unwrap_or(0.7), 0.0, 1.0)? },
+        };
+        if s.hybrid_alpha.is_some() && !matches!(law, SkyhookLaw::Hybrid { .. }) {
+            return Err(c.error("hybrid_alpha", "is for law = \"hybrid\" only"));
+        }
+        Ok(Skyhook {
+            law,
+            c_sky_ns_per_m: c.within("c_sky_ns_per_m", s.c_sky_ns_per_m.unwrap_or(DEFAULT_C_SKY_NS_PER_M), 0.0, 1e6)?,
+            c_ground_ns_per_m: c.within("c_ground_ns_per_m", s.c_ground_ns_per_m.unwrap_or(0.0), 0.0, 1e6)?,
+        })
+    }
+}

@@ -1,0 +1,316 @@
+//! Run files (`schedules/*.toml`): what one skyloop run is made of.
+//!
+//! A schedule names the vehicle and damper parameter files (paths relative to the
+//! schedule), the road and speed, the manoeuvre, the duration, the sensors and
+//! their faults, the controller with its calibration and parameters, the task
+//! table and the CAN link. It loads in two phases: TOML into the `Raw*` types of
+//! each section's module (unknown keys and unknown `kind`s refused by serde),
+//! then each section's `check` into types that cannot be wrong, every number
+//! against the bounds of [`limits`]. Every error names the file, the line and the key.
+//!
+//! The supervisor resolves a schedule once ([`Schedule::resolve`]: the file,
+//! overrides such as `controller.law=skyhook`, and the `[run]` options) and
+//! writes the result into the run folder ([`Resolved::write`]); the nodes load
+//! that file and nothing else. See `schedules/README.md` for every key.
+
+pub mod can;
+pub mod controller;
+pub mod limits;
+pub mod manoeuvre;
+pub mod realtime;
+pub mod road;
+pub mod run;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use skyloop_controller::calibration::Calibration;
+use skyloop_controller::nn::Network;
+use skyloop_controller::ControllerParams;
+use skyloop_core::params::{echo, parse_toml, read_file, Checker, ParamError};
+use skyloop_plant::damper::MrParams;
+use skyloop_plant::manoeuvre::Scenario;
+use skyloop_plant::road::Surface;
+use skyloop_plant::sensors::{Fault, RawFault, SensorParams, MAX_FAULTS};
+use skyloop_plant::vehicle_params::VehicleParams;
+
+pub use can::{CanFault, CanFaultKind, CanSettings};
+pub use controller::{ControllerKind, DEFAULT_C_SKY_NS_PER_M};
+pub use realtime::{Delay, Overrun, Realtime, Task};
+pub use road::RandomRoad;
+pub use run::{Mode, RunOptions, Transport};
+
+/// The name of the resolved schedule in a run folder.
+pub const RESOLVED_FILE: &str = "schedule.resolved.toml";
+
+/// A checked schedule, with every file it names loaded.
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    /// The file it came from.
+    pub path: PathBuf,
+    /// Its name (the `name` key, or the file stem).
+    pub name: String,
+    /// Duration of the run (s): the schedule's, or the `[run]` cut of it.
+    pub duration_s: f64,
+    /// Seed of sensor noise and of the network's initial weights.
+    pub seed: u64,
+    /// The vehicle.
+    pub vehicle: VehicleParams,
+    /// The MR damper fitted at all four corners when a controller runs.
+    pub mr_damper: MrParams,
+    /// Road, speed and manoeuvre.
+    pub scenario: Scenario,
+    /// Sensors.
+    pub sensors: SensorParams,
+    /// Feed the controller the true state instead of sensor estimates.
+    pub ideal_sensors: bool,
+    /// The controller named in the file.
+    pub controller: ControllerKind,
+    /// Its parameters.
+    pub controller_params: ControllerParams,
+    /// The ECU's calibration (vehicle and damper as the controller knows them).
+    pub calibration: Calibration,
+    /// Trained weights, when the file names them.
+    pub weights: Option<Network>,
+    /// The recipe of an ISO 8608 road, to draw other roads of the same kind.
+    pub random_road: Option<RandomRoad>,
+    /// Tasks, overrun policy and injected faults for `skyloop run`.
+    pub realtime: Realtime,
+    /// The CAN link for `transport = "can"`.
+    pub can: CanSettings,
+    /// How it is run.
+    pub run: RunOptions,
+}
+
+/// The whole file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSchedule {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    name: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    description: Option<String>,
+    duration_s: f64,
+    #[serde(default)]
+    seed: u64,
+    vehicle: RawVehicle,
+    road: road::RawRoad,
+    #[serde(default)]
+    manoeuvre: manoeuvre::RawManoeuvre,
+    #[serde(default)]
+    sensors: RawSensors,
+    controller: controller::RawController,
+    #[serde(default)]
+    realtime: realtime::RawRealtime,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    inject: Vec<realtime::RawInject>,
+    #[serde(default)]
+    can: can::RawCan,
+    #[serde(default)]
+    run: RunOptions,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVehicle {
+    params: PathBuf,
+    mr_damper: PathBuf,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSensors {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    params: Option<PathBuf>,
+    #[serde(default)]
+    ideal: bool,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    fault: Vec<RawFault>,
+}
+
+/// One `key=value` override of a schedule key (`controller.law=skyhook`,
+/// `road.seed=3`, `duration_s=5`). The value is TOML; a bare word is a string.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// The dotted key.
+    pub key: String,
+    /// Its new value.
+    pub value: toml::Value,
+}
+
+impl std::str::FromStr for Override {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (key, text) = s.split_once('=').ok_or_else(|| format!("`{}`: write KEY=VALUE", echo(s)))?;
+        let key = key.trim();
+        if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
+            return Err(format!("`{}`: the key must be dotted words, like controller.law", echo(key)));
+        }
+        let text = text.trim();
+        let value = toml::from_str::<toml::Table>(&format!("v = {text}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(text.to_string()));
+        Ok(Override { key: key.to_string(), value })
+    }
+}
+
+fn apply(table: &mut toml::Table, o: &Override) -> Result<(), String> {
+    let mut parts: Vec<&str> = o.key.split('.').collect();
+    let last = parts.pop().unwrap_or_default();
+    let mut t = table;
+    for p in parts {
+        let entry = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry.as_table_mut().ok_or_else(|| format!("`{p}` in `{}` is not a table", o.key))?;
+    }
+    t.insert(last.to_string(), o.value.clone());
+    Ok(())
+}
+
+/// A schedule resolved for one run: the checked form and the document the nodes load.
+pub struct Resolved {
+    /// The checked schedule.
+    pub schedule: Schedule,
+    text: String,
+}
+
+impl Resolved {
+    /// Writes the resolved document as `dir/schedule.resolved.toml` and returns its path.
+    pub fn write(&self, dir: &Path) -> Result<PathBuf, ParamError> {
+        let path = dir.join(RESOLVED_FILE);
+        let tmp = dir.join(format!(".{RESOLVED_FILE}.tmp"));
+        let fail = |e: std::io::Error| ParamError { file: path.clone(), line: None, key: String::new(), problem: format!("cannot write: {e}") };
+        std::fs::write(&tmp, &self.text).map_err(fail)?;
+        std::fs::rename(&tmp, &path).map_err(fail)?;
+        Ok(path)
+    }
+
+    /// The resolved document.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+}
+
+impl Schedule {
+    /// Loads and checks a schedule and every file it names.
+    pub fn load(path: &Path) -> Result<Self, ParamError> {
+        Ok(Self::resolve(path, &[], None)?.schedule)
+    }
+
+    /// Loads a schedule with `overrides` applied and `run` options (replacing the
+    /// file's `[run]` table where given), and the self-contained document of the
+    /// result: every path absolute, every override in place.
+    pub fn resolve(path: &Path, overrides: &[Override], run: Option<RunOptions>) -> Result<Resolved, ParamError> {
+        let text = read_file(path)?;
+        let mut raw: RawSchedule = parse_toml(path, &text)?;
+        if !overrides.is_empty() {
+            let mut table: toml::Table = parse_toml(path, &text)?;
+            for o in overrides {
+                apply(&mut table, o).map_err(|problem| override_error(path, o, problem))?;
+            }
+            raw = table.try_into().map_err(|e: toml::de::Error| {
+                let key = overrides.iter().map(|o| o.key.as_str()).collect::<Vec<_>>().join(", ");
+                ParamError { file: path.to_path_buf(), line: None, key, problem: format!("after the overrides: {}", skyloop_core::params::one_line(e.message())) }
+            })?;
+        }
+        if let Some(r) = run {
+            raw.run = r;
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+        raw.anchor(&dir);
+        let schedule = raw.check(path, &text)?;
+        let text = toml::to_string(&raw).map_err(|e| ParamError { file: path.to_path_buf(), line: None, key: String::new(), problem: format!("cannot write the resolved schedule: {e}") })?;
+        Ok(Resolved { schedule, text: format!("# Resolved from {} by skyloop.\n{text}", path.display()) })
+    }
+
+    /// The same schedule on another ISO 8608 road of its class, drawn from `seed`;
+    /// unchanged for other roads.
+    pub fn with_road_seed(&self, seed: u64) -> Schedule {
+        let mut s = self.clone();
+        if let Some(r) = self.random_road {
+            let r = RandomRoad { seed, ..r };
+            s.scenario.road.surface = Surface::Random(r.profile(&s.vehicle, s.scenario.speed_mps, s.duration_s));
+            s.random_road = Some(r);
+        }
+        s
+    }
+
+    /// Number of 1 ms cycles.
+    pub fn cycles(&self) -> u64 {
+        (self.duration_s * 1e3).round() as u64
+    }
+}
+
+/// `path` from `dir`, without `..` where the file exists.
+pub(crate) fn absolute(dir: &Path, path: &Path) -> PathBuf {
+    let joined = dir.join(path);
+    std::fs::canonicalize(&joined).unwrap_or(joined)
+}
+
+fn override_error(path: &Path, o: &Override, problem: String) -> ParamError {
+    ParamError { file: path.to_path_buf(), line: None, key: o.key.clone(), problem }
+}
+
+impl RawSchedule {
+    /// Makes every path it names absolute from `dir`, the schedule's folder.
+    fn anchor(&mut self, dir: &Path) {
+        self.vehicle.params = absolute(dir, &self.vehicle.params);
+        self.vehicle.mr_damper = absolute(dir, &self.vehicle.mr_damper);
+        if let Some(p) = &mut self.sensors.params {
+            *p = absolute(dir, p);
+        }
+        self.controller.anchor(dir);
+    }
+
+    fn check(&self, path: &Path, text: &str) -> Result<Schedule, ParamError> {
+        let c = Checker::with_text(path, text);
+        let duration_s = c.within("duration_s", self.duration_s, limits::DURATION_MIN_S, limits::DURATION_MAX_S)?;
+        let vehicle = VehicleParams::load(&self.vehicle.params)?;
+        let mr_damper = MrParams::load(&self.vehicle.mr_damper)?;
+        let road = self.road.check(&c.table("road"), &vehicle, self.seed, duration_s)?;
+        let manoeuvre = self.manoeuvre.check(&c.table("manoeuvre"))?;
+        let sensors = self.sensors(&c.table("sensors"))?;
+        let ctl = self.controller.check(&c.table("controller"), self.seed)?;
+        let run_duration_s = match self.run.duration_s {
+            Some(d) => c.table("run").within("duration_s", d, limits::DURATION_MIN_S, duration_s)?,
+            None => duration_s,
+        };
+        Ok(Schedule {
+            path: path.to_path_buf(),
+            name: self.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+            duration_s: run_duration_s,
+            seed: self.seed,
+            vehicle,
+            mr_damper,
+            scenario: Scenario { road: road.road, speed_mps: road.speed_mps, manoeuvre },
+            sensors,
+            ideal_sensors: self.sensors.ideal,
+            controller: ctl.kind,
+            controller_params: ctl.params,
+            calibration: ctl.calibration,
+            weights: ctl.weights,
+            random_road: road.random,
+            realtime: self.realtime.check(&c, &self.inject)?,
+            can: self.can.check(&c)?,
+            run: self.run.clone(),
+        })
+    }
+
+    fn sensors(&self, c: &Checker<'_>) -> Result<SensorParams, ParamError> {
+        let mut sensors = match &self.sensors.params {
+            Some(p) => SensorParams::load(p)?,
+            None => SensorParams::default(),
+        };
+        if self.sensors.fault.len() > MAX_FAULTS {
+            return Err(c.error("fault", format!("at most {MAX_FAULTS} faults, got {}", self.sensors.fault.len())));
+        }
+        for (k, f) in self.sensors.fault.iter().enumerate() {
+            let fc = c.table(&format!("fault[{k}]"));
+            if !sensors.add_fault(Fault::check(&fc, &f.channel, f.mode, f.start_s, f.end_s)?) {
+                return Err(fc.error("channel", format!("too many faults: the sensor file and the schedule together may have {MAX_FAULTS}")));
+            }
+        }
+        Ok(sensors)
+    }
+}

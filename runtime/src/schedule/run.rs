@@ -1,0 +1,99 @@
+//! How a schedule is run: pacing, transport, interface, and a cut of its length.
+//! These come from the command line (or a schedule's `[run]` table) and travel
+//! with the resolved schedule to the nodes.
+
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+/// How the loops are paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Against the wall clock: absolute-time wake-ups, deadlines, misses.
+    #[default]
+    Realtime,
+    /// As fast as possible, the plant waiting for each command: deterministic.
+    Lockstep,
+}
+
+/// Which transport carries sensor frames and commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transport {
+    /// iceoryx2 shared memory.
+    #[default]
+    Shm,
+    /// SocketCAN.
+    Can,
+}
+
+impl Mode {
+    /// The name in summaries and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        }
+    }
+}
+
+impl Transport {
+    /// The name in summaries and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Shm => "shm",
+            Transport::Can => "can",
+        }
+    }
+}
+
+impl FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "realtime" => Ok(Mode::Realtime),
+            "lockstep" => Ok(Mode::Lockstep),
+            _ => Err(format!("`{s}`: use realtime or lockstep")),
+        }
+    }
+}
+
+impl FromStr for Transport {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "shm" => Ok(Transport::Shm),
+            "can" => Ok(Transport::Can),
+            _ => Err(format!("`{s}`: use shm or can")),
+        }
+    }
+}
+
+fn default_iface() -> String {
+    "vcan0".into()
+}
+
+/// The `[run]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunOptions {
+    /// Pacing.
+    #[serde(default)]
+    pub mode: Mode,
+    /// Transport of sensor frames and commands.
+    #[serde(default)]
+    pub transport: Transport,
+    /// The SocketCAN interface for `transport = "can"`.
+    #[serde(default = "default_iface")]
+    pub can_iface: String,
+    /// Run only the first this many seconds; the road stays the whole schedule's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None }
+    }
+}
