@@ -131,9 +131,19 @@ fn value_line(text: &str, table: &str, value: &str) -> Option<(usize, String)> {
 /// header), or the header itself when the line is one; empty when neither.
 fn key_at_line(text: &str, line: usize) -> String {
     let mut table = String::new();
+    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for (n, raw) in text.lines().enumerate() {
         let l = raw.trim();
-        if l.starts_with('[') {
+        if let Some(h) = l.strip_prefix("[[") {
+            // An array of tables: name the entry, `fault[1]`.
+            let name = h.trim_end_matches(']').trim().to_string();
+            let k = seen.entry(name.clone()).or_insert(0);
+            table = format!("{name}[{k}]");
+            *k += 1;
+            if n + 1 == line {
+                return table;
+            }
+        } else if l.starts_with('[') {
             table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
             if n + 1 == line {
                 return table;

@@ -45,7 +45,8 @@ fn missing_key_is_named() {
 #[test]
 fn wrong_type_is_named() {
     let e = mr_error(&replace_line(&table1_text(), "eta_per_s", "eta_per_s = \"fast\""));
-    assert!(e.contains("dampers/bad.toml") && e.contains("eta_per_s") && e.contains("line"), "{e}");
+    let line = table1_text().lines().position(|l| l.starts_with("eta_per_s")).unwrap() + 1;
+    assert!(e.contains(&format!("dampers/bad.toml:{line}: key `eta_per_s`: invalid type: string \"fast\", expected f64")), "{e}");
 }
 
 #[test]

@@ -111,7 +111,7 @@ fn bad_fault_entries_are_named() {
     let file = dir.join("s.toml");
     std::fs::write(&file, "[[fault]]\nchannel = \"roll_rate_radps\"\nmode = \"melted\"\nstart_s = 1.0\nend_s = 2.0\n").unwrap();
     let e = SensorParams::load(&file).unwrap_err().to_string();
-    assert!(e.ends_with(": key `fault[0].mode`: unknown mode `melted`; use stuck, dropout or nan"), "{e}");
+    assert!(e.ends_with("s.toml:3: key `fault[0].mode`: unknown variant `melted`, expected one of `stuck`, `dropout`, `nan`"), "{e}");
     std::fs::write(&file, "[channel.roll_rate]\nnoise_std = 0.1\n").unwrap();
     let e = SensorParams::load(&file).unwrap_err().to_string();
     assert!(e.contains(":1: key `channel.roll_rate`: unknown channel"), "{e}");
