@@ -4,13 +4,16 @@
 //! - [`messages`]: the fixed-size `#[repr(C)]` sensor frame, damper command, run
 //!   control and heartbeat.
 //! - [`shm`]: the iceoryx2 publish-subscribe services of a run, scoped by run id.
+//! - [`topics`]: the recorded message of each MCAP topic, with its JSON Schema
+//!   generated from the type.
 //! - [`record`]: the MCAP recorder, a non-real-time thread fed by a bounded
 //!   lock-free queue.
 //!
-//! It knows no physics: it moves numbers the plant and controller crates define.
+//! It knows no physics: it moves the numbers of `skyloop-core`'s frames and commands.
 #![warn(missing_docs)]
 
 pub mod can;
 pub mod messages;
 pub mod record;
 pub mod shm;
+pub mod topics;

@@ -10,8 +10,9 @@ fn messages_on(path: &std::path::Path, topic: &str) -> usize {
 }
 
 fn record(k: u64) -> CycleRecord {
-    let mut r = CycleRecord { cycle: k, time_s: k as f64 * 1e-3, ..CycleRecord::default() };
-    r.add_take_up(TakeUp { answers_cycle: k, task_cycle: k as i64, ..TakeUp::default() });
+    let mut r = CycleRecord::at(k, k * 1_000_000, 0);
+    r.add_take_up(TakeUp { answers_cycle: k, task_cycle: Some(k), ..TakeUp::default() });
+    r.set_time(k as f64 * 1e-3);
     r
 }
 

@@ -23,6 +23,8 @@ pub enum StopReason {
     Supervisor,
     /// `overrun = "stop"` after this many overruns in a row.
     Overruns(u32),
+    /// The recorder failed: the run stops rather than lose what it would record.
+    Recorder,
 }
 
 impl StopReason {
@@ -32,6 +34,7 @@ impl StopReason {
             StopReason::Signal => "stopped by a signal".into(),
             StopReason::Supervisor => "stopped by the supervisor".into(),
             StopReason::Overruns(n) => format!("{n} consecutive overruns (overrun = \"stop\")"),
+            StopReason::Recorder => "the recording failed".into(),
         }
     }
 }

@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 use skyloop_core::channel::SensorFrame;
 use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::messages::{CommandMsg, ControlMsg, HeartbeatMsg, SensorMsg};
-use skyloop_io::record::{CycleRecord, Recorder, TakeUp as TakeUpRecord};
+use skyloop_io::record::{CycleRecord, Recorder, SensorFrameMsg, TakeUp as TakeUpRecord};
+use skyloop_io::topics::us;
 use skyloop_io::shm::{latest, Link, PlantPorts};
 
 use super::bus::PlantCan;
@@ -154,7 +155,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let policy = setup.as_ref().map(|s| s.policy.clone()).unwrap_or_else(|| "none (lockstep)".into());
     let cycles = schedule.cycles();
     let recorder = Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(RECORD_QUEUE), &schedule.name, schedule.realtime.logger_period_ns)
-        .map_err(anyhow::Error::msg)?;
+?;
     let mut node = PlantNode::new(&schedule, &ports, kind, recorder);
 
     let start_ns = if args.standalone {
@@ -180,8 +181,12 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     if rt_allocations > 0 {
         notes.push(format!("{rt_allocations} allocations in the real-time loop"));
     }
-    let result = node.finish(done, stopped, overruns, policy, notes, (rt_allocations, transport_allocations), loop_wall_s, bus.as_ref().map(|b| b.counters))?;
-    write_result(&args.out.join("plant.json"), &result)
+    let (result, record_error) = node.finish(done, stopped, overruns, policy, notes, (rt_allocations, transport_allocations), loop_wall_s, bus.as_ref().map(|b| b.counters));
+    write_result(&args.out.join("plant.json"), &result)?;
+    match record_error {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }
 
 fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
@@ -222,6 +227,10 @@ impl<'a> PlantNode<'a> {
         while k < cycles {
             if rt::stop_requested() {
                 stopped = Some(StopReason::Signal);
+                break;
+            }
+            if self.recorder.failed() {
+                stopped = Some(StopReason::Recorder);
                 break;
             }
             let (woke, wake_ns) = pacing.start();
@@ -266,7 +275,7 @@ impl<'a> PlantNode<'a> {
         let f = &mut self.figures;
         if a.deadline_miss {
             f.misses += 1;
-            rec.deadline_miss = true;
+            rec.timing.deadline_miss = true;
         }
         for e in a.events.into_iter().flatten() {
             self.note(k, Happening::Slot(e));
@@ -274,9 +283,9 @@ impl<'a> PlantNode<'a> {
         let f = &mut self.figures;
         if let Some((cycle, age)) = a.command {
             f.age.record_count(age);
-            rec.command_age_cycles = age;
-            rec.command_cycle = cycle as i64;
-            rec.controller_failsafe = a.controller_failsafe;
+            rec.timing.command_age_cycles = age;
+            rec.command.answers_cycle = Some(cycle);
+            rec.command.controller_failsafe = a.controller_failsafe;
             f.controller_failsafe_cycles += (a.controller_failsafe != 0) as u64;
         }
         f.plant_failsafe_cycles += a.plant_failsafe as u64;
@@ -351,20 +360,16 @@ impl<'a> PlantNode<'a> {
             f.controller_exec.record_ns(c.exec_ns as i64);
             f.controller_wake.record_ns(c.wake_latency_ns);
         }
-        rec.e2e_latency_ns = lat;
-        rec.controller_exec_ns = if from_controller { c.exec_ns as i64 } else { -1 };
-        rec.taken_up_cycle = c.cycle as i64;
-        rec.taken_up_task_cycle = if from_controller { c.task_cycle as i64 } else { -1 };
-        rec.controller_wake_latency_ns = c.wake_latency_ns;
         let noted = rec.add_take_up(TakeUpRecord {
             taken_up_ns: t_ns,
             answers_cycle: c.cycle,
-            task_cycle: rec.taken_up_task_cycle,
-            e2e_latency_ns: lat,
-            controller_exec_ns: rec.controller_exec_ns,
-            controller_wake_latency_ns: c.wake_latency_ns,
+            task_cycle: from_controller.then_some(c.task_cycle),
+            e2e_latency_us: us(lat),
+            controller_exec_us: from_controller.then(|| us(c.exec_ns as i64)),
+            controller_wake_latency_us: from_controller.then(|| us(c.wake_latency_ns)),
             current_cmd_a: c.current_cmd_a,
             controller_failsafe: c.failsafe,
+            ..TakeUpRecord::default()
         });
         f.take_ups_unrecorded += !noted as u64;
     }
@@ -373,19 +378,21 @@ impl<'a> PlantNode<'a> {
     fn fill_record(&self, r: &mut CycleRecord, frame: &SensorFrame, exec_ns: u64) {
         let s = self.task.state();
         let o = &s.out;
-        r.time_s = s.time_s;
-        r.body = [s.heave_m, s.heave_rate_mps, s.pitch_rad, s.pitch_rate_radps, s.roll_rad, s.roll_rate_radps, s.yaw_rate_radps];
-        r.accel = [o.heave_accel_mps2, o.pitch_accel_radps2, o.roll_accel_radps2, o.lateral_accel_mps2];
-        r.wheel_m = s.wheel_m;
-        r.deflection_m = o.deflection_m;
-        r.damper_force_n = o.damper_force_n;
-        r.tyre_force_n = o.tyre_force_n;
-        r.current_eff_a = o.current_eff_a;
-        r.sensors = frame.values;
-        r.sensors_valid = frame.valid;
-        r.current_cmd_a = self.applied.current_a;
-        r.plant_failsafe = self.applied.plant_failsafe;
-        r.exec_ns = exec_ns;
+        let p = &mut r.state;
+        (p.heave_m, p.heave_rate_mps, p.pitch_rad, p.pitch_rate_radps) = (s.heave_m, s.heave_rate_mps, s.pitch_rad, s.pitch_rate_radps);
+        (p.roll_rad, p.roll_rate_radps, p.yaw_rate_radps) = (s.roll_rad, s.roll_rate_radps, s.yaw_rate_radps);
+        (p.heave_accel_mps2, p.pitch_accel_radps2, p.roll_accel_radps2, p.lateral_accel_mps2) =
+            (o.heave_accel_mps2, o.pitch_accel_radps2, o.roll_accel_radps2, o.lateral_accel_mps2);
+        p.wheel_m = s.wheel_m;
+        p.deflection_m = o.deflection_m;
+        p.damper_force_n = o.damper_force_n;
+        p.tyre_force_n = o.tyre_force_n;
+        p.current_eff_a = o.current_eff_a;
+        r.sensors = SensorFrameMsg::of(r.state.cycle, s.time_s, &frame.values, frame.valid);
+        r.command.current_cmd_a = self.applied.current_a;
+        r.command.plant_failsafe = self.applied.plant_failsafe;
+        r.timing.exec_us = us(exec_ns as i64);
+        r.set_time(s.time_s);
     }
 
     #[inline]
@@ -417,8 +424,15 @@ impl<'a> PlantNode<'a> {
         allocations: (u64, u64),
         loop_wall_s: f64,
         can: Option<LinkCounters>,
-    ) -> Result<PlantResult> {
-        let stats = self.recorder.finish().map_err(anyhow::Error::msg)?;
+    ) -> (PlantResult, Option<skyloop_io::record::RecordError>) {
+        let (stats, record_error) = match self.recorder.finish() {
+            Ok(s) => (s, None),
+            Err(e) => (skyloop_io::record::RecordStats::default(), Some(e)),
+        };
+        let mut notes = notes;
+        if let Some(e) = &record_error {
+            notes.push(format!("recording failed: {e}"));
+        }
         let passive_a = self.task.passive_current_a();
         let mut events: Vec<Event> = self.events.iter().map(|&(cycle, time_s, h)| Event { cycle, time_s, what: word(h, passive_a) }).collect();
         let last_time_s = self.task.state().time_s;
@@ -427,7 +441,7 @@ impl<'a> PlantNode<'a> {
         }
         let f = self.figures;
         let outcome = self.task.finish();
-        Ok(PlantResult {
+        let result = PlantResult {
             cycles,
             cycles_planned: self.schedule.cycles(),
             controller: self.schedule.controller.name().into(),
@@ -454,7 +468,8 @@ impl<'a> PlantNode<'a> {
             stopped_early: stopped.map(StopReason::describe),
             loop_wall_s,
             can,
-        })
+        };
+        (result, record_error)
     }
 }
 
