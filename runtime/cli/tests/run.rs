@@ -198,13 +198,11 @@ fn check_delay_run(s: &Value, out: &Path) -> Result<(), String> {
     ensure((d_e2e - 500.0).abs() < 30.0, format!("end-to-end +{d_e2e} us"))
 }
 
-#[test]
-fn killed_controller_engages_the_plant_failsafe_and_leaves_a_readable_mcap() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let schedule = schedules().join("snaking_50kmh.toml");
-    let out = scratch("kill");
+/// Starts `skyloop run` in realtime for `duration_s` and returns it with the
+/// node pids, once they are written.
+fn start_run(schedule: &Path, duration_s: &str, out: &Path) -> (std::process::Child, Value) {
     let child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(["run", schedule.to_str().unwrap(), "--mode", "realtime", "--duration-s", "4", "--out", out.to_str().unwrap()])
+        .args(["run", schedule.to_str().unwrap(), "--mode", "realtime", "--duration-s", duration_s, "--out", out.to_str().unwrap()])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -214,7 +212,38 @@ fn killed_controller_engages_the_plant_failsafe_and_leaves_a_readable_mcap() {
     while !pids.exists() && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));
     }
-    let p: Value = serde_json::from_str(&std::fs::read_to_string(&pids).unwrap()).unwrap();
+    (child, serde_json::from_str(&std::fs::read_to_string(&pids).unwrap()).unwrap())
+}
+
+#[test]
+fn runs_stopped_by_a_signal_allocate_nothing_in_their_loops() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = schedules().join("snaking_50kmh.toml");
+    // Ctrl-C to the supervisor stops both nodes through run control; SIGTERM to
+    // the plant stops it from its own signal handler.
+    for (target, signal, why) in [("supervisor", "-INT", "stopped by the supervisor"), ("plant", "-TERM", "stopped by a signal")] {
+        let out = scratch(&format!("stop_{target}"));
+        let (child, pids) = start_run(&schedule, "10", &out);
+        std::thread::sleep(Duration::from_millis(1500));
+        let pid = if target == "supervisor" { child.id() as u64 } else { pids["plant"].as_u64().unwrap() };
+        assert!(Command::new("kill").args([signal, &pid.to_string()]).status().unwrap().success());
+        let _ = child.wait_with_output().unwrap();
+        let s = summary(&out);
+        assert_eq!(s["timing"]["rt_allocations"], serde_json::json!([0, 0]), "{target}: the stop paths allocate nothing");
+        let cycles = s["cycles"].as_u64().unwrap();
+        assert!(cycles > 500 && cycles < 10_000, "{target}: stopped after {cycles} cycles");
+        assert_eq!(s["degraded"], true);
+        let events = s["events"].as_array().unwrap();
+        assert!(events.iter().any(|e| e["what"] == why), "{target}: {events:?}");
+    }
+}
+
+#[test]
+fn killed_controller_engages_the_plant_failsafe_and_leaves_a_readable_mcap() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = schedules().join("snaking_50kmh.toml");
+    let out = scratch("kill");
+    let (child, p) = start_run(&schedule, "4", &out);
     let controller_pid = p["controller"].as_u64().unwrap();
     // About 1.5 s into the run (start is 100 ms after both are ready).
     std::thread::sleep(Duration::from_millis(1800));

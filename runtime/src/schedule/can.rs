@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use skyloop_core::params::{Checker, ParamError};
 use skyloop_io::can::protocol::Layout;
 
-use super::limits::{DELAY_MAX_US, MAX_ENTRIES, STALE_MAX_US};
+use super::limits::{MAX_ENTRIES, STALE_MAX_US};
 use super::realtime::{us_to_ns, window};
 
 /// A fault on the CAN link, applied by the sender of `message` on cycles `from..=to`.
@@ -108,7 +108,8 @@ impl RawCan {
             let (message, from, to, kind) = match *f {
                 RawCanFault::Drop { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::Drop),
                 RawCanFault::Delay { message, from_cycle, to_cycle, delay_us } => {
-                    (message, from_cycle, to_cycle, CanFaultKind::Delay(us_to_ns(&fc, "delay_us", delay_us, 1, DELAY_MAX_US)?))
+                    // Up to the longest staleness limit, so a delay can make a frame stale.
+                    (message, from_cycle, to_cycle, CanFaultKind::Delay(us_to_ns(&fc, "delay_us", delay_us, 1, STALE_MAX_US)?))
                 }
                 RawCanFault::Corrupt { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::Corrupt),
                 RawCanFault::Duplicate { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::Duplicate),

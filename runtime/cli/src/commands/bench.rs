@@ -1,13 +1,20 @@
 //! `skyloop bench`: each figure beside a baseline measured in the same call.
 //!
-//! 1. Wake-up latency of skyloop's scheduler loop (absolute `clock_nanosleep`,
-//!    SCHED_FIFO, mlockall) against `cyclictest -m -p <prio> -i 1000` (rt-tests),
-//!    run back to back for the same number of cycles.
-//! 2. Round trip plant -> controller -> plant over skyloop's services and message
-//!    types against a raw iceoryx2 ping-pong with the same payload sizes, each
-//!    between two processes that busy-poll.
-//! 3. Lockstep throughput of the two-process loop in simulated seconds per wall
-//!    second, beside the one-process `simulate` loop on the same schedule.
+//! 1. `wake`: wake-up latency of skyloop's scheduler loop (absolute
+//!    `clock_nanosleep`, SCHED_FIFO, mlockall) against `cyclictest -m -p <prio>
+//!    -i 1000` (rt-tests), run back to back for the same number of cycles.
+//! 2. `ipc`: round trip plant -> controller -> plant over skyloop's services and
+//!    message types against a raw iceoryx2 ping-pong with the same payload sizes.
+//! 3. `lockstep`: throughput of the two-process loop in simulated seconds per
+//!    wall second, beside the one-process `simulate` loop on the same schedule.
+//! 4. `can`: round trip over skyloop's DBC frames with E2E against raw CAN_RAW
+//!    frames of the same sizes, on a SocketCAN interface.
+//!
+//! Every round trip runs through one routine ([`round_trips`]) against an echo
+//! process (`skyloop bench-echo`): a ready handshake (the first trip resent
+//! until it is answered: the first frames under emulation are slow), warm-up
+//! trips, then the timed ones; a trip that is not answered fails with what came
+//! back instead.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -16,31 +23,45 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use iceoryx2::prelude::*;
+use skyloop_io::can::socket::CanPort;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
-use skyloop_io::shm::{latest, send, Link};
-
+use skyloop_io::shm::{latest, send, ControllerPorts, Link, PlantPorts};
+use skyloop_runtime::node::bus::{ControllerCan, FromBus, PlantCan};
 use skyloop_runtime::rt::{self, now_ns, sleep_until};
 use skyloop_runtime::schedule::Schedule;
 use skyloop_runtime::timing::{Hist, Stats};
+
+/// The parts of the bench.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Part {
+    /// Wake-up latency against cyclictest.
+    Wake,
+    /// Shared-memory round trip against raw iceoryx2.
+    Ipc,
+    /// Two-process lockstep throughput against the one-process loop.
+    Lockstep,
+    /// CAN round trip against raw CAN_RAW (needs a CAN interface).
+    Can,
+}
 
 /// Arguments of `skyloop bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Cycles of the wake-up latency comparison (1 ms each).
-    #[arg(long, default_value_t = 20_000)]
+    #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
     pub wake_cycles: u64,
     /// SCHED_FIFO priority of both loops.
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(1..=99))]
     pub priority: u8,
-    /// Round trips of the IPC comparison.
-    #[arg(long, default_value_t = 50_000)]
+    /// Round trips of the IPC and CAN comparisons.
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(100..=10_000_000))]
     pub round_trips: u64,
-    /// Schedule of the lockstep throughput run.
+    /// Schedule of the lockstep throughput run (and the CAN layout).
     #[arg(long, default_value = "schedules/ride_grade_b_80kmh.toml")]
     pub schedule: PathBuf,
-    /// Only these parts (wake, ipc, lockstep, can); all but can by default.
-    #[arg(long, value_delimiter = ',')]
-    pub only: Vec<String>,
+    /// Only these parts, comma-separated; all but can by default.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    pub only: Vec<Part>,
     /// The CAN interface of the `can` part.
     #[arg(long, default_value = "vcan0")]
     pub can_iface: String,
@@ -68,9 +89,6 @@ pub struct EchoArgs {
     /// Run id scoping the services.
     #[arg(long)]
     pub run_id: String,
-    /// Round trips to answer.
-    #[arg(long)]
-    pub count: u64,
     /// Schedule (CAN layout) for the CAN kinds.
     #[arg(long)]
     pub schedule: Option<PathBuf>,
@@ -79,8 +97,22 @@ pub struct EchoArgs {
     pub can_iface: String,
 }
 
-fn wanted(args: &BenchArgs, part: &str) -> bool {
-    (args.only.is_empty() && part != "can") || args.only.iter().any(|p| p == part)
+/// Runs the command.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let wanted = |p: Part| if args.only.is_empty() { p != Part::Can } else { args.only.contains(&p) };
+    if wanted(Part::Wake) {
+        bench_wake(args)?;
+    }
+    if wanted(Part::Ipc) {
+        bench_ipc(args)?;
+    }
+    if wanted(Part::Lockstep) {
+        bench_lockstep(args)?;
+    }
+    if wanted(Part::Can) {
+        bench_can(args)?;
+    }
+    Ok(())
 }
 
 fn ratio_row(name: &str, ours: &Stats, base: &Stats) {
@@ -95,27 +127,92 @@ fn ratio_row(name: &str, ours: &Stats, base: &Stats) {
     );
 }
 
-/// Runs the command.
-pub fn run(args: &BenchArgs) -> Result<()> {
-    if wanted(args, "wake") {
-        bench_wake(args)?;
-    }
-    if wanted(args, "ipc") {
-        bench_ipc(args)?;
-    }
-    if wanted(args, "lockstep") {
-        bench_lockstep(args)?;
-    }
-    if wanted(args, "can") {
-        bench_can(args)?;
-    }
-    Ok(())
+fn stats_line(s: &Stats) -> String {
+    format!("p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us", s.p50, s.p99, s.p999, s.max)
 }
 
-fn spawn_can_echo(kind: &str, args: &BenchArgs) -> Result<Child> {
+// ---------------------------------------------------------------- round trips
+
+/// What came back on the pinging side.
+enum Back {
+    /// The answer to this trip.
+    Trip(u64),
+    /// Something else, said as it would be in an error.
+    Other(String),
+}
+
+/// The pinging end of one transport.
+trait Pinger {
+    /// Sends trip `k`.
+    fn send(&mut self, k: u64) -> Result<()>;
+    /// Looks once for what came back.
+    fn poll(&mut self) -> Option<Back>;
+}
+
+/// How long the echo has to answer the first trip, resent every 100 ms.
+const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long any later trip may take.
+const TRIP_TIMEOUT_NS: u64 = 1_000_000_000;
+
+/// Waits for the answer to trip `k` until `deadline_ns`; the last other thing seen if none came.
+fn await_trip(p: &mut impl Pinger, k: u64, deadline_ns: u64) -> Result<(), Option<String>> {
+    let mut other = None;
+    loop {
+        match p.poll() {
+            Some(Back::Trip(t)) if t == k => return Ok(()),
+            Some(Back::Trip(t)) => other = Some(format!("the answer to trip {t}")),
+            Some(Back::Other(what)) => other = Some(what),
+            None => {}
+        }
+        if now_ns() > deadline_ns {
+            return Err(other);
+        }
+        std::hint::spin_loop();
+    }
+}
+
+/// `n` timed round trips after the handshake and `warmup` untimed ones.
+fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: u64, warmup: u64) -> Result<Hist> {
+    let result = (|| {
+        let give_up = Instant::now() + HANDSHAKE_TIMEOUT;
+        let mut k = 0;
+        loop {
+            p.send(k)?;
+            if await_trip(p, k, now_ns() + 100_000_000).is_ok() {
+                break;
+            }
+            if let Ok(Some(status)) = echo.try_wait() {
+                bail!("{name}: the echo process ended before answering: {status}");
+            }
+            if Instant::now() > give_up {
+                bail!("{name}: the echo process did not answer within {HANDSHAKE_TIMEOUT:?}");
+            }
+            k += 1;
+        }
+        let mut h = Hist::new();
+        for i in 1..=warmup + n {
+            let trip = k + i;
+            let t0 = now_ns();
+            p.send(trip)?;
+            if let Err(other) = await_trip(p, trip, t0 + TRIP_TIMEOUT_NS) {
+                let what = other.unwrap_or_else(|| "nothing".into());
+                bail!("{name}: no answer to trip {trip} within 1 s; {what} came back instead");
+            }
+            if i > warmup {
+                h.record_ns((now_ns() - t0) as i64);
+            }
+        }
+        Ok(h)
+    })();
+    let _ = echo.kill();
+    let _ = echo.wait();
+    result
+}
+
+fn spawn_echo(kind: &str, run_id: &str, args: &BenchArgs) -> Result<Child> {
     let exe = std::env::current_exe()?;
     Command::new(exe)
-        .args(["bench-echo", "--kind", kind, "--run-id", "can", "--count", &args.round_trips.to_string(), "--can-iface", &args.can_iface])
+        .args(["bench-echo", "--kind", kind, "--run-id", run_id, "--can-iface", &args.can_iface])
         .arg("--schedule")
         .arg(&args.schedule)
         .stdin(Stdio::null())
@@ -123,79 +220,281 @@ fn spawn_can_echo(kind: &str, args: &BenchArgs) -> Result<Child> {
         .context("cannot start the echo process")
 }
 
+const SENSOR_BYTES: usize = std::mem::size_of::<SensorMsg>();
+const COMMAND_BYTES: usize = std::mem::size_of::<CommandMsg>();
+
+fn sensor(k: u64) -> SensorMsg {
+    SensorMsg { cycle: k, published_ns: 0, time_s: 0.0, values: [0.0; 14], valid: (1 << 14) - 1, alive_counter: k as u8, reserved: [0; 3] }
+}
+
+fn command(cycle: u64) -> CommandMsg {
+    CommandMsg { cycle, sensor_published_ns: 0, sent_ns: 0, wake_latency_ns: 0, exec_ns: 0, task_cycle: 0, current_cmd_a: [0.5; 4], desired_force_n: [0.0; 4], gains: [0.0; 6], failsafe: 0, reserved: [0; 7] }
+}
+
+struct SkyloopShm(PlantPorts);
+
+impl Pinger for SkyloopShm {
+    fn send(&mut self, k: u64) -> Result<()> {
+        send(&self.0.sensor, sensor(k)).map_err(anyhow::Error::msg)
+    }
+    fn poll(&mut self) -> Option<Back> {
+        latest(&self.0.command).map(|c| Back::Trip(c.cycle))
+    }
+}
+
+type RawPub<const N: usize> = iceoryx2::port::publisher::Publisher<ipc::Service, [u8; N], ()>;
+type RawSub<const N: usize> = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8; N], ()>;
+
+struct RawShm {
+    ping: RawPub<SENSOR_BYTES>,
+    pong: RawSub<COMMAND_BYTES>,
+}
+
+impl Pinger for RawShm {
+    fn send(&mut self, k: u64) -> Result<()> {
+        let mut payload = [0u8; SENSOR_BYTES];
+        payload[..8].copy_from_slice(&k.to_le_bytes());
+        self.ping.send_copy(payload).map(|_| ()).map_err(|e| anyhow::anyhow!("{e:?}"))
+    }
+    fn poll(&mut self) -> Option<Back> {
+        match self.pong.receive() {
+            Ok(Some(s)) => Some(Back::Trip(u64::from_le_bytes(s[..8].try_into().unwrap_or_default()))),
+            _ => None,
+        }
+    }
+}
+
+struct SkyloopCan(PlantCan);
+
+impl Pinger for SkyloopCan {
+    fn send(&mut self, k: u64) -> Result<()> {
+        self.0.send_sensor(k, &sensor(k));
+        Ok(())
+    }
+    fn poll(&mut self) -> Option<Back> {
+        match self.0.poll()? {
+            FromBus::Command(c) => Some(Back::Trip(c.cycle)),
+            FromBus::Bad => Some(Back::Other(format!("a frame refused by its checks (receiver counted {:?})", self.0.counters))),
+        }
+    }
+}
+
+struct RawCan {
+    port: CanPort,
+    frames: usize,
+    bytes: usize,
+    fd: bool,
+}
+
+impl Pinger for RawCan {
+    fn send(&mut self, k: u64) -> Result<()> {
+        let mut data = [0u8; 64];
+        data[..8].copy_from_slice(&k.to_le_bytes());
+        for f in 0..self.frames {
+            self.port.send(0x300 + f as u16, &data[..self.bytes], self.fd)?;
+        }
+        Ok(())
+    }
+    fn poll(&mut self) -> Option<Back> {
+        let r = self.port.recv()?;
+        if r.id == 0x380 {
+            Some(Back::Trip(u64::from_le_bytes(r.data[..8].try_into().unwrap_or_default())))
+        } else {
+            Some(Back::Other(format!("frame 0x{:x}", r.id)))
+        }
+    }
+}
+
+fn raw_service<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>> {
+    let sname: ServiceName = name.try_into().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    node.service_builder(&sname).publish_subscribe::<T>().open_or_create().map_err(|e| anyhow::anyhow!("{name}: {e:?}"))
+}
+
+fn raw_node() -> Result<Node<ipc::Service>> {
+    set_log_level(LogLevel::Error);
+    NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| anyhow::anyhow!("{e:?}"))
+}
+
+fn bench_ipc(args: &BenchArgs) -> Result<()> {
+    let n = args.round_trips;
+    println!("round trip over shared memory, {n} trips, two busy-polling processes, {SENSOR_BYTES} B out and {COMMAND_BYTES} B back");
+    let run_id = format!("bench-{}", std::process::id());
+    let link = Link::open(&run_id, "skyloop-bench")?;
+    let mut echo = spawn_echo("skyloop", &run_id, args)?;
+    let ours = round_trips("skyloop services", &mut SkyloopShm(link.plant_ports()?), &mut echo, n, 1000)?.stats_us();
+    let node = raw_node()?;
+    let ping = raw_service::<[u8; SENSOR_BYTES]>(&node, &format!("skyloop-bench-raw/{run_id}/ping"))?.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let pong = raw_service::<[u8; COMMAND_BYTES]>(&node, &format!("skyloop-bench-raw/{run_id}/pong"))?.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let mut echo = spawn_echo("raw", &run_id, args)?;
+    let raw = round_trips("raw iceoryx2", &mut RawShm { ping, pong }, &mut echo, n, 1000)?.stats_us();
+    println!("  skyloop services: {}", stats_line(&ours));
+    println!("  raw iceoryx2:     {}", stats_line(&raw));
+    ratio_row("  round trip, skyloop / raw", &ours, &raw);
+    Ok(())
+}
+
 fn bench_can(args: &BenchArgs) -> Result<()> {
-    use skyloop_runtime::node::bus::{FromBus, PlantCan};
-    use skyloop_io::can::socket::CanPort;
     let schedule = Schedule::load(&args.schedule)?;
     let fd = schedule.can.layout.is_fd();
     let n = args.round_trips;
-    let (frames_out, bytes) = if fd { (1, 64) } else { (5, 8) };
+    let (frames, bytes) = if fd { (1, 64) } else { (5, 8) };
     let place = if std::env::var_os("SKYLOOP_IN_VM").is_some() { "in the qemu guest (software emulation)" } else { "on this host" };
-    println!("CAN round trip on {} {place}, {n} trips: {frames_out} x {bytes} B out, 1 x {bytes} B back", args.can_iface);
+    println!("CAN round trip on {} {place}, {n} trips: {frames} x {bytes} B out, 1 x {bytes} B back", args.can_iface);
     // skyloop's frames: DBC packing, E2E, the plant's and controller's code paths.
-    let mut plant = PlantCan::open(&args.can_iface, &schedule)?;
-    let mut child = spawn_can_echo("can", args)?;
-    std::thread::sleep(Duration::from_millis(500));
-    let mut ours = Hist::new();
-    let msg = SensorMsg { cycle: 0, published_ns: 0, time_s: 0.0, values: [0.0; 14], valid: (1 << 14) - 1, alive_counter: 0, reserved: [0; 3] };
-    for k in 0..n + 100 {
-        let t0 = now_ns();
-        plant.send_sensor(k, &SensorMsg { cycle: k, ..msg });
-        let deadline = t0 + 1_000_000_000;
-        loop {
-            if let Some(FromBus::Command(c)) = plant.poll() {
-                if c.cycle == k {
-                    break;
-                }
-            }
-            if now_ns() > deadline {
-                let _ = child.kill();
-                bail!("no CAN echo for trip {k} within 1 s");
-            }
-            std::hint::spin_loop();
-        }
-        if k >= 100 {
-            ours.record_ns((now_ns() - t0) as i64);
-        }
-    }
-    let _ = child.wait();
-    drop(plant);
-    // Raw CAN_RAW frames of the same sizes and count.
-    let port = CanPort::open(&args.can_iface)?;
-    let mut child = spawn_can_echo("can-raw", args)?;
-    std::thread::sleep(Duration::from_millis(500));
-    let mut raw = Hist::new();
-    let mut data = [0u8; 64];
-    for k in 0..n + 100 {
-        data[..8].copy_from_slice(&k.to_le_bytes());
-        let t0 = now_ns();
-        for f in 0..frames_out {
-            port.send(0x300 + f as u16, &data[..bytes], fd)?;
-        }
-        let deadline = t0 + 1_000_000_000;
-        loop {
-            if let Some(r) = port.recv() {
-                if r.id == 0x380 && r.data[..8] == k.to_le_bytes() {
-                    break;
-                }
-            }
-            if now_ns() > deadline {
-                let _ = child.kill();
-                bail!("no raw CAN echo for trip {k} within 1 s");
-            }
-            std::hint::spin_loop();
-        }
-        if k >= 100 {
-            raw.record_ns((now_ns() - t0) as i64);
-        }
-    }
-    let _ = child.wait();
-    let (o, r) = (ours.stats_us(), raw.stats_us());
+    let mut ours = SkyloopCan(PlantCan::open(&args.can_iface, &schedule)?);
+    let mut echo = spawn_echo("can", "can", args)?;
+    let o = round_trips("skyloop CAN frames", &mut ours, &mut echo, n, 100)?.stats_us();
+    drop(ours);
+    let mut raw = RawCan { port: CanPort::open(&args.can_iface)?, frames, bytes, fd };
+    let mut echo = spawn_echo("can-raw", "can", args)?;
+    let r = round_trips("raw CAN_RAW", &mut raw, &mut echo, n, 100)?.stats_us();
     println!("  skyloop frames:   {}", stats_line(&o));
     println!("  raw CAN_RAW echo: {}", stats_line(&r));
     ratio_row("  CAN round trip, skyloop / raw", &o, &r);
     Ok(())
 }
+
+// ---------------------------------------------------------------- echo side
+
+/// The answering end of one transport.
+trait Echo {
+    /// Answers what has come in, if anything; true when it answered.
+    fn answer(&mut self) -> Result<bool>;
+}
+
+struct SkyloopShmEcho {
+    ports: ControllerPorts,
+    last: Option<u64>,
+}
+
+impl Echo for SkyloopShmEcho {
+    fn answer(&mut self) -> Result<bool> {
+        match latest(&self.ports.sensor) {
+            Some(m) if Some(m.cycle) != self.last => {
+                self.last = Some(m.cycle);
+                send(&self.ports.command, command(m.cycle)).map_err(anyhow::Error::msg)?;
+                Ok(true)
+            }
+            _ => Ok(false),
+        }
+    }
+}
+
+struct RawShmEcho {
+    ping: RawSub<SENSOR_BYTES>,
+    pong: RawPub<COMMAND_BYTES>,
+}
+
+impl Echo for RawShmEcho {
+    fn answer(&mut self) -> Result<bool> {
+        match self.ping.receive() {
+            Ok(Some(s)) => {
+                let mut reply = [0u8; COMMAND_BYTES];
+                reply[..8].copy_from_slice(&s[..8]);
+                self.pong.send_copy(reply).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                Ok(true)
+            }
+            _ => Ok(false),
+        }
+    }
+}
+
+struct SkyloopCanEcho(ControllerCan);
+
+impl Echo for SkyloopCanEcho {
+    fn answer(&mut self) -> Result<bool> {
+        match self.0.poll() {
+            Some(f) => {
+                self.0.send(f.cycle, &[0.5; 4], 0);
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+}
+
+struct RawCanEcho {
+    port: CanPort,
+    frames: usize,
+    bytes: usize,
+    fd: bool,
+    seen: usize,
+}
+
+impl Echo for RawCanEcho {
+    fn answer(&mut self) -> Result<bool> {
+        let Some(r) = self.port.recv() else { return Ok(false) };
+        if !(0x300..0x305).contains(&r.id) {
+            return Ok(false);
+        }
+        self.seen += 1;
+        if r.id != 0x300 + self.frames as u16 - 1 {
+            return Ok(false);
+        }
+        self.seen = 0;
+        let mut reply = [0u8; 64];
+        reply[..8].copy_from_slice(&r.data[..8]);
+        self.port.send(0x380, &reply[..self.bytes], self.fd)?;
+        Ok(true)
+    }
+}
+
+/// Answers until idle for 5 s after the last answer (60 s before the first), or
+/// until the bench that started it is gone.
+fn serve(e: &mut impl Echo) -> Result<()> {
+    let parent = std::os::unix::process::parent_id();
+    let mut last = Instant::now();
+    let mut answered_any = false;
+    let mut spins = 0u32;
+    loop {
+        if e.answer()? {
+            last = Instant::now();
+            answered_any = true;
+        }
+        spins = spins.wrapping_add(1);
+        if spins % 65_536 == 0 {
+            let idle = last.elapsed();
+            if std::os::unix::process::parent_id() != parent || idle > Duration::from_secs(if answered_any { 5 } else { 60 }) {
+                return Ok(());
+            }
+        }
+        std::hint::spin_loop();
+    }
+}
+
+/// The echo side of the round-trip comparisons.
+pub fn echo(args: &EchoArgs) -> Result<()> {
+    let layout = || -> Result<(bool, usize, usize)> {
+        let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
+        let fd = schedule.can.layout.is_fd();
+        Ok((fd, if fd { 1 } else { 5 }, if fd { 64 } else { 8 }))
+    };
+    match args.kind {
+        EchoKind::Skyloop => {
+            let link = Link::open(&args.run_id, "skyloop-bench-echo")?;
+            serve(&mut SkyloopShmEcho { ports: link.controller_ports()?, last: None })
+        }
+        EchoKind::Raw => {
+            let node = raw_node()?;
+            let ping = raw_service::<[u8; SENSOR_BYTES]>(&node, &format!("skyloop-bench-raw/{}/ping", args.run_id))?.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let pong = raw_service::<[u8; COMMAND_BYTES]>(&node, &format!("skyloop-bench-raw/{}/pong", args.run_id))?.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            serve(&mut RawShmEcho { ping, pong })
+        }
+        EchoKind::Can => {
+            let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
+            serve(&mut SkyloopCanEcho(ControllerCan::open(&args.can_iface, &schedule)?))
+        }
+        EchoKind::CanRaw => {
+            let (fd, frames, bytes) = layout()?;
+            serve(&mut RawCanEcho { port: CanPort::open(&args.can_iface)?, frames, bytes, fd, seen: 0 })
+        }
+    }
+}
+
+// ---------------------------------------------------------------- wake-up and lockstep
 
 fn bench_wake(args: &BenchArgs) -> Result<()> {
     let n = args.wake_cycles;
@@ -219,7 +518,7 @@ fn bench_wake(args: &BenchArgs) -> Result<()> {
         .output();
     let out = match out {
         Ok(o) if o.status.success() => o,
-        Ok(o) => bail!("cyclictest failed: {}", String::from_utf8_lossy(&o.stderr)),
+        Ok(o) => bail!("cyclictest failed ({}): {}", o.status, String::from_utf8_lossy(&o.stderr).trim()),
         Err(e) => bail!("cyclictest not found ({e}): install Debian's rt-tests (apt-get install rt-tests)"),
     };
     let base = cyclictest_stats(&String::from_utf8_lossy(&out.stdout));
@@ -227,10 +526,6 @@ fn bench_wake(args: &BenchArgs) -> Result<()> {
     println!("  cyclictest:            {}", stats_line(&base));
     ratio_row("  wake-up latency, skyloop / cyclictest", &ours.0, &base);
     Ok(())
-}
-
-fn stats_line(s: &Stats) -> String {
-    format!("p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us", s.p50, s.p99, s.p999, s.max)
 }
 
 /// Percentiles from cyclictest's `-h` histogram (one microsecond per bucket).
@@ -264,179 +559,6 @@ fn cyclictest_stats(text: &str) -> Stats {
     Stats { count: total, mean, p50: q(0.5), p90: q(0.9), p99: q(0.99), p999: q(0.999), max }
 }
 
-fn spawn_echo(kind: &str, run_id: &str, count: u64) -> Result<Child> {
-    let exe = std::env::current_exe()?;
-    Command::new(exe)
-        .args(["bench-echo", "--kind", kind, "--run-id", run_id, "--count", &count.to_string()])
-        .stdin(Stdio::null())
-        .spawn()
-        .context("cannot start the echo process")
-}
-
-const SENSOR_BYTES: usize = std::mem::size_of::<SensorMsg>();
-const COMMAND_BYTES: usize = std::mem::size_of::<CommandMsg>();
-
-fn raw_service<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
-    node: &Node<ipc::Service>,
-    name: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>> {
-    let sname: ServiceName = name.try_into().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    node.service_builder(&sname).publish_subscribe::<T>().open_or_create().map_err(|e| anyhow::anyhow!("{name}: {e:?}"))
-}
-
-fn bench_ipc(args: &BenchArgs) -> Result<()> {
-    set_log_level(LogLevel::Error);
-    let n = args.round_trips;
-    println!("round trip over shared memory, {n} trips, two busy-polling processes, {SENSOR_BYTES} B out and {COMMAND_BYTES} B back");
-    // skyloop's services and types.
-    let run_id = format!("bench-{}", std::process::id());
-    let link = Link::open(&run_id, "skyloop-bench")?;
-    let ports = link.plant_ports()?;
-    let mut child = spawn_echo("skyloop", &run_id, n)?;
-    let mut ours = Hist::new();
-    let mut msg = SensorMsg { cycle: 0, published_ns: 0, time_s: 0.0, values: [0.0; 14], valid: 0, alive_counter: 0, reserved: [0; 3] };
-    std::thread::sleep(Duration::from_millis(300));
-    for k in 0..n + 1000 {
-        msg.cycle = k;
-        let t0 = now_ns();
-        let deadline = t0 + 1_000_000_000;
-        send(&ports.sensor, msg).map_err(anyhow::Error::msg)?;
-        loop {
-            if let Some(c) = latest(&ports.command) {
-                if c.cycle == k {
-                    break;
-                }
-            }
-            if now_ns() > deadline {
-                let _ = child.kill();
-                bail!("no echo for trip {k} within 1 s");
-            }
-            std::hint::spin_loop();
-        }
-        if k >= 1000 {
-            ours.record_ns((now_ns() - t0) as i64);
-        }
-    }
-    let _ = child.wait();
-    // Raw iceoryx2 with the same payload sizes and default service settings.
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let ping = raw_service::<[u8; SENSOR_BYTES]>(&node, &format!("skyloop-bench-raw/{run_id}/ping"))?.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let pong = raw_service::<[u8; COMMAND_BYTES]>(&node, &format!("skyloop-bench-raw/{run_id}/pong"))?.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let mut child = spawn_echo("raw", &run_id, n)?;
-    std::thread::sleep(Duration::from_millis(300));
-    let mut raw = Hist::new();
-    let mut payload = [0u8; SENSOR_BYTES];
-    for k in 0..n + 1000 {
-        payload[..8].copy_from_slice(&k.to_le_bytes());
-        let t0 = now_ns();
-        let deadline = t0 + 1_000_000_000;
-        ping.send_copy(payload).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        loop {
-            if let Ok(Some(s)) = pong.receive() {
-                if s[..8] == k.to_le_bytes() {
-                    break;
-                }
-            }
-            if now_ns() > deadline {
-                let _ = child.kill();
-                bail!("no raw echo for trip {k} within 1 s");
-            }
-            std::hint::spin_loop();
-        }
-        if k >= 1000 {
-            raw.record_ns((now_ns() - t0) as i64);
-        }
-    }
-    let _ = child.wait();
-    let (o, r) = (ours.stats_us(), raw.stats_us());
-    println!("  skyloop services: {}", stats_line(&o));
-    println!("  raw iceoryx2:     {}", stats_line(&r));
-    ratio_row("  round trip, skyloop / raw", &o, &r);
-    Ok(())
-}
-
-/// The echo side of the IPC comparison.
-pub fn echo(args: &EchoArgs) -> Result<()> {
-    let n = args.count + 1000;
-    match args.kind {
-        EchoKind::Skyloop => {
-            let link = Link::open(&args.run_id, "skyloop-bench-echo")?;
-            let ports = link.controller_ports()?;
-            let mut answered = 0;
-            let mut last = u64::MAX;
-            let give_up = Instant::now() + Duration::from_secs(120);
-            while answered < n && Instant::now() < give_up {
-                if let Some(m) = latest(&ports.sensor) {
-                    if m.cycle != last {
-                        last = m.cycle;
-                        let c = CommandMsg { cycle: m.cycle, sensor_published_ns: 0, sent_ns: 0, wake_latency_ns: 0, exec_ns: 0, task_cycle: 0, current_cmd_a: [0.0; 4], desired_force_n: [0.0; 4], gains: [0.0; 6], failsafe: 0, reserved: [0; 7] };
-                        send(&ports.command, c).map_err(anyhow::Error::msg)?;
-                        answered += 1;
-                    }
-                }
-                std::hint::spin_loop();
-            }
-        }
-        EchoKind::Can => {
-            use skyloop_runtime::node::bus::ControllerCan;
-            let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
-            let mut ctl = ControllerCan::open(&args.can_iface, &schedule)?;
-            let mut answered = 0;
-            let give_up = Instant::now() + Duration::from_secs(300);
-            while answered < args.count + 100 && Instant::now() < give_up {
-                if let Some(f) = ctl.poll() {
-                    ctl.send(f.cycle, &[0.5; 4], 0);
-                    answered += 1;
-                }
-                std::hint::spin_loop();
-            }
-        }
-        EchoKind::CanRaw => {
-            use skyloop_io::can::socket::CanPort;
-            let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
-            let fd = schedule.can.layout.is_fd();
-            let (frames_in, bytes) = if fd { (1, 64) } else { (5, 8) };
-            let port = CanPort::open(&args.can_iface)?;
-            let mut answered = 0;
-            let mut seen = 0;
-            let give_up = Instant::now() + Duration::from_secs(300);
-            let mut reply = [0u8; 64];
-            while answered < args.count + 100 && Instant::now() < give_up {
-                if let Some(r) = port.recv() {
-                    if (0x300..0x305).contains(&r.id) {
-                        seen += 1;
-                        if seen == frames_in {
-                            seen = 0;
-                            reply[..8].copy_from_slice(&r.data[..8]);
-                            port.send(0x380, &reply[..bytes], fd)?;
-                            answered += 1;
-                        }
-                    }
-                }
-                std::hint::spin_loop();
-            }
-        }
-        EchoKind::Raw => {
-            set_log_level(LogLevel::Error);
-            let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            let ping = raw_service::<[u8; SENSOR_BYTES]>(&node, &format!("skyloop-bench-raw/{}/ping", args.run_id))?.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            let pong = raw_service::<[u8; COMMAND_BYTES]>(&node, &format!("skyloop-bench-raw/{}/pong", args.run_id))?.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            let mut answered = 0;
-            let give_up = Instant::now() + Duration::from_secs(120);
-            let mut reply = [0u8; COMMAND_BYTES];
-            while answered < n && Instant::now() < give_up {
-                if let Ok(Some(s)) = ping.receive() {
-                    reply[..8].copy_from_slice(&s[..8]);
-                    pong.send_copy(reply).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-                    answered += 1;
-                }
-                std::hint::spin_loop();
-            }
-        }
-    }
-    Ok(())
-}
-
 fn bench_lockstep(args: &BenchArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     println!("lockstep throughput, {} ({} s simulated)", schedule.name, schedule.duration_s);
@@ -446,7 +568,10 @@ fn bench_lockstep(args: &BenchArgs) -> Result<()> {
     let out = std::env::temp_dir().join(format!("skyloop-bench-{}", std::process::id()));
     let exe = std::env::current_exe()?;
     let o = Command::new(exe)
-        .args(["run", args.schedule.to_str().unwrap_or(""), "--mode", "lockstep", "--out", out.to_str().unwrap_or("")])
+        .arg("run")
+        .arg(&args.schedule)
+        .args(["--mode", "lockstep", "--out"])
+        .arg(&out)
         .output()
         .context("cannot start skyloop run")?;
     if !o.status.success() {
@@ -460,4 +585,16 @@ fn bench_lockstep(args: &BenchArgs) -> Result<()> {
     println!("  goal: at least 50x real time: {}", if two_process >= 50.0 { "met" } else { "missed" });
     let _ = std::fs::remove_dir_all(&out);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cyclictest_histograms_give_their_percentiles() {
+        let text = "# Histogram\n000010 50\n000011 40\n000020 9\n000100 1\n# Max Latencies: 00100\n";
+        let s = cyclictest_stats(text);
+        assert_eq!((s.count, s.p50, s.p90, s.p99, s.max), (100, 10.0, 11.0, 20.0, 100.0));
+    }
 }
