@@ -99,12 +99,22 @@ impl Link {
     }
 }
 
-/// Sends one value; a failure is returned as a static reason so that the hot
-/// loop can count it without allocating.
+/// Why a send failed; `Copy`, so the hot loop counts it without allocating.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SendError {
+    /// No sample could be loaned from the publisher's pool.
+    #[error("iceoryx2: no sample to loan")]
+    Loan,
+    /// The sample could not be delivered.
+    #[error("iceoryx2: the sample could not be sent")]
+    Send,
+}
+
+/// Sends one value.
 #[inline]
-pub fn send<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(p: &Pub<T>, value: T) -> Result<(), &'static str> {
-    let sample = p.loan_uninit().map_err(|_| "loan failed")?;
-    sample.write_payload(value).send().map(|_| ()).map_err(|_| "send failed")
+pub fn send<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(p: &Pub<T>, value: T) -> Result<(), SendError> {
+    let sample = p.loan_uninit().map_err(|_| SendError::Loan)?;
+    sample.write_payload(value).send().map(|_| ()).map_err(|_| SendError::Send)
 }
 
 /// Drains a subscriber and returns the newest value, if any arrived.

@@ -9,6 +9,7 @@
 //!   ([`node::pacing`]: clock or lockstep) and a link ([`node::link`]: shared
 //!   memory or CAN).
 //! - [`supervisor`]: spawns, starts, watches and summarises the two nodes.
+//! - [`error`]: the executor's one error type, [`error::RunError`].
 //! - [`rt`]: clock, absolute sleeps and real-time set-up; [`timing`]:
 //!   histograms; [`alloc_count`]: proof that the loops allocate nothing;
 //!   [`ride`]: ride and handling figures.
@@ -16,6 +17,7 @@
 
 pub mod alloc_count;
 pub mod closed_loop;
+pub mod error;
 pub mod node;
 pub mod ride;
 pub mod rt;

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use crate::error::{Result, RunError};
 use serde::Serialize;
 use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
 use skyloop_io::shm::{latest, send, Link};
@@ -158,8 +158,8 @@ pub struct ProcessEnd {
     pub success: bool,
 }
 
-fn spawn(role: &str, resolved: &Path, run_id: &str, out: &Path) -> Result<Child> {
-    let exe = std::env::current_exe().context("cannot find the skyloop executable")?;
+fn spawn(role: &'static str, resolved: &Path, run_id: &str, out: &Path) -> Result<Child> {
+    let exe = std::env::current_exe().map_err(|source| RunError::Spawn { role, source })?;
     Command::new(exe)
         .arg(role)
         .arg(resolved)
@@ -169,7 +169,7 @@ fn spawn(role: &str, resolved: &Path, run_id: &str, out: &Path) -> Result<Child>
         .arg(out)
         .stdin(Stdio::null())
         .spawn()
-        .with_context(|| format!("cannot start the {role} process"))
+        .map_err(|source| RunError::Spawn { role, source })
 }
 
 fn ended(child: &mut Child) -> Option<ProcessEnd> {
@@ -199,7 +199,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let schedule = &resolved.schedule;
     let kind = schedule.controller;
     let out = req.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
-    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    std::fs::create_dir_all(&out).map_err(RunError::io(&out, "create"))?;
     for stale in ["plant.json", "controller.json", "summary.json"] {
         let _ = std::fs::remove_file(out.join(stale));
     }
@@ -215,7 +215,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let mut plant = spawn("plant-node", &resolved_path, &run_id, &out)?;
     let mut controller = if kind != ControllerKind::Passive { Some(spawn("controller-node", &resolved_path, &run_id, &out)?) } else { None };
     std::fs::write(out.join("pids.json"), serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}).to_string())
-        .with_context(|| format!("{}: cannot write", out.join("pids.json").display()))?;
+        .map_err(RunError::io(out.join("pids.json"), "write"))?;
 
     // Both ready, then a common start 100 ms ahead.
     let mut ready = [false, controller.is_none()];
@@ -230,18 +230,18 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
             if let Some(c) = controller.as_mut() {
                 let _ = c.kill();
             }
-            bail!("the plant process ended before the start: {}", e.status);
+            return Err(RunError::EndedBeforeStart { role: "plant", status: e.status });
         }
         if let Some(e) = controller.as_mut().and_then(ended) {
             let _ = plant.kill();
-            bail!("the controller process ended before the start: {}", e.status);
+            return Err(RunError::EndedBeforeStart { role: "controller", status: e.status });
         }
         if Instant::now() > give_up {
             let _ = plant.kill();
             if let Some(c) = controller.as_mut() {
                 let _ = c.kill();
             }
-            bail!("the nodes were not ready within 30 s (plant ready: {}, controller ready: {})", ready[0], ready[1]);
+            return Err(RunError::NotReady { plant: ready[0], controller: ready[1] });
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -293,12 +293,12 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let plant_result: Option<PlantResult> = read_json(&out.join("plant.json"));
     let controller_result: Option<ControllerResult> = read_json(&out.join("controller.json"));
     let Some(p) = plant_result else {
-        bail!("the plant process ended ({}) without results in {}", plant_end.status, out.join("plant.json").display());
+        return Err(RunError::NoPlantResult { status: plant_end.status, path: out.join("plant.json") });
     };
     let summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
     crate::node::write_result(&out.join("summary.json"), &summary)?;
     if !plant_end.success {
-        bail!("the plant process failed: {}", plant_end.status);
+        return Err(RunError::PlantFailed { status: plant_end.status });
     }
     Ok((summary, out))
 }

@@ -3,7 +3,6 @@
 //! `io/dbc/skyloop.dbc` by can-dbc at start. Values outside a signal's
 //! `[min|max]`, or beyond what its bits hold, are refused before sending.
 
-use std::fmt;
 use std::path::Path;
 
 use can_dbc::{ByteOrder, Dbc, MessageId, NumericValue, ValueType};
@@ -50,16 +49,56 @@ pub struct OutOfRange {
 }
 
 /// A DBC file that cannot serve skyloop.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DbcError(pub String);
-
-impl fmt::Display for DbcError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, thiserror::Error)]
+pub enum DbcError {
+    /// The file could not be read.
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// The parser did not accept it.
+    #[error("{}: not a DBC file this parser reads: {detail}", path.display())]
+    Parse {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The parser's words.
+        detail: String,
+    },
+    /// A message has a 29-bit id.
+    #[error("{}: message {message}: skyloop uses 11-bit ids", path.display())]
+    ExtendedId {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The message.
+        message: String,
+    },
+    /// A signal does not fit its message.
+    #[error("{}: message {message} signal {signal}: does not fit the {size}-byte payload", path.display())]
+    SignalDoesNotFit {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The message.
+        message: String,
+        /// The signal.
+        signal: String,
+        /// The payload size (bytes).
+        size: usize,
+    },
+    /// A message skyloop needs is missing.
+    #[error("the DBC has no message {0}")]
+    NoMessage(String),
+    /// A signal skyloop needs is missing.
+    #[error("message {message} has no signal {signal}")]
+    NoSignal {
+        /// The message.
+        message: String,
+        /// The signal.
+        signal: String,
+    },
 }
-
-impl std::error::Error for DbcError {}
 
 fn number(v: &NumericValue) -> f64 {
     match *v {
@@ -79,11 +118,11 @@ pub struct Database {
 impl Database {
     /// Parses DBC text that came from `path` (named in errors).
     pub fn parse(path: &Path, text: &str) -> Result<Self, DbcError> {
-        let dbc = Dbc::try_from(text).map_err(|e| DbcError(format!("{}: not a DBC file this parser reads: {e:?}", path.display())))?;
+        let dbc = Dbc::try_from(text).map_err(|e| DbcError::Parse { path: path.to_path_buf(), detail: format!("{e:?}") })?;
         let mut messages = Vec::new();
         for m in &dbc.messages {
             let MessageId::Standard(id) = m.id else {
-                return Err(DbcError(format!("{}: message {}: skyloop uses 11-bit ids", path.display(), m.name)));
+                return Err(DbcError::ExtendedId { path: path.to_path_buf(), message: m.name.clone() });
             };
             let size = m.size as usize;
             let mut signals = Vec::new();
@@ -100,7 +139,7 @@ impl Database {
                     max: number(&s.max),
                 };
                 if sig.size == 0 || sig.size > 64 || sig.factor == 0.0 || !sig.bits().iter().all(|&b| (b as usize) < size * 8) {
-                    return Err(DbcError(format!("{}: message {} signal {}: does not fit the {size}-byte payload", path.display(), m.name, s.name)));
+                    return Err(DbcError::SignalDoesNotFit { path: path.to_path_buf(), message: m.name.clone(), signal: s.name.clone(), size });
                 }
                 signals.push(sig);
             }
@@ -111,13 +150,13 @@ impl Database {
 
     /// Reads and parses a DBC file.
     pub fn load(path: &Path) -> Result<Self, DbcError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DbcError(format!("{}: cannot read: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|source| DbcError::Read { path: path.to_path_buf(), source })?;
         Self::parse(path, &text)
     }
 
     /// The message named `name`.
     pub fn message(&self, name: &str) -> Result<&MessageCodec, DbcError> {
-        self.messages.iter().find(|m| m.name == name).ok_or_else(|| DbcError(format!("the DBC has no message {name}")))
+        self.messages.iter().find(|m| m.name == name).ok_or_else(|| DbcError::NoMessage(name.to_string()))
     }
 }
 
@@ -226,6 +265,6 @@ impl SignalCodec {
 impl MessageCodec {
     /// The index of signal `name`.
     pub fn signal(&self, name: &str) -> Result<usize, DbcError> {
-        self.signals.iter().position(|s| s.name == name).ok_or_else(|| DbcError(format!("message {} has no signal {name}", self.name)))
+        self.signals.iter().position(|s| s.name == name).ok_or_else(|| DbcError::NoSignal { message: self.name.clone(), signal: name.to_string() })
     }
 }

@@ -85,8 +85,8 @@ fn main() -> ExitCode {
         Command::Compare(a) => compare::run(a),
         Command::Train(a) => train::run(a),
         Command::Run(a) => run::run(a),
-        Command::PlantNode(a) => node::plant::run(&a.node_args()),
-        Command::ControllerNode(a) => node::controller::run(&a.node_args()),
+        Command::PlantNode(a) => node::plant::run(&a.node_args()).map_err(Into::into),
+        Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),
         Command::BenchEcho(a) => bench::echo(a),
     };

@@ -3,7 +3,7 @@
 //! receive and the schedule's bus faults applied on send. Run control and
 //! heartbeats stay on shared memory.
 
-use anyhow::{Context, Result};
+use crate::error::Result;
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
 use skyloop_io::can::protocol::{answered_cycle, bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES};
@@ -160,7 +160,7 @@ impl PlantCan {
 }
 
 fn announce_load(schedule: &Schedule, iface: &str) -> Result<()> {
-    let load = load_of(schedule).context("bus load")?;
+    let load = load_of(schedule)?;
     let fd = schedule.can.layout.is_fd();
     let rates = if fd {
         format!("{:.0} kbit/s nominal, {:.0} kbit/s data", schedule.can.bitrate / 1e3, schedule.can.data_bitrate / 1e3)

@@ -6,7 +6,7 @@
 //! controller N times slower answers every N-th frame, the ones the plant counts
 //! as due. In lockstep it answers every frame as soon as it arrives.
 
-use anyhow::{bail, Context, Result};
+use crate::error::{Result, RunError};
 use serde::{Deserialize, Serialize};
 use skyloop_controller::failsafe::ControllerInput;
 use skyloop_core::channel::SensorFrame;
@@ -159,9 +159,9 @@ struct ControllerNode<'a> {
 pub fn run(args: &NodeArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let Some(task) = ControllerTask::new(&schedule, schedule.controller) else {
-        bail!("the passive car has no controller to run");
+        return Err(RunError::Unsupported { path: schedule.path.clone(), why: "the passive car has no controller to run" });
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
+    std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
     rt::handle_stop_signals();
     let link = Link::open(&args.run_id, "skyloop-controller")?;
     let ports = link.controller_ports()?;

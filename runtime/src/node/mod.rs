@@ -9,7 +9,7 @@ pub mod plant;
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use crate::error::{Result, RunError};
 use serde::{Deserialize, Serialize};
 
 /// What both nodes are started with. Everything else, pacing and transport
@@ -29,10 +29,10 @@ pub struct NodeArgs {
 /// Writes a node's result file whole: under a temporary name, then renamed, so
 /// that no reader ever sees half of it.
 pub fn write_result(path: &Path, value: &impl Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)? + "\n";
+    let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json { path: path.to_path_buf(), source })? + "\n";
     let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+    std::fs::write(&tmp, text).map_err(RunError::io(&tmp, "write"))?;
+    std::fs::rename(&tmp, path).map_err(RunError::io(path, "write"))
 }
 
 /// A notable moment of a run.
@@ -68,7 +68,7 @@ pub fn wait_for_start(
     control: &skyloop_io::shm::Sub<skyloop_io::messages::ControlMsg>,
     beat: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>,
     node: u32,
-) -> anyhow::Result<Option<u64>> {
+) -> Result<Option<u64>> {
     use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
     let give_up = crate::rt::now_ns() + 30_000_000_000;
     loop {
@@ -81,7 +81,7 @@ pub fn wait_for_start(
             }
         }
         if crate::rt::now_ns() > give_up || crate::rt::stop_requested() {
-            anyhow::bail!("no start from the supervisor within 30 s");
+            return Err(RunError::NoStart);
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     }

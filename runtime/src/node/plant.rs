@@ -8,7 +8,7 @@
 //! wake-up (in lockstep: until it comes). The end-to-end latency of a command is
 //! the moment it is taken up minus its frame's publication time.
 
-use anyhow::{bail, Context, Result};
+use crate::error::{Result, RunError};
 use serde::{Deserialize, Serialize};
 use skyloop_core::channel::SensorFrame;
 use skyloop_io::can::e2e::LinkCounters;
@@ -135,9 +135,12 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let kind = schedule.controller;
     if schedule.ideal_sensors && kind != ControllerKind::Passive {
-        bail!("{}: sensors.ideal needs the plant's true state in the controller; use `skyloop simulate`", schedule.path.display());
+        return Err(RunError::Unsupported {
+            path: schedule.path.clone(),
+            why: "sensors.ideal needs the plant's true state in the controller; use `skyloop simulate`",
+        });
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
+    std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
     rt::handle_stop_signals();
     let link = Link::open(&args.run_id, "skyloop-plant")?;
     let ports = link.plant_ports()?;
@@ -163,7 +166,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     } else {
         match super::wait_for_start(&ports.control, &ports.heartbeat, HeartbeatMsg::PLANT)? {
             Some(t) => t,
-            None => bail!("stopped by the supervisor before the start"),
+            None => return Err(RunError::StoppedBeforeStart),
         }
     };
     sleep_until(start_ns);
