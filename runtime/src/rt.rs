@@ -66,6 +66,9 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
         notes.push(format!("mlockall failed ({}); page faults may add latency", std::io::Error::last_os_error()));
     }
     prefault_stack();
+    if let Err(e) = hold_cpu_dma_latency_zero() {
+        notes.push(format!("cannot hold /dev/cpu_dma_latency at 0 ({e}); idle CPUs may sleep deeply and wake late"));
+    }
     let mut pinned = None;
     if let Some(c) = cpu {
         // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes within it.
@@ -89,6 +92,22 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
             RtSetup { policy: "SCHED_OTHER".into(), priority: 0, cpu: pinned, memory_locked, notes }
         }
     }
+}
+
+/// Asks the kernel's PM QoS to keep every CPU out of deep idle states for the
+/// life of the process (as cyclictest does): writing 0 to `/dev/cpu_dma_latency`
+/// holds while the file stays open. Deep C-states cost tens of microseconds of
+/// wake-up latency on each period.
+fn hold_cpu_dma_latency_zero() -> std::io::Result<()> {
+    use std::io::Write;
+    static HELD: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+    if HELD.get().is_some() {
+        return Ok(());
+    }
+    let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency")?;
+    f.write_all(&0i32.to_ne_bytes())?;
+    let _ = HELD.set(f);
+    Ok(())
 }
 
 /// Touches 512 KiB of stack so the loop never faults a stack page in.

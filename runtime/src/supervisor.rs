@@ -21,6 +21,7 @@ use crate::node::plant::PlantResult;
 use crate::node::Event;
 use crate::ride::Ride;
 use crate::rt::now_ns;
+use crate::schedule::limits::PLANT_STEP_S;
 use crate::schedule::{ControllerKind, Override, RunOptions, Schedule, Transport};
 use crate::timing::Stats;
 
@@ -331,7 +332,7 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
         mode: run.mode.name(),
         controller: p.controller.clone(),
         run_id,
-        duration_s: p.cycles as f64 * 1e-3,
+        duration_s: p.cycles as f64 * PLANT_STEP_S,
         cycles: p.cycles,
         ride: p.ride,
         timing: Timing {

@@ -26,7 +26,7 @@ pub fn load_of(schedule: &Schedule) -> Result<f64> {
     let fd = schedule.can.layout.is_fd();
     let sensor: Vec<usize> = s.messages().map(|m| m.size).collect();
     let ctl_period = schedule.realtime.controller.period_ns as f64 * 1e-9;
-    Ok(bus_load(&sensor, fd, 1e-3, schedule.can.bitrate, schedule.can.data_bitrate)
+    Ok(bus_load(&sensor, fd, crate::schedule::limits::PLANT_STEP_S, schedule.can.bitrate, schedule.can.data_bitrate)
         + bus_load(&[c.message().size], fd, ctl_period, schedule.can.bitrate, schedule.can.data_bitrate))
 }
 

@@ -106,7 +106,7 @@ impl ControllerLink for ControllerCan {
             let msg = SensorMsg {
                 cycle: f.cycle,
                 published_ns: 0,
-                time_s: f.cycle as f64 * 1e-3,
+                time_s: f.cycle as f64 * crate::schedule::limits::PLANT_STEP_S,
                 values: f.values,
                 valid: f.valid,
                 alive_counter: f.counter,

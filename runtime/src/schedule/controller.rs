@@ -13,7 +13,7 @@ use skyloop_controller::skyhook::{Skyhook, SkyhookLaw};
 use skyloop_controller::{ControllerParams, Law};
 use skyloop_core::params::{Checker, ParamError};
 
-use super::limits::COUNTER_MAX_CYCLES;
+use super::limits::{COUNTER_MAX_CYCLES, PLANT_STEP_S};
 
 /// Which controller a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -170,7 +170,7 @@ impl RawController {
         let heave_g = gains("heave_gain_max", n.heave_gain_max, &d.gain_max[3..])?;
         let hidden = nc.count("hidden", n.hidden.unwrap_or(d.hidden) as u64, 1, MAX_HIDDEN as u64)? as usize;
         let nnpid = NnPidParams {
-            dt_s: 1e-3,
+            dt_s: PLANT_STEP_S,
             hidden,
             theta0: nc.within("theta0", n.theta0.unwrap_or(d.theta0), 1e-6, 100.0)?,
             learning_rate: nc.within("learning_rate", n.learning_rate.unwrap_or(d.learning_rate), 0.0, 10.0)?,
@@ -210,7 +210,7 @@ impl RawController {
             kind: self.law,
             params: ControllerParams {
                 law: if self.law == ControllerKind::NnPid { Law::NnPid } else { Law::Skyhook },
-                dt_s: 1e-3,
+                dt_s: PLANT_STEP_S,
                 skyhook,
                 nnpid,
                 failsafe,

@@ -3,6 +3,9 @@
 
 /// The plant's step period (ns): the model is integrated at a fixed 1 ms.
 pub const PLANT_PERIOD_NS: u64 = 1_000_000;
+/// The plant's step period (s): the same 1 ms, written as the literal the
+/// integrators use so that no rounding of `1e6 * 1e-9` enters the physics.
+pub const PLANT_STEP_S: f64 = 1e-3;
 /// The plant's step period (us), as schedules write it.
 pub const PLANT_PERIOD_US: u64 = PLANT_PERIOD_NS / 1000;
 
@@ -38,3 +41,13 @@ pub const STALE_MAX_US: u64 = 1_000_000;
 
 /// Most cycles any fail-safe or timeout counter may be set to: 10 s at 1 kHz.
 pub const COUNTER_MAX_CYCLES: u64 = 10_000;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_plant_period_is_one_value_in_three_units() {
+        assert_eq!(super::PLANT_PERIOD_US * 1000, super::PLANT_PERIOD_NS);
+        assert!((super::PLANT_STEP_S * 1e9 - super::PLANT_PERIOD_NS as f64).abs() < 1e-6);
+        assert_eq!(super::CYCLES_MAX as f64, super::DURATION_MAX_S / super::PLANT_STEP_S);
+    }
+}

@@ -238,7 +238,7 @@ impl Schedule {
 
     /// Number of 1 ms cycles.
     pub fn cycles(&self) -> u64 {
-        (self.duration_s * 1e3).round() as u64
+        (self.duration_s / limits::PLANT_STEP_S).round() as u64
     }
 }
 
