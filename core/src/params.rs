@@ -107,12 +107,13 @@ pub fn echo(value: &str) -> String {
 /// The line and dotted key of the first `key = "value"` in `table` (or, for an
 /// array of tables, in any of its entries).
 fn value_line(text: &str, table: &str, value: &str) -> Option<(usize, String)> {
+    let mut headers = Headers::new();
     let mut current = String::new();
     let quoted = format!("\"{value}\"");
     for (n, raw) in text.lines().enumerate() {
         let l = raw.trim();
-        if l.starts_with('[') {
-            current = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        if let Some(path) = headers.resolve(l) {
+            current = path;
             continue;
         }
         if current == table {
@@ -130,21 +131,12 @@ fn value_line(text: &str, table: &str, value: &str) -> Option<(usize, String)> {
 /// The dotted key assigned on 1-based `line` of TOML `text` (with its table
 /// header), or the header itself when the line is one; empty when neither.
 fn key_at_line(text: &str, line: usize) -> String {
+    let mut headers = Headers::new();
     let mut table = String::new();
-    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for (n, raw) in text.lines().enumerate() {
         let l = raw.trim();
-        if let Some(h) = l.strip_prefix("[[") {
-            // An array of tables: name the entry, `fault[1]`.
-            let name = h.trim_end_matches(']').trim().to_string();
-            let k = seen.entry(name.clone()).or_insert(0);
-            table = format!("{name}[{k}]");
-            *k += 1;
-            if n + 1 == line {
-                return table;
-            }
-        } else if l.starts_with('[') {
-            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        if let Some(path) = headers.resolve(l) {
+            table = path;
             if n + 1 == line {
                 return table;
             }
@@ -242,6 +234,47 @@ impl<'a> Checker<'a> {
     }
 }
 
+/// Table headers of a TOML text, resolved to indexed paths: `[[case]]` twice
+/// then `[[case.expect]]` gives `case[0]`, `case[1]`, `case[1].expect[0]`.
+struct Headers {
+    counts: std::collections::HashMap<String, usize>,
+}
+
+impl Headers {
+    fn new() -> Self {
+        Headers { counts: std::collections::HashMap::new() }
+    }
+
+    /// The indexed path of header line `line` (trimmed), if it is one.
+    fn resolve(&mut self, line: &str) -> Option<String> {
+        let (array, name) = if let Some(h) = line.strip_prefix("[[") {
+            (true, h.trim_end().trim_end_matches("]]").trim())
+        } else if let Some(h) = line.strip_prefix('[') {
+            (false, h.trim_end().trim_end_matches(']').trim())
+        } else {
+            return None;
+        };
+        let mut path = String::new();
+        let parts: Vec<&str> = name.split('.').map(str::trim).collect();
+        for (i, part) in parts.iter().enumerate() {
+            if !path.is_empty() {
+                path.push('.');
+            }
+            path.push_str(part);
+            let last = i + 1 == parts.len();
+            if last && array {
+                let k = self.counts.entry(path.clone()).or_insert(0);
+                *k += 1;
+                path = format!("{path}[{}]", *k - 1);
+            } else if let Some(k) = self.counts.get(&path) {
+                // A table inside the latest entry of an array of tables.
+                path = format!("{path}[{}]", k - 1);
+            }
+        }
+        Some(path)
+    }
+}
+
 /// The 1-based line where dotted `key` is assigned in TOML `text`: the last part
 /// is the key, the rest its table header; `task[1]` names the second
 /// `[[...task]]` table. An indexed last part (`c0[1]`) reports its base key.
@@ -251,29 +284,19 @@ pub fn key_line(text: &str, dotted: &str) -> Option<usize> {
         None => ("", dotted),
     };
     let key = key.split('[').next().unwrap_or(key);
+    let mut headers = Headers::new();
     let mut current = String::new();
-    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for (n, raw) in text.lines().enumerate() {
         let line = raw.trim();
-        if let Some(h) = line.strip_prefix("[[") {
-            let name = h.trim_end_matches(']').trim().to_string();
-            let k = seen.entry(name.clone()).or_insert(0);
-            current = format!("{name}[{k}]");
-            *k += 1;
-            if current == dotted || (current == format!("{table}.{key}") && !dotted.contains('[')) {
+        if let Some(path) = headers.resolve(line) {
+            current = path;
+            // A key naming an array of tables without an index names its first entry.
+            if current == dotted || (!dotted.contains('[') && current == format!("{dotted}[0]")) {
                 return Some(n + 1);
             }
             continue;
         }
-        if line.starts_with('[') {
-            current = line.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-            if current == dotted {
-                // The key names a whole table.
-                return Some(n + 1);
-            }
-            continue;
-        }
-        if current == table {
+        if current == table || (!table.contains('[') && strip_indices(&current) == table) {
             if let Some(rest) = line.strip_prefix(key) {
                 if rest.trim_start().starts_with('=') {
                     return Some(n + 1);
@@ -282,6 +305,20 @@ pub fn key_line(text: &str, dotted: &str) -> Option<usize> {
         }
     }
     None
+}
+
+fn strip_indices(path: &str) -> String {
+    let mut out = String::new();
+    let mut skip = false;
+    for ch in path.chars() {
+        match ch {
+            '[' => skip = true,
+            ']' => skip = false,
+            c if !skip => out.push(c),
+            _ => {}
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -299,6 +336,10 @@ mod tests {
         assert_eq!(key_line(TEXT, "realtime.task[0].name"), Some(5));
         assert_eq!(key_line(TEXT, "realtime.task[1]"), Some(6));
         assert_eq!(key_line(TEXT, "road.speed_kmh"), None);
+        let nested = "[[case]]\nname = \"a\"\n[[case.expect]]\nmetric = \"x\"\n[[case]]\nname = \"b\"\n[[case.expect]]\nmetric = \"y\"\n[[case.expect]]\nmetric = \"z\"\n";
+        assert_eq!(key_line(nested, "case[1].expect[1].metric"), Some(10));
+        assert_eq!(key_line(nested, "case[0].expect[0].metric"), Some(4));
+        assert_eq!(key_line(nested, "case[1].name"), Some(6));
     }
 
     #[derive(Debug, serde::Deserialize)]

@@ -22,5 +22,7 @@ pub mod node;
 pub mod ride;
 pub mod rt;
 pub mod schedule;
+pub mod suite;
 pub mod supervisor;
 pub mod timing;
+pub mod verdict;

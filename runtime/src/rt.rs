@@ -121,6 +121,25 @@ fn prefault_stack() {
     std::hint::black_box(&buf);
 }
 
+/// The machine's own wake-up latency floor: `duration_s` of absolute sleeps
+/// every `period_ns` on a thread with the task's real-time set-up, before a run.
+pub fn wake_floor(period_ns: u64, priority: u8, cpu: Option<usize>, duration_s: f64) -> crate::timing::Hist {
+    let cycles = (duration_s * 1e9 / period_ns as f64) as u64;
+    std::thread::spawn(move || {
+        let _ = make_realtime(priority, cpu);
+        let mut h = crate::timing::Hist::new();
+        let mut planned = now_ns() + 10 * period_ns;
+        for _ in 0..cycles {
+            sleep_until(planned);
+            h.record_ns(now_ns() as i64 - planned as i64);
+            planned += period_ns;
+        }
+        h
+    })
+    .join()
+    .unwrap_or_default()
+}
+
 static STOP: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_signal(_: libc::c_int) {

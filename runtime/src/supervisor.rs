@@ -36,6 +36,8 @@ pub struct RunRequest {
     pub run: RunOptions,
     /// The run folder (default out/run/<schedule name>).
     pub out: Option<PathBuf>,
+    /// Show the live cycle count on a terminal (off when runs go in parallel).
+    pub live: bool,
 }
 
 /// `summary.json` of a run.
@@ -53,6 +55,12 @@ pub struct RunSummary {
     pub duration_s: f64,
     /// Plant cycles run.
     pub cycles: u64,
+    /// Cycles the controller's fail-safe held the passive current.
+    pub failsafe_cycles: u64,
+    /// Cycles the plant's own fail-safe held it (controller silent, link bad).
+    pub plant_failsafe_cycles: u64,
+    /// The machine's own wake-up latency, measured just before a realtime run.
+    pub floor: Option<Floor>,
     /// Ride figures.
     pub ride: Ride,
     /// Timing.
@@ -73,6 +81,16 @@ pub struct RunSummary {
     pub can: Option<CanSummary>,
 }
 
+/// The `floor` block: the machine's wake-up latency at the plant's period,
+/// priority and CPU, measured the same minute as the run.
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
+pub struct Floor {
+    /// How long it was probed (s).
+    pub duration_s: f64,
+    /// Its wake-up latency.
+    pub wake_latency_us: Stats,
+}
+
 /// The `can` block.
 #[derive(Debug, Serialize)]
 pub struct CanSummary {
@@ -80,6 +98,8 @@ pub struct CanSummary {
     pub iface: String,
     /// Bus load of skyloop's traffic (0 to 1).
     pub bus_load: f64,
+    /// Frames refused or missing at either end: corrupt, repeated, lost, stale, unmatched, timeouts.
+    pub link_errors: u64,
     /// Counters of the plant's receiver (commands) and sender.
     pub plant: Option<skyloop_io::can::e2e::LinkCounters>,
     /// Counters of the controller's receiver (sensor frames) and sender.
@@ -107,6 +127,8 @@ pub struct Timing {
     pub deadline_misses: u64,
     /// Controller wake-ups skipped because its previous cycle ran past them.
     pub controller_skipped_periods: u64,
+    /// Commands refused because they answer no frame the plant sent.
+    pub unmatched_commands: u64,
     /// The plant's scheduling policy.
     pub sched_policy: String,
     /// The controller's scheduling policy.
@@ -205,6 +227,11 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         let _ = std::fs::remove_file(out.join(stale));
     }
     let resolved_path = resolved.write(&out)?;
+    let rt = &schedule.realtime;
+    let floor = (req.run.mode == crate::schedule::Mode::Realtime && rt.floor_s > 0.0).then(|| Floor {
+        duration_s: rt.floor_s,
+        wake_latency_us: crate::rt::wake_floor(rt.plant.period_ns, rt.plant.priority, rt.plant.cpu, rt.floor_s).stats_us(),
+    });
     let run_id = format!("{}-{}", std::process::id(), now_ns() % 1_000_000_000_000);
     let link = Link::open(&run_id, "skyloop-supervisor")?;
     if link.cleaned_dead_nodes > 0 {
@@ -249,7 +276,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let start_ns = now_ns() + 100_000_000;
     let _ = send(&ports.control, ControlMsg { command: ControlMsg::START, reserved: 0, start_ns });
 
-    let live = std::io::stderr().is_terminal();
+    let live = req.live && std::io::stderr().is_terminal();
     let planned = schedule.cycles();
     let mut processes = Processes::default();
     let mut stop_sent = false;
@@ -296,7 +323,8 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let Some(p) = plant_result else {
         return Err(RunError::NoPlantResult { status: plant_end.status, path: out.join("plant.json") });
     };
-    let summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
+    let mut summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
+    summary.floor = floor;
     crate::node::write_result(&out.join("summary.json"), &summary)?;
     if !plant_end.success {
         return Err(RunError::PlantFailed { status: plant_end.status });
@@ -334,6 +362,9 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
         run_id,
         duration_s: p.cycles as f64 * PLANT_STEP_S,
         cycles: p.cycles,
+        failsafe_cycles: p.controller_failsafe_cycles,
+        plant_failsafe_cycles: p.plant_failsafe_cycles,
+        floor: None,
         ride: p.ride,
         timing: Timing {
             wake_latency_us: p.wake_latency_us,
@@ -345,6 +376,7 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
             overruns: p.overruns,
             deadline_misses: p.deadline_misses,
             controller_skipped_periods: c.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
+            unmatched_commands: p.unmatched_commands,
             sched_policy: p.sched_policy.clone(),
             controller_sched_policy: c.as_ref().map(|c| c.sched_policy.clone()).unwrap_or_else(|| "-".into()),
             rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
@@ -359,6 +391,11 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
         can: (run.transport == Transport::Can).then(|| CanSummary {
             iface: run.can_iface.clone(),
             bus_load: crate::node::bus::load_of(schedule).unwrap_or(f64::NAN),
+            link_errors: [p.can, c.as_ref().and_then(|c| c.can)]
+                .iter()
+                .flatten()
+                .map(|k| k.corrupt + k.repeated + k.lost + k.stale + k.unmatched + k.timeouts)
+                .sum(),
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),
         }),

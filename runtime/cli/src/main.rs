@@ -7,13 +7,16 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 use clap::Args;
-use commands::{bench, compare, damper_bench, road, run, simulate, train};
+use commands::{bench, compare, damper_bench, road, run, simulate, test, train};
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
 
 mod builtin;
 mod commands;
+mod figures;
+mod junit;
 mod plot;
+mod report;
 
 // Counts allocations of the real-time threads that ask for it (see alloc_count).
 #[global_allocator]
@@ -37,6 +40,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Run passive, sky-hook and NN-PID on one schedule and compare them.
     Compare(compare::CompareArgs),
+    /// Run suites of cases and judge them against their expectations (JUnit, HTML report).
+    Test(test::TestArgs),
     /// Train the NN-PID's network offline over schedules.
     Train(train::TrainArgs),
     /// Run a schedule in real time (or lockstep): plant and controller as processes over iceoryx2.
@@ -78,6 +83,15 @@ impl NodeCli {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Command::Test(a) = &cli.command {
+        return match test::run(a) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("skyloop: error: {e:#}");
+                ExitCode::from(2)
+            }
+        };
+    }
     let result = match &cli.command {
         Command::DamperBench(a) => damper_bench::run(a),
         Command::Road(a) => road::run(a),
@@ -89,6 +103,7 @@ fn main() -> ExitCode {
         Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),
         Command::BenchEcho(a) => bench::echo(a),
+        Command::Test(_) => unreachable!("handled above"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

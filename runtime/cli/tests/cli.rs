@@ -179,6 +179,7 @@ fn bad_schedule_names_file_line_and_key() {
         (task("period_us = 18446744073710000"), "period_us = 18", "key `realtime.task[0].period_us`: must lie in [1000, 1000000]"),
         (task("period_us = 2000\ncpu = 1024"), "cpu = 1024", "key `realtime.task[0].cpu`: this machine has CPUs 0 to"),
         (task("period_us = 2000\nphase_us = 2000"), "phase_us", "key `realtime.task[0].phase_us`: must lie in [0, 1999], got 2000"),
+        (format!("{text}\n[[expect]]\nmetric = \"timing.wake_latncy_us.p99\"\nmax = 50\n"), "metric = \"timing.wake_latncy", "key `expect[0].metric`: `timing.wake_latncy_us.p99` is no figure of a run's summary"),
         (format!("{text}\n[realtime]\ncommand_timeout_cycles = 0\n"), "command_timeout_cycles", "key `realtime.command_timeout_cycles`: must lie in [1, 10000], got 0"),
         (format!("{text}\n[[inject]]\nkind = \"delay\"\ntask = \"plant\"\nextra_us = 500\nfrom_cycle = 10\nto_cycle = 5\n"), "to_cycle", "key `inject[0].to_cycle`: must lie in [from_cycle, 3600000], got 5"),
     ];

@@ -239,6 +239,11 @@ impl ControllerNode<'_> {
             let Some(wake) = pacing.next(self, link, &mut newest) else {
                 break;
             };
+            if self.schedule.realtime.controller_kill_at.is_some_and(|k| self.task_cycle >= k) {
+                // `[[inject]] kind = "kill"`: die as a crashed ECU process does, without a word.
+                // SAFETY: raising a signal at the calling process is always sound.
+                unsafe { libc::raise(libc::SIGKILL) };
+            }
             if let Some((m, link_ok)) = newest {
                 let fresh = Some(m.cycle) != self.last_cycle;
                 if !fresh && self.schedule.run.mode == Mode::Lockstep {

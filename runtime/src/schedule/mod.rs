@@ -15,6 +15,7 @@
 
 pub mod can;
 pub mod controller;
+pub mod expect;
 pub mod limits;
 pub mod manoeuvre;
 pub mod realtime;
@@ -36,6 +37,7 @@ use skyloop_plant::vehicle_params::VehicleParams;
 
 pub use can::{CanFault, CanFaultKind, CanSettings};
 pub use controller::{ControllerKind, DEFAULT_C_SKY_NS_PER_M};
+pub use expect::Expectation;
 pub use realtime::{Delay, Overrun, Realtime, Task};
 pub use road::RandomRoad;
 pub use run::{Mode, RunOptions, Transport};
@@ -80,6 +82,8 @@ pub struct Schedule {
     pub can: CanSettings,
     /// How it is run.
     pub run: RunOptions,
+    /// What must hold of the run.
+    pub expectations: Vec<Expectation>,
 }
 
 /// The whole file.
@@ -108,6 +112,8 @@ struct RawSchedule {
     can: can::RawCan,
     #[serde(default)]
     run: RunOptions,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    expect: Vec<expect::RawExpect>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -294,6 +300,7 @@ impl RawSchedule {
             realtime: self.realtime.check(&c, &self.inject)?,
             can: self.can.check(&c)?,
             run: self.run.clone(),
+            expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
     }
 

@@ -66,6 +66,10 @@ pub struct Realtime {
     pub plant_delays: Vec<Delay>,
     /// Delays injected into the controller task.
     pub controller_delays: Vec<Delay>,
+    /// The controller task kills its own process at this period (`[[inject]] kind = "kill"`).
+    pub controller_kill_at: Option<u64>,
+    /// How long a realtime run first measures the machine's own wake-up latency (s; 0: not at all).
+    pub floor_s: f64,
 }
 
 impl Realtime {
@@ -95,6 +99,8 @@ pub(crate) struct RawRealtime {
     command_timeout_cycles: Option<u32>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     task: Vec<RawTask>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    floor_s: Option<f64>,
 }
 
 /// A `[[realtime.task]]` entry, by its `name`.
@@ -137,6 +143,8 @@ pub(crate) enum TaskName {
 pub(crate) enum RawInject {
     /// Extra execution time in a task.
     Delay { task: TaskName, extra_us: u64, from_cycle: u64, to_cycle: u64 },
+    /// The controller process kills itself (SIGKILL) at its period `at_cycle`.
+    Kill { task: TaskName, at_cycle: u64 },
 }
 
 /// Microseconds to nanoseconds after a range check, so the product cannot overflow.
@@ -206,6 +214,7 @@ impl RawRealtime {
             return Err(c.error("inject", format!("at most {MAX_ENTRIES} entries, got {}", inject.len())));
         }
         let (mut plant_delays, mut controller_delays) = (Vec::new(), Vec::new());
+        let mut controller_kill_at = None;
         for (k, i) in inject.iter().enumerate() {
             let ic = c.table(&format!("inject[{k}]"));
             match *i {
@@ -217,6 +226,15 @@ impl RawRealtime {
                         TaskName::Controller => controller_delays.push(d),
                     }
                 }
+                RawInject::Kill { task, at_cycle } => {
+                    if task != TaskName::Controller {
+                        return Err(ic.error("task", "only the controller can be killed: the plant's death ends the run"));
+                    }
+                    if controller_kill_at.is_some() {
+                        return Err(ic.error("kind", "the controller can be killed once"));
+                    }
+                    controller_kill_at = Some(ic.count("at_cycle", at_cycle, 0, CYCLES_MAX)?);
+                }
             }
         }
         Ok(Realtime {
@@ -227,6 +245,9 @@ impl RawRealtime {
             command_timeout_cycles: rc.count("command_timeout_cycles", self.command_timeout_cycles.unwrap_or(20) as u64, 1, COUNTER_MAX_CYCLES)? as u32,
             plant_delays,
             controller_delays,
+            controller_kill_at,
+            // One second of probing gives a thousand wake-ups: enough for a p99.
+            floor_s: rc.within("floor_s", self.floor_s.unwrap_or(1.0), 0.0, 60.0)?,
         })
     }
 }

@@ -8,10 +8,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
-use skyloop_plant::spectrum::welch;
 
 use super::simulate::{run_one, write_json, Summary};
-use crate::plot::{self, Panel, Series};
+use crate::figures::Histories;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_runtime::closed_loop::Trace;
 
@@ -68,43 +67,24 @@ fn print_table(schedule: &Schedule, runs: &[(Summary, Trace)]) {
     println!("{:<26} {:>12} {:>12} {:>9} {:>12}", "failsafe_cycles", runs[0].0.failsafe_cycles, runs[1].0.failsafe_cycles, "", runs[2].0.failsafe_cycles);
 }
 
-fn psd_series(runs: &[(Summary, Trace)], pick: fn(&Trace) -> &[f64]) -> Vec<Series> {
+fn histories(runs: &[(Summary, Trace)]) -> Vec<Histories<'_>> {
     runs.iter()
-        .map(|(s, t)| {
-            let p = welch(pick(t), 1e-3, 4096);
-            Series {
-                label: s.controller.to_string(),
-                points: p.frequency.iter().zip(&p.psd).filter(|(f, _)| (0.3..=25.0).contains(*f)).map(|(f, v)| (*f, v.max(1e-12).log10())).collect(),
-            }
+        .map(|(s, t)| Histories {
+            label: s.controller.to_string(),
+            time_s: &t.time_s,
+            heave_accel_mps2: &t.heave_accel_mps2,
+            pitch_accel_radps2: &t.pitch_accel_radps2,
+            roll_accel_radps2: &t.roll_accel_radps2,
+            roll_rad: &t.roll_rad,
+            yaw_rate_radps: &t.yaw_rate_radps,
         })
         .collect()
 }
 
 fn draw_psd(runs: &[(Summary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
-    let heave = psd_series(runs, |t| &t.heave_accel_mps2);
-    let pitch = psd_series(runs, |t| &t.pitch_accel_radps2);
-    let roll = psd_series(runs, |t| &t.roll_accel_radps2);
-    plot::panels(out, &format!("{name}: PSD of body acceleration"), &[
-        Panel { x_label: "frequency (Hz)", y_label: "log10 vertical PSD ((m/s^2)^2/Hz)", series: &heave },
-        Panel { x_label: "frequency (Hz)", y_label: "log10 pitch PSD ((rad/s^2)^2/Hz)", series: &pitch },
-        Panel { x_label: "frequency (Hz)", y_label: "log10 roll PSD ((rad/s^2)^2/Hz)", series: &roll },
-    ])
+    crate::figures::draw_psd(&histories(runs), 1e-3, out, name)
 }
 
 fn draw_time(runs: &[(Summary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
-    // Every 10th sample is plenty for a plot.
-    let series = |pick: fn(&Trace) -> &[f64], scale: f64| -> Vec<Series> {
-        runs.iter()
-            .map(|(s, t)| Series {
-                label: s.controller.to_string(),
-                points: t.time_s.iter().zip(pick(t)).step_by(10).map(|(x, y)| (*x, y * scale)).collect(),
-            })
-            .collect()
-    };
-    let roll = series(|t| &t.roll_rad, 180.0 / std::f64::consts::PI);
-    let yaw = series(|t| &t.yaw_rate_radps, 180.0 / std::f64::consts::PI);
-    plot::panels(out, &format!("{name}: roll angle and yaw rate"), &[
-        Panel { x_label: "time (s)", y_label: "roll angle (deg)", series: &roll },
-        Panel { x_label: "time (s)", y_label: "yaw rate (deg/s)", series: &yaw },
-    ])
+    crate::figures::draw_roll_yaw(&histories(runs), out, name)
 }

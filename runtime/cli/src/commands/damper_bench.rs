@@ -104,7 +104,7 @@ fn draw_loops(params: &MrParams, bench: &SineBench, out: &std::path::Path) -> Re
     plot::two_panels(
         out,
         &title,
-        plot::Panel { x_label: "displacement (mm)", y_label: "force (N)", series: &displacement },
-        plot::Panel { x_label: "velocity (m/s)", y_label: "force (N)", series: &velocity },
+        plot::Panel { title: "force against displacement", x_label: "displacement (mm)", y_label: "force (N)", series: &displacement, ..Default::default() },
+        plot::Panel { title: "force against velocity", x_label: "velocity (m/s)", y_label: "force (N)", series: &velocity, ..Default::default() },
     )
 }

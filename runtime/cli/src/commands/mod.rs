@@ -6,6 +6,7 @@ pub mod damper_bench;
 pub mod road;
 pub mod run;
 pub mod simulate;
+pub mod test;
 pub mod train;
 
 use std::fs::File;

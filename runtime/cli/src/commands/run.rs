@@ -49,6 +49,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         overrides,
         run: RunOptions { mode: args.mode, transport: args.transport, can_iface: args.can_iface.clone(), duration_s: args.duration_s },
         out: args.out.clone(),
+        live: true,
     };
     let (summary, out) = supervisor::run(&req)?;
     report(&summary, &out);
@@ -60,6 +61,9 @@ fn report(s: &RunSummary, out: &Path) {
     println!("{} {} with {}: {} cycles, policy {} / {}", s.schedule, s.mode, s.controller, s.cycles, t.sched_policy, t.controller_sched_policy);
     println!("{}", table_header());
     println!("{}", table_row("wake latency, plant", &t.wake_latency_us));
+    if let Some(f) = &s.floor {
+        println!("{}", table_row("  the machine's floor", &f.wake_latency_us));
+    }
     println!("{}", table_row("wake latency, controller", &t.controller_wake_latency_us));
     println!("{}", table_row("execution, plant", &t.exec_us.plant));
     println!("{}", table_row("execution, controller", &t.exec_us.controller));

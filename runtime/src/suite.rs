@@ -1,0 +1,199 @@
+//! Suites: named cases, each a schedule with overrides, run options and extra
+//! expectations, for `skyloop test`.
+//!
+//! ```toml
+//! name = "regression"
+//! [[case]]
+//! name = "ride_skyhook"
+//! schedule = "../ride_grade_b_80kmh.toml"   # relative to the suite file
+//! mode = "lockstep"                           # simulate, lockstep or realtime
+//! duration_s = 10.0
+//! set = { "controller.law" = "skyhook" }      # any schedule key
+//! [[case.expect]]
+//! metric = "ride.body_accel_wk_rms_mps2"
+//! max = 0.30
+//! why = "sky-hook rides better than the passive car (0.33)"
+//! ```
+//!
+//! A path given to `skyloop test` is a suite, a schedule (one case, named after
+//! it), or a folder of them. Every case is resolved when the suite loads, so a
+//! bad key, bound or metric in any case is refused before the first one runs.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
+
+use crate::schedule::expect::{check_all, RawExpect};
+use crate::schedule::{Expectation, Mode, Override, RunOptions, Schedule, Transport};
+
+/// How a case runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CaseMode {
+    /// One process, as fast as possible (`skyloop simulate`).
+    Simulate,
+    /// Two processes in lockstep.
+    Lockstep,
+    /// Two processes against the wall clock: runs alone, since it measures the machine.
+    Realtime,
+}
+
+impl CaseMode {
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            CaseMode::Simulate => "simulate",
+            CaseMode::Lockstep => "lockstep",
+            CaseMode::Realtime => "realtime",
+        }
+    }
+}
+
+/// One case, resolved.
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// Its name, unique in its suite.
+    pub name: String,
+    /// The schedule file.
+    pub schedule: PathBuf,
+    /// Overrides of schedule keys.
+    pub overrides: Vec<Override>,
+    /// How it runs.
+    pub mode: CaseMode,
+    /// Transport, interface and length.
+    pub run: RunOptions,
+    /// The schedule's expectations and the case's own.
+    pub expectations: Vec<Expectation>,
+    /// The resolved schedule.
+    pub resolved: Schedule,
+}
+
+/// A loaded suite.
+#[derive(Debug, Clone)]
+pub struct Suite {
+    /// Its name.
+    pub name: String,
+    /// The file.
+    pub path: PathBuf,
+    /// Its cases, in file order.
+    pub cases: Vec<Case>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSuite {
+    name: Option<String>,
+    #[allow(dead_code)]
+    description: Option<String>,
+    case: Vec<RawCase>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    name: String,
+    schedule: PathBuf,
+    mode: Option<CaseMode>,
+    transport: Option<Transport>,
+    can_iface: Option<String>,
+    duration_s: Option<f64>,
+    #[serde(default)]
+    set: toml::Table,
+    #[serde(default)]
+    expect: Vec<RawExpect>,
+}
+
+/// The most cases one suite may hold.
+pub const MAX_CASES: usize = 10_000;
+
+fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<Override>) {
+    for (k, v) in t {
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        out.push(Override { key, value: v.clone() });
+    }
+}
+
+fn mode_of(m: Mode) -> CaseMode {
+    match m {
+        Mode::Realtime => CaseMode::Realtime,
+        Mode::Lockstep => CaseMode::Lockstep,
+    }
+}
+
+impl Suite {
+    /// Loads every suite named by `paths` (suites, schedules, or folders of them).
+    pub fn load_all(paths: &[PathBuf]) -> Result<Vec<Suite>, ParamError> {
+        let mut suites = Vec::new();
+        for p in paths {
+            if p.is_dir() {
+                let mut files: Vec<PathBuf> = std::fs::read_dir(p)
+                    .map_err(|e| ParamError { file: p.clone(), line: None, key: String::new(), problem: format!("cannot read the folder: {e}") })?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|f| f.extension().is_some_and(|x| x == "toml"))
+                    .collect();
+                files.sort();
+                for f in files {
+                    suites.push(Suite::load(&f)?);
+                }
+            } else {
+                suites.push(Suite::load(p)?);
+            }
+        }
+        Ok(suites)
+    }
+
+    /// Loads one suite file, or a schedule as a suite of one case.
+    pub fn load(path: &Path) -> Result<Suite, ParamError> {
+        let text = read_file(path)?;
+        let table: toml::Table = parse_toml(path, &text)?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if !table.contains_key("case") {
+            let resolved = Schedule::load(path)?;
+            let case = Case {
+                name: resolved.name.clone(),
+                schedule: path.to_path_buf(),
+                overrides: Vec::new(),
+                mode: mode_of(resolved.run.mode),
+                run: resolved.run.clone(),
+                expectations: resolved.expectations.clone(),
+                resolved,
+            };
+            return Ok(Suite { name: stem, path: path.to_path_buf(), cases: vec![case] });
+        }
+        let raw: RawSuite = parse_toml(path, &text)?;
+        let c = Checker::with_text(path, &text);
+        if raw.case.len() > MAX_CASES {
+            return Err(c.error("case", format!("at most {MAX_CASES} cases, got {}", raw.case.len())));
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut cases: Vec<Case> = Vec::new();
+        for (k, rc) in raw.case.iter().enumerate() {
+            let cc = c.table(&format!("case[{k}]"));
+            if rc.name.is_empty() || !rc.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-') {
+                return Err(cc.error("name", "must be letters, digits, `_` or `-` (it names the case's folder)"));
+            }
+            if cases.iter().any(|o| o.name == rc.name) {
+                return Err(cc.error("name", format!("`{}` names two cases", rc.name)));
+            }
+            let schedule = dir.join(&rc.schedule);
+            let mut overrides = Vec::new();
+            flatten("", &rc.set, &mut overrides);
+            let mode = rc.mode.unwrap_or(CaseMode::Lockstep);
+            let run = RunOptions {
+                mode: if mode == CaseMode::Realtime { Mode::Realtime } else { Mode::Lockstep },
+                transport: rc.transport.unwrap_or_default(),
+                can_iface: rc.can_iface.clone().unwrap_or_else(|| RunOptions::default().can_iface),
+                duration_s: rc.duration_s,
+            };
+            if mode == CaseMode::Simulate && run.transport == Transport::Can {
+                return Err(cc.error("transport", "a simulate case has no link: use mode = \"lockstep\" for CAN"));
+            }
+            let resolved = Schedule::resolve(&schedule, &overrides, Some(run.clone()))?.schedule;
+            let mut expectations = resolved.expectations.clone();
+            expectations.extend(check_all(&cc, "expect", &rc.expect)?);
+            cases.push(Case { name: rc.name.clone(), schedule, overrides, mode, run, expectations, resolved });
+        }
+        Ok(Suite { name: raw.name.unwrap_or(stem), path: path.to_path_buf(), cases })
+    }
+}

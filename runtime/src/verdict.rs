@@ -1,0 +1,133 @@
+//! Verdicts: a run's summary against its schedule's expectations.
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::schedule::Expectation;
+
+/// One expectation judged.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Verdict {
+    /// The expectation's name.
+    pub name: String,
+    /// The figure's dotted path.
+    pub metric: String,
+    /// The figure measured, if the run has it.
+    pub measured: Option<f64>,
+    /// The bound, as people read it (`<= 25`, `<= 1.3 x floor 21.0 = 27.3`).
+    pub bound: String,
+    /// It holds.
+    pub pass: bool,
+    /// Why it failed, when it did.
+    pub failure: Option<String>,
+    /// Why it must hold.
+    pub why: Option<String>,
+}
+
+/// The number at dotted `path` of a summary (`true`/`false` read as 1/0).
+pub fn figure(summary: &Value, path: &str) -> Option<f64> {
+    let mut v = summary;
+    for part in path.split('.') {
+        v = v.get(part)?;
+    }
+    match v {
+        Value::Bool(b) => Some(*b as u8 as f64),
+        other => other.as_f64(),
+    }
+}
+
+/// Judges every expectation on `summary`, with `baseline` for `max_vs_baseline`.
+pub fn judge(expectations: &[Expectation], summary: &Value, baseline: Option<&Value>) -> Vec<Verdict> {
+    expectations.iter().map(|e| judge_one(e, summary, baseline)).collect()
+}
+
+#[derive(Default)]
+struct Judged {
+    bounds: Vec<String>,
+    failures: Vec<String>,
+}
+
+impl Judged {
+    fn check(&mut self, measured: f64, ok: bool, bound: String) {
+        if !ok {
+            self.failures.push(format!("{} is not {bound}", shown(Some(measured))));
+        }
+        self.bounds.push(bound);
+    }
+
+    fn cannot(&mut self, bound: String, why: &str) {
+        self.bounds.push(bound);
+        self.failures.push(why.to_string());
+    }
+}
+
+fn judge_one(e: &Expectation, summary: &Value, baseline: Option<&Value>) -> Verdict {
+    let measured = figure(summary, &e.metric);
+    let mut j = Judged::default();
+    match measured {
+        Some(m) => {
+            if let Some(max) = e.max {
+                j.check(m, m <= max, format!("<= {max}"));
+            }
+            if let Some(min) = e.min {
+                j.check(m, m >= min, format!(">= {min}"));
+            }
+            if let Some(r) = e.max_vs_baseline {
+                match baseline.and_then(|b| figure(b, &e.metric)) {
+                    Some(b) => j.check(m, m <= r * b, format!("<= {r} x baseline {b:.4} = {:.4}", r * b)),
+                    None => j.cannot(format!("<= {r} x baseline"), "no baseline figure to compare with (run with --baseline DIR)"),
+                }
+            }
+            if let Some(r) = e.max_vs_floor {
+                let quantile = e.metric.rsplit('.').next().unwrap_or("p99");
+                match figure(summary, &format!("floor.wake_latency_us.{quantile}")) {
+                    Some(f) => j.check(m, m <= r * f, format!("<= {r} x floor {f:.1} = {:.1}", r * f)),
+                    None => j.cannot(format!("<= {r} x floor"), "the run measured no floor (a realtime run with [realtime] floor_s > 0 does)"),
+                }
+            }
+        }
+        None => j.failures.push(format!("{} is not in this run's summary", e.metric)),
+    }
+    Verdict {
+        name: e.name.clone(),
+        metric: e.metric.clone(),
+        measured,
+        bound: if j.bounds.is_empty() { "-".into() } else { j.bounds.join(", ") },
+        pass: j.failures.is_empty(),
+        failure: (!j.failures.is_empty()).then(|| j.failures.join("; ")),
+        why: e.why.clone(),
+    }
+}
+
+fn shown(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.6}").trim_end_matches('0').trim_end_matches('.').to_string()).unwrap_or_else(|| "nothing".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn expect(metric: &str) -> Expectation {
+        Expectation { name: metric.into(), metric: metric.into(), max: None, min: None, max_vs_baseline: None, max_vs_floor: None, why: None }
+    }
+
+    #[test]
+    fn bounds_hold_or_fail_with_their_reason() {
+        let s: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 30.0}, "deadline_misses": 0}, "floor": {"wake_latency_us": {"p99": 25.0}}, "degraded": true});
+        let v = judge(&[Expectation { max: Some(0.0), ..expect("timing.deadline_misses") }], &s, None);
+        assert!(v[0].pass);
+        let v = judge(&[Expectation { max_vs_floor: Some(1.3), ..expect("timing.wake_latency_us.p99") }], &s, None);
+        assert!(v[0].pass, "30 <= 1.3 x 25: {v:?}");
+        let v = judge(&[Expectation { max_vs_floor: Some(1.1), ..expect("timing.wake_latency_us.p99") }], &s, None);
+        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("27.5"), "{v:?}");
+        let v = judge(&[Expectation { min: Some(1.0), ..expect("degraded") }], &s, None);
+        assert!(v[0].pass);
+        let v = judge(&[Expectation { max: Some(1.0), ..expect("ride.body_accel_wk_rms_mps2") }], &s, None);
+        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("not in this run's summary"));
+        let b: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 20.0}}});
+        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Some(&b));
+        assert!(!v[0].pass, "30 > 1.4 x 20");
+        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, None);
+        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("no baseline"));
+    }
+}
