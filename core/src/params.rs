@@ -94,6 +94,17 @@ pub fn one_line(text: &str) -> String {
     }
 }
 
+/// A number as an error message shows it: plainly, or in exponent form when
+/// plain digits would run long (`1e-300`, not three hundred zeros).
+pub fn number(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
 /// A value as an error message echoes it: at most 80 characters.
 pub fn echo(value: &str) -> String {
     if value.chars().count() > MAX_ECHO_CHARS {
@@ -190,7 +201,7 @@ impl<'a> Checker<'a> {
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must be a finite number, got {}", echo(&v.to_string()))))
+            Err(self.error(key, format!("must be a finite number, got {}", number(v))))
         }
     }
 
@@ -200,7 +211,7 @@ impl<'a> Checker<'a> {
         if v > 0.0 {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must be greater than zero, got {}", echo(&v.to_string()))))
+            Err(self.error(key, format!("must be greater than zero, got {}", number(v))))
         }
     }
 
@@ -210,7 +221,7 @@ impl<'a> Checker<'a> {
         if v >= 0.0 {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must not be negative, got {}", echo(&v.to_string()))))
+            Err(self.error(key, format!("must not be negative, got {}", number(v))))
         }
     }
 
@@ -229,7 +240,7 @@ impl<'a> Checker<'a> {
         if (lo..=hi).contains(&v) {
             Ok(v)
         } else {
-            Err(self.error(key, format!("must lie in [{lo}, {hi}], got {}", echo(&v.to_string()))))
+            Err(self.error(key, format!("must lie in [{lo}, {hi}], got {}", number(v))))
         }
     }
 }

@@ -78,6 +78,8 @@ impl ControlMsg {
     pub const START: u32 = 1;
     /// Stop now.
     pub const STOP: u32 = 2;
+    /// The supervisor is alive (sent every 20 ms while the run goes on, with the time base).
+    pub const ALIVE: u32 = 3;
 }
 
 /// What a node tells the supervisor.

@@ -89,15 +89,17 @@ impl MrParams {
         let _ = (&raw.name, &raw.source);
         let c = Checker::with_text(path, text);
         let p = MrParams {
-            a: c.positive("a", raw.a)?,
-            beta_per_m2: c.finite("beta_per_m2", raw.beta_per_m2)?,
-            gamma_per_m2: c.non_negative("gamma_per_m2", raw.gamma_per_m2)?,
+            // Ranges that hold every published Spencer fit with margin (Table 1: a 31,
+            // beta and gamma ~3e6 1/m^2; Spencer 1997: k0 4.7e3 N/m, eta 190 1/s).
+            a: c.within("a", raw.a, 1e-3, 1e4)?,
+            beta_per_m2: c.within("beta_per_m2", raw.beta_per_m2, -1e10, 1e10)?,
+            gamma_per_m2: c.within("gamma_per_m2", raw.gamma_per_m2, 0.0, 1e10)?,
             n: c.within("n", raw.n, 1.0, 10.0)?,
-            k0_n_per_m: c.non_negative("k0_n_per_m", raw.k0_n_per_m)?,
-            k1_n_per_m: c.non_negative("k1_n_per_m", raw.k1_n_per_m)?,
-            x0_m: c.finite("x0_m", raw.x0_m)?,
-            eta_per_s: c.positive("eta_per_s", raw.eta_per_s)?,
-            current_max_a: c.positive("current_max_a", raw.current_max_a)?,
+            k0_n_per_m: c.within("k0_n_per_m", raw.k0_n_per_m, 0.0, 1e7)?,
+            k1_n_per_m: c.within("k1_n_per_m", raw.k1_n_per_m, 0.0, 1e7)?,
+            x0_m: c.within("x0_m", raw.x0_m, -1.0, 1.0)?,
+            eta_per_s: c.within("eta_per_s", raw.eta_per_s, 1.0, 1e5)?,
+            current_max_a: c.within("current_max_a", raw.current_max_a, 0.01, 20.0)?,
             alpha_n_per_m: Poly::from_param(&c, "alpha_n_per_m", &raw.alpha_n_per_m)?,
             c0_ns_per_m: Poly::from_param(&c, "c0_ns_per_m", &raw.c0_ns_per_m)?,
             c1_ns_per_m: Poly::from_param(&c, "c1_ns_per_m", &raw.c1_ns_per_m)?,

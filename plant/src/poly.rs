@@ -28,7 +28,7 @@ impl Poly {
         }
         let mut p = Poly { coeffs: [0.0; MAX_COEFFS], len: coeffs.len() };
         for (i, &c) in coeffs.iter().enumerate() {
-            p.coeffs[i] = check.finite(&format!("{key}[{i}]"), c)?;
+            p.coeffs[i] = check.within(&format!("{key}[{i}]"), c, -1e9, 1e9)?;
         }
         Ok(p)
     }

@@ -143,9 +143,10 @@ impl SensorParams {
                 c.error(&format!("channel.{name}"), format!("unknown channel; known: {}", names.join(", ")))
             })?;
             p.channels[id as usize] = ChannelSpec {
-                noise_std: t.non_negative("noise_std", ch.noise_std)?,
-                bias: t.finite("bias", ch.bias)?,
-                lsb: t.non_negative("lsb", ch.lsb)?,
+                // Far beyond any channel's range (an accelerometer's 10 g is 98 m/s^2).
+                noise_std: t.within("noise_std", ch.noise_std, 0.0, 1e3)?,
+                bias: t.within("bias", ch.bias, -1e3, 1e3)?,
+                lsb: t.within("lsb", ch.lsb, 0.0, 1e2)?,
             };
         }
         if raw.fault.len() > MAX_FAULTS {

@@ -107,23 +107,22 @@ struct RawAxle {
 
 impl RawAxle {
     fn check(&self, c: &Checker<'_>) -> Result<AxleParams, ParamError> {
+        // Road vehicles from a small car to a heavy bus. The stiffest corner these
+        // allow (1e9 N/m on 5 kg) still integrates stably at the 0.1 ms substep.
         Ok(AxleParams {
-            track_m: c.positive("track_m", self.track_m)?,
-            unsprung_mass_kg: c.positive("unsprung_mass_kg", self.unsprung_mass_kg)?,
-            spring_rate_n_per_m: c.positive("spring_rate_n_per_m", self.spring_rate_n_per_m)?,
-            anti_roll_bar_rate_n_per_m: c
-                .non_negative("anti_roll_bar_rate_n_per_m", self.anti_roll_bar_rate_n_per_m)?,
-            tyre_stiffness_n_per_m: c.positive("tyre_stiffness_n_per_m", self.tyre_stiffness_n_per_m)?,
-            tyre_damping_ns_per_m: c.non_negative("tyre_damping_ns_per_m", self.tyre_damping_ns_per_m)?,
-            jounce_travel_m: c.positive("jounce_travel_m", self.jounce_travel_m)?,
-            rebound_travel_m: c.positive("rebound_travel_m", self.rebound_travel_m)?,
-            bump_stop_rate_n_per_m: c.non_negative("bump_stop_rate_n_per_m", self.bump_stop_rate_n_per_m)?,
-            cornering_stiffness_n_per_rad: c
-                .positive("cornering_stiffness_n_per_rad", self.cornering_stiffness_n_per_rad)?,
+            track_m: c.within("track_m", self.track_m, 0.5, 3.0)?,
+            unsprung_mass_kg: c.within("unsprung_mass_kg", self.unsprung_mass_kg, 5.0, 2000.0)?,
+            spring_rate_n_per_m: c.within("spring_rate_n_per_m", self.spring_rate_n_per_m, 1e3, 1e7)?,
+            anti_roll_bar_rate_n_per_m: c.within("anti_roll_bar_rate_n_per_m", self.anti_roll_bar_rate_n_per_m, 0.0, 1e7)?,
+            tyre_stiffness_n_per_m: c.within("tyre_stiffness_n_per_m", self.tyre_stiffness_n_per_m, 1e4, 1e8)?,
+            tyre_damping_ns_per_m: c.within("tyre_damping_ns_per_m", self.tyre_damping_ns_per_m, 0.0, 1e5)?,
+            jounce_travel_m: c.within("jounce_travel_m", self.jounce_travel_m, 0.005, 0.5)?,
+            rebound_travel_m: c.within("rebound_travel_m", self.rebound_travel_m, 0.005, 0.5)?,
+            bump_stop_rate_n_per_m: c.within("bump_stop_rate_n_per_m", self.bump_stop_rate_n_per_m, 0.0, 1e9)?,
+            cornering_stiffness_n_per_rad: c.within("cornering_stiffness_n_per_rad", self.cornering_stiffness_n_per_rad, 1e3, 1e7)?,
             passive_damper: PassiveDamper {
-                compression_ns_per_m: c
-                    .non_negative("passive_compression_ns_per_m", self.passive_compression_ns_per_m)?,
-                rebound_ns_per_m: c.non_negative("passive_rebound_ns_per_m", self.passive_rebound_ns_per_m)?,
+                compression_ns_per_m: c.within("passive_compression_ns_per_m", self.passive_compression_ns_per_m, 0.0, 1e6)?,
+                rebound_ns_per_m: c.within("passive_rebound_ns_per_m", self.passive_rebound_ns_per_m, 0.0, 1e6)?,
             },
         })
     }
@@ -144,14 +143,14 @@ impl VehicleParams {
         let b = c.table("body");
         let r = &raw.body;
         let p = VehicleParams {
-            sprung_mass_kg: b.positive("sprung_mass_kg", r.sprung_mass_kg)?,
-            roll_inertia_kg_m2: b.positive("roll_inertia_kg_m2", r.roll_inertia_kg_m2)?,
-            pitch_inertia_kg_m2: b.positive("pitch_inertia_kg_m2", r.pitch_inertia_kg_m2)?,
-            yaw_inertia_kg_m2: b.positive("yaw_inertia_kg_m2", r.yaw_inertia_kg_m2)?,
-            cg_to_front_axle_m: b.positive("cg_to_front_axle_m", r.cg_to_front_axle_m)?,
-            cg_to_rear_axle_m: b.positive("cg_to_rear_axle_m", r.cg_to_rear_axle_m)?,
-            cg_height_m: b.positive("cg_height_m", r.cg_height_m)?,
-            roll_axis_height_m: b.non_negative("roll_axis_height_m", r.roll_axis_height_m)?,
+            sprung_mass_kg: b.within("sprung_mass_kg", r.sprung_mass_kg, 100.0, 50_000.0)?,
+            roll_inertia_kg_m2: b.within("roll_inertia_kg_m2", r.roll_inertia_kg_m2, 10.0, 1e6)?,
+            pitch_inertia_kg_m2: b.within("pitch_inertia_kg_m2", r.pitch_inertia_kg_m2, 10.0, 1e6)?,
+            yaw_inertia_kg_m2: b.within("yaw_inertia_kg_m2", r.yaw_inertia_kg_m2, 10.0, 1e6)?,
+            cg_to_front_axle_m: b.within("cg_to_front_axle_m", r.cg_to_front_axle_m, 0.2, 10.0)?,
+            cg_to_rear_axle_m: b.within("cg_to_rear_axle_m", r.cg_to_rear_axle_m, 0.2, 10.0)?,
+            cg_height_m: b.within("cg_height_m", r.cg_height_m, 0.1, 3.0)?,
+            roll_axis_height_m: b.within("roll_axis_height_m", r.roll_axis_height_m, 0.0, 3.0)?,
             front: raw.front.check(&c.table("front"))?,
             rear: raw.rear.check(&c.table("rear"))?,
         };

@@ -76,8 +76,16 @@ pub enum RunError {
     /// The supervisor stopped the run before it started.
     #[error("stopped by the supervisor before the start")]
     StoppedBeforeStart,
+    /// Another run holds the output folder.
+    #[error("{}: in use by run {pid} (skyloop run's pid); give another --out", path.display())]
+    OutInUse {
+        /// The folder.
+        path: PathBuf,
+        /// The pid written in its lock file.
+        pid: String,
+    },
     /// The plant ended without writing its result.
-    #[error("the plant process ended ({status}) without results in {path}")]
+    #[error("the plant process ended ({status}) without results in {}; summary.json says what is known", path.display())]
     NoPlantResult {
         /// Its exit status.
         status: String,

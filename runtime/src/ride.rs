@@ -6,7 +6,7 @@ use skyloop_plant::comfort::wk_weighted_rms;
 use crate::closed_loop::Trace;
 
 /// The `ride` block of `summary.json`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct Ride {
     /// ISO 2631-1 Wk-weighted RMS of the body's vertical acceleration at the CG (m/s^2).
     pub body_accel_wk_rms_mps2: f64,

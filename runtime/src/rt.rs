@@ -140,6 +140,29 @@ pub fn wake_floor(period_ns: u64, priority: u8, cpu: Option<usize>, duration_s: 
     .unwrap_or_default()
 }
 
+static PARENT: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+/// Makes the kernel send SIGTERM to this process when its parent (the
+/// supervisor) dies, so that no node outlives its run; if the parent is already
+/// gone, asks for the stop at once.
+pub fn die_with_parent() {
+    // SAFETY: plain system calls with constant arguments.
+    unsafe {
+        PARENT.store(libc::getppid(), Ordering::Relaxed);
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+        if libc::getppid() != PARENT.load(Ordering::Relaxed) {
+            STOP.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Whether the parent noted by [`die_with_parent`] has died (not for the hot loop: a system call).
+pub fn parent_gone() -> bool {
+    let p = PARENT.load(Ordering::Relaxed);
+    // SAFETY: getppid has no preconditions.
+    p != 0 && unsafe { libc::getppid() } != p
+}
+
 static STOP: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_signal(_: libc::c_int) {

@@ -71,6 +71,10 @@ pub struct RunSummary {
     pub degraded: bool,
     /// Why.
     pub degraded_reasons: Vec<String>,
+    /// A signal (Ctrl-C, SIGTERM) stopped the run before its end.
+    pub interrupted: bool,
+    /// The plant's state went non-finite: the cycle and the field.
+    pub non_finite: Option<String>,
     /// Events, in cycle order.
     pub events: Vec<Event>,
     /// How each process ended.
@@ -223,6 +227,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let kind = schedule.controller;
     let out = req.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
     std::fs::create_dir_all(&out).map_err(RunError::io(&out, "create"))?;
+    let _lock = lock_out(&out)?;
     for stale in ["plant.json", "controller.json", "summary.json"] {
         let _ = std::fs::remove_file(out.join(stale));
     }
@@ -242,8 +247,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     crate::rt::handle_stop_signals();
     let mut plant = spawn("plant-node", &resolved_path, &run_id, &out)?;
     let mut controller = if kind != ControllerKind::Passive { Some(spawn("controller-node", &resolved_path, &run_id, &out)?) } else { None };
-    std::fs::write(out.join("pids.json"), serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}).to_string())
-        .map_err(RunError::io(out.join("pids.json"), "write"))?;
+    crate::node::write_result(&out.join("pids.json"), &serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}))?;
 
     // Both ready, then a common start 100 ms ahead.
     let mut ready = [false, controller.is_none()];
@@ -280,12 +284,21 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let planned = schedule.cycles();
     let mut processes = Processes::default();
     let mut stop_sent = false;
+    let mut last_plant_cycle = 0;
     let plant_end = loop {
         if crate::rt::stop_requested() && !stop_sent {
             stop_sent = true;
             let _ = send(&ports.control, ControlMsg { command: ControlMsg::STOP, reserved: 0, start_ns: 0 });
         }
+        if !stop_sent {
+            // The nodes take a silent supervisor for dead.
+            // With the time base, for a node that looks after START was overtaken.
+            let _ = send(&ports.control, ControlMsg { command: ControlMsg::ALIVE, reserved: 0, start_ns });
+        }
         if let Some(h) = latest(&ports.heartbeat) {
+            if h.node == HeartbeatMsg::PLANT {
+                last_plant_cycle = h.cycle;
+            }
             if live && h.node == HeartbeatMsg::PLANT {
                 eprint!(
                     "\r  cycle {:>8}/{planned}  p99 wake {:>7.1} us  misses {:>5}",
@@ -320,16 +333,48 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     processes.plant = Some(plant_end.clone());
     let plant_result: Option<PlantResult> = read_json(&out.join("plant.json"));
     let controller_result: Option<ControllerResult> = read_json(&out.join("controller.json"));
-    let Some(p) = plant_result else {
-        return Err(RunError::NoPlantResult { status: plant_end.status, path: out.join("plant.json") });
-    };
+    let missing = plant_result.is_none();
+    // A plant that died wrote nothing: the summary still says what is known.
+    let p = plant_result.unwrap_or_else(|| PlantResult {
+        cycles: last_plant_cycle,
+        cycles_planned: planned,
+        controller: kind.name().into(),
+        stopped_early: Some(format!("the plant process ended ({}) without results", plant_end.status)),
+        ..PlantResult::default()
+    });
     let mut summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
     summary.floor = floor;
+    summary.interrupted = crate::rt::stop_requested();
+    if missing {
+        summary.degraded = true;
+        summary.degraded_reasons.push(format!("plant process ended: {}; recording readable up to its last chunk (skyloop mcap-recover)", plant_end.status));
+    }
     crate::node::write_result(&out.join("summary.json"), &summary)?;
+    if missing {
+        return Err(RunError::NoPlantResult { status: plant_end.status, path: out.join("plant.json") });
+    }
     if !plant_end.success {
         return Err(RunError::PlantFailed { status: plant_end.status });
     }
     Ok((summary, out))
+}
+
+/// Takes the output folder for this run: an exclusive `flock` on `DIR/.lock`,
+/// held until the returned file is dropped (or the process dies), with this
+/// process's pid inside for the run that finds it taken.
+fn lock_out(out: &Path) -> Result<std::fs::File> {
+    use std::io::{Read, Seek, Write};
+    use std::os::fd::AsRawFd;
+    let path = out.join(".lock");
+    let mut f = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(RunError::io(&path, "create"))?;
+    // SAFETY: flock on a file descriptor this function owns.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut pid = String::new();
+        let _ = f.read_to_string(&mut pid);
+        return Err(RunError::OutInUse { path: out.to_path_buf(), pid: pid.trim().to_string() });
+    }
+    f.set_len(0).and_then(|_| f.rewind()).and_then(|_| write!(f, "{}", std::process::id())).map_err(RunError::io(&path, "write"))?;
+    Ok(f)
 }
 
 fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult, c: Option<ControllerResult>, processes: Processes) -> RunSummary {
@@ -385,6 +430,8 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
         recording: Recording { file: "run.mcap".into(), records: p.records_written, dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
+        interrupted: false,
+        non_finite: p.non_finite.clone(),
         events: p.events.clone(),
         processes,
         transport: run.transport,

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 use clap::Args;
-use commands::{bench, compare, damper_bench, road, run, simulate, test, train};
+use commands::{bench, compare, damper_bench, mcap_recover, road, run, simulate, test, train};
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
 
@@ -50,6 +50,8 @@ enum Command {
     PlantNode(NodeCli),
     /// The controller process of a run (started by `run`, or alone on a bench with --standalone).
     ControllerNode(NodeCli),
+    /// Rewrite a killed run's MCAP recording, cut at its last chunk, as a whole indexed file.
+    McapRecover(mcap_recover::RecoverArgs),
     /// Benchmarks, each beside a baseline measured in the same call.
     Bench(bench::BenchArgs),
     /// The echo side of `bench` (internal).
@@ -83,8 +85,14 @@ impl NodeCli {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Command::Test(a) = &cli.command {
-        return match test::run(a) {
+    let coded = match &cli.command {
+        Command::Test(a) => Some(test::run(a)),
+        Command::Run(a) => Some(run::run(a)),
+        Command::Simulate(a) => Some(simulate::run(a)),
+        _ => None,
+    };
+    if let Some(result) = coded {
+        return match result {
             Ok(code) => code,
             Err(e) => {
                 eprintln!("skyloop: error: {e:#}");
@@ -95,15 +103,14 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::DamperBench(a) => damper_bench::run(a),
         Command::Road(a) => road::run(a),
-        Command::Simulate(a) => simulate::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Train(a) => train::run(a),
-        Command::Run(a) => run::run(a),
         Command::PlantNode(a) => node::plant::run(&a.node_args()).map_err(Into::into),
         Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),
+        Command::McapRecover(a) => mcap_recover::run(a),
         Command::BenchEcho(a) => bench::echo(a),
-        Command::Test(_) => unreachable!("handled above"),
+        Command::Test(_) | Command::Run(_) | Command::Simulate(_) => unreachable!("handled above"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -95,7 +95,7 @@ fn bad_parameter_file_names_file_and_key() {
     let o = skyloop(&["damper-bench", "--params", bad.to_str().unwrap(), "--csv", csv.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
-    assert!(e.contains("bad_damper.toml:") && e.contains(": key `current_max_a`: must be greater than zero"), "{e}");
+    assert!(e.contains("bad_damper.toml:") && e.contains(": key `current_max_a`: must lie in [0.01, 20], got -1"), "{e}");
     assert_eq!(e.lines().count(), 1, "one clear error: {e}");
 }
 
@@ -103,16 +103,23 @@ fn bad_parameter_file_names_file_and_key() {
 fn bad_arguments_are_refused() {
     let csv = scratch("x.csv");
     let csv = csv.to_str().unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let table1 = params("mr_damper_paper_table1.toml");
+    let cases: [(&[&str], &str); 10] = [
         (&["road", "--class", "Z", "--speed-kmh", "80", "--duration-s", "1", "--csv", csv], "--class"),
         (&["road", "--class", "B", "--speed-kmh", "-80", "--duration-s", "1", "--csv", csv], "--speed-kmh"),
         (&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "NaN", "--csv", csv], "--duration-s"),
         (&["damper-bench", "--params", "/nonexistent.toml", "--csv", csv], "/nonexistent.toml"),
-        (&["damper-bench", "--params", &params("mr_damper_paper_table1.toml"), "--current-a", "3", "--csv", csv], "--current-a"),
+        (&["damper-bench", "--params", &table1, "--current-a", "3", "--csv", csv], "--current-a"),
+        // Numbers that made commands run without end or panic: refused in one line.
+        (&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "1e308", "--csv", csv], "--duration-s: must lie in [0.001, 3600]"),
+        (&["road", "--class", "B", "--speed-kmh", "1e308", "--duration-s", "1", "--csv", csv], "--speed-kmh: must lie in [0.1, 216]"),
+        (&["damper-bench", "--params", &table1, "--cycles", "1e300", "--csv", csv], "--cycles: must lie in [0.01, 1000]"),
+        (&["damper-bench", "--params", &table1, "--frequency-hz", "1e-6", "--plot", csv], "--frequency-hz: must lie in [0.01, 100]"),
+        (&["bench", "--wake-cycles", "0"], "--wake-cycles"),
     ];
     for (args, names) in cases {
         let o = skyloop(args);
-        assert!(!o.status.success(), "{args:?} should fail");
+        assert_eq!(o.status.code(), Some(2), "{args:?} should fail with exit 2");
         assert!(stderr(&o).contains(names), "{args:?}: {}", stderr(&o));
     }
     let o = skyloop(&["road", "--class", "B"]);

@@ -34,8 +34,13 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
     };
     let mut current_a = [plant.passive_current_a(); 4];
     let mut failsafe_cycles = 0;
+    let mut non_finite = None;
     for k in 0..schedule.cycles() {
         let frame = plant.step(current_a);
+        if let Some((field, value)) = plant.non_finite_field() {
+            non_finite = Some((k, field, value));
+            break;
+        }
         if let Some(c) = ctl.as_deref_mut() {
             let cmd = if schedule.ideal_sensors {
                 c.step_ideal(&plant.ideal_estimate())
@@ -48,5 +53,6 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
     }
     let mut trace = plant.finish().trace;
     trace.failsafe_cycles = failsafe_cycles;
+    trace.non_finite = non_finite;
     trace
 }

@@ -64,6 +64,20 @@ impl PlantTask {
         self.sensors.sample(&self.state, input.steer_angle_rad, input.speed_mps)
     }
 
+    /// Whether the state after the last step is finite (a non-finite one ends the run).
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        let s = &self.state;
+        s.heave_m.is_finite() && s.pitch_rad.is_finite() && s.roll_rad.is_finite() && s.out.heave_accel_mps2.is_finite() && s.wheel_m.iter().all(|w| w.is_finite())
+    }
+
+    /// The state after the last step, named for a person: the first non-finite field.
+    pub fn non_finite_field(&self) -> Option<(&'static str, f64)> {
+        let s = &self.state;
+        let fields = [("heave_m", s.heave_m), ("pitch_rad", s.pitch_rad), ("roll_rad", s.roll_rad), ("heave_accel_mps2", s.out.heave_accel_mps2)];
+        fields.into_iter().chain(s.wheel_m.iter().map(|w| ("wheel_m", *w))).find(|(_, v)| !v.is_finite())
+    }
+
     /// The state after the last step.
     pub fn state(&self) -> &State {
         &self.state

@@ -25,6 +25,8 @@ pub struct Trace {
     pub current_a: Vec<[f64; 4]>,
     /// Cycles with the fail-safe engaged.
     pub failsafe_cycles: u64,
+    /// Where the state went non-finite and the run stopped: cycle, field, value.
+    pub non_finite: Option<(u64, &'static str, f64)>,
 }
 
 impl Trace {
@@ -41,6 +43,7 @@ impl Trace {
             deflection_m: Vec::with_capacity(n),
             current_a: Vec::with_capacity(n),
             failsafe_cycles: 0,
+            non_finite: None,
         }
     }
 

@@ -12,8 +12,8 @@ use skyloop_controller::failsafe::ControllerInput;
 use skyloop_core::channel::SensorFrame;
 use skyloop_core::failsafe::wire_number;
 use skyloop_io::can::e2e::LinkCounters;
-use skyloop_io::messages::{CommandMsg, ControlMsg, HeartbeatMsg, SensorMsg};
-use skyloop_io::shm::{latest, ControllerPorts, Link};
+use skyloop_io::messages::{CommandMsg, HeartbeatMsg, SensorMsg};
+use skyloop_io::shm::{ControllerPorts, Link};
 
 use super::bus::ControllerCan;
 use super::link::{ControllerLink, ShmController};
@@ -149,6 +149,7 @@ struct ControllerNode<'a> {
     activations: u64,
     commands: u64,
     send_failures: u64,
+    watch: super::watch::SupervisorWatch<'a>,
     /// The period index since the start, skipped wake-ups counted: what
     /// `[[inject]]` cycles and a command's `task_cycle` mean.
     task_cycle: u64,
@@ -163,6 +164,9 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
     rt::handle_stop_signals();
+    if !args.standalone {
+        rt::die_with_parent();
+    }
     let link = Link::open(&args.run_id, "skyloop-controller")?;
     let ports = link.controller_ports()?;
     let run = &schedule.run;
@@ -198,6 +202,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         send_failures: 0,
         task_cycle: 0,
         skipped_periods: 0,
+        watch: super::watch::SupervisorWatch::new(&ports.control, args.standalone),
     };
     let ratio = schedule.realtime.ratio();
     let mut clock = Clock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
@@ -234,6 +239,7 @@ impl ControllerNode<'_> {
     /// The loop: until the supervisor or a signal stops it.
     fn run_loop<P: ControllerPacing, L: ControllerLink>(&mut self, pacing: &mut P, link: &mut L) {
         alloc_count::watch();
+        self.watch.reset();
         let mut newest: Option<(SensorMsg, bool)> = None;
         while !rt::stop_requested() && !self.supervisor_stopped() {
             let Some(wake) = pacing.next(self, link, &mut newest) else {
@@ -302,6 +308,6 @@ impl ControllerNode<'_> {
 
     #[inline]
     fn supervisor_stopped(&self) -> bool {
-        alloc_count::in_transport(|| latest(&self.ports.control)).is_some_and(|c| c.command == ControlMsg::STOP)
+        self.watch.check().is_some()
     }
 }

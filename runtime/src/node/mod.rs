@@ -6,6 +6,7 @@ pub mod controller;
 pub mod link;
 pub mod pacing;
 pub mod plant;
+pub mod watch;
 
 use std::path::{Path, PathBuf};
 
@@ -75,7 +76,8 @@ pub fn wait_for_start(
         heartbeat(beat, node, HeartbeatMsg::READY, 0, 0.0, 0);
         if let Some(c) = skyloop_io::shm::latest(control) {
             match c.command {
-                ControlMsg::START => return Ok(Some(c.start_ns)),
+                // ALIVE follows START with the same time base: either starts the node.
+                ControlMsg::START | ControlMsg::ALIVE => return Ok(Some(c.start_ns)),
                 ControlMsg::STOP => return Ok(None),
                 _ => {}
             }

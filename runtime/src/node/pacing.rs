@@ -25,6 +25,10 @@ pub enum StopReason {
     Overruns(u32),
     /// The recorder failed: the run stops rather than lose what it would record.
     Recorder,
+    /// The supervisor died (its parent-death signal, or no sign of life for 250 ms).
+    SupervisorDied,
+    /// The plant's state went non-finite at this cycle.
+    NonFinite(u64),
 }
 
 impl StopReason {
@@ -35,6 +39,8 @@ impl StopReason {
             StopReason::Supervisor => "stopped by the supervisor".into(),
             StopReason::Overruns(n) => format!("{n} consecutive overruns (overrun = \"stop\")"),
             StopReason::Recorder => "the recording failed".into(),
+            StopReason::SupervisorDied => "the supervisor died: the node stopped on its own".into(),
+            StopReason::NonFinite(k) => format!("the plant's state went non-finite at cycle {k}"),
         }
     }
 }

@@ -12,14 +12,15 @@ use crate::error::{Result, RunError};
 use serde::{Deserialize, Serialize};
 use skyloop_core::channel::SensorFrame;
 use skyloop_io::can::e2e::LinkCounters;
-use skyloop_io::messages::{CommandMsg, ControlMsg, HeartbeatMsg, SensorMsg};
+use skyloop_io::messages::{CommandMsg, HeartbeatMsg, SensorMsg};
 use skyloop_io::record::{CycleRecord, Recorder, SensorFrameMsg, TakeUp as TakeUpRecord};
 use skyloop_io::topics::us;
-use skyloop_io::shm::{latest, Link, PlantPorts};
+use skyloop_io::shm::{Link, PlantPorts};
 
 use super::bus::PlantCan;
 use super::link::{PlantLink, ShmPlant};
 use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LOCKSTEP_SILENT_WAIT_NS, LOCKSTEP_TIMEOUT_NS};
+use super::watch::SupervisorWatch;
 use super::{write_result, Event, NodeArgs};
 use crate::alloc_count;
 use crate::closed_loop::{Applied, CommandSlot, PlantTask, SlotEvent, TakeUp};
@@ -29,7 +30,7 @@ use crate::schedule::{ControllerKind, Delay, Mode, Schedule, Transport};
 use crate::timing::{Hist, Stats};
 
 /// What the plant node leaves in `plant.json`.
-#[derive(Debug, Serialize, Deserialize, Clone)]
+#[derive(Debug, Serialize, Deserialize, Clone, Default)]
 pub struct PlantResult {
     /// Cycles run.
     pub cycles: u64,
@@ -79,6 +80,8 @@ pub struct PlantResult {
     pub notes: Vec<String>,
     /// Why the run ended early, if it did.
     pub stopped_early: Option<String>,
+    /// The cycle and the state that went non-finite, if one did.
+    pub non_finite: Option<String>,
     /// Wall time of the loop (s).
     pub loop_wall_s: f64,
     /// The CAN link's receive counters, with `transport = "can"`.
@@ -128,6 +131,7 @@ struct PlantNode<'a> {
     bad_seen: u64,
     figures: Figures,
     events: Vec<(u64, f64, Happening)>,
+    watch: SupervisorWatch<'a>,
 }
 
 /// Runs the plant node.
@@ -142,6 +146,9 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     }
     std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
     rt::handle_stop_signals();
+    if !args.standalone {
+        rt::die_with_parent();
+    }
     let link = Link::open(&args.run_id, "skyloop-plant")?;
     let ports = link.plant_ports()?;
     let run = &schedule.run;
@@ -159,7 +166,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let cycles = schedule.cycles();
     let recorder = Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(RECORD_QUEUE), &schedule.name, schedule.realtime.logger_period_ns)
 ?;
-    let mut node = PlantNode::new(&schedule, &ports, kind, recorder);
+    let mut node = PlantNode::new(&schedule, &ports, kind, recorder, args.standalone);
 
     let start_ns = if args.standalone {
         now_ns() + 10_000_000
@@ -197,7 +204,7 @@ fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
 }
 
 impl<'a> PlantNode<'a> {
-    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder) -> Self {
+    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, standalone: bool) -> Self {
         let rt = &schedule.realtime;
         let task = PlantTask::new(schedule, kind);
         let slot = CommandSlot::new(
@@ -219,17 +226,19 @@ impl<'a> PlantNode<'a> {
             bad_seen: 0,
             figures: Figures::default(),
             events: Vec::with_capacity(MAX_EVENTS),
+            watch: SupervisorWatch::new(&ports.control, standalone),
         }
     }
 
     /// The loop: cycles until `cycles`, a stop, or the overrun policy ends it.
     fn run_loop<P: PlantPacing, L: PlantLink>(&mut self, pacing: &mut P, link: &mut L, cycles: u64) -> (u64, Option<StopReason>, u64) {
         alloc_count::watch();
+        self.watch.reset();
         let mut k = 0;
         let mut stopped = None;
         while k < cycles {
             if rt::stop_requested() {
-                stopped = Some(StopReason::Signal);
+                stopped = Some(if rt::parent_gone() { StopReason::SupervisorDied } else { StopReason::Signal });
                 break;
             }
             if self.recorder.failed() {
@@ -248,6 +257,15 @@ impl<'a> PlantNode<'a> {
                 }
             }
             let frame = self.task.step(self.applied.current_a);
+            if !self.task.is_finite() {
+                // Nothing after a NaN means anything: stop at once, the bad cycle recorded.
+                let mut rec = rec;
+                self.fill_record(&mut rec, &frame, 0);
+                pacing.record(&self.recorder, rec);
+                stopped = Some(StopReason::NonFinite(k));
+                k += 1;
+                break;
+            }
             let exec_ns = self.publish(k, &frame, link, woke);
             self.figures.wake.record_ns(wake_ns);
             if self.with_controller && k % self.ratio == 0 {
@@ -258,8 +276,8 @@ impl<'a> PlantNode<'a> {
             k += 1;
             if (k - 1) % 100 == 0 {
                 self.heartbeat(HeartbeatMsg::RUNNING, k - 1);
-                if self.supervisor_stopped() {
-                    stopped = Some(StopReason::Supervisor);
+                if let Some(why) = self.watch.check() {
+                    stopped = Some(why);
                     break;
                 }
             }
@@ -410,11 +428,6 @@ impl<'a> PlantNode<'a> {
         super::heartbeat(&self.ports.heartbeat, HeartbeatMsg::PLANT, state, cycle, self.figures.wake.p99_us(), self.figures.misses);
     }
 
-    #[inline]
-    fn supervisor_stopped(&self) -> bool {
-        alloc_count::in_transport(|| latest(&self.ports.control)).is_some_and(|c| c.command == ControlMsg::STOP)
-    }
-
     /// Ends the node: the recording closed, the figures and events as its result.
     #[allow(clippy::too_many_arguments)]
     fn finish(
@@ -442,6 +455,10 @@ impl<'a> PlantNode<'a> {
         if let Some(why) = stopped {
             events.push(Event { cycle: cycles, time_s: last_time_s, what: why.describe() });
         }
+        let non_finite = match stopped {
+            Some(StopReason::NonFinite(k)) => self.task.non_finite_field().map(|(field, v)| format!("cycle {k}: {field} = {v}")),
+            _ => None,
+        };
         let f = self.figures;
         let outcome = self.task.finish();
         let result = PlantResult {
@@ -469,6 +486,7 @@ impl<'a> PlantNode<'a> {
             events,
             notes,
             stopped_early: stopped.map(StopReason::describe),
+            non_finite,
             loop_wall_s,
             can,
         };

@@ -61,7 +61,7 @@ fn nan_is_named() {
 fn non_positive_current_max_is_named() {
     let e = mr_error(&replace_line(&table1_text(), "current_max_a", "current_max_a = 0.0"));
     let line = table1_text().lines().position(|l| l.starts_with("current_max_a")).unwrap() + 1;
-    assert_eq!(e, format!("dampers/bad.toml:{line}: key `current_max_a`: must be greater than zero, got 0"));
+    assert_eq!(e, format!("dampers/bad.toml:{line}: key `current_max_a`: must lie in [0.01, 20], got 0"));
 }
 
 #[test]
@@ -74,7 +74,7 @@ fn unknown_key_is_named() {
 fn negative_mass_is_named() {
     let e = bus_error(&replace_line(&bus_text(), "sprung_mass_kg", "sprung_mass_kg = -2800.0"));
     let line = bus_text().lines().position(|l| l.starts_with("sprung_mass_kg")).unwrap() + 1;
-    assert_eq!(e, format!("vehicles/bad.toml:{line}: key `body.sprung_mass_kg`: must be greater than zero, got -2800"));
+    assert_eq!(e, format!("vehicles/bad.toml:{line}: key `body.sprung_mass_kg`: must lie in [100, 50000], got -2800"));
 }
 
 #[test]
@@ -85,7 +85,7 @@ fn bad_axle_value_names_its_table() {
     let bad = format!("{}tyre_stiffness_n_per_m = -1.0{}", &text[..idx], &text[idx + "tyre_stiffness_n_per_m = 300000.0".len()..]);
     let e = bus_error(&bad);
     let line = bad.lines().position(|l| l.starts_with("tyre_stiffness_n_per_m = -1.0")).unwrap() + 1;
-    assert_eq!(e, format!("vehicles/bad.toml:{line}: key `rear.tyre_stiffness_n_per_m`: must be greater than zero, got -1"));
+    assert_eq!(e, format!("vehicles/bad.toml:{line}: key `rear.tyre_stiffness_n_per_m`: must lie in [10000, 100000000], got -1"));
 }
 
 #[test]

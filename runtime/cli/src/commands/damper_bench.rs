@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use skyloop_plant::damper::{BenchSample, MrParams, SineBench};
 
-use super::{create_csv, positive_arg};
+use super::{create_csv, within_arg};
 use crate::plot::{self, Series};
 
 /// The currents of the paper's bench test and of its Figs. 5 and 6 (A).
@@ -50,9 +50,11 @@ pub fn run(args: &DamperBenchArgs) -> Result<()> {
     }
     let params = MrParams::load(&args.params)?;
     let bench = SineBench {
-        amplitude_m: positive_arg("--amplitude-m", args.amplitude_m)?,
-        frequency_hz: positive_arg("--frequency-hz", args.frequency_hz)?,
-        cycles: positive_arg("--cycles", args.cycles)?,
+        // A damper rig's stroke, frequencies from a slow quasi-static test to
+        // wheel hop and beyond, and a run of at most an hour of samples.
+        amplitude_m: within_arg("--amplitude-m", args.amplitude_m, 1e-4, 0.5)?,
+        frequency_hz: within_arg("--frequency-hz", args.frequency_hz, 0.01, 100.0)?,
+        cycles: within_arg("--cycles", args.cycles, 0.01, 1000.0)?,
         sample_period_s: 1e-3,
         substeps: args.substeps.max(1),
     };

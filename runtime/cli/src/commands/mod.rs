@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod compare;
 pub mod damper_bench;
+pub mod mcap_recover;
 pub mod road;
 pub mod run;
 pub mod simulate;
@@ -21,10 +22,10 @@ pub fn create_csv(path: &Path) -> Result<BufWriter<File>> {
     Ok(BufWriter::new(f))
 }
 
-/// A command-line number that must be finite and greater than zero.
-pub fn positive_arg(flag: &str, v: f64) -> Result<f64> {
-    if !v.is_finite() || v <= 0.0 {
-        bail!("{flag}: must be a finite number greater than zero, got {v}");
+/// A command-line number that must lie in `[lo, hi]`.
+pub fn within_arg(flag: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
+    if !(v.is_finite() && (lo..=hi).contains(&v)) {
+        bail!("{flag}: must lie in [{lo}, {hi}], got {}", skyloop_core::params::number(v));
     }
     Ok(v)
 }

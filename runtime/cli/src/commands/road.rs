@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use skyloop_plant::road::{Profile, Road, RoadClass, Surface};
 
-use super::{create_csv, positive_arg};
+use super::{create_csv, within_arg};
 use crate::builtin;
 
 /// Arguments of `skyloop road`.
@@ -41,8 +41,8 @@ pub fn run(args: &RoadArgs) -> Result<()> {
     let Some(class) = RoadClass::parse(&args.class) else {
         bail!("--class: must be one of A to H, got `{}`", args.class);
     };
-    let speed_mps = positive_arg("--speed-kmh", args.speed_kmh)? / 3.6;
-    let duration_s = positive_arg("--duration-s", args.duration_s)?;
+    let speed_mps = within_arg("--speed-kmh", args.speed_kmh, 0.1, 216.0)? / 3.6;
+    let duration_s = within_arg("--duration-s", args.duration_s, 1e-3, 3600.0)?;
     if !args.coherence_decay.is_finite() || args.coherence_decay < 0.0 {
         bail!("--coherence-decay: must be a finite number, zero or more, got {}", args.coherence_decay);
     }

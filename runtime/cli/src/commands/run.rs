@@ -2,6 +2,7 @@
 //! supervisor (`skyloop_runtime::supervisor`) and prints the report.
 
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
@@ -37,8 +38,11 @@ pub struct RunArgs {
     pub set: Vec<Override>,
 }
 
-/// Runs the command.
-pub fn run(args: &RunArgs) -> Result<()> {
+/// Runs the command. Exit status: 0 when the run went to its end (the summary
+/// says whether it degraded), 1 when the plant's state went non-finite, 2 for an
+/// error (bad input, a node that failed or never started, a failed recording),
+/// 3 when a signal interrupted it. Every one but a bad input leaves summary.json.
+pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut overrides = Vec::new();
     if let Some(c) = &args.controller {
         overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.clone()) });
@@ -53,7 +57,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let (summary, out) = supervisor::run(&req)?;
     report(&summary, &out);
-    Ok(())
+    if let Some(at) = &summary.non_finite {
+        eprintln!("skyloop: error: the plant's state went non-finite at {at}; the run stopped there");
+        return Ok(ExitCode::from(1));
+    }
+    Ok(if summary.interrupted { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
 
 fn report(s: &RunSummary, out: &Path) {

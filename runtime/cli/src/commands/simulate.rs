@@ -78,13 +78,13 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     std::fs::write(path, text + "\n").with_context(|| format!("{}: cannot write", path.display()))
 }
 
-/// Runs the command.
-pub fn run(args: &SimulateArgs) -> Result<()> {
+/// Runs the command: exit status 1 when the plant's state went non-finite.
+pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     let schedule = Schedule::load(&args.schedule)?;
     let kind = pick_controller(args.controller.as_deref(), &schedule)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&schedule.name).join(kind.name()));
     let started = std::time::Instant::now();
-    let (summary, _) = run_one(&schedule, kind);
+    let (summary, trace) = run_one(&schedule, kind);
     let wall_s = started.elapsed().as_secs_f64();
     write_json(&out.join("summary.json"), &summary)?;
     eprintln!(
@@ -99,5 +99,9 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         println!("{name:<26} {v:>12.5}");
     }
     eprintln!("simulate: wrote {}", out.join("summary.json").display());
-    Ok(())
+    if let Some((k, field, v)) = trace.non_finite {
+        eprintln!("skyloop: error: {}: the plant's state went non-finite at cycle {k}: {field} = {v}; the run stopped there", schedule.path.display());
+        return Ok(std::process::ExitCode::from(1));
+    }
+    Ok(std::process::ExitCode::SUCCESS)
 }
