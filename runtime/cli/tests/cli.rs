@@ -104,7 +104,7 @@ fn bad_arguments_are_refused() {
     let csv = scratch("x.csv");
     let csv = csv.to_str().unwrap();
     let table1 = params("mr_damper_paper_table1.toml");
-    let cases: [(&[&str], &str); 10] = [
+    let cases: [(&[&str], &str); 12] = [
         (&["road", "--class", "Z", "--speed-kmh", "80", "--duration-s", "1", "--csv", csv], "--class"),
         (&["road", "--class", "B", "--speed-kmh", "-80", "--duration-s", "1", "--csv", csv], "--speed-kmh"),
         (&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "NaN", "--csv", csv], "--duration-s"),
@@ -116,6 +116,8 @@ fn bad_arguments_are_refused() {
         (&["damper-bench", "--params", &table1, "--cycles", "1e300", "--csv", csv], "--cycles: must lie in [0.01, 1000]"),
         (&["damper-bench", "--params", &table1, "--frequency-hz", "1e-6", "--plot", csv], "--frequency-hz: must lie in [0.01, 100]"),
         (&["bench", "--wake-cycles", "0"], "--wake-cycles"),
+        (&["train", "schedules/ride_grade_b_80kmh.toml", "--epochs", "0"], "--epochs"),
+        (&["simulate", &schedule("ride_grade_b_80kmh.toml"), "--out", "/proc/no/such/dir"], "/proc/no/such/dir: cannot create"),
     ];
     for (args, names) in cases {
         let o = skyloop(args);

@@ -22,6 +22,15 @@ pub fn create_csv(path: &Path) -> Result<BufWriter<File>> {
     Ok(BufWriter::new(f))
 }
 
+/// Makes sure `dir` exists and takes files, before any long work.
+pub fn check_writable(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let probe = dir.join(".skyloop-write-check");
+    std::fs::write(&probe, b"").with_context(|| format!("{}: cannot write here", dir.display()))?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
 /// A command-line number that must lie in `[lo, hi]`.
 pub fn within_arg(flag: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
     if !(v.is_finite() && (lo..=hi).contains(&v)) {

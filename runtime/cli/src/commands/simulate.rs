@@ -83,6 +83,8 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     let schedule = Schedule::load(&args.schedule)?;
     let kind = pick_controller(args.controller.as_deref(), &schedule)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&schedule.name).join(kind.name()));
+    // Before the work, not after it: an hour of simulation must not end in "cannot write".
+    super::check_writable(&out)?;
     let started = std::time::Instant::now();
     let (summary, trace) = run_one(&schedule, kind);
     let wall_s = started.elapsed().as_secs_f64();

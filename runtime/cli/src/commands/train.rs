@@ -23,7 +23,7 @@ pub struct TrainArgs {
     #[arg(required = true)]
     pub schedules: Vec<PathBuf>,
     /// Passes over the schedules.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub epochs: u32,
     /// The weights file to write.
     #[arg(long, value_name = "FILE", default_value = "controller/weights/nnpid_light_bus.json")]
