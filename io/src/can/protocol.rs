@@ -442,3 +442,60 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod fuzz {
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::can::codec::Database;
+    use crate::can::e2e::{LinkCounters, Sequence};
+    use crate::can::socket::Received;
+    use crate::can::SKYLOOP_DBC;
+
+    fn wires(layout: Layout) -> (SensorWire, CommandWire) {
+        let db = Database::parse(std::path::Path::new("skyloop.dbc"), SKYLOOP_DBC).unwrap();
+        (SensorWire::new(&db, layout).unwrap(), CommandWire::new(&db, layout).unwrap())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 512, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn arbitrary_frames_never_panic_the_codec(id in 0u16..0x800, len in 0usize..=64, data in proptest::array::uniform32(any::<u8>()), fd in any::<bool>()) {
+            let (sensor, command) = wires(if fd { Layout::Fd } else { Layout::Classic });
+            let mut bytes = [0u8; 64];
+            bytes[..32].copy_from_slice(&data);
+            bytes[32..].copy_from_slice(&data);
+            let r = Received { id, data: bytes, len, kernel_rx_ns: None };
+            let (mut counters, mut seq, mut asm) = (LinkCounters::default(), Sequence::default(), SensorAssembly::default());
+            let _ = command.take(&r, &mut seq, &mut counters);
+            let _ = sensor.take(&r, &mut asm, &mut counters);
+        }
+
+        #[test]
+        fn a_command_with_one_bit_flipped_is_never_taken_as_good(bit in 0usize..512, currents in proptest::array::uniform4(0.0f64..2.0), cycle in 0u64..100_000, fd in any::<bool>()) {
+            let (_, command) = wires(if fd { Layout::Fd } else { Layout::Classic });
+            let mut out = [0u8; 64];
+            let mut counters = LinkCounters::default();
+            let (id, size) = command.encode(&currents, 0, cycle, 1, &mut counters, &mut out).unwrap();
+            let bit = bit % (size * 8);
+            out[bit / 8] ^= 1 << (bit % 8);
+            let r = Received { id, data: out, len: size, kernel_rx_ns: None };
+            let mut seq = Sequence::default();
+            // CRC-8/SAE-J1850 detects every single-bit error.
+            let got = command.take(&r, &mut seq, &mut counters).unwrap();
+            prop_assert!(!got.link_ok, "bit {bit} flipped and the frame passed");
+        }
+
+        #[test]
+        fn an_answer_is_never_matched_to_a_frame_not_sent(last in proptest::option::of(0u64..1 << 40), answers in any::<u64>(), fd in any::<bool>()) {
+            let bits = if fd { 32 } else { 4 };
+            if let Some(c) = answered_cycle(last, answers, bits) {
+                let k = last.unwrap();
+                prop_assert!(c <= k && k - c < ANSWER_WINDOW);
+                prop_assert_eq!(c & ((1u64 << bits) - 1), answers);
+            }
+        }
+    }
+}

@@ -207,7 +207,13 @@ impl Schedule {
     /// file's `[run]` table where given), and the self-contained document of the
     /// result: every path absolute, every override in place.
     pub fn resolve(path: &Path, overrides: &[Override], run: Option<RunOptions>) -> Result<Resolved, ParamError> {
-        let text = read_file(path)?;
+        Self::resolve_text(path, &read_file(path)?, overrides, run)
+    }
+
+    /// [`Schedule::resolve`] of a schedule's text, as if read from `path` (its
+    /// folder anchors the files it names; errors name it).
+    pub fn resolve_text(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>) -> Result<Resolved, ParamError> {
+        let text = text.to_string();
         let mut raw: RawSchedule = parse_toml(path, &text)?;
         if !overrides.is_empty() {
             let mut table: toml::Table = parse_toml(path, &text)?;

@@ -1,0 +1,115 @@
+//! Property tests on stable Rust (proptest): arbitrary bytes and arbitrary
+//! mutations of the shipped schedules never panic the loader, which answers
+//! with a schedule or one error line; arbitrary command sequences never make
+//! the plant apply a command that answers a frame it has not sent.
+
+use std::path::{Path, PathBuf};
+
+use proptest::prelude::*;
+use skyloop_io::messages::CommandMsg;
+use skyloop_runtime::closed_loop::{CommandSlot, TakeUp};
+use skyloop_runtime::schedule::Schedule;
+
+fn shipped(name: &str) -> (PathBuf, String) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules").join(name);
+    let text = std::fs::read_to_string(&path).unwrap();
+    (path, text)
+}
+
+fn load(path: &Path, text: &str) {
+    // Either a schedule or one line naming the file.
+    if let Err(e) = Schedule::resolve_text(path, text, &[], None) {
+        let line = e.to_string();
+        assert!(!line.contains('\n'), "more than one line: {line}");
+        // It names the schedule, or the file a mutated path now points at.
+        assert!(!e.file.as_os_str().is_empty() && line.starts_with(&e.file.display().to_string()), "names no file: {line}");
+        assert!(line.len() < 1200, "{} characters", line.len());
+    }
+}
+
+/// Values that have broken parsers: huge, tiny, negative, non-numbers, other types.
+fn nasty() -> impl Strategy<Value = String> {
+    prop_oneof![
+        Just("1e308".to_string()),
+        Just("-1e308".to_string()),
+        Just("1e-300".to_string()),
+        Just("nan".to_string()),
+        Just("inf".to_string()),
+        Just("0".to_string()),
+        Just("-1".to_string()),
+        Just("18446744073709551615".to_string()),
+        Just("4611686018427387904".to_string()),
+        Just("\"x\"".to_string()),
+        Just("[]".to_string()),
+        Just("{}".to_string()),
+        Just("true".to_string()),
+        any::<f64>().prop_map(|v| format!("{v:e}")),
+        any::<i64>().prop_map(|v| v.to_string()),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn any_value_in_place_of_any_value_loads_or_names_its_key(line in 0usize..40, value in nasty(), which in 0usize..2) {
+        let (path, text) = shipped(["ride_grade_b_80kmh.toml", "snaking_50kmh.toml"][which]);
+        let lines: Vec<&str> = text.lines().collect();
+        let k = line % lines.len();
+        let mutated: Vec<String> = lines.iter().enumerate().map(|(i, l)| {
+            match (i == k, l.split_once('=')) {
+                (true, Some((key, _))) => format!("{key}= {value}"),
+                _ => l.to_string(),
+            }
+        }).collect();
+        load(&path, &mutated.join("\n"));
+    }
+
+    #[test]
+    fn lines_dropped_doubled_or_cut_load_or_name_their_key(line in 0usize..40, how in 0usize..3, cut in 0usize..40) {
+        let (path, text) = shipped("ride_grade_b_80kmh.toml");
+        let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+        let k = line % lines.len();
+        match how {
+            0 => { lines.remove(k); }
+            1 => { let l = lines[k].clone(); lines.insert(k, l); }
+            _ => { let l = &lines[k]; lines[k] = l.chars().take(cut).collect(); }
+        }
+        load(&path, &lines.join("\n"));
+    }
+
+    #[test]
+    fn arbitrary_bytes_load_or_give_one_line(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
+        let (path, _) = shipped("ride_grade_b_80kmh.toml");
+        load(&path, &String::from_utf8_lossy(&bytes));
+    }
+
+    #[test]
+    fn no_command_answering_an_unsent_frame_is_ever_applied(ops in proptest::collection::vec((0u8..3, any::<u64>(), 0u64..8), 1..300)) {
+        let mut slot = CommandSlot::new(1, 20, 20, 0.3);
+        let mut last_sent: Option<u64> = None;
+        let mut k = 0u64;
+        for (op, value, small) in ops {
+            match op {
+                // The plant sends its next frame and steps.
+                0 => { last_sent = Some(k); k += 1; let a = slot.select(k, 0); if let Some((c, _)) = a.command { prop_assert!(c < k); } }
+                // A command for a nearby frame, maybe not sent yet.
+                1 => { let c = k.saturating_sub(small) + small / 2; check(&mut slot, c, last_sent)?; }
+                // A forged command with any frame number.
+                _ => check(&mut slot, value, last_sent)?,
+            }
+            if let Some(c) = slot.latched() {
+                prop_assert!(last_sent.is_some_and(|s| c.cycle <= s), "latched {} with last frame {:?}", c.cycle, last_sent);
+            }
+        }
+    }
+}
+
+fn check(slot: &mut CommandSlot, cycle: u64, last_sent: Option<u64>) -> Result<(), TestCaseError> {
+    let cmd = CommandMsg { cycle, sensor_published_ns: 0, sent_ns: cycle ^ 0x5555, wake_latency_ns: 0, exec_ns: 0, task_cycle: 0, current_cmd_a: [1.0; 4], desired_force_n: [0.0; 4], gains: [0.0; 6], failsafe: 0, reserved: [0; 7] };
+    let r = slot.take_up(cmd, last_sent);
+    if last_sent.is_none_or(|s| cycle > s) {
+        prop_assert_eq!(r, TakeUp::Unmatched);
+    }
+    Ok(())
+}
