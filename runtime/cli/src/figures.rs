@@ -27,6 +27,21 @@ pub struct Histories<'a> {
     pub yaw_rate_radps: &'a [f64],
 }
 
+impl<'a> Histories<'a> {
+    /// The histories of a one-process run's trace.
+    pub fn of_trace(label: &str, t: &'a skyloop_runtime::closed_loop::Trace) -> Self {
+        Histories {
+            label: label.to_string(),
+            time_s: &t.time_s,
+            heave_accel_mps2: &t.heave_accel_mps2,
+            pitch_accel_radps2: &t.pitch_accel_radps2,
+            roll_accel_radps2: &t.roll_accel_radps2,
+            roll_rad: &t.roll_rad,
+            yaw_rate_radps: &t.yaw_rate_radps,
+        }
+    }
+}
+
 fn psd<'a>(runs: &[Histories<'a>], pick: fn(&Histories<'a>) -> &'a [f64], dt_s: f64) -> Vec<Series> {
     runs.iter()
         .map(|h| {

@@ -212,15 +212,7 @@ fn draw_case(dir: &Path, id: &str, o: &Outcome) -> Result<Vec<(String, &'static 
     let mut images = Vec::new();
     let name = format!("{} / {}", o.suite, o.name);
     if let Some(t) = &o.trace {
-        let h = [Histories {
-            label: o.name.clone(),
-            time_s: &t.time_s,
-            heave_accel_mps2: &t.heave_accel_mps2,
-            pitch_accel_radps2: &t.pitch_accel_radps2,
-            roll_accel_radps2: &t.roll_accel_radps2,
-            roll_rad: &t.roll_rad,
-            yaw_rate_radps: &t.yaw_rate_radps,
-        }];
+        let h = [Histories::of_trace(&o.name, t)];
         figures::draw_psd(&h, 1e-3, &dir.join(format!("img/{id}_psd.png")), &name)?;
         images.push((format!("{id}_psd.png"), "body acceleration PSD"));
         figures::draw_roll_yaw(&h, &dir.join(format!("img/{id}_roll_yaw.png")), &name)?;

@@ -68,17 +68,7 @@ fn print_table(schedule: &Schedule, runs: &[(Summary, Trace)]) {
 }
 
 fn histories(runs: &[(Summary, Trace)]) -> Vec<Histories<'_>> {
-    runs.iter()
-        .map(|(s, t)| Histories {
-            label: s.controller.to_string(),
-            time_s: &t.time_s,
-            heave_accel_mps2: &t.heave_accel_mps2,
-            pitch_accel_radps2: &t.pitch_accel_radps2,
-            roll_accel_radps2: &t.roll_accel_radps2,
-            roll_rad: &t.roll_rad,
-            yaw_rate_radps: &t.yaw_rate_radps,
-        })
-        .collect()
+    runs.iter().map(|(s, t)| Histories::of_trace(s.controller, t)).collect()
 }
 
 fn draw_psd(runs: &[(Summary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
