@@ -83,6 +83,14 @@ impl NodeCli {
     }
 }
 
+/// Prints an error as one line in one write: the plant and the controller
+/// share the supervisor's stderr, and a line written in pieces interleaves.
+fn say_error(e: &anyhow::Error) {
+    use std::io::Write;
+    let line = format!("skyloop: error: {e:#}\n");
+    let _ = std::io::stderr().lock().write_all(line.as_bytes());
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let coded = match &cli.command {
@@ -95,7 +103,7 @@ fn main() -> ExitCode {
         return match result {
             Ok(code) => code,
             Err(e) => {
-                eprintln!("skyloop: error: {e:#}");
+                say_error(&e);
                 ExitCode::from(2)
             }
         };
@@ -115,7 +123,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("skyloop: error: {e:#}");
+            say_error(&e);
             ExitCode::from(2)
         }
     }
