@@ -1,7 +1,8 @@
 //! Ride and handling figures of a run, computed from the plant's true state.
 
 use serde::Serialize;
-use skyloop_plant::comfort::wk_weighted_rms;
+use skyloop_plant::comfort::WkFilter;
+use skyloop_plant::vehicle::State;
 
 use crate::closed_loop::Trace;
 
@@ -26,33 +27,126 @@ pub struct Ride {
     pub suspension_travel_max_m: f64,
 }
 
-fn rms(x: &[f64]) -> f64 {
-    (x.iter().map(|v| v * v).sum::<f64>() / x.len().max(1) as f64).sqrt()
+/// The ride figures accumulated one cycle at a time, in constant memory: a run
+/// of an hour costs what a run of a second does. Means and variances use
+/// Welford's update, so a long run loses no precision to a large running sum.
+#[derive(Debug, Clone, Copy)]
+pub struct RideMeter {
+    wk: WkFilter,
+    samples: u64,
+    heave_sq: f64,
+    pitch_sq: f64,
+    roll_sq: f64,
+    roll_peak_rad: f64,
+    yaw_peak_radps: f64,
+    tyre_mean_n: [f64; 4],
+    tyre_m2: [f64; 4],
+    travel_max_m: f64,
 }
 
-fn peak(x: &[f64]) -> f64 {
-    x.iter().fold(0.0, |m, v| m.max(v.abs()))
+/// One cycle's signals, as the meter takes them.
+#[derive(Debug, Clone, Copy)]
+pub struct RideSample {
+    /// Body heave acceleration at the CG (m/s^2).
+    pub heave_accel_mps2: f64,
+    /// Pitch acceleration (rad/s^2).
+    pub pitch_accel_radps2: f64,
+    /// Roll acceleration (rad/s^2).
+    pub roll_accel_radps2: f64,
+    /// Roll angle (rad).
+    pub roll_rad: f64,
+    /// Yaw rate (rad/s).
+    pub yaw_rate_radps: f64,
+    /// Tyre forces (N).
+    pub tyre_force_n: [f64; 4],
+    /// Suspension deflections (m).
+    pub deflection_m: [f64; 4],
+}
+
+impl RideSample {
+    /// The signals of a plant state.
+    pub fn of(s: &State) -> Self {
+        RideSample {
+            heave_accel_mps2: s.out.heave_accel_mps2,
+            pitch_accel_radps2: s.out.pitch_accel_radps2,
+            roll_accel_radps2: s.out.roll_accel_radps2,
+            roll_rad: s.roll_rad,
+            yaw_rate_radps: s.yaw_rate_radps,
+            tyre_force_n: s.out.tyre_force_n,
+            deflection_m: s.out.deflection_m,
+        }
+    }
+}
+
+impl RideMeter {
+    /// A meter for cycles every `dt_s`.
+    pub fn new(dt_s: f64) -> Self {
+        RideMeter {
+            wk: WkFilter::new(dt_s),
+            samples: 0,
+            heave_sq: 0.0,
+            pitch_sq: 0.0,
+            roll_sq: 0.0,
+            roll_peak_rad: 0.0,
+            yaw_peak_radps: 0.0,
+            tyre_mean_n: [0.0; 4],
+            tyre_m2: [0.0; 4],
+            travel_max_m: 0.0,
+        }
+    }
+
+    /// Adds one cycle.
+    #[inline]
+    pub fn push(&mut self, s: &RideSample) {
+        self.wk.push(s.heave_accel_mps2);
+        self.samples += 1;
+        self.heave_sq += s.heave_accel_mps2 * s.heave_accel_mps2;
+        self.pitch_sq += s.pitch_accel_radps2 * s.pitch_accel_radps2;
+        self.roll_sq += s.roll_accel_radps2 * s.roll_accel_radps2;
+        self.roll_peak_rad = self.roll_peak_rad.max(s.roll_rad.abs());
+        self.yaw_peak_radps = self.yaw_peak_radps.max(s.yaw_rate_radps.abs());
+        let n = self.samples as f64;
+        for i in 0..4 {
+            let d = s.tyre_force_n[i] - self.tyre_mean_n[i];
+            self.tyre_mean_n[i] += d / n;
+            self.tyre_m2[i] += d * (s.tyre_force_n[i] - self.tyre_mean_n[i]);
+            self.travel_max_m = self.travel_max_m.max(s.deflection_m[i].abs());
+        }
+    }
+
+    /// The figures of every cycle so far.
+    pub fn ride(&self) -> Ride {
+        let n = self.samples.max(1) as f64;
+        Ride {
+            body_accel_wk_rms_mps2: self.wk.rms(),
+            body_accel_rms_mps2: (self.heave_sq / n).sqrt(),
+            pitch_accel_rms_radps2: (self.pitch_sq / n).sqrt(),
+            roll_accel_rms_radps2: (self.roll_sq / n).sqrt(),
+            roll_angle_peak_rad: self.roll_peak_rad,
+            yaw_rate_peak_radps: self.yaw_peak_radps,
+            tire_load_rms_n: self.tyre_m2.iter().map(|m2| (m2 / n).sqrt()).sum::<f64>() / 4.0,
+            suspension_travel_max_m: self.travel_max_m,
+        }
+    }
 }
 
 impl Ride {
-    /// The figures of a trace sampled every `dt_s`.
+    /// The figures of a trace sampled every `dt_s`: the trace replayed through a
+    /// [`RideMeter`], so they equal those a node summarised on the fly, bit for bit.
     pub fn of(t: &Trace, dt_s: f64) -> Self {
-        let mut tire = 0.0;
-        for i in 0..4 {
-            let f: Vec<f64> = t.tyre_force_n.iter().map(|f| f[i]).collect();
-            let mean = f.iter().sum::<f64>() / f.len().max(1) as f64;
-            tire += rms(&f.iter().map(|v| v - mean).collect::<Vec<_>>()) / 4.0;
+        let mut meter = RideMeter::new(dt_s);
+        for k in 0..t.time_s.len() {
+            meter.push(&RideSample {
+                heave_accel_mps2: t.heave_accel_mps2[k],
+                pitch_accel_radps2: t.pitch_accel_radps2[k],
+                roll_accel_radps2: t.roll_accel_radps2[k],
+                roll_rad: t.roll_rad[k],
+                yaw_rate_radps: t.yaw_rate_radps[k],
+                tyre_force_n: t.tyre_force_n[k],
+                deflection_m: t.deflection_m[k],
+            });
         }
-        Ride {
-            body_accel_wk_rms_mps2: wk_weighted_rms(&t.heave_accel_mps2, dt_s),
-            body_accel_rms_mps2: rms(&t.heave_accel_mps2),
-            pitch_accel_rms_radps2: rms(&t.pitch_accel_radps2),
-            roll_accel_rms_radps2: rms(&t.roll_accel_radps2),
-            roll_angle_peak_rad: peak(&t.roll_rad),
-            yaw_rate_peak_radps: peak(&t.yaw_rate_radps),
-            tire_load_rms_n: tire,
-            suspension_travel_max_m: t.deflection_m.iter().flatten().fold(0.0, |m, v| m.max(v.abs())),
-        }
+        meter.ride()
     }
 
     /// Each figure with its name, in `summary.json` order.
@@ -67,5 +161,47 @@ impl Ride {
             ("tire_load_rms_n", self.tire_load_rms_n),
             ("suspension_travel_max_m", self.suspension_travel_max_m),
         ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two-pass figures, written out plainly, as the reference for the running ones.
+    fn two_pass(t: &Trace) -> (f64, f64, f64) {
+        let n = t.time_s.len() as f64;
+        let rms = (t.heave_accel_mps2.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+        let mut tyre = 0.0;
+        for i in 0..4 {
+            let mean = t.tyre_force_n.iter().map(|f| f[i]).sum::<f64>() / n;
+            tyre += (t.tyre_force_n.iter().map(|f| (f[i] - mean).powi(2)).sum::<f64>() / n).sqrt() / 4.0;
+        }
+        let travel = t.deflection_m.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        (rms, tyre, travel)
+    }
+
+    #[test]
+    fn running_figures_equal_two_pass_figures() {
+        let mut t = Trace::with_capacity(5000);
+        for k in 0..5000 {
+            let x = k as f64 * 1e-3;
+            t.time_s.push(x);
+            t.heave_accel_mps2.push((7.0 * x).sin() + 0.3 * (53.0 * x).cos());
+            t.pitch_accel_radps2.push(0.0);
+            t.roll_accel_radps2.push(0.0);
+            t.roll_rad.push(-0.02 * (x - 2.0));
+            t.yaw_rate_radps.push(0.0);
+            // A large static load under a small dynamic one: the case a naive running variance gets wrong.
+            t.tyre_force_n.push([4000.0 + 100.0 * (11.0 * x).sin(), 4000.0, 3500.0 + (x * 3.0).cos(), 3500.0]);
+            t.deflection_m.push([0.01 * (5.0 * x).sin(), 0.0, -0.03 * x / 5.0, 0.0]);
+            t.current_a.push([0.0; 4]);
+        }
+        let ride = Ride::of(&t, 1e-3);
+        let (rms, tyre, travel) = two_pass(&t);
+        assert!((ride.body_accel_rms_mps2 / rms - 1.0).abs() < 1e-12);
+        assert!((ride.tire_load_rms_n / tyre - 1.0).abs() < 1e-9, "{} vs {tyre}", ride.tire_load_rms_n);
+        assert_eq!(ride.suspension_travel_max_m, travel);
+        assert!((ride.roll_angle_peak_rad - 0.06).abs() < 1e-4);
     }
 }

@@ -25,7 +25,7 @@ use crate::schedule::{ControllerKind, Schedule};
 /// Runs a schedule in one process, as fast as possible. `controller` carries over
 /// between runs when given (training); otherwise a fresh one is built.
 pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Trace {
-    let mut plant = PlantTask::new(schedule, kind);
+    let mut plant = PlantTask::new(schedule, kind, true);
     let mut own = if controller.is_none() { ControllerTask::new(schedule, kind) } else { None };
     let mut ctl: Option<&mut Controller> = match controller {
         Some(c) if kind != ControllerKind::Passive => Some(c),
@@ -51,7 +51,7 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
             failsafe_cycles += cmd.failsafe.is_some() as u64;
         }
     }
-    let mut trace = plant.finish().trace;
+    let mut trace = plant.finish().trace.expect("the trace was asked for");
     trace.failsafe_cycles = failsafe_cycles;
     trace.non_finite = non_finite;
     trace

@@ -8,7 +8,7 @@ use skyloop_plant::sensors::Sensors;
 use skyloop_plant::vehicle::{IntegrationParams, Plant, State};
 
 use super::Trace;
-use crate::ride::Ride;
+use crate::ride::{Ride, RideMeter, RideSample};
 use crate::schedule::{ControllerKind, Schedule};
 
 /// The plant task of a run.
@@ -17,23 +17,27 @@ pub struct PlantTask {
     sensors: Sensors,
     scenario: Scenario,
     state: State,
-    trace: Trace,
+    trace: Option<Trace>,
+    meter: RideMeter,
     dt_s: f64,
     passive_current_a: f64,
 }
 
 /// What a finished plant task leaves.
 pub struct PlantOutcome {
-    /// Every cycle's figures.
-    pub trace: Trace,
-    /// The ride figures of that trace.
+    /// Every cycle's figures, when the task was asked to keep them.
+    pub trace: Option<Trace>,
+    /// The ride figures of the run.
     pub ride: Ride,
 }
 
 impl PlantTask {
     /// The plant for a schedule: the passive car, or four MR dampers under a
-    /// controller, settled at static equilibrium under the passive current.
-    pub fn new(schedule: &Schedule, kind: ControllerKind) -> Self {
+    /// controller, settled at static equilibrium under the passive current. With
+    /// `keep_trace` every cycle is kept for plots (memory grows with the run);
+    /// without it only the ride figures are, summarised on the fly, as a node's
+    /// long run needs.
+    pub fn new(schedule: &Schedule, kind: ControllerKind, keep_trace: bool) -> Self {
         let plant = match kind {
             ControllerKind::Passive => Plant::passive(schedule.vehicle, IntegrationParams::default()),
             _ => Plant::new(schedule.vehicle, [Damper::Mr(schedule.mr_damper); 4], IntegrationParams::default()),
@@ -44,7 +48,8 @@ impl PlantTask {
             dt_s: plant.integration().step_s,
             sensors: Sensors::new(schedule.sensors, &schedule.vehicle, schedule.seed),
             scenario: schedule.scenario.clone(),
-            trace: Trace::with_capacity(schedule.cycles() as usize),
+            trace: keep_trace.then(|| Trace::with_capacity(schedule.cycles() as usize)),
+            meter: RideMeter::new(plant.integration().step_s),
             plant,
             passive_current_a,
         }
@@ -60,7 +65,10 @@ impl PlantTask {
     pub fn step(&mut self, current_a: [f64; 4]) -> SensorFrame {
         let input = self.scenario.input(self.state.time_s, self.dt_s, &self.state, current_a);
         self.plant.step(&mut self.state, &input);
-        self.trace.push(&self.state, current_a);
+        self.meter.push(&RideSample::of(&self.state));
+        if let Some(t) = &mut self.trace {
+            t.push(&self.state, current_a);
+        }
         self.sensors.sample(&self.state, input.steer_angle_rad, input.speed_mps)
     }
 
@@ -106,7 +114,6 @@ impl PlantTask {
 
     /// Ends the task: its trace and ride figures.
     pub fn finish(self) -> PlantOutcome {
-        let ride = Ride::of(&self.trace, self.dt_s);
-        PlantOutcome { trace: self.trace, ride }
+        PlantOutcome { ride: self.meter.ride(), trace: self.trace }
     }
 }

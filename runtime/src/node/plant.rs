@@ -206,7 +206,7 @@ fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
 impl<'a> PlantNode<'a> {
     fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, standalone: bool) -> Self {
         let rt = &schedule.realtime;
-        let task = PlantTask::new(schedule, kind);
+        let task = PlantTask::new(schedule, kind, false);
         let slot = CommandSlot::new(
             rt.ratio(),
             rt.command_timeout_cycles as u64,
