@@ -108,8 +108,11 @@ impl CycleRecord {
 /// What the recorder did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RecordStats {
-    /// Records written.
+    /// Records handed to the file.
     pub written: u64,
+    /// Of those, the records in complete chunks: what a reader gets back from a
+    /// file whose writer failed or was killed (all of them after a clean finish).
+    pub kept: u64,
     /// Records the queue could not take.
     pub dropped: u64,
 }
@@ -155,7 +158,8 @@ pub struct Recorder {
     dropped: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
     failed: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Result<u64, RecordError>>>,
+    progress: Arc<Progress>,
+    handle: Option<JoinHandle<Result<(), RecordError>>>,
     path: PathBuf,
 }
 
@@ -170,7 +174,9 @@ impl Recorder {
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
             .compression_threads(0)
-            .chunk_size(Some(256 * 1024))
+            // Chunks are closed here, never by the writer on its own, so the
+            // records in complete chunks are known exactly (`RecordStats::kept`).
+            .chunk_size(None)
             .profile("")
             .library(format!("skyloop {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
@@ -179,17 +185,18 @@ impl Recorder {
         let queue = Arc::new(ArrayQueue::new(capacity.max(1)));
         let stop = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
-        let (q, s, f) = (queue.clone(), stop.clone(), failed.clone());
+        let progress = Arc::new(Progress::default());
+        let (q, s, f, pr) = (queue.clone(), stop.clone(), failed.clone(), progress.clone());
         let owned = path.to_path_buf();
         let handle = std::thread::Builder::new()
             .name("skyloop-mcap".into())
             .spawn(move || {
-                let r = drain(writer, channels, q, s, Duration::from_nanos(drain_period_ns)).map_err(|e| write_error(&owned, e));
+                let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns)).map_err(|e| write_error(&owned, e));
                 f.store(r.is_err(), Ordering::Release);
                 r
             })
             .map_err(RecordError::Thread)?;
-        Ok(Recorder { queue, dropped: Arc::new(AtomicU64::new(0)), stop, failed, handle: Some(handle), path: path.to_path_buf() })
+        Ok(Recorder { queue, dropped: Arc::new(AtomicU64::new(0)), stop, failed, progress, handle: Some(handle), path: path.to_path_buf() })
     }
 
     /// Hands a record over; never blocks, never allocates. A full queue drops and counts it.
@@ -226,14 +233,20 @@ impl Recorder {
         self.dropped.load(Ordering::Relaxed)
     }
 
-    /// Writes what is queued, closes the file and returns the counts.
-    pub fn finish(mut self) -> Result<RecordStats, RecordError> {
+    /// Writes what is queued, closes the file and returns the counts, with the
+    /// writer's error if it failed: the counts then say how far the file holds.
+    pub fn finish(mut self) -> (RecordStats, Option<RecordError>) {
         self.stop.store(true, Ordering::Release);
-        let written = match self.handle.take().map(|h| h.join()) {
-            Some(Ok(r)) => r?,
-            _ => return Err(RecordError::Panicked(self.path.clone())),
+        let error = match self.handle.take().map(|h| h.join()) {
+            Some(Ok(r)) => r.err(),
+            _ => Some(RecordError::Panicked(self.path.clone())),
         };
-        Ok(RecordStats { written, dropped: self.dropped() })
+        let stats = RecordStats {
+            written: self.progress.written.load(Ordering::Acquire),
+            kept: self.progress.kept.load(Ordering::Acquire),
+            dropped: self.dropped(),
+        };
+        (stats, error)
     }
 }
 
@@ -301,14 +314,26 @@ fn write_record<W: std::io::Write + std::io::Seek>(
     put(w, buf, ch.timing, seq, log_time, r.wall_ns, &r.timing)
 }
 
+/// Records per chunk: about 300 kB of JSON before compression, the size MCAP
+/// readers handle well, and at most a quarter of a simulated second lost to a kill.
+const RECORDS_PER_CHUNK: u64 = 250;
+
+/// How far the writer has got, shared with the recorder's owner.
+#[derive(Debug, Default)]
+struct Progress {
+    written: AtomicU64,
+    kept: AtomicU64,
+}
+
 fn drain(
     mut w: mcap::Writer<BufWriter<File>>,
     ch: Channels,
     q: Arc<ArrayQueue<CycleRecord>>,
     stop: Arc<AtomicBool>,
+    progress: &Progress,
     period: Duration,
-) -> Result<u64, mcap::McapError> {
-    let mut written = 0u64;
+) -> Result<(), mcap::McapError> {
+    let (mut written, mut kept) = (0u64, 0u64);
     let mut take_up_seq = 0u32;
     let mut buf = Vec::with_capacity(4096);
     let mut last_flush = Instant::now();
@@ -317,17 +342,27 @@ fn drain(
         while let Some(r) = q.pop() {
             write_record(&mut w, &ch, &r, written as u32, &mut take_up_seq, &mut buf)?;
             written += 1;
+            progress.written.store(written, Ordering::Release);
+            if written - kept >= RECORDS_PER_CHUNK {
+                w.flush()?;
+                kept = written;
+                progress.kept.store(kept, Ordering::Release);
+                last_flush = Instant::now();
+            }
         }
         if stopping {
             break;
         }
-        if last_flush.elapsed() >= Duration::from_secs(1) {
+        if written > kept && last_flush.elapsed() >= Duration::from_secs(1) {
             // Close the open chunk so a killed run keeps everything up to here.
             w.flush()?;
+            kept = written;
+            progress.kept.store(kept, Ordering::Release);
             last_flush = Instant::now();
         }
         std::thread::sleep(period);
     }
     w.finish()?;
-    Ok(written)
+    progress.kept.store(written, Ordering::Release);
+    Ok(())
 }

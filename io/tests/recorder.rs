@@ -25,8 +25,9 @@ fn push_waiting_through_a_tiny_queue_loses_nothing() {
     for k in 0..5000 {
         rec.push_waiting(record(k));
     }
-    let stats = rec.finish().unwrap();
-    assert_eq!((stats.written, stats.dropped), (5000, 0));
+    let (stats, error) = rec.finish();
+    assert!(error.is_none(), "{error:?}");
+    assert_eq!((stats.written, stats.kept, stats.dropped), (5000, 5000, 0));
     assert_eq!(messages_on(&path, "/timing"), 5000);
     assert_eq!(messages_on(&path, "/plant/take_up"), 5000);
     std::fs::remove_file(&path).ok();
@@ -39,11 +40,35 @@ fn push_on_a_full_queue_counts_every_drop() {
     for k in 0..5000 {
         rec.push(record(k));
     }
-    let stats = rec.finish().unwrap();
+    let (stats, error) = rec.finish();
+    assert!(error.is_none(), "{error:?}");
     // Whatever the timing, written and dropped account for every record, and the
     // file holds exactly the written ones.
     assert_eq!(stats.written + stats.dropped, 5000);
     assert!(stats.dropped > 0, "5000 records into 4 places in microseconds dropped none");
     assert_eq!(messages_on(&path, "/timing") as u64, stats.written);
     std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn a_writer_on_a_full_device_reports_the_os_reason_and_how_far_it_got() {
+    // /dev/full takes opens and refuses every write with ENOSPC.
+    let rec = Recorder::start(std::path::Path::new("/dev/full"), 64, "test", 1_000_000);
+    let rec = match rec {
+        Ok(r) => r,
+        Err(e) => {
+            // The header already failed: the error names the file and the reason.
+            assert!(e.to_string().contains("/dev/full") && e.to_string().contains("No space left on device"), "{e}");
+            return;
+        }
+    };
+    for k in 0..2000 {
+        rec.push_waiting(record(k));
+    }
+    assert!(rec.failed());
+    let (stats, error) = rec.finish();
+    let e = error.expect("an error from a full device").to_string();
+    assert!(e.contains("/dev/full: cannot write: No space left on device"), "{e}");
+    assert_eq!(stats.kept, 0, "nothing reached the device");
+    assert!(stats.written < 2000 && stats.dropped > 0, "{stats:?}");
 }

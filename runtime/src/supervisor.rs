@@ -159,6 +159,11 @@ pub struct Recording {
     pub file: String,
     /// Records written.
     pub records: u64,
+    /// Of those, the records in chunks known complete: at least what the file gives back after a
+    /// failed or killed recording (`skyloop mcap-recover` makes such a file whole).
+    pub records_kept: u64,
+    /// Why the recording failed, naming the file.
+    pub error: Option<String>,
     /// Records dropped for a full queue.
     pub dropped: u64,
     /// Command take-ups beyond what one cycle's record holds, not on `/plant/take_up`.
@@ -231,6 +236,8 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     for stale in ["plant.json", "controller.json", "summary.json"] {
         let _ = std::fs::remove_file(out.join(stale));
     }
+    crate::node::take_reserve(&out)?;
+    let _reserve = Reserve(out.clone());
     let resolved_path = resolved.write(&out)?;
     let rt = &schedule.realtime;
     let floor = (req.run.mode == crate::schedule::Mode::Realtime && rt.floor_s > 0.0).then(|| Floor {
@@ -359,6 +366,15 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     Ok((summary, out))
 }
 
+/// Gives up the output folder's space reserve when the run ends, however it ends.
+struct Reserve(PathBuf);
+
+impl Drop for Reserve {
+    fn drop(&mut self) {
+        crate::node::give_up_reserve(&self.0);
+    }
+}
+
 /// Takes the output folder for this run: an exclusive `flock` on `DIR/.lock`,
 /// held until the returned file is dropped (or the process dies), with this
 /// process's pid inside for the run that finds it taken.
@@ -389,6 +405,9 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
     }
     if let Some(why) = &p.stopped_early {
         reasons.push(format!("stopped early: {why}"));
+    }
+    if let Some(e) = &p.record_error {
+        reasons.push(format!("recording failed: {e}; at least {} records kept in complete chunks", p.records_kept));
     }
     if p.records_dropped > 0 {
         reasons.push(format!("{} records dropped from the recording", p.records_dropped));
@@ -427,7 +446,7 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
             rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
             transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
         },
-        recording: Recording { file: "run.mcap".into(), records: p.records_written, dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
+        recording: Recording { file: "run.mcap".into(), records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
         interrupted: false,

@@ -87,7 +87,16 @@ impl NodeCli {
 /// share the supervisor's stderr, and a line written in pieces interleaves.
 fn say_error(e: &anyhow::Error) {
     use std::io::Write;
-    let line = format!("skyloop: error: {e:#}\n");
+    // Library errors already show their OS reason in their own text; a cause is
+    // added only where the message does not say it yet.
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text = format!("{text}: {c}");
+        }
+    }
+    let line = format!("skyloop: error: {text}\n");
     let _ = std::io::stderr().lock().write_all(line.as_bytes());
 }
 

@@ -2,8 +2,9 @@
 //! supervisor takes its nodes with it, two runs cannot share a folder, a killed
 //! plant still leaves a summary and a recording that `skyloop mcap-recover`
 //! makes whole (read back by the Python `mcap` package's indexed reader), a
-//! signal gives a documented exit status, and a state that goes non-finite
-//! stops the run at once.
+//! signal gives a documented exit status, a state that goes non-finite
+//! stops the run at once, and a disk that fills stops it with the OS's reason
+//! and still leaves every result.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -118,7 +119,7 @@ fn a_killed_plant_leaves_a_summary_and_a_recording_mcap_recover_makes_whole() {
         .unwrap();
     assert!(py.status.success(), "the indexed reader: {}", String::from_utf8_lossy(&py.stderr));
     let counts: Vec<u64> = String::from_utf8_lossy(&py.stdout).split_whitespace().map(|x| x.parse().unwrap()).collect();
-    // Chunks close every second: about the first 1.5 s to 2.5 s of cycles survive.
+    // Chunks close every 250 records: about the first 1.5 s to 2.5 s of cycles survive.
     assert!(counts[0] >= 900 && counts[0] <= 2600, "{counts:?}");
     assert!(counts[1] >= 4 * counts[0], "every topic recovered: {counts:?}");
 }
@@ -156,4 +157,73 @@ fn a_state_that_goes_non_finite_stops_the_run_naming_cycle_and_field() {
 
 fn skyloop_runtime_load_error(car: &Path) -> String {
     skyloop_plant::vehicle_params::VehicleParams::load(car).unwrap_err().to_string()
+}
+
+/// A 512 KiB tmpfs mounted for one test, unmounted when dropped.
+struct SmallDisk(PathBuf);
+
+impl SmallDisk {
+    /// None where mounting is not allowed (not root) outside CI; under CI that is a failure.
+    fn mount(at: PathBuf) -> Option<Self> {
+        let ok = Command::new("mount").args(["-t", "tmpfs", "-o", "size=512k", "tmpfs", at.to_str().unwrap()]).status().map(|s| s.success()).unwrap_or(false);
+        if !ok && std::env::var("CI").is_ok_and(|v| v == "true") {
+            panic!("cannot mount a tmpfs at {} (CI runs as root and must)", at.display());
+        }
+        ok.then_some(SmallDisk(at))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_stops_the_run_with_the_os_reason_and_every_result_written() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let disk = scratch("disk_full");
+    let Some(_mounted) = SmallDisk::mount(disk.clone()) else {
+        eprintln!("skipped: mounting a tmpfs needs root");
+        return;
+    };
+    for mode in ["lockstep", "realtime"] {
+        let out = disk.join(mode);
+        let started = Instant::now();
+        let o = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+            .args(["run", schedule("ride_grade_b_80kmh.toml").to_str().unwrap(), "--mode", mode, "--duration-s", "20", "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        // 250 kB of recording is about half a second of run: the run must stop there, not spin or carry on.
+        assert!(started.elapsed() < Duration::from_secs(10), "{mode}: the run took {:?}", started.elapsed());
+        assert_eq!(o.status.code(), Some(2), "{mode}: {stderr}");
+        assert!(stderr.contains("run.mcap: cannot write: No space left on device"), "{mode}: {stderr}");
+        for file in ["plant.json", "controller.json", "summary.json"] {
+            assert!(out.join(file).exists(), "{mode}: {file} missing: {stderr}");
+        }
+        let s: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(s["degraded"], true);
+        assert!(s["recording"]["error"].as_str().unwrap().contains("No space left on device"), "{s}");
+        let kept = s["recording"]["records_kept"].as_u64().unwrap();
+        assert!(kept >= 250, "{mode}: {s}");
+        let pids: Value = serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).unwrap()).unwrap();
+        for node in ["plant", "controller"] {
+            assert!(!alive(pids[node].as_u64().unwrap()), "{mode}: the {node} still runs");
+        }
+        // What the summary says was kept is there: recovered into the other scratch folder.
+        let recovered = scratch(&format!("disk_full_recovered_{mode}")).join("run.mcap");
+        let rec = Command::new(env!("CARGO_BIN_EXE_skyloop")).args(["mcap-recover", out.join("run.mcap").to_str().unwrap(), "--out", recovered.to_str().unwrap()]).output().unwrap();
+        assert!(rec.status.success(), "{}", String::from_utf8_lossy(&rec.stderr));
+        let py = Command::new("python3")
+            .arg("-c")
+            .arg("import sys\nfrom mcap.reader import SeekingReader\nwith open(sys.argv[1], 'rb') as f:\n  print(sum(1 for _ in SeekingReader(f).iter_messages(topics=['/timing'])))\n")
+            .arg(&recovered)
+            .output()
+            .unwrap();
+        assert!(py.status.success(), "the indexed reader: {}", String::from_utf8_lossy(&py.stderr));
+        let timing: u64 = String::from_utf8_lossy(&py.stdout).trim().parse().unwrap();
+        assert!(timing >= kept, "{mode}: {timing} cycles recovered, the summary says {kept} kept");
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

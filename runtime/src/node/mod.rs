@@ -29,11 +29,40 @@ pub struct NodeArgs {
 
 /// Writes a node's result file whole: under a temporary name, then renamed, so
 /// that no reader ever sees half of it.
+///
+/// On a full disk it gives up the folder's [`RESERVE_FILE`] and tries once more,
+/// so that a run the recording filled still leaves its results.
 pub fn write_result(path: &Path, value: &impl Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json { path: path.to_path_buf(), source })? + "\n";
     let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text).map_err(RunError::io(&tmp, "write"))?;
-    std::fs::rename(&tmp, path).map_err(RunError::io(path, "write"))
+    let write = || std::fs::write(&tmp, &text).and_then(|_| std::fs::rename(&tmp, path));
+    match write() {
+        Err(e) if e.raw_os_error() == Some(libc::ENOSPC) && path.parent().is_some_and(give_up_reserve) => write(),
+        other => other,
+    }
+    .map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        RunError::io(&tmp, "write")(e)
+    })
+}
+
+/// A file of zeros the supervisor writes into the output folder at the start,
+/// given up when a result cannot be written for want of space: the space of
+/// three result files and the summary, with room to spare.
+pub const RESERVE_FILE: &str = ".reserve";
+
+/// The reserve's size: result files are a few kB each.
+pub const RESERVE_BYTES: usize = 256 * 1024;
+
+/// Writes the reserve into `folder` (real zeros, not a sparse file, so the space is taken).
+pub fn take_reserve(folder: &Path) -> Result<()> {
+    let path = folder.join(RESERVE_FILE);
+    std::fs::write(&path, vec![0u8; RESERVE_BYTES]).map_err(RunError::io(&path, "write"))
+}
+
+/// Removes the reserve from `folder`; whether there was one.
+pub fn give_up_reserve(folder: &Path) -> bool {
+    std::fs::remove_file(folder.join(RESERVE_FILE)).is_ok()
 }
 
 /// A notable moment of a run.

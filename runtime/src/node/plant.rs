@@ -66,6 +66,12 @@ pub struct PlantResult {
     pub transport_allocations: u64,
     /// MCAP records written.
     pub records_written: u64,
+    /// Of those, the records in complete chunks (all of them unless the recording failed).
+    #[serde(default)]
+    pub records_kept: u64,
+    /// Why the recording failed, in the OS's words, naming the file.
+    #[serde(default)]
+    pub record_error: Option<String>,
     /// Records dropped.
     pub records_dropped: u64,
     /// Take-ups beyond what one cycle's record holds.
@@ -441,10 +447,7 @@ impl<'a> PlantNode<'a> {
         loop_wall_s: f64,
         can: Option<LinkCounters>,
     ) -> (PlantResult, Option<skyloop_io::record::RecordError>) {
-        let (stats, record_error) = match self.recorder.finish() {
-            Ok(s) => (s, None),
-            Err(e) => (skyloop_io::record::RecordStats::default(), Some(e)),
-        };
+        let (stats, record_error) = self.recorder.finish();
         let mut notes = notes;
         if let Some(e) = &record_error {
             notes.push(format!("recording failed: {e}"));
@@ -479,6 +482,8 @@ impl<'a> PlantNode<'a> {
             rt_allocations: allocations.0,
             transport_allocations: allocations.1,
             records_written: stats.written,
+            records_kept: stats.kept,
+            record_error: record_error.as_ref().map(|e| e.to_string()),
             records_dropped: stats.dropped,
             take_ups_unrecorded: f.take_ups_unrecorded,
             plant_failsafe_cycles: f.plant_failsafe_cycles,
