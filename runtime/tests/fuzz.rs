@@ -1,13 +1,15 @@
 //! Property tests on stable Rust (proptest): arbitrary bytes and arbitrary
-//! mutations of the shipped schedules never panic the loader, which answers
-//! with a schedule or one error line; arbitrary command sequences never make
-//! the plant apply a command that answers a frame it has not sent.
+//! mutations of the shipped schedules and parameter files never panic the
+//! loader, which answers with a schedule or one error line, and a schedule that
+//! loads runs without panicking (a state gone non-finite is reported, not
+//! hidden); arbitrary command sequences never make the plant apply a command
+//! that answers a frame it has not sent.
 
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
 use skyloop_io::messages::CommandMsg;
-use skyloop_runtime::closed_loop::{CommandSlot, TakeUp};
+use skyloop_runtime::closed_loop::{simulate, CommandSlot, TakeUp};
 use skyloop_runtime::schedule::Schedule;
 
 fn shipped(name: &str) -> (PathBuf, String) {
@@ -102,6 +104,72 @@ proptest! {
                 prop_assert!(last_sent.is_some_and(|s| c.cycle <= s), "latched {} with last frame {:?}", c.cycle, last_sent);
             }
         }
+    }
+}
+
+/// The parameter files a schedule names, each as the schedule spells its path.
+const PARAMETER_FILES: [&str; 5] = [
+    "../plant/params/light_bus.toml",
+    "../plant/params/mr_damper_paper_table1.toml",
+    "../plant/params/sensors_bench.toml",
+    "../controller/params/ecu_light_bus.toml",
+    "../plant/params/mr_damper_spencer1997.toml",
+];
+
+/// Loads the ride schedule with parameter file `which` replaced by `text`, written
+/// to a temporary folder; a schedule that loads is run for a tenth of a second.
+fn load_with_parameters(which: usize, text: &str) -> Result<(), TestCaseError> {
+    let (schedule_path, schedule) = shipped("ride_grade_b_80kmh.toml");
+    let name = PARAMETER_FILES[which];
+    let dir = std::env::temp_dir().join(format!("skyloop-fuzz-{}-{:?}", std::process::id(), std::thread::current().id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(Path::new(name).file_name().unwrap());
+    std::fs::write(&file, text).unwrap();
+    // The Spencer damper is not in the shipped schedule: it takes the damper's place.
+    let spelled = if which == 4 { PARAMETER_FILES[1] } else { name };
+    let schedule = schedule.replace(&format!("\"{spelled}\""), &format!("{:?}", file.display().to_string()));
+    let result = Schedule::resolve_text(&schedule_path, &format!("{schedule}\n[run]\nduration_s = 0.1\n"), &[], None);
+    let _ = std::fs::remove_dir_all(&dir);
+    match result {
+        Err(e) => {
+            let line = e.to_string();
+            prop_assert!(!line.contains('\n'), "more than one line: {}", line);
+            prop_assert!(line.starts_with(&file.display().to_string()) || line.starts_with(&e.file.display().to_string()), "names no file: {}", line);
+            prop_assert!(line.len() < 1200, "{} characters", line.len());
+        }
+        Ok(r) => {
+            let s = &r.schedule;
+            let trace = simulate(s, s.controller, None);
+            // Either every cycle ran with a finite state, or the run says where it went bad.
+            prop_assert!(trace.non_finite.is_some() || trace.time_s.len() as u64 == s.cycles());
+            prop_assert!(trace.non_finite.is_some() || trace.heave_accel_mps2.iter().all(|a| a.is_finite()));
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn any_value_in_any_parameter_file_loads_and_runs_or_names_its_key(which in 0usize..5, line in 0usize..200, value in nasty()) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules").join(PARAMETER_FILES[which]);
+        let text = std::fs::read_to_string(path).unwrap();
+        // Only lines that set a value: a comment mutated is no test.
+        let settings: Vec<&str> = text.lines().filter(|l| !l.trim_start().starts_with('#') && l.contains('=')).collect();
+        let k = line % settings.len();
+        let mutated: Vec<String> = text.lines().map(|l| {
+            match (std::ptr::eq(l, settings[k]), l.split_once('=')) {
+                (true, Some((key, _))) => format!("{key}= {value}"),
+                _ => l.to_string(),
+            }
+        }).collect();
+        load_with_parameters(which, &mutated.join("\n"))?;
+    }
+
+    #[test]
+    fn arbitrary_bytes_as_a_parameter_file_give_one_line(which in 0usize..5, bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
+        load_with_parameters(which, &String::from_utf8_lossy(&bytes))?;
     }
 }
 
