@@ -243,3 +243,60 @@ print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands)
     // The plant applies exactly what the frame says.
     assert!(r["worst_current"].as_f64().unwrap() < 1e-9, "{r}");
 }
+
+#[test]
+fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
+    use skyloop_io::can::codec::Database;
+    use skyloop_io::can::e2e::LinkCounters;
+    use skyloop_io::can::protocol::{CommandWire, Layout};
+    use skyloop_io::can::socket::CanPort;
+    if !vcan_ready() {
+        return;
+    }
+    // A plant on the bus with no controller: every command on the bus is foreign.
+    let schedule = variant(
+        "ride_grade_b_80kmh.toml",
+        "forged",
+        "[can]\nlayout = \"fd\"\n[run]\nmode = \"realtime\"\ntransport = \"can\"\ncan_iface = \"vcan0\"\nduration_s = 3.0\n",
+    );
+    let out = scratch("forged_out");
+    let plant = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args(["plant-node", schedule.to_str().unwrap(), "--run-id", &format!("forged{}", std::process::id()), "--out", out.to_str().unwrap(), "--standalone"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Valid CRC, counters in sequence, currents in range: only the `answers` field,
+    // far ahead of any frame the plant can have sent, gives them away.
+    let db = Database::parse(Path::new("skyloop.dbc"), skyloop_io::can::SKYLOOP_DBC).unwrap();
+    let wire = CommandWire::new(&db, Layout::Fd).unwrap();
+    let port = CanPort::open("vcan0").unwrap();
+    let mut counters = LinkCounters::default();
+    let mut frame = [0u8; 64];
+    let mut sent = 0u64;
+    let until = std::time::Instant::now() + std::time::Duration::from_millis(2500);
+    while std::time::Instant::now() < until {
+        let (id, len) = wire.encode(&[1.5; 4], 0, 0xFFFF_0000 + sent, sent as u8, &mut counters, &mut frame).unwrap();
+        port.send(id, &frame[..len], true).unwrap();
+        sent += 1;
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let o = plant.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p: Value = serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
+    let can = &p["can"];
+    eprintln!("{sent} forged commands sent; plant: {can}, fail-safe cycles {} of {}", p["plant_failsafe_cycles"], p["cycles"]);
+    // Those sent before the plant's socket opened never reach it; every one that
+    // did and passed E2E was refused as answering no frame it sent.
+    let (ok, unmatched) = (can["ok"].as_u64().unwrap(), can["unmatched"].as_u64().unwrap());
+    assert!(ok >= 300 && unmatched + 2 >= ok, "{sent} sent: {p}");
+    assert_eq!(p["unmatched_commands"], can["unmatched"], "the result counts what the link refused");
+    let taken = python(
+        "import sys\nfrom mcap.reader import make_reader\nprint(sum(1 for _ in make_reader(open(sys.argv[1], 'rb')).iter_messages(topics=['/plant/take_up'])))",
+        &[out.join("run.mcap").to_str().unwrap()],
+    );
+    assert_eq!(taken.trim(), "0", "forged commands were taken up");
+    // With no good command the plant held its fail-safe throughout (after the first timeout).
+    let rows = command_rows(&out.join("run.mcap"));
+    assert!(rows.iter().skip(100).all(|r| r.2), "the plant left its fail-safe without a controller");
+}

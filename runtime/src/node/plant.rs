@@ -477,7 +477,8 @@ impl<'a> PlantNode<'a> {
             command_age_cycles: f.age.stats_scaled(1.0),
             overruns,
             deadline_misses: f.misses,
-            unmatched_commands: f.unmatched,
+            // On CAN the link refuses them before the slot sees them: both count.
+            unmatched_commands: f.unmatched + can.map_or(0, |c| c.unmatched),
             sched_policy,
             rt_allocations: allocations.0,
             transport_allocations: allocations.1,
