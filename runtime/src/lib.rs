@@ -12,7 +12,8 @@
 //! - [`error`]: the executor's one error type, [`error::RunError`].
 //! - [`rt`]: clock, absolute sleeps and real-time set-up; [`timing`]:
 //!   histograms; [`alloc_count`]: proof that the loops allocate nothing;
-//!   [`ride`]: ride and handling figures.
+//!   [`ride`]: ride and handling figures; [`stats`]: means and confidence
+//!   intervals over a sweep's seeds.
 #![warn(missing_docs)]
 
 pub mod alloc_count;
@@ -22,6 +23,7 @@ pub mod node;
 pub mod ride;
 pub mod rt;
 pub mod schedule;
+pub mod stats;
 pub mod suite;
 pub mod supervisor;
 pub mod timing;

@@ -15,6 +15,23 @@
 //! why = "sky-hook rides better than the passive car (0.33)"
 //! ```
 //!
+//! A case may sweep schedule keys: it then stands for the product of their
+//! values, one case each, named from its values (`ride.law=skyhook.seed=3`):
+//!
+//! ```toml
+//! [[case]]
+//! name = "ride"
+//! schedule = "../ride_grade_b_80kmh.toml"
+//! mode = "simulate"
+//! [case.sweep]
+//! "controller.law" = ["passive", "skyhook", "nnpid"]
+//! "road.seed" = { range = [1, 50] }            # first and last, both included
+//! ```
+//!
+//! Keys vary in name order, the last fastest. Cases are numbered from 0 in the
+//! order of the paths given, of the cases in each file and of their sweeps, so
+//! the same files give the same indices on every machine (`skyloop test --list`).
+//!
 //! A path given to `skyloop test` is a suite, a schedule (one case, named after
 //! it), or a folder of them. Every case is resolved when the suite loads, so a
 //! bad key, bound or metric in any case is refused before the first one runs.
@@ -67,6 +84,10 @@ pub struct Case {
     pub expectations: Vec<Expectation>,
     /// The resolved schedule.
     pub resolved: Schedule,
+    /// The `[[case]]` it came from, when it is one of a sweep.
+    pub base: String,
+    /// The swept keys and this case's values, as written (empty outside a sweep).
+    pub sweep: Vec<(String, String)>,
 }
 
 /// A loaded suite.
@@ -102,6 +123,8 @@ struct RawCase {
     set: toml::Table,
     #[serde(default)]
     expect: Vec<RawExpect>,
+    #[serde(default)]
+    sweep: toml::Table,
 }
 
 /// The most cases one suite may hold.
@@ -112,6 +135,66 @@ fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<Override>) {
         let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
         out.push(Override { key, value: v.clone() });
     }
+}
+
+/// The values of one swept key: an array, or `{ range = [first, last] }` of integers.
+fn sweep_values(c: &Checker, key: &str, spec: &toml::Value) -> Result<Vec<toml::Value>, ParamError> {
+    let field = format!("sweep.{key}");
+    let values = match spec {
+        toml::Value::Array(a) => a.clone(),
+        toml::Value::Table(t) => match (t.len(), t.get("range").and_then(|r| r.as_array()).map(|r| r.as_slice())) {
+            (1, Some([toml::Value::Integer(a), toml::Value::Integer(b)])) if a <= b && b - a < MAX_CASES as i64 => (*a..=*b).map(toml::Value::Integer).collect(),
+            _ => return Err(c.error(&field, "must be `{ range = [first, last] }` with integers, first <= last, at most 10000 apart")),
+        },
+        _ => return Err(c.error(&field, "must be an array of values or `{ range = [first, last] }`")),
+    };
+    if values.is_empty() {
+        return Err(c.error(&field, "has no values"));
+    }
+    Ok(values)
+}
+
+/// A value as a case name shows it: letters, digits and `_.+-` only.
+fn name_part(v: &toml::Value) -> String {
+    let text = match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    };
+    text.chars().map(|ch| if ch.is_ascii_alphanumeric() || "_.+-".contains(ch) { ch } else { '_' }).collect()
+}
+
+/// Every combination of a case's swept values, the last key fastest, each with
+/// its name suffix. Outside a sweep, one empty combination.
+fn combinations(c: &Checker, sweep: &toml::Table) -> Result<Vec<(String, Vec<(String, toml::Value)>)>, ParamError> {
+    let mut keys: Vec<(&String, Vec<toml::Value>)> = Vec::new();
+    let mut count = 1usize;
+    for (k, spec) in sweep {
+        let v = sweep_values(c, k, spec)?;
+        count = count.saturating_mul(v.len());
+        keys.push((k, v));
+    }
+    if count > MAX_CASES {
+        return Err(c.error("sweep", format!("gives {count} cases, at most {MAX_CASES}")));
+    }
+    // Each key is named by its last part, unless two keys share it.
+    let last = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();
+    let short: Vec<String> = keys.iter().map(|(k, _)| if keys.iter().filter(|(o, _)| last(o) == last(k)).count() > 1 { k.to_string() } else { last(k) }).collect();
+    let mut out = Vec::with_capacity(count);
+    for n in 0..count {
+        let (mut rest, mut suffix, mut values) = (n, String::new(), Vec::new());
+        let mut picked = vec![0usize; keys.len()];
+        for i in (0..keys.len()).rev() {
+            picked[i] = rest % keys[i].1.len();
+            rest /= keys[i].1.len();
+        }
+        for (i, (k, v)) in keys.iter().enumerate() {
+            let value = &v[picked[i]];
+            suffix += &format!(".{}={}", short[i], name_part(value));
+            values.push((k.to_string(), value.clone()));
+        }
+        out.push((suffix, values));
+    }
+    Ok(out)
 }
 
 fn mode_of(m: Mode) -> CaseMode {
@@ -157,6 +240,8 @@ impl Suite {
                 mode: mode_of(resolved.run.mode),
                 run: resolved.run.clone(),
                 expectations: resolved.expectations.clone(),
+                base: resolved.name.clone(),
+                sweep: Vec::new(),
                 resolved,
             };
             return Ok(Suite { name: stem, path: path.to_path_buf(), cases: vec![case] });
@@ -189,10 +274,23 @@ impl Suite {
             if mode == CaseMode::Simulate && run.transport == Transport::Can {
                 return Err(cc.error("transport", "a simulate case has no link: use mode = \"lockstep\" for CAN"));
             }
-            let resolved = Schedule::resolve(&schedule, &overrides, Some(run.clone()))?.schedule;
-            let mut expectations = resolved.expectations.clone();
-            expectations.extend(check_all(&cc, "expect", &rc.expect)?);
-            cases.push(Case { name: rc.name.clone(), schedule, overrides, mode, run, expectations, resolved });
+            let own = check_all(&cc, "expect", &rc.expect)?;
+            for (suffix, values) in combinations(&cc, &rc.sweep)? {
+                let mut overrides = overrides.clone();
+                overrides.extend(values.iter().map(|(key, value)| Override { key: key.clone(), value: value.clone() }));
+                let resolved = Schedule::resolve(&schedule, &overrides, Some(run.clone()))?.schedule;
+                let mut expectations = resolved.expectations.clone();
+                expectations.extend(own.iter().cloned());
+                let sweep = values.iter().map(|(k, v)| (k.clone(), name_part(v))).collect();
+                let name = format!("{}{suffix}", rc.name);
+                if cases.iter().any(|o| o.name == name) {
+                    return Err(cc.error("sweep", format!("gives two cases named `{name}`: a value is repeated")));
+                }
+                if cases.len() >= MAX_CASES {
+                    return Err(c.error("case", format!("the sweeps give more than {MAX_CASES} cases")));
+                }
+                cases.push(Case { name, schedule: schedule.clone(), overrides, mode, run: run.clone(), expectations, resolved, base: rc.name.clone(), sweep });
+            }
         }
         Ok(Suite { name: raw.name.unwrap_or(stem), path: path.to_path_buf(), cases })
     }

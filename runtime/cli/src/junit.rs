@@ -40,7 +40,7 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
             tc.set_classname(format!("{suite}.{}", o.mode.name()));
             tc.set_time(Duration::from_secs_f64(o.wall_s));
             let lines: Vec<String> = o.verdicts.iter().map(|v| format!("{} {} = {} ({})", if v.pass { "ok" } else { "FAIL" }, v.metric, shown(v.measured), v.bound)).collect();
-            tc.set_system_out(format!("run folder: {}\n{}", o.folder.display(), lines.join("\n")));
+            tc.set_system_out(format!("case index: {}\nrun folder: {}\n{}", o.index, o.folder.display(), lines.join("\n")));
             ts.add_test_case(tc);
         }
         report.add_test_suite(ts);

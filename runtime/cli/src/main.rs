@@ -17,6 +17,7 @@ mod figures;
 mod junit;
 mod plot;
 mod report;
+mod sweep_stats;
 
 // Counts allocations of the real-time threads that ask for it (see alloc_count).
 #[global_allocator]
@@ -42,6 +43,8 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Run suites of cases and judge them against their expectations (JUnit, HTML report).
     Test(test::TestArgs),
+    /// Merge the case folders of `skyloop test --index` runs into one verdict, JUnit and report.
+    Report(commands::report::ReportArgs),
     /// Train the NN-PID's network offline over schedules.
     Train(train::TrainArgs),
     /// Run a schedule in real time (or lockstep): plant and controller as processes over iceoryx2.
@@ -104,6 +107,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let coded = match &cli.command {
         Command::Test(a) => Some(test::run(a)),
+        Command::Report(a) => Some(commands::report::run(a)),
         Command::Run(a) => Some(run::run(a)),
         Command::Simulate(a) => Some(simulate::run(a)),
         _ => None,
@@ -127,7 +131,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::McapRecover(a) => mcap_recover::run(a),
         Command::BenchEcho(a) => bench::echo(a),
-        Command::Test(_) | Command::Run(_) | Command::Simulate(_) => unreachable!("handled above"),
+        Command::Test(_) | Command::Report(_) | Command::Run(_) | Command::Simulate(_) => unreachable!("handled above"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,15 +13,19 @@ use skyloop_runtime::verdict::figure;
 use crate::commands::test::{shown, Outcome};
 use crate::figures::{self, Histories};
 use crate::plot::{self, Panel, Series};
+use crate::sweep_stats::{sig, Group};
 
-/// Writes the report of `outcomes` into `dir`.
-pub fn write(dir: &Path, outcomes: &[Outcome]) -> Result<()> {
+/// Writes the report of `outcomes` into `dir`, with a statistics page for the
+/// sweeps' seed groups. Cases of a sweep get no plots of their own: a sweep may
+/// have thousands, and its histograms say more.
+pub fn write(dir: &Path, outcomes: &[Outcome], groups: &[Group]) -> Result<()> {
     std::fs::create_dir_all(dir.join("img")).with_context(|| format!("{}: cannot create", dir.display()))?;
     std::fs::create_dir_all(dir.join("data")).with_context(|| format!("{}: cannot create", dir.display()))?;
     let mut rows = String::new();
     for o in outcomes {
         let id = format!("{}__{}", o.suite, o.name);
-        let images = draw_case(dir, &id, o).unwrap_or_else(|e| {
+        let images = if !o.sweep.is_empty() { Ok(Vec::new()) } else { draw_case(dir, &id, o) };
+        let images = images.unwrap_or_else(|e| {
             eprintln!("report: {id}: no plots: {e:#}");
             Vec::new()
         });
@@ -49,8 +53,14 @@ pub fn write(dir: &Path, outcomes: &[Outcome]) -> Result<()> {
         );
     }
     let failed = outcomes.iter().filter(|o| !o.passed()).count();
+    let stats_link = if groups.is_empty() {
+        String::new()
+    } else {
+        write_stats(dir, groups)?;
+        "<p><a href=\"stats.html\">Statistics over the sweeps' seeds</a></p>".to_string()
+    };
     let index = format!(
-        "{head}<h1>skyloop test</h1><p class=\"{cls}\">{} cases: {} passed, {failed} failed</p>\
+        "{head}<h1>skyloop test</h1><p class=\"{cls}\">{} cases: {} passed, {failed} failed</p>{stats_link}\
          <table><tr><th>case</th><th>suite</th><th>mode</th><th>verdict</th><th>expectations held</th><th>ride Wk RMS (m/s^2)</th><th>wake-up p99 (us)</th><th>end-to-end p99 (us)</th><th>deadline misses</th><th>wall (s)</th></tr>{rows}</table></body></html>\n",
         outcomes.len(),
         outcomes.len() - failed,
@@ -279,4 +289,66 @@ fn draw_case(dir: &Path, id: &str, o: &Outcome) -> Result<Vec<(String, &'static 
         images.push((format!("{id}_currents.png"), "damper currents"));
     }
     Ok(images)
+}
+
+/// The figures the statistics page draws as histograms, with their units.
+const HISTOGRAMS: [(&str, &str); 3] =
+    [("ride.body_accel_wk_rms_mps2", "Wk RMS (m/s^2)"), ("ride.roll_angle_peak_rad", "roll peak (rad)"), ("ride.tire_load_rms_n", "tyre load RMS (N)")];
+
+/// `stats.html`, `stats.json` and one histogram picture per swept case.
+fn write_stats(dir: &Path, groups: &[Group]) -> Result<()> {
+    std::fs::write(dir.join("stats.json"), serde_json::to_string_pretty(groups)? + "\n").with_context(|| format!("{}: cannot write", dir.display()))?;
+    let mut h = head("skyloop test: statistics");
+    h += "<h1>Statistics over the seeds</h1><p>Mean, sample standard deviation and the 95 % confidence interval of the mean (Student's t); \
+          the change against passive is the mean of each seed's relative change, with its interval.</p>";
+    let mut bases: Vec<(&str, &str)> = groups.iter().map(|g| (g.suite.as_str(), g.base.as_str())).collect();
+    bases.dedup();
+    for (suite, base) in bases {
+        let members: Vec<&Group> = groups.iter().filter(|g| g.suite == suite && g.base == base).collect();
+        let _ = write!(h, "<h2>{} / {}</h2><table><tr><th>group</th><th>seeds</th><th>figure</th><th>mean</th><th>sd</th><th>95 % interval</th><th>change against passive</th></tr>", esc(suite), esc(base));
+        for g in &members {
+            for f in &g.figures {
+                let v = &f.value;
+                let change = f.change_vs_passive.map(|c| format!("{:+.1} % [{:+.1}, {:+.1}]", c.mean * 100.0, c.low * 100.0, c.high * 100.0)).unwrap_or_else(|| "-".into());
+                let _ = write!(h, "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>[{}, {}]</td><td>{change}</td></tr>", esc(&g.label), g.seeds, esc(&f.metric), sig(v.mean), sig(v.sd), sig(v.low), sig(v.high));
+            }
+        }
+        h += "</table>";
+        let file = format!("img/stats_{suite}__{base}.png");
+        let series: Vec<Vec<Series>> = HISTOGRAMS
+            .iter()
+            .map(|(m, _)| {
+                let found: Vec<(&str, &[f64])> = members.iter().filter_map(|g| g.figures.iter().find(|f| f.metric == *m).map(|f| (g.label.as_str(), f.values.as_slice()))).collect();
+                // One set of bins for every group, so their spreads compare.
+                let range = found.iter().flat_map(|(_, v)| v.iter()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+                found.iter().map(|(label, v)| binned(label, v, range)).collect()
+            })
+            .collect();
+        let panels: Vec<Panel> = HISTOGRAMS
+            .iter()
+            .zip(&series)
+            .map(|((_, unit), s)| Panel { title: "seeds per bin, one line per group", x_label: unit, y_label: "seeds", series: s, ..Default::default() })
+            .collect();
+        plot::grid(&dir.join(&file), &format!("{suite} / {base}: spread over the seeds"), &panels, 3)?;
+        let _ = write!(h, "<img src=\"{file}\" alt=\"histograms\">");
+    }
+    h += "</body></html>\n";
+    std::fs::write(dir.join("stats.html"), h).with_context(|| format!("{}: cannot write", dir.display()))
+}
+
+/// A histogram of `v` in 24 equal bins over `(lo, hi)`, as the outline of its bars.
+fn binned(label: &str, v: &[f64], (lo, hi): (f64, f64)) -> Series {
+    const BINS: usize = 24;
+    let width = ((hi - lo) / BINS as f64).max(f64::MIN_POSITIVE);
+    let mut counts = [0u32; BINS];
+    for x in v {
+        counts[(((x - lo) / width) as usize).min(BINS - 1)] += 1;
+    }
+    let mut points = vec![(lo, 0.0)];
+    for (i, c) in counts.iter().enumerate() {
+        let (a, b) = (lo + i as f64 * width, lo + (i + 1) as f64 * width);
+        points.extend([(a, *c as f64), (b, *c as f64)]);
+    }
+    points.push((hi, 0.0));
+    Series { label: label.into(), points }
 }

@@ -5,6 +5,11 @@
 //! run after them, one at a time with nothing else running, since they measure
 //! the machine. Exit status: 0 when every expectation holds, 1 when any fails
 //! or a case's run fails, 2 for bad input (found before anything runs).
+//!
+//! For a cluster: `--list` prints every case with its index, `--index N` (or
+//! `--index env`, from `SLURM_ARRAY_TASK_ID` or `JOB_COMPLETION_INDEX`) runs
+//! case N alone, and every run writes `OUT/manifest.json`, the whole list, so
+//! that `skyloop report OUT` can merge the cases' folders and name any missing.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -52,6 +57,43 @@ pub struct TestArgs {
     /// Leave out cases by name (`case` or `suite/case`; repeatable).
     #[arg(long, value_name = "NAME")]
     pub skip: Vec<String>,
+    /// Print every case with its index and stop.
+    #[arg(long)]
+    pub list: bool,
+    /// Run case N only; `env` takes N from SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "N|env")]
+    pub index: Option<String>,
+}
+
+/// One case of the run as `manifest.json` lists it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Listed {
+    /// Its index, from 0.
+    pub index: usize,
+    /// Its suite.
+    pub suite: String,
+    /// Its name.
+    pub name: String,
+    /// How it runs.
+    pub mode: CaseMode,
+}
+
+/// The variables cluster engines set to a task's index, in the order read.
+pub const INDEX_VARIABLES: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
+
+/// The case `--index` names, checked against the number of cases.
+fn pick_index(given: &str, count: usize) -> Result<usize> {
+    let (text, from) = if given == "env" {
+        let found = INDEX_VARIABLES.iter().find_map(|v| std::env::var(v).ok().map(|x| (x, *v)));
+        found.with_context(|| format!("--index env: none of {} is set", INDEX_VARIABLES.join(", ")))?
+    } else {
+        (given.to_string(), "--index")
+    };
+    let n: usize = text.trim().parse().map_err(|_| anyhow::anyhow!("{from}: `{text}` is not a case index (0, 1, 2, ...)"))?;
+    if n >= count {
+        anyhow::bail!("{from}: index {n} is past the last case: the suites have {count} cases, 0 to {}", count.saturating_sub(1));
+    }
+    Ok(n)
 }
 
 /// What became of one case.
@@ -76,6 +118,12 @@ pub struct Outcome {
     pub trace: Option<Trace>,
     /// The baseline summary it was compared with.
     pub baseline: Option<Value>,
+    /// Its index in the run's list.
+    pub index: usize,
+    /// The `[[case]]` it came from.
+    pub base: String,
+    /// Its swept keys and values.
+    pub sweep: Vec<(String, String)>,
 }
 
 impl Outcome {
@@ -88,61 +136,143 @@ impl Outcome {
 /// Runs the command.
 pub fn run(args: &TestArgs) -> Result<ExitCode> {
     let suites = Suite::load_all(&args.paths)?;
-    let mut cases: Vec<(String, Case)> = Vec::new();
-    for s in &suites {
-        for c in &s.cases {
-            let full = format!("{}/{}", s.name, c.name);
-            if !args.skip.iter().any(|k| *k == c.name || *k == full) {
-                cases.push((s.name.clone(), c.clone()));
-            }
+    let all: Vec<(usize, String, Case)> =
+        suites.iter().flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone()))).enumerate().map(|(i, (s, c))| (i, s, c)).collect();
+    if args.list {
+        for (i, suite, c) in &all {
+            println!("{i}\t{suite}/{}\t{}", c.name, c.mode.name());
         }
+        return Ok(ExitCode::SUCCESS);
     }
     for k in &args.skip {
-        if !suites.iter().flat_map(|s| s.cases.iter().map(move |c| (s, c))).any(|(s, c)| *k == c.name || *k == format!("{}/{}", s.name, c.name)) {
+        if !all.iter().any(|(_, s, c)| *k == c.name || *k == format!("{s}/{}", c.name)) {
             anyhow::bail!("--skip {k}: no case of that name");
         }
     }
+    let skipped = |s: &str, c: &Case| args.skip.iter().any(|k| *k == c.name || *k == format!("{s}/{}", c.name));
+    let cases: Vec<(usize, String, Case)> = match &args.index {
+        Some(given) => {
+            let n = pick_index(given, all.len())?;
+            let (_, s, c) = &all[n];
+            if skipped(s, c) {
+                anyhow::bail!("--index {n}: case {s}/{} is skipped by --skip", c.name);
+            }
+            vec![all[n].clone()]
+        }
+        None => all.iter().filter(|(_, s, c)| !skipped(s, c)).cloned().collect(),
+    };
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let listed: Vec<Listed> = all.iter().filter(|(_, s, c)| !skipped(s, c)).map(|(i, s, c)| Listed { index: *i, suite: s.clone(), name: c.name.clone(), mode: c.mode }).collect();
+    write_manifest(&args.out, &listed)?;
     let started = Instant::now();
     let outcomes = run_cases(&cases, args)?;
-    print_table(&outcomes);
+    finish(&outcomes, args.junit.as_deref(), args.report.as_deref(), started.elapsed())?;
     if let Some(dir) = &args.save_baseline {
         save_baseline(dir, &outcomes)?;
     }
-    if let Some(path) = &args.junit {
-        crate::junit::write(path, &outcomes, started.elapsed())?;
-        eprintln!("test: wrote {}", path.display());
-    }
-    if let Some(dir) = &args.report {
-        crate::report::write(dir, &outcomes)?;
-        eprintln!("test: wrote {}", dir.join("index.html").display());
-    }
-    let failed = outcomes.iter().filter(|o| !o.passed()).count();
-    println!("verdicts: {} passed, {failed} failed", outcomes.len() - failed);
-    Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(verdict_line(&outcomes))
 }
 
-fn run_cases(cases: &[(String, Case)], args: &TestArgs) -> Result<Vec<Outcome>> {
+/// Prints the table and statistics, writes JUnit and the report: the same for
+/// `skyloop test` and `skyloop report`.
+pub fn finish(outcomes: &[Outcome], junit: Option<&Path>, report: Option<&Path>, elapsed: std::time::Duration) -> Result<()> {
+    print_table(outcomes);
+    let groups = crate::sweep_stats::groups(outcomes);
+    crate::sweep_stats::print(&groups);
+    if let Some(path) = junit {
+        crate::junit::write(path, outcomes, elapsed)?;
+        eprintln!("test: wrote {}", path.display());
+    }
+    if let Some(dir) = report {
+        crate::report::write(dir, outcomes, &groups)?;
+        eprintln!("test: wrote {}", dir.join("index.html").display());
+    }
+    Ok(())
+}
+
+/// Prints `verdicts: N passed, M failed` and gives the exit status.
+pub fn verdict_line(outcomes: &[Outcome]) -> ExitCode {
+    let failed = outcomes.iter().filter(|o| !o.passed()).count();
+    println!("verdicts: {} passed, {failed} failed", outcomes.len() - failed);
+    if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+/// The name of the list every run leaves in its output folder.
+pub const MANIFEST: &str = "manifest.json";
+
+/// Writes `OUT/manifest.json`. Every task of an array writes the same list: each
+/// writes its own temporary file and renames it, so a reader never sees half.
+fn write_manifest(out: &Path, listed: &[Listed]) -> Result<()> {
+    let tmp = out.join(format!(".{MANIFEST}.{}", std::process::id()));
+    write_json(&tmp, &serde_json::json!({ "cases": listed }))?;
+    std::fs::rename(&tmp, out.join(MANIFEST)).with_context(|| format!("{}: cannot write", out.join(MANIFEST).display()))
+}
+
+/// Reads a run's list back.
+pub fn read_manifest(out: &Path) -> Result<Vec<Listed>> {
+    let path = out.join(MANIFEST);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read (is {} the --out of a skyloop test run?)", path.display(), out.display()))?;
+    let v: Value = serde_json::from_str(&text).with_context(|| format!("{}: not a manifest", path.display()))?;
+    serde_json::from_value(v["cases"].clone()).with_context(|| format!("{}: key `cases`: not a list of cases", path.display()))
+}
+
+/// A case's outcome read back from its folder under `out`; a folder without
+/// its verdicts (a case that never ran, or crashed) is a failure that says so.
+pub fn outcome_from_folder(out: &Path, l: &Listed) -> Outcome {
+    let folder = out.join(&l.suite).join(&l.name);
+    let mut o = Outcome {
+        suite: l.suite.clone(),
+        name: l.name.clone(),
+        mode: l.mode,
+        folder: folder.clone(),
+        summary: read(&folder.join("summary.json")),
+        error: None,
+        verdicts: Vec::new(),
+        wall_s: 0.0,
+        trace: None,
+        baseline: None,
+        index: l.index,
+        base: l.name.clone(),
+        sweep: Vec::new(),
+    };
+    let Some(v) = read(&folder.join("verdicts.json")) else {
+        o.error = Some(format!("case {} ({}/{}) left no verdicts in {}: it did not run, or crashed", l.index, l.suite, l.name, folder.display()));
+        return o;
+    };
+    o.error = v["error"].as_str().map(str::to_string);
+    o.verdicts = serde_json::from_value(v["verdicts"].clone()).unwrap_or_default();
+    o.wall_s = v["wall_s"].as_f64().unwrap_or(0.0);
+    o.base = v["base"].as_str().unwrap_or(&l.name).to_string();
+    o.sweep = serde_json::from_value(v["sweep"].clone()).unwrap_or_default();
+    o.baseline = v.get("baseline").filter(|b| !b.is_null()).cloned();
+    o
+}
+
+fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Outcome>> {
     let jobs = args.jobs.map(|j| j as usize).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let bar = progress(cases.len() as u64);
     let slots: Vec<Mutex<Option<Outcome>>> = cases.iter().map(|_| Mutex::new(None)).collect();
-    let parallel: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].1.mode != CaseMode::Realtime).collect();
+    let parallel: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].2.mode != CaseMode::Realtime).collect();
     let next = AtomicUsize::new(0);
     std::thread::scope(|s| {
         for _ in 0..jobs.min(parallel.len()) {
             s.spawn(|| loop {
                 let n = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&i) = parallel.get(n) else { break };
-                let o = run_case(&cases[i].0, &cases[i].1, args);
+                let o = run_case(cases[i].0, &cases[i].1, &cases[i].2, args);
                 bar.inc(1);
                 *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
             });
         }
     });
     // Realtime cases measure the machine: one at a time, nothing else running.
-    for (i, (suite, case)) in cases.iter().enumerate().filter(|(_, c)| c.1.mode == CaseMode::Realtime) {
+    for (i, (index, suite, case)) in cases.iter().enumerate().filter(|(_, c)| c.2.mode == CaseMode::Realtime) {
         bar.set_message(case.name.clone());
-        let o = run_case(suite, case, args);
+        let o = run_case(*index, suite, case, args);
         bar.inc(1);
         *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
     }
@@ -159,7 +289,7 @@ fn progress(n: u64) -> indicatif::ProgressBar {
     bar
 }
 
-fn run_case(suite: &str, case: &Case, args: &TestArgs) -> Outcome {
+fn run_case(index: usize, suite: &str, case: &Case, args: &TestArgs) -> Outcome {
     let folder = args.out.join(suite).join(&case.name);
     let started = Instant::now();
     let _ = std::fs::remove_dir_all(&folder);
@@ -170,8 +300,29 @@ fn run_case(suite: &str, case: &Case, args: &TestArgs) -> Outcome {
     };
     let baseline = args.baseline.as_ref().and_then(|d| read(&d.join(suite).join(format!("{}.json", case.name))));
     let verdicts = summary.as_ref().map(|s| judge(&case.expectations, s, baseline.as_ref())).unwrap_or_default();
-    let _ = write_json(&folder.join("verdicts.json"), &serde_json::json!({ "case": case.name, "error": error, "verdicts": verdicts }));
-    Outcome { suite: suite.into(), name: case.name.clone(), mode: case.mode, folder, summary, error, verdicts, wall_s: started.elapsed().as_secs_f64(), trace, baseline }
+    let wall_s = started.elapsed().as_secs_f64();
+    let _ = write_json(
+        &folder.join("verdicts.json"),
+        &serde_json::json!({
+            "index": index, "suite": suite, "case": case.name, "mode": case.mode, "base": case.base, "sweep": case.sweep,
+            "wall_s": wall_s, "error": error, "verdicts": verdicts, "baseline": baseline,
+        }),
+    );
+    Outcome {
+        suite: suite.into(),
+        name: case.name.clone(),
+        mode: case.mode,
+        folder,
+        summary,
+        error,
+        verdicts,
+        wall_s,
+        trace,
+        baseline,
+        index,
+        base: case.base.clone(),
+        sweep: case.sweep.clone(),
+    }
 }
 
 fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
