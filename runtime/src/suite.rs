@@ -295,3 +295,59 @@ impl Suite {
         Ok(Suite { name: raw.name.unwrap_or(stem), path: path.to_path_buf(), cases })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<Suite, ParamError> {
+        let dir = std::env::temp_dir().join(format!("skyloop-suite-{}-{:?}", std::process::id(), std::thread::current().id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let schedules = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
+        let path = dir.join("suite.toml");
+        std::fs::write(&path, text.replace("SCHEDULES", &schedules.display().to_string())).unwrap();
+        let s = Suite::load(&path);
+        let _ = std::fs::remove_dir_all(&dir);
+        s
+    }
+
+    const SWEEP: &str = r#"
+[[case]]
+name = "ride"
+schedule = "SCHEDULES/ride_grade_b_80kmh.toml"
+mode = "simulate"
+[case.sweep]
+"controller.law" = ["passive", "nnpid"]
+"road.seed" = { range = [3, 5] }
+"#;
+
+    #[test]
+    fn a_sweep_is_the_product_of_its_values_last_key_fastest() {
+        let s = load(SWEEP).unwrap();
+        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, [
+            "ride.law=passive.seed=3", "ride.law=passive.seed=4", "ride.law=passive.seed=5",
+            "ride.law=nnpid.seed=3", "ride.law=nnpid.seed=4", "ride.law=nnpid.seed=5",
+        ]);
+        // Each case's schedule really has its values.
+        let c = &s.cases[4];
+        assert_eq!(c.resolved.controller.name(), "nnpid");
+        assert_eq!(c.sweep, [("controller.law".to_string(), "nnpid".to_string()), ("road.seed".to_string(), "4".to_string())]);
+        // The seed reaches the road: two seeds, two roads; one seed, one road under both laws.
+        let road = |i: usize| format!("{:?}", s.cases[i].resolved.scenario);
+        assert_ne!(road(3), road(4));
+        assert_eq!(road(1), road(4));
+    }
+
+    #[test]
+    fn bad_sweeps_are_refused_naming_the_key() {
+        let bad = |spec: &str| load(&SWEEP.replace(r#"{ range = [3, 5] }"#, spec)).unwrap_err().to_string();
+        assert!(bad("{ range = [5, 3] }").contains("sweep.road.seed"), "{}", bad("{ range = [5, 3] }"));
+        assert!(bad("[]").contains("has no values"));
+        assert!(bad("7").contains("must be an array"));
+        assert!(bad("[1, 1]").contains("a value is repeated"));
+        assert!(bad("{ range = [1, 20000] }").contains("at most"));
+        // A value the schedule refuses names the key like any override.
+        assert!(bad(r#"["x"]"#).contains("road.seed"), "{}", bad(r#"["x"]"#));
+    }
+}
