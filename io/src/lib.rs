@@ -5,7 +5,8 @@
 //!   control and heartbeat.
 //! - [`shm`]: the iceoryx2 publish-subscribe services of a run, scoped by run id.
 //! - [`topics`]: the recorded message of each MCAP topic, with its JSON Schema
-//!   generated from the type.
+//!   generated from the type; [`proto`]: their protobuf twins, the default
+//!   encoding of recordings.
 //! - [`record`]: the MCAP recorder, a non-real-time thread fed by a bounded
 //!   lock-free queue.
 //!
@@ -14,6 +15,9 @@
 
 pub mod can;
 pub mod messages;
+pub mod proto;
 pub mod record;
 pub mod shm;
 pub mod topics;
+/// prost, for readers of the protobuf topics.
+pub use prost;

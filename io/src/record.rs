@@ -2,9 +2,12 @@
 //!
 //! The real-time loop hands one [`CycleRecord`] per cycle to a bounded lock-free
 //! queue (crossbeam `ArrayQueue`); a normal-priority thread drains it every logger
-//! period (10 ms by default) and writes one JSON channel per message type of
-//! [`crate::topics`], each with the JSON Schema generated from that type, so
-//! that any MCAP reader decodes them without skyloop:
+//! period (10 ms by default) and writes one channel per message type of
+//! [`crate::topics`], so that any MCAP reader decodes them without skyloop: in
+//! protobuf by default, each channel carrying `proto/skyloop.proto`'s descriptor
+//! set as its schema, or in JSON with the JSON Schema generated from the type.
+//! [`RecordOptions`] choose the encoding, the topics and a decimation (a
+//! preview); [`Recorder::off`] records nothing.
 //!
 //! | topic | message |
 //! |---|---|
@@ -34,7 +37,6 @@ use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
 use schemars::JsonSchema;
-use serde::Serialize;
 
 pub use crate::topics::{AppliedCommand, CycleTiming, PlantState, SensorFrameMsg, TakeUp};
 
@@ -105,6 +107,53 @@ impl CycleRecord {
     }
 }
 
+/// How messages are encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Encoding {
+    /// Protobuf (`proto/skyloop.proto`), its descriptor set as each channel's
+    /// schema: compact and fast to load in Foxglove and the Python `mcap` readers.
+    #[default]
+    Protobuf,
+    /// JSON with a JSON Schema per channel: larger and slower, readable by eye.
+    Json,
+}
+
+impl Encoding {
+    /// Its name in schedules and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Encoding::Protobuf => "protobuf",
+            Encoding::Json => "json",
+        }
+    }
+}
+
+/// The recorded topics, in the order of the topic table above.
+pub const TOPICS: [&str; 5] = ["/plant/state", "/plant/sensors", "/controller/command", "/timing", "/plant/take_up"];
+
+/// What a run records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RecordOptions {
+    /// The encoding.
+    pub encoding: Encoding,
+    /// Bit `i` set: [`TOPICS`]`[i]` is recorded.
+    pub topics: u8,
+    /// One cycle in this many is recorded (1: every cycle; 10: a 100 Hz preview of a 1 kHz loop).
+    pub every_cycles: u32,
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        RecordOptions { encoding: Encoding::Protobuf, topics: (1 << TOPICS.len()) - 1, every_cycles: 1 }
+    }
+}
+
+impl RecordOptions {
+    fn has(&self, topic: usize) -> bool {
+        self.topics & (1 << topic) != 0
+    }
+}
+
 /// What the recorder did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RecordStats {
@@ -161,12 +210,29 @@ pub struct Recorder {
     progress: Arc<Progress>,
     handle: Option<JoinHandle<Result<(), RecordError>>>,
     path: PathBuf,
+    every_cycles: u64,
+    off: bool,
 }
 
 impl Recorder {
+    /// A recorder that records nothing: every push returns at once, and no file is written.
+    pub fn off() -> Self {
+        Recorder {
+            queue: Arc::new(ArrayQueue::new(1)),
+            dropped: Arc::new(AtomicU64::new(0)),
+            stop: Arc::new(AtomicBool::new(true)),
+            failed: Arc::new(AtomicBool::new(false)),
+            progress: Arc::new(Progress::default()),
+            handle: None,
+            path: PathBuf::new(),
+            every_cycles: 1,
+            off: true,
+        }
+    }
+
     /// Starts a recorder writing `path`, with a queue of `capacity` records
-    /// drained every `drain_period_ns`.
-    pub fn start(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64) -> Result<Self, RecordError> {
+    /// drained every `drain_period_ns`, recording what `options` say.
+    pub fn start(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError::Create { path: path.to_path_buf(), source })?;
         let mut writer = mcap::WriteOptions::new()
             // zstd's fastest level, in this thread: no compression workers competing
@@ -174,6 +240,7 @@ impl Recorder {
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
             .compression_threads(0)
+            .emit_message_indexes(false)
             // Chunks are closed here, never by the writer on its own, so the
             // records in complete chunks are known exactly (`RecordStats::kept`).
             .chunk_size(None)
@@ -181,7 +248,7 @@ impl Recorder {
             .library(format!("skyloop {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|e| write_error(path, e))?;
-        let channels = Channels::add(&mut writer, run_name).map_err(|e| write_error(path, e))?;
+        let channels = Channels::add(&mut writer, run_name, options).map_err(|e| write_error(path, e))?;
         let queue = Arc::new(ArrayQueue::new(capacity.max(1)));
         let stop = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
@@ -196,12 +263,31 @@ impl Recorder {
                 r
             })
             .map_err(RecordError::Thread)?;
-        Ok(Recorder { queue, dropped: Arc::new(AtomicU64::new(0)), stop, failed, progress, handle: Some(handle), path: path.to_path_buf() })
+        Ok(Recorder {
+            queue,
+            dropped: Arc::new(AtomicU64::new(0)),
+            stop,
+            failed,
+            progress,
+            handle: Some(handle),
+            path: path.to_path_buf(),
+            every_cycles: options.every_cycles.max(1) as u64,
+            off: false,
+        })
+    }
+
+    /// Whether this record is one the options leave out (recording off, or a cycle a preview skips).
+    #[inline]
+    fn skips(&self, r: &CycleRecord) -> bool {
+        self.off || r.state.cycle % self.every_cycles != 0
     }
 
     /// Hands a record over; never blocks, never allocates. A full queue drops and counts it.
     #[inline]
     pub fn push(&self, r: CycleRecord) {
+        if self.skips(&r) {
+            return;
+        }
         if self.queue.push(r).is_err() {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -212,6 +298,9 @@ impl Recorder {
     /// dropped. A writer that has failed takes nothing more: the record is
     /// dropped and counted, and [`Recorder::failed`] says why the run must stop.
     pub fn push_waiting(&self, mut r: CycleRecord) {
+        if self.skips(&r) {
+            return;
+        }
         while let Err(back) = self.queue.push(r) {
             if self.failed() {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
@@ -239,6 +328,7 @@ impl Recorder {
         self.stop.store(true, Ordering::Release);
         let error = match self.handle.take().map(|h| h.join()) {
             Some(Ok(r)) => r.err(),
+            None if self.off => None,
             _ => Some(RecordError::Panicked(self.path.clone())),
         };
         let stats = RecordStats {
@@ -250,49 +340,94 @@ impl Recorder {
     }
 }
 
+/// The channel of each topic, where it is recorded.
 struct Channels {
-    state: u16,
-    sensors: u16,
-    command: u16,
-    timing: u16,
-    take_up: u16,
+    ids: [Option<u16>; TOPICS.len()],
+    encoding: Encoding,
 }
 
 impl Channels {
-    fn add<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, run: &str) -> Result<Self, mcap::McapError> {
+    fn add<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, run: &str, o: RecordOptions) -> Result<Self, mcap::McapError> {
         let meta = std::collections::BTreeMap::from([("run".to_string(), run.to_string())]);
-        fn add<T: JsonSchema, W: std::io::Write + std::io::Seek>(
-            w: &mut mcap::Writer<W>,
-            meta: &std::collections::BTreeMap<String, String>,
-            topic: &str,
-            title: &str,
-        ) -> Result<u16, mcap::McapError> {
-            let schema = serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default();
-            let id = w.add_schema(title, "jsonschema", &schema)?;
-            w.add_channel(id, topic, "json", meta)
+        // The protobuf schema of a channel is the whole descriptor set, named by the message it holds.
+        let proto = ["skyloop.PlantState", "skyloop.SensorFrame", "skyloop.Command", "skyloop.Timing", "skyloop.TakeUp"];
+        let json: [Vec<u8>; TOPICS.len()] = [
+            schema_of::<PlantState>(),
+            schema_of::<SensorFrameMsg>(),
+            schema_of::<AppliedCommand>(),
+            schema_of::<CycleTiming>(),
+            schema_of::<TakeUp>(),
+        ];
+        let mut ids = [None; TOPICS.len()];
+        for (i, topic) in TOPICS.iter().enumerate() {
+            if !o.has(i) {
+                continue;
+            }
+            let schema = match o.encoding {
+                Encoding::Protobuf => w.add_schema(proto[i], "protobuf", crate::proto::FILE_DESCRIPTOR_SET)?,
+                Encoding::Json => w.add_schema(proto[i], "jsonschema", &json[i])?,
+            };
+            ids[i] = Some(w.add_channel(schema, topic, o.encoding.name(), &meta)?);
         }
-        Ok(Channels {
-            state: add::<PlantState, W>(w, &meta, "/plant/state", "skyloop.PlantState")?,
-            sensors: add::<SensorFrameMsg, W>(w, &meta, "/plant/sensors", "skyloop.SensorFrame")?,
-            command: add::<AppliedCommand, W>(w, &meta, "/controller/command", "skyloop.Command")?,
-            timing: add::<CycleTiming, W>(w, &meta, "/timing", "skyloop.Timing")?,
-            take_up: add::<TakeUp, W>(w, &meta, "/plant/take_up", "skyloop.TakeUp")?,
-        })
+        Ok(Channels { ids, encoding: o.encoding })
     }
 }
 
-fn put<W: std::io::Write + std::io::Seek>(
-    w: &mut mcap::Writer<W>,
-    buf: &mut Vec<u8>,
-    channel_id: u16,
-    sequence: u32,
-    log_time: u64,
-    publish_time: u64,
-    msg: &impl Serialize,
-) -> Result<(), mcap::McapError> {
+fn schema_of<T: JsonSchema>() -> Vec<u8> {
+    serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
+}
+
+/// The protobuf messages, kept between records so their vectors keep their allocations.
+#[derive(Default)]
+struct ProtoScratch {
+    state: crate::proto::PlantState,
+    command: crate::proto::Command,
+    take_up: crate::proto::TakeUp,
+}
+
+/// Encodes one message of topic `topic` into `buf`.
+fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: &CycleRecord, topic: usize, take_up: Option<&TakeUp>) -> Result<(), mcap::McapError> {
+    use prost::Message;
     buf.clear();
-    serde_json::to_writer(&mut *buf, msg).map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))?;
-    w.write_to_known_channel(&mcap::records::MessageHeader { channel_id, sequence, log_time, publish_time }, buf)
+    let json = |buf: &mut Vec<u8>, m: &dyn erased::Json| m.write(buf).map_err(|e| mcap::McapError::Io(std::io::Error::other(e)));
+    match (encoding, topic) {
+        (Encoding::Json, 0) => json(buf, &r.state),
+        (Encoding::Json, 1) => json(buf, &r.sensors),
+        (Encoding::Json, 2) => json(buf, &r.command),
+        (Encoding::Json, 3) => json(buf, &r.timing),
+        (Encoding::Json, _) => json(buf, take_up.unwrap_or(&TakeUp::default())),
+        (Encoding::Protobuf, t) => {
+            let done = match t {
+                0 => {
+                    scratch.state.set(&r.state);
+                    scratch.state.encode(buf)
+                }
+                1 => crate::proto::SensorFrame::from(&r.sensors).encode(buf),
+                2 => {
+                    scratch.command.set(&r.command);
+                    scratch.command.encode(buf)
+                }
+                3 => crate::proto::Timing::from(&r.timing).encode(buf),
+                _ => {
+                    scratch.take_up.set(take_up.unwrap_or(&TakeUp::default()));
+                    scratch.take_up.encode(buf)
+                }
+            };
+            done.map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
+        }
+    }
+}
+
+/// JSON writing for the five message types behind one object-safe call.
+mod erased {
+    pub trait Json {
+        fn write(&self, buf: &mut Vec<u8>) -> serde_json::Result<()>;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn write(&self, buf: &mut Vec<u8>) -> serde_json::Result<()> {
+            serde_json::to_writer(buf, self)
+        }
+    }
 }
 
 fn write_record<W: std::io::Write + std::io::Seek>(
@@ -302,16 +437,23 @@ fn write_record<W: std::io::Write + std::io::Seek>(
     seq: u32,
     take_up_seq: &mut u32,
     buf: &mut Vec<u8>,
+    scratch: &mut ProtoScratch,
 ) -> Result<(), mcap::McapError> {
     let log_time = (r.state.time_s * 1e9).round() as u64;
-    for t in &r.take_ups[..(r.take_ups_len as usize).min(MAX_TAKE_UPS)] {
-        put(w, buf, ch.take_up, *take_up_seq, log_time, t.taken_up_ns, t)?;
-        *take_up_seq = take_up_seq.wrapping_add(1);
+    if let Some(id) = ch.ids[4] {
+        for t in &r.take_ups[..(r.take_ups_len as usize).min(MAX_TAKE_UPS)] {
+            encode(buf, ch.encoding, scratch, r, 4, Some(t))?;
+            w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: *take_up_seq, log_time, publish_time: t.taken_up_ns }, buf)?;
+            *take_up_seq = take_up_seq.wrapping_add(1);
+        }
     }
-    put(w, buf, ch.state, seq, log_time, r.wall_ns, &r.state)?;
-    put(w, buf, ch.sensors, seq, log_time, r.wall_ns, &r.sensors)?;
-    put(w, buf, ch.command, seq, log_time, r.wall_ns, &r.command)?;
-    put(w, buf, ch.timing, seq, log_time, r.wall_ns, &r.timing)
+    for topic in 0..4 {
+        if let Some(id) = ch.ids[topic] {
+            encode(buf, ch.encoding, scratch, r, topic, None)?;
+            w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: seq, log_time, publish_time: r.wall_ns }, buf)?;
+        }
+    }
+    Ok(())
 }
 
 /// Records per chunk: about 300 kB of JSON before compression, the size MCAP
@@ -336,11 +478,12 @@ fn drain(
     let (mut written, mut kept) = (0u64, 0u64);
     let mut take_up_seq = 0u32;
     let mut buf = Vec::with_capacity(4096);
+    let mut scratch = ProtoScratch::default();
     let mut last_flush = Instant::now();
     loop {
         let stopping = stop.load(Ordering::Acquire);
         while let Some(r) = q.pop() {
-            write_record(&mut w, &ch, &r, written as u32, &mut take_up_seq, &mut buf)?;
+            write_record(&mut w, &ch, &r, written as u32, &mut take_up_seq, &mut buf, &mut scratch)?;
             written += 1;
             progress.written.store(written, Ordering::Release);
             if written - kept >= RECORDS_PER_CHUNK {

@@ -2,7 +2,7 @@
 //! `push_waiting`, and a full queue under `push` counts what it drops. The file
 //! is read back with the mcap crate's reader, message by message.
 
-use skyloop_io::record::{CycleRecord, Recorder, TakeUp};
+use skyloop_io::record::{CycleRecord, Recorder, TakeUp, Encoding, RecordOptions};
 
 fn messages_on(path: &std::path::Path, topic: &str) -> usize {
     let bytes = std::fs::read(path).unwrap();
@@ -21,7 +21,7 @@ fn push_waiting_through_a_tiny_queue_loses_nothing() {
     let path = std::env::temp_dir().join(format!("skyloop-recorder-wait-{}.mcap", std::process::id()));
     // Four places against 5000 records: the writer, which naps 10 ms between
     // drains, is far behind most of the time.
-    let rec = Recorder::start(&path, 4, "test", 10_000_000).unwrap();
+    let rec = Recorder::start(&path, 4, "test", 10_000_000, RecordOptions::default()).unwrap();
     for k in 0..5000 {
         rec.push_waiting(record(k));
     }
@@ -36,7 +36,7 @@ fn push_waiting_through_a_tiny_queue_loses_nothing() {
 #[test]
 fn push_on_a_full_queue_counts_every_drop() {
     let path = std::env::temp_dir().join(format!("skyloop-recorder-drop-{}.mcap", std::process::id()));
-    let rec = Recorder::start(&path, 4, "test", 10_000_000).unwrap();
+    let rec = Recorder::start(&path, 4, "test", 10_000_000, RecordOptions::default()).unwrap();
     for k in 0..5000 {
         rec.push(record(k));
     }
@@ -53,7 +53,7 @@ fn push_on_a_full_queue_counts_every_drop() {
 #[test]
 fn a_writer_on_a_full_device_reports_the_os_reason_and_how_far_it_got() {
     // /dev/full takes opens and refuses every write with ENOSPC.
-    let rec = Recorder::start(std::path::Path::new("/dev/full"), 64, "test", 1_000_000);
+    let rec = Recorder::start(std::path::Path::new("/dev/full"), 64, "test", 1_000_000, RecordOptions::default());
     let rec = match rec {
         Ok(r) => r,
         Err(e) => {
@@ -71,4 +71,36 @@ fn a_writer_on_a_full_device_reports_the_os_reason_and_how_far_it_got() {
     assert!(e.contains("/dev/full: cannot write: No space left on device"), "{e}");
     assert_eq!(stats.kept, 0, "nothing reached the device");
     assert!(stats.written < 2000 && stats.dropped > 0, "{stats:?}");
+}
+
+#[test]
+fn a_preview_records_one_cycle_in_n_of_the_chosen_topics_in_either_encoding() {
+    for encoding in [Encoding::Protobuf, Encoding::Json] {
+        let path = std::env::temp_dir().join(format!("skyloop-recorder-preview-{}-{}.mcap", std::process::id(), encoding.name()));
+        // /plant/state and /timing only, every tenth cycle.
+        let options = RecordOptions { encoding, topics: 0b01001, every_cycles: 10 };
+        let rec = Recorder::start(&path, 64, "test", 1_000_000, options).unwrap();
+        for k in 0..1000 {
+            rec.push_waiting(record(k));
+        }
+        let (stats, error) = rec.finish();
+        assert!(error.is_none());
+        assert_eq!((stats.written, stats.dropped), (100, 0));
+        assert_eq!(messages_on(&path, "/plant/state"), 100);
+        assert_eq!(messages_on(&path, "/timing"), 100);
+        assert_eq!(messages_on(&path, "/plant/sensors") + messages_on(&path, "/plant/take_up"), 0);
+        std::fs::remove_file(&path).ok();
+    }
+}
+
+#[test]
+fn a_recorder_that_is_off_writes_nothing() {
+    let rec = Recorder::off();
+    for k in 0..100 {
+        rec.push(record(k));
+        rec.push_waiting(record(k));
+    }
+    let (stats, error) = rec.finish();
+    assert!(error.is_none());
+    assert_eq!((stats.written, stats.dropped), (0, 0));
 }

@@ -155,8 +155,18 @@ pub struct ExecTimes {
 /// The `recording` block.
 #[derive(Debug, Serialize)]
 pub struct Recording {
-    /// The MCAP file.
-    pub file: String,
+    /// The MCAP file (null when recording is off).
+    pub file: Option<String>,
+    /// full, preview or off.
+    pub mode: &'static str,
+    /// protobuf or json.
+    pub encoding: &'static str,
+    /// The topics recorded.
+    pub topics: Vec<&'static str>,
+    /// One cycle in this many is recorded.
+    pub every_cycles: u32,
+    /// The file's size (bytes).
+    pub bytes: u64,
     /// Records written.
     pub records: u64,
     /// Of those, the records in chunks known complete: at least what the file gives back after a
@@ -233,7 +243,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let out = req.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
     std::fs::create_dir_all(&out).map_err(RunError::io(&out, "create"))?;
     let _lock = lock_out(&out)?;
-    for stale in ["plant.json", "controller.json", "summary.json"] {
+    for stale in ["plant.json", "controller.json", "summary.json", "run.mcap"] {
         let _ = std::fs::remove_file(out.join(stale));
     }
     crate::node::take_reserve(&out)?;
@@ -350,6 +360,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         ..PlantResult::default()
     });
     let mut summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
+    summary.recording.bytes = std::fs::metadata(out.join("run.mcap")).map(|m| m.len()).unwrap_or(0);
     summary.floor = floor;
     summary.interrupted = crate::rt::stop_requested();
     if missing {
@@ -446,7 +457,14 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
             rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
             transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
         },
-        recording: Recording { file: "run.mcap".into(), records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
+        recording: Recording {
+            file: (schedule.record.mode != crate::schedule::RecordMode::Off).then(|| "run.mcap".into()),
+            mode: schedule.record.mode.name(),
+            encoding: schedule.record.options.encoding.name(),
+            topics: schedule.record.topics(),
+            every_cycles: schedule.record.options.every_cycles,
+            bytes: 0,
+            records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
         interrupted: false,

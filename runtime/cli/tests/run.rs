@@ -69,17 +69,29 @@ fn run(schedule: &Path, mode: &str, duration_s: &str, out: &Path) -> Value {
     summary(out)
 }
 
-/// `/timing`, `/controller/command` and `/plant/take_up` messages of a recording, read by the Python `mcap` package.
+/// `/timing`, `/controller/command` and `/plant/take_up` messages of a recording, read by the Python `mcap` package with its protobuf decoder (`mcap-protobuf-support`).
 fn timing_rows(mcap: &Path) -> Vec<Value> {
     let script = r#"
 import json, sys
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+def row(msg):
+    # Every field by name, as the JSON twin has them: unset optionals None, repeated as lists.
+    d = {}
+    for f in msg.DESCRIPTOR.fields:
+        if f.containing_oneof is not None and not msg.HasField(f.name):
+            d[f.name] = None
+        elif getattr(f, "is_repeated", None) or getattr(f, "label", 0) == 3:
+            d[f.name] = list(getattr(msg, f.name))
+        else:
+            d[f.name] = getattr(msg, f.name)
+    return d
 with open(sys.argv[1], "rb") as f:
-    for schema, channel, message in make_reader(f).iter_messages(topics=["/timing", "/controller/command", "/plant/take_up"]):
-        row = json.loads(message.data)
-        row["topic"] = channel.topic
-        row["schema_encoding"] = schema.encoding
-        print(json.dumps(row))
+    for schema, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/timing", "/controller/command", "/plant/take_up"]):
+        r = row(decoded)
+        r["topic"] = channel.topic
+        r["schema_encoding"] = schema.encoding
+        print(json.dumps(r))
 "#;
     let o = Command::new("python3").arg("-c").arg(script).arg(mcap).output().expect("python3 runs");
     assert!(o.status.success(), "the Python mcap reader failed (scripts/test installs it): {}", String::from_utf8_lossy(&o.stderr));
@@ -161,7 +173,7 @@ fn check_delay_run(s: &Value, out: &Path) -> Result<(), String> {
     let rows = timing_rows(&out.join("run.mcap"));
     let timing: Vec<&Value> = rows.iter().filter(|r| r["topic"] == "/timing").collect();
     assert_eq!(timing.len(), 1000);
-    assert!(rows.iter().all(|r| r["schema_encoding"] == "jsonschema"));
+    assert!(rows.iter().all(|r| r["schema_encoding"] == "protobuf"));
     let exec = |r: &Value| r["controller_exec_us"].as_f64();
     let e2e = |r: &Value| r["e2e_latency_us"].as_f64();
     // Each command's figures, by the controller task cycle that sent it: the cycle
@@ -265,7 +277,8 @@ fn killed_controller_engages_the_plant_failsafe_and_leaves_a_readable_mcap() {
     let first_failsafe = commands.iter().position(|r| r["plant_failsafe"] == true).expect("fail-safe recorded");
     assert!(first_failsafe > 1000 && first_failsafe < 3500, "{first_failsafe}");
     assert!(commands[first_failsafe..].iter().all(|r| r["plant_failsafe"] == true));
-    assert!(commands[3999]["current_cmd_a"].as_array().unwrap().iter().all(|c| c.as_f64() == Some(0.3)));
+    // The passive current, as a 32-bit float records it.
+    assert!(commands[3999]["current_cmd_a"].as_array().unwrap().iter().all(|c| (c.as_f64().unwrap() - 0.3).abs() < 1e-6));
 }
 
 #[test]

@@ -68,9 +68,21 @@ fn command_rows(mcap: &Path) -> Vec<(u64, u64, bool)> {
         r#"
 import json, sys
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+def row(msg):
+    # Every field by name, as the JSON twin has them: unset optionals None, repeated as lists.
+    d = {}
+    for f in msg.DESCRIPTOR.fields:
+        if f.containing_oneof is not None and not msg.HasField(f.name):
+            d[f.name] = None
+        elif getattr(f, "is_repeated", None) or getattr(f, "label", 0) == 3:
+            d[f.name] = list(getattr(msg, f.name))
+        else:
+            d[f.name] = getattr(msg, f.name)
+    return d
 with open(sys.argv[1], "rb") as f:
-    for _, ch, m in make_reader(f).iter_messages(topics=["/controller/command"]):
-        d = json.loads(m.data)
+    for _, ch, m, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/controller/command"]):
+        d = row(decoded)
         print(d["cycle"], d["controller_failsafe"], int(d["plant_failsafe"]))
 "#,
         &[mcap.to_str().unwrap()],
@@ -206,6 +218,18 @@ fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
         r##"
 import json, sys, cantools
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+def row(msg):
+    # Every field by name, as the JSON twin has them: unset optionals None, repeated as lists.
+    d = {}
+    for f in msg.DESCRIPTOR.fields:
+        if f.containing_oneof is not None and not msg.HasField(f.name):
+            d[f.name] = None
+        elif getattr(f, "is_repeated", None) or getattr(f, "label", 0) == 3:
+            d[f.name] = list(getattr(msg, f.name))
+        else:
+            d[f.name] = getattr(msg, f.name)
+    return d
 db = cantools.database.load_file(sys.argv[1])
 def crc8(data):
     c = 0xFF
@@ -225,8 +249,8 @@ for line in open(sys.argv[2]):
     (sensors if ident == 0x101 else commands).append(msg)
 state = {}
 with open(sys.argv[3], "rb") as f:
-    for _, ch, m in make_reader(f).iter_messages(topics=["/plant/sensors", "/controller/command"]):
-        d = json.loads(m.data)
+    for _, ch, m, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/plant/sensors", "/controller/command"]):
+        d = row(decoded)
         state.setdefault(ch.topic, {})[d["cycle"]] = d
 worst_accel = max(abs(s["AccelFl"] - state["/plant/sensors"][k]["accel_fl_mps2"]) for k, s in enumerate(sensors))
 worst_current = max(max(abs(c["Current" + w] - state["/controller/command"][k + 1]["current_cmd_a"][i]) for i, w in enumerate(["Fl", "Fr", "Rl", "Rr"])) for k, c in enumerate(commands[:-1]))

@@ -26,7 +26,7 @@ use crate::alloc_count;
 use crate::closed_loop::{Applied, CommandSlot, PlantTask, SlotEvent, TakeUp};
 use crate::ride::Ride;
 use crate::rt::{self, now_ns, sleep_until, spin_until};
-use crate::schedule::{ControllerKind, Delay, Mode, Schedule, Transport};
+use crate::schedule::{ControllerKind, Delay, Mode, RecordMode, Schedule, Transport};
 use crate::timing::{Hist, Stats};
 
 /// What the plant node leaves in `plant.json`.
@@ -170,8 +170,10 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     }
     let policy = setup.as_ref().map(|s| s.policy.clone()).unwrap_or_else(|| "none (lockstep)".into());
     let cycles = schedule.cycles();
-    let recorder = Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(RECORD_QUEUE), &schedule.name, schedule.realtime.logger_period_ns)
-?;
+    let recorder = match schedule.record.mode {
+        RecordMode::Off => Recorder::off(),
+        _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(RECORD_QUEUE), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
+    };
     let mut node = PlantNode::new(&schedule, &ports, kind, recorder, args.standalone);
 
     let start_ns = if args.standalone {

@@ -19,6 +19,7 @@ pub mod expect;
 pub mod limits;
 pub mod manoeuvre;
 pub mod realtime;
+pub mod record;
 pub mod road;
 pub mod run;
 
@@ -40,6 +41,7 @@ pub use controller::{ControllerKind, DEFAULT_C_SKY_NS_PER_M};
 pub use expect::Expectation;
 pub use realtime::{Delay, Overrun, Realtime, Task};
 pub use road::RandomRoad;
+pub use record::{RecordMode, Recording};
 pub use run::{Mode, RunOptions, Transport};
 
 /// The name of the resolved schedule in a run folder.
@@ -82,6 +84,8 @@ pub struct Schedule {
     pub can: CanSettings,
     /// How it is run.
     pub run: RunOptions,
+    /// What it records.
+    pub record: Recording,
     /// What must hold of the run.
     pub expectations: Vec<Expectation>,
 }
@@ -112,6 +116,8 @@ struct RawSchedule {
     can: can::RawCan,
     #[serde(default)]
     run: RunOptions,
+    #[serde(default)]
+    record: record::RawRecord,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     expect: Vec<expect::RawExpect>,
 }
@@ -306,6 +312,7 @@ impl RawSchedule {
             realtime: self.realtime.check(&c, &self.inject)?,
             can: self.can.check(&c)?,
             run: self.run.clone(),
+            record: self.record.check(&c)?,
             expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
     }

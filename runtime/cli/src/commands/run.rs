@@ -33,6 +33,10 @@ pub struct RunArgs {
     /// The SocketCAN interface for `--transport can`.
     #[arg(long, value_name = "IFACE", default_value = "vcan0")]
     pub can_iface: String,
+    /// What to record in run.mcap: full, preview (100 Hz unless `record.preview_hz` says) or off
+    /// (the same as --set record.mode=M).
+    #[arg(long, value_name = "MODE", value_parser = ["full", "preview", "off"])]
+    pub record: Option<String>,
     /// Set any schedule key, e.g. `--set road.seed=3` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<Override>,
@@ -46,6 +50,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut overrides = Vec::new();
     if let Some(c) = &args.controller {
         overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.clone()) });
+    }
+    if let Some(m) = &args.record {
+        overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.clone()) });
     }
     overrides.extend(args.set.iter().cloned());
     let req = RunRequest {
