@@ -12,7 +12,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::error::{Result, RunError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
 use skyloop_io::shm::{latest, send, Link};
 
@@ -67,6 +67,8 @@ pub struct RunSummary {
     pub timing: Timing,
     /// The recording.
     pub recording: Recording,
+    /// Start-up, loop and shutdown times (null when the loop never ran).
+    pub phases: Option<Phases>,
     /// Whether the run degraded (a process died, the fail-safe engaged, it stopped early).
     pub degraded: bool,
     /// Why.
@@ -180,6 +182,27 @@ pub struct Recording {
     pub take_ups_unrecorded: u64,
 }
 
+/// Where a run's time went, from the supervisor's start to its summary.
+#[derive(Debug, Serialize, Deserialize, Clone, Copy, PartialEq)]
+pub struct Phases {
+    /// From the supervisor's start to the first cycle, beyond the planned lead (ms).
+    pub startup_ms: f64,
+    /// The planned lead between the start command and the first cycle (ms).
+    pub lead_ms: f64,
+    /// The loop, first cycle to last (s).
+    pub loop_s: f64,
+    /// From the last cycle to the summary (ms).
+    pub shutdown_ms: f64,
+    /// The whole: the supervisor's start to its summary (s).
+    pub wall_s: f64,
+}
+
+/// The lead of a real-time start: every node must have the time base before it.
+pub const REALTIME_LEAD_NS: u64 = 100_000_000;
+
+/// The lead of a lockstep start.
+pub const LOCKSTEP_LEAD_NS: u64 = 2_000_000;
+
 /// How the processes ended.
 #[derive(Debug, Serialize, Default)]
 pub struct Processes {
@@ -237,6 +260,7 @@ fn wait_end(child: &mut Child, within: Duration) -> ProcessEnd {
 /// Runs a schedule: returns its summary and the run folder, where
 /// `summary.json` has been written.
 pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
+    let called_ns = now_ns();
     let resolved = Schedule::resolve(&req.schedule, &req.overrides, Some(req.run.clone()))?;
     let schedule = &resolved.schedule;
     let kind = schedule.controller;
@@ -294,7 +318,11 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    let start_ns = now_ns() + 100_000_000;
+    // Real-time loops start together on a common time base, far enough ahead
+    // for every node to have seen it; lockstep loops pace each other and need
+    // only the message's way there.
+    let lead_ns = if req.run.mode == crate::schedule::Mode::Realtime { REALTIME_LEAD_NS } else { LOCKSTEP_LEAD_NS };
+    let start_ns = now_ns() + lead_ns;
     let _ = send(&ports.control, ControlMsg { command: ControlMsg::START, reserved: 0, start_ns });
 
     let live = req.live && std::io::stderr().is_terminal();
@@ -336,7 +364,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         if let Some(e) = ended(&mut plant) {
             break e;
         }
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(if req.run.mode == crate::schedule::Mode::Realtime { 20 } else { 2 }));
     };
     if live {
         eprintln!();
@@ -359,8 +387,20 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         stopped_early: Some(format!("the plant process ended ({}) without results", plant_end.status)),
         ..PlantResult::default()
     });
+    let loop_times = (p.loop_started_ns, p.loop_ended_ns);
     let mut summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
     summary.recording.bytes = std::fs::metadata(out.join("run.mcap")).map(|m| m.len()).unwrap_or(0);
+    if summary.cycles > 0 && loop_times.0 > 0 {
+        let ms = |ns: u64| ns as f64 / 1e6;
+        let done_ns = now_ns();
+        summary.phases = Some(Phases {
+            startup_ms: ms(loop_times.0.saturating_sub(called_ns + lead_ns)),
+            lead_ms: ms(lead_ns),
+            loop_s: (loop_times.1 - loop_times.0) as f64 * 1e-9,
+            shutdown_ms: ms(done_ns.saturating_sub(loop_times.1)),
+            wall_s: (done_ns - called_ns) as f64 * 1e-9,
+        });
+    }
     summary.floor = floor;
     summary.interrupted = crate::rt::stop_requested();
     if missing {
@@ -457,6 +497,7 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
             rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
             transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
         },
+        phases: None,
         recording: Recording {
             file: (schedule.record.mode != crate::schedule::RecordMode::Off).then(|| "run.mcap".into()),
             mode: schedule.record.mode.name(),

@@ -335,3 +335,54 @@ fn slower_controller_stays_on_its_frames_after_the_plant_skips_a_period() {
     assert!(misses <= 10, "{misses} deadline misses");
     assert!(frames.iter().filter(|f| **f > 300 && *f % 2 == 0).count() >= 340, "the even frames after the skip are answered");
 }
+
+#[test]
+fn every_topic_decodes_in_the_third_party_reader_to_the_run_and_recording_options_hold() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = schedules().join("ride_grade_b_80kmh.toml");
+    let out = scratch("protobuf");
+    let s = run(&schedule, "lockstep", "5", &out);
+    assert_eq!(s["recording"]["encoding"], "protobuf");
+    // The Python mcap reader with its protobuf decoder, from the schema in the file alone.
+    let script = r#"
+import json, math, sys
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+counts, encodings, sq, n, roll = {}, set(), 0.0, 0, 0.0
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        encodings.add((schema.encoding, channel.message_encoding))
+        if channel.topic == "/plant/state":
+            sq += m.heave_accel_mps2 ** 2
+            n += 1
+            roll = max(roll, abs(m.roll_rad))
+print(json.dumps({"counts": counts, "encodings": sorted(encodings), "heave_rms": math.sqrt(sq / n), "roll_peak": roll}))
+"#;
+    let o = Command::new("python3").arg("-c").arg(script).arg(out.join("run.mcap")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    for topic in ["/plant/state", "/plant/sensors", "/controller/command", "/timing"] {
+        assert_eq!(r["counts"][topic], 5000, "{topic}: {r}");
+    }
+    assert!(r["counts"]["/plant/take_up"].as_u64().unwrap() >= 4990, "{r}");
+    assert_eq!(r["encodings"], serde_json::json!([["protobuf", "protobuf"]]));
+    // The summary's figures, summarised on the fly from the plant's doubles, from 32-bit recorded values.
+    let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-5;
+    assert!(close(r["heave_rms"].as_f64().unwrap(), s["ride"]["body_accel_rms_mps2"].as_f64().unwrap()), "{r} vs {}", s["ride"]);
+    assert!(close(r["roll_peak"].as_f64().unwrap(), s["ride"]["roll_angle_peak_rad"].as_f64().unwrap()), "{r} vs {}", s["ride"]);
+
+    // A preview keeps one cycle in ten; off writes no file and says so.
+    let preview = scratch("preview");
+    let o = skyloop(&["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--duration-s", "5", "--record", "preview", "--out", preview.to_str().unwrap()]);
+    assert!(o.status.success());
+    let p = summary(&preview);
+    assert_eq!((p["recording"]["every_cycles"].as_u64(), p["recording"]["records"].as_u64()), (Some(10), Some(500)), "{}", p["recording"]);
+    let off = scratch("off");
+    let o = skyloop(&["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--duration-s", "5", "--record", "off", "--out", off.to_str().unwrap()]);
+    assert!(o.status.success());
+    let f = summary(&off);
+    assert!(f["recording"]["file"].is_null() && !off.join("run.mcap").exists(), "{}", f["recording"]);
+    // Recording changes nothing of the run itself.
+    assert_eq!(f["ride"], s["ride"]);
+}

@@ -117,6 +117,7 @@ impl ControllerPacing for Lockstep {
     #[inline]
     fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
         let mut spins = 0u32;
+        let polls = std::cell::Cell::new(0);
         loop {
             if let Some(m) = link.poll_sensor() {
                 *newest = Some(m);
@@ -128,8 +129,8 @@ impl ControllerPacing for Lockstep {
             if spins % 4096 == 0 && (rt::stop_requested() || node.supervisor_stopped()) {
                 return None;
             }
-            // Lockstep is not real time: leave the cores to whoever has work.
-            std::thread::yield_now();
+            // Lockstep is not real time: after a short spin, leave the cores to whoever has work.
+            super::pacing::lockstep_pause(&polls);
         }
     }
 

@@ -114,6 +114,7 @@ pub fn wait_for_start(
         if crate::rt::now_ns() > give_up || crate::rt::stop_requested() {
             return Err(RunError::NoStart);
         }
-        std::thread::sleep(std::time::Duration::from_millis(5));
+        // Short: a lockstep start is 2 ms ahead.
+        std::thread::sleep(std::time::Duration::from_micros(500));
     }
 }

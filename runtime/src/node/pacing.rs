@@ -145,6 +145,25 @@ impl PlantPacing for Clock {
 #[derive(Default)]
 pub struct Lockstep {
     silent: bool,
+    polls: std::cell::Cell<u32>,
+}
+
+/// Polls a lockstep wait spins through before it yields the core: an answer
+/// usually comes within a few microseconds, and a `sched_yield` per poll cost
+/// a third of a lockstep run's time in system calls.
+pub const LOCKSTEP_SPIN_POLLS: u32 = 256;
+
+/// One pause of a lockstep wait: a spin at first, then a yield to whoever has work
+/// (two processes and the recorder share two cores).
+#[inline]
+pub fn lockstep_pause(polls: &std::cell::Cell<u32>) {
+    let n = polls.get();
+    polls.set(n.saturating_add(1));
+    if n < LOCKSTEP_SPIN_POLLS {
+        std::hint::spin_loop();
+    } else {
+        std::thread::yield_now();
+    }
 }
 
 impl PlantPacing for Lockstep {
@@ -155,13 +174,13 @@ impl PlantPacing for Lockstep {
 
     #[inline]
     fn watch_deadline(&self, now_ns: u64) -> u64 {
+        self.polls.set(0);
         now_ns + if self.silent { LOCKSTEP_SILENT_WAIT_NS } else { LOCKSTEP_TIMEOUT_NS }
     }
 
     #[inline]
     fn pause(&self) {
-        // Two processes and the recorder share two cores: let the others in.
-        std::thread::yield_now();
+        lockstep_pause(&self.polls);
     }
 
     fn bad_frame_ends_watch(&self) -> bool {

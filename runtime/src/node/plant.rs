@@ -82,6 +82,13 @@ pub struct PlantResult {
     pub controller_failsafe_cycles: u64,
     /// What happened.
     pub events: Vec<Event>,
+    /// Monotonic clock when the first cycle began and the last ended (ns), for
+    /// the supervisor's start-up and shutdown times.
+    #[serde(default)]
+    pub loop_started_ns: u64,
+    /// See `loop_started_ns`.
+    #[serde(default)]
+    pub loop_ended_ns: u64,
     /// Set-up notes (policy, locking).
     pub notes: Vec<String>,
     /// Why the run ended early, if it did.
@@ -194,12 +201,14 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep::default(), b, cycles),
     };
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
-    let loop_wall_s = (now_ns() - loop_started_ns) as f64 * 1e-9;
+    let loop_ended_ns = now_ns();
+    let loop_wall_s = (loop_ended_ns - loop_started_ns) as f64 * 1e-9;
     node.heartbeat(HeartbeatMsg::DONE, done);
     if rt_allocations > 0 {
         notes.push(format!("{rt_allocations} allocations in the real-time loop"));
     }
-    let (result, record_error) = node.finish(done, stopped, overruns, policy, notes, (rt_allocations, transport_allocations), loop_wall_s, bus.as_ref().map(|b| b.counters));
+    let (mut result, record_error) = node.finish(done, stopped, overruns, policy, notes, (rt_allocations, transport_allocations), loop_wall_s, bus.as_ref().map(|b| b.counters));
+    (result.loop_started_ns, result.loop_ended_ns) = (loop_started_ns, loop_ended_ns);
     write_result(&args.out.join("plant.json"), &result)?;
     match record_error {
         Some(e) => Err(e.into()),
@@ -492,6 +501,8 @@ impl<'a> PlantNode<'a> {
             plant_failsafe_cycles: f.plant_failsafe_cycles,
             controller_failsafe_cycles: f.controller_failsafe_cycles,
             events,
+            loop_started_ns: 0,
+            loop_ended_ns: 0,
             notes,
             stopped_early: stopped.map(StopReason::describe),
             non_finite,
