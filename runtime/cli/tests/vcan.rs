@@ -262,10 +262,11 @@ print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands)
     eprintln!("candump + cantools: {r}");
     assert_eq!(r["sensor_frames"], 1000);
     assert_eq!(r["command_frames"], 1000);
-    // The accelerometer's DBC resolution is 0.002 m/s^2: half of it after rounding.
-    assert!(r["worst_accel"].as_f64().unwrap() <= 0.001 + 1e-9, "{r}");
-    // The plant applies exactly what the frame says.
-    assert!(r["worst_current"].as_f64().unwrap() < 1e-9, "{r}");
+    // The accelerometer's DBC resolution is 0.002 m/s^2: half of it after rounding,
+    // and the recording's 32-bit float (seven digits) on top.
+    assert!(r["worst_accel"].as_f64().unwrap() <= 0.001 + 1e-6, "{r}");
+    // The plant applies exactly what the frame says, as a 32-bit float records it.
+    assert!(r["worst_current"].as_f64().unwrap() < 1e-6, "{r}");
 }
 
 #[test]
