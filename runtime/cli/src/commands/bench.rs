@@ -27,7 +27,7 @@ use skyloop_io::can::socket::CanPort;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 use skyloop_io::shm::{latest, send, ControllerPorts, Link, PlantPorts};
 use skyloop_runtime::node::bus::{ControllerCan, FromBus, PlantCan};
-use skyloop_runtime::rt::{self, now_ns, sleep_until};
+use skyloop_runtime::rt::now_ns;
 use skyloop_runtime::schedule::Schedule;
 use skyloop_runtime::timing::{Hist, Stats};
 
@@ -47,12 +47,12 @@ pub enum Part {
 /// Arguments of `skyloop bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Cycles of the wake-up latency comparison (1 ms each).
-    #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
+    /// Cycles of each half of a wake-up pair: a realtime run of the schedule, then cyclictest (1 ms each).
+    #[arg(long, default_value_t = 4_000, value_parser = clap::value_parser!(u64).range(1000..=3_600_000))]
     pub wake_cycles: u64,
-    /// SCHED_FIFO priority of both loops.
-    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(1..=99))]
-    pub priority: u8,
+    /// Alternating pairs of the wake-up comparison.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub wake_pairs: u64,
     /// Round trips of the IPC and CAN comparisons.
     #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(100..=10_000_000))]
     pub round_trips: u64,
@@ -496,35 +496,73 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
 
 // ---------------------------------------------------------------- wake-up and lockstep
 
-fn bench_wake(args: &BenchArgs) -> Result<()> {
-    let n = args.wake_cycles;
-    println!("wake-up latency, {n} cycles at 1 kHz, SCHED_FIFO {} (skyloop, then cyclictest -m -p {} -i 1000)", args.priority, args.priority);
-    let prio = args.priority;
-    let ours = std::thread::spawn(move || {
-        let setup = rt::make_realtime(prio, None);
-        let mut h = Hist::new();
-        let mut planned = now_ns() + 10_000_000;
-        for _ in 0..n {
-            sleep_until(planned);
-            h.record_ns(now_ns() as i64 - planned as i64);
-            planned += 1_000_000;
-        }
-        (h.stats_us(), setup.policy)
-    })
-    .join()
-    .map_err(|_| anyhow::anyhow!("the wake-up loop panicked"))?;
-    let out = Command::new("cyclictest")
-        .args(["-m", "-p", &prio.to_string(), "-i", "1000", "-l", &n.to_string(), "-h", "20000", "-q"])
-        .output();
-    let out = match out {
+/// cyclictest with the plant task's period, priority and CPU, for `cycles` cycles.
+fn cyclictest(period_ns: u64, priority: u8, cpu: Option<usize>, cycles: u64) -> Result<Stats> {
+    let mut cmd = Command::new("cyclictest");
+    cmd.args(["-m", "-p", &priority.to_string(), "-i", &(period_ns / 1000).to_string(), "-l", &cycles.to_string(), "-h", "20000", "-q"]);
+    if let Some(c) = cpu {
+        cmd.args(["-a", &c.to_string()]);
+    }
+    let out = match cmd.output() {
         Ok(o) if o.status.success() => o,
         Ok(o) => bail!("cyclictest failed ({}): {}", o.status, String::from_utf8_lossy(&o.stderr).trim()),
         Err(e) => bail!("cyclictest not found ({e}): install Debian's rt-tests (apt-get install rt-tests)"),
     };
-    let base = cyclictest_stats(&String::from_utf8_lossy(&out.stdout));
-    println!("  skyloop ({}): {}", ours.1, stats_line(&ours.0));
-    println!("  cyclictest:            {}", stats_line(&base));
-    ratio_row("  wake-up latency, skyloop / cyclictest", &ours.0, &base);
+    Ok(cyclictest_stats(&String::from_utf8_lossy(&out.stdout)))
+}
+
+/// The plant node's own wake-up latency in a realtime run of `schedule`, as users run it.
+fn plant_wake(schedule: &std::path::Path, duration_s: f64, out: &std::path::Path) -> Result<Stats> {
+    let o = Command::new(std::env::current_exe()?)
+        .arg("run")
+        .arg(schedule)
+        .args(["--mode", "realtime", "--duration-s", &duration_s.to_string(), "--set", "realtime.floor_s=0", "--out"])
+        .arg(out)
+        .output()
+        .context("cannot start skyloop run")?;
+    if !o.status.success() {
+        bail!("the realtime run failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    let w = &s["timing"]["wake_latency_us"];
+    let f = |k: &str| w[k].as_f64().unwrap_or(f64::NAN);
+    Ok(Stats { count: w["count"].as_u64().unwrap_or(0), mean: f("mean"), p50: f("p50"), p90: f("p90"), p99: f("p99"), p999: f("p999"), max: f("max") })
+}
+
+fn bench_wake(args: &BenchArgs) -> Result<()> {
+    let schedule = Schedule::load(&args.schedule)?;
+    let plant = schedule.realtime.plant;
+    let (n, pairs) = (args.wake_cycles, args.wake_pairs as usize);
+    let cpu = plant.cpu.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
+    println!(
+        "wake-up latency of the plant node's own loop ({}, realtime, {n} cycles) against cyclictest -m -p {} -i {} -a {cpu}, {pairs} alternating pairs",
+        schedule.name,
+        plant.priority,
+        plant.period_ns / 1000
+    );
+    let out = std::env::temp_dir().join(format!("skyloop-bench-wake-{}", std::process::id()));
+    let bar = progress_bar(2 * pairs as u64);
+    let mut rows = Vec::new();
+    for _ in 0..pairs {
+        let ours = plant_wake(&args.schedule, n as f64 * plant.period_ns as f64 * 1e-9, &out)?;
+        bar.inc(1);
+        let base = cyclictest(plant.period_ns, plant.priority, plant.cpu, n)?;
+        bar.inc(1);
+        rows.push((ours, base));
+    }
+    bar.finish_and_clear();
+    let _ = std::fs::remove_dir_all(&out);
+    for (k, (ours, base)) in rows.iter().enumerate() {
+        ratio_row(&format!("  pair {}", k + 1), ours, base);
+    }
+    let spread = |f: fn(&Stats) -> f64| {
+        let r: Vec<f64> = rows.iter().map(|(o, b)| f(o) / f(b).max(1e-9)).collect();
+        let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+        (median(r), lo, hi)
+    };
+    let (m50, lo50, hi50) = spread(|s| s.p50);
+    let (m99, lo99, hi99) = spread(|s| s.p99);
+    println!("  plant node / cyclictest, median of the pairs' ratios: p50 {m50:.2}x (spread {lo50:.2}-{hi50:.2}), p99 {m99:.2}x (spread {lo99:.2}-{hi99:.2})");
     Ok(())
 }
 
