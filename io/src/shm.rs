@@ -4,6 +4,11 @@
 //! `/heartbeat`. Subscribers keep the latest few samples with safe overflow (the
 //! oldest is dropped), so a slow reader always sees the newest frame. Stale
 //! resources left by crashed earlier runs are removed when a node starts.
+//!
+//! Two event services, `/sensor_ready` and `/command_ready`, let a node sleep
+//! until the other has published instead of polling: the plant notifies after
+//! each frame and the controller after each command when the controller task is
+//! frame-triggered (`trigger = "frame"`).
 
 use std::fmt;
 
@@ -34,6 +39,24 @@ impl std::error::Error for ShmError {}
 pub type Pub<T> = Publisher<ipc::Service, T, ()>;
 /// A subscriber of `T` on one run's service.
 pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+
+/// A notifier of one run's event service.
+pub type Notify = iceoryx2::port::notifier::Notifier<ipc::Service>;
+/// A listener of one run's event service.
+pub type Wait = iceoryx2::port::listener::Listener<ipc::Service>;
+
+/// Wakes the listener of `n`'s service; a failure is the transport's to count, not the loop's.
+#[inline]
+pub fn notify(n: &Notify) -> bool {
+    n.notify().is_ok()
+}
+
+/// Sleeps until `l`'s service is notified or `timeout` passes, and takes every
+/// notification that came; whether one did.
+#[inline]
+pub fn wait(l: &Wait, timeout: core::time::Duration) -> bool {
+    l.timed_wait(|_| {}, timeout).is_ok_and(|n| n > 0)
+}
 
 /// The name of `topic` in run `run_id`.
 pub fn service_name(run_id: &str, topic: &str) -> String {
@@ -86,6 +109,26 @@ impl Link {
         Ok((name, factory))
     }
 
+    fn event(&self, topic: &str) -> Result<(String, iceoryx2::service::port_factory::event::PortFactory<ipc::Service>), ShmError> {
+        let name = service_name(&self.run_id, topic);
+        let err = |what: String| ShmError { service: name.clone(), what };
+        let sname: ServiceName = name.as_str().try_into().map_err(|e| err(format!("bad service name: {e:?}")))?;
+        let factory = self.node.service_builder(&sname).event().open_or_create().map_err(|e| err(format!("cannot open or create: {e:?}")))?;
+        Ok((name, factory))
+    }
+
+    /// A notifier on event `topic`.
+    pub fn notifier(&self, topic: &str) -> Result<Notify, ShmError> {
+        let (name, f) = self.event(topic)?;
+        f.notifier_builder().create().map_err(|e| ShmError { service: name, what: format!("cannot create notifier: {e:?}") })
+    }
+
+    /// A listener on event `topic`.
+    pub fn listener(&self, topic: &str) -> Result<Wait, ShmError> {
+        let (name, f) = self.event(topic)?;
+        f.listener_builder().create().map_err(|e| ShmError { service: name, what: format!("cannot create listener: {e:?}") })
+    }
+
     /// A publisher on `topic`.
     pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(&self, topic: &str) -> Result<Pub<T>, ShmError> {
         let (name, f) = self.service::<T>(topic)?;
@@ -133,6 +176,10 @@ pub mod topic {
     pub const SENSOR: &str = "sensor";
     /// Damper commands.
     pub const COMMAND: &str = "command";
+    /// Event: a sensor frame was published.
+    pub const SENSOR_READY: &str = "sensor_ready";
+    /// Event: a command was published.
+    pub const COMMAND_READY: &str = "command_ready";
     /// Supervisor to nodes.
     pub const CONTROL: &str = "control";
     /// Nodes to supervisor.
@@ -149,6 +196,10 @@ pub struct PlantPorts {
     pub control: Sub<ControlMsg>,
     /// Heartbeat out.
     pub heartbeat: Pub<HeartbeatMsg>,
+    /// Wakes a frame-triggered controller.
+    pub sensor_ready: Notify,
+    /// Woken by a frame-triggered controller's command.
+    pub command_ready: Wait,
 }
 
 /// The ports of the controller node.
@@ -161,6 +212,10 @@ pub struct ControllerPorts {
     pub control: Sub<ControlMsg>,
     /// Heartbeat out.
     pub heartbeat: Pub<HeartbeatMsg>,
+    /// Woken by each sensor frame, when frame-triggered.
+    pub sensor_ready: Wait,
+    /// Wakes the plant after each command, when frame-triggered.
+    pub command_ready: Notify,
 }
 
 /// The ports of the supervisor.
@@ -179,6 +234,8 @@ impl Link {
             command: self.subscriber(topic::COMMAND)?,
             control: self.subscriber(topic::CONTROL)?,
             heartbeat: self.publisher(topic::HEARTBEAT)?,
+            sensor_ready: self.notifier(topic::SENSOR_READY)?,
+            command_ready: self.listener(topic::COMMAND_READY)?,
         })
     }
 
@@ -189,6 +246,8 @@ impl Link {
             command: self.publisher(topic::COMMAND)?,
             control: self.subscriber(topic::CONTROL)?,
             heartbeat: self.publisher(topic::HEARTBEAT)?,
+            sensor_ready: self.listener(topic::SENSOR_READY)?,
+            command_ready: self.notifier(topic::COMMAND_READY)?,
         })
     }
 

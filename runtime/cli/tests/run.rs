@@ -386,3 +386,36 @@ print(json.dumps({"counts": counts, "encodings": sorted(encodings), "heave_rms":
     // Recording changes nothing of the run itself.
     assert_eq!(f["ride"], s["ride"]);
 }
+
+#[test]
+fn a_frame_triggered_controller_answers_each_frame_on_its_arrival() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = schedules().join("ride_grade_b_80kmh.toml");
+    let frame = r#"realtime.task=[{name="controller",period_us=1000,trigger="frame"}]"#;
+    let go = |mode: &str, set: &[&str], out: &Path| -> Value {
+        let mut args = vec!["run", schedule.to_str().unwrap(), "--mode", mode, "--duration-s", "3", "--set", "realtime.floor_s=0", "--out", out.to_str().unwrap()];
+        for s in set {
+            args.extend(["--set", s]);
+        }
+        let o = skyloop(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        summary(out)
+    };
+    let s = go("realtime", &[frame], &scratch("frame_rt"));
+    // Woken by the frame, not at a 200 us phase: the end-to-end latency is the
+    // round trip plus compute, below the phase a time-triggered task must wait.
+    let e2e = &s["timing"]["e2e_latency_us"];
+    assert!(e2e["p50"].as_f64().unwrap() < 200.0, "{e2e}");
+    assert!(e2e["count"].as_u64().unwrap() >= 2970, "nearly every frame answered: {e2e}");
+    assert!(s["timing"]["deadline_misses"].as_u64().unwrap() <= 30, "{}", s["timing"]);
+    // The controller's wake-up latency is counted from the frame's publication.
+    assert!(s["timing"]["controller_wake_latency_us"]["count"].as_u64().unwrap() >= 2990);
+    // Lockstep ignores the trigger: the same figures as without it.
+    let a = go("lockstep", &[frame], &scratch("frame_ls"));
+    let b = go("lockstep", &[], &scratch("time_ls"));
+    assert_eq!(a["ride"], b["ride"]);
+    // Over CAN there is no event to wake on: refused before the run.
+    let o = skyloop(&["run", schedule.to_str().unwrap(), "--transport", "can", "--set", frame, "--out", scratch("frame_can").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("it needs transport = \"shm\""), "{}", String::from_utf8_lossy(&o.stderr));
+}

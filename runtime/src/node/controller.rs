@@ -32,6 +32,9 @@ const FRAME_WAIT_MARGIN_NS: u64 = 150_000;
 pub struct ControllerResult {
     /// Cycles run.
     pub cycles: u64,
+    /// CPU time of the process (s).
+    #[serde(default)]
+    pub cpu_s: f64,
     /// Commands sent.
     pub commands: u64,
     /// Wake-ups skipped because the previous cycle ran past them.
@@ -110,6 +113,39 @@ impl ControllerPacing for Clock {
     }
 }
 
+/// Woken by each frame's event, in real time (`trigger = "frame"`): the
+/// activation's latency is from the frame's publication to the wake-up.
+struct FrameTrigger {
+    ratio: u64,
+}
+
+/// How long a frame-triggered wait sleeps before it looks at run control again.
+const FRAME_WAIT_SLICE_NS: u64 = 20_000_000;
+
+impl ControllerPacing for FrameTrigger {
+    #[inline]
+    fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
+        loop {
+            if let Some(m) = link.poll_sensor() {
+                *newest = Some(m);
+                if Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0 {
+                    let woke_ns = now_ns();
+                    return Some(Wake { woke_ns, latency_ns: woke_ns as i64 - m.0.published_ns as i64 });
+                }
+            }
+            if rt::stop_requested() || node.supervisor_stopped() {
+                return None;
+            }
+            link.wait_sensor(FRAME_WAIT_SLICE_NS);
+        }
+    }
+
+    #[inline]
+    fn finish(&mut self) -> u64 {
+        0
+    }
+}
+
 /// Every frame as soon as it arrives.
 struct Lockstep;
 
@@ -155,6 +191,8 @@ struct ControllerNode<'a> {
     /// `[[inject]]` cycles and a command's `task_cycle` mean.
     task_cycle: u64,
     skipped_periods: u64,
+    /// Frame-triggered over shared memory: wake the plant after each command.
+    sleep_on_events: bool,
 }
 
 /// Runs the controller node.
@@ -204,11 +242,13 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         task_cycle: 0,
         skipped_periods: 0,
         watch: super::watch::SupervisorWatch::new(&ports.control, args.standalone),
+        sleep_on_events: super::plant::with_events(&schedule, schedule.controller),
     };
     let ratio = schedule.realtime.ratio();
     let mut clock = Clock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
     sleep_until(start_ns);
     match (run.mode, bus.as_mut()) {
+        (Mode::Realtime, None) if node.sleep_on_events => node.run_loop(&mut FrameTrigger { ratio }, &mut ShmController(&ports)),
         (Mode::Realtime, None) => node.run_loop(&mut clock, &mut ShmController(&ports)),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut clock, b),
         (Mode::Lockstep, None) => node.run_loop(&mut Lockstep, &mut ShmController(&ports)),
@@ -218,6 +258,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     node.heartbeat(HeartbeatMsg::DONE);
     let result = ControllerResult {
         cycles: node.activations,
+        cpu_s: rt::cpu_time_s(),
         commands: node.commands,
         skipped_periods: node.skipped_periods,
         wake_latency_us: node.wake.stats_us(),
@@ -295,6 +336,9 @@ impl ControllerNode<'_> {
             reserved: [0; 7],
         };
         if link.send_command(&msg) {
+            if self.sleep_on_events {
+                link.notify_command();
+            }
             self.commands += 1;
         } else {
             self.send_failures += 1;

@@ -3,7 +3,9 @@
 
 use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
-use skyloop_io::shm::{latest, send, ControllerPorts, PlantPorts};
+use std::time::Duration;
+
+use skyloop_io::shm::{latest, notify, send, wait, ControllerPorts, PlantPorts};
 
 use super::bus::{ControllerCan, FromBus, PlantCan};
 use crate::alloc_count::in_transport;
@@ -18,6 +20,13 @@ pub trait PlantLink {
     fn bad_frames(&self) -> u64;
     /// The link's receive counters, where it keeps them.
     fn counters(&self) -> Option<LinkCounters>;
+    /// Wakes a frame-triggered controller after a frame was sent.
+    fn notify_frame(&self) {}
+    /// Sleeps until a command may have come, or `until_ns`; where the link has
+    /// no event to sleep on, one pause of a spin.
+    fn wait_command(&self, _until_ns: u64) {
+        std::hint::spin_loop();
+    }
 }
 
 /// The controller's end: receives sensor frames, sends commands.
@@ -28,6 +37,13 @@ pub trait ControllerLink {
     fn send_command(&mut self, msg: &CommandMsg) -> bool;
     /// The link's receive counters, where it keeps them.
     fn counters(&self) -> Option<LinkCounters>;
+    /// Sleeps until a frame may have come, or `timeout_ns` passes (one spin
+    /// pause where the link has no event to sleep on).
+    fn wait_sensor(&self, _timeout_ns: u64) {
+        std::hint::spin_loop();
+    }
+    /// Wakes the plant after a command was sent to a frame-triggered loop.
+    fn notify_command(&self) {}
 }
 
 /// The plant's end on shared memory.
@@ -50,6 +66,19 @@ impl PlantLink for ShmPlant<'_> {
 
     fn counters(&self) -> Option<LinkCounters> {
         None
+    }
+
+    #[inline]
+    fn notify_frame(&self) {
+        in_transport(|| notify(&self.0.sensor_ready));
+    }
+
+    #[inline]
+    fn wait_command(&self, until_ns: u64) {
+        let left = until_ns.saturating_sub(crate::rt::now_ns());
+        if left > 0 {
+            in_transport(|| wait(&self.0.command_ready, Duration::from_nanos(left)));
+        }
     }
 }
 
@@ -96,6 +125,16 @@ impl ControllerLink for ShmController<'_> {
 
     fn counters(&self) -> Option<LinkCounters> {
         None
+    }
+
+    #[inline]
+    fn wait_sensor(&self, timeout_ns: u64) {
+        in_transport(|| wait(&self.0.sensor_ready, Duration::from_nanos(timeout_ns)));
+    }
+
+    #[inline]
+    fn notify_command(&self) {
+        in_transport(|| notify(&self.0.command_ready));
     }
 }
 

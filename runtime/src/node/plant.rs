@@ -97,6 +97,9 @@ pub struct PlantResult {
     pub non_finite: Option<String>,
     /// Wall time of the loop (s).
     pub loop_wall_s: f64,
+    /// CPU time of the whole process, recorder included (s): over `loop_wall_s`, its CPU share.
+    #[serde(default)]
+    pub cpu_s: f64,
     /// The CAN link's receive counters, with `transport = "can"`.
     pub can: Option<LinkCounters>,
 }
@@ -145,6 +148,7 @@ struct PlantNode<'a> {
     figures: Figures,
     events: Vec<(u64, f64, Happening)>,
     watch: SupervisorWatch<'a>,
+    sleep_on_events: bool,
 }
 
 /// Runs the plant node.
@@ -209,6 +213,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     }
     let (mut result, record_error) = node.finish(done, stopped, overruns, policy, notes, (rt_allocations, transport_allocations), loop_wall_s, bus.as_ref().map(|b| b.counters));
     (result.loop_started_ns, result.loop_ended_ns) = (loop_started_ns, loop_ended_ns);
+    result.cpu_s = rt::cpu_time_s();
     write_result(&args.out.join("plant.json"), &result)?;
     match record_error {
         Some(e) => Err(e.into()),
@@ -218,6 +223,15 @@ pub fn run(args: &NodeArgs) -> Result<()> {
 
 fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
     SensorMsg { cycle, published_ns: 0, time_s: frame.time_s, values: frame.values, valid: frame.valid, alive_counter: cycle as u8, reserved: [0; 3] }
+}
+
+/// Whether the run's waits sleep on iceoryx2 events: a frame-triggered
+/// controller over shared memory in real time (lockstep spins, which is faster).
+pub fn with_events(schedule: &Schedule, kind: ControllerKind) -> bool {
+    schedule.run.mode == Mode::Realtime
+        && schedule.run.transport == Transport::Shm
+        && schedule.realtime.controller_trigger == crate::schedule::Trigger::Frame
+        && kind != ControllerKind::Passive
 }
 
 impl<'a> PlantNode<'a> {
@@ -244,6 +258,7 @@ impl<'a> PlantNode<'a> {
             figures: Figures::default(),
             events: Vec::with_capacity(MAX_EVENTS),
             watch: SupervisorWatch::new(&ports.control, standalone),
+            sleep_on_events: with_events(schedule, kind),
         }
     }
 
@@ -340,6 +355,9 @@ impl<'a> PlantNode<'a> {
         let mut msg = sensor_msg(k, frame);
         msg.published_ns = now_ns();
         link.send_sensor(k, &msg);
+        if self.sleep_on_events {
+            link.notify_frame();
+        }
         self.last_sent = Some(k);
         let exec_ns = now_ns() - woke;
         self.figures.exec.record_ns(exec_ns as i64);
@@ -370,7 +388,12 @@ impl<'a> PlantNode<'a> {
             if now_ns() >= deadline || rt::stop_requested() {
                 break;
             }
-            pacing.pause();
+            if self.sleep_on_events {
+                // A frame-triggered controller says when it has answered: sleep till then.
+                link.wait_command(deadline);
+            } else {
+                pacing.pause();
+            }
         }
         let behind = self.slot.latched().is_none_or(|c| c.cycle < k);
         if pacing.watched(answered, behind) {
@@ -507,6 +530,7 @@ impl<'a> PlantNode<'a> {
             stopped_early: stopped.map(StopReason::describe),
             non_finite,
             loop_wall_s,
+            cpu_s: 0.0,
             can,
         };
         (result, record_error)

@@ -39,7 +39,7 @@ use skyloop_plant::vehicle_params::VehicleParams;
 pub use can::{CanFault, CanFaultKind, CanSettings};
 pub use controller::{ControllerKind, DEFAULT_C_SKY_NS_PER_M};
 pub use expect::Expectation;
-pub use realtime::{Delay, Overrun, Realtime, Task};
+pub use realtime::{Delay, Overrun, Realtime, Task, Trigger};
 pub use road::RandomRoad;
 pub use record::{RecordMode, Recording};
 pub use run::{Mode, RunOptions, Transport};
@@ -309,12 +309,20 @@ impl RawSchedule {
             calibration: ctl.calibration,
             weights: ctl.weights,
             random_road: road.random,
-            realtime: self.realtime.check(&c, &self.inject)?,
+            realtime: self.realtime_checked(&c)?,
             can: self.can.check(&c)?,
             run: self.run.clone(),
             record: self.record.check(&c)?,
             expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
+    }
+
+    fn realtime_checked(&self, c: &Checker<'_>) -> Result<Realtime, ParamError> {
+        let rt = self.realtime.check(c, &self.inject)?;
+        if rt.controller_trigger == realtime::Trigger::Frame && self.run.transport == Transport::Can {
+            return Err(c.table("realtime").error("task", "a controller with trigger = \"frame\" is woken by shared-memory events: it needs transport = \"shm\""));
+        }
+        Ok(rt)
     }
 
     fn sensors(&self, c: &Checker<'_>) -> Result<SensorParams, ParamError> {

@@ -19,6 +19,18 @@ pub struct Task {
     pub cpu: Option<usize>,
 }
 
+/// What wakes the controller task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Trigger {
+    /// Its own period and phase on the wall clock (default): a frame waits for the phase.
+    #[default]
+    Time,
+    /// The arrival of its sensor frame, signalled by an iceoryx2 event: the
+    /// end-to-end latency is then the round trip plus compute. Shared memory only.
+    Frame,
+}
+
 /// What to do when a cycle overruns its period.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Overrun {
@@ -56,6 +68,8 @@ pub struct Realtime {
     pub plant: Task,
     /// The controller task.
     pub controller: Task,
+    /// What wakes the controller task.
+    pub controller_trigger: Trigger,
     /// How often the recorder drains its queue (ns).
     pub logger_period_ns: u64,
     /// Overrun policy.
@@ -124,6 +138,8 @@ enum RawTask {
         priority: Option<u8>,
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cpu: Option<usize>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        trigger: Option<Trigger>,
     },
     Logger {
         period_us: u64,
@@ -189,6 +205,7 @@ impl RawRealtime {
         let mut controller = Task { period_ns: PLANT_PERIOD_NS, phase_ns: 200_000, priority: 79, cpu: Some(0) };
         // The recorder drains its queue every 10 ms unless told otherwise.
         let mut logger_period_ns = 10_000_000;
+        let mut controller_trigger = Trigger::Time;
         for (k, t) in self.task.iter().enumerate() {
             let tc = rc.table(&format!("task[{k}]"));
             match *t {
@@ -198,7 +215,10 @@ impl RawRealtime {
                     }
                     plant = task(&tc, period_us, phase_us, priority, cpu, 80)?;
                 }
-                RawTask::Controller { period_us, phase_us, priority, cpu } => controller = task(&tc, period_us, phase_us, priority, cpu, 79)?,
+                RawTask::Controller { period_us, phase_us, priority, cpu, trigger } => {
+                    controller = task(&tc, period_us, phase_us, priority, cpu, 79)?;
+                    controller_trigger = trigger.unwrap_or_default();
+                }
                 RawTask::Logger { period_us } => logger_period_ns = us_to_ns(&tc, "period_us", period_us, 1000, LOGGER_PERIOD_MAX_US)?,
             }
         }
@@ -240,6 +260,7 @@ impl RawRealtime {
         Ok(Realtime {
             plant,
             controller,
+            controller_trigger,
             logger_period_ns,
             overrun,
             command_timeout_cycles: rc.count("command_timeout_cycles", self.command_timeout_cycles.unwrap_or(20) as u64, 1, COUNTER_MAX_CYCLES)? as u32,

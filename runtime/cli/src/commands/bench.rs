@@ -333,6 +333,51 @@ fn bench_ipc(args: &BenchArgs) -> Result<()> {
     println!("  skyloop services: {}", stats_line(&ours));
     println!("  raw iceoryx2:     {}", stats_line(&raw));
     ratio_row("  round trip, skyloop / raw", &ours, &raw);
+    triggers(args, &raw)
+}
+
+/// Time- against frame-triggered controller in realtime runs of the schedule:
+/// end-to-end latency, and each node's CPU share, beside the raw round trip.
+fn triggers(args: &BenchArgs, raw: &Stats) -> Result<()> {
+    println!("end to end, frame publication to command take-up, in 5 s realtime runs of {}", args.schedule.display());
+    let out = std::env::temp_dir().join(format!("skyloop-bench-trigger-{}", std::process::id()));
+    let mut frame_p99 = (f64::NAN, f64::NAN);
+    for (name, set) in [("time-triggered (phase 200 us)", None), ("frame-triggered", Some(r#"realtime.task=[{name="controller",period_us=1000,trigger="frame"}]"#))] {
+        let mut cmd = Command::new(std::env::current_exe()?);
+        cmd.arg("run").arg(&args.schedule).args(["--mode", "realtime", "--duration-s", "5", "--set", "realtime.floor_s=0", "--record", "off", "--out"]).arg(&out);
+        if let Some(s) = set {
+            cmd.args(["--set", s]);
+        }
+        let o = cmd.output().context("cannot start skyloop run")?;
+        if !o.status.success() {
+            bail!("the {name} run failed: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        let read = |f: &str| -> Result<serde_json::Value> { Ok(serde_json::from_str(&std::fs::read_to_string(out.join(f))?)?) };
+        let (s, p, c) = (read("summary.json")?, read("plant.json")?, read("controller.json")?);
+        let e2e = &s["timing"]["e2e_latency_us"];
+        let exec99 = p["exec_controller_us"]["p99"].as_f64().unwrap_or(f64::NAN);
+        let wall = p["loop_wall_s"].as_f64().unwrap_or(f64::NAN);
+        let share = |v: &serde_json::Value| v["cpu_s"].as_f64().unwrap_or(f64::NAN) / wall * 100.0;
+        println!(
+            "  {name:<30} e2e p50 {:>7.1} us  p99 {:>7.1} us   controller exec p99 {exec99:.1} us   CPU: plant {:.0} %, controller {:.0} %",
+            e2e["p50"].as_f64().unwrap_or(f64::NAN),
+            e2e["p99"].as_f64().unwrap_or(f64::NAN),
+            share(&p),
+            share(&c)
+        );
+        if set.is_some() {
+            frame_p99 = (e2e["p99"].as_f64().unwrap_or(f64::NAN), exec99);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+    let bound = 3.0 * (raw.p99 + frame_p99.1);
+    println!(
+        "  goal: frame-triggered e2e p99 within 3x (raw round trip p99 {:.1} us + controller exec p99 {:.1} us) = {bound:.1} us: {} ({:.1} us)",
+        raw.p99,
+        frame_p99.1,
+        if frame_p99.0 <= bound { "met" } else { "missed" },
+        frame_p99.0
+    );
     Ok(())
 }
 
