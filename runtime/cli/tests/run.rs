@@ -73,27 +73,14 @@ fn run(schedule: &Path, mode: &str, duration_s: &str, out: &Path) -> Value {
 fn timing_rows(mcap: &Path) -> Vec<Value> {
     let script = r#"
 import json, sys
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory
-def row(msg):
-    # Every field by name, as the JSON twin has them: unset optionals None, repeated as lists.
-    d = {}
-    for f in msg.DESCRIPTOR.fields:
-        if f.containing_oneof is not None and not msg.HasField(f.name):
-            d[f.name] = None
-        elif getattr(f, "is_repeated", None) or getattr(f, "label", 0) == 3:
-            d[f.name] = list(getattr(msg, f.name))
-        else:
-            d[f.name] = getattr(msg, f.name)
-    return d
-with open(sys.argv[1], "rb") as f:
-    for schema, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/timing", "/controller/command", "/plant/take_up"]):
-        r = row(decoded)
-        r["topic"] = channel.topic
-        r["schema_encoding"] = schema.encoding
-        print(json.dumps(r))
+sys.path.insert(0, sys.argv[-1])
+from mcap_rows import rows
+for encoding, topic, r in rows(sys.argv[1], ["/timing", "/controller/command", "/plant/take_up"]):
+    r["topic"] = topic
+    r["schema_encoding"] = encoding
+    print(json.dumps(r))
 "#;
-    let o = Command::new("python3").arg("-c").arg(script).arg(mcap).output().expect("python3 runs");
+    let o = Command::new("python3").env("PYTHONDONTWRITEBYTECODE", "1").arg("-c").arg(script).arg(mcap).arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests")).output().expect("python3 runs");
     assert!(o.status.success(), "the Python mcap reader failed (scripts/test installs it): {}", String::from_utf8_lossy(&o.stderr));
     String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect()
 }

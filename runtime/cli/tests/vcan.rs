@@ -56,8 +56,16 @@ fn run_can(schedule: &Path, duration: &str, out: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
+/// Runs a Python script with `args` and, last, the folder of `mcap_rows.py`.
 fn python(script: &str, args: &[&str]) -> String {
-    let o = Command::new("python3").arg("-c").arg(script).args(args).output().expect("python3");
+    let o = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests"))
+        .output()
+        .expect("python3");
     assert!(o.status.success(), "python: {}", String::from_utf8_lossy(&o.stderr));
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
@@ -67,23 +75,10 @@ fn command_rows(mcap: &Path) -> Vec<(u64, u64, bool)> {
     let out = python(
         r#"
 import json, sys
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory
-def row(msg):
-    # Every field by name, as the JSON twin has them: unset optionals None, repeated as lists.
-    d = {}
-    for f in msg.DESCRIPTOR.fields:
-        if f.containing_oneof is not None and not msg.HasField(f.name):
-            d[f.name] = None
-        elif getattr(f, "is_repeated", None) or getattr(f, "label", 0) == 3:
-            d[f.name] = list(getattr(msg, f.name))
-        else:
-            d[f.name] = getattr(msg, f.name)
-    return d
-with open(sys.argv[1], "rb") as f:
-    for _, ch, m, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/controller/command"]):
-        d = row(decoded)
-        print(d["cycle"], d["controller_failsafe"], int(d["plant_failsafe"]))
+sys.path.insert(0, sys.argv[-1])
+from mcap_rows import rows
+for _, _, d in rows(sys.argv[1], ["/controller/command"]):
+    print(d["cycle"], d["controller_failsafe"], int(d["plant_failsafe"]))
 "#,
         &[mcap.to_str().unwrap()],
     );
@@ -217,19 +212,8 @@ fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
     let report = python(
         r##"
 import json, sys, cantools
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory
-def row(msg):
-    # Every field by name, as the JSON twin has them: unset optionals None, repeated as lists.
-    d = {}
-    for f in msg.DESCRIPTOR.fields:
-        if f.containing_oneof is not None and not msg.HasField(f.name):
-            d[f.name] = None
-        elif getattr(f, "is_repeated", None) or getattr(f, "label", 0) == 3:
-            d[f.name] = list(getattr(msg, f.name))
-        else:
-            d[f.name] = getattr(msg, f.name)
-    return d
+sys.path.insert(0, sys.argv[-1])
+from mcap_rows import rows
 db = cantools.database.load_file(sys.argv[1])
 def crc8(data):
     c = 0xFF
@@ -248,10 +232,8 @@ for line in open(sys.argv[2]):
     msg = db.decode_message(ident, data)
     (sensors if ident == 0x101 else commands).append(msg)
 state = {}
-with open(sys.argv[3], "rb") as f:
-    for _, ch, m, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/plant/sensors", "/controller/command"]):
-        d = row(decoded)
-        state.setdefault(ch.topic, {})[d["cycle"]] = d
+for _, topic, d in rows(sys.argv[3], ["/plant/sensors", "/controller/command"]):
+    state.setdefault(topic, {})[d["cycle"]] = d
 worst_accel = max(abs(s["AccelFl"] - state["/plant/sensors"][k]["accel_fl_mps2"]) for k, s in enumerate(sensors))
 worst_current = max(max(abs(c["Current" + w] - state["/controller/command"][k + 1]["current_cmd_a"][i]) for i, w in enumerate(["Fl", "Fr", "Rl", "Rr"])) for k, c in enumerate(commands[:-1]))
 print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands), "worst_accel": worst_accel, "worst_current": worst_current}))
