@@ -388,8 +388,10 @@ struct ProtoScratch {
 /// Encodes one message of topic `topic` into `buf`.
 fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: &CycleRecord, topic: usize, take_up: Option<&TakeUp>) -> Result<(), mcap::McapError> {
     use prost::Message;
+    fn json(buf: &mut Vec<u8>, m: &impl serde::Serialize) -> Result<(), mcap::McapError> {
+        serde_json::to_writer(buf, m).map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
+    }
     buf.clear();
-    let json = |buf: &mut Vec<u8>, m: &dyn erased::Json| m.write(buf).map_err(|e| mcap::McapError::Io(std::io::Error::other(e)));
     match (encoding, topic) {
         (Encoding::Json, 0) => json(buf, &r.state),
         (Encoding::Json, 1) => json(buf, &r.sensors),
@@ -414,18 +416,6 @@ fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: 
                 }
             };
             done.map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
-        }
-    }
-}
-
-/// JSON writing for the five message types behind one object-safe call.
-mod erased {
-    pub trait Json {
-        fn write(&self, buf: &mut Vec<u8>) -> serde_json::Result<()>;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn write(&self, buf: &mut Vec<u8>) -> serde_json::Result<()> {
-            serde_json::to_writer(buf, self)
         }
     }
 }

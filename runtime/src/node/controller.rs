@@ -242,7 +242,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         task_cycle: 0,
         skipped_periods: 0,
         watch: super::watch::SupervisorWatch::new(&ports.control, args.standalone),
-        sleep_on_events: super::plant::with_events(&schedule, schedule.controller),
+        sleep_on_events: super::sleeps_on_events(&schedule),
     };
     let ratio = schedule.realtime.ratio();
     let mut clock = Clock { planned_ns: start_ns + t.phase_ns, task: t, ratio };

@@ -65,6 +65,16 @@ pub fn give_up_reserve(folder: &Path) -> bool {
     std::fs::remove_file(folder.join(RESERVE_FILE)).is_ok()
 }
 
+/// Whether both nodes' waits sleep on iceoryx2 events: a frame-triggered
+/// controller over shared memory in real time (lockstep spins, which is faster).
+pub fn sleeps_on_events(schedule: &crate::schedule::Schedule) -> bool {
+    use crate::schedule::{ControllerKind, Mode, Transport, Trigger};
+    schedule.run.mode == Mode::Realtime
+        && schedule.run.transport == Transport::Shm
+        && schedule.realtime.controller_trigger == Trigger::Frame
+        && schedule.controller != ControllerKind::Passive
+}
+
 /// A notable moment of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {

@@ -225,15 +225,6 @@ fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
     SensorMsg { cycle, published_ns: 0, time_s: frame.time_s, values: frame.values, valid: frame.valid, alive_counter: cycle as u8, reserved: [0; 3] }
 }
 
-/// Whether the run's waits sleep on iceoryx2 events: a frame-triggered
-/// controller over shared memory in real time (lockstep spins, which is faster).
-pub fn with_events(schedule: &Schedule, kind: ControllerKind) -> bool {
-    schedule.run.mode == Mode::Realtime
-        && schedule.run.transport == Transport::Shm
-        && schedule.realtime.controller_trigger == crate::schedule::Trigger::Frame
-        && kind != ControllerKind::Passive
-}
-
 impl<'a> PlantNode<'a> {
     fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, standalone: bool) -> Self {
         let rt = &schedule.realtime;
@@ -258,7 +249,7 @@ impl<'a> PlantNode<'a> {
             figures: Figures::default(),
             events: Vec::with_capacity(MAX_EVENTS),
             watch: SupervisorWatch::new(&ports.control, standalone),
-            sleep_on_events: with_events(schedule, kind),
+            sleep_on_events: super::sleeps_on_events(schedule),
         }
     }
 

@@ -586,7 +586,7 @@ fn bench_wake(args: &BenchArgs) -> Result<()> {
         plant.period_ns / 1000
     );
     let out = std::env::temp_dir().join(format!("skyloop-bench-wake-{}", std::process::id()));
-    let bar = progress_bar(2 * pairs as u64);
+    let bar = super::progress(2 * pairs as u64, "runs");
     let mut rows = Vec::new();
     for _ in 0..pairs {
         let ours = plant_wake(&args.schedule, n as f64 * plant.period_ns as f64 * 1e-9, &out)?;
@@ -689,7 +689,7 @@ fn bench_lockstep(args: &BenchArgs) -> Result<()> {
     // Rounds of every variant in turn, so that the machine's drift falls on all alike.
     const ROUNDS: usize = 5;
     let mut runs: Vec<Vec<LockstepRun>> = variants.iter().map(|_| Vec::new()).collect();
-    let bar = progress_bar((ROUNDS * variants.len()) as u64);
+    let bar = super::progress((ROUNDS * variants.len()) as u64, "runs");
     for _ in 0..ROUNDS {
         for (i, (_, v)) in variants.iter().enumerate() {
             runs[i].push(lockstep_run(&args.schedule, &out, v)?);
@@ -720,14 +720,6 @@ fn bench_lockstep(args: &BenchArgs) -> Result<()> {
     let (up, down) = (median(runs[0].iter().map(|x| x.startup_ms).collect()), median(runs[0].iter().map(|x| x.shutdown_ms).collect()));
     println!("  goal: start-up and shutdown under 100 ms each: {} ({up:.0} ms, {down:.0} ms)", verdict(up < 100.0 && down < 100.0));
     Ok(())
-}
-
-fn progress_bar(n: u64) -> indicatif::ProgressBar {
-    use std::io::IsTerminal;
-    if !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
-        return indicatif::ProgressBar::hidden();
-    }
-    indicatif::ProgressBar::new(n)
 }
 
 #[cfg(test)]

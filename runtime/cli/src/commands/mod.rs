@@ -17,6 +17,19 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 
+/// A progress bar of `n` steps named `unit` on a terminal; hidden when stderr is
+/// not one or under CI, so logs stay plain.
+pub fn progress(n: u64, unit: &str) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n);
+    let template = format!("{{bar:30}} {{pos}}/{{len}} {unit} {{elapsed}} {{msg}}");
+    bar.set_style(indicatif::ProgressStyle::with_template(&template).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    bar
+}
+
 /// Opens `path` for a CSV, naming the file on failure.
 pub fn create_csv(path: &Path) -> Result<BufWriter<File>> {
     let f = File::create(path).with_context(|| format!("{}: cannot create", path.display()))?;

@@ -11,7 +11,6 @@
 //! case N alone, and every run writes `OUT/manifest.json`, the whole list, so
 //! that `skyloop report OUT` can merge the cases' folders and name any missing.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -254,7 +253,7 @@ pub fn outcome_from_folder(out: &Path, l: &Listed) -> Outcome {
 
 fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Outcome>> {
     let jobs = args.jobs.map(|j| j as usize).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let bar = progress(cases.len() as u64);
+    let bar = super::progress(cases.len() as u64, "cases");
     let slots: Vec<Mutex<Option<Outcome>>> = cases.iter().map(|_| Mutex::new(None)).collect();
     let parallel: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].2.mode != CaseMode::Realtime).collect();
     let next = AtomicUsize::new(0);
@@ -278,15 +277,6 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
     }
     bar.finish_and_clear();
     Ok(slots.into_iter().filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect())
-}
-
-fn progress(n: u64) -> indicatif::ProgressBar {
-    if !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(n);
-    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} cases {elapsed} {msg}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
-    bar
 }
 
 fn run_case(index: usize, suite: &str, case: &Case, args: &TestArgs) -> Outcome {
