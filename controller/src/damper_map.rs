@@ -147,7 +147,10 @@ impl DamperMap {
     #[inline]
     pub fn advance(&self, s: &mut DamperModelState, h_s: f64, x_m: f64, v_mps: f64, current_cmd_a: f64) -> f64 {
         let cmd = self.clamp_a(current_cmd_a);
-        s.current_eff_a = cmd + (s.current_eff_a - cmd) * (-self.eta_per_s * h_s).exp();
+        // The inverse's predictions start at the commanded current: no lag to advance.
+        if s.current_eff_a != cmd {
+            s.current_eff_a = cmd + (s.current_eff_a - cmd) * (-self.eta_per_s * h_s).exp();
+        }
         let i = s.current_eff_a;
         let (alpha, c0, c1) = (self.alpha_n_per_m.at(i), self.c0_ns_per_m.at(i), self.c1_ns_per_m.at(i));
         let y_rate = |z: f64, y: f64| (alpha * z + c0 * v_mps + self.k0_n_per_m * (x_m - y)) / (c0 + c1);

@@ -11,40 +11,61 @@ use crate::topics;
 /// The encoded `FileDescriptorSet` of `skyloop.proto`: every protobuf channel's schema.
 pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/skyloop.fds.bin"));
 
-/// Copies `src` into `dst`, reusing its allocation.
+/// The value a non-finite state is recorded as.
+pub const NOT_FINITE: i32 = i32::MIN;
+
+/// `v` in units of `1 / per_si` (for example `fx(heave_m, 1e6)` in micrometres),
+/// rounded; beyond the range of 32 bits it saturates, and a non-finite value
+/// becomes [`NOT_FINITE`].
 #[inline]
-fn fill(dst: &mut Vec<f32>, src: &[f64]) {
-    dst.clear();
-    dst.extend(src.iter().map(|v| *v as f32));
+pub fn fx(v: f64, per_si: f64) -> i32 {
+    let x = (v * per_si).round();
+    if !x.is_finite() {
+        return NOT_FINITE;
+    }
+    x.clamp(NOT_FINITE as f64 + 1.0, i32::MAX as f64) as i32
 }
 
-/// A value to 32 bits, kept absent where it is.
+/// An optional value in fixed point: absent (or non-finite) stays absent.
 #[inline]
-fn narrow(v: Option<f64>) -> Option<f32> {
-    v.map(|x| x as f32)
+fn ofx(v: Option<f64>, per_si: f64) -> Option<i32> {
+    v.filter(|x| x.is_finite()).map(|x| fx(x, per_si))
 }
+
+/// Fills `dst` with `src` in fixed point, reusing its allocation.
+#[inline]
+fn fill(dst: &mut Vec<i32>, src: &[f64], per_si: f64) {
+    dst.clear();
+    dst.extend(src.iter().map(|v| fx(*v, per_si)));
+}
+
+/// Micro (1e-6) per SI unit.
+const U: f64 = 1e6;
+/// Milli (1e-3) per SI unit.
+const M: f64 = 1e3;
+/// Nanoseconds per microsecond: the loop's timings are kept in microseconds.
+const NS_PER_US: f64 = 1e3;
 
 impl PlantState {
     /// Takes the values of `s`, keeping the vectors' allocations.
     pub fn set(&mut self, s: &topics::PlantState) {
         self.cycle = s.cycle;
-        self.time_s = s.time_s;
-        self.heave_m = s.heave_m as f32;
-        self.heave_rate_mps = s.heave_rate_mps as f32;
-        self.pitch_rad = s.pitch_rad as f32;
-        self.pitch_rate_radps = s.pitch_rate_radps as f32;
-        self.roll_rad = s.roll_rad as f32;
-        self.roll_rate_radps = s.roll_rate_radps as f32;
-        self.yaw_rate_radps = s.yaw_rate_radps as f32;
-        self.heave_accel_mps2 = s.heave_accel_mps2 as f32;
-        self.pitch_accel_radps2 = s.pitch_accel_radps2 as f32;
-        self.roll_accel_radps2 = s.roll_accel_radps2 as f32;
-        self.lateral_accel_mps2 = s.lateral_accel_mps2 as f32;
-        fill(&mut self.wheel_m, &s.wheel_m);
-        fill(&mut self.deflection_m, &s.deflection_m);
-        fill(&mut self.damper_force_n, &s.damper_force_n);
-        fill(&mut self.tyre_force_n, &s.tyre_force_n);
-        fill(&mut self.current_eff_a, &s.current_eff_a);
+        self.heave_um = fx(s.heave_m, U);
+        self.heave_rate_umps = fx(s.heave_rate_mps, U);
+        self.pitch_urad = fx(s.pitch_rad, U);
+        self.pitch_rate_uradps = fx(s.pitch_rate_radps, U);
+        self.roll_urad = fx(s.roll_rad, U);
+        self.roll_rate_uradps = fx(s.roll_rate_radps, U);
+        self.yaw_rate_uradps = fx(s.yaw_rate_radps, U);
+        self.heave_accel_mmps2 = fx(s.heave_accel_mps2, M);
+        self.pitch_accel_mradps2 = fx(s.pitch_accel_radps2, M);
+        self.roll_accel_mradps2 = fx(s.roll_accel_radps2, M);
+        self.lateral_accel_mmps2 = fx(s.lateral_accel_mps2, M);
+        fill(&mut self.wheel_um, &s.wheel_m, U);
+        fill(&mut self.deflection_um, &s.deflection_m, U);
+        fill(&mut self.damper_force_n, &s.damper_force_n, 1.0);
+        fill(&mut self.tyre_force_n, &s.tyre_force_n, 1.0);
+        fill(&mut self.current_eff_ma, &s.current_eff_a, M);
     }
 }
 
@@ -52,22 +73,21 @@ impl From<&topics::SensorFrameMsg> for SensorFrame {
     fn from(s: &topics::SensorFrameMsg) -> Self {
         SensorFrame {
             cycle: s.cycle,
-            time_s: s.time_s,
             valid: s.valid,
-            accel_fl_mps2: narrow(s.accel_fl_mps2),
-            accel_fr_mps2: narrow(s.accel_fr_mps2),
-            accel_rl_mps2: narrow(s.accel_rl_mps2),
-            accel_rr_mps2: narrow(s.accel_rr_mps2),
-            roll_rate_radps: narrow(s.roll_rate_radps),
-            pitch_rate_radps: narrow(s.pitch_rate_radps),
-            yaw_rate_radps: narrow(s.yaw_rate_radps),
-            deflection_fl_m: narrow(s.deflection_fl_m),
-            deflection_fr_m: narrow(s.deflection_fr_m),
-            deflection_rl_m: narrow(s.deflection_rl_m),
-            deflection_rr_m: narrow(s.deflection_rr_m),
-            lateral_accel_mps2: narrow(s.lateral_accel_mps2),
-            speed_mps: narrow(s.speed_mps),
-            steer_angle_rad: narrow(s.steer_angle_rad),
+            accel_fl_mmps2: ofx(s.accel_fl_mps2, M),
+            accel_fr_mmps2: ofx(s.accel_fr_mps2, M),
+            accel_rl_mmps2: ofx(s.accel_rl_mps2, M),
+            accel_rr_mmps2: ofx(s.accel_rr_mps2, M),
+            roll_rate_uradps: ofx(s.roll_rate_radps, U),
+            pitch_rate_uradps: ofx(s.pitch_rate_radps, U),
+            yaw_rate_uradps: ofx(s.yaw_rate_radps, U),
+            deflection_fl_um: ofx(s.deflection_fl_m, U),
+            deflection_fr_um: ofx(s.deflection_fr_m, U),
+            deflection_rl_um: ofx(s.deflection_rl_m, U),
+            deflection_rr_um: ofx(s.deflection_rr_m, U),
+            lateral_accel_mmps2: ofx(s.lateral_accel_mps2, M),
+            speed_mmps: ofx(s.speed_mps, M),
+            steer_angle_urad: ofx(s.steer_angle_rad, U),
         }
     }
 }
@@ -76,8 +96,7 @@ impl Command {
     /// Takes the values of `c`, keeping the vector's allocation.
     pub fn set(&mut self, c: &topics::AppliedCommand) {
         self.cycle = c.cycle;
-        self.time_s = c.time_s;
-        fill(&mut self.current_cmd_a, &c.current_cmd_a);
+        fill(&mut self.current_cmd_ma, &c.current_cmd_a, M);
         self.answers_cycle = c.answers_cycle;
         self.controller_failsafe = c.controller_failsafe as u32;
         self.plant_failsafe = c.plant_failsafe;
@@ -88,14 +107,13 @@ impl From<&topics::CycleTiming> for Timing {
     fn from(t: &topics::CycleTiming) -> Self {
         Timing {
             cycle: t.cycle,
-            time_s: t.time_s,
-            wake_latency_us: t.wake_latency_us as f32,
-            exec_us: t.exec_us as f32,
-            e2e_latency_us: narrow(t.e2e_latency_us),
-            controller_exec_us: narrow(t.controller_exec_us),
+            wake_latency_ns: fx(t.wake_latency_us, NS_PER_US),
+            exec_ns: fx(t.exec_us, NS_PER_US),
+            e2e_latency_ns: ofx(t.e2e_latency_us, NS_PER_US),
+            controller_exec_ns: ofx(t.controller_exec_us, NS_PER_US),
             taken_up_answers_cycle: t.taken_up_answers_cycle,
             taken_up_task_cycle: t.taken_up_task_cycle,
-            controller_wake_latency_us: narrow(t.controller_wake_latency_us),
+            controller_wake_latency_ns: ofx(t.controller_wake_latency_us, NS_PER_US),
             command_age_cycles: t.command_age_cycles,
             deadline_miss: t.deadline_miss,
         }
@@ -106,15 +124,43 @@ impl TakeUp {
     /// Takes the values of `t`, keeping the vector's allocation.
     pub fn set(&mut self, t: &topics::TakeUp) {
         self.cycle = t.cycle;
-        self.time_s = t.time_s;
         self.answers_cycle = t.answers_cycle;
         self.task_cycle = t.task_cycle;
-        self.e2e_latency_us = t.e2e_latency_us as f32;
-        self.controller_exec_us = narrow(t.controller_exec_us);
-        self.controller_wake_latency_us = narrow(t.controller_wake_latency_us);
-        fill(&mut self.current_cmd_a, &t.current_cmd_a);
+        self.e2e_latency_ns = fx(t.e2e_latency_us, NS_PER_US);
+        self.controller_exec_ns = ofx(t.controller_exec_us, NS_PER_US);
+        self.controller_wake_latency_ns = ofx(t.controller_wake_latency_us, NS_PER_US);
+        fill(&mut self.current_cmd_ma, &t.current_cmd_a, M);
         self.controller_failsafe = t.controller_failsafe as u32;
     }
+}
+
+/// A fixed-point field's suffix, the SI suffix of its JSON twin, and the factor between them.
+const SUFFIXES: [(&str, &str, f64); 9] = [
+    ("_umps", "_mps", 1e-6),
+    ("_uradps", "_radps", 1e-6),
+    ("_mmps2", "_mps2", 1e-3),
+    ("_mradps2", "_radps2", 1e-3),
+    ("_mmps", "_mps", 1e-3),
+    ("_um", "_m", 1e-6),
+    ("_urad", "_rad", 1e-6),
+    ("_ma", "_a", 1e-3),
+    ("_ns", "_us", 1e-3),
+];
+
+/// The JSON twin's name and value of a decoded protobuf field.
+fn to_si(name: &str, v: serde_json::Value) -> (String, serde_json::Value) {
+    use serde_json::Value;
+    let Some((suffix, si, factor)) = SUFFIXES.iter().find(|(s, _, _)| name.ends_with(s)) else { return (name.to_string(), v) };
+    let scale = |x: &Value| match x.as_i64() {
+        Some(n) if n == NOT_FINITE as i64 => Value::from(f64::NAN),
+        Some(n) => Value::from(n as f64 * factor),
+        None => x.clone(),
+    };
+    let v = match &v {
+        Value::Array(a) => Value::Array(a.iter().map(scale).collect()),
+        x => scale(x),
+    };
+    (format!("{}{}", &name[..name.len() - suffix.len()], si), v)
 }
 
 #[cfg(test)]
@@ -131,12 +177,52 @@ mod tests {
     }
 
     #[test]
-    fn a_state_round_trips() {
-        let s = topics::PlantState { cycle: 9, time_s: 0.009, wheel_m: [1.0, 2.0, 3.0, 4.0], roll_rad: -0.01, ..Default::default() };
+    fn a_state_round_trips_to_its_json_twin_within_the_resolution() {
+        let s = topics::PlantState {
+            cycle: 9,
+            time_s: 0.009,
+            wheel_m: [0.001, -0.0123456, 3.0, 4.0],
+            roll_rad: -0.01,
+            heave_accel_mps2: f64::NAN,
+            tyre_force_n: [4000.4, 0.0, -1.0, 1e12],
+            ..Default::default()
+        };
         let mut p = PlantState::default();
         p.set(&s);
-        let back = PlantState::decode(p.encode_to_vec().as_slice()).unwrap();
-        assert_eq!((back.cycle, back.roll_rad, back.wheel_m.as_slice()), (9, -0.01f32, &[1.0f32, 2.0, 3.0, 4.0][..]));
+        let bytes = p.encode_to_vec();
+        let back = PlantState::decode(bytes.as_slice()).unwrap();
+        assert_eq!((back.cycle, back.roll_urad, back.wheel_um.as_slice()), (9, -10_000, &[1000, -12_346, 3_000_000, 4_000_000][..]));
+        assert_eq!(back.heave_accel_mmps2, NOT_FINITE);
+        assert_eq!(back.tyre_force_n, [4000, 0, -1, i32::MAX]);
+        let j = to_json("/plant/state", "protobuf", &bytes, 9_000_000).unwrap();
+        assert_eq!(j["time_s"], 0.009);
+        assert!((j["wheel_m"][1].as_f64().unwrap() - -0.0123456).abs() <= 0.5e-6);
+        assert!((j["roll_rad"].as_f64().unwrap() - -0.01).abs() <= 0.5e-6);
+        assert!(j["heave_accel_mps2"].is_null(), "a non-finite value reads back as null: {j}");
+        assert!(j.get("wheel_um").is_none());
+    }
+
+    #[test]
+    fn every_fixed_point_field_has_a_json_twin_of_the_same_name_in_si() {
+        use schemars::schema_for;
+        let names = |schema: schemars::Schema| -> Vec<String> {
+            let mut v: Vec<String> = schema.as_value()["properties"].as_object().unwrap().keys().cloned().collect();
+            v.sort();
+            v
+        };
+        let cases: [(&str, Vec<u8>, Vec<String>); 5] = [
+            ("/plant/state", PlantState::default().encode_to_vec(), names(schema_for!(topics::PlantState))),
+            ("/plant/sensors", SensorFrame { accel_fl_mmps2: Some(0), ..Default::default() }.encode_to_vec(), names(schema_for!(topics::SensorFrameMsg))),
+            ("/controller/command", Command::default().encode_to_vec(), names(schema_for!(topics::AppliedCommand))),
+            ("/timing", Timing::default().encode_to_vec(), names(schema_for!(topics::CycleTiming))),
+            ("/plant/take_up", TakeUp::default().encode_to_vec(), names(schema_for!(topics::TakeUp))),
+        ];
+        for (topic, bytes, json_names) in cases {
+            let j = to_json(topic, "protobuf", &bytes, 0).unwrap();
+            let mut got: Vec<String> = j.as_object().unwrap().keys().cloned().collect();
+            got.sort();
+            assert_eq!(got, json_names, "{topic}");
+        }
     }
 
     /// Message names in a descriptor set, read with prost's own wire decoding
@@ -165,10 +251,11 @@ mod tests {
 }
 
 /// A recorded message as JSON, whichever its encoding (`protobuf` or `json`, the
-/// channel's message encoding), with the fields of [`crate::topics`]: for
-/// readers in Rust that handle both. None for an unknown topic or a message
-/// that does not decode.
-pub fn to_json(topic: &str, encoding: &str, data: &[u8]) -> Option<serde_json::Value> {
+/// channel's message encoding), with the fields and SI units of [`crate::topics`]
+/// (a protobuf message's fixed-point fields scaled back, and `time_s` from its
+/// `log_time_ns`): for readers in Rust that handle both. None for an unknown
+/// topic or a message that does not decode.
+pub fn to_json(topic: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Option<serde_json::Value> {
     use prost::Message;
     if encoding == "json" {
         return serde_json::from_slice(data).ok();
@@ -176,12 +263,16 @@ pub fn to_json(topic: &str, encoding: &str, data: &[u8]) -> Option<serde_json::V
     fn v<T: Message + Default + serde::Serialize>(data: &[u8]) -> Option<serde_json::Value> {
         serde_json::to_value(T::decode(data).ok()?).ok()
     }
-    match topic {
+    let decoded = match topic {
         "/plant/state" => v::<PlantState>(data),
         "/plant/sensors" => v::<SensorFrame>(data),
         "/controller/command" => v::<Command>(data),
         "/timing" => v::<Timing>(data),
         "/plant/take_up" => v::<TakeUp>(data),
         _ => None,
-    }
+    }?;
+    let serde_json::Value::Object(fields) = decoded else { return None };
+    let mut out: serde_json::Map<String, serde_json::Value> = fields.into_iter().map(|(k, v)| to_si(&k, v)).collect();
+    out.insert("time_s".into(), serde_json::Value::from(log_time_ns as f64 / 1e9));
+    Some(serde_json::Value::Object(out))
 }

@@ -224,6 +224,18 @@ pub struct SupervisorPorts {
     pub control: Pub<ControlMsg>,
     /// Heartbeats in.
     pub heartbeat: Sub<HeartbeatMsg>,
+    /// The nodes' services, created here before the nodes start so that they
+    /// only open them: two nodes creating one service at once make one of
+    /// them wait and retry, which cost a lockstep start 10 to 30 ms.
+    _services: NodeServices,
+}
+
+/// Holds the services between the nodes open for as long as it lives.
+struct NodeServices {
+    _sensor: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SensorMsg, ()>,
+    _command: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, CommandMsg, ()>,
+    _sensor_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    _command_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
 }
 
 impl Link {
@@ -253,6 +265,12 @@ impl Link {
 
     /// The supervisor's ports.
     pub fn supervisor_ports(&self) -> Result<SupervisorPorts, ShmError> {
-        Ok(SupervisorPorts { control: self.publisher(topic::CONTROL)?, heartbeat: self.subscriber(topic::HEARTBEAT)? })
+        let _services = NodeServices {
+            _sensor: self.service::<SensorMsg>(topic::SENSOR)?.1,
+            _command: self.service::<CommandMsg>(topic::COMMAND)?.1,
+            _sensor_ready: self.event(topic::SENSOR_READY)?.1,
+            _command_ready: self.event(topic::COMMAND_READY)?.1,
+        };
+        Ok(SupervisorPorts { control: self.publisher(topic::CONTROL)?, heartbeat: self.subscriber(topic::HEARTBEAT)?, _services })
     }
 }

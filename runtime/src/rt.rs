@@ -94,6 +94,42 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
     }
 }
 
+/// Pins the calling thread (only it; threads it started before keep their CPUs) to `cpu`.
+pub fn pin_thread(cpu: usize) -> std::io::Result<()> {
+    // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes within it.
+    let ok = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+fn allowed_set() -> Option<libc::cpu_set_t> {
+    // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        (libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0).then_some(set)
+    }
+}
+
+/// Whether the calling thread may run on `cpu`.
+pub fn cpu_allowed(cpu: usize) -> bool {
+    // SAFETY: CPU_ISSET reads within the set for cpu < CPU_SETSIZE.
+    cpu < libc::CPU_SETSIZE as usize && allowed_set().is_some_and(|set| unsafe { libc::CPU_ISSET(cpu, &set) })
+}
+
+/// The highest-numbered CPU the calling thread may run on.
+pub fn last_allowed_cpu() -> Option<usize> {
+    let set = allowed_set()?;
+    // SAFETY: CPU_ISSET reads within the set.
+    (0..libc::CPU_SETSIZE as usize).rev().find(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+}
+
 /// Asks the kernel's PM QoS to keep every CPU out of deep idle states for the
 /// life of the process (as cyclictest does): writing 0 to `/dev/cpu_dma_latency`
 /// holds while the file stays open. Deep C-states cost tens of microseconds of

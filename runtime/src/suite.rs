@@ -270,6 +270,7 @@ impl Suite {
                 transport: rc.transport.unwrap_or_default(),
                 can_iface: rc.can_iface.clone().unwrap_or_else(|| RunOptions::default().can_iface),
                 duration_s: rc.duration_s,
+                lockstep_cpu: None,
             };
             if mode == CaseMode::Simulate && run.transport == Transport::Can {
                 return Err(cc.error("transport", "a simulate case has no link: use mode = \"lockstep\" for CAN"));

@@ -166,7 +166,7 @@ fn read_mcap(path: &Path) -> Result<Recorded> {
     let mut r = Recorded::default();
     for m in mcap::MessageStream::new(&bytes)? {
         let m = m?;
-        let Some(v) = skyloop_io::proto::to_json(&m.channel.topic, &m.channel.message_encoding, &m.data) else { continue };
+        let Some(v) = skyloop_io::proto::to_json(&m.channel.topic, &m.channel.message_encoding, &m.data, m.log_time) else { continue };
         match m.channel.topic.as_str() {
             "/timing" => {
                 let t = num(&v, "time_s");

@@ -341,9 +341,10 @@ with open(sys.argv[1], "rb") as f:
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         encodings.add((schema.encoding, channel.message_encoding))
         if channel.topic == "/plant/state":
-            sq += m.heave_accel_mps2 ** 2
+            # fixed point: the unit in the field's name is its resolution
+            sq += (m.heave_accel_mmps2 * 1e-3) ** 2
             n += 1
-            roll = max(roll, abs(m.roll_rad))
+            roll = max(roll, abs(m.roll_urad) * 1e-6)
 print(json.dumps({"counts": counts, "encodings": sorted(encodings), "heave_rms": math.sqrt(sq / n), "roll_peak": roll}))
 "#;
     let o = Command::new("python3").arg("-c").arg(script).arg(out.join("run.mcap")).output().unwrap();
@@ -354,10 +355,12 @@ print(json.dumps({"counts": counts, "encodings": sorted(encodings), "heave_rms":
     }
     assert!(r["counts"]["/plant/take_up"].as_u64().unwrap() >= 4990, "{r}");
     assert_eq!(r["encodings"], serde_json::json!([["protobuf", "protobuf"]]));
-    // The summary's figures, summarised on the fly from the plant's doubles, from 32-bit recorded values.
+    // The summary's figures, summarised on the fly from the plant's doubles, from
+    // the recorded fixed-point values: the RMS to 1e-5, the peak to half its 1 urad resolution.
     let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-5;
     assert!(close(r["heave_rms"].as_f64().unwrap(), s["ride"]["body_accel_rms_mps2"].as_f64().unwrap()), "{r} vs {}", s["ride"]);
-    assert!(close(r["roll_peak"].as_f64().unwrap(), s["ride"]["roll_angle_peak_rad"].as_f64().unwrap()), "{r} vs {}", s["ride"]);
+    let roll_err = (r["roll_peak"].as_f64().unwrap() - s["ride"]["roll_angle_peak_rad"].as_f64().unwrap()).abs();
+    assert!(roll_err <= 0.5e-6 + 1e-12, "{r} vs {}", s["ride"]);
 
     // A preview keeps one cycle in ten; off writes no file and says so.
     let preview = scratch("preview");

@@ -147,7 +147,9 @@ impl ControllerPacing for FrameTrigger {
 }
 
 /// Every frame as soon as it arrives.
-struct Lockstep;
+struct Lockstep {
+    spin_polls: u32,
+}
 
 impl ControllerPacing for Lockstep {
     #[inline]
@@ -166,7 +168,7 @@ impl ControllerPacing for Lockstep {
                 return None;
             }
             // Lockstep is not real time: after a short spin, leave the cores to whoever has work.
-            super::pacing::lockstep_pause(&polls);
+            super::pacing::lockstep_pause(&polls, self.spin_polls);
         }
     }
 
@@ -216,11 +218,12 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     };
     let t = schedule.realtime.controller;
     let setup = (run.mode == Mode::Realtime).then(|| rt::make_realtime(t.priority, t.cpu));
-    let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
+    let mut notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
     for n in &notes {
         eprintln!("controller: {n}");
     }
     let policy = setup.as_ref().map(|s| s.policy.clone()).unwrap_or_else(|| "none (lockstep)".into());
+    let shared_cpu = super::pin_lockstep(&schedule, "controller", &mut notes);
     let start_ns = if args.standalone {
         now_ns()
     } else {
@@ -251,8 +254,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         (Mode::Realtime, None) if node.sleep_on_events => node.run_loop(&mut FrameTrigger { ratio }, &mut ShmController(&ports)),
         (Mode::Realtime, None) => node.run_loop(&mut clock, &mut ShmController(&ports)),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut clock, b),
-        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep, &mut ShmController(&ports)),
-        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep, b),
+        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut ShmController(&ports)),
+        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, b),
     }
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
     node.heartbeat(HeartbeatMsg::DONE);

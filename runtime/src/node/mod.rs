@@ -102,6 +102,28 @@ pub fn heartbeat(port: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>
     let _ = crate::alloc_count::in_transport(|| skyloop_io::shm::send(port, msg));
 }
 
+/// In lockstep, pins the calling thread to the CPU that the plant and the
+/// controller share: `run.lockstep_cpu`, `realtime.plant.cpu`, or else the last CPU the process may
+/// use. The two alternate (one waits while the other steps), so one CPU holds
+/// both at no cost, and the recorder and the rest of the machine keep the
+/// others. Left to the scheduler on two cores, the recorder preempted one of
+/// the two waiting nodes and stalled the pair for a scheduler tick: half of a
+/// lockstep run went in such stalls (e2e p999 1.2 ms against p50 3.5 us).
+/// Returns whether the CPU is shared; a failure to pin becomes a note.
+pub fn pin_lockstep(schedule: &crate::schedule::Schedule, role: &str, notes: &mut Vec<String>) -> bool {
+    if schedule.run.mode != crate::schedule::Mode::Lockstep {
+        return false;
+    }
+    let Some(cpu) = schedule.run.lockstep_cpu.or(schedule.realtime.plant.cpu).or_else(crate::rt::last_allowed_cpu) else { return false };
+    match crate::rt::pin_thread(cpu) {
+        Ok(()) => true,
+        Err(e) => {
+            notes.push(format!("{role}: cannot pin to CPU {cpu} for lockstep ({e}); the nodes spin on their own CPUs"));
+            false
+        }
+    }
+}
+
 /// Announces readiness until the supervisor's start arrives; returns its time base,
 /// or `None` when the supervisor stopped the run first.
 pub fn wait_for_start(

@@ -146,6 +146,25 @@ impl PlantPacing for Clock {
 pub struct Lockstep {
     silent: bool,
     polls: std::cell::Cell<u32>,
+    spin_polls: u32,
+}
+
+impl Lockstep {
+    /// Pacing for a plant that shares its CPU with the controller (see
+    /// [`super::pin_lockstep`]) or not.
+    pub fn new(shared_cpu: bool) -> Self {
+        Lockstep { silent: false, polls: Default::default(), spin_polls: spin_polls(shared_cpu) }
+    }
+}
+
+/// Polls to spin before yielding: none on a CPU shared with the partner, whose
+/// answer only comes once the waiter yields to it.
+pub fn spin_polls(shared_cpu: bool) -> u32 {
+    if shared_cpu {
+        0
+    } else {
+        LOCKSTEP_SPIN_POLLS
+    }
 }
 
 /// Polls a lockstep wait spins through before it yields the core: an answer
@@ -156,10 +175,10 @@ pub const LOCKSTEP_SPIN_POLLS: u32 = 256;
 /// One pause of a lockstep wait: a spin at first, then a yield to whoever has work
 /// (two processes and the recorder share two cores).
 #[inline]
-pub fn lockstep_pause(polls: &std::cell::Cell<u32>) {
+pub fn lockstep_pause(polls: &std::cell::Cell<u32>, spin_polls: u32) {
     let n = polls.get();
     polls.set(n.saturating_add(1));
-    if n < LOCKSTEP_SPIN_POLLS {
+    if n < spin_polls {
         std::hint::spin_loop();
     } else {
         std::thread::yield_now();
@@ -180,7 +199,7 @@ impl PlantPacing for Lockstep {
 
     #[inline]
     fn pause(&self) {
-        lockstep_pause(&self.polls);
+        lockstep_pause(&self.polls, self.spin_polls);
     }
 
     fn bad_frame_ends_watch(&self) -> bool {

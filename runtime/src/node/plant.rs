@@ -104,8 +104,13 @@ pub struct PlantResult {
     pub can: Option<LinkCounters>,
 }
 
-/// Records the queue to the recorder holds: 32 s at 1 kHz.
+/// Records the queue to the recorder holds in real time: 32 s at 1 kHz, for a
+/// writer that stalls on a slow disk.
 const RECORD_QUEUE: usize = 1 << 15;
+
+/// Records it holds in lockstep, where the loop waits for the writer and loses
+/// nothing: 2 s, so that a short run does not first touch 32 MB of queue.
+const LOCKSTEP_RECORD_QUEUE: usize = 1 << 11;
 
 /// Room for events in the loop; later ones are dropped.
 const MAX_EVENTS: usize = 256;
@@ -183,9 +188,10 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let cycles = schedule.cycles();
     let recorder = match schedule.record.mode {
         RecordMode::Off => Recorder::off(),
-        _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(RECORD_QUEUE), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
+        _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE }), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
     };
     let mut node = PlantNode::new(&schedule, &ports, kind, recorder, args.standalone);
+    let shared_cpu = super::pin_lockstep(&schedule, "plant", &mut notes);
 
     let start_ns = if args.standalone {
         now_ns() + 10_000_000
@@ -201,8 +207,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let (done, stopped, overruns) = match (run.mode, bus.as_mut()) {
         (Mode::Realtime, None) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), &mut ShmPlant(&ports), cycles),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), b, cycles),
-        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::default(), &mut ShmPlant(&ports), cycles),
-        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep::default(), b, cycles),
+        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu), &mut ShmPlant(&ports), cycles),
+        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep::new(shared_cpu), b, cycles),
     };
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
     let loop_ended_ns = now_ns();

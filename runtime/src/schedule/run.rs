@@ -90,10 +90,15 @@ pub struct RunOptions {
     /// Run only the first this many seconds; the road stays the whole schedule's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub duration_s: Option<f64>,
+    /// In lockstep, the CPU that the plant and the controller share (default:
+    /// `realtime.plant.cpu`, or else the last CPU the run may use); parallel
+    /// lockstep cases are given one each.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lockstep_cpu: Option<usize>,
 }
 
 impl Default for RunOptions {
     fn default() -> Self {
-        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None }
+        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None, lockstep_cpu: None }
     }
 }

@@ -58,7 +58,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let req = RunRequest {
         schedule: args.schedule.clone(),
         overrides,
-        run: RunOptions { mode: args.mode, transport: args.transport, can_iface: args.can_iface.clone(), duration_s: args.duration_s },
+        run: RunOptions { mode: args.mode, transport: args.transport, can_iface: args.can_iface.clone(), duration_s: args.duration_s, lockstep_cpu: None },
         out: args.out.clone(),
         live: true,
     };

@@ -257,12 +257,20 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
     let slots: Vec<Mutex<Option<Outcome>>> = cases.iter().map(|_| Mutex::new(None)).collect();
     let parallel: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].2.mode != CaseMode::Realtime).collect();
     let next = AtomicUsize::new(0);
+    // Each worker's lockstep pairs get a CPU of their own, from the last down,
+    // so that parallel cases do not stack on the CPU a lone run would take.
+    let cpus = allowed_cpus();
     std::thread::scope(|s| {
-        for _ in 0..jobs.min(parallel.len()) {
-            s.spawn(|| loop {
+        for worker in 0..jobs.min(parallel.len()) {
+            let cpu = (!cpus.is_empty()).then(|| cpus[cpus.len() - 1 - worker % cpus.len()]);
+            let next = &next;
+            let (parallel, slots, bar) = (&parallel, &slots, &bar);
+            s.spawn(move || loop {
                 let n = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&i) = parallel.get(n) else { break };
-                let o = run_case(cases[i].0, &cases[i].1, &cases[i].2, args);
+                let mut case = cases[i].2.clone();
+                case.run.lockstep_cpu = cpu;
+                let o = run_case(cases[i].0, &cases[i].1, &case, args);
                 bar.inc(1);
                 *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
             });
@@ -277,6 +285,12 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
     }
     bar.finish_and_clear();
     Ok(slots.into_iter().filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect())
+}
+
+/// The CPUs this process may run on.
+fn allowed_cpus() -> Vec<usize> {
+    let Some(last) = skyloop_runtime::rt::last_allowed_cpu() else { return Vec::new() };
+    (0..=last).filter(|&c| skyloop_runtime::rt::cpu_allowed(c)).collect()
 }
 
 fn run_case(index: usize, suite: &str, case: &Case, args: &TestArgs) -> Outcome {
