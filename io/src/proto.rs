@@ -65,7 +65,7 @@ impl PlantState {
         fill(&mut self.deflection_um, &s.deflection_m, U);
         fill(&mut self.damper_force_n, &s.damper_force_n, 1.0);
         fill(&mut self.tyre_force_n, &s.tyre_force_n, 1.0);
-        fill(&mut self.current_eff_ma, &s.current_eff_a, M);
+        fill(&mut self.current_eff_ua, &s.current_eff_a, U);
     }
 }
 
@@ -96,7 +96,7 @@ impl Command {
     /// Takes the values of `c`, keeping the vector's allocation.
     pub fn set(&mut self, c: &topics::AppliedCommand) {
         self.cycle = c.cycle;
-        fill(&mut self.current_cmd_ma, &c.current_cmd_a, M);
+        fill(&mut self.current_cmd_ua, &c.current_cmd_a, U);
         self.answers_cycle = c.answers_cycle;
         self.controller_failsafe = c.controller_failsafe as u32;
         self.plant_failsafe = c.plant_failsafe;
@@ -129,7 +129,7 @@ impl TakeUp {
         self.e2e_latency_ns = fx(t.e2e_latency_us, NS_PER_US);
         self.controller_exec_ns = ofx(t.controller_exec_us, NS_PER_US);
         self.controller_wake_latency_ns = ofx(t.controller_wake_latency_us, NS_PER_US);
-        fill(&mut self.current_cmd_ma, &t.current_cmd_a, M);
+        fill(&mut self.current_cmd_ua, &t.current_cmd_a, U);
         self.controller_failsafe = t.controller_failsafe as u32;
     }
 }
@@ -143,7 +143,7 @@ const SUFFIXES: [(&str, &str, f64); 9] = [
     ("_mmps", "_mps", 1e-3),
     ("_um", "_m", 1e-6),
     ("_urad", "_rad", 1e-6),
-    ("_ma", "_a", 1e-3),
+    ("_ua", "_a", 1e-6),
     ("_ns", "_us", 1e-3),
 ];
 

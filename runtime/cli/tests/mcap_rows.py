@@ -16,7 +16,7 @@ SUFFIXES = [
     ("_mmps", "_mps", 1e-3),
     ("_um", "_m", 1e-6),
     ("_urad", "_rad", 1e-6),
-    ("_ma", "_a", 1e-3),
+    ("_ua", "_a", 1e-6),
     ("_ns", "_us", 1e-3),
 ]
 NOT_FINITE = -(2**31)

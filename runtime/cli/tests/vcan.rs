@@ -244,10 +244,11 @@ print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands)
     eprintln!("candump + cantools: {r}");
     assert_eq!(r["sensor_frames"], 1000);
     assert_eq!(r["command_frames"], 1000);
-    // The accelerometer's DBC resolution is 0.002 m/s^2: half of it after rounding,
-    // and the recording's 32-bit float (seven digits) on top.
+    // The accelerometer's DBC resolution is 0.002 m/s^2: half of it after
+    // rounding; the recording's 1 mm/s^2 holds the DBC's multiples exactly.
     assert!(r["worst_accel"].as_f64().unwrap() <= 0.001 + 1e-6, "{r}");
-    // The plant applies exactly what the frame says, as a 32-bit float records it.
+    // The plant applies exactly what the frame says (multiples of 1.2 mA), as
+    // the recording's 1 uA resolution keeps it.
     assert!(r["worst_current"].as_f64().unwrap() < 1e-6, "{r}");
 }
 
