@@ -71,16 +71,9 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
     }
     let mut pinned = None;
     if let Some(c) = cpu {
-        // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes within it.
-        let ok = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(c, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-        };
-        if ok {
-            pinned = Some(c);
-        } else {
-            notes.push(format!("cannot pin to CPU {c} ({})", std::io::Error::last_os_error()));
+        match pin_thread(c) {
+            Ok(()) => pinned = Some(c),
+            Err(e) => notes.push(format!("cannot pin to CPU {c} ({e})")),
         }
     }
     let fifo = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
@@ -109,25 +102,21 @@ pub fn pin_thread(cpu: usize) -> std::io::Result<()> {
     }
 }
 
-fn allowed_set() -> Option<libc::cpu_set_t> {
-    // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it.
+/// The CPUs the calling thread may run on, in ascending order.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it, CPU_ISSET reads within it.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        (libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0).then_some(set)
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
     }
-}
-
-/// Whether the calling thread may run on `cpu`.
-pub fn cpu_allowed(cpu: usize) -> bool {
-    // SAFETY: CPU_ISSET reads within the set for cpu < CPU_SETSIZE.
-    cpu < libc::CPU_SETSIZE as usize && allowed_set().is_some_and(|set| unsafe { libc::CPU_ISSET(cpu, &set) })
 }
 
 /// The highest-numbered CPU the calling thread may run on.
 pub fn last_allowed_cpu() -> Option<usize> {
-    let set = allowed_set()?;
-    // SAFETY: CPU_ISSET reads within the set.
-    (0..libc::CPU_SETSIZE as usize).rev().find(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+    allowed_cpus().last().copied()
 }
 
 /// Asks the kernel's PM QoS to keep every CPU out of deep idle states for the

@@ -259,7 +259,7 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
     let next = AtomicUsize::new(0);
     // Each worker's lockstep pairs get a CPU of their own, from the last down,
     // so that parallel cases do not stack on the CPU a lone run would take.
-    let cpus = allowed_cpus();
+    let cpus = skyloop_runtime::rt::allowed_cpus();
     std::thread::scope(|s| {
         for worker in 0..jobs.min(parallel.len()) {
             let cpu = (!cpus.is_empty()).then(|| cpus[cpus.len() - 1 - worker % cpus.len()]);
@@ -285,12 +285,6 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
     }
     bar.finish_and_clear();
     Ok(slots.into_iter().filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect())
-}
-
-/// The CPUs this process may run on.
-fn allowed_cpus() -> Vec<usize> {
-    let Some(last) = skyloop_runtime::rt::last_allowed_cpu() else { return Vec::new() };
-    (0..=last).filter(|&c| skyloop_runtime::rt::cpu_allowed(c)).collect()
 }
 
 fn run_case(index: usize, suite: &str, case: &Case, args: &TestArgs) -> Outcome {
