@@ -12,6 +12,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::error::{Result, RunError};
+use std::sync::atomic::{AtomicU64, Ordering};
 use serde::{Deserialize, Serialize};
 use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
 use skyloop_io::shm::{latest, send, Link};
@@ -278,7 +279,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         duration_s: rt.floor_s,
         wake_latency_us: crate::rt::wake_floor(rt.plant.period_ns, rt.plant.priority, rt.plant.cpu, rt.floor_s).stats_us(),
     });
-    let run_id = format!("{}-{}", std::process::id(), now_ns() % 1_000_000_000_000);
+    let run_id = new_run_id();
     let link = Link::open(&run_id, "skyloop-supervisor")?;
     if link.cleaned_dead_nodes > 0 {
         eprintln!("run: removed the resources of {} dead node(s) of earlier runs", link.cleaned_dead_nodes);
@@ -531,3 +532,23 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
     std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str(&t).ok())
 }
 
+
+/// A name for one run's shared-memory services, unique among the runs of this
+/// process and of every other: `skyloop test --jobs N` starts runs from
+/// several threads at once, and a coarse VM clock gives them the same
+/// nanosecond, so a per-process counter makes the difference.
+fn new_run_id() -> String {
+    static RUNS: AtomicU64 = AtomicU64::new(0);
+    let n = RUNS.fetch_add(1, Ordering::Relaxed);
+    format!("{}-{}-{}", std::process::id(), n, now_ns() % 1_000_000_000_000)
+}
+
+#[cfg(test)]
+mod run_id_tests {
+    #[test]
+    fn run_ids_started_together_differ() {
+        let ids: Vec<String> = (0..64).map(|_| super::new_run_id()).collect();
+        let unique: std::collections::HashSet<&String> = ids.iter().collect();
+        assert_eq!(unique.len(), ids.len());
+    }
+}
