@@ -10,6 +10,7 @@
 //! - [`road`]: ISO 8608 random roads, bumps, potholes, sine roads under four tracks.
 //! - [`manoeuvre`]: steering (straight, sine steer, the paper's snaking test) and the
 //!   [`manoeuvre::Scenario`] that builds each step's input.
+//! - [`tyre`]: the Magic Formula lateral tyre with its load dependence and relaxation length.
 //! - [`sensors`]: the bench's sensors with noise, bias, quantisation and faults.
 //! - [`spectrum`]: Welch PSD estimates for checking roads and ride;
 //!   [`comfort`]: the ISO 2631-1 Wk weighting.
@@ -25,6 +26,7 @@ pub mod poly;
 pub mod road;
 pub mod sensors;
 pub mod spectrum;
+pub mod tyre;
 pub mod vehicle;
 pub mod vehicle_params;
 

@@ -1,4 +1,5 @@
-//! Manoeuvres: what the driver does with the steering wheel, and the scenario
+//! Manoeuvres: what the driver does with the steering wheel (straight, sine
+//! steer, ISO 7401 step steer, the paper's snaking), and the scenario
 //! that turns road, speed and steering into the plant's input each step.
 
 use crate::road::Road;
@@ -22,6 +23,17 @@ pub enum Manoeuvre {
         start_s: f64,
         /// Number of full cycles.
         cycles: f64,
+    },
+    /// A step steer (ISO 7401): from straight ahead, a ramp to `amplitude_rad`
+    /// over `ramp_s` starting at `start_s`, then held. ISO 7401 asks for the ramp
+    /// to take at most 0.15 s; a long ramp makes a steady-state test of it.
+    StepSteer {
+        /// Road-wheel angle held after the ramp (rad).
+        amplitude_rad: f64,
+        /// When the ramp starts (s).
+        start_s: f64,
+        /// Length of the ramp (s).
+        ramp_s: f64,
     },
     /// The paper's snaking test: weave through a line of stakes `spacing_m` apart
     /// (30 m in the paper), passing `amplitude_m` to alternate sides of each, with a
@@ -73,6 +85,16 @@ impl Manoeuvre {
                     0.0
                 } else {
                     amplitude_rad * (2.0 * std::f64::consts::PI * frequency_hz * tau).sin()
+                }
+            }
+            Manoeuvre::StepSteer { amplitude_rad, start_s, ramp_s } => {
+                let tau = t_s - start_s;
+                if tau < 0.0 {
+                    0.0
+                } else if tau >= ramp_s {
+                    amplitude_rad
+                } else {
+                    amplitude_rad * tau / ramp_s
                 }
             }
             Manoeuvre::Snaking { preview_s, .. } => {

@@ -1,5 +1,5 @@
-//! The full-car plant: heave, pitch, roll, four wheel hops, and a single-track
-//! lateral and yaw model coupled to roll.
+//! The full-car plant: heave, pitch, roll, four wheel hops, and a two-track
+//! lateral and yaw model on four load-sensitive tyres, coupled to roll.
 //!
 //! # Coordinates (ISO 8855: x forward, y left, z up)
 //!
@@ -15,11 +15,29 @@
 //! `k_arb (c_left - c_right)` and damper. A tyre pushes, never pulls:
 //! `max(0, k_t d + c_t dd/dt)` while its deflection `d = q - z_u` is positive.
 //!
-//! The lateral model is the linear single-track model at the speed of the input,
-//! its lateral acceleration `a_y = dv_y/dt + u r` rolling the body through
-//! `m_s a_y h` (CG height `h` above the roll axis), plus the gravity moment
-//! `m_s g h sin(roll)`. Below 1 m/s the lateral model is frozen: slip angles are
-//! undefined at standstill.
+//! # Lateral and yaw
+//!
+//! The forward speed `u` is the input's; lateral velocity `v_y` and yaw rate `r`
+//! are states, with `m (dv_y/dt + u r) = sum F_y` and `I_z dr/dt = M_z`.
+//!
+//! - **Two-track** (the default): each wheel's slip angle comes from its own
+//!   velocity, `a_i = delta_i - atan((v_y + x_i r) / (u - y_i r))`, lags through
+//!   the tyre's relaxation length `sigma` (`da'/dt = (v_x / sigma) (a - a')`, so
+//!   the force builds over distance rolled), and gives a force from the Magic
+//!   Formula of [`crate::tyre`] at the wheel's own vertical tyre load of this
+//!   substep. Lateral load transfer through springs, bars and dampers therefore
+//!   changes what each axle can hold, and a lifted wheel holds nothing.
+//! - **Single-track**: the linear bicycle model, each axle's cornering stiffness
+//!   at its static load, without relaxation; the closed forms' model.
+//!
+//! Both roll the body through `m_s a_y h` (CG height `h` above the roll axis,
+//! `a_y = sum F_y / m`) plus the gravity moment `m_s g h sin(roll)`; that is the
+//! lateral force reaching the body at the roll centre. The rest of the axle's
+//! moment, `F_y,axle h_rc`, reaches the wheels through the links (geometric load
+//! transfer): each axle's outer wheel is pressed down and its inner wheel lifted
+//! by `F_y,axle h_rc / track`. The jacking force (a net heave when the left and
+//! right forces differ) is left out. Below 1 m/s the lateral model is frozen:
+//! slip angles are undefined at standstill.
 //!
 //! # Integration
 //!
@@ -30,7 +48,7 @@
 //! and is deterministic.
 
 use crate::damper::{Damper, MrState, MrStepper};
-use crate::vehicle_params::{VehicleParams, GRAVITY_MPS2};
+use crate::vehicle_params::{LateralModel, VehicleParams, GRAVITY_MPS2};
 
 /// Speed below which the lateral model is frozen (m/s).
 pub const LATERAL_MIN_SPEED_MPS: f64 = 1.0;
@@ -86,6 +104,8 @@ pub struct Outputs {
     pub damper_force_n: [f64; 4],
     /// Vertical tyre forces (N); zero when a tyre is off the ground.
     pub tyre_force_n: [f64; 4],
+    /// Lateral tyre forces in each wheel's frame, all tyres of the corner (N, left positive).
+    pub lateral_force_n: [f64; 4],
     /// Effective damper currents (A); zero for passive dampers.
     pub current_eff_a: [f64; 4],
 }
@@ -121,6 +141,8 @@ pub struct State {
     pub position_x_m: f64,
     /// Position on the ground plane, left positive (m).
     pub position_y_m: f64,
+    /// Each corner's lagged (deflection) slip angle, which sets its lateral force (rad).
+    pub tyre_slip_rad: [f64; 4],
     /// Internal states of MR dampers (unused for passive ones).
     pub dampers: [MrState; 4],
     /// What the last step derived.
@@ -156,6 +178,22 @@ pub struct Plant {
     corner_x_m: [f64; 4],
     corner_y_m: [f64; 4],
     static_compression_m: [f64; 4],
+    /// Roll-centre height over track, per corner: the geometric load transfer per newton.
+    link_transfer: [f64; 4],
+    /// Single-track axle cornering stiffnesses, front and rear (N/rad).
+    axle_stiffness_n_per_rad: [f64; 2],
+}
+
+/// What the lateral model gives one substep.
+struct LateralForces {
+    /// Sum of lateral forces in the vehicle frame (N).
+    sum_n: f64,
+    /// Yaw moment about the CG (N m).
+    yaw_moment_nm: f64,
+    /// Each wheel's force in its own frame (N).
+    wheel_n: [f64; 4],
+    /// Each axle's lateral force in the vehicle frame, per corner (N).
+    axle_n: [f64; 4],
 }
 
 struct CornerKinematics {
@@ -180,6 +218,8 @@ impl Plant {
             corner_x_m: [0, 1, 2, 3].map(|i| vehicle.corner_x_m(i)),
             corner_y_m: [0, 1, 2, 3].map(|i| vehicle.corner_y_m(i)),
             static_compression_m: [0, 1, 2, 3].map(|i| vehicle.static_compression_m(i)),
+            link_transfer: [0, 1, 2, 3].map(|i| vehicle.roll_axis_height_m / vehicle.axle(i).track_m),
+            axle_stiffness_n_per_rad: [0, 2].map(|i| vehicle.static_axle_cornering_stiffness_n_per_rad(i)),
         }
     }
 
@@ -297,19 +337,17 @@ impl Plant {
                 }
             }
 
-            // Lateral and yaw: linear single-track model.
-            let (vy, r) = (s.lateral_velocity_mps, s.yaw_rate_radps);
-            let (lateral_accel, vy_dot, r_dot) = if u >= LATERAL_MIN_SPEED_MPS {
-                let slip_front = input.steer_angle_rad - (vy + v.cg_to_front_axle_m * r) / u;
-                let slip_rear = -(vy - v.cg_to_rear_axle_m * r) / u;
-                let fy_front = v.front.cornering_stiffness_n_per_rad * slip_front;
-                let fy_rear = v.rear.cornering_stiffness_n_per_rad * slip_rear;
-                let ay = (fy_front + fy_rear) / total_mass_kg;
-                let r_dot = (v.cg_to_front_axle_m * fy_front - v.cg_to_rear_axle_m * fy_rear) / v.yaw_inertia_kg_m2;
-                (ay, ay - u * r, r_dot)
+            let lateral = if u >= LATERAL_MIN_SPEED_MPS {
+                match v.lateral_model {
+                    LateralModel::TwoTrack => self.two_track(s, input, &tyre_n),
+                    LateralModel::SingleTrack => self.single_track(s, input),
+                }
             } else {
-                (0.0, 0.0, 0.0)
+                LateralForces { sum_n: 0.0, yaw_moment_nm: 0.0, wheel_n: [0.0; 4], axle_n: [0.0; 4] }
             };
+            let lateral_accel = lateral.sum_n / total_mass_kg;
+            let vy_dot = lateral_accel - u * s.yaw_rate_radps;
+            let r_dot = lateral.yaw_moment_nm / v.yaw_inertia_kg_m2;
 
             let cos_p = s.pitch_rad.cos();
             let (sin_r, cos_r) = s.roll_rad.sin_cos();
@@ -323,7 +361,10 @@ impl Plant {
                 pitch_moment -= f * self.corner_x_m[i] * cos_p;
                 roll_moment += f * self.corner_y_m[i] * cos_r;
                 let m_u = v.axle(i).unsprung_mass_kg;
-                wheel_accel[i] = (tyre_n[i] - f) / m_u - GRAVITY_MPS2;
+                // The links lift the inner wheel and press the outer one (left is inner
+                // when the axle's force is to the left).
+                let link_n = lateral.axle_n[i] * self.link_transfer[i] * self.corner_y_m[i].signum();
+                wheel_accel[i] = (tyre_n[i] - f + link_n) / m_u - GRAVITY_MPS2;
             }
             let heave_accel = sum_f / m_s - GRAVITY_MPS2;
             let pitch_accel = pitch_moment / v.pitch_inertia_kg_m2;
@@ -357,6 +398,7 @@ impl Plant {
             o.lateral_accel_mps2 = lateral_accel;
             o.damper_force_n = damper_n;
             o.tyre_force_n = tyre_n;
+            o.lateral_force_n = lateral.wheel_n;
         }
         let k = self.kinematics(s);
         for i in 0..4 {
@@ -368,6 +410,55 @@ impl Plant {
             };
         }
         s.time_s += self.integration.step_s;
+    }
+
+    /// Four Magic Formula tyres: lag each wheel's slip by its relaxation length over
+    /// this substep, then its force at its own load.
+    fn two_track(&self, s: &mut State, input: &Input, tyre_n: &[f64; 4]) -> LateralForces {
+        let v = &self.vehicle;
+        let h = self.substep_s;
+        let (vy, r, u) = (s.lateral_velocity_mps, s.yaw_rate_radps, input.speed_mps);
+        let (sin_d, cos_d) = input.steer_angle_rad.sin_cos();
+        let mut f = LateralForces { sum_n: 0.0, yaw_moment_nm: 0.0, wheel_n: [0.0; 4], axle_n: [0.0; 4] };
+        for i in 0..4 {
+            let (x, y) = (self.corner_x_m[i], self.corner_y_m[i]);
+            let (wheel_vx, wheel_vy) = (u - y * r, vy + x * r);
+            let steer = if i < 2 { input.steer_angle_rad } else { 0.0 };
+            let slip = steer - (wheel_vy / wheel_vx).atan();
+            let tyres = v.axle(i).tyres_per_corner as f64;
+            let load_n = tyre_n[i] / tyres;
+            // Explicit first order; capped at reaching the slip, for a nearly lifted
+            // tyre whose relaxation length shrinks to nothing.
+            let blend = (h * wheel_vx / v.tyre.relaxation_length_m(load_n)).min(1.0);
+            s.tyre_slip_rad[i] += blend * (slip - s.tyre_slip_rad[i]);
+            let fy = tyres * v.tyre.lateral_force_n(s.tyre_slip_rad[i], load_n);
+            f.wheel_n[i] = fy;
+            let (fx_body, fy_body) = if i < 2 { (-fy * sin_d, fy * cos_d) } else { (0.0, fy) };
+            f.sum_n += fy_body;
+            f.yaw_moment_nm += x * fy_body - y * fx_body;
+        }
+        for left in [0, 2] {
+            let axle = if left == 0 { (f.wheel_n[0] + f.wheel_n[1]) * cos_d } else { f.wheel_n[2] + f.wheel_n[3] };
+            f.axle_n[left] = axle;
+            f.axle_n[left + 1] = axle;
+        }
+        f
+    }
+
+    /// The linear single-track model with static axle stiffnesses.
+    fn single_track(&self, s: &State, input: &Input) -> LateralForces {
+        let v = &self.vehicle;
+        let (vy, r, u) = (s.lateral_velocity_mps, s.yaw_rate_radps, input.speed_mps);
+        let slip_front = input.steer_angle_rad - (vy + v.cg_to_front_axle_m * r) / u;
+        let slip_rear = -(vy - v.cg_to_rear_axle_m * r) / u;
+        let fy_front = self.axle_stiffness_n_per_rad[0] * slip_front;
+        let fy_rear = self.axle_stiffness_n_per_rad[1] * slip_rear;
+        LateralForces {
+            sum_n: fy_front + fy_rear,
+            yaw_moment_nm: v.cg_to_front_axle_m * fy_front - v.cg_to_rear_axle_m * fy_rear,
+            wheel_n: [0.5 * fy_front, 0.5 * fy_front, 0.5 * fy_rear, 0.5 * fy_rear],
+            axle_n: [fy_front, fy_front, fy_rear, fy_rear],
+        }
     }
 
     /// Mechanical energy of `s` on a road of heights `road_height_m`.

@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::damper::PassiveDamper;
+use crate::tyre::{MagicFormula, RawTyre};
 use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 
 /// Standard gravity (m/s^2), ISO 80000-3.
@@ -34,8 +35,8 @@ pub struct AxleParams {
     pub rebound_travel_m: f64,
     /// Stop rate once a stop is touched (N/m).
     pub bump_stop_rate_n_per_m: f64,
-    /// Lateral cornering stiffness of the axle, both tyres (N/rad).
-    pub cornering_stiffness_n_per_rad: f64,
+    /// Tyres on each corner: 1, or 2 for twin tyres (each then carries half the load).
+    pub tyres_per_corner: u32,
     /// The passive baseline damper of this axle's corners.
     pub passive_damper: PassiveDamper,
 }
@@ -63,6 +64,27 @@ pub struct VehicleParams {
     pub front: AxleParams,
     /// Rear axle.
     pub rear: AxleParams,
+    /// The tyre on every wheel.
+    pub tyre: MagicFormula,
+    /// How the lateral and yaw motion is modelled.
+    pub lateral_model: LateralModel,
+}
+
+/// The lateral and yaw model (the `[lateral]` table's `model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LateralModel {
+    /// Four Magic Formula tyres on their own dynamic loads, each with its relaxation length.
+    TwoTrack,
+    /// The linear single-track ("bicycle") model, each axle's cornering stiffness
+    /// fixed at its static load: kept for comparison, and as the closed form's model.
+    SingleTrack,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLateral {
+    model: LateralModel,
 }
 
 #[derive(Debug, Deserialize)]
@@ -73,6 +95,8 @@ struct RawVehicle {
     body: RawBody,
     front: RawAxle,
     rear: RawAxle,
+    lateral: RawLateral,
+    tyre: RawTyre,
 }
 
 #[derive(Debug, Deserialize)]
@@ -100,7 +124,7 @@ struct RawAxle {
     jounce_travel_m: f64,
     rebound_travel_m: f64,
     bump_stop_rate_n_per_m: f64,
-    cornering_stiffness_n_per_rad: f64,
+    tyres_per_corner: u64,
     passive_compression_ns_per_m: f64,
     passive_rebound_ns_per_m: f64,
 }
@@ -119,7 +143,7 @@ impl RawAxle {
             jounce_travel_m: c.within("jounce_travel_m", self.jounce_travel_m, 0.005, 0.5)?,
             rebound_travel_m: c.within("rebound_travel_m", self.rebound_travel_m, 0.005, 0.5)?,
             bump_stop_rate_n_per_m: c.within("bump_stop_rate_n_per_m", self.bump_stop_rate_n_per_m, 0.0, 1e9)?,
-            cornering_stiffness_n_per_rad: c.within("cornering_stiffness_n_per_rad", self.cornering_stiffness_n_per_rad, 1e3, 1e7)?,
+            tyres_per_corner: c.count("tyres_per_corner", self.tyres_per_corner, 1, 2)? as u32,
             passive_damper: PassiveDamper {
                 compression_ns_per_m: c.within("passive_compression_ns_per_m", self.passive_compression_ns_per_m, 0.0, 1e6)?,
                 rebound_ns_per_m: c.within("passive_rebound_ns_per_m", self.passive_rebound_ns_per_m, 0.0, 1e6)?,
@@ -153,6 +177,8 @@ impl VehicleParams {
             roll_axis_height_m: b.within("roll_axis_height_m", r.roll_axis_height_m, 0.0, 3.0)?,
             front: raw.front.check(&c.table("front"))?,
             rear: raw.rear.check(&c.table("rear"))?,
+            tyre: raw.tyre.check(&c.table("tyre"))?,
+            lateral_model: raw.lateral.model,
         };
         if p.roll_axis_height_m >= p.cg_height_m {
             return Err(b.error("roll_axis_height_m", "must be below cg_height_m"));
@@ -203,6 +229,18 @@ impl VehicleParams {
     pub fn static_sprung_load_n(&self, corner: usize) -> f64 {
         let share = if corner < 2 { self.cg_to_rear_axle_m } else { self.cg_to_front_axle_m };
         0.5 * self.sprung_mass_kg * GRAVITY_MPS2 * share / self.wheelbase_m()
+    }
+
+    /// Static vertical load on the tyres of corner `i`, all of them (N).
+    pub fn static_tyre_load_n(&self, corner: usize) -> f64 {
+        self.static_sprung_load_n(corner) + self.axle(corner).unsprung_mass_kg * GRAVITY_MPS2
+    }
+
+    /// Cornering stiffness of the axle of corner `i`, all its tyres at their static
+    /// loads (N/rad): the single-track model's axle stiffness.
+    pub fn static_axle_cornering_stiffness_n_per_rad(&self, corner: usize) -> f64 {
+        let n = self.axle(corner).tyres_per_corner as f64;
+        2.0 * n * self.tyre.cornering_stiffness_n_per_rad(self.static_tyre_load_n(corner) / n)
     }
 
     /// Spring compression at static equilibrium (m).

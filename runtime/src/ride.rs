@@ -164,6 +164,45 @@ impl Ride {
     }
 }
 
+/// The yaw-rate figures of an ISO 7401 step steer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepResponse {
+    /// Steady-state yaw rate: the mean over the last second (rad/s).
+    pub yaw_rate_steady_radps: f64,
+    /// Peak over steady, less one (a fraction; 0.1 is 10 %).
+    pub yaw_rate_overshoot: f64,
+    /// From 50 % of the steering ramp to 90 % of the steady yaw rate (s), ISO 7401's response time.
+    pub yaw_rate_response_time_s: f64,
+    /// From 50 % of the ramp to the yaw-rate peak (s).
+    pub yaw_rate_peak_time_s: f64,
+}
+
+impl StepResponse {
+    /// The figures of a yaw-rate history sampled at `time_s`, for a steering ramp
+    /// whose midpoint is at `half_steer_s`; none when the car never settles on a
+    /// yaw rate (no last second after the step, or no turn).
+    pub fn of(time_s: &[f64], yaw_rate_radps: &[f64], half_steer_s: f64) -> Option<Self> {
+        let end = *time_s.last()?;
+        if end - half_steer_s < 2.0 {
+            return None;
+        }
+        let last: Vec<f64> = time_s.iter().zip(yaw_rate_radps).filter(|(t, _)| **t > end - 1.0).map(|(_, r)| *r).collect();
+        let steady = last.iter().sum::<f64>() / last.len() as f64;
+        if steady.abs() < 1e-6 {
+            return None;
+        }
+        let after = || time_s.iter().zip(yaw_rate_radps).filter(|(t, _)| **t >= half_steer_s).map(|(t, r)| (*t, r / steady));
+        let (peak_t, peak) = after().fold((half_steer_s, f64::MIN), |best, x| if x.1 > best.1 { x } else { best });
+        let t90 = after().find(|x| x.1 >= 0.9)?.0;
+        Some(StepResponse {
+            yaw_rate_steady_radps: steady,
+            yaw_rate_overshoot: peak - 1.0,
+            yaw_rate_response_time_s: t90 - half_steer_s,
+            yaw_rate_peak_time_s: peak_t - half_steer_s,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,6 +218,32 @@ mod tests {
         }
         let travel = t.deflection_m.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
         (rms, tyre, travel)
+    }
+
+    #[test]
+    fn step_response_of_a_second_order_system() {
+        // A second-order step response with damping ratio 0.5 at 2 Hz overshoots by
+        // exp(-pi z / sqrt(1 - z^2)) = 16.3 % and peaks at pi / wd.
+        let (z, wn) = (0.5f64, 2.0 * std::f64::consts::PI * 2.0);
+        let wd = wn * (1.0 - z * z).sqrt();
+        let t: Vec<f64> = (0..8000).map(|k| k as f64 * 1e-3).collect();
+        let start = 1.0;
+        let y: Vec<f64> = t
+            .iter()
+            .map(|&t| {
+                let tau = t - start;
+                if tau < 0.0 {
+                    0.0
+                } else {
+                    0.3 * (1.0 - (-z * wn * tau).exp() * ((wd * tau).cos() + z / (1.0 - z * z).sqrt() * (wd * tau).sin()))
+                }
+            })
+            .collect();
+        let r = StepResponse::of(&t, &y, start).unwrap();
+        let overshoot = (-std::f64::consts::PI * z / (1.0 - z * z).sqrt()).exp();
+        assert!((r.yaw_rate_overshoot - overshoot).abs() < 1e-3, "{r:?}");
+        assert!((r.yaw_rate_peak_time_s - std::f64::consts::PI / wd).abs() < 1.5e-3, "{r:?}");
+        assert!((r.yaw_rate_steady_radps - 0.3).abs() < 1e-6);
     }
 
     #[test]

@@ -22,6 +22,14 @@ pub(crate) enum RawManoeuvre {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cycles: Option<f64>,
     },
+    /// An ISO 7401 step steer: a ramp to `amplitude_rad`, then held.
+    StepSteer {
+        amplitude_rad: f64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        start_s: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        ramp_s: Option<f64>,
+    },
     /// The paper's snaking test; every key defaults to the paper's.
     Snaking {
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -48,6 +56,12 @@ impl RawManoeuvre {
                 frequency_hz: c.within("frequency_hz", frequency_hz, 1e-3, 20.0)?,
                 start_s: c.within("start_s", start_s.unwrap_or(0.0), 0.0, DURATION_MAX_S)?,
                 cycles: c.within("cycles", cycles.unwrap_or(1.0), 1e-3, 1e5)?,
+            },
+            RawManoeuvre::StepSteer { amplitude_rad, start_s, ramp_s } => Manoeuvre::StepSteer {
+                amplitude_rad: c.within("amplitude_rad", amplitude_rad, -0.5, 0.5)?,
+                start_s: c.within("start_s", start_s.unwrap_or(1.0), 0.0, DURATION_MAX_S)?,
+                // ISO 7401: the ramp takes at most 0.15 s; 0.1 s by default.
+                ramp_s: c.within("ramp_s", ramp_s.unwrap_or(0.1), 0.0, DURATION_MAX_S)?,
             },
             RawManoeuvre::Snaking { spacing_m, stakes, amplitude_m, first_stake_m, preview_s } => {
                 let Manoeuvre::Snaking { spacing_m: s0, stakes: n0, amplitude_m: a0, first_stake_m: f0, preview_s: p0 } =

@@ -5,6 +5,7 @@
 mod comfort;
 mod damper;
 mod determinism;
+mod handling;
 mod params;
 mod road;
 mod sensors;

@@ -1,6 +1,6 @@
 //! The full-car plant against references it does not compute: a 10x finer step,
-//! energy conservation and balance, hand-computed static deflections, and the
-//! closed-form steady state of the linear single-track model.
+//! energy conservation and balance, hand-computed static deflections, and a
+//! snaking driver that follows its stakes (handling against closed forms: `handling`).
 
 use skyloop_plant::damper::{Damper, PassiveDamper};
 use skyloop_plant::manoeuvre::{Manoeuvre, Scenario};
@@ -11,7 +11,7 @@ use skyloop_tests::{light_bus, rms, table1};
 
 const G: f64 = 9.80665;
 
-fn scenario(v: &VehicleParams, surface: Surface, speed_mps: f64, manoeuvre: Manoeuvre) -> Scenario {
+pub(crate) fn scenario(v: &VehicleParams, surface: Surface, speed_mps: f64, manoeuvre: Manoeuvre) -> Scenario {
     Scenario { road: Road { surface, wheelbase_m: v.wheelbase_m() }, speed_mps, manoeuvre }
 }
 
@@ -20,7 +20,7 @@ fn random_road(v: &VehicleParams, class: RoadClass, seed: u64, speed_mps: f64, s
 }
 
 /// Steps `seconds` at 1 ms and calls `each` after every step.
-fn run(plant: &Plant, sc: &Scenario, s: &mut State, seconds: f64, current_a: f64, mut each: impl FnMut(&State, &Input)) {
+pub(crate) fn run(plant: &Plant, sc: &Scenario, s: &mut State, seconds: f64, current_a: f64, mut each: impl FnMut(&State, &Input)) {
     let dt = plant.integration().step_s;
     let steps = (seconds / dt).round() as usize;
     for _ in 0..steps {
@@ -68,7 +68,7 @@ fn one_ms_step_matches_a_10x_finer_step() {
 }
 
 /// The light bus with no dampers and no tyre damping: a conservative system.
-fn undamped(mut v: VehicleParams) -> Plant {
+pub(crate) fn undamped(mut v: VehicleParams) -> Plant {
     v.front.tyre_damping_ns_per_m = 0.0;
     v.rear.tyre_damping_ns_per_m = 0.0;
     Plant::new(v, [Damper::Passive(PassiveDamper::linear(0.0)); 4], IntegrationParams::default())
@@ -177,51 +177,6 @@ fn settles_to_hand_computed_static_deflections() {
     let input = sc.input(0.0, 1e-3, &eq, [0.0; 4]);
     plant.step(&mut eq, &input);
     assert!(eq.out.heave_accel_mps2.abs() < 1e-9 && eq.out.pitch_accel_radps2.abs() < 1e-9, "{:?}", eq.out);
-}
-
-#[test]
-fn steady_cornering_matches_the_single_track_model_and_roll_stiffness() {
-    // Constant 0.02 rad steer at 50 km/h. Closed form (linear single-track model):
-    //   yaw rate r = u delta / (L + K u^2),  K = (m / L) (b / Cf - a / Cr),
-    // and the body roll from the roll moment m_s h a_y + m_s g h phi against the
-    // suspension (springs and bars) in series with the tyres, per axle:
-    //   K_susp = B^2 (k_s / 2 + k_bar),  K_tyre = B^2 k_t / 2.
-    let v = light_bus();
-    let u = 50.0 / 3.6;
-    let delta = 0.02;
-    let plant = Plant::passive(v, IntegrationParams::default());
-    let mut s = plant.static_equilibrium(0.0);
-    let man = Manoeuvre::SineSteer { amplitude_rad: delta, frequency_hz: 0.025, start_s: 0.0, cycles: 0.25 };
-    // A quarter of a 0.025 Hz sine ramps the steer up over 10 s; then hold by ending there.
-    let sc = scenario(&v, Surface::Flat, u, man);
-    run(&plant, &sc, &mut s, 10.0, 0.0, |_, _| {});
-    let hold = scenario(&v, Surface::Flat, u, Manoeuvre::SineSteer { amplitude_rad: delta, frequency_hz: 1e-6, start_s: -250000.0, cycles: 1.0 });
-    run(&plant, &hold, &mut s, 10.0, 0.0, |_, _| {});
-
-    let m = v.total_mass_kg();
-    let (a, b, l) = (v.cg_to_front_axle_m, v.cg_to_rear_axle_m, v.wheelbase_m());
-    let k_us = m / l * (b / v.front.cornering_stiffness_n_per_rad - a / v.rear.cornering_stiffness_n_per_rad);
-    let r_expected = u * delta / (l + k_us * u * u);
-    let r = s.yaw_rate_radps;
-    eprintln!("yaw rate {r:.6} rad/s, closed form {r_expected:.6}");
-    assert!((r - r_expected).abs() < 0.005 * r_expected, "yaw rate {r} vs {r_expected}");
-    let ay = s.out.lateral_accel_mps2;
-    assert!((ay - u * r).abs() < 0.005 * ay, "steady a_y = u r");
-
-    let series = |x: f64, y: f64| 1.0 / (1.0 / x + 1.0 / y);
-    let axle_roll = |ax: &skyloop_plant::vehicle_params::AxleParams| {
-        let b2 = ax.track_m * ax.track_m;
-        series(b2 * (ax.spring_rate_n_per_m / 2.0 + ax.anti_roll_bar_rate_n_per_m), b2 * ax.tyre_stiffness_n_per_m / 2.0)
-    };
-    let h = v.cg_height_m - v.roll_axis_height_m;
-    let k_roll = axle_roll(&v.front) + axle_roll(&v.rear);
-    let phi_expected = v.sprung_mass_kg * h * ay / (k_roll - v.sprung_mass_kg * G * h);
-    eprintln!("roll {:.6} rad, closed form {phi_expected:.6} (a_y {ay:.3} m/s^2)", s.roll_rad);
-    // Left turn (r > 0) rolls the body right: left side up, positive roll.
-    assert!(r > 0.0 && s.roll_rad > 0.0);
-    // Stated tolerance 3 %: the closed form is linear in the angles, and the front and
-    // rear roll stiffnesses differ, so the body also warps slightly in pitch.
-    assert!((s.roll_rad - phi_expected).abs() < 0.03 * phi_expected, "roll {} vs {phi_expected}", s.roll_rad);
 }
 
 #[test]

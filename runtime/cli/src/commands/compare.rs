@@ -12,7 +12,9 @@ use serde::Serialize;
 use super::simulate::{run_one, write_json, Summary};
 use crate::figures::Histories;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_plant::manoeuvre::Manoeuvre;
 use skyloop_runtime::closed_loop::Trace;
+use skyloop_runtime::ride::StepResponse;
 
 /// Arguments of `skyloop compare`.
 #[derive(Debug, Args)]
@@ -63,6 +65,21 @@ fn print_table(schedule: &Schedule, runs: &[(Summary, Trace)]) {
             "{:<26} {:>12.5} {:>12.5} {:>8.1}% {:>12.5} {:>8.1}%",
             base[i].0, base[i].1, sky[i].1, pct(sky[i].1), nn[i].1, pct(nn[i].1)
         );
+    }
+    if let Manoeuvre::StepSteer { start_s, ramp_s, .. } = schedule.scenario.manoeuvre {
+        let half = start_s + 0.5 * ramp_s;
+        let steps: Vec<Option<StepResponse>> = runs.iter().map(|(_, t)| StepResponse::of(&t.time_s, &t.yaw_rate_radps, half)).collect();
+        if let [Some(p), Some(s), Some(n)] = steps[..] {
+            let rows = [
+                ("yaw_rate_overshoot", p.yaw_rate_overshoot, s.yaw_rate_overshoot, n.yaw_rate_overshoot),
+                ("yaw_rate_response_time_s", p.yaw_rate_response_time_s, s.yaw_rate_response_time_s, n.yaw_rate_response_time_s),
+                ("yaw_rate_peak_time_s", p.yaw_rate_peak_time_s, s.yaw_rate_peak_time_s, n.yaw_rate_peak_time_s),
+            ];
+            for (name, p, s, n) in rows {
+                let pct = |v: f64| if p != 0.0 { 100.0 * (v / p - 1.0) } else { 0.0 };
+                println!("{:<26} {:>12.5} {:>12.5} {:>8.1}% {:>12.5} {:>8.1}%", name, p, s, pct(s), n, pct(n));
+            }
+        }
     }
     println!("{:<26} {:>12} {:>12} {:>9} {:>12}", "failsafe_cycles", runs[0].0.failsafe_cycles, runs[1].0.failsafe_cycles, "", runs[2].0.failsafe_cycles);
 }
