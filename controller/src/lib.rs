@@ -92,7 +92,7 @@ pub struct Controller {
     inverse: [InverseDamper; 4],
     nnpid: NnPid,
     corner_y_m: [f64; 4],
-    sum_y2_m2: f64,
+    axle_y2_m2: [f64; 2],
     last_cmd_a: [f64; 4],
     was_failsafe: bool,
 }
@@ -108,7 +108,7 @@ impl Controller {
             inverse: [InverseDamper::new(calibration.damper, p.dt_s); 4],
             nnpid: NnPid::new(p.nnpid, weights),
             corner_y_m,
-            sum_y2_m2: corner_y_m.iter().map(|y| y * y).sum(),
+            axle_y2_m2: [0, 2].map(|i| corner_y_m[i] * corner_y_m[i] + corner_y_m[i + 1] * corner_y_m[i + 1]),
             last_cmd_a: [p.failsafe.passive_current_a; 4],
             was_failsafe: false,
         }
@@ -155,9 +155,17 @@ impl Controller {
         }
         if self.p.law == Law::NnPid {
             let out = self.nnpid.step(est.roll_rad, est.heave_accel_mps2);
-            for i in 0..4 {
-                cmd.desired_force_n[i] +=
-                    0.25 * out.heave_force_n + out.roll_moment_nm * self.corner_y_m[i] / self.sum_y2_m2;
+            let share = self.p.nnpid.roll_front_share;
+            for left in [0, 2] {
+                let axle_moment = out.roll_moment_nm * if left == 0 { share } else { 1.0 - share };
+                let pair = [left, left + 1].map(|i| axle_moment * self.corner_y_m[i] / self.axle_y2_m2[left / 2]);
+                // A semi-active damper only resists its own motion. The axle's roll
+                // pair is asked for only when both of its dampers can give their
+                // half; one half alone would be a heave kick, not a roll moment.
+                let both = (0..2).all(|k| pair[k] * est.deflection_rate_mps[left + k] >= 0.0);
+                for k in 0..2 {
+                    cmd.desired_force_n[left + k] += 0.25 * out.heave_force_n + if both || !self.p.nnpid.balanced_roll { pair[k] } else { 0.0 };
+                }
             }
             cmd.gains = out.gains;
             cmd.roll_moment_nm = out.roll_moment_nm;

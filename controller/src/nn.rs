@@ -132,6 +132,22 @@ impl Network {
         }
     }
 
+    /// Moves every weight a fraction `share` of the way towards `anchor`'s.
+    pub fn relax_towards(&mut self, anchor: &Network, share: f64) {
+        for i in 0..self.hidden {
+            for j in 0..INPUTS {
+                self.w_hid[i][j] += share * (anchor.w_hid[i][j] - self.w_hid[i][j]);
+            }
+            self.b_hid[i] += share * (anchor.b_hid[i] - self.b_hid[i]);
+        }
+        for l in 0..OUTPUTS {
+            for i in 0..self.hidden {
+                self.w_out[l][i] += share * (anchor.w_out[l][i] - self.w_out[l][i]);
+            }
+            self.b_out[l] += share * (anchor.b_out[l] - self.b_out[l]);
+        }
+    }
+
     /// `dL/dw` for every weight, laid out as the network itself.
     pub fn gradient(&self, a: &Activations, dloss_dgain: &[f64; OUTPUTS], gain_max: &[f64; OUTPUTS]) -> Network {
         let mut g = Network::zeroed(self.hidden, self.theta0);

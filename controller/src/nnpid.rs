@@ -31,6 +31,18 @@
 //! and the unknown magnitude `|dy/du| / e_scale` is folded into the learning rate
 //! `eta`. The network's weights then descend, `w(k+1) = w(k) - eta dJ/dw`, with
 //! `dJ/dw` by back-propagation (see [`crate::nn`]).
+//!
+//! # What the adaptation weighs
+//!
+//! Errors alone always ask for more gain: a larger roll moment always lowers
+//! the roll error, and the price, damper forces that shake the body, is not in
+//! `J`. The cost therefore also carries the control effort,
+//! `J = 1/2 (n_r^2 + n_h^2) + w/2 ((u_r / u_r,max)^2 + (u_h / u_h,max)^2)`,
+//! whose gradient adds `w u(k-1) / u_max * s_l(k-1) / u_max` to each loop's
+//! gains (`effort_weight` is `w`): a gain grows only while what it buys in error
+//! outweighs what it costs in force. And the weights relax towards those the
+//! controller started from at `weight_leak_per_s`, so that hours of adaptation
+//! on one kind of road cannot walk the gains to their limits.
 
 use crate::lowpass::LowPass;
 use crate::nn::{Activations, Network, OUTPUTS};
@@ -65,6 +77,21 @@ pub struct NnPidParams {
     /// sees (Hz; 0: none). Steering rolls the body below 1 Hz; the road rolls it
     /// mostly above, where fighting roll costs ride comfort.
     pub roll_lowpass_hz: f64,
+    /// Weight of the control effort in the adaptation's cost (see the module doc):
+    /// 0 adapts on the errors alone and pushes the gains up without regard for
+    /// what the damper forces cost in comfort.
+    pub effort_weight: f64,
+    /// Rate at which adapted weights relax back to those the controller started
+    /// from (1/s); bounds the drift of a long run.
+    pub weight_leak_per_s: f64,
+    /// Share of the roll moment asked of the front axle (0.5: even). More at the
+    /// front moves lateral load transfer to the front in transients, where the
+    /// tyres' degressive load sensitivity takes yaw out of the response.
+    pub roll_front_share: f64,
+    /// Ask for an axle's share of the roll moment only in cycles where both of its
+    /// dampers can give their half (a semi-active damper only resists its own
+    /// motion, and half a pair is a heave force).
+    pub balanced_roll: bool,
     /// Seed of the initial weights when no weights file is given.
     pub seed: u64,
 }
@@ -77,13 +104,17 @@ impl Default for NnPidParams {
             theta0: 1.0,
             learning_rate: 0.002,
             adapt: true,
-            gain_max: [4.0e5, 1.0e5, 2.0e4, 2000.0, 2000.0, 0.5],
+            gain_max: [1.0e5, 2.5e4, 5.0e3, 2000.0, 2000.0, 0.5],
             roll_error_scale_rad: 0.02,
             heave_error_scale_mps2: 1.0,
             rate_scale_s: 0.1,
             roll_moment_max_nm: 8000.0,
             heave_force_max_n: 4000.0,
             roll_lowpass_hz: 0.5,
+            effort_weight: 3.0,
+            weight_leak_per_s: 0.01,
+            roll_front_share: 0.9,
+            balanced_roll: true,
             seed: 1,
         }
     }
@@ -105,6 +136,7 @@ pub struct NnPidOutput {
 pub struct NnPid {
     p: NnPidParams,
     net: Network,
+    start: Network,
     roll: IncrementalPid,
     heave: IncrementalPid,
     last: Option<(Activations, [f64; OUTPUTS])>,
@@ -115,9 +147,11 @@ pub struct NnPid {
 impl NnPid {
     /// A controller with `net` (or seeded random weights).
     pub fn new(p: NnPidParams, net: Option<Network>) -> Self {
+        let net = net.unwrap_or_else(|| Network::random(p.hidden, p.theta0, p.seed));
         NnPid {
             p,
-            net: net.unwrap_or_else(|| Network::random(p.hidden, p.theta0, p.seed)),
+            net,
+            start: net,
             roll: IncrementalPid::new(p.dt_s, -p.roll_moment_max_nm, p.roll_moment_max_nm),
             heave: IncrementalPid::new(p.dt_s, -p.heave_force_max_n, p.heave_force_max_n),
             last: None,
@@ -148,12 +182,15 @@ impl NnPid {
         let n = [e_roll / self.p.roll_error_scale_rad, e_heave / self.p.heave_error_scale_mps2];
         if let (true, Some((act, sens))) = (self.p.adapt, self.last) {
             let mut dloss = [0.0; OUTPUTS];
+            let effort = [self.roll.output() / self.p.roll_moment_max_nm, self.heave.output() / self.p.heave_force_max_n];
             for l in 0..OUTPUTS {
-                let (loop_n, u_scale) =
-                    if l < 3 { (n[0], self.p.roll_moment_max_nm) } else { (n[1], self.p.heave_force_max_n) };
-                dloss[l] = -loop_n * sens[l] / u_scale;
+                let (lp, u_scale) = if l < 3 { (0, self.p.roll_moment_max_nm) } else { (1, self.p.heave_force_max_n) };
+                dloss[l] = (-n[lp] + self.p.effort_weight * effort[lp]) * sens[l] / u_scale;
             }
             self.net.descend(&act, &dloss, &self.p.gain_max, self.p.learning_rate);
+            if self.p.weight_leak_per_s > 0.0 {
+                self.net.relax_towards(&self.start, self.p.weight_leak_per_s * self.p.dt_s);
+            }
         }
         let k = self.p.rate_scale_s / self.p.dt_s;
         let x = [n[0], (n[0] - self.last_n[0]) * k, 1.0, n[1], (n[1] - self.last_n[1]) * k, 1.0];

@@ -116,6 +116,14 @@ struct RawNnPid {
     heave_force_max_n: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     roll_lowpass_hz: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    effort_weight: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    weight_leak_per_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    roll_front_share: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    balanced_roll: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -182,6 +190,10 @@ impl RawController {
             roll_moment_max_nm: nc.within("roll_moment_max_nm", n.roll_moment_max_nm.unwrap_or(d.roll_moment_max_nm), 1e-3, 1e6)?,
             heave_force_max_n: nc.within("heave_force_max_n", n.heave_force_max_n.unwrap_or(d.heave_force_max_n), 1e-3, 1e6)?,
             roll_lowpass_hz: nc.within("roll_lowpass_hz", n.roll_lowpass_hz.unwrap_or(d.roll_lowpass_hz), 0.0, 100.0)?,
+            effort_weight: nc.within("effort_weight", n.effort_weight.unwrap_or(d.effort_weight), 0.0, 1e3)?,
+            weight_leak_per_s: nc.within("weight_leak_per_s", n.weight_leak_per_s.unwrap_or(d.weight_leak_per_s), 0.0, 100.0)?,
+            roll_front_share: nc.within("roll_front_share", n.roll_front_share.unwrap_or(d.roll_front_share), 0.0, 2.0)?,
+            balanced_roll: n.balanced_roll.unwrap_or(d.balanced_roll),
             seed,
         };
         let fc = c.table("failsafe");

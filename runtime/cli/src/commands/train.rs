@@ -39,6 +39,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     for p in &args.schedules {
         let mut s = Schedule::load(p)?;
         s.controller_params.nnpid.adapt = true;
+        // Training is meant to move the weights: the leak that holds a deployed
+        // controller near its shipped weights would hold it near the initial ones.
+        s.controller_params.nnpid.weight_leak_per_s = 0.0;
         if args.fresh {
             s.weights = None;
         }
