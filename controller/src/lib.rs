@@ -154,8 +154,11 @@ impl Controller {
             cmd.desired_force_n[i] = self.p.skyhook.force_n(est.body_corner_velocity_mps[i], est.wheel_velocity_mps[i]);
         }
         if self.p.law == Law::NnPid {
-            let out = self.nnpid.step(est.roll_rad, est.heave_accel_mps2);
             let share = self.p.nnpid.roll_front_share;
+            if self.p.nnpid.skyhook_roll_share {
+                share_roll(&mut cmd.desired_force_n, &self.corner_y_m, share);
+            }
+            let out = self.nnpid.step(est.roll_rad, est.heave_accel_mps2);
             for left in [0, 2] {
                 let axle_moment = out.roll_moment_nm * if left == 0 { share } else { 1.0 - share };
                 let pair = [left, left + 1].map(|i| axle_moment * self.corner_y_m[i] / self.axle_y2_m2[left / 2]);
@@ -178,5 +181,37 @@ impl Controller {
         }
         self.last_cmd_a = cmd.current_cmd_a;
         cmd
+    }
+}
+
+/// Moves the roll part of corner forces between the axles: each axle's
+/// left-right difference becomes its share of the total roll moment, and each
+/// axle's sum (its heave and pitch) stays as it was.
+fn share_roll(force_n: &mut [f64; 4], corner_y_m: &[f64; 4], front_share: f64) {
+    let half_diff = [0, 2].map(|l| 0.5 * (force_n[l] - force_n[l + 1]));
+    let moment = 2.0 * (half_diff[0] * corner_y_m[0] + half_diff[1] * corner_y_m[2]);
+    for (axle, l) in [(0, 0), (1, 2)] {
+        let share = if axle == 0 { front_share } else { 1.0 - front_share };
+        let change = share * moment / (2.0 * corner_y_m[l]) - half_diff[axle];
+        force_n[l] += change;
+        force_n[l + 1] -= change;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn sharing_roll_keeps_the_moment_and_each_axles_sum() {
+        let y = [0.85, -0.85, 0.8, -0.8];
+        let before = [1200.0, -300.0, 500.0, 900.0];
+        let moment = |f: &[f64; 4]| (0..4).map(|i| f[i] * y[i]).sum::<f64>();
+        for share in [0.0, 0.5, 0.9, 1.3] {
+            let mut f = before;
+            super::share_roll(&mut f, &y, share);
+            assert!((moment(&f) - moment(&before)).abs() < 1e-9);
+            assert!((f[0] + f[1] - before[0] - before[1]).abs() < 1e-9);
+            assert!((f[2] + f[3] - before[2] - before[3]).abs() < 1e-9);
+            assert!(((f[0] - f[1]) * y[0] - share * moment(&before)).abs() < 1e-9);
+        }
     }
 }

@@ -88,6 +88,10 @@ pub struct NnPidParams {
     /// front moves lateral load transfer to the front in transients, where the
     /// tyres' degressive load sensitivity takes yaw out of the response.
     pub roll_front_share: f64,
+    /// Share the sky-hook forces' roll moment between the axles by
+    /// `roll_front_share` too (off by default: in the ISO 7401 step steer it takes
+    /// a quarter off the yaw overshoot, but costs snaking comfort).
+    pub skyhook_roll_share: bool,
     /// Ask for an axle's share of the roll moment only in cycles where both of its
     /// dampers can give their half (a semi-active damper only resists its own
     /// motion, and half a pair is a heave force).
@@ -115,6 +119,7 @@ impl Default for NnPidParams {
             weight_leak_per_s: 0.01,
             roll_front_share: 0.9,
             balanced_roll: true,
+            skyhook_roll_share: false,
             seed: 1,
         }
     }

@@ -199,13 +199,19 @@ impl Sensors {
         let o = &s.out;
         let mut v = [0.0; CHANNELS];
         for i in 0..4 {
-            // A body-fixed accelerometer at the corner, gravity removed (small angles).
+            // A body-fixed vertical accelerometer at the corner, gravity removed,
+            // in the small-angle model: the body's vertical acceleration at the
+            // corner only. Kept small-angle with the two-track model too: a real
+            // one tilted by 0.05 rad of roll would also read g sin(roll) and the
+            // lateral acceleration times sin(roll), which this leaves out.
             v[i] = o.heave_accel_mps2 + self.corner_y_m[i] * o.roll_accel_radps2 - self.corner_x_m[i] * o.pitch_accel_radps2;
             v[Channel::DeflectionFl as usize + i] = o.deflection_m[i];
         }
         v[Channel::RollRate as usize] = s.roll_rate_radps;
         v[Channel::PitchRate as usize] = s.pitch_rate_radps;
         v[Channel::YawRate as usize] = s.yaw_rate_radps;
+        // The CG's lateral acceleration in the ground plane (small angles: no
+        // g sin(roll) that a body-fixed sensor would add).
         v[Channel::LateralAccel as usize] = o.lateral_accel_mps2;
         v[Channel::Speed as usize] = speed_mps;
         v[Channel::SteerAngle as usize] = steer_angle_rad;

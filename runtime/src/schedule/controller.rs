@@ -124,6 +124,8 @@ struct RawNnPid {
     roll_front_share: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     balanced_roll: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    skyhook_roll_share: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -194,6 +196,7 @@ impl RawController {
             weight_leak_per_s: nc.within("weight_leak_per_s", n.weight_leak_per_s.unwrap_or(d.weight_leak_per_s), 0.0, 100.0)?,
             roll_front_share: nc.within("roll_front_share", n.roll_front_share.unwrap_or(d.roll_front_share), 0.0, 2.0)?,
             balanced_roll: n.balanced_roll.unwrap_or(d.balanced_roll),
+            skyhook_roll_share: n.skyhook_roll_share.unwrap_or(d.skyhook_roll_share),
             seed,
         };
         let fc = c.table("failsafe");
