@@ -159,13 +159,17 @@ impl Controller {
                 share_roll(&mut cmd.desired_force_n, &self.corner_y_m, share);
             }
             let out = self.nnpid.step(est.roll_rad, est.heave_accel_mps2);
+            // A steady roll is beyond a damper: ask for the moment only while the
+            // body rolls the way the moment resists, fast enough to be damped.
+            let gate = self.p.nnpid.roll_rate_gate_radps;
+            let rolling = gate <= 0.0 || (out.roll_moment_nm * est.roll_rate_radps < 0.0 && est.roll_rate_radps.abs() > gate);
             for left in [0, 2] {
                 let axle_moment = out.roll_moment_nm * if left == 0 { share } else { 1.0 - share };
                 let pair = [left, left + 1].map(|i| axle_moment * self.corner_y_m[i] / self.axle_y2_m2[left / 2]);
                 // A semi-active damper only resists its own motion. The axle's roll
                 // pair is asked for only when both of its dampers can give their
                 // half; one half alone would be a heave kick, not a roll moment.
-                let both = (0..2).all(|k| pair[k] * est.deflection_rate_mps[left + k] >= 0.0);
+                let both = rolling && (0..2).all(|k| pair[k] * est.deflection_rate_mps[left + k] >= 0.0);
                 for k in 0..2 {
                     cmd.desired_force_n[left + k] += 0.25 * out.heave_force_n + if both || !self.p.nnpid.balanced_roll { pair[k] } else { 0.0 };
                 }

@@ -88,6 +88,9 @@ pub struct NnPidParams {
     /// front moves lateral load transfer to the front in transients, where the
     /// tyres' degressive load sensitivity takes yaw out of the response.
     pub roll_front_share: f64,
+    /// With balanced pairs: ask for the roll moment only while the roll rate is
+    /// above this and of the sign the moment resists (rad/s; 0: always).
+    pub roll_rate_gate_radps: f64,
     /// Share the sky-hook forces' roll moment between the axles by
     /// `roll_front_share` too (off by default: in the ISO 7401 step steer it takes
     /// a quarter off the yaw overshoot, but costs snaking comfort).
@@ -120,6 +123,7 @@ impl Default for NnPidParams {
             roll_front_share: 0.9,
             balanced_roll: true,
             skyhook_roll_share: false,
+            roll_rate_gate_radps: 0.0,
             seed: 1,
         }
     }

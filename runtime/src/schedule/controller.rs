@@ -126,6 +126,8 @@ struct RawNnPid {
     balanced_roll: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     skyhook_roll_share: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    roll_rate_gate_radps: Option<f64>,
 }
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -197,6 +199,7 @@ impl RawController {
             roll_front_share: nc.within("roll_front_share", n.roll_front_share.unwrap_or(d.roll_front_share), 0.0, 2.0)?,
             balanced_roll: n.balanced_roll.unwrap_or(d.balanced_roll),
             skyhook_roll_share: n.skyhook_roll_share.unwrap_or(d.skyhook_roll_share),
+            roll_rate_gate_radps: nc.within("roll_rate_gate_radps", n.roll_rate_gate_radps.unwrap_or(d.roll_rate_gate_radps), 0.0, 10.0)?,
             seed,
         };
         let fc = c.table("failsafe");
