@@ -295,3 +295,21 @@ fn step_steer_response_depends_on_the_damper_current() {
     eprintln!("step steer 80 km/h: 0 A overshoot {:.2} % response {:.3} s; 2 A overshoot {:.2} % response {:.3} s", o0 * 100.0, t0, o2 * 100.0, t2);
     assert!((o0 - o2).abs() > 0.002 || (t0 - t2).abs() > 0.002, "the dampers should change the response");
 }
+
+#[test]
+fn a_lifted_wheel_has_no_grip() {
+    // Cornering at 60 km/h, then the front left wheel is lifted clear of the
+    // road for one step: its vertical and its lateral force are both zero, and
+    // the others still carry the car.
+    let v = light_bus();
+    let plant = Plant::passive(v, IntegrationParams::default());
+    let mut s = steady(&plant, 60.0 / 3.6, 0.02, 0.0);
+    assert!(s.out.lateral_force_n[0].abs() > 100.0);
+    s.wheel_m[0] += 0.05;
+    let sc = scenario(&v, Surface::Flat, 60.0 / 3.6, Manoeuvre::StepSteer { amplitude_rad: 0.02, start_s: 0.0, ramp_s: 0.0 });
+    let input = sc.input(s.time_s, 1e-3, &s, [0.0; 4]);
+    plant.step(&mut s, &input);
+    assert_eq!(s.out.tyre_force_n[0], 0.0);
+    assert_eq!(s.out.lateral_force_n[0], 0.0);
+    assert!(s.out.lateral_force_n[1..].iter().all(|f| f.abs() > 100.0), "{:?}", s.out.lateral_force_n);
+}
