@@ -268,7 +268,7 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
         "[can]\nlayout = \"fd\"\n[run]\nmode = \"realtime\"\ntransport = \"can\"\ncan_iface = \"vcan0\"\nduration_s = 3.0\n",
     );
     let out = scratch("forged_out");
-    let plant = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+    let mut plant = Command::new(env!("CARGO_BIN_EXE_skyloop"))
         .args(["plant-node", schedule.to_str().unwrap(), "--run-id", &format!("forged{}", std::process::id()), "--out", out.to_str().unwrap(), "--standalone"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -282,8 +282,10 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
     let mut counters = LinkCounters::default();
     let mut frame = [0u8; 64];
     let mut sent = 0u64;
-    let until = std::time::Instant::now() + std::time::Duration::from_millis(2500);
-    while std::time::Instant::now() < until {
+    // Sent for as long as the plant runs, so that its start-up time (seconds
+    // under emulation) cannot decide how many reach it; bounded in case it hangs.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::time::Instant::now() < until && plant.try_wait().unwrap().is_none() {
         let (id, len) = wire.encode(&[1.5; 4], 0, 0xFFFF_0000 + sent, sent as u8, &mut counters, &mut frame).unwrap();
         port.send(id, &frame[..len], true).unwrap();
         sent += 1;
