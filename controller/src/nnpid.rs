@@ -85,8 +85,9 @@ pub struct NnPidParams {
     /// from (1/s); bounds the drift of a long run.
     pub weight_leak_per_s: f64,
     /// Share of the roll moment asked of the front axle (0.5: even). More at the
-    /// front moves lateral load transfer to the front in transients, where the
-    /// tyres' degressive load sensitivity takes yaw out of the response.
+    /// front moves lateral load transfer to the front in transients, and the
+    /// tyres' degressive load sensitivity then softens the front axle first:
+    /// less yaw overshoot in an open-loop step steer.
     pub roll_front_share: f64,
     /// With balanced pairs: ask for the roll moment only while the roll rate is
     /// above this and of the sign the moment resists (rad/s; 0: always).
