@@ -178,7 +178,8 @@ pub struct Plant {
     corner_x_m: [f64; 4],
     corner_y_m: [f64; 4],
     static_compression_m: [f64; 4],
-    /// Roll-centre height over track, per corner: the geometric load transfer per newton.
+    /// Roll-centre height over track, signed by side (+ left): the upward link
+    /// force on each wheel per newton of its axle's lateral force.
     link_transfer: [f64; 4],
     /// Single-track axle cornering stiffnesses, front and rear (N/rad).
     axle_stiffness_n_per_rad: [f64; 2],
@@ -194,6 +195,11 @@ struct LateralForces {
     wheel_n: [f64; 4],
     /// Each axle's lateral force in the vehicle frame, per corner (N).
     axle_n: [f64; 4],
+}
+
+impl LateralForces {
+    /// No lateral force: below the lateral model's speed.
+    const NONE: LateralForces = LateralForces { sum_n: 0.0, yaw_moment_nm: 0.0, wheel_n: [0.0; 4], axle_n: [0.0; 4] };
 }
 
 struct CornerKinematics {
@@ -218,7 +224,7 @@ impl Plant {
             corner_x_m: [0, 1, 2, 3].map(|i| vehicle.corner_x_m(i)),
             corner_y_m: [0, 1, 2, 3].map(|i| vehicle.corner_y_m(i)),
             static_compression_m: [0, 1, 2, 3].map(|i| vehicle.static_compression_m(i)),
-            link_transfer: [0, 1, 2, 3].map(|i| vehicle.roll_axis_height_m / vehicle.axle(i).track_m),
+            link_transfer: [0, 1, 2, 3].map(|i| vehicle.roll_axis_height_m / vehicle.axle(i).track_m * vehicle.corner_y_m(i).signum()),
             axle_stiffness_n_per_rad: [0, 2].map(|i| vehicle.static_axle_cornering_stiffness_n_per_rad(i)),
         }
     }
@@ -242,8 +248,7 @@ impl Plant {
         let mut body_corner = [0.0; 4];
         for i in 0..4 {
             let axle = v.axle(i);
-            let load = v.static_sprung_load_n(i) + axle.unsprung_mass_kg * GRAVITY_MPS2;
-            s.wheel_m[i] = -load / axle.tyre_stiffness_n_per_m;
+            s.wheel_m[i] = -v.static_tyre_load_n(i) / axle.tyre_stiffness_n_per_m;
             body_corner[i] = s.wheel_m[i] - self.static_compression_m[i];
         }
         // Left and right sink alike, so the body only heaves and pitches.
@@ -305,6 +310,8 @@ impl Plant {
         let arm_m = v.cg_height_m - v.roll_axis_height_m;
         let total_mass_kg = v.total_mass_kg();
         let u = input.speed_mps;
+        // The steer holds over the outer step: its sine and cosine once, not per substep.
+        let steer_sin_cos = input.steer_angle_rad.sin_cos();
         for j in 0..self.integration.substeps {
             let tau = j as f64 * h;
             let k = self.kinematics(s);
@@ -339,11 +346,11 @@ impl Plant {
 
             let lateral = if u >= LATERAL_MIN_SPEED_MPS {
                 match v.lateral_model {
-                    LateralModel::TwoTrack => self.two_track(s, input, &tyre_n),
+                    LateralModel::TwoTrack => self.two_track(s, input, steer_sin_cos, &tyre_n),
                     LateralModel::SingleTrack => self.single_track(s, input),
                 }
             } else {
-                LateralForces { sum_n: 0.0, yaw_moment_nm: 0.0, wheel_n: [0.0; 4], axle_n: [0.0; 4] }
+                LateralForces::NONE
             };
             let lateral_accel = lateral.sum_n / total_mass_kg;
             let vy_dot = lateral_accel - u * s.yaw_rate_radps;
@@ -363,7 +370,7 @@ impl Plant {
                 let m_u = v.axle(i).unsprung_mass_kg;
                 // The links lift the inner wheel and press the outer one (left is inner
                 // when the axle's force is to the left).
-                let link_n = lateral.axle_n[i] * self.link_transfer[i] * self.corner_y_m[i].signum();
+                let link_n = lateral.axle_n[i] * self.link_transfer[i];
                 wheel_accel[i] = (tyre_n[i] - f + link_n) / m_u - GRAVITY_MPS2;
             }
             let heave_accel = sum_f / m_s - GRAVITY_MPS2;
@@ -414,12 +421,12 @@ impl Plant {
 
     /// Four Magic Formula tyres: lag each wheel's slip by its relaxation length over
     /// this substep, then its force at its own load.
-    fn two_track(&self, s: &mut State, input: &Input, tyre_n: &[f64; 4]) -> LateralForces {
+    fn two_track(&self, s: &mut State, input: &Input, steer_sin_cos: (f64, f64), tyre_n: &[f64; 4]) -> LateralForces {
         let v = &self.vehicle;
         let h = self.substep_s;
         let (vy, r, u) = (s.lateral_velocity_mps, s.yaw_rate_radps, input.speed_mps);
-        let (sin_d, cos_d) = input.steer_angle_rad.sin_cos();
-        let mut f = LateralForces { sum_n: 0.0, yaw_moment_nm: 0.0, wheel_n: [0.0; 4], axle_n: [0.0; 4] };
+        let (sin_d, cos_d) = steer_sin_cos;
+        let mut f = LateralForces::NONE;
         for i in 0..4 {
             let (x, y) = (self.corner_x_m[i], self.corner_y_m[i]);
             let (wheel_vx, wheel_vy) = (u - y * r, vy + x * r);
