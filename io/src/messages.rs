@@ -52,8 +52,10 @@ pub struct CommandMsg {
     pub gains: [f64; 6],
     /// Fail-safe fault code (0: control active; see `skyloop_controller::failsafe::Fault::code`).
     pub failsafe: u8,
+    /// The command message's 4-bit E2E counter, where it came over CAN (0 on shared memory).
+    pub wire_counter: u8,
     /// Padding.
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 
 impl CommandMsg {

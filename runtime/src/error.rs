@@ -98,6 +98,16 @@ pub enum RunError {
         /// Its exit status.
         status: String,
     },
+    /// A lockstep run could not go on without changing its result: a node
+    /// ended or fell silent. The summary is written and says what happened.
+    #[error("lockstep stopped: {why}; a lockstep run waits for its peer and never goes on without it")]
+    LockstepAborted {
+        /// Which node, and what became of it.
+        why: String,
+    },
+    /// A run folder cannot be replayed: what is missing or unreadable, naming the file.
+    #[error("replay: {0}")]
+    Replay(String),
     /// The schedule asks for what a two-process run cannot do.
     #[error("{path}: {why}")]
     Unsupported {

@@ -18,8 +18,10 @@
 
 pub mod alloc_count;
 pub mod closed_loop;
+pub mod decisions;
 pub mod error;
 pub mod node;
+pub mod replay;
 pub mod ride;
 pub mod rt;
 pub mod schedule;

@@ -271,6 +271,7 @@ impl Suite {
                 can_iface: rc.can_iface.clone().unwrap_or_else(|| RunOptions::default().can_iface),
                 duration_s: rc.duration_s,
                 lockstep_cpu: None,
+                lockstep_silence_s: None,
             };
             if mode == CaseMode::Simulate && run.transport == Transport::Can {
                 return Err(cc.error("transport", "a simulate case has no link: use mode = \"lockstep\" for CAN"));

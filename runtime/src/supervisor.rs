@@ -15,7 +15,7 @@ use crate::error::{Result, RunError};
 use std::sync::atomic::{AtomicU64, Ordering};
 use serde::{Deserialize, Serialize};
 use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
-use skyloop_io::shm::{latest, send, Link};
+use skyloop_io::shm::{send, Link};
 
 use crate::node::controller::ControllerResult;
 use crate::node::plant::PlantResult;
@@ -33,8 +33,10 @@ pub struct RunRequest {
     pub schedule: PathBuf,
     /// Overrides of its keys.
     pub overrides: Vec<Override>,
-    /// Pacing, transport, interface, length.
-    pub run: RunOptions,
+    /// Pacing, transport, interface, length: replaces the schedule's `[run]`
+    /// table when given (a suite's case); `None` keeps the schedule's, with any
+    /// `run.*` overrides (`skyloop run`'s flags).
+    pub run: Option<RunOptions>,
     /// The run folder (default out/run/<schedule name>).
     pub out: Option<PathBuf>,
     /// Show the live cycle count on a terminal (off when runs go in parallel).
@@ -262,7 +264,7 @@ fn wait_end(child: &mut Child, within: Duration) -> ProcessEnd {
 /// `summary.json` has been written.
 pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let called_ns = now_ns();
-    let resolved = Schedule::resolve(&req.schedule, &req.overrides, Some(req.run.clone()))?;
+    let resolved = Schedule::resolve(&req.schedule, &req.overrides, req.run.clone())?;
     let schedule = &resolved.schedule;
     let kind = schedule.controller;
     let out = req.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
@@ -275,7 +277,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let _reserve = Reserve(out.clone());
     let resolved_path = resolved.write(&out)?;
     let rt = &schedule.realtime;
-    let floor = (req.run.mode == crate::schedule::Mode::Realtime && rt.floor_s > 0.0).then(|| Floor {
+    let floor = (schedule.run.mode == crate::schedule::Mode::Realtime && rt.floor_s > 0.0).then(|| Floor {
         duration_s: rt.floor_s,
         wake_latency_us: crate::rt::wake_floor(rt.plant.period_ns, rt.plant.priority, rt.plant.cpu, rt.floor_s).stats_us(),
     });
@@ -322,7 +324,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     // Real-time loops start together on a common time base, far enough ahead
     // for every node to have seen it; lockstep loops pace each other and need
     // only the message's way there.
-    let lead_ns = if req.run.mode == crate::schedule::Mode::Realtime { REALTIME_LEAD_NS } else { LOCKSTEP_LEAD_NS };
+    let lead_ns = if schedule.run.mode == crate::schedule::Mode::Realtime { REALTIME_LEAD_NS } else { LOCKSTEP_LEAD_NS };
     let start_ns = now_ns() + lead_ns;
     let _ = send(&ports.control, ControlMsg { command: ControlMsg::START, reserved: 0, start_ns });
 
@@ -331,21 +333,34 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let mut processes = Processes::default();
     let mut stop_sent = false;
     let mut last_plant_cycle = 0;
+    let lockstep = schedule.run.mode == crate::schedule::Mode::Lockstep;
+    // Lockstep never goes on without a node: one that ends or falls silent stops the run with an error.
+    let mut lockstep_abort: Option<String> = None;
+    let silence_ns = schedule.run.lockstep_silence_ns();
+    let mut plant_heard_ns = now_ns();
+    let stop = |ports: &skyloop_io::shm::SupervisorPorts| {
+        let _ = send(&ports.control, ControlMsg { command: ControlMsg::STOP, reserved: 0, start_ns: 0 });
+    };
     let plant_end = loop {
         if crate::rt::stop_requested() && !stop_sent {
             stop_sent = true;
-            let _ = send(&ports.control, ControlMsg { command: ControlMsg::STOP, reserved: 0, start_ns: 0 });
+            stop(&ports);
         }
         if !stop_sent {
             // The nodes take a silent supervisor for dead.
             // With the time base, for a node that looks after START was overtaken.
             let _ = send(&ports.control, ControlMsg { command: ControlMsg::ALIVE, reserved: 0, start_ns });
         }
-        if let Some(h) = latest(&ports.heartbeat) {
+        let mut newest_plant = None;
+        while let Ok(Some(h)) = ports.heartbeat.receive() {
             if h.node == HeartbeatMsg::PLANT {
-                last_plant_cycle = h.cycle;
+                newest_plant = Some(*h);
             }
-            if live && h.node == HeartbeatMsg::PLANT {
+        }
+        if let Some(h) = newest_plant {
+            last_plant_cycle = h.cycle;
+            plant_heard_ns = now_ns();
+            if live {
                 eprint!(
                     "\r  cycle {:>8}/{planned}  p99 wake {:>7.1} us  misses {:>5}",
                     h.cycle,
@@ -359,13 +374,24 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
                 if !e.success {
                     eprintln!("\nrun: the controller process (pid {}) ended: {}", e.pid, e.status);
                 }
+                if lockstep && lockstep_abort.is_none() {
+                    lockstep_abort = Some(format!("the controller process (pid {}) ended during the run: {}", e.pid, e.status));
+                    stop_sent = true;
+                    stop(&ports);
+                }
                 processes.controller = Some(e);
             }
         }
         if let Some(e) = ended(&mut plant) {
             break e;
         }
-        std::thread::sleep(Duration::from_millis(if req.run.mode == crate::schedule::Mode::Realtime { 20 } else { 2 }));
+        if lockstep && lockstep_abort.is_none() && now_ns().saturating_sub(plant_heard_ns) > silence_ns {
+            // The plant says it is alive even while it waits: silence means it is stopped or stuck.
+            lockstep_abort = Some(format!("the plant process (pid {}) was silent for {:.1} s (run.lockstep_silence_s)", plant.id(), silence_ns as f64 * 1e-9));
+            stop(&ports);
+            break wait_end(&mut plant, Duration::from_secs(5));
+        }
+        std::thread::sleep(Duration::from_millis(if lockstep { 2 } else { 20 }));
     };
     if live {
         eprintln!();
@@ -388,6 +414,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         stopped_early: Some(format!("the plant process ended ({}) without results", plant_end.status)),
         ..PlantResult::default()
     });
+    let lockstep_abort = lockstep_abort.or_else(|| p.lockstep_abort.clone());
     let loop_times = (p.loop_started_ns, p.loop_ended_ns);
     let mut summary = summarise(schedule, &req.schedule, run_id, p, controller_result, processes);
     summary.recording.bytes = std::fs::metadata(out.join("run.mcap")).map(|m| m.len()).unwrap_or(0);
@@ -408,7 +435,14 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         summary.degraded = true;
         summary.degraded_reasons.push(format!("plant process ended: {}; recording readable up to its last chunk (skyloop mcap-recover)", plant_end.status));
     }
+    if let Some(why) = &lockstep_abort {
+        summary.degraded = true;
+        summary.degraded_reasons.push(format!("lockstep stopped: {why}"));
+    }
     crate::node::write_result(&out.join("summary.json"), &summary)?;
+    if let Some(why) = lockstep_abort {
+        return Err(RunError::LockstepAborted { why });
+    }
     if missing {
         return Err(RunError::NoPlantResult { status: plant_end.status, path: out.join("plant.json") });
     }

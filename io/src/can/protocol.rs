@@ -246,6 +246,8 @@ pub struct CommandOnBus {
     pub answers: u64,
     /// The message passed E2E in sequence.
     pub link_ok: bool,
+    /// Its 4-bit alive counter (0 when the CRC failed).
+    pub counter: u8,
     /// Kernel receive time (ns since the epoch).
     pub kernel_rx_ns: Option<u64>,
 }
@@ -344,15 +346,17 @@ impl CommandWire {
         let d = &r.data[..r.len.min(64)];
         if r.len < self.msg.size || self.msg.signals[self.crc].get_raw(d) as u8 != crc8(self.msg.id, &d[..self.msg.size], self.crc_byte) {
             counters.corrupt += 1;
-            return Some(CommandOnBus { current_cmd_a: [0.0; 4], failsafe: 0, answers: 0, link_ok: false, kernel_rx_ns: r.kernel_rx_ns });
+            return Some(CommandOnBus { current_cmd_a: [0.0; 4], failsafe: 0, answers: 0, link_ok: false, counter: 0, kernel_rx_ns: r.kernel_rx_ns });
         }
-        let verdict = seq.check(self.msg.signals[self.counter].get_raw(d) as u8);
+        let counter = self.msg.signals[self.counter].get_raw(d) as u8;
+        let verdict = seq.check(counter);
         let ok = counters.count(verdict);
         Some(CommandOnBus {
             current_cmd_a: self.currents.map(|s| self.msg.signals[s].decode(d)),
             failsafe: self.msg.signals[self.failsafe].get_raw(d) as u8,
             answers: self.msg.signals[self.answers].get_raw(d),
             link_ok: ok,
+            counter,
             kernel_rx_ns: r.kernel_rx_ns,
         })
     }

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 use clap::Args;
-use commands::{bench, compare, damper_bench, mcap_recover, road, run, simulate, test, train};
+use commands::{bench, compare, damper_bench, mcap_recover, replay, road, run, simulate, test, train};
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
 
@@ -49,6 +49,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Run a schedule in real time (or lockstep): plant and controller as processes over iceoryx2.
     Run(run::RunArgs),
+    /// Re-run a run offline from its decisions and check it is the same bit for bit.
+    Replay(replay::ReplayArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
     PlantNode(NodeCli),
     /// The controller process of a run (started by `run`, or alone on a bench with --standalone).
@@ -110,6 +112,7 @@ fn main() -> ExitCode {
         Command::Report(a) => Some(commands::report::run(a)),
         Command::Run(a) => Some(run::run(a)),
         Command::Simulate(a) => Some(simulate::run(a)),
+        Command::Replay(a) => Some(replay::run(a)),
         _ => None,
     };
     if let Some(result) = coded {
@@ -131,7 +134,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::McapRecover(a) => mcap_recover::run(a),
         Command::BenchEcho(a) => bench::echo(a),
-        Command::Test(_) | Command::Report(_) | Command::Run(_) | Command::Simulate(_) => unreachable!("handled above"),
+        Command::Test(_) | Command::Report(_) | Command::Run(_) | Command::Simulate(_) | Command::Replay(_) => unreachable!("handled above"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

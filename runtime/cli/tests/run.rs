@@ -1,7 +1,12 @@
 //! `skyloop run`: two real processes over real iceoryx2 shared memory, in
 //! realtime and lockstep, checked against `skyloop simulate`, against injected
-//! known delays, and against a controller killed mid-run. The recordings are
-//! read back with the Python `mcap` package, a reader that knows nothing of skyloop.
+//! known delays, against a controller killed, stopped or slowed mid-run, and
+//! against `skyloop replay` of the same run. The recordings are read back with
+//! the Python `mcap` package, a reader that knows nothing of skyloop.
+//!
+//! Nothing here needs a quiet machine: a realtime run's misses and overruns
+//! are whatever the machine gives, and what is asserted holds for any of them
+//! (the run replays bit for bit; the decisions it wrote are consistent).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -9,6 +14,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+use skyloop_runtime::decisions::{ControllerDecision, PlantDecision};
 
 /// Real-time runs share two cores: one at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -38,25 +44,21 @@ fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
     path
 }
 
-/// Runs `schedule` in realtime until a run satisfies `clean` (a noisy shared
-/// machine has latency spikes), at most `attempts` times; the clean run and its
-/// folder, or what every attempt saw.
-fn clean_realtime(schedule: &Path, duration_s: &str, name: &str, attempts: usize, clean: impl Fn(&Value) -> bool) -> Result<(Value, PathBuf), Vec<(u64, u64)>> {
-    let mut seen = Vec::new();
-    for attempt in 0..attempts {
-        let out = scratch(&format!("{name}_{attempt}"));
-        let s = run(schedule, "realtime", duration_s, &out);
-        assert_eq!(s["timing"]["rt_allocations"], serde_json::json!([0, 0]), "skyloop's loops allocate nothing");
-        seen.push((s["timing"]["overruns"].as_u64().unwrap(), s["timing"]["deadline_misses"].as_u64().unwrap()));
-        if clean(&s) {
-            return Ok((s, out));
-        }
-    }
-    Err(seen)
+/// `skyloop replay DIR`: it must say the replay equals the run.
+fn replays_bit_for_bit(dir: &Path) {
+    let o = skyloop(&["replay", dir.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("equals the run bit for bit"), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("replay/summary.json")).unwrap()).unwrap();
+    assert_eq!(r["ride"], summary(dir)["ride"]);
 }
 
-fn no_overruns_or_misses(s: &Value) -> bool {
-    s["timing"]["overruns"] == 0 && s["timing"]["deadline_misses"] == 0
+/// The decisions a run's nodes wrote.
+fn decisions(dir: &Path) -> (Vec<PlantDecision>, Vec<ControllerDecision>) {
+    (
+        skyloop_runtime::decisions::read(&dir.join(skyloop_runtime::decisions::PLANT_FILE)).unwrap(),
+        skyloop_runtime::decisions::read(&dir.join(skyloop_runtime::decisions::CONTROLLER_FILE)).unwrap(),
+    )
 }
 
 fn summary(dir: &Path) -> Value {
@@ -110,17 +112,30 @@ fn lockstep_equals_simulate_bit_for_bit() {
 }
 
 #[test]
-fn realtime_without_misses_equals_lockstep_and_allocates_nothing() {
+fn every_realtime_run_replays_bit_for_bit_and_allocates_nothing() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let schedule = schedules().join("ride_grade_b_80kmh.toml");
-    let lock = run(&schedule, "lockstep", "1", &scratch("ls1"));
-    // A run in which the plant never skipped a period and no command was late is
-    // the one that must match: after a skipped period the controller, on its own
-    // clock, processes the last frame again, as a time-triggered ECU does.
-    let (s, _) = clean_realtime(&schedule, "1", "rt1", 30, no_overruns_or_misses)
-        .unwrap_or_else(|seen| panic!("no realtime run without overruns and misses in 30 attempts: (overruns, misses) {seen:?}"));
+    // Misses and overruns made certain, besides whatever this machine adds:
+    // 1.5 ms more controller work on cycles 100 to 149, 2.5 ms more plant work on 500 to 505.
+    let schedule = variant(
+        "ride_grade_b_80kmh.toml",
+        "replay",
+        "[[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 100\nto_cycle = 149\n\n\
+         [[inject]]\ntask = \"plant\"\nkind = \"delay\"\nextra_us = 2500\nfrom_cycle = 500\nto_cycle = 505\n",
+    );
+    let out = scratch("rt_replay");
+    let s = run(&schedule, "realtime", "1", &out);
+    assert_eq!(s["timing"]["rt_allocations"], serde_json::json!([0, 0]), "skyloop's loops allocate nothing");
     assert!(s["timing"]["sched_policy"].as_str().unwrap().starts_with("SCHED_"));
-    assert_eq!(s["ride"], lock["ride"]);
+    let (misses, overruns) = (s["timing"]["deadline_misses"].as_u64().unwrap(), s["timing"]["overruns"].as_u64().unwrap());
+    assert!(misses >= 1 && overruns >= 1, "the injected delays must show: {misses} misses, {overruns} overruns");
+    eprintln!("realtime run with {misses} misses and {overruns} overruns");
+    replays_bit_for_bit(&out);
+    // The decisions say the same as the summary.
+    let (plant, _) = decisions(&out);
+    assert_eq!(plant.len(), 1000);
+    assert_eq!(plant.iter().filter(|d| d.has(PlantDecision::DEADLINE_MISS)).count() as u64, misses);
+    assert_eq!(plant.iter().filter(|d| d.has(PlantDecision::OVERRUN)).count() as u64, overruns);
+    assert!((500..=505).any(|k| plant[k].has(PlantDecision::OVERRUN)), "the injected plant delay overran");
     for key in ["wake_latency_us", "e2e_latency_us", "controller_wake_latency_us"] {
         for q in ["p50", "p90", "p99", "p999", "max", "mean"] {
             assert!(s["timing"][key][q].is_number(), "timing.{key}.{q}");
@@ -129,6 +144,13 @@ fn realtime_without_misses_equals_lockstep_and_allocates_nothing() {
     assert!(s["timing"]["exec_us"]["plant"]["p50"].is_number() && s["timing"]["exec_us"]["controller"]["p50"].is_number());
     assert_eq!(s["recording"]["dropped"], 0);
     assert_eq!(s["recording"]["records"], 1000);
+    // A replay that is fed another run's decisions says where it leaves them.
+    let other = scratch("rt_replay_other");
+    run(&schedules().join("ride_grade_b_80kmh.toml"), "realtime", "1", &other);
+    std::fs::copy(other.join("controller.decisions"), out.join("controller.decisions")).unwrap();
+    let o = skyloop(&["replay", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("DIFFERS"), "{}", String::from_utf8_lossy(&o.stdout));
 }
 
 #[test]
@@ -139,23 +161,14 @@ fn injected_500_us_delay_is_seen_as_500_us() {
         "delay",
         "[[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 500\nfrom_cycle = 100\nto_cycle = 199\n",
     );
-    // Latency spikes of a shared machine can blur one run's figures: up to five
-    // runs, the first whose figures all hold passes.
-    let mut failures = Vec::new();
-    for attempt in 0..5 {
-        let out = scratch(&format!("delay_{attempt}"));
-        let s = run(&schedule, "realtime", "1", &out);
-        match check_delay_run(&s, &out) {
-            Ok(()) => return,
-            Err(why) => failures.push(why),
-        }
-    }
-    panic!("no run showed the injected delay cleanly: {failures:#?}");
+    let out = scratch("delay");
+    let s = run(&schedule, "realtime", "1", &out);
+    check_delay_run(&s, &out);
+    replays_bit_for_bit(&out);
 }
 
 /// The checks of one run with 500 us injected into controller cycles 100 to 199.
-fn check_delay_run(s: &Value, out: &Path) -> Result<(), String> {
-    let ensure = |ok: bool, why: String| if ok { Ok(()) } else { Err(why) };
+fn check_delay_run(s: &Value, out: &Path) {
     assert_eq!(s["cycles"], 1000);
     let rows = timing_rows(&out.join("run.mcap"));
     let timing: Vec<&Value> = rows.iter().filter(|r| r["topic"] == "/timing").collect();
@@ -179,22 +192,19 @@ fn check_delay_run(s: &Value, out: &Path) -> Result<(), String> {
     let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
     let skipped = s["timing"]["controller_skipped_periods"].as_u64().unwrap();
     assert!(lost.len() as u64 <= misses + skipped, "task cycles {lost:?} were never taken up, yet {misses} deadline misses and {skipped} skipped periods");
-    ensure(lost.len() <= 5, format!("{} of 100 delayed commands were never taken up: {lost:?}", lost.len()))?;
-    // Every delayed cycle took the 500 us on top of its work, and only those did.
+    // Every delayed cycle took the 500 us on top of its work.
     for r in &delayed {
         assert!(exec(r).unwrap() >= 500.0, "{r}");
     }
-    // Outside the window nothing took that long, both edges included; scheduling
-    // spikes of a shared machine (this one's cyclictest sees 1 ms) are allowed in 1 %.
-    let long_at = |c: u64| answered.iter().any(|r| frame(r) == c && exec(r).map(|e| e >= 500.0).unwrap_or(false));
-    ensure(!long_at(99) && !long_at(200), "the window starts at 100 and ends at 199".into())?;
-    let stray = normal.iter().filter(|r| exec(r).map(|e| e >= 500.0).unwrap_or(false)).count();
-    ensure(stray * 100 <= normal.len(), format!("{stray} of {} cycles outside 100 to 199 took 500 us or more", normal.len()))?;
+    // The window starts at 100 and ends at 199: the five cycles on either side
+    // of it took their usual time (their median; one may meet a latency spike).
+    let edge = |cycles: std::ops::RangeInclusive<u64>| median(answered.iter().filter(|r| cycles.contains(&frame(r))).filter_map(|r| exec(r)).collect());
+    assert!(edge(95..=99) < 500.0 && edge(200..=204) < 500.0, "edges: {} and {} us", edge(95..=99), edge(200..=204));
     let d_exec = median(delayed.iter().filter_map(|r| exec(r)).collect()) - median(normal.iter().filter_map(|r| exec(r)).collect());
     let d_e2e = median(delayed.iter().filter_map(|r| e2e(r)).collect()) - median(normal.iter().filter_map(|r| e2e(r)).collect());
     eprintln!("injected 500 us: execution +{d_exec:.1} us, end-to-end +{d_e2e:.1} us (medians)");
-    ensure((d_exec - 500.0).abs() < 10.0, format!("execution +{d_exec} us"))?;
-    ensure((d_e2e - 500.0).abs() < 30.0, format!("end-to-end +{d_e2e} us"))
+    assert!((d_exec - 500.0).abs() < 10.0, "execution +{d_exec} us");
+    assert!((d_e2e - 500.0).abs() < 30.0, "end-to-end +{d_e2e} us");
 }
 
 /// Starts `skyloop run` in realtime for `duration_s` and returns it with the
@@ -266,6 +276,8 @@ fn killed_controller_engages_the_plant_failsafe_and_leaves_a_readable_mcap() {
     assert!(commands[first_failsafe..].iter().all(|r| r["plant_failsafe"] == true));
     // The passive current, as a 32-bit float records it.
     assert!(commands[3999]["current_cmd_a"].as_array().unwrap().iter().all(|c| (c.as_f64().unwrap() - 0.3).abs() < 1e-6));
+    // The controller's decisions up to its death survived the SIGKILL: the run replays.
+    replays_bit_for_bit(&out);
 }
 
 #[test]
@@ -276,23 +288,37 @@ fn controller_at_500_hz_answers_every_other_frame() {
         "multirate",
         "[[realtime.task]]\nname = \"controller\"\nperiod_us = 2000\nphase_us = 200\npriority = 79\ncpu = 0\n",
     );
-    // A latency spike that makes the plant skip a period shifts its frames against
-    // the controller's clock; a run without overruns or misses is the one to check.
-    let (s, out) = clean_realtime(&schedule, "1", "multirate", 30, no_overruns_or_misses)
-        .unwrap_or_else(|seen| panic!("no multi-rate run without overruns and misses in 30: (overruns, misses) {seen:?}"));
+    let out = scratch("multirate");
+    let s = run(&schedule, "realtime", "1", &out);
     assert_eq!(s["cycles"], 1000);
-    let rows = timing_rows(&out.join("run.mcap"));
-    let take_ups: Vec<(u64, u64)> = rows
-        .iter()
-        .filter(|r| r["topic"] == "/plant/take_up")
-        .map(|r| (r["task_cycle"].as_u64().unwrap(), r["answers_cycle"].as_u64().unwrap()))
-        .collect();
-    // Controller period j answers frame 2j, and every even frame is answered.
-    assert!(take_ups.iter().all(|(task, frame)| *frame == 2 * task), "{:?}", take_ups.iter().find(|(t, f)| *f != 2 * t));
-    let mut frames: Vec<u64> = take_ups.iter().map(|t| t.1).collect();
-    frames.dedup();
-    assert_eq!(frames, (0..500).map(|j| 2 * j).collect::<Vec<u64>>());
-    assert!(s["timing"]["command_age_cycles"]["max"].as_f64().unwrap() <= 1.0, "{}", s["timing"]["command_age_cycles"]);
+    replays_bit_for_bit(&out);
+    check_multirate(&out, &s);
+}
+
+/// What a controller at half the plant's rate does on any machine, from the
+/// decisions both nodes wrote: the plant judges only the even frames due, and
+/// the controller answers an odd frame only after waiting for the even one
+/// until its margin.
+fn check_multirate(out: &Path, s: &Value) -> (usize, usize) {
+    let (plant, controller) = decisions(out);
+    for (k, d) in plant.iter().enumerate() {
+        if d.has(PlantDecision::DEADLINE_MISS) {
+            assert_eq!((k - 1) % 2, 0, "cycle {k}: a miss judged on the odd frame {}", k - 1);
+        }
+    }
+    let fresh: Vec<&ControllerDecision> = controller.iter().filter(|d| d.fresh).collect();
+    let odd: Vec<&&ControllerDecision> = fresh.iter().filter(|d| d.frame_cycle % 2 == 1).collect();
+    assert!(odd.iter().all(|d| d.made_do), "an odd frame answered without waiting for the even one: {:?}", odd.iter().find(|d| !d.made_do));
+    // Each command the plant took answers a frame it had sent, and one the controller processed.
+    for (k, d) in plant.iter().enumerate() {
+        if d.taken_answers != u64::MAX {
+            assert!(d.taken_answers < k as u64, "cycle {k} took an answer to frame {}", d.taken_answers);
+            assert!(controller.iter().any(|c| c.task_cycle == d.taken_tag && c.frame_cycle == d.taken_answers), "cycle {k}: {d:?}");
+        }
+    }
+    let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
+    eprintln!("500 Hz controller: {} fresh frames, {} odd (made do), {misses} misses", fresh.len(), odd.len());
+    (fresh.len(), odd.len())
 }
 
 #[test]
@@ -306,21 +332,16 @@ fn slower_controller_stays_on_its_frames_after_the_plant_skips_a_period() {
         "[[realtime.task]]\nname = \"controller\"\nperiod_us = 2000\nphase_us = 200\npriority = 79\ncpu = 0\n\n\
          [[inject]]\ntask = \"plant\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 300\nto_cycle = 300\n",
     );
-    // The run to judge is one whose only overrun is the injected one.
-    let (s, out) = clean_realtime(&schedule, "1", "multirate_skip", 30, |s| s["timing"]["overruns"] == 1 && s["timing"]["deadline_misses"].as_u64().unwrap() <= 10)
-        .unwrap_or_else(|seen| panic!("no run with the injected overrun alone in 20: (overruns, misses) {seen:?}"));
-    let rows = timing_rows(&out.join("run.mcap"));
-    let frames: Vec<u64> = rows.iter().filter(|r| r["topic"] == "/plant/take_up").filter_map(|r| r["answers_cycle"].as_u64()).collect();
-    // The controller waits for the even frame the plant counts as due instead of
-    // answering the odd one it finds on waking: the misses stay at the overrun.
-    let odd = frames.iter().filter(|f| *f % 2 == 1).count();
-    let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
-    eprintln!("after a skipped plant period: {odd} odd frames answered, {misses} deadline misses");
-    // Without the wait for the due frame this was 750 odd frames and 750 misses;
-    // a latency spike of this VM elsewhere in the run can cost a few more.
-    assert!(odd <= 10, "{odd} odd frames answered");
-    assert!(misses <= 10, "{misses} deadline misses");
-    assert!(frames.iter().filter(|f| **f > 300 && *f % 2 == 0).count() >= 340, "the even frames after the skip are answered");
+    let out = scratch("multirate_skip");
+    let s = run(&schedule, "realtime", "1", &out);
+    let (plant, _) = decisions(&out);
+    assert!(plant[300].has(PlantDecision::OVERRUN) && plant[300].skipped_periods >= 1, "the injected overrun skipped a period: {:?}", plant[300]);
+    replays_bit_for_bit(&out);
+    // After the skip the controller waits for the even frame the plant counts as
+    // due instead of answering the odd one it finds on waking (without that wait
+    // this was 750 odd frames and 750 misses): an odd frame only after the wait.
+    let (fresh, odd) = check_multirate(&out, &s);
+    assert!(fresh > odd, "{fresh} frames answered, {odd} of them odd");
 }
 
 #[test]
@@ -383,7 +404,7 @@ fn a_frame_triggered_controller_answers_each_frame_on_its_arrival() {
     let schedule = schedules().join("ride_grade_b_80kmh.toml");
     let frame = r#"realtime.task=[{name="controller",period_us=1000,trigger="frame"}]"#;
     let go = |mode: &str, set: &[&str], out: &Path| -> Value {
-        let mut args = vec!["run", schedule.to_str().unwrap(), "--mode", mode, "--duration-s", "3", "--set", "realtime.floor_s=0", "--out", out.to_str().unwrap()];
+        let mut args = vec!["run", schedule.to_str().unwrap(), "--mode", mode, "--duration-s", "3", "--out", out.to_str().unwrap()];
         for s in set {
             args.extend(["--set", s]);
         }
@@ -391,15 +412,21 @@ fn a_frame_triggered_controller_answers_each_frame_on_its_arrival() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         summary(out)
     };
-    let s = go("realtime", &[frame], &scratch("frame_rt"));
+    let rt_out = scratch("frame_rt");
+    let s = go("realtime", &[frame, "realtime.floor_s=0.5"], &rt_out);
     // Woken by the frame, not at a 200 us phase: the end-to-end latency is the
-    // round trip plus compute, below the phase a time-triggered task must wait.
+    // round trip plus compute, below the phase a time-triggered task must wait,
+    // beyond what this machine's own wake-up latency (its floor, measured
+    // just before) adds.
     let e2e = &s["timing"]["e2e_latency_us"];
-    assert!(e2e["p50"].as_f64().unwrap() < 200.0, "{e2e}");
-    assert!(e2e["count"].as_u64().unwrap() >= 2970, "nearly every frame answered: {e2e}");
-    assert!(s["timing"]["deadline_misses"].as_u64().unwrap() <= 30, "{}", s["timing"]);
+    let floor_p50 = s["floor"]["wake_latency_us"]["p50"].as_f64().unwrap();
+    assert!(e2e["p50"].as_f64().unwrap() < 200.0 + floor_p50, "{e2e}, floor p50 {floor_p50} us");
+    // Every frame is answered in time or counted as a miss.
+    let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
+    assert!(e2e["count"].as_u64().unwrap() + misses >= 2999, "{e2e}, {misses} misses");
     // The controller's wake-up latency is counted from the frame's publication.
-    assert!(s["timing"]["controller_wake_latency_us"]["count"].as_u64().unwrap() >= 2990);
+    assert!(s["timing"]["controller_wake_latency_us"]["count"].as_u64().unwrap() > 0);
+    replays_bit_for_bit(&rt_out);
     // Lockstep ignores the trigger: the same figures as without it.
     let a = go("lockstep", &[frame], &scratch("frame_ls"));
     let b = go("lockstep", &[], &scratch("time_ls"));
@@ -408,4 +435,92 @@ fn a_frame_triggered_controller_answers_each_frame_on_its_arrival() {
     let o = skyloop(&["run", schedule.to_str().unwrap(), "--transport", "can", "--set", frame, "--out", scratch("frame_can").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("it needs transport = \"shm\""), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The controller's pid once the run has written it.
+fn controller_pid(out: &Path) -> u64 {
+    let pids = out.join("pids.json");
+    let until = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < until {
+        if let Some(p) = std::fs::read_to_string(&pids).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok()) {
+            return p["controller"].as_u64().unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    panic!("no pids.json in {}", out.display());
+}
+
+#[test]
+fn lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_result() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = schedules().join("ride_grade_b_80kmh.toml");
+    let go = |name: &str, set: &[&str], stop_controller: bool| -> Value {
+        let out = scratch(name);
+        let mut args = vec!["run".to_string(), schedule.display().to_string(), "--mode".into(), "lockstep".into(), "--out".into(), out.display().to_string()];
+        for s in set {
+            args.extend(["--set".to_string(), s.to_string()]);
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_skyloop")).args(&args).stdout(std::process::Stdio::null()).spawn().unwrap();
+        if stop_controller {
+            // Stopped for 2 s while the slowed start of the loop is under way.
+            let pid = controller_pid(&out).to_string();
+            std::thread::sleep(Duration::from_millis(300));
+            assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+            std::thread::sleep(Duration::from_secs(2));
+            assert!(Command::new("kill").args(["-CONT", &pid]).status().unwrap().success());
+        }
+        assert!(child.wait().unwrap().success());
+        summary(&out)
+    };
+    // 5 ms more controller work in each of its first 400 periods: 2 s of waiting.
+    let slow = r#"inject=[{task="controller",kind="delay",extra_us=5000,from_cycle=0,to_cycle=399}]"#;
+    let plain = go("ls_plain", &[], false);
+    let slowed = go("ls_slowed", &[slow], false);
+    let stopped = go("ls_stopped", &[slow], true);
+    for (name, s) in [("slowed", &slowed), ("stopped", &stopped)] {
+        assert_eq!(s["ride"], plain["ride"], "{name}");
+        for key in ["cycles", "failsafe_cycles", "plant_failsafe_cycles", "degraded", "events"] {
+            assert_eq!(s[key], plain[key], "{name}: {key}");
+        }
+        assert_eq!(s["timing"]["deadline_misses"], 0, "{name}");
+    }
+    let loop_s = |s: &Value| s["phases"]["loop_s"].as_f64().unwrap();
+    eprintln!("lockstep loop: {:.2} s plain, {:.2} s slowed, {:.2} s slowed and stopped", loop_s(&plain), loop_s(&slowed), loop_s(&stopped));
+    assert!(loop_s(&slowed) >= 2.0, "the injected delay was waited for");
+    assert!(loop_s(&stopped) >= loop_s(&slowed) + 1.5, "the 2 s stop fell inside the loop");
+}
+
+#[test]
+fn lockstep_stops_with_an_error_when_the_controller_dies_or_falls_silent() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = schedules().join("ride_grade_b_80kmh.toml");
+    // Killed at its period 1000: the plant stops there, it never goes on under its fail-safe.
+    let out = scratch("ls_killed");
+    let o = skyloop(&["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--set", r#"inject=[{task="controller",kind="kill",at_cycle=1000}]"#, "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("lockstep stopped: the controller process") && err.contains("SIGKILL"), "{err}");
+    let s = summary(&out);
+    assert_eq!(s["plant_failsafe_cycles"], 0, "no cycle ran without the controller");
+    assert!(s["cycles"].as_u64().unwrap() <= 1001, "{}", s["cycles"]);
+    assert!(s["degraded_reasons"].as_array().unwrap().iter().any(|r| r.as_str().unwrap().starts_with("lockstep stopped")), "{}", s["degraded_reasons"]);
+    // Stopped for good: after run.lockstep_silence_s the run ends with an error naming the silent side.
+    let out = scratch("ls_silent");
+    let child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args(["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--set", "run.lockstep_silence_s=1", "--set", r#"inject=[{task="controller",kind="delay",extra_us=5000,from_cycle=0,to_cycle=999}]"#, "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = controller_pid(&out).to_string();
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    let _ = Command::new("kill").args(["-KILL", &pid]).status();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("the controller gave no answer for 1.0 s in lockstep"), "{err}");
+    let s = summary(&out);
+    assert_eq!(s["plant_failsafe_cycles"], 0);
+    assert_eq!(s["timing"]["deadline_misses"], 0);
 }

@@ -1,7 +1,9 @@
 //! The CAN link on a real SocketCAN interface (vcan0): the closed loop over
 //! classic CAN and CAN FD, every bus fault detected with the fail-safe engaged
-//! and released, errors that name the interface, and frames that candump records
-//! and cantools decodes with `io/dbc/skyloop.dbc` to the values `run.mcap` holds.
+//! and released, lockstep deterministic whatever the controller or the bus
+//! does, realtime runs that replay bit for bit, errors that name the
+//! interface, and frames that candump records and cantools decodes with
+//! `io/dbc/skyloop.dbc` to the values `run.mcap` holds.
 //!
 //! Every test is named `vcan_*`. `scripts/test` runs them through
 //! `scripts/vcan-test` (directly where the kernel has vcan, in a micro-VM
@@ -48,12 +50,38 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn run_can(schedule: &Path, duration: &str, out: &Path) -> Value {
+    run_can_in(schedule, "lockstep", duration, out)
+}
+
+fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value {
     let o = skyloop(&[
-        "run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", "vcan0", "--mode", "lockstep", "--duration-s", duration,
+        "run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", "vcan0", "--mode", mode, "--duration-s", duration,
         "--out", out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+/// `skyloop replay DIR`: it must say the replay equals the run.
+fn replays_bit_for_bit(dir: &Path) {
+    let o = skyloop(&["replay", dir.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("equals the run bit for bit"), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Waits until the plant of the run in `out` has stepped `cycles` cycles (its
+/// decision file says so), then returns the controller's pid.
+fn controller_pid_once_running(out: &Path, cycles: usize) -> u64 {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while std::time::Instant::now() < until {
+        let running = skyloop_runtime::decisions::read::<skyloop_runtime::decisions::PlantDecision>(&out.join("plant.decisions")).map(|d| d.len() >= cycles).unwrap_or(false);
+        if running {
+            let p: Value = serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).unwrap()).unwrap();
+            return p["controller"].as_u64().unwrap();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    panic!("the run in {} did not reach cycle {cycles}", out.display());
 }
 
 /// Runs a Python script with `args` and, last, the folder of `mcap_rows.py`.
@@ -130,7 +158,6 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
         ("sensor", "duplicate", 900, 909, ""),
         ("command", "corrupt", 1200, 1209, ""),
         ("command", "duplicate", 1500, 1509, ""),
-        ("command", "delay", 1800, 1801, "delay_us = 120000\n"),
         ("command", "bus_off", 2100, 2199, ""),
         ("sensor", "bus_off", 2400, 2499, ""),
     ];
@@ -138,6 +165,9 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
     for (m, k, a, b, more) in faults {
         extra += &format!("[[can.fault]]\nmessage = \"{m}\"\nkind = \"{k}\"\nfrom_cycle = {a}\nto_cycle = {b}\n{more}");
     }
+    // A delay far beyond stale_after_us: staleness is a realtime notion, and
+    // lockstep waits for the late command and takes it.
+    extra += "[[can.fault]]\nmessage = \"command\"\nkind = \"delay\"\nfrom_cycle = 1800\nto_cycle = 1801\ndelay_us = 120000\n";
     let schedule = variant("ride_grade_b_80kmh.toml", "faults", &extra);
     let out = scratch("faults");
     let s = run_can(&schedule, "2.8", &out);
@@ -148,9 +178,9 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
     assert!(c["corrupt"].as_u64().unwrap() >= 10, "corrupt sensor frames: {c}");
     assert!(c["repeated"].as_u64().unwrap() >= 10 * 5, "duplicated sensor frames: {c}");
     assert!(p["corrupt"].as_u64().unwrap() >= 5, "corrupt commands: {p}");
-    // A copy that arrives with the next good command is read with it: most, not all, are seen apart.
-    assert!(p["repeated"].as_u64().unwrap() >= 5, "duplicated commands: {p}");
-    assert!(p["stale"].as_u64().unwrap() >= 1, "delayed commands: {p}");
+    // Lockstep waits for both copies of a duplicated command: each is seen.
+    assert!(p["repeated"].as_u64().unwrap() >= 10, "duplicated commands: {p}");
+    assert_eq!(p["stale"], 0, "delayed commands are waited for in lockstep: {p}");
     assert_eq!(s["degraded"], true);
     // Each window engages a fail-safe shortly after it starts and releases it before the next.
     let rows = command_rows(&out.join("run.mcap"));
@@ -162,6 +192,69 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
         assert!(released, "{m} {k} at {a}: fail-safe not released");
     }
     assert!(rows[..290].iter().all(|r| r.1 == 0 && !r.2), "clean before the first fault");
+    assert!(rows[1790..2090].iter().all(|r| r.1 == 0 && !r.2), "the delayed commands engaged no fail-safe");
+    // The faults act by cycle: the same run again gives the same figures, and the replay does too.
+    let again = run_can(&schedule, "2.8", &scratch("faults_again"));
+    for key in ["ride", "failsafe_cycles", "plant_failsafe_cycles", "events"] {
+        assert_eq!(again[key], s[key], "{key}");
+    }
+    assert_eq!(again["can"]["plant"], s["can"]["plant"]);
+    replays_bit_for_bit(&out);
+}
+
+#[test]
+fn vcan_lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_result() {
+    if !vcan_ready() {
+        return;
+    }
+    for layout in ["classic", "fd"] {
+        let schedule = variant("ride_grade_b_80kmh.toml", &format!("ls_{layout}"), &format!("[can]\nlayout = \"{layout}\"\n"));
+        let plain = run_can(&schedule, "2", &scratch(&format!("ls_plain_{layout}")));
+        // 5 ms more controller work in each of its first 300 periods, and the
+        // controller stopped for 2 s once the loop runs.
+        let out = scratch(&format!("ls_stopped_{layout}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+            .args(["run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", "vcan0", "--mode", "lockstep", "--duration-s", "2"])
+            .args(["--set", r#"inject=[{task="controller",kind="delay",extra_us=5000,from_cycle=0,to_cycle=299}]"#, "--out", out.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        let pid = controller_pid_once_running(&out, 20).to_string();
+        assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+        std::thread::sleep(std::time::Duration::from_secs(2));
+        assert!(Command::new("kill").args(["-CONT", &pid]).status().unwrap().success());
+        assert!(child.wait().unwrap().success());
+        let s: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        for key in ["ride", "cycles", "failsafe_cycles", "plant_failsafe_cycles", "degraded", "events"] {
+            assert_eq!(s[key], plain[key], "{layout}: {key}");
+        }
+        assert_eq!(s["can"]["plant"], plain["can"]["plant"], "{layout}");
+        assert_eq!(s["degraded"], false, "{layout}: {s}");
+        let loop_s = s["phases"]["loop_s"].as_f64().unwrap();
+        eprintln!("{layout}: lockstep loop {:.2} s undisturbed, {loop_s:.2} s slowed and stopped", plain["phases"]["loop_s"].as_f64().unwrap());
+        assert!(loop_s >= 3.5, "{layout}: the delay and the stop were waited for: {loop_s} s");
+    }
+}
+
+#[test]
+fn vcan_a_realtime_run_with_misses_replays_bit_for_bit() {
+    if !vcan_ready() {
+        return;
+    }
+    for layout in ["classic", "fd"] {
+        // Misses made certain: 1.5 ms more controller work on its cycles 100 to 149.
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            &format!("rt_{layout}"),
+            &format!("[can]\nlayout = \"{layout}\"\n[[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 100\nto_cycle = 149\n"),
+        );
+        let out = scratch(&format!("rt_replay_{layout}"));
+        let s = run_can_in(&schedule, "realtime", "1", &out);
+        let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
+        eprintln!("{layout}: realtime over CAN with {misses} misses, {} overruns, link errors {}", s["timing"]["overruns"], s["can"]["link_errors"]);
+        assert!(misses >= 1, "{layout}: the injected delay must show");
+        replays_bit_for_bit(&out);
+    }
 }
 
 #[test]

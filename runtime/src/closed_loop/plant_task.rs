@@ -79,6 +79,24 @@ impl PlantTask {
         s.heave_m.is_finite() && s.pitch_rad.is_finite() && s.roll_rad.is_finite() && s.out.heave_accel_mps2.is_finite() && s.wheel_m.iter().all(|w| w.is_finite())
     }
 
+    /// A digest of the state after the last step (every integrated quantity),
+    /// for telling the first cycle where a replay leaves its run.
+    #[inline]
+    pub fn state_hash(&self) -> u64 {
+        let s = &self.state;
+        let d = &s.dampers;
+        let w = &s.wheel_m;
+        let v = &s.wheel_rate_mps;
+        let slip = &s.tyre_slip_rad;
+        crate::decisions::hash_f64(&[
+            s.heave_m, s.heave_rate_mps, s.pitch_rad, s.pitch_rate_radps, s.roll_rad, s.roll_rate_radps,
+            s.lateral_velocity_mps, s.yaw_rate_radps, s.yaw_rad, s.position_x_m, s.position_y_m,
+            w[0], w[1], w[2], w[3], v[0], v[1], v[2], v[3], slip[0], slip[1], slip[2], slip[3],
+            d[0].y_m, d[1].y_m, d[2].y_m, d[3].y_m, d[0].z_m, d[1].z_m, d[2].z_m, d[3].z_m,
+            d[0].current_eff_a, d[1].current_eff_a, d[2].current_eff_a, d[3].current_eff_a,
+        ])
+    }
+
     /// The state after the last step, named for a person: the first non-finite field.
     pub fn non_finite_field(&self) -> Option<(&'static str, f64)> {
         let s = &self.state;

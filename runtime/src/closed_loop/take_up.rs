@@ -94,9 +94,16 @@ impl CommandSlot {
         if self.latched.is_some_and(|l| l.cycle == c.cycle && l.sent_ns == c.sent_ns) {
             return TakeUp::Repeated;
         }
+        self.latch(c);
+        TakeUp::Taken
+    }
+
+    /// Latches `c` as it is: what [`CommandSlot::take_up`] does with a command
+    /// it takes, and what a replay does with one its decisions say was taken.
+    #[inline]
+    pub fn latch(&mut self, c: CommandMsg) {
         self.latched = Some(c);
         self.fresh = true;
-        TakeUp::Taken
     }
 
     /// The latched command.
@@ -175,7 +182,8 @@ mod tests {
             desired_force_n: [0.0; 4],
             gains: [0.0; 6],
             failsafe: 0,
-            reserved: [0; 7],
+            wire_counter: 0,
+            reserved: [0; 6],
         }
     }
 

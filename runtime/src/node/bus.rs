@@ -6,7 +6,7 @@
 use crate::error::Result;
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
-use skyloop_io::can::protocol::{answered_cycle, bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::protocol::{answered_cycle, bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, ANSWER_WINDOW, MAX_SENSOR_MESSAGES};
 use skyloop_io::can::socket::{realtime_ns, CanPort};
 use skyloop_io::can::SKYLOOP_DBC;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
@@ -14,7 +14,8 @@ use skyloop_io::messages::{CommandMsg, SensorMsg};
 use crate::rt::{now_ns, spin_until};
 use crate::schedule::{CanFault, CanFaultKind, Schedule};
 
-fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
+/// The sensor and command codecs of the schedule's layout, from skyloop's DBC.
+pub fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
     let db = Database::parse(std::path::Path::new("io/dbc/skyloop.dbc"), SKYLOOP_DBC)?;
     let layout = schedule.can.layout;
     Ok((SensorWire::new(&db, layout)?, CommandWire::new(&db, layout)?))
@@ -30,18 +31,31 @@ pub fn load_of(schedule: &Schedule) -> Result<f64> {
         + bus_load(&[c.message().size], fd, ctl_period, schedule.can.bitrate, schedule.can.data_bitrate))
 }
 
-fn send_with_fault(port: &CanPort, id: u16, data: &mut [u8], fd: bool, fault: Option<CanFaultKind>, counters: &mut LinkCounters) {
+/// What a fault makes of one message: how many copies go out, and whether
+/// their payload is corrupted. The one reading of [`CanFaultKind`] for the
+/// nodes and for replay.
+#[inline]
+pub fn fault_copies(fault: Option<CanFaultKind>) -> (u32, bool) {
     match fault {
-        Some(CanFaultKind::Drop) | Some(CanFaultKind::BusOff) => return,
-        Some(CanFaultKind::Delay(ns)) => spin_until(now_ns() + ns),
-        Some(CanFaultKind::Corrupt) => data[0] ^= 0x01,
-        _ => {}
+        Some(CanFaultKind::Drop) | Some(CanFaultKind::BusOff) => (0, false),
+        Some(CanFaultKind::Corrupt) => (1, true),
+        Some(CanFaultKind::Duplicate) => (2, false),
+        Some(CanFaultKind::Delay(_)) | None => (1, false),
     }
-    if port.send(id, data, fd).is_err() {
-        counters.send_errors += 1;
+}
+
+fn send_with_fault(port: &CanPort, id: u16, data: &mut [u8], fd: bool, fault: Option<CanFaultKind>, counters: &mut LinkCounters) {
+    if let Some(CanFaultKind::Delay(ns)) = fault {
+        spin_until(now_ns() + ns);
     }
-    if fault == Some(CanFaultKind::Duplicate) && port.send(id, data, fd).is_err() {
-        counters.send_errors += 1;
+    let (copies, corrupt) = fault_copies(fault);
+    if corrupt {
+        data[0] ^= 0x01;
+    }
+    for _ in 0..copies {
+        if port.send(id, data, fd).is_err() {
+            counters.send_errors += 1;
+        }
     }
 }
 
@@ -65,11 +79,12 @@ pub struct PlantCan {
     seq: Sequence,
     /// What was received and refused.
     pub counters: LinkCounters,
-    sent_ns: [u64; 16],
+    sent_ns: [u64; ANSWER_WINDOW as usize],
     last_sent: Option<u64>,
     frames: [([u8; 64], u16, usize); MAX_SENSOR_MESSAGES],
     faults: Vec<CanFault>,
     stale_after_ns: u64,
+    frames_in: u64,
 }
 
 /// What the plant got from the bus.
@@ -92,11 +107,14 @@ impl PlantCan {
             command,
             seq: Sequence::default(),
             counters: LinkCounters::default(),
-            sent_ns: [0; 16],
+            sent_ns: [0; ANSWER_WINDOW as usize],
             last_sent: None,
             frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES],
             faults: schedule.can.faults.clone(),
-            stale_after_ns: schedule.can.stale_after_ns,
+            // Staleness is a wall-clock notion: in lockstep a command is judged by
+            // its counters and the cycle it answers alone.
+            stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep { u64::MAX } else { schedule.can.stale_after_ns },
+            frames_in: 0,
         })
     }
 
@@ -105,7 +123,7 @@ impl PlantCan {
     pub fn send_sensor(&mut self, cycle: u64, m: &SensorMsg) {
         let n = self.sensor.encode(&m.values, m.valid, cycle, &mut self.counters, &mut self.frames);
         let fault = CanFault::at(&self.faults, true, cycle);
-        self.sent_ns[(cycle & 15) as usize] = now_ns();
+        self.sent_ns[(cycle % ANSWER_WINDOW) as usize] = now_ns();
         self.last_sent = Some(cycle);
         let fd = self.sensor.layout().is_fd();
         for k in 0..n {
@@ -120,6 +138,24 @@ impl PlantCan {
         self.counters.corrupt + self.counters.stale + self.counters.repeated + self.counters.unmatched
     }
 
+    /// Command messages received so far, refused ones included.
+    #[inline]
+    pub fn frames_in(&self) -> u64 {
+        self.frames_in
+    }
+
+    /// How many command messages answer frame `cycle`, as the schedule's
+    /// faults decide: none when the frame or its answer is dropped, two when
+    /// the answer is sent twice. Lockstep waits for exactly these.
+    #[inline]
+    pub fn frames_expected(&self, cycle: u64) -> u64 {
+        let (frame_copies, _) = fault_copies(CanFault::at(&self.faults, true, cycle));
+        if frame_copies == 0 {
+            return 0;
+        }
+        fault_copies(CanFault::at(&self.faults, false, cycle)).0 as u64
+    }
+
     /// The next command on the bus, if any.
     #[inline]
     pub fn poll(&mut self) -> Option<FromBus> {
@@ -128,6 +164,7 @@ impl PlantCan {
             let Some(c) = self.command.take(&r, &mut self.seq, &mut self.counters) else {
                 continue;
             };
+            self.frames_in += 1;
             if !c.link_ok {
                 return Some(FromBus::Bad);
             }
@@ -136,7 +173,7 @@ impl PlantCan {
                 self.counters.unmatched += 1;
                 return Some(FromBus::Bad);
             };
-            let sent = self.sent_ns[(cycle & 15) as usize];
+            let sent = self.sent_ns[(cycle % ANSWER_WINDOW) as usize];
             let rx = kernel_rx_monotonic(c.kernel_rx_ns);
             if rx.saturating_sub(sent) > self.stale_after_ns {
                 self.counters.stale += 1;
@@ -153,7 +190,8 @@ impl PlantCan {
                 desired_force_n: [0.0; 4],
                 gains: [0.0; 6],
                 failsafe: c.failsafe,
-                reserved: [0; 7],
+                wire_counter: c.counter,
+            reserved: [0; 6],
             }));
         }
     }
@@ -185,6 +223,8 @@ pub struct ControllerCan {
     counter: u8,
     out: [u8; 64],
     faults: Vec<CanFault>,
+    /// Whole sensor frames assembled so far.
+    pub arrivals: u64,
 }
 
 impl ControllerCan {
@@ -192,7 +232,7 @@ impl ControllerCan {
     pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
         let port = CanPort::open(iface)?;
         let (sensor, command) = wires(schedule)?;
-        Ok(ControllerCan { port, sensor, command, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], faults: schedule.can.faults.clone() })
+        Ok(ControllerCan { port, sensor, command, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], faults: schedule.can.faults.clone(), arrivals: 0 })
     }
 
     /// The newest whole sensor frame waiting, if any.
@@ -201,12 +241,19 @@ impl ControllerCan {
         let mut newest = None;
         while let Some(r) = self.port.recv() {
             if let Some(f) = self.sensor.take(&r, &mut self.asm, &mut self.counters) {
+                self.arrivals += 1;
                 // An older bad frame still taints the link check of the newest.
                 let ok = f.link_ok && newest.map(|n: SensorFromBus| n.link_ok).unwrap_or(true);
                 newest = Some(SensorFromBus { link_ok: ok, ..f });
             }
         }
         newest
+    }
+
+    /// The E2E counter the next command message will carry.
+    #[inline]
+    pub fn next_counter(&self) -> u8 {
+        self.counter.wrapping_add(1) & 0x0F
     }
 
     /// Sends the command answering sensor frame `cycle`.

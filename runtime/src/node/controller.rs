@@ -20,6 +20,7 @@ use super::link::{ControllerLink, ShmController};
 use super::{write_result, NodeArgs};
 use crate::alloc_count;
 use crate::closed_loop::ControllerTask;
+use crate::decisions::{hash_f64, ControllerDecision, DecisionLog};
 use crate::rt::{self, now_ns, sleep_until, spin_until};
 use crate::schedule::{Delay, Mode, Schedule, Task, Transport};
 use crate::timing::{Hist, Stats};
@@ -55,12 +56,17 @@ pub struct ControllerResult {
     pub notes: Vec<String>,
     /// The CAN link's receive counters, with `transport = "can"`.
     pub can: Option<LinkCounters>,
+    /// Decisions written to `controller.decisions` (one a frame processed), and those that did not fit.
+    #[serde(default)]
+    pub decisions: (u64, u64),
 }
 
 /// One activation: when it woke and how late (ns).
 struct Wake {
     woke_ns: u64,
     latency_ns: i64,
+    /// The due frame had not come by the period's margin: it made do with what it had.
+    made_do: bool,
 }
 
 /// The pacing of the controller's loop.
@@ -92,12 +98,15 @@ impl ControllerPacing for Clock {
                 *newest = Some(m);
             }
             let fresh = newest.is_some_and(|m| Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0);
-            if fresh || now_ns() >= until || rt::stop_requested() {
+            if fresh {
+                return Some(Wake { woke_ns, latency_ns: woke_ns as i64 - self.planned_ns as i64, made_do: false });
+            }
+            if now_ns() >= until || rt::stop_requested() {
                 break;
             }
             std::hint::spin_loop();
         }
-        Some(Wake { woke_ns, latency_ns: woke_ns as i64 - self.planned_ns as i64 })
+        Some(Wake { woke_ns, latency_ns: woke_ns as i64 - self.planned_ns as i64, made_do: true })
     }
 
     #[inline]
@@ -130,7 +139,7 @@ impl ControllerPacing for FrameTrigger {
                 *newest = Some(m);
                 if Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0 {
                     let woke_ns = now_ns();
-                    return Some(Wake { woke_ns, latency_ns: woke_ns as i64 - m.0.published_ns as i64 });
+                    return Some(Wake { woke_ns, latency_ns: woke_ns as i64 - m.0.published_ns as i64, made_do: false });
                 }
             }
             if rt::stop_requested() || node.supervisor_stopped() {
@@ -146,7 +155,8 @@ impl ControllerPacing for FrameTrigger {
     }
 }
 
-/// Every frame as soon as it arrives.
+/// Every frame as soon as it arrives, a garbled one too: the plant waits for
+/// the answer to each.
 struct Lockstep {
     spin_polls: u32,
 }
@@ -159,9 +169,7 @@ impl ControllerPacing for Lockstep {
         loop {
             if let Some(m) = link.poll_sensor() {
                 *newest = Some(m);
-                if Some(m.0.cycle) != node.last_cycle {
-                    return Some(Wake { woke_ns: now_ns(), latency_ns: 0 });
-                }
+                return Some(Wake { woke_ns: now_ns(), latency_ns: 0, made_do: false });
             }
             spins = spins.wrapping_add(1);
             if spins % 4096 == 0 && (rt::stop_requested() || node.supervisor_stopped()) {
@@ -195,6 +203,7 @@ struct ControllerNode<'a> {
     skipped_periods: u64,
     /// Frame-triggered over shared memory: wake the plant after each command.
     sleep_on_events: bool,
+    decisions: DecisionLog<ControllerDecision>,
 }
 
 /// Runs the controller node.
@@ -232,6 +241,14 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             None => return Ok(()),
         }
     };
+    // One record a frame processed, at most one an activation: in lockstep one
+    // a frame; in real time one a period, and a plant that overruns stretches
+    // the run, so room for twice its periods.
+    let capacity = match run.mode {
+        Mode::Lockstep => schedule.cycles() + 16,
+        Mode::Realtime => 2 * schedule.cycles() / schedule.realtime.ratio() + 1024,
+    };
+    let decisions = super::decision_log(&args.out.join(crate::decisions::CONTROLLER_FILE), capacity, &mut notes);
     let mut node = ControllerNode {
         schedule: &schedule,
         ports: &ports,
@@ -246,6 +263,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         skipped_periods: 0,
         watch: super::watch::SupervisorWatch::new(&ports.control, args.standalone),
         sleep_on_events: super::sleeps_on_events(&schedule),
+        decisions,
     };
     let ratio = schedule.realtime.ratio();
     let mut clock = Clock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
@@ -259,6 +277,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     }
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
     node.heartbeat(HeartbeatMsg::DONE);
+    let decisions = (node.decisions.count(), node.decisions.overflow());
     let result = ControllerResult {
         cycles: node.activations,
         cpu_s: rt::cpu_time_s(),
@@ -272,12 +291,25 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         send_failures: node.send_failures,
         notes,
         can: bus.as_ref().map(|b| b.counters),
+        decisions,
     };
-    write_result(&args.out.join("controller.json"), &result)
+    let flushed = node.decisions.finish();
+    write_result(&args.out.join("controller.json"), &result)?;
+    flushed.map(|_| ())
 }
 
 fn frame_of(m: &SensorMsg) -> SensorFrame {
     SensorFrame { time_s: m.time_s, values: m.values, valid: m.valid }
+}
+
+/// A digest of everything a controller input holds.
+#[inline]
+pub fn input_hash(i: &ControllerInput) -> u64 {
+    use skyloop_core::channel::CHANNELS;
+    let mut all = [0.0; CHANNELS + 5];
+    all[..CHANNELS].copy_from_slice(&i.frame.values);
+    all[CHANNELS..].copy_from_slice(&[i.frame.time_s, i.frame.valid as f64, i.alive_counter as f64, i.fresh as u8 as f64, i.link_ok as u8 as f64]);
+    hash_f64(&all)
 }
 
 impl ControllerNode<'_> {
@@ -296,10 +328,10 @@ impl ControllerNode<'_> {
                 unsafe { libc::raise(libc::SIGKILL) };
             }
             if let Some((m, link_ok)) = newest {
+                // Not fresh: no new frame came (realtime), or the link garbled the
+                // new one so that it still names the last cycle (CAN): the last
+                // values again, as a time-triggered ECU does.
                 let fresh = Some(m.cycle) != self.last_cycle;
-                if !fresh && self.schedule.run.mode == Mode::Lockstep {
-                    break;
-                }
                 self.answer(&m, link_ok, fresh, &wake, link);
             }
             self.wake.record_ns(wake.latency_ns);
@@ -311,6 +343,7 @@ impl ControllerNode<'_> {
             let skipped = pacing.finish();
             self.task_cycle += skipped;
             self.skipped_periods += skipped;
+
         }
     }
 
@@ -320,6 +353,18 @@ impl ControllerNode<'_> {
         let input = ControllerInput { frame: frame_of(m), alive_counter: m.alive_counter, fresh, link_ok: link_ok || !fresh };
         let cmd = self.task.process(&input);
         self.last_cycle = Some(m.cycle);
+        // Written before the command goes out: a command the plant takes up is always on record.
+        self.decisions.push(&ControllerDecision {
+            task_cycle: self.task_cycle,
+            frame_cycle: m.cycle,
+            input_hash: input_hash(&input),
+            command_hash: hash_f64(&cmd.current_cmd_a),
+            fresh,
+            link_ok,
+            made_do: wake.made_do,
+            wire_counter: link.next_wire_counter(),
+            arrival: link.arrivals().min(u32::MAX as u64) as u32,
+        });
         let extra = Delay::at(&self.schedule.realtime.controller_delays, self.task_cycle);
         if extra > 0 {
             spin_until(now_ns() + extra);
@@ -336,7 +381,8 @@ impl ControllerNode<'_> {
             desired_force_n: cmd.desired_force_n,
             gains: cmd.gains,
             failsafe: wire_number(cmd.failsafe.map(|f| f.code())),
-            reserved: [0; 7],
+            wire_counter: 0,
+            reserved: [0; 6],
         };
         if link.send_command(&msg) {
             if self.sleep_on_events {

@@ -20,6 +20,15 @@ pub trait PlantLink {
     fn bad_frames(&self) -> u64;
     /// The link's receive counters, where it keeps them.
     fn counters(&self) -> Option<LinkCounters>;
+    /// Command messages received so far, refused ones included, where the
+    /// link counts them (CAN); lockstep waits until all that answer a frame are in.
+    fn frames_in(&self) -> Option<u64> {
+        None
+    }
+    /// How many command messages answer frame `cycle` (see [`PlantCan::frames_expected`]).
+    fn frames_expected(&self, _cycle: u64) -> u64 {
+        1
+    }
     /// Wakes a frame-triggered controller after a frame was sent.
     fn notify_frame(&self) {}
     /// Sleeps until a command may have come, or `until_ns`; where the link has
@@ -44,6 +53,14 @@ pub trait ControllerLink {
     }
     /// Wakes the plant after a command was sent to a frame-triggered loop.
     fn notify_command(&self) {}
+    /// The E2E counter the next command will carry on the wire (0 where there is none).
+    fn next_wire_counter(&self) -> u8 {
+        0
+    }
+    /// Whole frames assembled so far, where the link assembles them (CAN).
+    fn arrivals(&self) -> u64 {
+        0
+    }
 }
 
 /// The plant's end on shared memory.
@@ -107,6 +124,14 @@ impl PlantLink for PlantCan {
     fn counters(&self) -> Option<LinkCounters> {
         Some(self.counters)
     }
+
+    fn frames_in(&self) -> Option<u64> {
+        Some(PlantCan::frames_in(self))
+    }
+
+    fn frames_expected(&self, cycle: u64) -> u64 {
+        PlantCan::frames_expected(self, cycle)
+    }
 }
 
 /// The controller's end on shared memory.
@@ -159,6 +184,14 @@ impl ControllerLink for ControllerCan {
     fn send_command(&mut self, msg: &CommandMsg) -> bool {
         self.send(msg.cycle, &msg.current_cmd_a, msg.failsafe);
         true
+    }
+
+    fn next_wire_counter(&self) -> u8 {
+        self.next_counter()
+    }
+
+    fn arrivals(&self) -> u64 {
+        self.arrivals
     }
 
     fn counters(&self) -> Option<LinkCounters> {

@@ -65,6 +65,20 @@ pub fn give_up_reserve(folder: &Path) -> bool {
     std::fs::remove_file(folder.join(RESERVE_FILE)).is_ok()
 }
 
+/// A node's decision file with room for `capacity` records; where it cannot
+/// be made (a full disk), a note says so and the run goes on without it.
+pub fn decision_log<R: crate::decisions::Record>(path: &Path, capacity: u64, notes: &mut Vec<String>) -> crate::decisions::DecisionLog<R> {
+    match crate::decisions::DecisionLog::create(path, capacity) {
+        Ok(log) => log,
+        Err(e) => {
+            let note = format!("decisions: {e}; this run cannot be replayed");
+            eprintln!("{note}");
+            notes.push(note);
+            crate::decisions::DecisionLog::none(path)
+        }
+    }
+}
+
 /// Whether both nodes' waits sleep on iceoryx2 events: a frame-triggered
 /// controller over shared memory in real time (lockstep spins, which is faster).
 pub fn sleeps_on_events(schedule: &crate::schedule::Schedule) -> bool {

@@ -8,11 +8,8 @@ use crate::schedule::Overrun;
 
 /// Margin before the next wake-up at which the plant stops watching for a command (ns).
 const WATCH_GUARD_NS: u64 = 30_000;
-/// How long lockstep waits for a command before calling the controller silent (ns).
-pub const LOCKSTEP_TIMEOUT_NS: u64 = 500_000_000;
-/// How long it waits per cycle while the controller is silent, so that an answer
-/// that comes back brings the two into step again (ns).
-pub const LOCKSTEP_SILENT_WAIT_NS: u64 = 50_000_000;
+/// How often a long wait looks at run control and says it is alive (ns).
+pub const LONG_WAIT_LOOK_NS: u64 = 100_000_000;
 
 /// Why a loop stopped before its last cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,6 +26,9 @@ pub enum StopReason {
     SupervisorDied,
     /// The plant's state went non-finite at this cycle.
     NonFinite(u64),
+    /// In lockstep, the controller gave no answer for this long (ms): the
+    /// run stops with an error rather than go on without it.
+    ControllerSilent(u64),
 }
 
 impl StopReason {
@@ -41,6 +41,7 @@ impl StopReason {
             StopReason::Recorder => "the recording failed".into(),
             StopReason::SupervisorDied => "the supervisor died: the node stopped on its own".into(),
             StopReason::NonFinite(k) => format!("the plant's state went non-finite at cycle {k}"),
+            StopReason::ControllerSilent(ms) => format!("the controller gave no answer for {:.1} s in lockstep (run.lockstep_silence_s)", ms as f64 / 1e3),
         }
     }
 }
@@ -53,16 +54,24 @@ pub trait PlantPacing {
     fn watch_deadline(&self, now_ns: u64) -> u64;
     /// Between two looks at the link while watching.
     fn pause(&self);
-    /// Whether a bad command frame ends the watch (nothing else will come for it).
-    fn bad_frame_ends_watch(&self) -> bool;
-    /// Notes how the watch ended; true when the controller has just fallen silent.
-    fn watched(&mut self, answered: bool, behind: bool) -> bool;
+    /// Whether the watch waits for every message the link expects for the
+    /// frame, a refused one ending it as an answer does (lockstep), or only
+    /// for a good answer until its deadline (a clock).
+    fn waits_for_all(&self) -> bool;
+    /// What a watch that reached its deadline unanswered means: nothing for a
+    /// clock (a deadline miss, judged at the next choice), a silent controller
+    /// that stops the run in lockstep.
+    fn deadline_passed(&self, waited_ns: u64) -> Option<StopReason>;
     /// Hands a record to the recorder.
     fn record(&self, recorder: &Recorder, r: CycleRecord);
     /// After the cycle's work: the next period; a reason when the loop must stop.
     fn finish_cycle(&mut self) -> Option<StopReason>;
     /// Cycles whose work ran past the next wake-up.
     fn overruns(&self) -> u64;
+    /// Wake-ups the last cycle's overrun skipped.
+    fn skipped_last(&self) -> u32 {
+        0
+    }
 }
 
 /// Absolute-time wake-ups on `CLOCK_MONOTONIC`, with an overrun policy.
@@ -72,12 +81,13 @@ pub struct Clock {
     policy: Overrun,
     overruns: u64,
     in_a_row: u32,
+    skipped_last: u32,
 }
 
 impl Clock {
     /// Cycle 0 at `start_ns`, then every `period_ns`.
     pub fn new(start_ns: u64, period_ns: u64, policy: Overrun) -> Self {
-        Clock { planned_ns: start_ns, period_ns, policy, overruns: 0, in_a_row: 0 }
+        Clock { planned_ns: start_ns, period_ns, policy, overruns: 0, in_a_row: 0, skipped_last: 0 }
     }
 }
 
@@ -101,12 +111,12 @@ impl PlantPacing for Clock {
         std::hint::spin_loop();
     }
 
-    fn bad_frame_ends_watch(&self) -> bool {
+    fn waits_for_all(&self) -> bool {
         false
     }
 
-    fn watched(&mut self, _answered: bool, _behind: bool) -> bool {
-        false
+    fn deadline_passed(&self, _waited_ns: u64) -> Option<StopReason> {
+        None
     }
 
     #[inline]
@@ -117,6 +127,7 @@ impl PlantPacing for Clock {
     #[inline]
     fn finish_cycle(&mut self) -> Option<StopReason> {
         self.planned_ns += self.period_ns;
+        self.skipped_last = 0;
         let now = now_ns();
         if now <= self.planned_ns {
             self.in_a_row = 0;
@@ -129,6 +140,7 @@ impl PlantPacing for Clock {
             Overrun::Skip => {
                 let behind = (now - self.planned_ns) / self.period_ns + 1;
                 self.planned_ns += behind * self.period_ns;
+                self.skipped_last = behind.min(u32::MAX as u64) as u32;
                 None
             }
             Overrun::CatchUp => None,
@@ -139,21 +151,27 @@ impl PlantPacing for Clock {
     fn overruns(&self) -> u64 {
         self.overruns
     }
+
+    fn skipped_last(&self) -> u32 {
+        self.skipped_last
+    }
 }
 
-/// No clock: the plant waits for each answer before its next step.
-#[derive(Default)]
+/// No clock: the plant waits for each answer before its next step, as long
+/// as it takes, like a debugger's breakpoint: a slow or stopped controller is
+/// waited for and the result is the same. Only a controller silent for
+/// `silence_ns` (`run.lockstep_silence_s`) stops the run, with an error.
 pub struct Lockstep {
-    silent: bool,
     polls: std::cell::Cell<u32>,
     spin_polls: u32,
+    silence_ns: u64,
 }
 
 impl Lockstep {
     /// Pacing for a plant that shares its CPU with the controller (see
     /// [`super::pin_lockstep`]) or not.
-    pub fn new(shared_cpu: bool) -> Self {
-        Lockstep { silent: false, polls: Default::default(), spin_polls: spin_polls(shared_cpu) }
+    pub fn new(shared_cpu: bool, silence_ns: u64) -> Self {
+        Lockstep { polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns }
     }
 }
 
@@ -194,7 +212,7 @@ impl PlantPacing for Lockstep {
     #[inline]
     fn watch_deadline(&self, now_ns: u64) -> u64 {
         self.polls.set(0);
-        now_ns + if self.silent { LOCKSTEP_SILENT_WAIT_NS } else { LOCKSTEP_TIMEOUT_NS }
+        now_ns.saturating_add(self.silence_ns)
     }
 
     #[inline]
@@ -202,22 +220,12 @@ impl PlantPacing for Lockstep {
         lockstep_pause(&self.polls, self.spin_polls);
     }
 
-    fn bad_frame_ends_watch(&self) -> bool {
+    fn waits_for_all(&self) -> bool {
         true
     }
 
-    #[inline]
-    fn watched(&mut self, answered: bool, behind: bool) -> bool {
-        // After one full timeout, wait only briefly until the controller answers again.
-        if answered {
-            self.silent = false;
-            false
-        } else if !self.silent && behind {
-            self.silent = true;
-            true
-        } else {
-            false
-        }
+    fn deadline_passed(&self, waited_ns: u64) -> Option<StopReason> {
+        Some(StopReason::ControllerSilent(waited_ns / 1_000_000))
     }
 
     #[inline]

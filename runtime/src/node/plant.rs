@@ -19,11 +19,12 @@ use skyloop_io::shm::{Link, PlantPorts};
 
 use super::bus::PlantCan;
 use super::link::{PlantLink, ShmPlant};
-use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LOCKSTEP_SILENT_WAIT_NS, LOCKSTEP_TIMEOUT_NS};
+use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
 use super::watch::SupervisorWatch;
 use super::{write_result, Event, NodeArgs};
 use crate::alloc_count;
 use crate::closed_loop::{Applied, CommandSlot, PlantTask, SlotEvent, TakeUp};
+use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision};
 use crate::ride::Ride;
 use crate::rt::{self, now_ns, sleep_until, spin_until};
 use crate::schedule::{ControllerKind, Delay, Mode, RecordMode, Schedule, Transport};
@@ -102,6 +103,12 @@ pub struct PlantResult {
     pub cpu_s: f64,
     /// The CAN link's receive counters, with `transport = "can"`.
     pub can: Option<LinkCounters>,
+    /// Why a lockstep run had to stop: it could not go on without changing its result.
+    #[serde(default)]
+    pub lockstep_abort: Option<String>,
+    /// Decisions written to `plant.decisions` (one a cycle), and those that did not fit.
+    #[serde(default)]
+    pub decisions: (u64, u64),
 }
 
 /// Records the queue to the recorder holds in real time: 32 s at 1 kHz, for a
@@ -119,7 +126,6 @@ const MAX_EVENTS: usize = 256;
 #[derive(Debug, Clone, Copy)]
 enum Happening {
     Slot(SlotEvent),
-    LockstepTimeout,
 }
 
 /// The loop's figures.
@@ -149,11 +155,14 @@ struct PlantNode<'a> {
     ratio: u64,
     applied: Applied,
     last_sent: Option<u64>,
-    bad_seen: u64,
     figures: Figures,
     events: Vec<(u64, f64, Happening)>,
     watch: SupervisorWatch<'a>,
     sleep_on_events: bool,
+    decisions: DecisionLog<PlantDecision>,
+    /// The command latched since the last choice: its tag and the frame it answers.
+    taken: Option<(u64, u64)>,
+    bad_decided: u64,
 }
 
 /// Runs the plant node.
@@ -190,7 +199,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         RecordMode::Off => Recorder::off(),
         _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE }), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
     };
-    let mut node = PlantNode::new(&schedule, &ports, kind, recorder, args.standalone);
+    let decisions = super::decision_log(&args.out.join(crate::decisions::PLANT_FILE), cycles, &mut notes);
+    let mut node = PlantNode::new(&schedule, &ports, kind, recorder, decisions, args.standalone);
     let shared_cpu = super::pin_lockstep(&schedule, "plant", &mut notes);
 
     let start_ns = if args.standalone {
@@ -207,8 +217,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let (done, stopped, overruns) = match (run.mode, bus.as_mut()) {
         (Mode::Realtime, None) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), &mut ShmPlant(&ports), cycles),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), b, cycles),
-        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu), &mut ShmPlant(&ports), cycles),
-        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep::new(shared_cpu), b, cycles),
+        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut ShmPlant(&ports), cycles),
+        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), b, cycles),
     };
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
     let loop_ended_ns = now_ns();
@@ -232,7 +242,7 @@ fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
 }
 
 impl<'a> PlantNode<'a> {
-    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, standalone: bool) -> Self {
+    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, decisions: DecisionLog<PlantDecision>, standalone: bool) -> Self {
         let rt = &schedule.realtime;
         let task = PlantTask::new(schedule, kind, false);
         let slot = CommandSlot::new(
@@ -251,11 +261,13 @@ impl<'a> PlantNode<'a> {
             with_controller: kind != ControllerKind::Passive,
             ratio: rt.ratio(),
             last_sent: None,
-            bad_seen: 0,
             figures: Figures::default(),
             events: Vec::with_capacity(MAX_EVENTS),
             watch: SupervisorWatch::new(&ports.control, standalone),
             sleep_on_events: super::sleeps_on_events(schedule),
+            decisions,
+            taken: None,
+            bad_decided: 0,
         }
     }
 
@@ -276,29 +288,41 @@ impl<'a> PlantNode<'a> {
             }
             let (woke, wake_ns) = pacing.start();
             let mut rec = CycleRecord::at(k, woke, wake_ns);
+            let mut decision = PlantDecision::empty();
             if self.with_controller {
                 // A command that came in after the last watch ended is taken up now.
                 if let Some(c) = link.poll_command() {
                     self.take_up(c, woke, &mut rec);
                 }
                 if k > 0 {
-                    self.choose(k, link.bad_frames(), &mut rec);
+                    self.choose(k, link.bad_frames(), &mut rec, &mut decision);
                 }
             }
             let frame = self.task.step(self.applied.current_a);
+            decision.applied_hash = hash_f64(&self.applied.current_a);
+            decision.state_hash = self.task.state_hash();
             if !self.task.is_finite() {
                 // Nothing after a NaN means anything: stop at once, the bad cycle recorded.
                 let mut rec = rec;
                 self.fill_record(&mut rec, &frame, 0);
                 pacing.record(&self.recorder, rec);
+                decision.flags |= PlantDecision::NON_FINITE;
+                self.decisions.push(&decision);
                 stopped = Some(StopReason::NonFinite(k));
                 k += 1;
                 break;
             }
             let exec_ns = self.publish(k, &frame, link, woke);
             self.figures.wake.record_ns(wake_ns);
+            self.decisions.push(&decision);
             if self.with_controller && k % self.ratio == 0 {
-                self.watch(k, pacing, link, &mut rec);
+                if let Some(why) = self.watch(k, pacing, link, &mut rec) {
+                    self.fill_record(&mut rec, &frame, exec_ns);
+                    pacing.record(&self.recorder, rec);
+                    stopped = Some(why);
+                    k += 1;
+                    break;
+                }
             }
             self.fill_record(&mut rec, &frame, exec_ns);
             pacing.record(&self.recorder, rec);
@@ -310,7 +334,16 @@ impl<'a> PlantNode<'a> {
                     break;
                 }
             }
-            if let Some(why) = pacing.finish_cycle() {
+            let overruns = pacing.overruns();
+            let why = pacing.finish_cycle();
+            let (overran, skipped) = (pacing.overruns() > overruns, pacing.skipped_last());
+            if overran || skipped > 0 {
+                self.decisions.amend_last(|d| {
+                    d.flags |= if overran { PlantDecision::OVERRUN } else { 0 };
+                    d.skipped_periods = skipped;
+                });
+            }
+            if let Some(why) = why {
                 stopped = Some(why);
                 break;
             }
@@ -320,8 +353,16 @@ impl<'a> PlantNode<'a> {
 
     /// Chooses the command acting in step k and counts what the choice found.
     #[inline]
-    fn choose(&mut self, k: u64, bad_frames: u64, rec: &mut CycleRecord) {
+    fn choose(&mut self, k: u64, bad_frames: u64, rec: &mut CycleRecord, d: &mut PlantDecision) {
         let a = self.slot.select(k, bad_frames);
+        if let Some((tag, answers)) = self.taken.take() {
+            (d.taken_tag, d.taken_answers) = (tag, answers);
+        }
+        if bad_frames > self.bad_decided {
+            self.bad_decided = bad_frames;
+            d.flags |= PlantDecision::BAD_FRAMES;
+        }
+        d.flags |= if a.deadline_miss { PlantDecision::DEADLINE_MISS } else { 0 } | if a.plant_failsafe { PlantDecision::PLANT_FAILSAFE } else { 0 };
         let f = &mut self.figures;
         if a.deadline_miss {
             f.misses += 1;
@@ -361,29 +402,51 @@ impl<'a> PlantNode<'a> {
         exec_ns
     }
 
-    /// Watches for the answer to frame k until the pacing's deadline.
+    /// Watches for the answer to frame k until the pacing's deadline: in real
+    /// time until just before the next step, in lockstep until every message
+    /// the link expects for it is in (however long that takes, looking at run
+    /// control and saying it is alive meanwhile). A reason when the run must stop.
     #[inline]
-    fn watch<P: PlantPacing, L: PlantLink>(&mut self, k: u64, pacing: &mut P, link: &mut L, rec: &mut CycleRecord) {
-        let deadline = pacing.watch_deadline(now_ns());
-        let mut answered = false;
+    fn watch<P: PlantPacing, L: PlantLink>(&mut self, k: u64, pacing: &mut P, link: &mut L, rec: &mut CycleRecord) -> Option<StopReason> {
+        let all = pacing.waits_for_all();
+        let expected = link.frames_expected(k);
+        if all && expected == 0 {
+            // The schedule's faults drop the frame or its answer: nothing will come.
+            return None;
+        }
+        let first_in = link.frames_in();
+        let started = now_ns();
+        let deadline = pacing.watch_deadline(started);
+        let mut next_look = started + LONG_WAIT_LOOK_NS;
         loop {
             if let Some(c) = link.poll_command() {
                 self.take_up(c, now_ns(), rec);
-                if c.cycle >= k && self.slot.latched().is_some_and(|l| l.cycle >= k) {
-                    answered = true;
-                    break;
-                }
             }
-            let bad = link.bad_frames();
-            if bad > self.bad_seen {
-                // A bad frame came in this cycle's place: nothing more will.
-                self.bad_seen = bad;
-                if pacing.bad_frame_ends_watch() {
-                    break;
-                }
+            let answered = self.slot.latched().is_some_and(|l| l.cycle >= k);
+            // In lockstep over CAN, every message the faults let through is waited
+            // for, whatever it says (the slot judges it at the next step); on
+            // shared memory, the answer.
+            let done = match (all, first_in, link.frames_in()) {
+                (true, Some(a), Some(b)) => b - a >= expected,
+                _ => answered,
+            };
+            if done {
+                return None;
             }
-            if now_ns() >= deadline || rt::stop_requested() {
-                break;
+            let now = now_ns();
+            if now >= deadline {
+                return pacing.deadline_passed(now - started);
+            }
+            if rt::stop_requested() {
+                return None;
+            }
+            if now >= next_look {
+                // A long wait (lockstep, a stopped peer): alive to the supervisor, and stoppable.
+                next_look = now + LONG_WAIT_LOOK_NS;
+                self.heartbeat(HeartbeatMsg::RUNNING, k);
+                if let Some(why) = self.watch.check() {
+                    return Some(why);
+                }
             }
             if self.sleep_on_events {
                 // A frame-triggered controller says when it has answered: sleep till then.
@@ -391,10 +454,6 @@ impl<'a> PlantNode<'a> {
             } else {
                 pacing.pause();
             }
-        }
-        let behind = self.slot.latched().is_none_or(|c| c.cycle < k);
-        if pacing.watched(answered, behind) {
-            self.note(k, Happening::LockstepTimeout);
         }
     }
 
@@ -407,7 +466,7 @@ impl<'a> PlantNode<'a> {
                 self.figures.unmatched += 1;
                 return;
             }
-            TakeUp::Taken => {}
+            TakeUp::Taken => self.taken = Some((command_tag(c.task_cycle, c.wire_counter), c.cycle)),
         }
         let f = &mut self.figures;
         let lat = t_ns as i64 - c.sensor_published_ns as i64;
@@ -479,7 +538,11 @@ impl<'a> PlantNode<'a> {
         can: Option<LinkCounters>,
     ) -> (PlantResult, Option<skyloop_io::record::RecordError>) {
         let (stats, record_error) = self.recorder.finish();
+        let decisions = (self.decisions.count(), self.decisions.overflow());
         let mut notes = notes;
+        if let Err(e) = self.decisions.finish() {
+            notes.push(format!("decisions: {e}"));
+        }
         if let Some(e) = &record_error {
             notes.push(format!("recording failed: {e}"));
         }
@@ -529,6 +592,11 @@ impl<'a> PlantNode<'a> {
             loop_wall_s,
             cpu_s: 0.0,
             can,
+            lockstep_abort: match stopped {
+                Some(why @ StopReason::ControllerSilent(_)) => Some(why.describe()),
+                _ => None,
+            },
+            decisions,
         };
         (result, record_error)
     }
@@ -540,10 +608,5 @@ fn word(h: Happening, passive_a: f64) -> String {
         Happening::Slot(SlotEvent::Resumed) => "commands again: control resumed".to_string(),
         Happening::Slot(SlotEvent::LinkFault) => format!("a command frame failed its E2E check: passive current {passive_a} A"),
         Happening::Slot(SlotEvent::LinkClean) => "command frames clean again".to_string(),
-        Happening::LockstepTimeout => format!(
-            "no command within {} ms in lockstep: waiting {} ms a cycle until the controller answers again",
-            LOCKSTEP_TIMEOUT_NS / 1_000_000,
-            LOCKSTEP_SILENT_WAIT_NS / 1_000_000
-        ),
     }
 }

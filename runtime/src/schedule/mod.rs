@@ -290,6 +290,9 @@ impl RawSchedule {
         let manoeuvre = self.manoeuvre.check(&c.table("manoeuvre"))?;
         let sensors = self.sensors(&c.table("sensors"))?;
         let ctl = self.controller.check(&c.table("controller"), self.seed)?;
+        if let Some(s) = self.run.lockstep_silence_s {
+            c.table("run").within("lockstep_silence_s", s, 0.1, 86_400.0)?;
+        }
         let run_duration_s = match self.run.duration_s {
             Some(d) => c.table("run").within("duration_s", d, limits::DURATION_MIN_S, duration_s)?,
             None => duration_s,

@@ -95,10 +95,25 @@ pub struct RunOptions {
     /// lockstep cases are given one each.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lockstep_cpu: Option<usize>,
+    /// In lockstep, how long a node may be silent before the run stops with
+    /// an error naming it (s; default [`LOCKSTEP_SILENCE_S`]). A slow or
+    /// stopped peer is otherwise waited for: lockstep never goes on without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lockstep_silence_s: Option<f64>,
+}
+
+/// The default of `run.lockstep_silence_s`.
+pub const LOCKSTEP_SILENCE_S: f64 = 60.0;
+
+impl RunOptions {
+    /// `lockstep_silence_s` in ns.
+    pub fn lockstep_silence_ns(&self) -> u64 {
+        (self.lockstep_silence_s.unwrap_or(LOCKSTEP_SILENCE_S) * 1e9) as u64
+    }
 }
 
 impl Default for RunOptions {
     fn default() -> Self {
-        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None, lockstep_cpu: None }
+        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None, lockstep_cpu: None, lockstep_silence_s: None }
     }
 }

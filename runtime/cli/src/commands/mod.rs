@@ -4,6 +4,7 @@ pub mod bench;
 pub mod compare;
 pub mod damper_bench;
 pub mod mcap_recover;
+pub mod replay;
 pub mod report;
 pub mod road;
 pub mod run;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
-use skyloop_runtime::schedule::{Mode, Override, RunOptions, Transport};
+use skyloop_runtime::schedule::{Mode, Override, Transport};
 use skyloop_runtime::supervisor::{self, RunRequest, RunSummary};
 use skyloop_runtime::timing::{table_header, table_row};
 
@@ -15,9 +15,9 @@ use skyloop_runtime::timing::{table_header, table_row};
 pub struct RunArgs {
     /// The schedule.
     pub schedule: PathBuf,
-    /// Pacing: realtime or lockstep.
-    #[arg(long, default_value = "realtime")]
-    pub mode: Mode,
+    /// Pacing: realtime or lockstep (default: the schedule's `run.mode`, else realtime).
+    #[arg(long)]
+    pub mode: Option<Mode>,
     /// Output folder (default out/run/<schedule name>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -27,12 +27,13 @@ pub struct RunArgs {
     /// Run only the first S seconds; the road stays the whole schedule's.
     #[arg(long, value_name = "S")]
     pub duration_s: Option<f64>,
-    /// Transport of sensor frames and commands: shm or can (run control stays on shared memory).
-    #[arg(long, default_value = "shm")]
-    pub transport: Transport,
-    /// The SocketCAN interface for `--transport can`.
-    #[arg(long, value_name = "IFACE", default_value = "vcan0")]
-    pub can_iface: String,
+    /// Transport of sensor frames and commands: shm or can (run control stays
+    /// on shared memory; default: the schedule's `run.transport`, else shm).
+    #[arg(long)]
+    pub transport: Option<Transport>,
+    /// The SocketCAN interface for `--transport can` (default: the schedule's `run.can_iface`, else vcan0).
+    #[arg(long, value_name = "IFACE")]
+    pub can_iface: Option<String>,
     /// What to record in run.mcap: full, preview (100 Hz unless `record.preview_hz` says) or off
     /// (the same as --set record.mode=M).
     #[arg(long, value_name = "MODE", value_parser = ["full", "preview", "off"])]
@@ -54,11 +55,20 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(m) = &args.record {
         overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.clone()) });
     }
+    // Each flag overrides the one `[run]` key it names; the rest of the table stands.
+    let text = |v: &str| toml::Value::String(v.to_string());
+    let flags = [
+        ("run.mode", args.mode.map(|m| text(m.name()))),
+        ("run.transport", args.transport.map(|t| text(t.name()))),
+        ("run.can_iface", args.can_iface.as_deref().map(text)),
+        ("run.duration_s", args.duration_s.map(toml::Value::Float)),
+    ];
+    overrides.extend(flags.into_iter().filter_map(|(key, v)| v.map(|value| Override { key: key.into(), value })));
     overrides.extend(args.set.iter().cloned());
     let req = RunRequest {
         schedule: args.schedule.clone(),
         overrides,
-        run: RunOptions { mode: args.mode, transport: args.transport, can_iface: args.can_iface.clone(), duration_s: args.duration_s, lockstep_cpu: None },
+        run: None,
         out: args.out.clone(),
         live: true,
     };

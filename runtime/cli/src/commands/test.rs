@@ -343,7 +343,7 @@ fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
             Ok((summary, Some(trace)))
         }
         CaseMode::Lockstep | CaseMode::Realtime => {
-            let req = RunRequest { schedule: case.schedule.clone(), overrides: case.overrides.clone(), run: case.run.clone(), out: Some(folder.to_path_buf()), live: false };
+            let req = RunRequest { schedule: case.schedule.clone(), overrides: case.overrides.clone(), run: Some(case.run.clone()), out: Some(folder.to_path_buf()), live: false };
             let (summary, _) = supervisor::run(&req)?;
             Ok((serde_json::to_value(&summary)?, None))
         }

@@ -1,0 +1,360 @@
+//! What timing decided in a run, kept so that the run can be replayed offline
+//! bit for bit ([`crate::replay`]).
+//!
+//! Each node writes one fixed-size record per step into a memory-mapped file
+//! in the run folder: the plant one per cycle (`plant.decisions`), the
+//! controller one per frame it processed (`controller.decisions`). A write is
+//! a copy into mapped memory: no system call, no allocation, no lock in the
+//! loop. The record count in the header is written after each record, so a
+//! node killed mid-run (SIGKILL) still leaves every record it wrote in the
+//! page cache, and a reader sees a whole prefix.
+//!
+//! The files are kept whatever `record.mode` says: 40 bytes a cycle.
+//!
+//! Layout (little-endian): a 32-byte header, `magic` (8 bytes), `kind`
+//! (u32), `record_bytes` (u32), `capacity` (u64), `count` (u64), then
+//! `capacity` records of `record_bytes`, the first `count` of them written.
+
+use std::fs::OpenOptions;
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+
+use memmap2::MmapMut;
+
+use crate::error::{Result, RunError};
+
+/// The plant's decisions in a run folder.
+pub const PLANT_FILE: &str = "plant.decisions";
+/// The controller's decisions in a run folder.
+pub const CONTROLLER_FILE: &str = "controller.decisions";
+
+const MAGIC: [u8; 8] = *b"SKYDEC01";
+const HEADER_BYTES: usize = 32;
+const COUNT_AT: usize = 24;
+
+/// "None" in a `u64` field of a record.
+pub const NONE: u64 = u64::MAX;
+
+/// A fixed-size record of a decision file.
+pub trait Record: Sized + Copy {
+    /// Tells the two files apart.
+    const KIND: u32;
+    /// Bytes a record takes.
+    const BYTES: usize;
+    /// Writes the record into `out` (`BYTES` long).
+    fn put(&self, out: &mut [u8]);
+    /// Reads a record from `b` (`BYTES` long).
+    fn get(b: &[u8]) -> Self;
+}
+
+/// The plant's record of cycle k.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlantDecision {
+    /// The last command latched before step k chose what acts: who sent it
+    /// ([`command_tag`]), or [`NONE`] when no new command was latched.
+    pub taken_tag: u64,
+    /// The frame that command answers ([`NONE`] with no command).
+    pub taken_answers: u64,
+    /// [`hash_f64`] of the currents applied in step k.
+    pub applied_hash: u64,
+    /// [`hash_f64`] of the plant's state after step k.
+    pub state_hash: u64,
+    /// What the cycle found: [`PlantDecision::BAD_FRAMES`] and the others.
+    pub flags: u32,
+    /// Wall-clock periods skipped after this cycle (`overrun = "skip"`).
+    pub skipped_periods: u32,
+}
+
+impl PlantDecision {
+    /// The link refused command frames since the last choice.
+    pub const BAD_FRAMES: u32 = 1;
+    /// The frame due an answer was not answered in time.
+    pub const DEADLINE_MISS: u32 = 2;
+    /// The plant's fail-safe held the passive current.
+    pub const PLANT_FAILSAFE: u32 = 4;
+    /// The cycle's work ran past the next wake-up.
+    pub const OVERRUN: u32 = 8;
+    /// The state went non-finite: the run stopped here.
+    pub const NON_FINITE: u32 = 16;
+
+    /// A record with nothing taken yet.
+    pub fn empty() -> Self {
+        PlantDecision { taken_tag: NONE, taken_answers: NONE, ..Default::default() }
+    }
+
+    /// Whether flag `f` is set.
+    pub fn has(&self, f: u32) -> bool {
+        self.flags & f != 0
+    }
+}
+
+impl Record for PlantDecision {
+    const KIND: u32 = 1;
+    const BYTES: usize = 40;
+    fn put(&self, o: &mut [u8]) {
+        o[0..8].copy_from_slice(&self.taken_tag.to_le_bytes());
+        o[8..16].copy_from_slice(&self.taken_answers.to_le_bytes());
+        o[16..24].copy_from_slice(&self.applied_hash.to_le_bytes());
+        o[24..32].copy_from_slice(&self.state_hash.to_le_bytes());
+        o[32..36].copy_from_slice(&self.flags.to_le_bytes());
+        o[36..40].copy_from_slice(&self.skipped_periods.to_le_bytes());
+    }
+    fn get(b: &[u8]) -> Self {
+        PlantDecision {
+            taken_tag: u64_at(b, 0),
+            taken_answers: u64_at(b, 8),
+            applied_hash: u64_at(b, 16),
+            state_hash: u64_at(b, 24),
+            flags: u32_at(b, 32),
+            skipped_periods: u32_at(b, 36),
+        }
+    }
+}
+
+/// The controller's record of one activation that processed a frame.
+/// Skipped periods show as gaps in `task_cycle`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ControllerDecision {
+    /// The controller's period index (skipped periods counted).
+    pub task_cycle: u64,
+    /// The frame it processed, as the link names it (on classic CAN, modulo 65536).
+    pub frame_cycle: u64,
+    /// [`hash_f64`] of the input it processed (values, validity, counter, flags).
+    pub input_hash: u64,
+    /// [`hash_f64`] of the currents it commanded.
+    pub command_hash: u64,
+    /// On CAN, how many whole frames the link had assembled by then: which
+    /// one it processed, where a garbled frame keeps the last one's cycle.
+    pub arrival: u32,
+    /// The frame was new (not processed before).
+    pub fresh: bool,
+    /// The link passed the frame's checks.
+    pub link_ok: bool,
+    /// It took a frame that was not due, having waited for the due one until its margin.
+    pub made_do: bool,
+    /// The command message's 4-bit E2E counter, on CAN.
+    pub wire_counter: u8,
+}
+
+impl Record for ControllerDecision {
+    const KIND: u32 = 2;
+    const BYTES: usize = 40;
+    fn put(&self, o: &mut [u8]) {
+        o[0..8].copy_from_slice(&self.task_cycle.to_le_bytes());
+        o[8..16].copy_from_slice(&self.frame_cycle.to_le_bytes());
+        o[16..24].copy_from_slice(&self.input_hash.to_le_bytes());
+        o[24..32].copy_from_slice(&self.command_hash.to_le_bytes());
+        o[32..36].copy_from_slice(&self.arrival.to_le_bytes());
+        o[36] = self.fresh as u8;
+        o[37] = self.link_ok as u8;
+        o[38] = self.made_do as u8;
+        o[39] = self.wire_counter;
+    }
+    fn get(b: &[u8]) -> Self {
+        ControllerDecision {
+            task_cycle: u64_at(b, 0),
+            frame_cycle: u64_at(b, 8),
+            input_hash: u64_at(b, 16),
+            command_hash: u64_at(b, 24),
+            arrival: u32_at(b, 32),
+            fresh: b[36] != 0,
+            link_ok: b[37] != 0,
+            made_do: b[38] != 0,
+            wire_counter: b[39],
+        }
+    }
+}
+
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
+}
+
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+
+/// Who sent a command, as the plant sees it: the controller's task cycle over
+/// shared memory, or the message's 4-bit E2E counter over CAN (high bit set).
+#[inline]
+pub fn command_tag(task_cycle: u64, wire_counter: u8) -> u64 {
+    if task_cycle == skyloop_io::messages::CommandMsg::NO_TASK_CYCLE {
+        CAN_TAG | wire_counter as u64
+    } else {
+        task_cycle
+    }
+}
+
+/// Marks a [`command_tag`] made from a CAN counter.
+pub const CAN_TAG: u64 = 1 << 63;
+
+// Slice-by-16: a plant cycle hashes its state in well under a microsecond.
+const HASH: crc::Crc<u64, crc::Table<16>> = crc::Crc::<u64, crc::Table<16>>::new(&crc::CRC_64_XZ);
+
+/// A 64-bit digest (CRC-64/XZ) of the bits of `values`: equal digests, equal
+/// bits, for telling where a replay leaves the run.
+#[inline]
+pub fn hash_f64(values: &[f64]) -> u64 {
+    let mut d = HASH.digest();
+    for v in values {
+        d.update(&v.to_bits().to_le_bytes());
+    }
+    d.finalize()
+}
+
+/// A decision file being written.
+pub struct DecisionLog<R: Record> {
+    map: MmapMut,
+    file: Option<std::fs::File>,
+    capacity: u64,
+    count: u64,
+    overflow: u64,
+    path: PathBuf,
+    _record: PhantomData<R>,
+}
+
+impl<R: Record> DecisionLog<R> {
+    /// Creates `path` with room for `capacity` records, its blocks allocated
+    /// (a write to a mapped page the disk has no room for would be a SIGBUS)
+    /// and its pages mapped, so that the loop's writes find them.
+    pub fn create(path: &Path, capacity: u64) -> Result<Self> {
+        let made = Self::make(path, capacity);
+        if made.is_err() {
+            let _ = std::fs::remove_file(path);
+        }
+        made
+    }
+
+    fn make(path: &Path, capacity: u64) -> Result<Self> {
+        use std::os::fd::AsRawFd;
+        let bytes = HEADER_BYTES as u64 + capacity * R::BYTES as u64;
+        let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(RunError::io(path, "create"))?;
+        // SAFETY: posix_fallocate on a file descriptor this function owns.
+        let err = unsafe { libc::posix_fallocate(file.as_raw_fd(), 0, bytes as libc::off_t) };
+        if err != 0 {
+            return Err(RunError::io(path, "reserve room for")(std::io::Error::from_raw_os_error(err)));
+        }
+        // SAFETY: the file was created just now by this process and is not
+        // truncated while mapped; no other process writes it.
+        let mut map = unsafe { memmap2::MmapOptions::new().populate().map_mut(&file) }.map_err(RunError::io(path, "map"))?;
+        map[0..8].copy_from_slice(&MAGIC);
+        map[8..12].copy_from_slice(&R::KIND.to_le_bytes());
+        map[12..16].copy_from_slice(&(R::BYTES as u32).to_le_bytes());
+        map[16..24].copy_from_slice(&capacity.to_le_bytes());
+        map[COUNT_AT..COUNT_AT + 8].copy_from_slice(&0u64.to_le_bytes());
+        Ok(DecisionLog { map, file: Some(file), capacity, count: 0, overflow: 0, path: path.to_path_buf(), _record: PhantomData })
+    }
+
+    /// A log with no room: every record is counted as not kept (when the file
+    /// could not be made; the run goes on, and replay says it cannot).
+    pub fn none(path: &Path) -> Self {
+        let map = MmapMut::map_anon(HEADER_BYTES).expect("a page of anonymous memory");
+        DecisionLog { map, file: None, capacity: 0, count: 0, overflow: 0, path: path.to_path_buf(), _record: PhantomData }
+    }
+
+    /// Appends a record; past the capacity it is counted, not written.
+    #[inline]
+    pub fn push(&mut self, r: &R) {
+        if self.count == self.capacity {
+            self.overflow += 1;
+            return;
+        }
+        let at = HEADER_BYTES + self.count as usize * R::BYTES;
+        r.put(&mut self.map[at..at + R::BYTES]);
+        self.count += 1;
+        self.map[COUNT_AT..COUNT_AT + 8].copy_from_slice(&self.count.to_le_bytes());
+    }
+
+    /// Rewrites the last record (a field known only after it was pushed).
+    #[inline]
+    pub fn amend_last(&mut self, f: impl FnOnce(&mut R)) {
+        if self.count == 0 {
+            return;
+        }
+        let at = HEADER_BYTES + (self.count as usize - 1) * R::BYTES;
+        let mut r = R::get(&self.map[at..at + R::BYTES]);
+        f(&mut r);
+        r.put(&mut self.map[at..at + R::BYTES]);
+    }
+
+    /// Records written.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Records that did not fit.
+    pub fn overflow(&self) -> u64 {
+        self.overflow
+    }
+
+    /// Writes the file out to disk, cut to the records written.
+    pub fn finish(self) -> Result<u64> {
+        let Some(file) = self.file else { return Ok(0) };
+        self.map.flush().map_err(RunError::io(&self.path, "write"))?;
+        drop(self.map);
+        file.set_len(HEADER_BYTES as u64 + self.count * R::BYTES as u64).map_err(RunError::io(&self.path, "write"))?;
+        Ok(self.count)
+    }
+}
+
+/// Reads a decision file whole, naming the file in every error.
+pub fn read<R: Record>(path: &Path) -> std::result::Result<Vec<R>, String> {
+    let shown = path.display();
+    let meta = std::fs::metadata(path).map_err(|e| format!("{shown}: {e}"))?;
+    if !meta.is_file() {
+        return Err(format!("{shown}: not a regular file"));
+    }
+    let bytes = std::fs::read(path).map_err(|e| format!("{shown}: {e}"))?;
+    if bytes.len() < HEADER_BYTES || bytes[0..8] != MAGIC {
+        return Err(format!("{shown}: not a skyloop decision file"));
+    }
+    let (kind, size) = (u32_at(&bytes, 8), u32_at(&bytes, 12) as usize);
+    if kind != R::KIND || size != R::BYTES {
+        return Err(format!("{shown}: holds records of kind {kind} and {size} bytes, not the {} expected", R::BYTES));
+    }
+    let count = u64_at(&bytes, COUNT_AT);
+    let room = (bytes.len() - HEADER_BYTES) / size;
+    if count > room as u64 {
+        return Err(format!("{shown}: says {count} records but holds room for {room}"));
+    }
+    Ok(bytes[HEADER_BYTES..].chunks_exact(size).take(count as usize).map(R::get).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn records_read_back_as_written_and_a_killed_writer_leaves_a_prefix() {
+        let dir = std::env::temp_dir().join(format!("skyloop-decisions-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(PLANT_FILE);
+        let mut log = DecisionLog::<PlantDecision>::create(&path, 3).unwrap();
+        let recs: Vec<PlantDecision> = (0..4u64)
+            .map(|k| PlantDecision { taken_tag: k, taken_answers: k + 7, applied_hash: k * 3, state_hash: !k, flags: k as u32, skipped_periods: 2 })
+            .collect();
+        log.push(&recs[0]);
+        // Not finished: what a SIGKILL leaves is the mapped pages as written.
+        assert_eq!(read::<PlantDecision>(&path).unwrap(), recs[..1]);
+        for r in &recs[1..] {
+            log.push(r);
+        }
+        log.amend_last(|r| r.skipped_periods = 9);
+        assert_eq!(log.overflow(), 1);
+        assert_eq!(log.finish().unwrap(), 3);
+        let mut want = recs[..3].to_vec();
+        want[2].skipped_periods = 9;
+        assert_eq!(read::<PlantDecision>(&path).unwrap(), want);
+        let e = read::<ControllerDecision>(&path).unwrap_err();
+        assert!(e.contains("plant.decisions") && e.contains("kind 1"), "{e}");
+        std::fs::write(&path, b"garbage").unwrap();
+        assert!(read::<PlantDecision>(&path).unwrap_err().contains("not a skyloop decision file"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_hash_tells_one_bit_apart() {
+        assert_eq!(hash_f64(&[1.0, 2.0]), hash_f64(&[1.0, 2.0]));
+        assert_ne!(hash_f64(&[1.0, 2.0]), hash_f64(&[1.0, f64::from_bits(2.0f64.to_bits() + 1)]));
+        assert_ne!(hash_f64(&[0.0]), hash_f64(&[-0.0]));
+    }
+}

@@ -1,0 +1,382 @@
+//! A run again, offline, in one process, bit for bit: the plant task and the
+//! controller task of the run's resolved schedule, stepped in the order the
+//! run's decisions say timing put them in ([`crate::decisions`]).
+//!
+//! What a clock decided in the run is read, never re-decided: which command
+//! the plant latched before each step (or none: held, or the fail-safe),
+//! whether the link had refused frames, and which frame each controller
+//! activation processed, fresh or again. Everything else is computed again:
+//! the plant, its sensors, the bus's encoding on CAN (with the schedule's
+//! faults), the controller, the command slot. Each cycle is checked against
+//! the digests the run wrote, so a replay that leaves its run says where.
+//!
+//! Realtime anomalies (a miss, an overrun, a kill) can so be studied offline,
+//! with the same schedule and any tool that reads a run folder.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use skyloop_controller::failsafe::ControllerInput;
+use skyloop_core::channel::SensorFrame;
+use skyloop_core::failsafe::wire_number;
+use skyloop_io::can::e2e::{LinkCounters, Sequence};
+use skyloop_io::can::protocol::{CommandWire, SensorAssembly, SensorWire, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::socket::Received;
+use skyloop_io::messages::CommandMsg;
+
+use crate::closed_loop::{CommandSlot, ControllerTask, PlantTask};
+use crate::decisions::{self, hash_f64, ControllerDecision, PlantDecision, CAN_TAG, NONE};
+use crate::error::{Result, RunError};
+use crate::node::bus::fault_copies;
+use crate::ride::Ride;
+use crate::schedule::limits::PLANT_STEP_S;
+use crate::schedule::{CanFault, ControllerKind, Schedule, Transport, RESOLVED_FILE};
+
+/// What a replay gives: the run's figures computed again.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReplaySummary {
+    /// The run folder replayed.
+    pub run: String,
+    /// Plant cycles replayed.
+    pub cycles: u64,
+    /// Controller activations replayed.
+    pub activations: u64,
+    /// Cycles the controller's fail-safe held the passive current.
+    pub failsafe_cycles: u64,
+    /// Cycles the plant's own fail-safe held it.
+    pub plant_failsafe_cycles: u64,
+    /// Deadline misses, as the command slot judged them again.
+    pub deadline_misses: u64,
+    /// Ride figures.
+    pub ride: Ride,
+    /// The first place where the replay left the run's decisions, if it did.
+    pub first_difference: Option<String>,
+}
+
+fn failed(why: String) -> RunError {
+    RunError::Replay(why)
+}
+
+/// Replays the run in `dir`.
+pub fn replay(dir: &Path) -> Result<ReplaySummary> {
+    let schedule = Schedule::load(&dir.join(RESOLVED_FILE))?;
+    let kind = schedule.controller;
+    for file in ["plant.json", "controller.json"] {
+        let notes = read_value(&dir.join(file)).map(|v| v["notes"].clone()).unwrap_or_default();
+        if let Some(n) = notes.as_array().into_iter().flatten().filter_map(|n| n.as_str()).find(|n| n.starts_with("decisions:")) {
+            return Err(failed(format!("{}: {n}", dir.join(file).display())));
+        }
+    }
+    let plant_log = decisions::read::<PlantDecision>(&dir.join(decisions::PLANT_FILE)).map_err(failed)?;
+    let controller_log = match kind {
+        ControllerKind::Passive => Vec::new(),
+        _ => decisions::read::<ControllerDecision>(&dir.join(decisions::CONTROLLER_FILE)).map_err(failed)?,
+    };
+    for (file, overflow) in [("plant.json", "decisions"), ("controller.json", "decisions")] {
+        if let Some(v) = read_value(&dir.join(file)) {
+            if v[overflow][1].as_u64().unwrap_or(0) > 0 {
+                return Err(failed(format!("{}: {} decisions did not fit the decision file; the run cannot be replayed", dir.join(file).display(), v[overflow][1])));
+            }
+        }
+    }
+    let mut r = Replayer::new(&schedule, controller_log)?;
+    for (k, d) in plant_log.iter().enumerate() {
+        r.cycle(k as u64, d);
+    }
+    Ok(r.finish(dir))
+}
+
+/// The run's own figures, from `summary.json`, or `plant.json` for a node run on its own.
+pub fn run_figures(dir: &Path) -> Result<(PathBuf, serde_json::Value)> {
+    for file in ["summary.json", "plant.json"] {
+        let path = dir.join(file);
+        if let Some(v) = read_value(&path) {
+            return Ok((path, v));
+        }
+    }
+    Err(failed(format!("{}: neither summary.json nor plant.json is there (or readable) to compare the replay with", dir.display())))
+}
+
+fn read_value(path: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// The differences between a replay and its run's figures: empty when equal bit for bit.
+pub fn compare(replay: &ReplaySummary, run: &serde_json::Value) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(d) = &replay.first_difference {
+        out.push(d.clone());
+    }
+    let ours = serde_json::to_value(replay).expect("a summary serialises");
+    // The run's summary names the controller's fail-safe `failsafe_cycles`; plant.json `controller_failsafe_cycles`.
+    let theirs_failsafe = if run.get("failsafe_cycles").is_some() { "failsafe_cycles" } else { "controller_failsafe_cycles" };
+    let misses = if run.get("timing").is_some() { &run["timing"]["deadline_misses"] } else { &run["deadline_misses"] };
+    let pairs = [
+        ("cycles", &ours["cycles"], &run["cycles"]),
+        ("failsafe_cycles", &ours["failsafe_cycles"], &run[theirs_failsafe]),
+        ("plant_failsafe_cycles", &ours["plant_failsafe_cycles"], &run["plant_failsafe_cycles"]),
+        ("deadline_misses", &ours["deadline_misses"], misses),
+    ];
+    for (name, a, b) in pairs {
+        if a != b {
+            out.push(format!("{name}: replay {a}, run {b}"));
+        }
+    }
+    // serde_json writes the shortest text that reads back as the same f64: equal values, equal bits.
+    if let (Some(a), Some(b)) = (ours["ride"].as_object(), run["ride"].as_object()) {
+        for (key, va) in a {
+            if b.get(key) != Some(va) {
+                out.push(format!("ride.{key}: replay {va}, run {}", b.get(key).unwrap_or(&serde_json::Value::Null)));
+            }
+        }
+    } else {
+        out.push("ride: the run has no ride figures".into());
+    }
+    out
+}
+
+/// A command the replayed controller sent, as the plant would see it.
+#[derive(Clone, Copy)]
+struct Sent {
+    task_cycle: u64,
+    frame_cycle: u64,
+    wire_counter: u8,
+    /// None: the wire refused it (a current outside the DBC's range), nothing went out.
+    command: Option<CommandMsg>,
+}
+
+/// The bus between the replayed plant and controller, for `transport = "can"`:
+/// the same codecs and the same faults as the nodes', minus the wall clock.
+struct Bus {
+    sensor: SensorWire,
+    command: CommandWire,
+    asm: SensorAssembly,
+    counters: LinkCounters,
+    frames: [([u8; 64], u16, usize); MAX_SENSOR_MESSAGES],
+    faults: Vec<CanFault>,
+}
+
+impl Bus {
+    /// Sends frame k over the bus: the frame the controller assembles from it, if it completes.
+    fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8)> {
+        let n = self.sensor.encode(&frame.values, frame.valid, k, &mut self.counters, &mut self.frames);
+        let (copies, corrupt) = fault_copies(CanFault::at(&self.faults, true, k));
+        let mut whole = None;
+        for (data, id, len) in self.frames.iter_mut().take(n) {
+            if corrupt {
+                data[0] ^= 0x01;
+            }
+            let r = Received { id: *id, data: *data, len: *len, kernel_rx_ns: None };
+            for _ in 0..copies {
+                if let Some(f) = self.sensor.take(&r, &mut self.asm, &mut self.counters) {
+                    whole = Some((f.cycle, SensorFrame { time_s: f.cycle as f64 * PLANT_STEP_S, values: f.values, valid: f.valid }, f.counter));
+                }
+            }
+        }
+        whole
+    }
+
+    /// The currents of a command as they come off the wire, or None when the wire refuses them.
+    fn command_of(&mut self, current_a: &[f64; 4], failsafe: u8, cycle: u64, counter: u8) -> Option<([f64; 4], u8)> {
+        let mut out = [0u8; 64];
+        let (id, len) = self.command.encode(current_a, failsafe, cycle, counter, &mut self.counters, &mut out)?;
+        let r = Received { id, data: out, len, kernel_rx_ns: None };
+        let c = self.command.take(&r, &mut Sequence::default(), &mut self.counters)?;
+        Some((c.current_cmd_a, c.failsafe))
+    }
+}
+
+/// The replay while it runs.
+struct Replayer<'a> {
+    schedule: &'a Schedule,
+    plant: PlantTask,
+    controller: Option<ControllerTask>,
+    slot: CommandSlot,
+    applied: crate::closed_loop::Applied,
+    bus: Option<Bus>,
+    log: Vec<ControllerDecision>,
+    next: usize,
+    sent: VecDeque<Sent>,
+    bad: u64,
+    /// Whole frames the replayed bus has assembled (CAN).
+    arrivals: u64,
+    misses: u64,
+    plant_failsafe_cycles: u64,
+    controller_failsafe_cycles: u64,
+    cycles: u64,
+    first_difference: Option<String>,
+}
+
+/// Commands kept for matching against the plant's take-ups: the plant takes up
+/// none older than its answer window, so a few hundred is ample.
+const SENT_KEPT: usize = 512;
+
+impl<'a> Replayer<'a> {
+    fn new(schedule: &'a Schedule, log: Vec<ControllerDecision>) -> Result<Self> {
+        let kind = schedule.controller;
+        let plant = PlantTask::new(schedule, kind, false);
+        let rt = &schedule.realtime;
+        let slot = CommandSlot::new(rt.ratio(), rt.command_timeout_cycles as u64, schedule.controller_params.failsafe.recover_cycles as u64, plant.passive_current_a());
+        let bus = match schedule.run.transport {
+            Transport::Can if kind != ControllerKind::Passive => {
+                let (sensor, command) = crate::node::bus::wires(schedule)?;
+                Some(Bus {
+                    sensor,
+                    command,
+                    asm: SensorAssembly::default(),
+                    counters: LinkCounters::default(),
+                    frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES],
+                    faults: schedule.can.faults.clone(),
+                })
+            }
+            _ => None,
+        };
+        Ok(Replayer {
+            schedule,
+            applied: slot.passive(),
+            plant,
+            controller: ControllerTask::new(schedule, kind),
+            slot,
+            bus,
+            log,
+            next: 0,
+            sent: VecDeque::with_capacity(SENT_KEPT),
+            bad: 0,
+            arrivals: 0,
+            misses: 0,
+            plant_failsafe_cycles: 0,
+            controller_failsafe_cycles: 0,
+            cycles: 0,
+            first_difference: None,
+        })
+    }
+
+    fn differs(&mut self, why: impl FnOnce() -> String) {
+        if self.first_difference.is_none() {
+            self.first_difference = Some(why());
+        }
+    }
+
+    /// Plant cycle k, as decision `d` says the run went.
+    fn cycle(&mut self, k: u64, d: &PlantDecision) {
+        if self.controller.is_some() && k > 0 {
+            if d.taken_tag != NONE {
+                self.latch(k, d);
+            }
+            if d.has(PlantDecision::BAD_FRAMES) {
+                self.bad += 1;
+            }
+            let a = self.slot.select(k, self.bad);
+            for (name, flag, ours) in [("deadline miss", PlantDecision::DEADLINE_MISS, a.deadline_miss), ("plant fail-safe", PlantDecision::PLANT_FAILSAFE, a.plant_failsafe)] {
+                if ours != d.has(flag) {
+                    self.differs(|| format!("cycle {k}: {name}: replay {ours}, run {}", d.has(flag)));
+                }
+            }
+            self.misses += a.deadline_miss as u64;
+            self.plant_failsafe_cycles += a.plant_failsafe as u64;
+            self.controller_failsafe_cycles += (a.command.is_some() && a.controller_failsafe != 0) as u64;
+            self.applied = a;
+        }
+        let current_a = self.applied.current_a;
+        if hash_f64(&current_a) != d.applied_hash {
+            self.differs(|| format!("cycle {k}: the currents applied ({current_a:?} A in the replay)"));
+        }
+        let frame = self.plant.step(current_a);
+        self.cycles += 1;
+        if self.plant.state_hash() != d.state_hash {
+            self.differs(|| format!("cycle {k}: the plant's state after the step"));
+        }
+        if self.controller.is_some() {
+            self.answer(k, &frame);
+        }
+    }
+
+    /// Latches the command decision `d` says the plant took before step k.
+    fn latch(&mut self, k: u64, d: &PlantDecision) {
+        let found = if d.taken_tag & CAN_TAG != 0 {
+            let counter = (d.taken_tag & 0x0F) as u8;
+            // CAN carries the answered cycle and a 4-bit counter: the newest activation with both.
+            let low = |c: u64| if self.schedule.can.layout.is_fd() { c & 0xFFFF_FFFF } else { c & 0xFFFF };
+            self.sent.iter().rev().find(|s| s.wire_counter == counter && s.frame_cycle == low(d.taken_answers)).copied()
+        } else {
+            self.sent.iter().rev().find(|s| s.task_cycle == d.taken_tag).copied()
+        };
+        match found.and_then(|s| s.command) {
+            Some(mut c) => {
+                c.cycle = d.taken_answers;
+                self.slot.latch(c);
+            }
+            None => self.differs(|| format!("cycle {k}: the run took up a command (tag {:#x}, answering frame {}) that the replayed controller did not send", d.taken_tag, d.taken_answers)),
+        }
+    }
+
+    /// Runs the controller activations that processed frame k: on shared
+    /// memory those that name its cycle, on CAN those that took the whole frame
+    /// the bus assembled from it (a garbled one may name the last cycle).
+    fn answer(&mut self, k: u64, frame: &SensorFrame) {
+        let input_frame = match &mut self.bus {
+            None => Some((k, *frame, k as u8)),
+            Some(bus) => bus.carry(k, frame),
+        };
+        let Some((cycle, frame, alive_counter)) = input_frame else { return };
+        self.arrivals += 1;
+        let can = self.bus.is_some();
+        while let Some(d) = self.log.get(self.next).copied() {
+            let this_frame = if can { d.arrival as u64 == self.arrivals } else { d.frame_cycle == cycle };
+            if !this_frame {
+                break;
+            }
+            self.next += 1;
+            let input = ControllerInput { frame, alive_counter, fresh: d.fresh, link_ok: d.link_ok || !d.fresh };
+            if crate::node::controller::input_hash(&input) != d.input_hash {
+                self.differs(|| format!("controller task cycle {}: its input from frame {cycle} (the frame it received was not the one the plant sent: lost or mixed on the link?)", d.task_cycle));
+            }
+            let cmd = self.controller.as_mut().expect("a controller").process(&input);
+            if hash_f64(&cmd.current_cmd_a) != d.command_hash {
+                self.differs(|| format!("controller task cycle {}: the currents it commanded for frame {cycle}", d.task_cycle));
+            }
+            let failsafe = wire_number(cmd.failsafe.map(|f| f.code()));
+            let on_wire = match &mut self.bus {
+                None => Some((cmd.current_cmd_a, failsafe)),
+                Some(bus) => bus.command_of(&cmd.current_cmd_a, failsafe, cycle, d.wire_counter),
+            };
+            let command = on_wire.map(|(current_cmd_a, failsafe)| CommandMsg {
+                cycle,
+                sensor_published_ns: 0,
+                sent_ns: d.task_cycle,
+                wake_latency_ns: 0,
+                exec_ns: 0,
+                task_cycle: d.task_cycle,
+                current_cmd_a,
+                desired_force_n: cmd.desired_force_n,
+                gains: cmd.gains,
+                failsafe,
+                wire_counter: d.wire_counter,
+                reserved: [0; 6],
+            });
+            if self.sent.len() == SENT_KEPT {
+                self.sent.pop_front();
+            }
+            self.sent.push_back(Sent { task_cycle: d.task_cycle, frame_cycle: cycle, wire_counter: d.wire_counter, command });
+        }
+    }
+
+    fn finish(self, dir: &Path) -> ReplaySummary {
+        let mut first_difference = self.first_difference;
+        if first_difference.is_none() && self.next < self.log.len() {
+            let d = self.log[self.next];
+            first_difference = Some(format!("controller task cycle {}: it processed frame {}, which the replay never delivered to it", d.task_cycle, d.frame_cycle));
+        }
+        ReplaySummary {
+            run: dir.display().to_string(),
+            cycles: self.cycles,
+            activations: self.next as u64,
+            failsafe_cycles: self.controller_failsafe_cycles,
+            plant_failsafe_cycles: self.plant_failsafe_cycles,
+            deadline_misses: self.misses,
+            ride: self.plant.finish().ride,
+            first_difference,
+        }
+    }
+}
