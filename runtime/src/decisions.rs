@@ -194,9 +194,14 @@ const HASH: crc::Crc<u64, crc::Table<16>> = crc::Crc::<u64, crc::Table<16>>::new
 /// bits, for telling where a replay leaves the run.
 #[inline]
 pub fn hash_f64(values: &[f64]) -> u64 {
+    // In blocks of 16 values: one update a block lets slice-by-16 run at speed.
     let mut d = HASH.digest();
-    for v in values {
-        d.update(&v.to_bits().to_le_bytes());
+    let mut block = [0u8; 128];
+    for chunk in values.chunks(16) {
+        for (b, v) in block.chunks_exact_mut(8).zip(chunk) {
+            b.copy_from_slice(&v.to_bits().to_le_bytes());
+        }
+        d.update(&block[..chunk.len() * 8]);
     }
     d.finalize()
 }

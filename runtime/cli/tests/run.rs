@@ -524,3 +524,24 @@ fn lockstep_stops_with_an_error_when_the_controller_dies_or_falls_silent() {
     assert_eq!(s["plant_failsafe_cycles"], 0);
     assert_eq!(s["timing"]["deadline_misses"], 0);
 }
+
+#[test]
+fn a_schedules_run_table_holds_unless_a_flag_names_its_key() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = variant("ride_grade_b_80kmh.toml", "run_table", "[run]\nmode = \"lockstep\"\nduration_s = 0.5\n");
+    let go = |flags: &[&str], name: &str| -> Value {
+        let out = scratch(name);
+        let mut args = vec!["run", schedule.to_str().unwrap(), "--record", "off", "--out", out.to_str().unwrap()];
+        args.extend(flags);
+        let o = skyloop(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        summary(&out)
+    };
+    let s = go(&[], "run_table_plain");
+    assert_eq!((s["mode"].as_str(), s["cycles"].as_u64()), (Some("lockstep"), Some(500)), "the table's mode and length");
+    // --duration-s names one key: the table's mode stands.
+    let s = go(&["--duration-s", "0.2"], "run_table_duration");
+    assert_eq!((s["mode"].as_str(), s["cycles"].as_u64()), (Some("lockstep"), Some(200)));
+    let s = go(&["--mode", "realtime", "--set", "realtime.floor_s=0"], "run_table_mode");
+    assert_eq!((s["mode"].as_str(), s["cycles"].as_u64()), (Some("realtime"), Some(500)));
+}
