@@ -63,6 +63,19 @@ impl CommandMsg {
     pub const NO_TASK_CYCLE: u64 = u64::MAX;
 }
 
+/// In lockstep over CAN, what the controller says on shared memory after it
+/// has dealt with a frame: how many whole frames it has assembled and how many
+/// command messages it has put on the bus, so that the plant waits for
+/// exactly those (the bus itself carries only what the DBC defines).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct LockstepMsg {
+    /// Whole sensor frames assembled so far.
+    pub arrivals: u64,
+    /// Command messages sent so far.
+    pub messages_sent: u64,
+}
+
 /// What the supervisor tells the nodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]

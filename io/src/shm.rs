@@ -16,7 +16,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::messages::{CommandMsg, ControlMsg, HeartbeatMsg, SensorMsg};
+use crate::messages::{CommandMsg, ControlMsg, HeartbeatMsg, LockstepMsg, SensorMsg};
 
 /// An iceoryx2 failure, with the service it concerns.
 #[derive(Debug, Clone)]
@@ -184,6 +184,8 @@ pub mod topic {
     pub const CONTROL: &str = "control";
     /// Nodes to supervisor.
     pub const HEARTBEAT: &str = "heartbeat";
+    /// Controller to plant, in lockstep over CAN.
+    pub const LOCKSTEP: &str = "lockstep";
 }
 
 /// The ports of the plant node.
@@ -200,6 +202,8 @@ pub struct PlantPorts {
     pub sensor_ready: Notify,
     /// Woken by a frame-triggered controller's command.
     pub command_ready: Wait,
+    /// The controller's progress, in lockstep over CAN.
+    pub lockstep: Sub<LockstepMsg>,
 }
 
 /// The ports of the controller node.
@@ -216,6 +220,8 @@ pub struct ControllerPorts {
     pub sensor_ready: Wait,
     /// Wakes the plant after each command, when frame-triggered.
     pub command_ready: Notify,
+    /// Its progress, in lockstep over CAN.
+    pub lockstep: Pub<LockstepMsg>,
 }
 
 /// The ports of the supervisor.
@@ -236,6 +242,7 @@ struct NodeServices {
     _command: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, CommandMsg, ()>,
     _sensor_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
     _command_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    _lockstep: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, LockstepMsg, ()>,
 }
 
 impl Link {
@@ -248,6 +255,7 @@ impl Link {
             heartbeat: self.publisher(topic::HEARTBEAT)?,
             sensor_ready: self.notifier(topic::SENSOR_READY)?,
             command_ready: self.listener(topic::COMMAND_READY)?,
+            lockstep: self.subscriber(topic::LOCKSTEP)?,
         })
     }
 
@@ -260,6 +268,7 @@ impl Link {
             heartbeat: self.publisher(topic::HEARTBEAT)?,
             sensor_ready: self.listener(topic::SENSOR_READY)?,
             command_ready: self.notifier(topic::COMMAND_READY)?,
+            lockstep: self.publisher(topic::LOCKSTEP)?,
         })
     }
 
@@ -270,6 +279,7 @@ impl Link {
             _command: self.service::<CommandMsg>(topic::COMMAND)?.1,
             _sensor_ready: self.event(topic::SENSOR_READY)?.1,
             _command_ready: self.event(topic::COMMAND_READY)?.1,
+            _lockstep: self.service::<LockstepMsg>(topic::LOCKSTEP)?.1,
         };
         Ok(SupervisorPorts { control: self.publisher(topic::CONTROL)?, heartbeat: self.subscriber(topic::HEARTBEAT)?, _services })
     }

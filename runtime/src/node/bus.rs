@@ -44,7 +44,8 @@ pub fn fault_copies(fault: Option<CanFaultKind>) -> (u32, bool) {
     }
 }
 
-fn send_with_fault(port: &CanPort, id: u16, data: &mut [u8], fd: bool, fault: Option<CanFaultKind>, counters: &mut LinkCounters) {
+/// Sends one message as the fault says; returns the copies that went out.
+fn send_with_fault(port: &CanPort, id: u16, data: &mut [u8], fd: bool, fault: Option<CanFaultKind>, counters: &mut LinkCounters) -> u32 {
     if let Some(CanFaultKind::Delay(ns)) = fault {
         spin_until(now_ns() + ns);
     }
@@ -52,11 +53,15 @@ fn send_with_fault(port: &CanPort, id: u16, data: &mut [u8], fd: bool, fault: Op
     if corrupt {
         data[0] ^= 0x01;
     }
+    let mut sent = 0;
     for _ in 0..copies {
         if port.send(id, data, fd).is_err() {
             counters.send_errors += 1;
+        } else {
+            sent += 1;
         }
     }
+    sent
 }
 
 /// Kernel receive time as `CLOCK_MONOTONIC` ns (the kernel stamps on the realtime clock).
@@ -85,6 +90,7 @@ pub struct PlantCan {
     faults: Vec<CanFault>,
     stale_after_ns: u64,
     frames_in: u64,
+    delivered: u64,
 }
 
 /// What the plant got from the bus.
@@ -115,6 +121,7 @@ impl PlantCan {
             // its counters and the cycle it answers alone.
             stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep { u64::MAX } else { schedule.can.stale_after_ns },
             frames_in: 0,
+            delivered: 0,
         })
     }
 
@@ -126,10 +133,18 @@ impl PlantCan {
         self.sent_ns[(cycle % ANSWER_WINDOW) as usize] = now_ns();
         self.last_sent = Some(cycle);
         let fd = self.sensor.layout().is_fd();
+        let mut whole = n > 0;
         for k in 0..n {
             let (ref mut data, id, len) = self.frames[k];
-            send_with_fault(&self.port, id, &mut data[..len], fd, fault, &mut self.counters);
+            whole &= send_with_fault(&self.port, id, &mut data[..len], fd, fault, &mut self.counters) > 0;
         }
+        self.delivered += whole as u64;
+    }
+
+    /// Frames sent whole: each is one frame the controller assembles.
+    #[inline]
+    pub fn delivered(&self) -> u64 {
+        self.delivered
     }
 
     /// Command frames so far that failed a check (corrupt, stale or repeated).
@@ -142,18 +157,6 @@ impl PlantCan {
     #[inline]
     pub fn frames_in(&self) -> u64 {
         self.frames_in
-    }
-
-    /// How many command messages answer frame `cycle`, as the schedule's
-    /// faults decide: none when the frame or its answer is dropped, two when
-    /// the answer is sent twice. Lockstep waits for exactly these.
-    #[inline]
-    pub fn frames_expected(&self, cycle: u64) -> u64 {
-        let (frame_copies, _) = fault_copies(CanFault::at(&self.faults, true, cycle));
-        if frame_copies == 0 {
-            return 0;
-        }
-        fault_copies(CanFault::at(&self.faults, false, cycle)).0 as u64
     }
 
     /// The next command on the bus, if any.
@@ -225,6 +228,8 @@ pub struct ControllerCan {
     faults: Vec<CanFault>,
     /// Whole sensor frames assembled so far.
     pub arrivals: u64,
+    /// Command messages put on the bus so far.
+    pub messages_sent: u64,
 }
 
 impl ControllerCan {
@@ -232,7 +237,7 @@ impl ControllerCan {
     pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
         let port = CanPort::open(iface)?;
         let (sensor, command) = wires(schedule)?;
-        Ok(ControllerCan { port, sensor, command, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], faults: schedule.can.faults.clone(), arrivals: 0 })
+        Ok(ControllerCan { port, sensor, command, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], faults: schedule.can.faults.clone(), arrivals: 0, messages_sent: 0 })
     }
 
     /// The newest whole sensor frame waiting, if any.
@@ -263,7 +268,7 @@ impl ControllerCan {
         let fault = CanFault::at(&self.faults, false, cycle);
         if let Some((id, len)) = self.command.encode(current_cmd_a, failsafe, cycle, self.counter, &mut self.counters, &mut self.out) {
             let mut data = self.out;
-            send_with_fault(&self.port, id, &mut data[..len], self.command.message().size > 8, fault, &mut self.counters);
+            self.messages_sent += send_with_fault(&self.port, id, &mut data[..len], self.command.message().size > 8, fault, &mut self.counters) as u64;
         }
     }
 }

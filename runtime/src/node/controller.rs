@@ -16,7 +16,7 @@ use skyloop_io::messages::{CommandMsg, HeartbeatMsg, SensorMsg};
 use skyloop_io::shm::{ControllerPorts, Link};
 
 use super::bus::ControllerCan;
-use super::link::{ControllerLink, ShmController};
+use super::link::{ControllerLink, LockstepCanController, ShmController};
 use super::{write_result, NodeArgs};
 use crate::alloc_count;
 use crate::closed_loop::ControllerTask;
@@ -273,7 +273,10 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         (Mode::Realtime, None) => node.run_loop(&mut clock, &mut ShmController(&ports)),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut clock, b),
         (Mode::Lockstep, None) => node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut ShmController(&ports)),
-        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, b),
+        (Mode::Lockstep, Some(b)) => {
+            let mut link = LockstepCanController { bus: b, progress: &ports.lockstep };
+            node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut link)
+        }
     }
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
     node.heartbeat(HeartbeatMsg::DONE);
@@ -333,6 +336,7 @@ impl ControllerNode<'_> {
                 // values again, as a time-triggered ECU does.
                 let fresh = Some(m.cycle) != self.last_cycle;
                 self.answer(&m, link_ok, fresh, &wake, link);
+                link.done_with_frame();
             }
             self.wake.record_ns(wake.latency_ns);
             if self.activations % 100 == 0 {

@@ -2,10 +2,10 @@
 //! loops are built from: iceoryx2 shared memory, or CAN (see [`super::bus`]).
 
 use skyloop_io::can::e2e::LinkCounters;
-use skyloop_io::messages::{CommandMsg, SensorMsg};
+use skyloop_io::messages::{CommandMsg, LockstepMsg, SensorMsg};
 use std::time::Duration;
 
-use skyloop_io::shm::{latest, notify, send, wait, ControllerPorts, PlantPorts};
+use skyloop_io::shm::{latest, notify, send, wait, ControllerPorts, PlantPorts, Pub, Sub};
 
 use super::bus::{ControllerCan, FromBus, PlantCan};
 use crate::alloc_count::in_transport;
@@ -20,14 +20,11 @@ pub trait PlantLink {
     fn bad_frames(&self) -> u64;
     /// The link's receive counters, where it keeps them.
     fn counters(&self) -> Option<LinkCounters>;
-    /// Command messages received so far, refused ones included, where the
-    /// link counts them (CAN); lockstep waits until all that answer a frame are in.
-    fn frames_in(&self) -> Option<u64> {
-        None
-    }
-    /// How many command messages answer frame `cycle` (see [`PlantCan::frames_expected`]).
-    fn frames_expected(&self, _cycle: u64) -> u64 {
-        1
+    /// In lockstep: whether all the controller will send for the last frame
+    /// is in, `answered` saying whether the answer to it was taken up. On
+    /// shared memory that answer is all; see [`LockstepCan`] for CAN.
+    fn lockstep_done(&mut self, answered: bool) -> bool {
+        answered
     }
     /// Wakes a frame-triggered controller after a frame was sent.
     fn notify_frame(&self) {}
@@ -61,6 +58,8 @@ pub trait ControllerLink {
     fn arrivals(&self) -> u64 {
         0
     }
+    /// After each frame dealt with (lockstep over CAN: says so to the plant).
+    fn done_with_frame(&mut self) {}
 }
 
 /// The plant's end on shared memory.
@@ -124,13 +123,48 @@ impl PlantLink for PlantCan {
     fn counters(&self) -> Option<LinkCounters> {
         Some(self.counters)
     }
+}
 
-    fn frames_in(&self) -> Option<u64> {
-        Some(PlantCan::frames_in(self))
+/// The plant's end of the CAN link in lockstep: the bus, and the controller's
+/// progress on shared memory ([`LockstepMsg`]). A frame is done with once the
+/// controller has assembled every frame the plant sent whole and every command
+/// message it put on the bus since has come in, whatever those say (the E2E
+/// checks and the slot judge them at the next step): a frame the faults drop
+/// is waited for not at all, a duplicated answer twice, a corrupt one once.
+pub struct LockstepCan<'a> {
+    /// The bus.
+    pub bus: &'a mut PlantCan,
+    /// The controller's progress.
+    pub progress: &'a Sub<LockstepMsg>,
+    /// The newest progress seen.
+    pub seen: LockstepMsg,
+}
+
+impl PlantLink for LockstepCan<'_> {
+    #[inline]
+    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
+        PlantLink::send_sensor(self.bus, cycle, msg)
     }
 
-    fn frames_expected(&self, cycle: u64) -> u64 {
-        PlantCan::frames_expected(self, cycle)
+    #[inline]
+    fn poll_command(&mut self) -> Option<CommandMsg> {
+        PlantLink::poll_command(self.bus)
+    }
+
+    fn bad_frames(&self) -> u64 {
+        self.bus.bad_frames()
+    }
+
+    fn counters(&self) -> Option<LinkCounters> {
+        Some(self.bus.counters)
+    }
+
+    #[inline]
+    fn lockstep_done(&mut self, _answered: bool) -> bool {
+        if let Some(p) = in_transport(|| latest(self.progress)) {
+            self.seen = p;
+        }
+        self.seen.arrivals >= self.bus.delivered() && self.bus.frames_in() >= self.seen.messages_sent
     }
 }
 
@@ -196,5 +230,44 @@ impl ControllerLink for ControllerCan {
 
     fn counters(&self) -> Option<LinkCounters> {
         Some(self.counters)
+    }
+}
+
+/// The controller's end of the CAN link in lockstep: the bus, and its
+/// progress said on shared memory after each frame (see [`LockstepCan`]).
+pub struct LockstepCanController<'a> {
+    /// The bus.
+    pub bus: &'a mut ControllerCan,
+    /// Where it says its progress.
+    pub progress: &'a Pub<LockstepMsg>,
+}
+
+impl ControllerLink for LockstepCanController<'_> {
+    #[inline]
+    fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)> {
+        ControllerLink::poll_sensor(self.bus)
+    }
+
+    #[inline]
+    fn send_command(&mut self, msg: &CommandMsg) -> bool {
+        ControllerLink::send_command(self.bus, msg)
+    }
+
+    fn counters(&self) -> Option<LinkCounters> {
+        Some(self.bus.counters)
+    }
+
+    fn next_wire_counter(&self) -> u8 {
+        self.bus.next_counter()
+    }
+
+    fn arrivals(&self) -> u64 {
+        self.bus.arrivals
+    }
+
+    #[inline]
+    fn done_with_frame(&mut self) {
+        let msg = LockstepMsg { arrivals: self.bus.arrivals, messages_sent: self.bus.messages_sent };
+        let _ = in_transport(|| send(self.progress, msg));
     }
 }

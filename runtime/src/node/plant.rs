@@ -18,7 +18,7 @@ use skyloop_io::topics::us;
 use skyloop_io::shm::{Link, PlantPorts};
 
 use super::bus::PlantCan;
-use super::link::{PlantLink, ShmPlant};
+use super::link::{LockstepCan, PlantLink, ShmPlant};
 use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
 use super::watch::SupervisorWatch;
 use super::{write_result, Event, NodeArgs};
@@ -218,7 +218,10 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         (Mode::Realtime, None) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), &mut ShmPlant(&ports), cycles),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), b, cycles),
         (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut ShmPlant(&ports), cycles),
-        (Mode::Lockstep, Some(b)) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), b, cycles),
+        (Mode::Lockstep, Some(b)) => {
+            let mut link = LockstepCan { bus: b, progress: &ports.lockstep, seen: Default::default() };
+            node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut link, cycles)
+        }
     };
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();
     let loop_ended_ns = now_ns();
@@ -409,12 +412,6 @@ impl<'a> PlantNode<'a> {
     #[inline]
     fn watch<P: PlantPacing, L: PlantLink>(&mut self, k: u64, pacing: &mut P, link: &mut L, rec: &mut CycleRecord) -> Option<StopReason> {
         let all = pacing.waits_for_all();
-        let expected = link.frames_expected(k);
-        if all && expected == 0 {
-            // The schedule's faults drop the frame or its answer: nothing will come.
-            return None;
-        }
-        let first_in = link.frames_in();
         let started = now_ns();
         let deadline = pacing.watch_deadline(started);
         let mut next_look = started + LONG_WAIT_LOOK_NS;
@@ -423,13 +420,7 @@ impl<'a> PlantNode<'a> {
                 self.take_up(c, now_ns(), rec);
             }
             let answered = self.slot.latched().is_some_and(|l| l.cycle >= k);
-            // In lockstep over CAN, every message the faults let through is waited
-            // for, whatever it says (the slot judges it at the next step); on
-            // shared memory, the answer.
-            let done = match (all, first_in, link.frames_in()) {
-                (true, Some(a), Some(b)) => b - a >= expected,
-                _ => answered,
-            };
+            let done = if all { link.lockstep_done(answered) } else { answered };
             if done {
                 return None;
             }

@@ -1,7 +1,8 @@
 //! `skyloop test`: runs suites of cases, judges each against its expectations,
 //! prints the verdicts, and writes JUnit XML and an HTML report.
 //!
-//! Simulate and lockstep cases run in parallel up to `--jobs`; realtime cases
+//! Simulate and lockstep cases run in parallel up to `--jobs` (those over CAN
+//! one at a time, as they share the bus); realtime cases
 //! run after them, one at a time with nothing else running, since they measure
 //! the machine. Exit status: 0 when every expectation holds, 1 when any fails
 //! or a case's run fails, 2 for bad input (found before anything runs).
@@ -255,7 +256,10 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
     let jobs = args.jobs.map(|j| j as usize).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let bar = super::progress(cases.len() as u64, "cases");
     let slots: Vec<Mutex<Option<Outcome>>> = cases.iter().map(|_| Mutex::new(None)).collect();
-    let parallel: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].2.mode != CaseMode::Realtime).collect();
+    // Cases alone: realtime ones measure the machine, and CAN ones share the
+    // bus (two at once would each hear the other's frames).
+    let alone = |c: &Case| c.mode == CaseMode::Realtime || c.run.transport == skyloop_runtime::schedule::Transport::Can;
+    let parallel: Vec<usize> = (0..cases.len()).filter(|&i| !alone(&cases[i].2)).collect();
     let next = AtomicUsize::new(0);
     // Each worker's lockstep pairs get a CPU of their own, from the last down,
     // so that parallel cases do not stack on the CPU a lone run would take.
@@ -276,8 +280,8 @@ fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Out
             });
         }
     });
-    // Realtime cases measure the machine: one at a time, nothing else running.
-    for (i, (index, suite, case)) in cases.iter().enumerate().filter(|(_, c)| c.2.mode == CaseMode::Realtime) {
+    // One at a time, nothing else running.
+    for (i, (index, suite, case)) in cases.iter().enumerate().filter(|(_, c)| alone(&c.2)) {
         bar.set_message(case.name.clone());
         let o = run_case(*index, suite, case, args);
         bar.inc(1);
