@@ -28,7 +28,7 @@ pub const PLANT_FILE: &str = "plant.decisions";
 /// The controller's decisions in a run folder.
 pub const CONTROLLER_FILE: &str = "controller.decisions";
 
-const MAGIC: [u8; 8] = *b"SKYDEC01";
+const MAGIC: [u8; 8] = *b"SKYDEC02";
 const HEADER_BYTES: usize = 32;
 const COUNT_AT: usize = 24;
 

@@ -25,7 +25,7 @@ use skyloop_io::can::protocol::{CommandWire, SensorAssembly, SensorWire, MAX_SEN
 use skyloop_io::can::socket::Received;
 use skyloop_io::messages::CommandMsg;
 
-use crate::closed_loop::{CommandSlot, ControllerTask, PlantTask};
+use crate::closed_loop::{CommandSlot, ControllerTask, PlantTask, Trace};
 use crate::decisions::{self, hash_f64, ControllerDecision, PlantDecision, CAN_TAG, NONE};
 use crate::error::{Result, RunError};
 use crate::node::bus::fault_copies;
@@ -58,8 +58,19 @@ fn failed(why: String) -> RunError {
     RunError::Replay(why)
 }
 
+/// A replay: its figures, every cycle's state for plots, and the plant's
+/// decisions it followed.
+pub struct Replay {
+    /// The figures.
+    pub summary: ReplaySummary,
+    /// Every cycle, as `skyloop simulate` keeps it.
+    pub trace: Trace,
+    /// The plant's decisions, one a cycle.
+    pub decisions: Vec<PlantDecision>,
+}
+
 /// Replays the run in `dir`.
-pub fn replay(dir: &Path) -> Result<ReplaySummary> {
+pub fn replay(dir: &Path) -> Result<Replay> {
     let schedule = Schedule::load(&dir.join(RESOLVED_FILE))?;
     let kind = schedule.controller;
     for file in ["plant.json", "controller.json"] {
@@ -84,7 +95,8 @@ pub fn replay(dir: &Path) -> Result<ReplaySummary> {
     for (k, d) in plant_log.iter().enumerate() {
         r.cycle(k as u64, d);
     }
-    Ok(r.finish(dir))
+    let (summary, trace) = r.finish(dir);
+    Ok(Replay { summary, trace, decisions: plant_log })
 }
 
 /// The run's own figures, from `summary.json`, or `plant.json` for a node run on its own.
@@ -215,7 +227,7 @@ const SENT_KEPT: usize = 512;
 impl<'a> Replayer<'a> {
     fn new(schedule: &'a Schedule, log: Vec<ControllerDecision>) -> Result<Self> {
         let kind = schedule.controller;
-        let plant = PlantTask::new(schedule, kind, false);
+        let plant = PlantTask::new(schedule, kind, true);
         let rt = &schedule.realtime;
         let slot = CommandSlot::new(rt.ratio(), rt.command_timeout_cycles as u64, schedule.controller_params.failsafe.recover_cycles as u64, plant.passive_current_a());
         let bus = match schedule.run.transport {
@@ -362,21 +374,23 @@ impl<'a> Replayer<'a> {
         }
     }
 
-    fn finish(self, dir: &Path) -> ReplaySummary {
+    fn finish(self, dir: &Path) -> (ReplaySummary, Trace) {
         let mut first_difference = self.first_difference;
         if first_difference.is_none() && self.next < self.log.len() {
             let d = self.log[self.next];
             first_difference = Some(format!("controller task cycle {}: it processed frame {}, which the replay never delivered to it", d.task_cycle, d.frame_cycle));
         }
-        ReplaySummary {
+        let outcome = self.plant.finish();
+        let summary = ReplaySummary {
             run: dir.display().to_string(),
             cycles: self.cycles,
             activations: self.next as u64,
             failsafe_cycles: self.controller_failsafe_cycles,
             plant_failsafe_cycles: self.plant_failsafe_cycles,
             deadline_misses: self.misses,
-            ride: self.plant.finish().ride,
+            ride: outcome.ride,
             first_difference,
-        }
+        };
+        (summary, outcome.trace.expect("the replay keeps a trace"))
     }
 }

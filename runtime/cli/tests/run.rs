@@ -51,6 +51,9 @@ fn replays_bit_for_bit(dir: &Path) {
     assert!(o.status.success() && text.contains("equals the run bit for bit"), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
     let r: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("replay/summary.json")).unwrap()).unwrap();
     assert_eq!(r["ride"], summary(dir)["ride"]);
+    // The picture of what the clock decided, a PNG.
+    let png = std::fs::read(dir.join("replay/timeline.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "timeline.png: {} bytes", png.len());
 }
 
 /// The decisions a run's nodes wrote.
@@ -544,4 +547,40 @@ fn a_schedules_run_table_holds_unless_a_flag_names_its_key() {
     assert_eq!((s["mode"].as_str(), s["cycles"].as_u64()), (Some("lockstep"), Some(200)));
     let s = go(&["--mode", "realtime", "--set", "realtime.floor_s=0"], "run_table_mode");
     assert_eq!((s["mode"].as_str(), s["cycles"].as_u64()), (Some("realtime"), Some(500)));
+}
+
+/// The digests of a short lockstep run that every machine must give: the
+/// ride figures' JSON and the recorded state, sensor and command messages
+/// (the topics with wall-clock figures, `/timing` and `/plant/take_up`, left out).
+/// They hold for x86_64-unknown-linux-gnu release builds of this Cargo.lock
+/// on glibc's libm; a change to the physics, the controller, the weights or
+/// the encoding changes them on purpose: then update both here and say why.
+const GOLDEN_RIDE: &str = "19d9546c806569c7";
+const GOLDEN_MESSAGES: &str = "c96443c3bc7dc818";
+
+#[test]
+fn a_short_lockstep_run_gives_the_golden_digests() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = scratch("golden");
+    run(&schedules().join("ride_grade_b_80kmh.toml"), "lockstep", "2", &out);
+    let script = r#"
+import hashlib, json, sys
+from mcap.reader import make_reader
+d = sys.argv[1]
+ride = json.dumps(json.load(open(d + "/summary.json"))["ride"], sort_keys=True)
+rows = []
+with open(d + "/run.mcap", "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(topics=["/plant/state", "/plant/sensors", "/controller/command"]):
+        rows.append((message.log_time, channel.topic, message.data))
+rows.sort()
+h = hashlib.sha256()
+for t, topic, data in rows:
+    h.update(topic.encode()); h.update(t.to_bytes(8, "little")); h.update(len(data).to_bytes(4, "little")); h.update(data)
+print(hashlib.sha256(ride.encode()).hexdigest()[:16], h.hexdigest()[:16], len(rows))
+"#;
+    let o = Command::new("python3").arg("-c").arg(script).arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let got: Vec<&str> = text.split_whitespace().collect();
+    assert_eq!(got, [GOLDEN_RIDE, GOLDEN_MESSAGES, "6000"], "digests of ride and messages, and the message count");
 }
