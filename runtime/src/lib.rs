@@ -20,6 +20,7 @@ pub mod alloc_count;
 pub mod closed_loop;
 pub mod decisions;
 pub mod error;
+pub mod names;
 pub mod node;
 pub mod replay;
 pub mod ride;

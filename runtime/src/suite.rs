@@ -230,7 +230,7 @@ impl Suite {
     pub fn load(path: &Path) -> Result<Suite, ParamError> {
         let text = read_file(path)?;
         let table: toml::Table = parse_toml(path, &text)?;
-        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let stem = crate::names::from_text(&path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
         if !table.contains_key("case") {
             let resolved = Schedule::load(path)?;
             let case = Case {
@@ -255,9 +255,7 @@ impl Suite {
         let mut cases: Vec<Case> = Vec::new();
         for (k, rc) in raw.case.iter().enumerate() {
             let cc = c.table(&format!("case[{k}]"));
-            if rc.name.is_empty() || !rc.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-') {
-                return Err(cc.error("name", "must be letters, digits, `_` or `-` (it names the case's folder)"));
-            }
+            crate::names::check(&rc.name).map_err(|why| cc.error("name", why))?;
             if cases.iter().any(|o| o.name == rc.name) {
                 return Err(cc.error("name", format!("`{}` names two cases", rc.name)));
             }
@@ -285,6 +283,7 @@ impl Suite {
                 expectations.extend(own.iter().cloned());
                 let sweep = values.iter().map(|(k, v)| (k.clone(), name_part(v))).collect();
                 let name = format!("{}{suffix}", rc.name);
+                crate::names::check(&name).map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;
                 if cases.iter().any(|o| o.name == name) {
                     return Err(cc.error("sweep", format!("gives two cases named `{name}`: a value is repeated")));
                 }
@@ -293,6 +292,9 @@ impl Suite {
                 }
                 cases.push(Case { name, schedule: schedule.clone(), overrides, mode, run: run.clone(), expectations, resolved, base: rc.name.clone(), sweep });
             }
+        }
+        if let Some(n) = &raw.name {
+            crate::names::check(n).map_err(|why| c.error("name", why))?;
         }
         Ok(Suite { name: raw.name.unwrap_or(stem), path: path.to_path_buf(), cases })
     }

@@ -23,6 +23,7 @@ pub fn write(dir: &Path, outcomes: &[Outcome], groups: &[Group]) -> Result<()> {
     std::fs::create_dir_all(dir.join("data")).with_context(|| format!("{}: cannot create", dir.display()))?;
     let mut rows = String::new();
     for o in outcomes {
+        // Both names follow skyloop_runtime::names: the id is safe in a file name, a URL and an attribute.
         let id = format!("{}__{}", o.suite, o.name);
         let images = if !o.sweep.is_empty() { Ok(Vec::new()) } else { draw_case(dir, &id, o) };
         let images = images.unwrap_or_else(|e| {

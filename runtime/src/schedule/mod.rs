@@ -283,6 +283,13 @@ impl RawSchedule {
 
     fn check(&self, path: &Path, text: &str) -> Result<Schedule, ParamError> {
         let c = Checker::with_text(path, text);
+        let name = match &self.name {
+            Some(n) => {
+                crate::names::check(n).map_err(|why| c.error("name", why))?;
+                n.clone()
+            }
+            None => crate::names::from_text(&path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+        };
         let duration_s = c.within("duration_s", self.duration_s, limits::DURATION_MIN_S, limits::DURATION_MAX_S)?;
         let vehicle = VehicleParams::load(&self.vehicle.params)?;
         let mr_damper = MrParams::load(&self.vehicle.mr_damper)?;
@@ -299,7 +306,7 @@ impl RawSchedule {
         };
         Ok(Schedule {
             path: path.to_path_buf(),
-            name: self.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+            name,
             duration_s: run_duration_s,
             seed: self.seed,
             vehicle,

@@ -217,7 +217,16 @@ pub fn read_manifest(out: &Path) -> Result<Vec<Listed>> {
     let path = out.join(MANIFEST);
     let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read (is {} the --out of a skyloop test run?)", path.display(), out.display()))?;
     let v: Value = serde_json::from_str(&text).with_context(|| format!("{}: not a manifest", path.display()))?;
-    serde_json::from_value(v["cases"].clone()).with_context(|| format!("{}: key `cases`: not a list of cases", path.display()))
+    let listed: Vec<Listed> = serde_json::from_value(v["cases"].clone()).with_context(|| format!("{}: key `cases`: not a list of cases", path.display()))?;
+    // Its names become paths under `out`: the rule for names holds here too.
+    for (k, l) in listed.iter().enumerate() {
+        for (key, name) in [("suite", &l.suite), ("name", &l.name)] {
+            if let Err(why) = skyloop_runtime::names::check(name) {
+                anyhow::bail!("{}: key `cases[{k}].{key}`: {why}", path.display());
+            }
+        }
+    }
+    Ok(listed)
 }
 
 /// A case's outcome read back from its folder under `out`; a folder without

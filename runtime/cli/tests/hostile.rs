@@ -1,0 +1,102 @@
+//! Hostile names: a schedule, suite or manifest whose names would escape the
+//! output folder or inject markup into the report is refused before anything
+//! is written, naming the file, the line and the key; a planted victim folder
+//! is left untouched.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn skyloop(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skyloop")).args(args).output().expect("skyloop runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("skyloop-hostile-{}", std::process::id())).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The shipped ride with its name replaced, written into `dir`.
+fn schedule_named(dir: &Path, name: &str) -> PathBuf {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let text = std::fs::read_to_string(shipped.join("ride_grade_b_80kmh.toml")).unwrap().replace("\"../", &format!("\"{}/../", shipped.display()));
+    let text = text.replacen("name = \"ride_grade_b_80kmh\"", &format!("name = {}", toml_string(name)), 1);
+    assert!(text.contains(&toml_string(name)), "the fixture names its schedule");
+    let path = dir.join("hostile.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+/// A folder with a file in it, to see that nothing touches it.
+fn victim(root: &Path) -> PathBuf {
+    let v = root.join("victim");
+    std::fs::create_dir_all(&v).unwrap();
+    std::fs::write(v.join("precious.txt"), "keep me").unwrap();
+    v
+}
+
+fn untouched(v: &Path) {
+    let names: Vec<_> = std::fs::read_dir(v).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("precious.txt")], "{} was touched", v.display());
+    assert_eq!(std::fs::read_to_string(v.join("precious.txt")).unwrap(), "keep me");
+}
+
+#[test]
+fn names_that_would_escape_the_output_folder_are_refused_and_touch_nothing() {
+    let root = scratch("escape");
+    let v = victim(&root);
+    let deep = root.join("a/b/c");
+    std::fs::create_dir_all(&deep).unwrap();
+    let out = deep.join("out");
+    for name in [v.display().to_string(), "../../../victim".to_string(), "..".to_string(), "s\"><img src=x onerror=alert(1)>".to_string()] {
+        let schedule = schedule_named(&deep, &name);
+        for args in [
+            vec!["test", schedule.to_str().unwrap(), "--out", out.to_str().unwrap(), "--report", deep.join("report").to_str().unwrap()],
+            vec!["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--duration-s", "0.1"],
+            vec!["simulate", schedule.to_str().unwrap()],
+        ] {
+            let o = Command::new(env!("CARGO_BIN_EXE_skyloop")).args(&args).current_dir(&deep).output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{args:?} with name {name:?}: {err}");
+            assert!(err.contains("hostile.toml") && err.contains("key `name`"), "{name:?}: {err}");
+            assert_eq!(err.lines().count(), 1, "one line: {err}");
+        }
+        untouched(&v);
+    }
+    assert!(!out.exists() && !deep.join("report").exists() && !deep.join("out/run").exists(), "nothing was written");
+}
+
+#[test]
+fn a_suite_name_with_markup_is_refused_and_a_manifest_cannot_lead_report_outside() {
+    let root = scratch("suite");
+    let v = victim(&root);
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let suite = root.join("suite.toml");
+    std::fs::write(
+        &suite,
+        format!(
+            "name = \"s\\\"><img src=x onerror=alert(1)>\"\n[[case]]\nname = \"ok\"\nschedule = \"{}\"\nmode = \"simulate\"\nduration_s = 0.1\n",
+            shipped.join("ride_grade_b_80kmh.toml").display()
+        ),
+    )
+    .unwrap();
+    let o = skyloop(&["test", suite.to_str().unwrap(), "--out", root.join("out").to_str().unwrap(), "--report", root.join("report").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("suite.toml:1") && err.contains("key `name`"), "{err}");
+    assert!(!root.join("report").exists());
+    // A manifest whose suite climbs out of its folder.
+    let out = root.join("a/b/out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("manifest.json"), r#"{"cases": [{"index": 0, "suite": "../../../victim", "name": "x", "mode": "simulate"}]}"#).unwrap();
+    let o = skyloop(&["report", out.to_str().unwrap(), "--report", root.join("report2").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("manifest.json") && err.contains("cases[0].suite"), "{err}");
+    untouched(&v);
+}
