@@ -53,11 +53,39 @@ const MAX_ECHO_CHARS: usize = 80;
 /// Reads a parameter file as text.
 pub fn read_file(path: &Path) -> Result<String, ParamError> {
     let whole = |problem: String| ParamError { file: path.to_path_buf(), line: None, key: String::new(), problem };
-    let meta = std::fs::metadata(path).map_err(|e| whole(format!("cannot read: {e}")))?;
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(whole(format!("is {} bytes, more than the {MAX_FILE_BYTES} a parameter file may have", meta.len())));
+    read_bounded(path, MAX_FILE_BYTES, "a parameter file").map_err(whole)
+}
+
+/// Reads a regular file of at most `limit` bytes as text, counting the bytes
+/// actually read (a device says its length is 0, and `/dev/zero` never ends);
+/// a device, FIFO or folder is refused before it is opened for reading, so
+/// nothing blocks. `what` names the kind of file in the error.
+pub fn read_bounded(path: &Path, limit: u64, what: &str) -> Result<String, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
+    if !meta.is_file() {
+        return Err(format!("is not a regular file ({}); {what} must be one", kind_of(&meta)));
     }
-    std::fs::read_to_string(path).map_err(|e| whole(format!("cannot read: {e}")))
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut bytes = Vec::new();
+    file.take(limit + 1).read_to_end(&mut bytes).map_err(|e| format!("cannot read: {e}"))?;
+    if bytes.len() as u64 > limit {
+        return Err(format!("is more than the {limit} bytes {what} may have"));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text (byte {})", e.utf8_error().valid_up_to()))
+}
+
+fn kind_of(meta: &std::fs::Metadata) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    let t = meta.file_type();
+    match () {
+        _ if t.is_dir() => "a folder",
+        _ if t.is_fifo() => "a FIFO",
+        _ if t.is_char_device() => "a character device",
+        _ if t.is_block_device() => "a block device",
+        _ if t.is_socket() => "a socket",
+        _ => "not a file",
+    }
 }
 
 /// Parses TOML text that came from `path` (used for errors only). The error is

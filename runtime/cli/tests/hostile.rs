@@ -100,3 +100,75 @@ fn a_suite_name_with_markup_is_refused_and_a_manifest_cannot_lead_report_outside
     assert!(err.contains("manifest.json") && err.contains("cases[0].suite"), "{err}");
     untouched(&v);
 }
+
+#[test]
+fn tampered_or_unreadable_verdicts_fail_their_case() {
+    let root = scratch("tampered");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let suite = root.join("suite.toml");
+    std::fs::write(
+        &suite,
+        format!(
+            "name = \"t\"\n[[case]]\nname = \"c\"\nschedule = \"{}\"\nmode = \"simulate\"\nduration_s = 0.2\n[[case.expect]]\nmetric = \"cycles\"\nmin = 200\n",
+            shipped.join("ride_grade_b_80kmh.toml").display()
+        ),
+    )
+    .unwrap();
+    let out = root.join("out");
+    let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let record = out.join("t/c/verdicts.json");
+    let good = std::fs::read_to_string(&record).unwrap();
+    let o = skyloop(&["report", out.to_str().unwrap()]);
+    assert!(o.status.success(), "the untouched record passes: {}", String::from_utf8_lossy(&o.stdout));
+    let v: serde_json::Value = serde_json::from_str(&good).unwrap();
+    let with = |key: &str, value: serde_json::Value| {
+        let mut t = v.clone();
+        t[key] = value;
+        t.to_string()
+    };
+    let mut measured_text = v.clone();
+    measured_text["verdicts"][0]["measured"] = serde_json::json!("200");
+    let tampered = [
+        ("measured as a string", measured_text.to_string()),
+        ("verdicts as a string", with("verdicts", serde_json::json!("none"))),
+        ("the file a list", "[1, 2]".to_string()),
+        ("error a number", with("error", serde_json::json!(5))),
+        ("wall_s negative", with("wall_s", serde_json::json!(-1))),
+        ("wall_s huge", with("wall_s", serde_json::json!(1e300))),
+        ("another case's record", with("case", serde_json::json!("other"))),
+        ("not JSON", "{".to_string()),
+    ];
+    for (what, text) in tampered {
+        std::fs::write(&record, text).unwrap();
+        let o = skyloop(&["report", out.to_str().unwrap()]);
+        let said = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert_eq!(o.status.code(), Some(1), "{what}: {said}");
+        assert!(said.contains("verdicts.json"), "{what}: the file is named: {said}");
+    }
+    // A device or a FIFO in its place: refused at once, never read without end.
+    std::fs::remove_file(&record).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &record).unwrap();
+    let started = std::time::Instant::now();
+    let o = skyloop(&["report", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("not a regular file"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(started.elapsed() < std::time::Duration::from_secs(5));
+}
+
+#[test]
+fn a_device_or_fifo_as_schedule_is_one_line_and_exit_2() {
+    let root = scratch("devices");
+    let fifo = root.join("fifo.toml");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    for path in [Path::new("/dev/zero"), fifo.as_path()] {
+        for args in [vec!["test", path.to_str().unwrap(), "--list"], vec!["simulate", path.to_str().unwrap()]] {
+            let started = std::time::Instant::now();
+            let o = skyloop(&args);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+            assert!(err.contains("is not a regular file") && err.lines().count() == 1, "{args:?}: {err}");
+            assert!(started.elapsed() < std::time::Duration::from_secs(1), "{args:?} took {:?}", started.elapsed());
+        }
+    }
+}

@@ -215,7 +215,8 @@ fn write_manifest(out: &Path, listed: &[Listed]) -> Result<()> {
 /// Reads a run's list back.
 pub fn read_manifest(out: &Path) -> Result<Vec<Listed>> {
     let path = out.join(MANIFEST);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read (is {} the --out of a skyloop test run?)", path.display(), out.display()))?;
+    let text = skyloop_core::params::read_bounded(&path, MAX_RESULT_BYTES, "a manifest")
+        .map_err(|e| anyhow::anyhow!("{}: {e} (is {} the --out of a skyloop test run?)", path.display(), out.display()))?;
     let v: Value = serde_json::from_str(&text).with_context(|| format!("{}: not a manifest", path.display()))?;
     let listed: Vec<Listed> = serde_json::from_value(v["cases"].clone()).with_context(|| format!("{}: key `cases`: not a list of cases", path.display()))?;
     // Its names become paths under `out`: the rule for names holds here too.
@@ -248,17 +249,71 @@ pub fn outcome_from_folder(out: &Path, l: &Listed) -> Outcome {
         base: l.name.clone(),
         sweep: Vec::new(),
     };
-    let Some(v) = read(&folder.join("verdicts.json")) else {
+    let path = folder.join("verdicts.json");
+    if !path.exists() {
         o.error = Some(format!("case {} ({}/{}) left no verdicts in {}: it did not run, or crashed", l.index, l.suite, l.name, folder.display()));
         return o;
+    }
+    // A record that does not read back whole fails its case: never zero expectations, never a pass.
+    let record = match CaseRecord::read(&path) {
+        Ok(r) if r.suite != l.suite || r.case != l.name => Err(format!("is the record of {}/{}, not of {}/{}", r.suite, r.case, l.suite, l.name)),
+        other => other,
     };
-    o.error = v["error"].as_str().map(str::to_string);
-    o.verdicts = serde_json::from_value(v["verdicts"].clone()).unwrap_or_default();
-    o.wall_s = v["wall_s"].as_f64().unwrap_or(0.0);
-    o.base = v["base"].as_str().unwrap_or(&l.name).to_string();
-    o.sweep = serde_json::from_value(v["sweep"].clone()).unwrap_or_default();
-    o.baseline = v.get("baseline").filter(|b| !b.is_null()).cloned();
+    match record {
+        Ok(r) => {
+            o.error = r.error;
+            o.verdicts = r.verdicts;
+            o.wall_s = r.wall_s;
+            o.base = r.base;
+            o.sweep = r.sweep;
+            o.baseline = r.baseline.filter(|b| !b.is_null());
+        }
+        Err(why) => o.error = Some(format!("{}: {why}", path.display())),
+    }
     o
+}
+
+/// The most a result file (`verdicts.json`, `summary.json`, a manifest, a
+/// baseline) may hold: a few kB each, a manifest some MB at 10 000 cases.
+const MAX_RESULT_BYTES: u64 = 64 << 20;
+
+/// `verdicts.json`: what became of one case, written once and read back as
+/// the same type.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseRecord {
+    /// Its index in the run's list.
+    pub index: usize,
+    /// Its suite.
+    pub suite: String,
+    /// Its name.
+    pub case: String,
+    /// How it ran.
+    pub mode: CaseMode,
+    /// The `[[case]]` it came from.
+    pub base: String,
+    /// Its swept keys and values.
+    pub sweep: Vec<(String, String)>,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// Why the run itself failed.
+    pub error: Option<String>,
+    /// Its expectations judged.
+    pub verdicts: Vec<Verdict>,
+    /// The baseline summary it was compared with.
+    pub baseline: Option<Value>,
+}
+
+impl CaseRecord {
+    /// Reads `path`; the reason, naming the field, when it is not a whole record.
+    pub fn read(path: &Path) -> std::result::Result<CaseRecord, String> {
+        let text = skyloop_core::params::read_bounded(path, MAX_RESULT_BYTES, "a case record")?;
+        let r: CaseRecord = serde_json::from_str(&text).map_err(|e| format!("not a case record: {e}"))?;
+        if !(r.wall_s.is_finite() && (0.0..=1e7).contains(&r.wall_s)) {
+            return Err(format!("field `wall_s`: {} is not a wall time in seconds", r.wall_s));
+        }
+        Ok(r)
+    }
 }
 
 fn run_cases(cases: &[(usize, String, Case)], args: &TestArgs) -> Result<Vec<Outcome>> {
@@ -312,13 +367,23 @@ fn run_case(index: usize, suite: &str, case: &Case, args: &TestArgs) -> Outcome 
     let baseline = args.baseline.as_ref().and_then(|d| read(&d.join(suite).join(format!("{}.json", case.name))));
     let verdicts = summary.as_ref().map(|s| judge(&case.expectations, s, baseline.as_ref())).unwrap_or_default();
     let wall_s = started.elapsed().as_secs_f64();
-    let _ = write_json(
-        &folder.join("verdicts.json"),
-        &serde_json::json!({
-            "index": index, "suite": suite, "case": case.name, "mode": case.mode, "base": case.base, "sweep": case.sweep,
-            "wall_s": wall_s, "error": error, "verdicts": verdicts, "baseline": baseline,
-        }),
-    );
+    let record = CaseRecord {
+        index,
+        suite: suite.into(),
+        case: case.name.clone(),
+        mode: case.mode,
+        base: case.base.clone(),
+        sweep: case.sweep.clone(),
+        wall_s,
+        error: error.clone(),
+        verdicts: verdicts.clone(),
+        baseline: baseline.clone(),
+    };
+    // A record that cannot be written is a case that cannot be judged later: it fails.
+    let error = match write_json(&folder.join("verdicts.json"), &record) {
+        Ok(()) => error,
+        Err(e) => Some(error.map_or_else(|| format!("{e:#}"), |first| format!("{first}; {e:#}"))),
+    };
     Outcome {
         suite: suite.into(),
         name: case.name.clone(),
@@ -364,7 +429,7 @@ fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
 }
 
 fn read(path: &Path) -> Option<Value> {
-    std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str(&t).ok())
+    skyloop_core::params::read_bounded(path, MAX_RESULT_BYTES, "a result").ok().and_then(|t| serde_json::from_str(&t).ok())
 }
 
 fn save_baseline(dir: &Path, outcomes: &[Outcome]) -> Result<()> {
