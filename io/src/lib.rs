@@ -7,6 +7,7 @@
 //! - [`topics`]: the recorded message of each MCAP topic, with its JSON Schema
 //!   generated from the type; [`proto`]: their protobuf twins, the default
 //!   encoding of recordings.
+//! - [`mcap_read`]: reading a damaged or hostile recording without aborting.
 //! - [`record`]: the MCAP recorder, a non-real-time thread fed by a bounded
 //!   lock-free queue.
 //!
@@ -14,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod can;
+pub mod mcap_read;
 pub mod messages;
 pub mod proto;
 pub mod record;

@@ -165,9 +165,15 @@ fn num(v: &Value, k: &str) -> f64 {
 fn read_mcap(path: &Path) -> Result<Recorded> {
     let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let mut r = Recorded::default();
-    for m in mcap::MessageStream::new(&bytes)? {
-        let m = m?;
-        let Some(v) = skyloop_io::proto::to_json(&m.channel.topic, &m.channel.message_encoding, &m.data, m.log_time) else { continue };
+    // A damaged recording gives the plots what stands before its first bad record.
+    skyloop_io::mcap_read::for_each_message(&bytes, |m| r.take(m)).map_err(|why| anyhow::anyhow!("{}: {why}", path.display()))?;
+    Ok(r)
+}
+
+impl Recorded {
+    fn take(&mut self, m: &mcap::Message<'_>) {
+        let r = self;
+        let Some(v) = skyloop_io::proto::to_json(&m.channel.topic, &m.channel.message_encoding, &m.data, m.log_time) else { return };
         match m.channel.topic.as_str() {
             "/timing" => {
                 let t = num(&v, "time_s");
@@ -201,7 +207,6 @@ fn read_mcap(path: &Path) -> Result<Recorded> {
             _ => {}
         }
     }
-    Ok(r)
 }
 
 fn against_time(label: &str, t: &[f64], y: &[f64], every: usize) -> Series {

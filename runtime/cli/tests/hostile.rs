@@ -172,3 +172,97 @@ fn a_device_or_fifo_as_schedule_is_one_line_and_exit_2() {
         }
     }
 }
+
+/// splitmix64: a fixed-seed stream of numbers for the mutated recordings.
+struct Mix(u64);
+
+impl Mix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// A recording damaged one of the ways disks, copies and people damage files.
+fn mutate(good: &[u8], mix: &mut Mix) -> Vec<u8> {
+    let mut b = good.to_vec();
+    match mix.below(4) {
+        0 => {
+            for _ in 0..1 + mix.below(8) {
+                let at = mix.below(b.len());
+                b[at] ^= 1 << mix.below(8);
+            }
+        }
+        1 => b.truncate(mix.below(b.len())),
+        2 => {
+            // A length field gone wild: eight bytes of all ones somewhere.
+            let at = mix.below(b.len().saturating_sub(8));
+            b[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
+        }
+        _ => {
+            let at = mix.below(b.len().saturating_sub(8));
+            b[at..at + 8].copy_from_slice(&(mix.next() >> mix.below(64)).to_le_bytes());
+        }
+    }
+    b
+}
+
+#[test]
+fn damaged_recordings_never_abort_mcap_recover_or_report() {
+    let root = scratch("mcap");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let suite = root.join("suite.toml");
+    std::fs::write(
+        &suite,
+        format!("name = \"m\"\n[[case]]\nname = \"c\"\nschedule = \"{}\"\nmode = \"lockstep\"\nduration_s = 0.5\n", shipped.join("ride_grade_b_80kmh.toml").display()),
+    )
+    .unwrap();
+    let out = root.join("out");
+    let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let recording = out.join("m/c/run.mcap");
+    let good = std::fs::read(&recording).unwrap();
+    let mut mix = Mix(20261216);
+    let mutant = root.join("mutant.mcap");
+    let recovered = root.join("recovered.mcap");
+    let mut outcomes = std::collections::BTreeMap::new();
+    for k in 0..300 {
+        let bad = mutate(&good, &mut mix);
+        std::fs::write(&mutant, &bad).unwrap();
+        let o = skyloop(&["mcap-recover", mutant.to_str().unwrap(), "--out", recovered.to_str().unwrap()]);
+        let code = o.status.code();
+        assert!(matches!(code, Some(0) | Some(2)), "mutant {k}: mcap-recover ended {:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
+        *outcomes.entry(code).or_insert(0) += 1;
+        if k % 10 == 0 {
+            // The same file as a case's recording: the report loses that case's plots at most.
+            std::fs::write(&recording, &bad).unwrap();
+            let report = root.join("report");
+            let o = skyloop(&["report", out.to_str().unwrap(), "--report", report.to_str().unwrap()]);
+            assert!(matches!(o.status.code(), Some(0) | Some(1)), "mutant {k}: report ended {:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
+            assert!(report.join("index.html").exists(), "mutant {k}: no index");
+        }
+    }
+    eprintln!("300 damaged recordings: mcap-recover exit codes {outcomes:?}");
+    // The smallest hostile file: a header record claiming 2^64-1 bytes.
+    let mut tiny = b"\x89MCAP0\r\n\x01".to_vec();
+    tiny.extend_from_slice(&u64::MAX.to_le_bytes());
+    tiny.resize(134, 0);
+    for (what, bytes) in [("2^64-1 length", tiny), ("empty", Vec::new()), ("not MCAP", b"hello, world".to_vec())] {
+        std::fs::write(&mutant, &bytes).unwrap();
+        let o = skyloop(&["mcap-recover", mutant.to_str().unwrap(), "--out", recovered.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains("mutant.mcap") && err.lines().count() == 1, "{what}: {err}");
+    }
+    // --out naming the damaged file itself, by another spelling: refused, the file intact.
+    std::fs::write(&mutant, &good).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_skyloop")).args(["mcap-recover", "mutant.mcap", "--out", "./mutant.mcap"]).current_dir(&root).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&mutant).unwrap(), good, "the original was left as it was");
+}
