@@ -374,7 +374,8 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
                 if !e.success {
                     eprintln!("\nrun: the controller process (pid {}) ended: {}", e.pid, e.status);
                 }
-                if lockstep && lockstep_abort.is_none() {
+                // One the supervisor stopped (a signal) ended as asked.
+                if lockstep && lockstep_abort.is_none() && !stop_sent {
                     lockstep_abort = Some(format!("the controller process (pid {}) ended during the run: {}", e.pid, e.status));
                     stop_sent = true;
                     stop(&ports);

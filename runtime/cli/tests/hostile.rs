@@ -266,3 +266,45 @@ fn damaged_recordings_never_abort_mcap_recover_or_report() {
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read(&mutant).unwrap(), good, "the original was left as it was");
 }
+
+#[test]
+fn an_interrupted_suite_fails_what_it_did_not_finish_reports_it_and_exits_3() {
+    let root = scratch("interrupted");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let mut text = String::from("name = \"i\"\n");
+    for k in 0..4 {
+        // Each case is slowed to about 2 s of wall time: 5 ms more controller work in 400 periods.
+        text += &format!(
+            "[[case]]\nname = \"slow{k}\"\nschedule = \"{}\"\nmode = \"lockstep\"\nduration_s = 1.0\nset = {{ inject = [{{ task = \"controller\", kind = \"delay\", extra_us = 5000, from_cycle = 0, to_cycle = 399 }}] }}\n",
+            shipped.join("ride_grade_b_80kmh.toml").display()
+        );
+    }
+    let suite = root.join("suite.toml");
+    std::fs::write(&suite, text).unwrap();
+    let (out, junit, report) = (root.join("out"), root.join("junit.xml"), root.join("report"));
+    let child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args(["test", suite.to_str().unwrap(), "--jobs", "1", "--out", out.to_str().unwrap(), "--junit", junit.to_str().unwrap(), "--report", report.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once the first case's plant runs, a Ctrl-C.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !out.join("i/slow0/plant.decisions").exists() && std::time::Instant::now() < until {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(3), "{said}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(said.contains("verdicts: 0 passed, 4 failed") && said.contains("interrupted"), "{said}");
+    // JUnit and the report are written for what ran, the interrupted cases failed in them.
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert_eq!(xml.matches("interrupted").count() >= 4, true, "{xml}");
+    assert!(report.join("index.html").exists());
+    for k in 0..4 {
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join(format!("i/slow{k}/verdicts.json"))).unwrap()).unwrap();
+        assert!(r["error"].as_str().unwrap().starts_with("interrupted"), "slow{k}: {r}");
+    }
+}

@@ -5,7 +5,8 @@
 //! one at a time, as they share the bus); realtime cases
 //! run after them, one at a time with nothing else running, since they measure
 //! the machine. Exit status: 0 when every expectation holds, 1 when any fails
-//! or a case's run fails, 2 for bad input (found before anything runs).
+//! or a case's run fails, 2 for bad input (found before anything runs), 3 when
+//! a signal interrupted the suite (what ran is still judged and reported).
 //!
 //! For a cluster: `--list` prints every case with its index, `--index N` (or
 //! `--index env`, from `SLURM_ARRAY_TASK_ID` or `JOB_COMPLETION_INDEX`) runs
@@ -164,13 +165,21 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
     let listed: Vec<Listed> = all.iter().filter(|(_, s, c)| !skipped(s, c)).map(|(i, s, c)| Listed { index: *i, suite: s.clone(), name: c.name.clone(), mode: c.mode }).collect();
     write_manifest(&args.out, &listed)?;
+    // Ctrl-C or SIGTERM: no case starts after it, the running ones stop through
+    // their run control, and what ran is still judged, reported and written.
+    skyloop_runtime::rt::handle_stop_signals();
     let started = Instant::now();
     let outcomes = run_cases(&cases, args)?;
     finish(&outcomes, args.junit.as_deref(), args.report.as_deref(), started.elapsed())?;
     if let Some(dir) = &args.save_baseline {
         save_baseline(dir, &outcomes)?;
     }
-    Ok(verdict_line(&outcomes))
+    let code = verdict_line(&outcomes);
+    if skyloop_runtime::rt::stop_requested() {
+        println!("interrupted: a signal stopped the suite; the cases it did not finish failed as interrupted");
+        return Ok(ExitCode::from(3));
+    }
+    Ok(code)
 }
 
 /// Prints the table and statistics, writes JUnit and the report: the same for
@@ -359,11 +368,19 @@ fn run_case(index: usize, suite: &str, case: &Case, args: &TestArgs) -> Outcome 
     let folder = args.out.join(suite).join(&case.name);
     let started = Instant::now();
     let _ = std::fs::remove_dir_all(&folder);
-    let (summary, error, trace) = match std::fs::create_dir_all(&folder).map_err(anyhow::Error::from).and_then(|_| execute(case, &folder)) {
+    let ran = if skyloop_runtime::rt::stop_requested() {
+        Err(anyhow::anyhow!("interrupted: a signal stopped the suite before this case ran"))
+    } else {
+        std::fs::create_dir_all(&folder).map_err(anyhow::Error::from).and_then(|_| execute(case, &folder))
+    };
+    let (summary, error, trace) = match ran {
+        // A run a signal cut short is judged, and fails as interrupted.
+        Ok((s, t)) if s["interrupted"] == true => (Some(s), Some("interrupted: a signal stopped the run before its end".to_string()), t),
         Ok((s, t)) => (Some(s), None, t),
         // A failed run may still have left its summary.
         Err(e) => (read(&folder.join("summary.json")), Some(format!("{e:#}")), None),
     };
+    let _ = std::fs::create_dir_all(&folder);
     let baseline = args.baseline.as_ref().and_then(|d| read(&d.join(suite).join(format!("{}.json", case.name))));
     let verdicts = summary.as_ref().map(|s| judge(&case.expectations, s, baseline.as_ref())).unwrap_or_default();
     let wall_s = started.elapsed().as_secs_f64();
