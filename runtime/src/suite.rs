@@ -223,6 +223,13 @@ impl Suite {
                 suites.push(Suite::load(p)?);
             }
         }
+        // Each suite's cases go to a folder of its name: two of one name would share it.
+        for (k, s) in suites.iter().enumerate() {
+            if let Some(first) = suites[..k].iter().find(|o| o.name == s.name) {
+                let why = if first.path == s.path { "is given twice".to_string() } else { format!("has the name `{}` of {} too", s.name, first.path.display()) };
+                return Err(ParamError { file: s.path.clone(), line: None, key: "name".into(), problem: format!("the suite {why}; each suite needs a name of its own") });
+            }
+        }
         Ok(suites)
     }
 
@@ -281,6 +288,10 @@ impl Suite {
                 let resolved = Schedule::resolve(&schedule, &overrides, Some(run.clone()))?.schedule;
                 let mut expectations = resolved.expectations.clone();
                 expectations.extend(own.iter().cloned());
+                let (simulate, realtime, can) = (mode == CaseMode::Simulate, mode == CaseMode::Realtime, run.transport == Transport::Can);
+                if let Some(why) = expectations.iter().find_map(|e| crate::schedule::expect::unavailable(e, simulate, realtime, can)) {
+                    return Err(cc.error("expect", format!("case `{}` cannot give {why}", rc.name)));
+                }
                 let sweep = values.iter().map(|(k, v)| (k.clone(), name_part(v))).collect();
                 let name = format!("{}{suffix}", rc.name);
                 crate::names::check(&name).map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;

@@ -32,15 +32,15 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
                     Some(e) => format!("the run failed: {e}"),
                     None => format!("{} of {} expectations failed: {}", failed.len(), o.verdicts.len(), failed.first().cloned().unwrap_or_default()),
                 };
-                st.set_message(message);
-                st.set_description(failed.join("\n"));
+                st.set_message(xml_text(&message));
+                st.set_description(xml_text(&failed.join("\n")));
                 st
             };
             let mut tc = TestCase::new(o.name.as_str(), status);
             tc.set_classname(format!("{suite}.{}", o.mode.name()));
             tc.set_time(Duration::from_secs_f64(o.wall_s));
             let lines: Vec<String> = o.verdicts.iter().map(|v| format!("{} {} = {} ({})", if v.pass { "ok" } else { "FAIL" }, v.metric, shown(v.measured), v.bound)).collect();
-            tc.set_system_out(format!("case index: {}\nrun folder: {}\n{}", o.index, o.folder.display(), lines.join("\n")));
+            tc.set_system_out(xml_text(&format!("case index: {}\nrun folder: {}\n{}", o.index, o.folder.display(), lines.join("\n"))));
             ts.add_test_case(tc);
         }
         report.add_test_suite(ts);
@@ -50,4 +50,19 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     }
     std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// `s` without the characters XML 1.0 forbids (most control characters, the
+/// surrogates, U+FFFE and U+FFFF), which no escape can carry and which make
+/// readers such as `xml.etree` and junitparser refuse the whole file.
+fn xml_text(s: &str) -> String {
+    s.chars().filter(|&c| matches!(c, '\t' | '\n' | '\r' | '\u{20}'..='\u{D7FF}' | '\u{E000}'..='\u{FFFD}' | '\u{10000}'..='\u{10FFFF}')).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn characters_xml_forbids_are_dropped() {
+        assert_eq!(super::xml_text("a\u{FFFF}b\u{FFFE}c\u{1}d\te\u{10000}"), "abcd\te\u{10000}");
+    }
 }

@@ -308,3 +308,31 @@ fn an_interrupted_suite_fails_what_it_did_not_finish_reports_it_and_exits_3() {
         assert!(r["error"].as_str().unwrap().starts_with("interrupted"), "slow{k}: {r}");
     }
 }
+
+#[test]
+fn empty_duplicate_or_impossible_suites_are_refused_before_anything_runs() {
+    let root = scratch("refused");
+    let empty = root.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = skyloop(&["test", empty.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "an empty folder: {}", String::from_utf8_lossy(&o.stderr));
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let case = |extra: &str| format!("[[case]]\nname = \"c\"\nschedule = \"{}\"\nmode = \"simulate\"\nduration_s = 0.1\n{extra}", shipped.join("ride_grade_b_80kmh.toml").display());
+    let (a, b) = (root.join("a.toml"), root.join("b.toml"));
+    std::fs::write(&a, format!("name = \"same\"\n{}", case(""))).unwrap();
+    std::fs::write(&b, format!("name = \"same\"\n{}", case(""))).unwrap();
+    for paths in [vec![a.to_str().unwrap(), b.to_str().unwrap()], vec![a.to_str().unwrap(), a.to_str().unwrap()]] {
+        let mut args = vec!["test"];
+        args.extend(&paths);
+        let o = skyloop(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{paths:?}: {err}");
+        assert!(err.contains("each suite needs a name of its own"), "{err}");
+    }
+    // A timing figure from a simulate case could never be measured: refused at load.
+    std::fs::write(&a, format!("name = \"t\"\n{}", case("[[case.expect]]\nmetric = \"timing.deadline_misses\"\nmax = 0\n"))).unwrap();
+    let o = skyloop(&["test", a.to_str().unwrap(), "--list"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("a.toml") && err.contains("timing.deadline_misses") && err.contains("simulate"), "{err}");
+}

@@ -67,6 +67,22 @@ pub fn metric_paths() -> Vec<String> {
     v
 }
 
+/// Why a run of `mode` over `transport` cannot give `metric` (or a bound
+/// relative to the floor), if it cannot: such an expectation would always fail.
+pub fn unavailable(e: &Expectation, simulate: bool, realtime: bool, can: bool) -> Option<String> {
+    let m = e.metric.as_str();
+    if simulate && !(m.starts_with("ride.") || ["duration_s", "cycles", "failsafe_cycles"].contains(&m)) {
+        return Some(format!("`{m}`: a simulate case gives ride figures, duration_s, cycles and failsafe_cycles only"));
+    }
+    if (m.starts_with("floor.") || e.max_vs_floor.is_some()) && !realtime {
+        return Some(format!("`{}`: the floor is measured by realtime runs only", e.name));
+    }
+    if m.starts_with("can.") && !can {
+        return Some(format!("`{m}`: needs transport = \"can\""));
+    }
+    None
+}
+
 /// One checked expectation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Expectation {

@@ -137,6 +137,10 @@ impl Outcome {
 /// Runs the command.
 pub fn run(args: &TestArgs) -> Result<ExitCode> {
     let suites = Suite::load_all(&args.paths)?;
+    if suites.iter().all(|s| s.cases.is_empty()) {
+        let named: Vec<String> = args.paths.iter().map(|p| p.display().to_string()).collect();
+        anyhow::bail!("{}: no suite or schedule with a case in it", named.join(", "));
+    }
     let all: Vec<(usize, String, Case)> =
         suites.iter().flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone()))).enumerate().map(|(i, (s, c))| (i, s, c)).collect();
     if args.list {
