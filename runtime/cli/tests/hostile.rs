@@ -28,6 +28,12 @@ fn schedule_named(dir: &Path, name: &str) -> PathBuf {
     path
 }
 
+/// A `[[case]]` of the shipped ride: its name, mode and length, and `extra` lines.
+fn ride_case(name: &str, mode: &str, duration_s: f64, extra: &str) -> String {
+    let ride = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules/ride_grade_b_80kmh.toml");
+    format!("[[case]]\nname = \"{name}\"\nschedule = \"{}\"\nmode = \"{mode}\"\nduration_s = {duration_s:?}\n{extra}", ride.display())
+}
+
 fn toml_string(s: &str) -> String {
     toml::Value::String(s.to_string()).to_string()
 }
@@ -75,16 +81,8 @@ fn names_that_would_escape_the_output_folder_are_refused_and_touch_nothing() {
 fn a_suite_name_with_markup_is_refused_and_a_manifest_cannot_lead_report_outside() {
     let root = scratch("suite");
     let v = victim(&root);
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
     let suite = root.join("suite.toml");
-    std::fs::write(
-        &suite,
-        format!(
-            "name = \"s\\\"><img src=x onerror=alert(1)>\"\n[[case]]\nname = \"ok\"\nschedule = \"{}\"\nmode = \"simulate\"\nduration_s = 0.1\n",
-            shipped.join("ride_grade_b_80kmh.toml").display()
-        ),
-    )
-    .unwrap();
+    std::fs::write(&suite, format!("name = \"s\\\"><img src=x onerror=alert(1)>\"\n{}", ride_case("ok", "simulate", 0.1, ""))).unwrap();
     let o = skyloop(&["test", suite.to_str().unwrap(), "--out", root.join("out").to_str().unwrap(), "--report", root.join("report").to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
@@ -104,16 +102,8 @@ fn a_suite_name_with_markup_is_refused_and_a_manifest_cannot_lead_report_outside
 #[test]
 fn tampered_or_unreadable_verdicts_fail_their_case() {
     let root = scratch("tampered");
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
     let suite = root.join("suite.toml");
-    std::fs::write(
-        &suite,
-        format!(
-            "name = \"t\"\n[[case]]\nname = \"c\"\nschedule = \"{}\"\nmode = \"simulate\"\nduration_s = 0.2\n[[case.expect]]\nmetric = \"cycles\"\nmin = 200\n",
-            shipped.join("ride_grade_b_80kmh.toml").display()
-        ),
-    )
-    .unwrap();
+    std::fs::write(&suite, format!("name = \"t\"\n{}", ride_case("c", "simulate", 0.2, "[[case.expect]]\nmetric = \"cycles\"\nmin = 200\n"))).unwrap();
     let out = root.join("out");
     let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -216,13 +206,8 @@ fn mutate(good: &[u8], mix: &mut Mix) -> Vec<u8> {
 #[test]
 fn damaged_recordings_never_abort_mcap_recover_or_report() {
     let root = scratch("mcap");
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
     let suite = root.join("suite.toml");
-    std::fs::write(
-        &suite,
-        format!("name = \"m\"\n[[case]]\nname = \"c\"\nschedule = \"{}\"\nmode = \"lockstep\"\nduration_s = 0.5\n", shipped.join("ride_grade_b_80kmh.toml").display()),
-    )
-    .unwrap();
+    std::fs::write(&suite, format!("name = \"m\"\n{}", ride_case("c", "lockstep", 0.5, ""))).unwrap();
     let out = root.join("out");
     let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -270,14 +255,11 @@ fn damaged_recordings_never_abort_mcap_recover_or_report() {
 #[test]
 fn an_interrupted_suite_fails_what_it_did_not_finish_reports_it_and_exits_3() {
     let root = scratch("interrupted");
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
     let mut text = String::from("name = \"i\"\n");
     for k in 0..4 {
         // Each case is slowed to about 2 s of wall time: 5 ms more controller work in 400 periods.
-        text += &format!(
-            "[[case]]\nname = \"slow{k}\"\nschedule = \"{}\"\nmode = \"lockstep\"\nduration_s = 1.0\nset = {{ inject = [{{ task = \"controller\", kind = \"delay\", extra_us = 5000, from_cycle = 0, to_cycle = 399 }}] }}\n",
-            shipped.join("ride_grade_b_80kmh.toml").display()
-        );
+        let slow = "set = { inject = [{ task = \"controller\", kind = \"delay\", extra_us = 5000, from_cycle = 0, to_cycle = 399 }] }\n";
+        text += &ride_case(&format!("slow{k}"), "lockstep", 1.0, slow);
     }
     let suite = root.join("suite.toml");
     std::fs::write(&suite, text).unwrap();
@@ -316,8 +298,7 @@ fn empty_duplicate_or_impossible_suites_are_refused_before_anything_runs() {
     std::fs::create_dir_all(&empty).unwrap();
     let o = skyloop(&["test", empty.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "an empty folder: {}", String::from_utf8_lossy(&o.stderr));
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
-    let case = |extra: &str| format!("[[case]]\nname = \"c\"\nschedule = \"{}\"\nmode = \"simulate\"\nduration_s = 0.1\n{extra}", shipped.join("ride_grade_b_80kmh.toml").display());
+    let case = |extra: &str| ride_case("c", "simulate", 0.1, extra);
     let (a, b) = (root.join("a.toml"), root.join("b.toml"));
     std::fs::write(&a, format!("name = \"same\"\n{}", case(""))).unwrap();
     std::fs::write(&b, format!("name = \"same\"\n{}", case(""))).unwrap();
