@@ -30,14 +30,4 @@ impl Corner {
             Corner::Rr => "rr",
         }
     }
-
-    /// Front axle.
-    pub fn is_front(self) -> bool {
-        matches!(self, Corner::Fl | Corner::Fr)
-    }
-
-    /// Left side.
-    pub fn is_left(self) -> bool {
-        matches!(self, Corner::Fl | Corner::Rl)
-    }
 }

@@ -5,6 +5,7 @@
 //! - [`command`]: the [`command::DamperCommand`] the controller sends back.
 //! - [`corner`]: the four corners, always in the order fl, fr, rl, rr.
 //! - [`failsafe`]: the [`failsafe::FailsafeCode`] carried with every command.
+//! - [`numbers`]: numbers as error messages, bounds and tables show them.
 //! - [`params`]: loading TOML files in two phases, with errors naming file, line and key.
 //!
 //! It knows no physics, transport or clock: `plant`, `controller` and `io` all
@@ -15,6 +16,7 @@ pub mod channel;
 pub mod command;
 pub mod corner;
 pub mod failsafe;
+pub mod numbers;
 pub mod params;
 
 pub use params::ParamError;

@@ -37,11 +37,6 @@ impl fmt::Display for ParamError {
 
 impl std::error::Error for ParamError {}
 
-/// Reads and parses a TOML file into `T`; parse errors keep toml's line and column.
-pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ParamError> {
-    parse_toml(path, &read_file(path)?)
-}
-
 /// The largest parameter or schedule file read (bytes): every shipped file is
 /// under 8 KiB, so 1 MiB leaves room for long comments and refuses anything that
 /// is not a parameter file before it costs memory.
@@ -61,6 +56,12 @@ pub fn read_file(path: &Path) -> Result<String, ParamError> {
 /// a device, FIFO or folder is refused before it is opened for reading, so
 /// nothing blocks. `what` names the kind of file in the error.
 pub fn read_bounded(path: &Path, limit: u64, what: &str) -> Result<String, String> {
+    let bytes = read_bounded_bytes(path, limit, what)?;
+    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text (byte {})", e.utf8_error().valid_up_to()))
+}
+
+/// [`read_bounded`] of any bytes (a recording, say), not only text.
+pub fn read_bounded_bytes(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>, String> {
     use std::io::Read;
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
     if !meta.is_file() {
@@ -72,7 +73,7 @@ pub fn read_bounded(path: &Path, limit: u64, what: &str) -> Result<String, Strin
     if bytes.len() as u64 > limit {
         return Err(format!("is more than the {limit} bytes {what} may have"));
     }
-    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text (byte {})", e.utf8_error().valid_up_to()))
+    Ok(bytes)
 }
 
 fn kind_of(meta: &std::fs::Metadata) -> &'static str {
@@ -122,16 +123,7 @@ pub fn one_line(text: &str) -> String {
     }
 }
 
-/// A number as an error message shows it: plainly, or in exponent form when
-/// plain digits would run long (`1e-300`, not three hundred zeros).
-pub fn number(v: f64) -> String {
-    let a = v.abs();
-    if v.is_finite() && a != 0.0 && !(1e-4..1e15).contains(&a) {
-        format!("{v:e}")
-    } else {
-        v.to_string()
-    }
-}
+use crate::numbers::exact as number;
 
 /// A value as an error message echoes it: at most 80 characters.
 pub fn echo(value: &str) -> String {
@@ -240,16 +232,6 @@ impl<'a> Checker<'a> {
             Ok(v)
         } else {
             Err(self.error(key, format!("must be greater than zero, got {}", number(v))))
-        }
-    }
-
-    /// A finite number that is zero or more.
-    pub fn non_negative(&self, key: &str, v: f64) -> Result<f64, ParamError> {
-        self.finite(key, v)?;
-        if v >= 0.0 {
-            Ok(v)
-        } else {
-            Err(self.error(key, format!("must not be negative, got {}", number(v))))
         }
     }
 

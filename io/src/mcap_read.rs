@@ -12,6 +12,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 /// The magic an MCAP file starts with.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
+/// The largest recording skyloop reads whole (a day of a 1 kHz run is some GB).
+pub const MAX_RECORDING_BYTES: u64 = 16 << 30;
+
 /// The most one chunk may hold uncompressed: skyloop's are a few hundred kB.
 pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
 

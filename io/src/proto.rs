@@ -163,6 +163,34 @@ fn to_si(name: &str, v: serde_json::Value) -> (String, serde_json::Value) {
     (format!("{}{}", &name[..name.len() - suffix.len()], si), v)
 }
 
+
+/// A recorded message as JSON, whichever its encoding (`protobuf` or `json`, the
+/// channel's message encoding), with the fields and SI units of [`crate::topics`]
+/// (a protobuf message's fixed-point fields scaled back, and `time_s` from its
+/// `log_time_ns`): for readers in Rust that handle both. None for an unknown
+/// topic or a message that does not decode.
+pub fn to_json(topic: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Option<serde_json::Value> {
+    use prost::Message;
+    if encoding == "json" {
+        return serde_json::from_slice(data).ok();
+    }
+    fn v<T: Message + Default + serde::Serialize>(data: &[u8]) -> Option<serde_json::Value> {
+        serde_json::to_value(T::decode(data).ok()?).ok()
+    }
+    let decoded = match topic {
+        "/plant/state" => v::<PlantState>(data),
+        "/plant/sensors" => v::<SensorFrame>(data),
+        "/controller/command" => v::<Command>(data),
+        "/timing" => v::<Timing>(data),
+        "/plant/take_up" => v::<TakeUp>(data),
+        _ => None,
+    }?;
+    let serde_json::Value::Object(fields) = decoded else { return None };
+    let mut out: serde_json::Map<String, serde_json::Value> = fields.into_iter().map(|(k, v)| to_si(&k, v)).collect();
+    out.insert("time_s".into(), serde_json::Value::from(log_time_ns as f64 / 1e9));
+    Some(serde_json::Value::Object(out))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -248,31 +276,4 @@ mod tests {
             Set::decode(bytes).unwrap().file.into_iter().flat_map(|f| f.message_type).filter_map(|d| d.name).collect()
         }
     }
-}
-
-/// A recorded message as JSON, whichever its encoding (`protobuf` or `json`, the
-/// channel's message encoding), with the fields and SI units of [`crate::topics`]
-/// (a protobuf message's fixed-point fields scaled back, and `time_s` from its
-/// `log_time_ns`): for readers in Rust that handle both. None for an unknown
-/// topic or a message that does not decode.
-pub fn to_json(topic: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Option<serde_json::Value> {
-    use prost::Message;
-    if encoding == "json" {
-        return serde_json::from_slice(data).ok();
-    }
-    fn v<T: Message + Default + serde::Serialize>(data: &[u8]) -> Option<serde_json::Value> {
-        serde_json::to_value(T::decode(data).ok()?).ok()
-    }
-    let decoded = match topic {
-        "/plant/state" => v::<PlantState>(data),
-        "/plant/sensors" => v::<SensorFrame>(data),
-        "/controller/command" => v::<Command>(data),
-        "/timing" => v::<Timing>(data),
-        "/plant/take_up" => v::<TakeUp>(data),
-        _ => None,
-    }?;
-    let serde_json::Value::Object(fields) = decoded else { return None };
-    let mut out: serde_json::Map<String, serde_json::Value> = fields.into_iter().map(|(k, v)| to_si(&k, v)).collect();
-    out.insert("time_s".into(), serde_json::Value::from(log_time_ns as f64 / 1e9));
-    Some(serde_json::Value::Object(out))
 }

@@ -63,7 +63,7 @@ pub enum RunError {
         status: String,
     },
     /// The nodes did not report ready in time.
-    #[error("the nodes were not ready within 30 s (plant ready: {plant}, controller ready: {controller})")]
+    #[error("the nodes were not ready within {} s (plant ready: {plant}, controller ready: {controller})", crate::node::START_TIMEOUT_NS / 1_000_000_000)]
     NotReady {
         /// The plant reported ready.
         plant: bool,
@@ -71,7 +71,7 @@ pub enum RunError {
         controller: bool,
     },
     /// A node saw no start from the supervisor.
-    #[error("no start from the supervisor within 30 s")]
+    #[error("no start from the supervisor within {} s", crate::node::START_TIMEOUT_NS / 1_000_000_000)]
     NoStart,
     /// The supervisor stopped the run before it started.
     #[error("stopped by the supervisor before the start")]
@@ -103,6 +103,14 @@ pub enum RunError {
     #[error("lockstep stopped: {why}; a lockstep run waits for its peer and never goes on without it")]
     LockstepAborted {
         /// Which node, and what became of it.
+        why: String,
+    },
+    /// A result file (a manifest, a record) cannot be read.
+    #[error("{}: {why}", path.display())]
+    Results {
+        /// The file.
+        path: PathBuf,
+        /// Why, naming the field.
         why: String,
     },
     /// A run folder cannot be replayed: what is missing or unreadable, naming the file.

@@ -173,7 +173,7 @@ impl Bus {
     /// Sends frame k over the bus: the frame the controller assembles from it, if it completes.
     fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8)> {
         let n = self.sensor.encode(&frame.values, frame.valid, k, &mut self.counters, &mut self.frames);
-        let (copies, corrupt) = fault_copies(CanFault::at(&self.faults, true, k));
+        let (copies, corrupt) = fault_copies(CanFault::at(&self.faults, crate::schedule::can::Message::Sensor, k));
         let mut whole = None;
         for (data, id, len) in self.frames.iter_mut().take(n) {
             if corrupt {
@@ -227,7 +227,7 @@ const SENT_KEPT: usize = 512;
 impl<'a> Replayer<'a> {
     fn new(schedule: &'a Schedule, log: Vec<ControllerDecision>) -> Result<Self> {
         let kind = schedule.controller;
-        let plant = PlantTask::new(schedule, kind, true);
+        let plant = PlantTask::new(schedule, kind, crate::closed_loop::Keep::Trace);
         let rt = &schedule.realtime;
         let slot = CommandSlot::new(rt.ratio(), rt.command_timeout_cycles as u64, schedule.controller_params.failsafe.recover_cycles as u64, plant.passive_current_a());
         let bus = match schedule.run.transport {

@@ -27,9 +27,23 @@ pub struct Ride {
     pub suspension_travel_max_m: f64,
 }
 
+/// The ride figures' names, in [`Ride::named`]'s order: the fields of
+/// [`Ride`] as summaries write them under `ride.`.
+pub const FIGURES: [&str; 8] = [
+    "body_accel_wk_rms_mps2",
+    "body_accel_rms_mps2",
+    "pitch_accel_rms_radps2",
+    "roll_accel_rms_radps2",
+    "roll_angle_peak_rad",
+    "yaw_rate_peak_radps",
+    "tire_load_rms_n",
+    "suspension_travel_max_m",
+];
+
 /// The ride figures accumulated one cycle at a time, in constant memory: a run
-/// of an hour costs what a run of a second does. Means and variances use
-/// Welford's update, so a long run loses no precision to a large running sum.
+/// of an hour costs what a run of a second does. The RMS figures are plain
+/// running sums of squares in f64: an hour at 1 kHz is 3.6e6 terms, far from
+/// where their rounding would show in the figures' five significant digits.
 #[derive(Debug, Clone, Copy)]
 pub struct RideMeter {
     wk: WkFilter,
@@ -151,16 +165,17 @@ impl Ride {
 
     /// Each figure with its name, in `summary.json` order.
     pub fn named(&self) -> [(&'static str, f64); 8] {
-        [
-            ("body_accel_wk_rms_mps2", self.body_accel_wk_rms_mps2),
-            ("body_accel_rms_mps2", self.body_accel_rms_mps2),
-            ("pitch_accel_rms_radps2", self.pitch_accel_rms_radps2),
-            ("roll_accel_rms_radps2", self.roll_accel_rms_radps2),
-            ("roll_angle_peak_rad", self.roll_angle_peak_rad),
-            ("yaw_rate_peak_radps", self.yaw_rate_peak_radps),
-            ("tire_load_rms_n", self.tire_load_rms_n),
-            ("suspension_travel_max_m", self.suspension_travel_max_m),
-        ]
+        let values = [
+            self.body_accel_wk_rms_mps2,
+            self.body_accel_rms_mps2,
+            self.pitch_accel_rms_radps2,
+            self.roll_accel_rms_radps2,
+            self.roll_angle_peak_rad,
+            self.yaw_rate_peak_radps,
+            self.tire_load_rms_n,
+            self.suspension_travel_max_m,
+        ];
+        std::array::from_fn(|i| (FIGURES[i], values[i]))
     }
 }
 
@@ -206,6 +221,16 @@ impl StepResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_figure_names_are_the_summary_keys() {
+        let v = serde_json::to_value(Ride::default()).unwrap();
+        let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        let mut names = FIGURES.to_vec();
+        keys.sort();
+        names.sort();
+        assert_eq!(keys, names);
+    }
 
     /// Two-pass figures, written out plainly, as the reference for the running ones.
     fn two_pass(t: &Trace) -> (f64, f64, f64) {

@@ -40,11 +40,42 @@ pub fn spin_until(deadline_ns: u64) {
     }
 }
 
+/// The scheduling policy a node's loop ran under, as summaries say it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum SchedPolicy {
+    /// Real-time, first in first out.
+    #[serde(rename = "SCHED_FIFO")]
+    Fifo,
+    /// The default time-sharing policy (no privilege for SCHED_FIFO).
+    #[serde(rename = "SCHED_OTHER")]
+    Other,
+    /// No real-time set-up: a lockstep run is not judged by time.
+    #[default]
+    #[serde(rename = "none (lockstep)")]
+    Lockstep,
+}
+
+impl SchedPolicy {
+    /// The policy of a node that made itself real-time (`setup`) or did not.
+    pub fn of(setup: Option<&RtSetup>) -> SchedPolicy {
+        setup.map_or(SchedPolicy::Lockstep, |s| s.policy)
+    }
+
+    /// Its name in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            SchedPolicy::Fifo => "SCHED_FIFO",
+            SchedPolicy::Other => "SCHED_OTHER",
+            SchedPolicy::Lockstep => "none (lockstep)",
+        }
+    }
+}
+
 /// What real-time set-up achieved.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RtSetup {
-    /// `SCHED_FIFO` or `SCHED_OTHER`.
-    pub policy: String,
+    /// `SCHED_FIFO`, or `SCHED_OTHER` without the privilege.
+    pub policy: SchedPolicy,
     /// The priority used (0 for SCHED_OTHER).
     pub priority: u8,
     /// The CPU the thread is pinned to, if pinning worked.
@@ -79,10 +110,10 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
     let fifo = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
     let prio = ThreadPriority::Crossplatform(priority.clamp(1, 99).try_into().unwrap_or_default());
     match set_thread_priority_and_policy(thread_native_id(), prio, fifo) {
-        Ok(()) => RtSetup { policy: "SCHED_FIFO".into(), priority, cpu: pinned, memory_locked, notes },
+        Ok(()) => RtSetup { policy: SchedPolicy::Fifo, priority, cpu: pinned, memory_locked, notes },
         Err(e) => {
             notes.push(format!("no privilege for SCHED_FIFO ({e:?}); running under SCHED_OTHER"));
-            RtSetup { policy: "SCHED_OTHER".into(), priority: 0, cpu: pinned, memory_locked, notes }
+            RtSetup { policy: SchedPolicy::Other, priority: 0, cpu: pinned, memory_locked, notes }
         }
     }
 }

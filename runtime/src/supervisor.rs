@@ -139,9 +139,9 @@ pub struct Timing {
     /// Commands refused because they answer no frame the plant sent.
     pub unmatched_commands: u64,
     /// The plant's scheduling policy.
-    pub sched_policy: String,
-    /// The controller's scheduling policy.
-    pub controller_sched_policy: String,
+    pub sched_policy: crate::rt::SchedPolicy,
+    /// The controller's scheduling policy (none without a controller process).
+    pub controller_sched_policy: Option<crate::rt::SchedPolicy>,
     /// skyloop's own allocations in the real-time loops after start: plant, controller.
     pub rt_allocations: [u64; 2],
     /// Allocations inside iceoryx2 in those loops: plant, controller.
@@ -295,7 +295,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
 
     // Both ready, then a common start 100 ms ahead.
     let mut ready = [false, controller.is_none()];
-    let give_up = Instant::now() + Duration::from_secs(30);
+    let give_up = Instant::now() + Duration::from_nanos(crate::node::START_TIMEOUT_NS);
     while !(ready[0] && ready[1]) {
         while let Ok(Some(h)) = ports.heartbeat.receive() {
             if h.state == HeartbeatMsg::READY {
@@ -528,8 +528,8 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
             deadline_misses: p.deadline_misses,
             controller_skipped_periods: c.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
             unmatched_commands: p.unmatched_commands,
-            sched_policy: p.sched_policy.clone(),
-            controller_sched_policy: c.as_ref().map(|c| c.sched_policy.clone()).unwrap_or_else(|| "-".into()),
+            sched_policy: p.sched_policy,
+            controller_sched_policy: c.as_ref().map(|c| c.sched_policy),
             rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
             transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
         },
@@ -552,11 +552,7 @@ fn summarise(schedule: &Schedule, source: &Path, run_id: String, p: PlantResult,
         can: (run.transport == Transport::Can).then(|| CanSummary {
             iface: run.can_iface.clone(),
             bus_load: crate::node::bus::load_of(schedule).unwrap_or(f64::NAN),
-            link_errors: [p.can, c.as_ref().and_then(|c| c.can)]
-                .iter()
-                .flatten()
-                .map(|k| k.corrupt + k.repeated + k.lost + k.stale + k.unmatched + k.timeouts)
-                .sum(),
+            link_errors: [p.can, c.as_ref().and_then(|c| c.can)].iter().flatten().map(|k| k.errors()).sum(),
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),
         }),

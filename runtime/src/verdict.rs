@@ -36,8 +36,19 @@ pub fn figure(summary: &Value, path: &str) -> Option<f64> {
     }
 }
 
+/// What `max_vs_baseline` compares with.
+#[derive(Debug, Clone, Copy)]
+pub enum Against<'a> {
+    /// No baseline folder was given.
+    Nothing,
+    /// One was given, but this case's file cannot be used: why, naming it.
+    Unusable(&'a str),
+    /// The baseline's summary.
+    Baseline(&'a Value),
+}
+
 /// Judges every expectation on `summary`, with `baseline` for `max_vs_baseline`.
-pub fn judge(expectations: &[Expectation], summary: &Value, baseline: Option<&Value>) -> Vec<Verdict> {
+pub fn judge(expectations: &[Expectation], summary: &Value, baseline: Against<'_>) -> Vec<Verdict> {
     expectations.iter().map(|e| judge_one(e, summary, baseline)).collect()
 }
 
@@ -61,7 +72,7 @@ impl Judged {
     }
 }
 
-fn judge_one(e: &Expectation, summary: &Value, baseline: Option<&Value>) -> Verdict {
+fn judge_one(e: &Expectation, summary: &Value, baseline: Against<'_>) -> Verdict {
     let measured = figure(summary, &e.metric);
     let mut j = Judged::default();
     match measured {
@@ -73,15 +84,20 @@ fn judge_one(e: &Expectation, summary: &Value, baseline: Option<&Value>) -> Verd
                 j.check(m, m >= min, format!(">= {min}"));
             }
             if let Some(r) = e.max_vs_baseline {
-                match baseline.and_then(|b| figure(b, &e.metric)) {
-                    Some(b) => j.check(m, m <= r * b, format!("<= {r} x baseline {b:.4} = {:.4}", r * b)),
-                    None => j.cannot(format!("<= {r} x baseline"), "no baseline figure to compare with (run with --baseline DIR)"),
+                let bound = format!("<= {r} x baseline");
+                match baseline {
+                    Against::Baseline(b) => match figure(b, &e.metric) {
+                        Some(b) => j.check(m, m <= r * b, format!("<= {r} x baseline {} = {}", shown(Some(b)), shown(Some(r * b)))),
+                        None => j.cannot(bound, &format!("the baseline has no figure {}", e.metric)),
+                    },
+                    Against::Unusable(why) => j.cannot(bound, &format!("the baseline cannot be used: {why}")),
+                    Against::Nothing => j.cannot(bound, "no baseline to compare with (run with --baseline DIR)"),
                 }
             }
             if let Some(r) = e.max_vs_floor {
                 let quantile = e.metric.rsplit('.').next().unwrap_or("p99");
                 match figure(summary, &format!("floor.wake_latency_us.{quantile}")) {
-                    Some(f) => j.check(m, m <= r * f, format!("<= {r} x floor {f:.1} = {:.1}", r * f)),
+                    Some(f) => j.check(m, m <= r * f, format!("<= {r} x floor {} = {}", shown(Some(f)), shown(Some(r * f)))),
                     None => j.cannot(format!("<= {r} x floor"), "the run measured no floor (a realtime run with [realtime] floor_s > 0 does)"),
                 }
             }
@@ -100,7 +116,7 @@ fn judge_one(e: &Expectation, summary: &Value, baseline: Option<&Value>) -> Verd
 }
 
 fn shown(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:.6}").trim_end_matches('0').trim_end_matches('.').to_string()).unwrap_or_else(|| "nothing".into())
+    v.map(skyloop_core::numbers::significant).unwrap_or_else(|| "nothing".into())
 }
 
 #[cfg(test)]
@@ -114,20 +130,22 @@ mod tests {
     #[test]
     fn bounds_hold_or_fail_with_their_reason() {
         let s: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 30.0}, "deadline_misses": 0}, "floor": {"wake_latency_us": {"p99": 25.0}}, "degraded": true});
-        let v = judge(&[Expectation { max: Some(0.0), ..expect("timing.deadline_misses") }], &s, None);
+        let v = judge(&[Expectation { max: Some(0.0), ..expect("timing.deadline_misses") }], &s, Against::Nothing);
         assert!(v[0].pass);
-        let v = judge(&[Expectation { max_vs_floor: Some(1.3), ..expect("timing.wake_latency_us.p99") }], &s, None);
+        let v = judge(&[Expectation { max_vs_floor: Some(1.3), ..expect("timing.wake_latency_us.p99") }], &s, Against::Nothing);
         assert!(v[0].pass, "30 <= 1.3 x 25: {v:?}");
-        let v = judge(&[Expectation { max_vs_floor: Some(1.1), ..expect("timing.wake_latency_us.p99") }], &s, None);
+        let v = judge(&[Expectation { max_vs_floor: Some(1.1), ..expect("timing.wake_latency_us.p99") }], &s, Against::Nothing);
         assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("27.5"), "{v:?}");
-        let v = judge(&[Expectation { min: Some(1.0), ..expect("degraded") }], &s, None);
+        let v = judge(&[Expectation { min: Some(1.0), ..expect("degraded") }], &s, Against::Nothing);
         assert!(v[0].pass);
-        let v = judge(&[Expectation { max: Some(1.0), ..expect("ride.body_accel_wk_rms_mps2") }], &s, None);
+        let v = judge(&[Expectation { max: Some(1.0), ..expect("ride.body_accel_wk_rms_mps2") }], &s, Against::Nothing);
         assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("not in this run's summary"));
         let b: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 20.0}}});
-        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Some(&b));
+        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Against::Baseline(&b));
         assert!(!v[0].pass, "30 > 1.4 x 20");
-        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, None);
+        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Against::Nothing);
         assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("no baseline"));
+        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Against::Unusable("b/x.json: not JSON"));
+        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("b/x.json: not JSON"), "{v:?}");
     }
 }

@@ -140,9 +140,23 @@ fn load_with_parameters(which: usize, text: &str) -> Result<(), TestCaseError> {
         Ok(r) => {
             let s = &r.schedule;
             let trace = simulate(s, s.controller, None);
-            // Either every cycle ran with a finite state, or the run says where it went bad.
-            prop_assert!(trace.non_finite.is_some() || trace.time_s.len() as u64 == s.cycles());
-            prop_assert!(trace.non_finite.is_some() || trace.heave_accel_mps2.iter().all(|a| a.is_finite()));
+            // Read from the recorded signals, not from the loop's own verdict:
+            // every value recorded before the end is finite and every command
+            // a current; the run is whole unless it names a
+            // non-finite value, recorded as its last sample, at that very cycle.
+            let n = trace.time_s.len();
+            let good = n - trace.non_finite.is_some() as usize;
+            let signals = [&trace.heave_accel_mps2, &trace.pitch_accel_radps2, &trace.roll_accel_radps2, &trace.roll_rad, &trace.yaw_rate_radps];
+            prop_assert!(signals.iter().all(|v| v.len() == n && v[..good].iter().all(|x| x.is_finite())), "a recorded signal is not finite");
+            prop_assert!(trace.tyre_force_n[..good].iter().chain(&trace.deflection_m[..good]).flatten().all(|x| x.is_finite()), "a recorded force or deflection is not finite");
+            prop_assert!(trace.current_a.iter().flatten().all(|a| a.is_finite() && *a >= 0.0), "a current command is not a finite current");
+            match trace.non_finite {
+                None => prop_assert_eq!(n as u64, s.cycles()),
+                Some((cycle, field, value)) => {
+                    prop_assert!(!value.is_finite(), "{} = {} is called non-finite", field, value);
+                    prop_assert!(n as u64 == cycle + 1 && cycle < s.cycles(), "stopped after {} cycles, named cycle {}", n, cycle);
+                }
+            }
         }
     }
     Ok(())

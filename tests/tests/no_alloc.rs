@@ -1,37 +1,16 @@
-//! The plant's per-cycle work allocates nothing: a counting global allocator
-//! watches the stepping thread after setup.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+//! The plant's per-cycle work allocates nothing: the nodes' counting global
+//! allocator (`skyloop_runtime::alloc_count`) watches the stepping thread after setup.
 
 use skyloop_plant::damper::Damper;
 use skyloop_plant::manoeuvre::{Manoeuvre, Scenario};
 use skyloop_plant::road::{Profile, Road, RoadClass, Surface};
 use skyloop_plant::sensors::{SensorParams, Sensors};
 use skyloop_plant::vehicle::{IntegrationParams, Plant};
+use skyloop_runtime::alloc_count::{unwatch, watch, CountingAlloc};
 use skyloop_tests::{light_bus, param_path, table1};
 
-struct Counting;
-
-thread_local! {
-    static WATCHING: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if WATCHING.with(|w| w.get()) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: CountingAlloc = CountingAlloc;
 
 #[test]
 fn stepping_plant_road_and_sensors_allocates_nothing() {
@@ -47,21 +26,18 @@ fn stepping_plant_road_and_sensors_allocates_nothing() {
     let mut s = plant.static_equilibrium(1.0);
 
     // The check itself must be able to fail.
-    WATCHING.with(|w| w.set(true));
+    watch();
     let probe = vec![1u8; 16];
-    WATCHING.with(|w| w.set(false));
-    assert!(COUNT.with(|c| c.get()) >= 1, "the counting allocator sees allocations");
+    assert!(unwatch().0 >= 1, "the counting allocator sees allocations");
     drop(probe);
-    COUNT.with(|c| c.set(0));
 
-    WATCHING.with(|w| w.set(true));
+    watch();
     for _ in 0..5000 {
         let input = sc.input(s.time_s, 1e-3, &s, [1.0; 4]);
         plant.step(&mut s, &input);
         std::hint::black_box(sensors.sample(&s, input.steer_angle_rad, input.speed_mps));
     }
-    WATCHING.with(|w| w.set(false));
-    assert_eq!(COUNT.with(|c| c.get()), 0, "allocations in the loop");
+    assert_eq!(unwatch().0, 0, "allocations in the loop");
 }
 
 #[test]
@@ -93,14 +69,12 @@ fn controller_step_allocates_nothing() {
     let mut c = Controller::new(p, &skyloop_tests::ecu_calibration(), None);
     let mut s = plant.static_equilibrium(0.3);
     let mut cmd = [0.3; 4];
-    COUNT.with(|c| c.set(0));
-    WATCHING.with(|w| w.set(true));
+    watch();
     for k in 0..5000u32 {
         let input = sc.input(s.time_s, 1e-3, &s, cmd);
         plant.step(&mut s, &input);
         let frame = sensors.sample(&s, input.steer_angle_rad, input.speed_mps);
         cmd = c.step(&ControllerInput { frame, alive_counter: k as u8, fresh: k % 97 != 0, link_ok: true }).current_cmd_a;
     }
-    WATCHING.with(|w| w.set(false));
-    assert_eq!(COUNT.with(|c| c.get()), 0, "allocations in the controller step");
+    assert_eq!(unwatch().0, 0, "allocations in the controller step");
 }

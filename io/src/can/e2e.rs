@@ -80,6 +80,20 @@ pub struct LinkCounters {
 }
 
 impl LinkCounters {
+    /// Messages received but refused by a check: corrupt, stale, repeated or
+    /// unmatched (what the receiver's slot sees as a link fault).
+    #[inline]
+    pub fn refused_frames(&self) -> u64 {
+        self.corrupt + self.stale + self.repeated + self.unmatched
+    }
+
+    /// Every error of the link: the refused messages, the lost ones and the
+    /// cycles with nothing at all (the summary's `can.link_errors`).
+    #[inline]
+    pub fn errors(&self) -> u64 {
+        self.refused_frames() + self.lost + self.timeouts
+    }
+
     /// Counts a verdict; returns whether the message is usable.
     #[inline]
     pub fn count(&mut self, v: Verdict) -> bool {

@@ -7,7 +7,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
 
-use crate::commands::test::{shown, Outcome};
+use skyloop_core::numbers::column;
+use skyloop_runtime::suite::Outcome;
 
 /// Writes the report of `outcomes` to `path`.
 pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()> {
@@ -25,7 +26,7 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
                     .verdicts
                     .iter()
                     .filter(|v| !v.pass)
-                    .map(|v| format!("{}: {} measured {}, bound {}: {}", v.name, v.metric, shown(v.measured), v.bound, v.failure.as_deref().unwrap_or("")))
+                    .map(|v| format!("{}: {} measured {}, bound {}: {}", v.name, v.metric, column(v.measured), v.bound, v.failure.as_deref().unwrap_or("")))
                     .collect();
                 let mut st = TestCaseStatus::non_success(NonSuccessKind::Failure);
                 let message = match &o.error {
@@ -39,7 +40,7 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
             let mut tc = TestCase::new(o.name.as_str(), status);
             tc.set_classname(format!("{suite}.{}", o.mode.name()));
             tc.set_time(Duration::from_secs_f64(o.wall_s));
-            let lines: Vec<String> = o.verdicts.iter().map(|v| format!("{} {} = {} ({})", if v.pass { "ok" } else { "FAIL" }, v.metric, shown(v.measured), v.bound)).collect();
+            let lines: Vec<String> = o.verdicts.iter().map(|v| format!("{} {} = {} ({})", if v.pass { "ok" } else { "FAIL" }, v.metric, column(v.measured), v.bound)).collect();
             tc.set_system_out(xml_text(&format!("case index: {}\nrun folder: {}\n{}", o.index, o.folder.display(), lines.join("\n"))));
             ts.add_test_case(tc);
         }
@@ -49,7 +50,7 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
+    Ok(skyloop_runtime::suite::write_replacing(path, text.as_bytes())?)
 }
 
 /// `s` without the characters XML 1.0 forbids (most control characters, the

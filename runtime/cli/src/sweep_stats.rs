@@ -1,122 +1,7 @@
-//! Statistics of a sweep over road seeds: the cases of one `[[case]]` that
-//! differ only in their seed form a group (one controller on one road, say),
-//! and each ride figure gets its mean, spread and 95 % interval over the
-//! group; a group with a controller other than passive also gets its change
-//! against the passive group of the same values, seed by seed (the same road
-//! under both), as a mean relative change with its own interval.
+//! The statistics of a sweep's seed groups as the terminal shows them.
 
-use std::collections::BTreeMap;
-
-use serde::Serialize;
-use skyloop_runtime::ride::Ride;
-use skyloop_runtime::stats::{estimate, Estimate};
-use skyloop_runtime::verdict::figure;
-
-use crate::commands::test::Outcome;
-
-/// One figure of a group.
-#[derive(Debug, Clone, Serialize)]
-pub struct Figure {
-    /// Its dotted path in the summary.
-    pub metric: String,
-    /// Over the group's seeds.
-    pub value: Estimate,
-    /// Relative change against passive on the same seeds (-0.17 is 17 % lower).
-    pub change_vs_passive: Option<Estimate>,
-    /// The value of each seed, in seed order, for the histograms.
-    pub values: Vec<f64>,
-}
-
-/// Cases that differ only in their seed.
-#[derive(Debug, Clone, Serialize)]
-pub struct Group {
-    /// Suite.
-    pub suite: String,
-    /// The `[[case]]` swept.
-    pub base: String,
-    /// The other swept keys' values, `law=skyhook` (empty when only seeds vary).
-    pub label: String,
-    /// Its seeds.
-    pub seeds: usize,
-    /// Each ride figure.
-    pub figures: Vec<Figure>,
-}
-
-fn is_seed(key: &str) -> bool {
-    key.rsplit('.').next() == Some("seed")
-}
-
-/// The sweep's other values of a case, and its seed.
-fn split(o: &Outcome) -> Option<(Vec<(String, String)>, String)> {
-    let seed = o.sweep.iter().filter(|(k, _)| is_seed(k)).map(|(_, v)| v.clone()).collect::<Vec<_>>().join(",");
-    (!seed.is_empty()).then(|| (o.sweep.iter().filter(|(k, _)| !is_seed(k)).cloned().collect(), seed))
-}
-
-/// The groups of `outcomes`, in the order their first case appears.
-pub fn groups(outcomes: &[Outcome]) -> Vec<Group> {
-    // (suite, base, other values) -> seed -> summary
-    let mut order: Vec<(String, String, Vec<(String, String)>)> = Vec::new();
-    let mut by: BTreeMap<(String, String, Vec<(String, String)>), BTreeMap<String, &serde_json::Value>> = BTreeMap::new();
-    for o in outcomes {
-        let (Some((others, seed)), Some(s)) = (split(o), o.summary.as_ref()) else { continue };
-        let key = (o.suite.clone(), o.base.clone(), others);
-        if !by.contains_key(&key) {
-            order.push(key.clone());
-        }
-        by.entry(key).or_default().insert(seed, s);
-    }
-    let metrics: Vec<String> = Ride::default().named().iter().map(|(n, _)| format!("ride.{n}")).collect();
-    let mut out = Vec::new();
-    for key in order {
-        let runs = &by[&key];
-        if runs.len() < 2 {
-            continue;
-        }
-        let passive = {
-            let mut p = key.clone();
-            let law = p.2.iter_mut().find(|(k, _)| k == "controller.law");
-            match law {
-                Some((_, v)) if v != "passive" => {
-                    *v = "passive".into();
-                    by.get(&p)
-                }
-                _ => None,
-            }
-        };
-        let figures = metrics
-            .iter()
-            .filter_map(|m| {
-                let values: Vec<f64> = runs.values().filter_map(|s| figure(s, m)).collect();
-                let value = estimate(&values)?;
-                let change_vs_passive = passive.and_then(|p| {
-                    let changes: Vec<f64> = runs
-                        .iter()
-                        .filter_map(|(seed, s)| Some((figure(s, m)?, figure(p.get(seed)?, m)?)))
-                        .filter(|(_, base)| *base != 0.0)
-                        .map(|(x, base)| x / base - 1.0)
-                        .collect();
-                    estimate(&changes)
-                });
-                Some(Figure { metric: m.clone(), value, change_vs_passive, values })
-            })
-            .collect();
-        let label = key.2.iter().map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k))).collect::<Vec<_>>().join(" ");
-        out.push(Group { suite: key.0.clone(), base: key.1.clone(), label, seeds: runs.len(), figures });
-    }
-    out
-}
-
-/// A number as the statistics table shows it: five significant digits.
-pub fn sig(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
-    }
-    if x.abs() < 1e-4 || x.abs() >= 1e6 {
-        return format!("{x:.4e}");
-    }
-    let digits = (4 - x.abs().log10().floor() as i32).max(0) as usize;
-    format!("{x:.digits$}")
-}
+use skyloop_core::numbers::significant;
+use skyloop_runtime::suite::Group;
 
 /// Prints every group's figures.
 pub fn print(groups: &[Group]) {
@@ -125,7 +10,7 @@ pub fn print(groups: &[Group]) {
         for f in &g.figures {
             let v = &f.value;
             let change = f.change_vs_passive.map(|c| format!("  {:+.1} % [{:+.1}, {:+.1}]", c.mean * 100.0, c.low * 100.0, c.high * 100.0)).unwrap_or_default();
-            println!("    {:<28} {:>10} sd {:>9} [{}, {}]{change}", f.metric.trim_start_matches("ride."), sig(v.mean), sig(v.sd), sig(v.low), sig(v.high));
+            println!("    {:<28} {:>10} sd {:>9} [{}, {}]{change}", f.metric.trim_start_matches("ride."), significant(v.mean), significant(v.sd), significant(v.low), significant(v.high));
         }
     }
 }

@@ -283,7 +283,7 @@ fn an_interrupted_suite_fails_what_it_did_not_finish_reports_it_and_exits_3() {
     assert!(said.contains("verdicts: 0 passed, 4 failed") && said.contains("interrupted"), "{said}");
     // JUnit and the report are written for what ran, the interrupted cases failed in them.
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert_eq!(xml.matches("interrupted").count() >= 4, true, "{xml}");
+    assert!(xml.matches("interrupted").count() >= 4, "{xml}");
     assert!(report.join("index.html").exists());
     for k in 0..4 {
         let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join(format!("i/slow{k}/verdicts.json"))).unwrap()).unwrap();
@@ -316,4 +316,62 @@ fn empty_duplicate_or_impossible_suites_are_refused_before_anything_runs() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("a.toml") && err.contains("timing.deadline_misses") && err.contains("simulate"), "{err}");
+}
+
+#[test]
+fn links_planted_in_the_output_folders_are_replaced_not_followed() {
+    let root = scratch("links");
+    let v = victim(&root);
+    let (out, report, base) = (root.join("out"), root.join("report"), root.join("base"));
+    for d in [&out, &report, &base] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    // Where the suite's folders and the report's files will go, links to the victim.
+    std::os::unix::fs::symlink(&v, out.join("s")).unwrap();
+    std::os::unix::fs::symlink(&v, report.join("img")).unwrap();
+    std::os::unix::fs::symlink(&v, report.join("data")).unwrap();
+    std::os::unix::fs::symlink(v.join("precious.txt"), report.join("index.html")).unwrap();
+    std::os::unix::fs::symlink(v.join("precious.txt"), report.join("s__ride.html")).unwrap();
+    std::os::unix::fs::symlink(&v, base.join("s")).unwrap();
+    let suite = root.join("s.toml");
+    std::fs::write(&suite, format!("name = \"s\"\n{}", ride_case("ride", "simulate", 1.0, ""))).unwrap();
+    let o = skyloop(&[
+        "test", suite.to_str().unwrap(), "--out", out.to_str().unwrap(), "--report", report.to_str().unwrap(), "--save-baseline", base.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    untouched(&v);
+    for p in [out.join("s"), report.join("img"), report.join("index.html"), base.join("s")] {
+        assert!(!std::fs::symlink_metadata(&p).unwrap().file_type().is_symlink(), "{} is still a link", p.display());
+    }
+    assert!(std::fs::read_to_string(report.join("index.html")).unwrap().contains("<h1>skyloop test</h1>"));
+    assert!(out.join("s/ride/verdicts.json").is_file() && base.join("s/ride.json").is_file());
+}
+
+/// Peak memory (kB) and wall time (s) of `skyloop ARGS`, as `/usr/bin/time -v` reports them.
+fn time_v(args: &[&str]) -> (u64, f64, Output) {
+    let o = Command::new("/usr/bin/time").arg("-v").arg(env!("CARGO_BIN_EXE_skyloop")).args(args).output().expect("/usr/bin/time (Debian's time package) runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    let field = |name: &str| err.lines().find_map(|l| l.trim().strip_prefix(name)).unwrap_or_else(|| panic!("no `{name}` in {err}")).trim().to_string();
+    let kb: u64 = field("Maximum resident set size (kbytes):").parse().unwrap();
+    let wall = field("Elapsed (wall clock) time (h:mm:ss or m:ss):");
+    let wall_s = wall.split(':').fold(0.0, |acc, p| acc * 60.0 + p.parse::<f64>().unwrap());
+    (kb, wall_s, o)
+}
+
+#[test]
+fn a_sweep_of_ten_thousand_cases_lists_and_runs_one_in_memory_independent_of_its_size() {
+    let root = scratch("sweep");
+    let suite = root.join("big.toml");
+    std::fs::write(&suite, format!("name = \"big\"\n{}[case.sweep]\n\"road.seed\" = {{ range = [1, 10000] }}\n", ride_case("ride", "simulate", 40.0, ""))).unwrap();
+    let (list_kb, list_s, o) = time_v(&["test", suite.to_str().unwrap(), "--list"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 10_000);
+    let out = root.join("out");
+    let (index_kb, index_s, o) = time_v(&["test", suite.to_str().unwrap(), "--index", "9999", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(out.join("big/ride.seed=10000/verdicts.json").is_file());
+    println!("10 000-case sweep over the 40 s ride: --list {list_s:.2} s, {} MB; --index 9999 {index_s:.2} s, {} MB", list_kb / 1024, index_kb / 1024);
+    // Memory, not speed, is what the machine does not change.
+    assert!(list_kb < 200 * 1024, "--list took {list_kb} kB");
+    assert!(index_kb < 100 * 1024, "--index took {index_kb} kB");
 }

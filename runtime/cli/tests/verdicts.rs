@@ -5,8 +5,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::sync::Mutex;
 
 use serde_json::Value;
+
+/// The regression suite has realtime cases, which measure the machine: no
+/// other test's runs beside them.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn skyloop(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_skyloop")).args(args).output().expect("skyloop runs")
@@ -36,6 +41,7 @@ fn links(html: &str) -> Vec<String> {
 
 #[test]
 fn the_regression_suite_fails_only_where_it_is_built_to_and_reports_it() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("suite");
     let (junit, report, out) = (dir.join("junit.xml"), dir.join("report"), dir.join("runs"));
     let o = skyloop(&[
@@ -114,6 +120,7 @@ fn which(name: &str) -> Option<PathBuf> {
 
 #[test]
 fn baselines_are_saved_and_compared() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("baseline");
     let suite = dir.join("suite.toml");
     let schedules = root().join("schedules");
@@ -136,6 +143,28 @@ fn baselines_are_saved_and_compared() {
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
     let page = std::fs::read_to_string(dir.join("r/b__ride.html")).unwrap();
     assert!(page.contains("Against the baseline") && page.contains("+0.0 %"), "{page}");
+    // A baseline of another mode is a warning in the table and the report.
+    let saved = base.join("b/ride.json");
+    let text = std::fs::read_to_string(&saved).unwrap();
+    std::fs::write(&saved, text.replace("\"mode\": \"simulate\"", "\"mode\": \"lockstep\"")).unwrap();
+    let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap(), "--baseline", base.to_str().unwrap(), "--report", dir.join("r").to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("warning: the baseline") && stdout.contains("lockstep mode (this case runs simulate)"), "{stdout}");
+    assert!(std::fs::read_to_string(dir.join("r/b__ride.html")).unwrap().contains("lockstep mode (this case runs simulate)"));
+    // An unreadable baseline, or a folder in its place, fails naming the file; never "run with --baseline".
+    for bad in ["{ \"summary\": 1 }", ""] {
+        let _ = std::fs::remove_file(&saved);
+        if bad.is_empty() {
+            std::fs::create_dir_all(&saved).unwrap();
+        } else {
+            std::fs::write(&saved, bad).unwrap();
+        }
+        let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap(), "--baseline", base.to_str().unwrap()]);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(1), "{stdout}");
+        assert!(stdout.contains("the baseline cannot be used") && stdout.contains("b/ride.json") && !stdout.contains("run with --baseline"), "{stdout}");
+        let _ = std::fs::remove_dir_all(&saved);
+    }
     // A bad suite is exit 2 before anything runs.
     std::fs::write(&suite, "name = \"b\"\n[[case]]\nname = \"x y\"\nschedule = \"nowhere.toml\"\n").unwrap();
     let o = skyloop(&["test", suite.to_str().unwrap(), "--out", out.to_str().unwrap()]);

@@ -13,7 +13,7 @@ mod take_up;
 mod trace;
 
 pub use controller_task::ControllerTask;
-pub use plant_task::{PlantOutcome, PlantTask};
+pub use plant_task::{Keep, PlantOutcome, PlantTask};
 pub use take_up::{Applied, CommandSlot, SlotEvent, TakeUp};
 pub use trace::Trace;
 
@@ -25,7 +25,7 @@ use crate::schedule::{ControllerKind, Schedule};
 /// Runs a schedule in one process, as fast as possible. `controller` carries over
 /// between runs when given (training); otherwise a fresh one is built.
 pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Trace {
-    let mut plant = PlantTask::new(schedule, kind, true);
+    let mut plant = PlantTask::new(schedule, kind, Keep::Trace);
     let mut own = if controller.is_none() { ControllerTask::new(schedule, kind) } else { None };
     let mut ctl: Option<&mut Controller> = match controller {
         Some(c) if kind != ControllerKind::Passive => Some(c),

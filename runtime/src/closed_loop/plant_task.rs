@@ -31,13 +31,20 @@ pub struct PlantOutcome {
     pub ride: Ride,
 }
 
+/// What a plant task keeps of each cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// Every cycle's signals, for plots: memory grows with the run.
+    Trace,
+    /// Only the ride figures, summarised on the fly, as a node's long run needs.
+    Figures,
+}
+
 impl PlantTask {
     /// The plant for a schedule: the passive car, or four MR dampers under a
-    /// controller, settled at static equilibrium under the passive current. With
-    /// `keep_trace` every cycle is kept for plots (memory grows with the run);
-    /// without it only the ride figures are, summarised on the fly, as a node's
-    /// long run needs.
-    pub fn new(schedule: &Schedule, kind: ControllerKind, keep_trace: bool) -> Self {
+    /// controller, settled at static equilibrium under the passive current,
+    /// keeping what `keep` says.
+    pub fn new(schedule: &Schedule, kind: ControllerKind, keep: Keep) -> Self {
         let plant = match kind {
             ControllerKind::Passive => Plant::passive(schedule.vehicle, IntegrationParams::default()),
             _ => Plant::new(schedule.vehicle, [Damper::Mr(schedule.mr_damper); 4], IntegrationParams::default()),
@@ -48,7 +55,7 @@ impl PlantTask {
             dt_s: plant.integration().step_s,
             sensors: Sensors::new(schedule.sensors, &schedule.vehicle, schedule.seed),
             scenario: schedule.scenario.clone(),
-            trace: keep_trace.then(|| Trace::with_capacity(schedule.cycles() as usize)),
+            trace: (keep == Keep::Trace).then(|| Trace::with_capacity(schedule.cycles() as usize)),
             meter: RideMeter::new(plant.integration().step_s),
             plant,
             passive_current_a,

@@ -12,7 +12,11 @@ use skyloop_io::can::SKYLOOP_DBC;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use crate::rt::{now_ns, spin_until};
+use crate::schedule::can::Message;
 use crate::schedule::{CanFault, CanFaultKind, Schedule};
+
+/// Above this share of the bus's capacity, frames queue: a warning at set-up.
+const BUS_LOAD_WARN: f64 = 0.7;
 
 /// The sensor and command codecs of the schedule's layout, from skyloop's DBC.
 pub fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
@@ -129,7 +133,7 @@ impl PlantCan {
     #[inline]
     pub fn send_sensor(&mut self, cycle: u64, m: &SensorMsg) {
         let n = self.sensor.encode(&m.values, m.valid, cycle, &mut self.counters, &mut self.frames);
-        let fault = CanFault::at(&self.faults, true, cycle);
+        let fault = CanFault::at(&self.faults, Message::Sensor, cycle);
         self.sent_ns[(cycle % ANSWER_WINDOW) as usize] = now_ns();
         self.last_sent = Some(cycle);
         let fd = self.sensor.layout().is_fd();
@@ -147,10 +151,10 @@ impl PlantCan {
         self.delivered
     }
 
-    /// Command frames so far that failed a check (corrupt, stale or repeated).
+    /// Command frames so far that failed a check (see `LinkCounters::refused_frames`).
     #[inline]
     pub fn bad_frames(&self) -> u64 {
-        self.counters.corrupt + self.counters.stale + self.counters.repeated + self.counters.unmatched
+        self.counters.refused_frames()
     }
 
     /// Command messages received so far, refused ones included.
@@ -209,8 +213,8 @@ fn announce_load(schedule: &Schedule, iface: &str) -> Result<()> {
         format!("{:.0} kbit/s", schedule.can.bitrate / 1e3)
     };
     eprintln!("can: {iface}, {} frames, {rates}: bus load {:.1} %", if fd { "CAN FD" } else { "classic CAN" }, load * 100.0);
-    if load > 0.7 {
-        eprintln!("can: WARNING: bus load {:.1} % is above 70 %; frames will queue and arrive late", load * 100.0);
+    if load > BUS_LOAD_WARN {
+        eprintln!("can: WARNING: bus load {:.1} % is above {:.0} %; frames will queue and arrive late", load * 100.0, BUS_LOAD_WARN * 100.0);
     }
     Ok(())
 }
@@ -265,7 +269,7 @@ impl ControllerCan {
     #[inline]
     pub fn send(&mut self, cycle: u64, current_cmd_a: &[f64; 4], failsafe: u8) {
         self.counter = self.counter.wrapping_add(1) & 0x0F;
-        let fault = CanFault::at(&self.faults, false, cycle);
+        let fault = CanFault::at(&self.faults, Message::Command, cycle);
         if let Some((id, len)) = self.command.encode(current_cmd_a, failsafe, cycle, self.counter, &mut self.counters, &mut self.out) {
             let mut data = self.out;
             self.messages_sent += send_with_fault(&self.port, id, &mut data[..len], self.command.message().size > 8, fault, &mut self.counters) as u64;

@@ -45,7 +45,7 @@ pub struct ControllerResult {
     /// Execution time as measured here.
     pub exec_us: Stats,
     /// Scheduling policy used.
-    pub sched_policy: String,
+    pub sched_policy: rt::SchedPolicy,
     /// Allocations in the loop after start, skyloop's own.
     pub rt_allocations: u64,
     /// Allocations inside the transport (iceoryx2) in the loop.
@@ -131,6 +131,10 @@ struct FrameTrigger {
 /// How long a frame-triggered wait sleeps before it looks at run control again.
 const FRAME_WAIT_SLICE_NS: u64 = 20_000_000;
 
+/// A spinning controller looks at run control every this many polls: often
+/// enough to stop within microseconds, rarely enough to cost nothing.
+const STOP_LOOK_SPINS: u32 = 4096;
+
 impl ControllerPacing for FrameTrigger {
     #[inline]
     fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
@@ -172,7 +176,7 @@ impl ControllerPacing for Lockstep {
                 return Some(Wake { woke_ns: now_ns(), latency_ns: 0, made_do: false });
             }
             spins = spins.wrapping_add(1);
-            if spins % 4096 == 0 && (rt::stop_requested() || node.supervisor_stopped()) {
+            if spins % STOP_LOOK_SPINS == 0 && (rt::stop_requested() || node.supervisor_stopped()) {
                 return None;
             }
             // Lockstep is not real time: after a short spin, leave the cores to whoever has work.
@@ -231,7 +235,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     for n in &notes {
         eprintln!("controller: {n}");
     }
-    let policy = setup.as_ref().map(|s| s.policy.clone()).unwrap_or_else(|| "none (lockstep)".into());
+    let policy = rt::SchedPolicy::of(setup.as_ref());
     let shared_cpu = super::pin_lockstep(&schedule, "controller", &mut notes);
     let start_ns = if args.standalone {
         now_ns()
@@ -339,7 +343,7 @@ impl ControllerNode<'_> {
                 link.done_with_frame();
             }
             self.wake.record_ns(wake.latency_ns);
-            if self.activations % 100 == 0 {
+            if self.activations % super::HEARTBEAT_EVERY == 0 {
                 self.heartbeat(HeartbeatMsg::RUNNING);
             }
             self.activations += 1;

@@ -46,6 +46,12 @@ pub fn write_result(path: &Path, value: &impl Serialize) -> Result<()> {
     })
 }
 
+/// How long the nodes may take to report ready, and a node to see the start.
+pub const START_TIMEOUT_NS: u64 = 30_000_000_000;
+
+/// A node's heartbeat while it runs: every this many cycles (plant) or activations (controller).
+pub const HEARTBEAT_EVERY: u64 = 100;
+
 /// A file of zeros the supervisor writes into the output folder at the start,
 /// given up when a result cannot be written for want of space: the space of
 /// three result files and the summary, with room to spare.
@@ -146,7 +152,7 @@ pub fn wait_for_start(
     node: u32,
 ) -> Result<Option<u64>> {
     use skyloop_io::messages::{ControlMsg, HeartbeatMsg};
-    let give_up = crate::rt::now_ns() + 30_000_000_000;
+    let give_up = crate::rt::now_ns() + START_TIMEOUT_NS;
     loop {
         heartbeat(beat, node, HeartbeatMsg::READY, 0, 0.0, 0);
         if let Some(c) = skyloop_io::shm::latest(control) {

@@ -22,7 +22,8 @@ pub enum StopReason {
     Overruns(u32),
     /// The recorder failed: the run stops rather than lose what it would record.
     Recorder,
-    /// The supervisor died (its parent-death signal, or no sign of life for 250 ms).
+    /// The supervisor died (its parent-death signal, or no sign of life for
+    /// [`super::watch::SUPERVISOR_SILENCE_NS`]).
     SupervisorDied,
     /// The plant's state went non-finite at this cycle.
     NonFinite(u64),

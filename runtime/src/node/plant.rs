@@ -23,7 +23,7 @@ use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS}
 use super::watch::SupervisorWatch;
 use super::{write_result, Event, NodeArgs};
 use crate::alloc_count;
-use crate::closed_loop::{Applied, CommandSlot, PlantTask, SlotEvent, TakeUp};
+use crate::closed_loop::{Applied, CommandSlot, Keep, PlantTask, SlotEvent, TakeUp};
 use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision};
 use crate::ride::Ride;
 use crate::rt::{self, now_ns, sleep_until, spin_until};
@@ -60,7 +60,7 @@ pub struct PlantResult {
     /// Commands refused because they answer no frame the plant sent.
     pub unmatched_commands: u64,
     /// Scheduling policy used.
-    pub sched_policy: String,
+    pub sched_policy: rt::SchedPolicy,
     /// Allocations in the loop after start, skyloop's own.
     pub rt_allocations: u64,
     /// Allocations inside the transport (iceoryx2) in the loop.
@@ -122,10 +122,30 @@ const LOCKSTEP_RECORD_QUEUE: usize = 1 << 11;
 /// Room for events in the loop; later ones are dropped.
 const MAX_EVENTS: usize = 256;
 
-/// Something the loop notes for the run's events, worded after the loop.
-#[derive(Debug, Clone, Copy)]
-enum Happening {
-    Slot(SlotEvent),
+/// A standalone plant (no supervisor) starts this far ahead of its set-up.
+const STANDALONE_LEAD_NS: u64 = 10_000_000;
+
+/// How the loop ended.
+struct LoopEnd {
+    /// Cycles run.
+    cycles: u64,
+    /// Why it stopped before its last cycle, if it did.
+    stopped: Option<StopReason>,
+    /// Overruns of the pacing.
+    overruns: u64,
+}
+
+/// What the node knows of its loop besides the loop's own figures.
+struct LoopFacts {
+    sched_policy: rt::SchedPolicy,
+    notes: Vec<String>,
+    /// skyloop's own allocations in the loop, and the transport's.
+    allocations: (u64, u64),
+    loop_started_ns: u64,
+    loop_ended_ns: u64,
+    /// The process's CPU time when the loop ended (s).
+    cpu_s: f64,
+    can: Option<LinkCounters>,
 }
 
 /// The loop's figures.
@@ -156,7 +176,7 @@ struct PlantNode<'a> {
     applied: Applied,
     last_sent: Option<u64>,
     figures: Figures,
-    events: Vec<(u64, f64, Happening)>,
+    events: Vec<(u64, f64, SlotEvent)>,
     watch: SupervisorWatch<'a>,
     sleep_on_events: bool,
     decisions: DecisionLog<PlantDecision>,
@@ -193,7 +213,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     for n in &notes {
         eprintln!("plant: {n}");
     }
-    let policy = setup.as_ref().map(|s| s.policy.clone()).unwrap_or_else(|| "none (lockstep)".into());
+    let policy = rt::SchedPolicy::of(setup.as_ref());
     let cycles = schedule.cycles();
     let recorder = match schedule.record.mode {
         RecordMode::Off => Recorder::off(),
@@ -204,7 +224,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let shared_cpu = super::pin_lockstep(&schedule, "plant", &mut notes);
 
     let start_ns = if args.standalone {
-        now_ns() + 10_000_000
+        now_ns() + STANDALONE_LEAD_NS
     } else {
         match super::wait_for_start(&ports.control, &ports.heartbeat, HeartbeatMsg::PLANT)? {
             Some(t) => t,
@@ -214,7 +234,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     sleep_until(start_ns);
     let loop_started_ns = now_ns();
     let rt = &schedule.realtime;
-    let (done, stopped, overruns) = match (run.mode, bus.as_mut()) {
+    let end = match (run.mode, bus.as_mut()) {
         (Mode::Realtime, None) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), &mut ShmPlant(&ports), cycles),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), b, cycles),
         (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut ShmPlant(&ports), cycles),
@@ -223,16 +243,14 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut link, cycles)
         }
     };
-    let (rt_allocations, transport_allocations) = alloc_count::unwatch();
+    let allocations = alloc_count::unwatch();
     let loop_ended_ns = now_ns();
-    let loop_wall_s = (loop_ended_ns - loop_started_ns) as f64 * 1e-9;
-    node.heartbeat(HeartbeatMsg::DONE, done);
-    if rt_allocations > 0 {
-        notes.push(format!("{rt_allocations} allocations in the real-time loop"));
+    node.heartbeat(HeartbeatMsg::DONE, end.cycles);
+    if allocations.0 > 0 {
+        notes.push(format!("{} allocations in the real-time loop", allocations.0));
     }
-    let (mut result, record_error) = node.finish(done, stopped, overruns, policy, notes, (rt_allocations, transport_allocations), loop_wall_s, bus.as_ref().map(|b| b.counters));
-    (result.loop_started_ns, result.loop_ended_ns) = (loop_started_ns, loop_ended_ns);
-    result.cpu_s = rt::cpu_time_s();
+    let facts = LoopFacts { sched_policy: policy, notes, allocations, loop_started_ns, loop_ended_ns, cpu_s: rt::cpu_time_s(), can: bus.as_ref().map(|b| b.counters) };
+    let (result, record_error) = node.finish(end, facts);
     write_result(&args.out.join("plant.json"), &result)?;
     match record_error {
         Some(e) => Err(e.into()),
@@ -247,7 +265,7 @@ fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
 impl<'a> PlantNode<'a> {
     fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, decisions: DecisionLog<PlantDecision>, standalone: bool) -> Self {
         let rt = &schedule.realtime;
-        let task = PlantTask::new(schedule, kind, false);
+        let task = PlantTask::new(schedule, kind, Keep::Figures);
         let slot = CommandSlot::new(
             rt.ratio(),
             rt.command_timeout_cycles as u64,
@@ -275,7 +293,7 @@ impl<'a> PlantNode<'a> {
     }
 
     /// The loop: cycles until `cycles`, a stop, or the overrun policy ends it.
-    fn run_loop<P: PlantPacing, L: PlantLink>(&mut self, pacing: &mut P, link: &mut L, cycles: u64) -> (u64, Option<StopReason>, u64) {
+    fn run_loop<P: PlantPacing, L: PlantLink>(&mut self, pacing: &mut P, link: &mut L, cycles: u64) -> LoopEnd {
         alloc_count::watch();
         self.watch.reset();
         let mut k = 0;
@@ -330,7 +348,7 @@ impl<'a> PlantNode<'a> {
             self.fill_record(&mut rec, &frame, exec_ns);
             pacing.record(&self.recorder, rec);
             k += 1;
-            if (k - 1) % 100 == 0 {
+            if (k - 1) % super::HEARTBEAT_EVERY == 0 {
                 self.heartbeat(HeartbeatMsg::RUNNING, k - 1);
                 if let Some(why) = self.watch.check() {
                     stopped = Some(why);
@@ -351,7 +369,7 @@ impl<'a> PlantNode<'a> {
                 break;
             }
         }
-        (k, stopped, pacing.overruns())
+        LoopEnd { cycles: k, stopped, overruns: pacing.overruns() }
     }
 
     /// Chooses the command acting in step k and counts what the choice found.
@@ -372,7 +390,7 @@ impl<'a> PlantNode<'a> {
             rec.timing.deadline_miss = true;
         }
         for e in a.events.into_iter().flatten() {
-            self.note(k, Happening::Slot(e));
+            self.note(k, e);
         }
         let f = &mut self.figures;
         if let Some((cycle, age)) = a.command {
@@ -504,7 +522,7 @@ impl<'a> PlantNode<'a> {
     }
 
     #[inline]
-    fn note(&mut self, cycle: u64, h: Happening) {
+    fn note(&mut self, cycle: u64, h: SlotEvent) {
         if self.events.len() < MAX_EVENTS {
             self.events.push((cycle, self.task.state().time_s, h));
         }
@@ -516,21 +534,11 @@ impl<'a> PlantNode<'a> {
     }
 
     /// Ends the node: the recording closed, the figures and events as its result.
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        self,
-        cycles: u64,
-        stopped: Option<StopReason>,
-        overruns: u64,
-        sched_policy: String,
-        notes: Vec<String>,
-        allocations: (u64, u64),
-        loop_wall_s: f64,
-        can: Option<LinkCounters>,
-    ) -> (PlantResult, Option<skyloop_io::record::RecordError>) {
+    fn finish(self, end: LoopEnd, facts: LoopFacts) -> (PlantResult, Option<skyloop_io::record::RecordError>) {
+        let LoopEnd { cycles, stopped, overruns } = end;
+        let LoopFacts { sched_policy, mut notes, allocations, loop_started_ns, loop_ended_ns, cpu_s, can } = facts;
         let (stats, record_error) = self.recorder.finish();
         let decisions = (self.decisions.count(), self.decisions.overflow());
-        let mut notes = notes;
         if let Err(e) = self.decisions.finish() {
             notes.push(format!("decisions: {e}"));
         }
@@ -538,7 +546,7 @@ impl<'a> PlantNode<'a> {
             notes.push(format!("recording failed: {e}"));
         }
         let passive_a = self.task.passive_current_a();
-        let mut events: Vec<Event> = self.events.iter().map(|&(cycle, time_s, h)| Event { cycle, time_s, what: word(h, passive_a) }).collect();
+        let mut events: Vec<Event> = self.events.iter().map(|&(cycle, time_s, h)| Event { cycle, time_s, what: describe_slot_event(h, passive_a) }).collect();
         let last_time_s = self.task.state().time_s;
         if let Some(why) = stopped {
             events.push(Event { cycle: cycles, time_s: last_time_s, what: why.describe() });
@@ -575,13 +583,13 @@ impl<'a> PlantNode<'a> {
             plant_failsafe_cycles: f.plant_failsafe_cycles,
             controller_failsafe_cycles: f.controller_failsafe_cycles,
             events,
-            loop_started_ns: 0,
-            loop_ended_ns: 0,
+            loop_started_ns,
+            loop_ended_ns,
             notes,
             stopped_early: stopped.map(StopReason::describe),
             non_finite,
-            loop_wall_s,
-            cpu_s: 0.0,
+            loop_wall_s: loop_ended_ns.saturating_sub(loop_started_ns) as f64 * 1e-9,
+            cpu_s,
             can,
             lockstep_abort: match stopped {
                 Some(why @ StopReason::ControllerSilent(_)) => Some(why.describe()),
@@ -593,11 +601,12 @@ impl<'a> PlantNode<'a> {
     }
 }
 
-fn word(h: Happening, passive_a: f64) -> String {
-    match h {
-        Happening::Slot(SlotEvent::Silent(n)) => format!("no command for {n} cycles: controller silent, passive current {passive_a} A"),
-        Happening::Slot(SlotEvent::Resumed) => "commands again: control resumed".to_string(),
-        Happening::Slot(SlotEvent::LinkFault) => format!("a command frame failed its E2E check: passive current {passive_a} A"),
-        Happening::Slot(SlotEvent::LinkClean) => "command frames clean again".to_string(),
+/// A slot event as the run's events say it (worded after the loop, which only notes it).
+fn describe_slot_event(e: SlotEvent, passive_a: f64) -> String {
+    match e {
+        SlotEvent::Silent(n) => format!("no command for {n} cycles: controller silent, passive current {passive_a} A"),
+        SlotEvent::Resumed => "commands again: control resumed".to_string(),
+        SlotEvent::LinkFault => format!("a command frame failed its E2E check: passive current {passive_a} A"),
+        SlotEvent::LinkClean => "command frames clean again".to_string(),
     }
 }

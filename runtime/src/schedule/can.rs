@@ -11,8 +11,8 @@ use super::realtime::{us_to_ns, window};
 /// A fault on the CAN link, applied by the sender of `message` on cycles `from..=to`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CanFault {
-    /// The sensor frame (sent by the plant) or the command (sent by the controller).
-    pub sensor: bool,
+    /// The message it acts on, at its sender.
+    pub message: Message,
     /// What goes wrong.
     pub kind: CanFaultKind,
     /// First cycle.
@@ -37,10 +37,10 @@ pub enum CanFaultKind {
 }
 
 impl CanFault {
-    /// The fault acting on `cycle` for the sensor (`true`) or command messages.
+    /// The fault acting on `message` on `cycle`.
     #[inline]
-    pub fn at(faults: &[CanFault], sensor: bool, cycle: u64) -> Option<CanFaultKind> {
-        faults.iter().find(|f| f.sensor == sensor && (f.from_cycle..=f.to_cycle).contains(&cycle)).map(|f| f.kind)
+    pub fn at(faults: &[CanFault], message: Message, cycle: u64) -> Option<CanFaultKind> {
+        faults.iter().find(|f| f.message == message && (f.from_cycle..=f.to_cycle).contains(&cycle)).map(|f| f.kind)
     }
 }
 
@@ -75,10 +75,13 @@ pub(crate) struct RawCan {
     fault: Vec<RawCanFault>,
 }
 
+/// The two messages of the link, each with its own sender.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-enum Message {
+pub enum Message {
+    /// The sensor frame, sent by the plant.
     Sensor,
+    /// The damper command, sent by the controller.
     Command,
 }
 
@@ -116,7 +119,7 @@ impl RawCan {
                 RawCanFault::BusOff { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::BusOff),
             };
             let (from_cycle, to_cycle) = window(&fc, from, to)?;
-            faults.push(CanFault { sensor: message == Message::Sensor, kind, from_cycle, to_cycle });
+            faults.push(CanFault { message, kind, from_cycle, to_cycle });
         }
         Ok(CanSettings {
             layout: self.layout,

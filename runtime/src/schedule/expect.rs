@@ -44,23 +44,11 @@ pub const SCALARS: [&str; 16] = [
     "floor.duration_s",
 ];
 
-/// The ride figures, under `ride.`.
-pub const RIDE: [&str; 8] = [
-    "body_accel_wk_rms_mps2",
-    "body_accel_rms_mps2",
-    "pitch_accel_rms_radps2",
-    "roll_accel_rms_radps2",
-    "roll_angle_peak_rad",
-    "yaw_rate_peak_radps",
-    "tire_load_rms_n",
-    "suspension_travel_max_m",
-];
-
 /// Every metric path some run's summary holds (`simulate` has ride figures and
 /// fail-safe cycles only; `can.*` needs `transport = "can"`; `floor.*` a realtime run).
 pub fn metric_paths() -> Vec<String> {
     let mut v: Vec<String> = SCALARS.iter().map(|s| s.to_string()).collect();
-    v.extend(RIDE.iter().map(|r| format!("ride.{r}")));
+    v.extend(crate::ride::FIGURES.iter().map(|r| format!("ride.{r}")));
     for h in HISTOGRAMS {
         v.extend(QUANTILES.iter().map(|q| format!("{h}.{q}")));
     }

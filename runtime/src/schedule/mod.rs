@@ -179,6 +179,24 @@ fn apply(table: &mut toml::Table, o: &Override) -> Result<(), String> {
     Ok(())
 }
 
+/// Whether resolving builds the bulk of a run (a random road's profile).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Bulk {
+    Build,
+    Skip,
+}
+
+/// What a suite keeps of a case's schedule after checking it.
+#[derive(Debug, Clone)]
+pub struct Checked {
+    /// The schedule's name.
+    pub name: String,
+    /// Its `[run]` options, or the ones given.
+    pub run: RunOptions,
+    /// Its expectations.
+    pub expectations: Vec<Expectation>,
+}
+
 /// A schedule resolved for one run: the checked form and the document the nodes load.
 pub struct Resolved {
     /// The checked schedule.
@@ -195,11 +213,6 @@ impl Resolved {
         std::fs::write(&tmp, &self.text).map_err(fail)?;
         std::fs::rename(&tmp, &path).map_err(fail)?;
         Ok(path)
-    }
-
-    /// The resolved document.
-    pub fn text(&self) -> &str {
-        &self.text
     }
 }
 
@@ -219,6 +232,18 @@ impl Schedule {
     /// [`Schedule::resolve`] of a schedule's text, as if read from `path` (its
     /// folder anchors the files it names; errors name it).
     pub fn resolve_text(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>) -> Result<Resolved, ParamError> {
+        Self::resolve_as(path, text, overrides, run, Bulk::Build)
+    }
+
+    /// Checks what [`Schedule::resolve_text`] checks, without building a road
+    /// profile or writing the document: a suite checks each of its cases this
+    /// way at load, in memory that does not grow with the run's length.
+    pub fn check_text(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>) -> Result<Checked, ParamError> {
+        let s = Self::resolve_as(path, text, overrides, run, Bulk::Skip)?.schedule;
+        Ok(Checked { name: s.name, run: s.run, expectations: s.expectations })
+    }
+
+    fn resolve_as(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>, bulk: Bulk) -> Result<Resolved, ParamError> {
         let text = text.to_string();
         let mut raw: RawSchedule = parse_toml(path, &text)?;
         if !overrides.is_empty() {
@@ -237,7 +262,10 @@ impl Schedule {
         let dir = path.parent().unwrap_or(Path::new("."));
         let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
         raw.anchor(&dir);
-        let schedule = raw.check(path, &text)?;
+        let schedule = raw.check(path, &text, bulk)?;
+        if bulk == Bulk::Skip {
+            return Ok(Resolved { schedule, text: String::new() });
+        }
         let text = toml::to_string(&raw).map_err(|e| ParamError { file: path.to_path_buf(), line: None, key: String::new(), problem: format!("cannot write the resolved schedule: {e}") })?;
         Ok(Resolved { schedule, text: format!("# Resolved from {} by skyloop.\n{text}", path.display()) })
     }
@@ -281,7 +309,7 @@ impl RawSchedule {
         self.controller.anchor(dir);
     }
 
-    fn check(&self, path: &Path, text: &str) -> Result<Schedule, ParamError> {
+    fn check(&self, path: &Path, text: &str, bulk: Bulk) -> Result<Schedule, ParamError> {
         let c = Checker::with_text(path, text);
         let name = match &self.name {
             Some(n) => {
@@ -293,7 +321,7 @@ impl RawSchedule {
         let duration_s = c.within("duration_s", self.duration_s, limits::DURATION_MIN_S, limits::DURATION_MAX_S)?;
         let vehicle = VehicleParams::load(&self.vehicle.params)?;
         let mr_damper = MrParams::load(&self.vehicle.mr_damper)?;
-        let road = self.road.check(&c.table("road"), &vehicle, self.seed, duration_s)?;
+        let road = self.road.check(&c.table("road"), &vehicle, self.seed, duration_s, bulk == Bulk::Build)?;
         let manoeuvre = self.manoeuvre.check(&c.table("manoeuvre"))?;
         let sensors = self.sensors(&c.table("sensors"))?;
         let ctl = self.controller.check(&c.table("controller"), self.seed)?;

@@ -41,6 +41,13 @@ impl RecordMode {
     }
 }
 
+impl std::str::FromStr for RecordMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [RecordMode::Full, RecordMode::Preview, RecordMode::Off].into_iter().find(|m| m.name() == s).ok_or_else(|| format!("`{s}`: use full, preview or off"))
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 enum RawEncoding {

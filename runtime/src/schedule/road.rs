@@ -87,7 +87,9 @@ impl RawRoad {
     }
 
     /// Checks the table; `seed` is the schedule's, the default of a random road's.
-    pub fn check(&self, c: &Checker<'_>, vehicle: &VehicleParams, seed: u64, duration_s: f64) -> Result<CheckedRoad, ParamError> {
+    /// Without `profile`, a random road is checked but its profile not drawn
+    /// (the surface is then flat): for checking only, never for running.
+    pub fn check(&self, c: &Checker<'_>, vehicle: &VehicleParams, seed: u64, duration_s: f64, profile: bool) -> Result<CheckedRoad, ParamError> {
         let speed_mps = c.within("speed_kmh", self.speed_kmh(), 0.0, SPEED_MAX_KMH)? / 3.6;
         let at = |v: f64| c.within("at_m", v, 0.0, ROAD_MAX_M);
         let mut random = None;
@@ -100,7 +102,11 @@ impl RawRoad {
                     coherence_decay: c.within("coherence_decay", coherence_decay.unwrap_or(1.0), 0.0, 100.0)?,
                 };
                 random = Some(r);
-                Surface::Random(r.profile(vehicle, speed_mps, duration_s))
+                if profile {
+                    Surface::Random(r.profile(vehicle, speed_mps, duration_s))
+                } else {
+                    Surface::Flat
+                }
             }
             RawRoad::Bump { at_m, length_m, height_m, tracks, .. } => Surface::Bump {
                 at_m: at(at_m)?,

@@ -175,6 +175,13 @@ fn command_is_clamped_and_current_lags_with_eta() {
     assert!((s.current_eff_a - expected).abs() < 1e-9, "{} vs {expected}", s.current_eff_a);
     stepper.advance(&p, &mut s, 0.0, 0.0, f64::NAN);
     assert!(s.current_eff_a < expected, "NaN commands zero current");
-    stepper.advance(&p, &mut s, 0.0, 0.0, -3.0);
-    assert!(s.current_eff_a >= 0.0);
+    // A negative command is clamped to 0 A: over 40 time constants the current
+    // decays to nothing (e^-40 of its start) and never below 0. Without the
+    // clamp it would settle at -3 A within a few. (The lag's exact update
+    // reaches a subnormal fixed point, not 0.0 itself.)
+    for _ in 0..40 * steps {
+        stepper.advance(&p, &mut s, 0.0, 0.0, -3.0);
+        assert!(s.current_eff_a >= 0.0, "{} A under a -3 A command", s.current_eff_a);
+    }
+    assert!(s.current_eff_a < 1e-15, "the current settles at 0 A, got {}", s.current_eff_a);
 }

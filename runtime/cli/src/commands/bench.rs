@@ -134,7 +134,7 @@ fn stats_line(s: &Stats) -> String {
 // ---------------------------------------------------------------- round trips
 
 /// What came back on the pinging side.
-enum Back {
+enum Answer {
     /// The answer to this trip.
     Trip(u64),
     /// Something else, said as it would be in an error.
@@ -146,7 +146,7 @@ trait Pinger {
     /// Sends trip `k`.
     fn send(&mut self, k: u64) -> Result<()>;
     /// Looks once for what came back.
-    fn poll(&mut self) -> Option<Back>;
+    fn poll(&mut self) -> Option<Answer>;
 }
 
 /// How long the echo has to answer the first trip, resent every 100 ms.
@@ -159,9 +159,9 @@ fn await_trip(p: &mut impl Pinger, k: u64, deadline_ns: u64) -> Result<(), Optio
     let mut other = None;
     loop {
         match p.poll() {
-            Some(Back::Trip(t)) if t == k => return Ok(()),
-            Some(Back::Trip(t)) => other = Some(format!("the answer to trip {t}")),
-            Some(Back::Other(what)) => other = Some(what),
+            Some(Answer::Trip(t)) if t == k => return Ok(()),
+            Some(Answer::Trip(t)) => other = Some(format!("the answer to trip {t}")),
+            Some(Answer::Other(what)) => other = Some(what),
             None => {}
         }
         if now_ns() > deadline_ns {
@@ -238,8 +238,8 @@ impl Pinger for SkyloopShm {
     fn send(&mut self, k: u64) -> Result<()> {
         send(&self.0.sensor, sensor(k)).map_err(anyhow::Error::msg)
     }
-    fn poll(&mut self) -> Option<Back> {
-        latest(&self.0.command).map(|c| Back::Trip(c.cycle))
+    fn poll(&mut self) -> Option<Answer> {
+        latest(&self.0.command).map(|c| Answer::Trip(c.cycle))
     }
 }
 
@@ -257,9 +257,9 @@ impl Pinger for RawShm {
         payload[..8].copy_from_slice(&k.to_le_bytes());
         self.ping.send_copy(payload).map(|_| ()).map_err(|e| anyhow::anyhow!("{e:?}"))
     }
-    fn poll(&mut self) -> Option<Back> {
+    fn poll(&mut self) -> Option<Answer> {
         match self.pong.receive() {
-            Ok(Some(s)) => Some(Back::Trip(u64::from_le_bytes(s[..8].try_into().unwrap_or_default()))),
+            Ok(Some(s)) => Some(Answer::Trip(u64::from_le_bytes(s[..8].try_into().unwrap_or_default()))),
             _ => None,
         }
     }
@@ -272,10 +272,10 @@ impl Pinger for SkyloopCan {
         self.0.send_sensor(k, &sensor(k));
         Ok(())
     }
-    fn poll(&mut self) -> Option<Back> {
+    fn poll(&mut self) -> Option<Answer> {
         match self.0.poll()? {
-            FromBus::Command(c) => Some(Back::Trip(c.cycle)),
-            FromBus::Bad => Some(Back::Other(format!("a frame refused by its checks (receiver counted {:?})", self.0.counters))),
+            FromBus::Command(c) => Some(Answer::Trip(c.cycle)),
+            FromBus::Bad => Some(Answer::Other(format!("a frame refused by its checks (receiver counted {:?})", self.0.counters))),
         }
     }
 }
@@ -296,12 +296,12 @@ impl Pinger for RawCan {
         }
         Ok(())
     }
-    fn poll(&mut self) -> Option<Back> {
+    fn poll(&mut self) -> Option<Answer> {
         let r = self.port.recv()?;
         if r.id == 0x380 {
-            Some(Back::Trip(u64::from_le_bytes(r.data[..8].try_into().unwrap_or_default())))
+            Some(Answer::Trip(u64::from_le_bytes(r.data[..8].try_into().unwrap_or_default())))
         } else {
-            Some(Back::Other(format!("frame 0x{:x}", r.id)))
+            Some(Answer::Other(format!("frame 0x{:x}", r.id)))
         }
     }
 }

@@ -9,7 +9,9 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
-use super::simulate::{run_one, write_json, Summary};
+use skyloop_runtime::suite::write_json;
+
+use super::simulate::{run_one, Summary};
 use crate::figures::Histories;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_plant::manoeuvre::Manoeuvre;

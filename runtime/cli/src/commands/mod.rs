@@ -49,7 +49,7 @@ pub fn check_writable(dir: &Path) -> Result<()> {
 /// A command-line number that must lie in `[lo, hi]`.
 pub fn within_arg(flag: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
     if !(v.is_finite() && (lo..=hi).contains(&v)) {
-        bail!("{flag}: must lie in [{lo}, {hi}], got {}", skyloop_core::params::number(v));
+        bail!("{flag}: must lie in [{lo}, {hi}], got {}", skyloop_core::numbers::exact(v));
     }
     Ok(v)
 }

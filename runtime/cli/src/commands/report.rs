@@ -11,7 +11,9 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 
-use super::test::{finish, outcome_from_folder, read_manifest, verdict_line};
+use skyloop_runtime::suite::{outcome_from_folder, read_manifest};
+
+use super::test::{finish, verdict_line};
 
 /// Arguments of `skyloop report`.
 #[derive(Debug, Args)]

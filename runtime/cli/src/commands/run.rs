@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
-use skyloop_runtime::schedule::{Mode, Override, Transport};
+use skyloop_runtime::schedule::{ControllerKind, Mode, Override, RecordMode, Transport};
 use skyloop_runtime::supervisor::{self, RunRequest, RunSummary};
 use skyloop_runtime::timing::{table_header, table_row};
 
@@ -22,8 +22,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Override the schedule's controller (the same as --set controller.law=K).
-    #[arg(long)]
-    pub controller: Option<String>,
+    #[arg(long, value_name = "passive|skyhook|nnpid")]
+    pub controller: Option<ControllerKind>,
     /// Run only the first S seconds; the road stays the whole schedule's.
     #[arg(long, value_name = "S")]
     pub duration_s: Option<f64>,
@@ -36,8 +36,8 @@ pub struct RunArgs {
     pub can_iface: Option<String>,
     /// What to record in run.mcap: full, preview (100 Hz unless `record.preview_hz` says) or off
     /// (the same as --set record.mode=M).
-    #[arg(long, value_name = "MODE", value_parser = ["full", "preview", "off"])]
-    pub record: Option<String>,
+    #[arg(long, value_name = "full|preview|off")]
+    pub record: Option<RecordMode>,
     /// Set any schedule key, e.g. `--set road.seed=3` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<Override>,
@@ -49,11 +49,11 @@ pub struct RunArgs {
 /// 3 when a signal interrupted it. Every one but a bad input leaves summary.json.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut overrides = Vec::new();
-    if let Some(c) = &args.controller {
-        overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.clone()) });
+    if let Some(c) = args.controller {
+        overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.name().into()) });
     }
-    if let Some(m) = &args.record {
-        overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.clone()) });
+    if let Some(m) = args.record {
+        overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.name().into()) });
     }
     // Each flag overrides the one `[run]` key it names; the rest of the table stands.
     let text = |v: &str| toml::Value::String(v.to_string());
@@ -83,7 +83,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
 
 fn report(s: &RunSummary, out: &Path) {
     let t = &s.timing;
-    println!("{} {} with {}: {} cycles, policy {} / {}", s.schedule, s.mode, s.controller, s.cycles, t.sched_policy, t.controller_sched_policy);
+    println!("{} {} with {}: {} cycles, policy {} / {}", s.schedule, s.mode, s.controller, s.cycles, t.sched_policy.name(), t.controller_sched_policy.map_or("-", |p| p.name()));
     println!("{}", table_header());
     println!("{}", table_row("wake latency, plant", &t.wake_latency_us));
     if let Some(f) = &s.floor {

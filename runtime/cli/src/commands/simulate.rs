@@ -1,13 +1,15 @@
 //! `skyloop simulate`: one schedule in one process, as fast as possible, with a
 //! summary in `DIR/summary.json`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::Args;
+use skyloop_runtime::suite::write_json;
 use serde::Serialize;
 
 use skyloop_runtime::ride::Ride;
+use skyloop_runtime::schedule::limits::PLANT_STEP_S;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_runtime::closed_loop::{simulate, Trace};
 
@@ -17,8 +19,8 @@ pub struct SimulateArgs {
     /// The schedule (e.g. schedules/ride_grade_b_80kmh.toml).
     pub schedule: PathBuf,
     /// Override the schedule's controller: passive, skyhook or nnpid.
-    #[arg(long)]
-    pub controller: Option<String>,
+    #[arg(long, value_name = "passive|skyhook|nnpid")]
+    pub controller: Option<ControllerKind>,
     /// Output folder (default out/<schedule name>/<controller>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -43,17 +45,6 @@ pub struct Summary {
     pub ride: Ride,
 }
 
-/// The controller named by `--controller`, or the schedule's.
-pub fn pick_controller(flag: Option<&str>, schedule: &Schedule) -> Result<ControllerKind> {
-    match flag {
-        None => Ok(schedule.controller),
-        Some(name) => match name.parse::<ControllerKind>() {
-            Ok(k) => Ok(k),
-            Err(e) => bail!("--controller: {e}"),
-        },
-    }
-}
-
 /// Runs one schedule and returns its summary and trace.
 pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> (Summary, Trace) {
     let trace = simulate(schedule, kind, None);
@@ -61,27 +52,18 @@ pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> (Summary, Trace) {
         schedule: schedule.path.display().to_string(),
         mode: "simulate",
         controller: kind.name(),
-        duration_s: trace.time_s.len() as f64 * 1e-3,
+        duration_s: trace.time_s.len() as f64 * PLANT_STEP_S,
         cycles: trace.time_s.len() as u64,
         failsafe_cycles: trace.failsafe_cycles,
-        ride: Ride::of(&trace, 1e-3),
+        ride: Ride::of(&trace, PLANT_STEP_S),
     };
     (summary, trace)
-}
-
-/// Writes `value` as pretty JSON to `path`, creating its folder.
-pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    }
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("{}: cannot write", path.display()))
 }
 
 /// Runs the command: exit status 1 when the plant's state went non-finite.
 pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     let schedule = Schedule::load(&args.schedule)?;
-    let kind = pick_controller(args.controller.as_deref(), &schedule)?;
+    let kind = args.controller.unwrap_or(schedule.controller);
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&schedule.name).join(kind.name()));
     // Before the work, not after it: an hour of simulation must not end in "cannot write".
     super::check_writable(&out)?;

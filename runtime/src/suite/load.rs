@@ -1,45 +1,11 @@
-//! Suites: named cases, each a schedule with overrides, run options and extra
-//! expectations, for `skyloop test`.
-//!
-//! ```toml
-//! name = "regression"
-//! [[case]]
-//! name = "ride_skyhook"
-//! schedule = "../ride_grade_b_80kmh.toml"   # relative to the suite file
-//! mode = "lockstep"                           # simulate, lockstep or realtime
-//! duration_s = 10.0
-//! set = { "controller.law" = "skyhook" }      # any schedule key
-//! [[case.expect]]
-//! metric = "ride.body_accel_wk_rms_mps2"
-//! max = 0.30
-//! why = "sky-hook rides better than the passive car (0.33)"
-//! ```
-//!
-//! A case may sweep schedule keys: it then stands for the product of their
-//! values, one case each, named from its values (`ride.law=skyhook.seed=3`):
-//!
-//! ```toml
-//! [[case]]
-//! name = "ride"
-//! schedule = "../ride_grade_b_80kmh.toml"
-//! mode = "simulate"
-//! [case.sweep]
-//! "controller.law" = ["passive", "skyhook", "nnpid"]
-//! "road.seed" = { range = [1, 50] }            # first and last, both included
-//! ```
-//!
-//! Keys vary in name order, the last fastest. Cases are numbered from 0 in the
-//! order of the paths given, of the cases in each file and of their sweeps, so
-//! the same files give the same indices on every machine (`skyloop test --list`).
-//!
-//! A path given to `skyloop test` is a suite, a schedule (one case, named after
-//! it), or a folder of them. Every case is resolved when the suite loads, so a
-//! bad key, bound or metric in any case is refused before the first one runs.
+//! Loading suites: their files, their cases and sweeps, each case checked.
 
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
+
+use super::sweep::{combinations, name_part, MAX_CASES};
 
 use crate::schedule::expect::{check_all, RawExpect};
 use crate::schedule::{Expectation, Mode, Override, RunOptions, Schedule, Transport};
@@ -67,7 +33,8 @@ impl CaseMode {
     }
 }
 
-/// One case, resolved.
+/// One case, checked: what it runs, not yet the schedule it runs (a suite of
+/// ten thousand cases over a long road holds no road profile until a case runs).
 #[derive(Debug, Clone)]
 pub struct Case {
     /// Its name, unique in its suite.
@@ -82,8 +49,6 @@ pub struct Case {
     pub run: RunOptions,
     /// The schedule's expectations and the case's own.
     pub expectations: Vec<Expectation>,
-    /// The resolved schedule.
-    pub resolved: Schedule,
     /// The `[[case]]` it came from, when it is one of a sweep.
     pub base: String,
     /// The swept keys and this case's values, as written (empty outside a sweep).
@@ -127,9 +92,6 @@ struct RawCase {
     sweep: toml::Table,
 }
 
-/// The most cases one suite may hold.
-pub const MAX_CASES: usize = 10_000;
-
 fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<Override>) {
     for (k, v) in t {
         let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
@@ -137,70 +99,17 @@ fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<Override>) {
     }
 }
 
-/// The values of one swept key: an array, or `{ range = [first, last] }` of integers.
-fn sweep_values(c: &Checker, key: &str, spec: &toml::Value) -> Result<Vec<toml::Value>, ParamError> {
-    let field = format!("sweep.{key}");
-    let values = match spec {
-        toml::Value::Array(a) => a.clone(),
-        toml::Value::Table(t) => match (t.len(), t.get("range").and_then(|r| r.as_array()).map(|r| r.as_slice())) {
-            (1, Some([toml::Value::Integer(a), toml::Value::Integer(b)])) if a <= b && b - a < MAX_CASES as i64 => (*a..=*b).map(toml::Value::Integer).collect(),
-            _ => return Err(c.error(&field, "must be `{ range = [first, last] }` with integers, first <= last, at most 10000 apart")),
-        },
-        _ => return Err(c.error(&field, "must be an array of values or `{ range = [first, last] }`")),
-    };
-    if values.is_empty() {
-        return Err(c.error(&field, "has no values"));
-    }
-    Ok(values)
-}
-
-/// A value as a case name shows it: letters, digits and `_.+-` only.
-fn name_part(v: &toml::Value) -> String {
-    let text = match v {
-        toml::Value::String(s) => s.clone(),
-        other => other.to_string(),
-    };
-    text.chars().map(|ch| if ch.is_ascii_alphanumeric() || "_.+-".contains(ch) { ch } else { '_' }).collect()
-}
-
-/// Every combination of a case's swept values, the last key fastest, each with
-/// its name suffix. Outside a sweep, one empty combination.
-fn combinations(c: &Checker, sweep: &toml::Table) -> Result<Vec<(String, Vec<(String, toml::Value)>)>, ParamError> {
-    let mut keys: Vec<(&String, Vec<toml::Value>)> = Vec::new();
-    let mut count = 1usize;
-    for (k, spec) in sweep {
-        let v = sweep_values(c, k, spec)?;
-        count = count.saturating_mul(v.len());
-        keys.push((k, v));
-    }
-    if count > MAX_CASES {
-        return Err(c.error("sweep", format!("gives {count} cases, at most {MAX_CASES}")));
-    }
-    // Each key is named by its last part, unless two keys share it.
-    let last = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();
-    let short: Vec<String> = keys.iter().map(|(k, _)| if keys.iter().filter(|(o, _)| last(o) == last(k)).count() > 1 { k.to_string() } else { last(k) }).collect();
-    let mut out = Vec::with_capacity(count);
-    for n in 0..count {
-        let (mut rest, mut suffix, mut values) = (n, String::new(), Vec::new());
-        let mut picked = vec![0usize; keys.len()];
-        for i in (0..keys.len()).rev() {
-            picked[i] = rest % keys[i].1.len();
-            rest /= keys[i].1.len();
-        }
-        for (i, (k, v)) in keys.iter().enumerate() {
-            let value = &v[picked[i]];
-            suffix += &format!(".{}={}", short[i], name_part(value));
-            values.push((k.to_string(), value.clone()));
-        }
-        out.push((suffix, values));
-    }
-    Ok(out)
-}
-
 fn mode_of(m: Mode) -> CaseMode {
     match m {
         Mode::Realtime => CaseMode::Realtime,
         Mode::Lockstep => CaseMode::Lockstep,
+    }
+}
+
+impl Case {
+    /// The schedule this case runs, with its overrides and run options.
+    pub fn resolve(&self) -> Result<crate::schedule::Resolved, ParamError> {
+        Schedule::resolve(&self.schedule, &self.overrides, Some(self.run.clone()))
     }
 }
 
@@ -239,17 +148,16 @@ impl Suite {
         let table: toml::Table = parse_toml(path, &text)?;
         let stem = crate::names::from_text(&path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
         if !table.contains_key("case") {
-            let resolved = Schedule::load(path)?;
+            let checked = Schedule::check_text(path, &text, &[], None)?;
             let case = Case {
-                name: resolved.name.clone(),
+                name: checked.name.clone(),
                 schedule: path.to_path_buf(),
                 overrides: Vec::new(),
-                mode: mode_of(resolved.run.mode),
-                run: resolved.run.clone(),
-                expectations: resolved.expectations.clone(),
-                base: resolved.name.clone(),
+                mode: mode_of(checked.run.mode),
+                run: checked.run,
+                expectations: checked.expectations,
+                base: checked.name,
                 sweep: Vec::new(),
-                resolved,
             };
             return Ok(Suite { name: stem, path: path.to_path_buf(), cases: vec![case] });
         }
@@ -260,13 +168,16 @@ impl Suite {
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut cases: Vec<Case> = Vec::new();
+        let mut names = std::collections::HashSet::new();
         for (k, rc) in raw.case.iter().enumerate() {
             let cc = c.table(&format!("case[{k}]"));
             crate::names::check(&rc.name).map_err(|why| cc.error("name", why))?;
-            if cases.iter().any(|o| o.name == rc.name) {
+            if cases.iter().any(|o| o.base == rc.name) {
                 return Err(cc.error("name", format!("`{}` names two cases", rc.name)));
             }
             let schedule = dir.join(&rc.schedule);
+            // Read once for all of a sweep's cases.
+            let schedule_text = read_file(&schedule)?;
             let mut overrides = Vec::new();
             flatten("", &rc.set, &mut overrides);
             let mode = rc.mode.unwrap_or(CaseMode::Lockstep);
@@ -285,8 +196,7 @@ impl Suite {
             for (suffix, values) in combinations(&cc, &rc.sweep)? {
                 let mut overrides = overrides.clone();
                 overrides.extend(values.iter().map(|(key, value)| Override { key: key.clone(), value: value.clone() }));
-                let resolved = Schedule::resolve(&schedule, &overrides, Some(run.clone()))?.schedule;
-                let mut expectations = resolved.expectations.clone();
+                let mut expectations = Schedule::check_text(&schedule, &schedule_text, &overrides, Some(run.clone()))?.expectations;
                 expectations.extend(own.iter().cloned());
                 let (simulate, realtime, can) = (mode == CaseMode::Simulate, mode == CaseMode::Realtime, run.transport == Transport::Can);
                 if let Some(why) = expectations.iter().find_map(|e| crate::schedule::expect::unavailable(e, simulate, realtime, can)) {
@@ -295,13 +205,13 @@ impl Suite {
                 let sweep = values.iter().map(|(k, v)| (k.clone(), name_part(v))).collect();
                 let name = format!("{}{suffix}", rc.name);
                 crate::names::check(&name).map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;
-                if cases.iter().any(|o| o.name == name) {
+                if !names.insert(name.clone()) {
                     return Err(cc.error("sweep", format!("gives two cases named `{name}`: a value is repeated")));
                 }
                 if cases.len() >= MAX_CASES {
                     return Err(c.error("case", format!("the sweeps give more than {MAX_CASES} cases")));
                 }
-                cases.push(Case { name, schedule: schedule.clone(), overrides, mode, run: run.clone(), expectations, resolved, base: rc.name.clone(), sweep });
+                cases.push(Case { name, schedule: schedule.clone(), overrides, mode, run: run.clone(), expectations, base: rc.name.clone(), sweep });
             }
         }
         if let Some(n) = &raw.name {
@@ -346,10 +256,10 @@ mode = "simulate"
         ]);
         // Each case's schedule really has its values.
         let c = &s.cases[4];
-        assert_eq!(c.resolved.controller.name(), "nnpid");
+        assert_eq!(c.resolve().unwrap().schedule.controller.name(), "nnpid");
         assert_eq!(c.sweep, [("controller.law".to_string(), "nnpid".to_string()), ("road.seed".to_string(), "4".to_string())]);
         // The seed reaches the road: two seeds, two roads; one seed, one road under both laws.
-        let road = |i: usize| format!("{:?}", s.cases[i].resolved.scenario);
+        let road = |i: usize| format!("{:?}", s.cases[i].resolve().unwrap().schedule.scenario);
         assert_ne!(road(3), road(4));
         assert_eq!(road(1), road(4));
     }
