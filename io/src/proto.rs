@@ -6,6 +6,7 @@
 
 include!(concat!(env!("OUT_DIR"), "/skyloop.rs"));
 
+use crate::record::topic;
 use crate::topics;
 
 /// The encoded `FileDescriptorSet` of `skyloop.proto`: every protobuf channel's schema.
@@ -169,7 +170,7 @@ fn to_si(name: &str, v: serde_json::Value) -> (String, serde_json::Value) {
 /// (a protobuf message's fixed-point fields scaled back, and `time_s` from its
 /// `log_time_ns`): for readers in Rust that handle both. None for an unknown
 /// topic or a message that does not decode.
-pub fn to_json(topic: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Option<serde_json::Value> {
+pub fn to_json(topic_name: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Option<serde_json::Value> {
     use prost::Message;
     if encoding == "json" {
         return serde_json::from_slice(data).ok();
@@ -177,12 +178,12 @@ pub fn to_json(topic: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Op
     fn v<T: Message + Default + serde::Serialize>(data: &[u8]) -> Option<serde_json::Value> {
         serde_json::to_value(T::decode(data).ok()?).ok()
     }
-    let decoded = match topic {
-        "/plant/state" => v::<PlantState>(data),
-        "/plant/sensors" => v::<SensorFrame>(data),
-        "/controller/command" => v::<Command>(data),
-        "/timing" => v::<Timing>(data),
-        "/plant/take_up" => v::<TakeUp>(data),
+    let decoded = match topic_name {
+        topic::PLANT_STATE => v::<PlantState>(data),
+        topic::PLANT_SENSORS => v::<SensorFrame>(data),
+        topic::CONTROLLER_COMMAND => v::<Command>(data),
+        topic::TIMING => v::<Timing>(data),
+        topic::PLANT_TAKE_UP => v::<TakeUp>(data),
         _ => None,
     }?;
     let serde_json::Value::Object(fields) = decoded else { return None };

@@ -128,8 +128,22 @@ impl Encoding {
     }
 }
 
+/// The recorded topics' names.
+pub mod topic {
+    /// The plant's state and ride signals, every cycle.
+    pub const PLANT_STATE: &str = "/plant/state";
+    /// The sensor frame the plant sent.
+    pub const PLANT_SENSORS: &str = "/plant/sensors";
+    /// The command the plant applied.
+    pub const CONTROLLER_COMMAND: &str = "/controller/command";
+    /// The cycle's timing.
+    pub const TIMING: &str = "/timing";
+    /// A command taken up by the plant, with the controller's own figures.
+    pub const PLANT_TAKE_UP: &str = "/plant/take_up";
+}
+
 /// The recorded topics, in the order of the topic table above.
-pub const TOPICS: [&str; 5] = ["/plant/state", "/plant/sensors", "/controller/command", "/timing", "/plant/take_up"];
+pub const TOPICS: [&str; 5] = [topic::PLANT_STATE, topic::PLANT_SENSORS, topic::CONTROLLER_COMMAND, topic::TIMING, topic::PLANT_TAKE_UP];
 
 /// What a run records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

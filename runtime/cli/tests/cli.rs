@@ -104,7 +104,8 @@ fn bad_arguments_are_refused() {
     let csv = scratch("x.csv");
     let csv = csv.to_str().unwrap();
     let table1 = params("mr_damper_paper_table1.toml");
-    let cases: [(&[&str], &str); 12] = [
+    let ride = schedule("ride_grade_b_80kmh.toml");
+    let cases: [(&[&str], &str); 15] = [
         (&["road", "--class", "Z", "--speed-kmh", "80", "--duration-s", "1", "--csv", csv], "--class"),
         (&["road", "--class", "B", "--speed-kmh", "-80", "--duration-s", "1", "--csv", csv], "--speed-kmh"),
         (&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "NaN", "--csv", csv], "--duration-s"),
@@ -118,6 +119,10 @@ fn bad_arguments_are_refused() {
         (&["bench", "--wake-cycles", "0"], "--wake-cycles"),
         (&["train", "schedules/ride_grade_b_80kmh.toml", "--epochs", "0"], "--epochs"),
         (&["simulate", &schedule("ride_grade_b_80kmh.toml"), "--out", "/proc/no/such/dir"], "/proc/no/such/dir: cannot create"),
+        // Flags that name a kind are parsed as that kind, before anything runs.
+        (&["simulate", &ride, "--controller", "pid"], "use passive, skyhook or nnpid"),
+        (&["run", &ride, "--controller", "sky"], "use passive, skyhook or nnpid"),
+        (&["run", &ride, "--record", "all"], "use full, preview or off"),
     ];
     for (args, names) in cases {
         let o = skyloop(args);

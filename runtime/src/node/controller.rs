@@ -13,7 +13,7 @@ use skyloop_core::channel::SensorFrame;
 use skyloop_core::failsafe::wire_number;
 use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::messages::{CommandMsg, HeartbeatMsg, SensorMsg};
-use skyloop_io::shm::{ControllerPorts, Link};
+use skyloop_io::shm::ControllerPorts;
 
 use super::bus::ControllerCan;
 use super::link::{ControllerLink, LockstepCanController, ShmController};
@@ -77,14 +77,15 @@ trait ControllerPacing {
     fn finish(&mut self) -> u64;
 }
 
-/// Own period and phase on the wall clock.
-struct Clock {
+/// Own period and phase on the wall clock (the plant's pacing is
+/// `pacing::Clock`; the controller's waits for its frame as well).
+struct ControllerClock {
     planned_ns: u64,
     task: Task,
     ratio: u64,
 }
 
-impl ControllerPacing for Clock {
+impl ControllerPacing for ControllerClock {
     #[inline]
     fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
         sleep_until(self.planned_ns);
@@ -161,11 +162,11 @@ impl ControllerPacing for FrameTrigger {
 
 /// Every frame as soon as it arrives, a garbled one too: the plant waits for
 /// the answer to each.
-struct Lockstep {
+struct ControllerLockstep {
     spin_polls: u32,
 }
 
-impl ControllerPacing for Lockstep {
+impl ControllerPacing for ControllerLockstep {
     #[inline]
     fn next<L: ControllerLink>(&mut self, node: &ControllerNode<'_>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
         let mut spins = 0u32;
@@ -216,12 +217,9 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let Some(task) = ControllerTask::new(&schedule, schedule.controller) else {
         return Err(RunError::Unsupported { path: schedule.path.clone(), why: "the passive car has no controller to run" });
     };
-    std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
-    rt::handle_stop_signals();
-    if !args.standalone {
-        rt::die_with_parent();
-    }
-    let link = Link::open(&args.run_id, "skyloop-controller")?;
+    let t = schedule.realtime.controller;
+    let super::StartUp { link, mut notes, policy } = super::start_up(args, &schedule, "controller", t)?;
+    let shared_cpu = super::pin_lockstep(&schedule, "controller", &mut notes);
     let ports = link.controller_ports()?;
     let run = &schedule.run;
     // The bus is open before the node says it is ready, so that no frame of the run passes it by.
@@ -229,14 +227,6 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         Transport::Can => Some(ControllerCan::open(&run.can_iface, &schedule)?),
         Transport::Shm => None,
     };
-    let t = schedule.realtime.controller;
-    let setup = (run.mode == Mode::Realtime).then(|| rt::make_realtime(t.priority, t.cpu));
-    let mut notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
-    for n in &notes {
-        eprintln!("controller: {n}");
-    }
-    let policy = rt::SchedPolicy::of(setup.as_ref());
-    let shared_cpu = super::pin_lockstep(&schedule, "controller", &mut notes);
     let start_ns = if args.standalone {
         now_ns()
     } else {
@@ -270,16 +260,16 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         decisions,
     };
     let ratio = schedule.realtime.ratio();
-    let mut clock = Clock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
+    let mut clock = ControllerClock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
     sleep_until(start_ns);
     match (run.mode, bus.as_mut()) {
         (Mode::Realtime, None) if node.sleep_on_events => node.run_loop(&mut FrameTrigger { ratio }, &mut ShmController(&ports)),
         (Mode::Realtime, None) => node.run_loop(&mut clock, &mut ShmController(&ports)),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut clock, b),
-        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut ShmController(&ports)),
+        (Mode::Lockstep, None) => node.run_loop(&mut ControllerLockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut ShmController(&ports)),
         (Mode::Lockstep, Some(b)) => {
             let mut link = LockstepCanController { bus: b, progress: &ports.lockstep };
-            node.run_loop(&mut Lockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut link)
+            node.run_loop(&mut ControllerLockstep { spin_polls: super::pacing::spin_polls(shared_cpu) }, &mut link)
         }
     }
     let (rt_allocations, transport_allocations) = alloc_count::unwatch();

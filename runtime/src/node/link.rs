@@ -1,7 +1,6 @@
 //! The link between the nodes for sensor frames and commands, as a type the
 //! loops are built from: iceoryx2 shared memory, or CAN (see [`super::bus`]).
 
-use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::messages::{CommandMsg, LockstepMsg, SensorMsg};
 use std::time::Duration;
 
@@ -18,8 +17,6 @@ pub trait PlantLink {
     fn poll_command(&mut self) -> Option<CommandMsg>;
     /// Command frames refused by the link's checks so far.
     fn bad_frames(&self) -> u64;
-    /// The link's receive counters, where it keeps them.
-    fn counters(&self) -> Option<LinkCounters>;
     /// In lockstep: whether all the controller will send for the last frame
     /// is in, `answered` saying whether the answer to it was taken up. On
     /// shared memory that answer is all; see [`LockstepCan`] for CAN.
@@ -41,8 +38,6 @@ pub trait ControllerLink {
     fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)>;
     /// Sends a command; false when the transport refused it.
     fn send_command(&mut self, msg: &CommandMsg) -> bool;
-    /// The link's receive counters, where it keeps them.
-    fn counters(&self) -> Option<LinkCounters>;
     /// Sleeps until a frame may have come, or `timeout_ns` passes (one spin
     /// pause where the link has no event to sleep on).
     fn wait_sensor(&self, _timeout_ns: u64) {
@@ -80,10 +75,6 @@ impl PlantLink for ShmPlant<'_> {
         0
     }
 
-    fn counters(&self) -> Option<LinkCounters> {
-        None
-    }
-
     #[inline]
     fn notify_frame(&self) {
         in_transport(|| notify(&self.0.sensor_ready));
@@ -119,10 +110,6 @@ impl PlantLink for PlantCan {
     fn bad_frames(&self) -> u64 {
         PlantCan::bad_frames(self)
     }
-
-    fn counters(&self) -> Option<LinkCounters> {
-        Some(self.counters)
-    }
 }
 
 /// The plant's end of the CAN link in lockstep: the bus, and the controller's
@@ -155,10 +142,6 @@ impl PlantLink for LockstepCan<'_> {
         self.bus.bad_frames()
     }
 
-    fn counters(&self) -> Option<LinkCounters> {
-        Some(self.bus.counters)
-    }
-
     #[inline]
     fn lockstep_done(&mut self, _answered: bool) -> bool {
         if let Some(p) = in_transport(|| latest(self.progress)) {
@@ -180,10 +163,6 @@ impl ControllerLink for ShmController<'_> {
     #[inline]
     fn send_command(&mut self, msg: &CommandMsg) -> bool {
         in_transport(|| send(&self.0.command, *msg)).is_ok()
-    }
-
-    fn counters(&self) -> Option<LinkCounters> {
-        None
     }
 
     #[inline]
@@ -227,10 +206,6 @@ impl ControllerLink for ControllerCan {
     fn arrivals(&self) -> u64 {
         self.arrivals
     }
-
-    fn counters(&self) -> Option<LinkCounters> {
-        Some(self.counters)
-    }
 }
 
 /// The controller's end of the CAN link in lockstep: the bus, and its
@@ -251,10 +226,6 @@ impl ControllerLink for LockstepCanController<'_> {
     #[inline]
     fn send_command(&mut self, msg: &CommandMsg) -> bool {
         ControllerLink::send_command(self.bus, msg)
-    }
-
-    fn counters(&self) -> Option<LinkCounters> {
-        Some(self.bus.counters)
     }
 
     fn next_wire_counter(&self) -> u8 {

@@ -27,6 +27,37 @@ pub struct NodeArgs {
     pub standalone: bool,
 }
 
+/// What each node sets up the same way before its loop.
+pub struct StartUp {
+    /// The run's iceoryx2 services.
+    pub link: skyloop_io::shm::Link,
+    /// What set-up could not do, each said once (and printed).
+    pub notes: Vec<String>,
+    /// The scheduling policy the loop will run under.
+    pub policy: crate::rt::SchedPolicy,
+}
+
+/// The start-up both nodes share: the results folder, stop signals, death
+/// with the supervisor, the run's services, then real-time set-up (realtime
+/// mode, the node's `task`). `role` names the node in notes and in the
+/// services' node name. The lockstep CPU ([`pin_lockstep`]) comes later, once
+/// the node's own threads (the recorder) are started, so they keep the others.
+pub fn start_up(args: &NodeArgs, schedule: &crate::schedule::Schedule, role: &'static str, task: crate::schedule::Task) -> Result<StartUp> {
+    std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
+    crate::rt::handle_stop_signals();
+    if !args.standalone {
+        crate::rt::die_with_parent();
+    }
+    let link = skyloop_io::shm::Link::open(&args.run_id, &format!("skyloop-{role}"))?;
+    let setup = (schedule.run.mode == crate::schedule::Mode::Realtime).then(|| crate::rt::make_realtime(task.priority, task.cpu));
+    let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
+    for n in &notes {
+        eprintln!("{role}: {n}");
+    }
+    let policy = crate::rt::SchedPolicy::of(setup.as_ref());
+    Ok(StartUp { link, notes, policy })
+}
+
 /// Writes a node's result file whole: under a temporary name, then renamed, so
 /// that no reader ever sees half of it.
 ///

@@ -15,7 +15,7 @@ use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::messages::{CommandMsg, HeartbeatMsg, SensorMsg};
 use skyloop_io::record::{CycleRecord, Recorder, SensorFrameMsg, TakeUp as TakeUpRecord};
 use skyloop_io::topics::us;
-use skyloop_io::shm::{Link, PlantPorts};
+use skyloop_io::shm::PlantPorts;
 
 use super::bus::PlantCan;
 use super::link::{LockstepCan, PlantLink, ShmPlant};
@@ -195,12 +195,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             why: "sensors.ideal needs the plant's true state in the controller; use `skyloop simulate`",
         });
     }
-    std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
-    rt::handle_stop_signals();
-    if !args.standalone {
-        rt::die_with_parent();
-    }
-    let link = Link::open(&args.run_id, "skyloop-plant")?;
+    let super::StartUp { link, mut notes, policy } = super::start_up(args, &schedule, "plant", schedule.realtime.plant)?;
     let ports = link.plant_ports()?;
     let run = &schedule.run;
     let with_controller = kind != ControllerKind::Passive;
@@ -208,12 +203,6 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         (Transport::Can, true) => Some(PlantCan::open(&run.can_iface, &schedule)?),
         _ => None,
     };
-    let setup = (run.mode == Mode::Realtime).then(|| rt::make_realtime(schedule.realtime.plant.priority, schedule.realtime.plant.cpu));
-    let mut notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
-    for n in &notes {
-        eprintln!("plant: {n}");
-    }
-    let policy = rt::SchedPolicy::of(setup.as_ref());
     let cycles = schedule.cycles();
     let recorder = match schedule.record.mode {
         RecordMode::Off => Recorder::off(),
@@ -221,6 +210,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     };
     let decisions = super::decision_log(&args.out.join(crate::decisions::PLANT_FILE), cycles, &mut notes);
     let mut node = PlantNode::new(&schedule, &ports, kind, recorder, decisions, args.standalone);
+    // After the recorder's thread started, so that it keeps the other CPUs.
     let shared_cpu = super::pin_lockstep(&schedule, "plant", &mut notes);
 
     let start_ns = if args.standalone {

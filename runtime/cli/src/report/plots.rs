@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::Value;
 use skyloop_runtime::suite::{Outcome, OutRoot};
+use skyloop_io::record::topic;
 use skyloop_runtime::schedule::limits::PLANT_STEP_S;
 use skyloop_runtime::verdict::figure;
 
@@ -48,7 +49,7 @@ impl Recorded {
         let r = self;
         let Some(v) = skyloop_io::proto::to_json(&m.channel.topic, &m.channel.message_encoding, &m.data, m.log_time) else { return };
         match m.channel.topic.as_str() {
-            "/timing" => {
+            topic::TIMING => {
                 let t = num(&v, "time_s");
                 r.time_s.push(t);
                 r.wake_us.push(num(&v, "wake_latency_us"));
@@ -58,19 +59,19 @@ impl Recorded {
                     r.e2e.push((t, e));
                 }
             }
-            "/plant/take_up" => {
+            topic::PLANT_TAKE_UP => {
                 if let Some(e) = v["controller_exec_us"].as_f64() {
                     r.controller_exec.push((num(&v, "time_s"), e));
                 }
             }
-            "/plant/state" => {
+            topic::PLANT_STATE => {
                 r.heave.push(num(&v, "heave_accel_mps2"));
                 r.pitch.push(num(&v, "pitch_accel_radps2"));
                 r.roll_accel.push(num(&v, "roll_accel_radps2"));
                 r.roll.push(num(&v, "roll_rad"));
                 r.yaw.push(num(&v, "yaw_rate_radps"));
             }
-            "/controller/command" => {
+            topic::CONTROLLER_COMMAND => {
                 for (i, c) in r.current.iter_mut().enumerate() {
                     c.push(v["current_cmd_a"][i].as_f64().unwrap_or(f64::NAN));
                 }

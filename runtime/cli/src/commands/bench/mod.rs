@@ -1,0 +1,135 @@
+//! `skyloop bench`: each figure beside a baseline measured in the same call.
+//!
+//! 1. `wake`: wake-up latency of skyloop's scheduler loop (absolute
+//!    `clock_nanosleep`, SCHED_FIFO, mlockall) against `cyclictest -m -p <prio>
+//!    -i 1000` (rt-tests), run back to back for the same number of cycles.
+//! 2. `ipc`: round trip plant -> controller -> plant over skyloop's services and
+//!    message types against a raw iceoryx2 ping-pong with the same payload sizes.
+//! 3. `lockstep`: throughput of the two-process loop in simulated seconds per
+//!    wall second, beside the one-process `simulate` loop on the same schedule.
+//! 4. `can`: round trip over skyloop's DBC frames with E2E against raw CAN_RAW
+//!    frames of the same sizes, on a SocketCAN interface.
+//!
+//! Every round trip runs through one routine ([`trips::round_trips`]) against an echo
+//! process (`skyloop bench-echo`): a ready handshake (the first trip resent
+//! until it is answered: the first frames under emulation are slow), warm-up
+//! trips, then the timed ones; a trip that is not answered fails with what came
+//! back instead.
+
+mod can;
+mod ipc;
+mod lockstep;
+mod trips;
+mod wake;
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+use skyloop_runtime::timing::Stats;
+
+pub use trips::echo;
+
+/// The parts of the bench.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Part {
+    /// Wake-up latency against cyclictest.
+    Wake,
+    /// Shared-memory round trip against raw iceoryx2.
+    Ipc,
+    /// Two-process lockstep throughput against the one-process loop.
+    Lockstep,
+    /// CAN round trip against raw CAN_RAW (needs a CAN interface).
+    Can,
+}
+
+/// Arguments of `skyloop bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Cycles of each half of a wake-up pair: a realtime run of the schedule, then cyclictest (1 ms each).
+    #[arg(long, default_value_t = 4_000, value_parser = clap::value_parser!(u64).range(1000..=3_600_000))]
+    pub wake_cycles: u64,
+    /// Alternating pairs of the wake-up comparison.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub wake_pairs: u64,
+    /// Round trips of the IPC and CAN comparisons.
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(100..=10_000_000))]
+    pub round_trips: u64,
+    /// Schedule of the lockstep throughput run (and the CAN layout).
+    #[arg(long, default_value = "schedules/ride_grade_b_80kmh.toml")]
+    pub schedule: PathBuf,
+    /// Only these parts, comma-separated; all but can by default.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    pub only: Vec<Part>,
+    /// The CAN interface of the `can` part.
+    #[arg(long, default_value = "vcan0")]
+    pub can_iface: String,
+}
+
+/// Which transport the echo process serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EchoKind {
+    /// skyloop's services and messages.
+    Skyloop,
+    /// Plain iceoryx2 byte arrays.
+    Raw,
+    /// skyloop's CAN frames (DBC, E2E).
+    Can,
+    /// Plain CAN_RAW frames of the same sizes.
+    CanRaw,
+}
+
+/// Arguments of the hidden echo process.
+#[derive(Debug, Args)]
+pub struct EchoArgs {
+    /// Transport.
+    #[arg(long, value_enum)]
+    pub kind: EchoKind,
+    /// Run id scoping the services.
+    #[arg(long)]
+    pub run_id: String,
+    /// Schedule (CAN layout) for the CAN kinds.
+    #[arg(long)]
+    pub schedule: Option<PathBuf>,
+    /// CAN interface for the CAN kinds.
+    #[arg(long, default_value = "vcan0")]
+    pub can_iface: String,
+}
+
+/// A part's routine: measures, prints each figure beside its baseline.
+type Bench = fn(&BenchArgs) -> Result<()>;
+
+/// Every part, in the order they run, with its routine.
+const PARTS: [(Part, Bench); 4] = [(Part::Wake, wake::bench), (Part::Ipc, ipc::bench), (Part::Lockstep, lockstep::bench), (Part::Can, can::bench)];
+
+/// Runs the command: the parts `--only` names, or all but `can`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let wanted = |p: Part| if args.only.is_empty() { p != Part::Can } else { args.only.contains(&p) };
+    for (part, bench) in PARTS {
+        if wanted(part) {
+            bench(args)?;
+        }
+    }
+    Ok(())
+}
+
+pub(super) fn ratio_row(name: &str, ours: &Stats, base: &Stats) {
+    println!(
+        "{name:<34} p50 {:>8.1} us vs {:>8.1} us ({:.2}x)   p99 {:>8.1} us vs {:>8.1} us ({:.2}x)",
+        ours.p50,
+        base.p50,
+        ours.p50 / base.p50.max(1e-9),
+        ours.p99,
+        base.p99,
+        ours.p99 / base.p99.max(1e-9)
+    );
+}
+
+pub(super) fn stats_line(s: &Stats) -> String {
+    format!("p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us", s.p50, s.p99, s.p999, s.max)
+}
+
+pub(super) fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}

@@ -1,0 +1,294 @@
+//! `summary.json`: what a run's nodes, processes and folder say, gathered
+//! into one record. [`summarise`] makes it whole from what was collected;
+//! nothing in it is patched afterwards.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::node::controller::ControllerResult;
+use crate::node::plant::PlantResult;
+use crate::node::Event;
+use crate::ride::Ride;
+use crate::schedule::limits::PLANT_STEP_S;
+use crate::schedule::{Schedule, Transport};
+use crate::timing::Stats;
+
+/// `summary.json` of a run.
+#[derive(Debug, Serialize)]
+pub struct RunSummary {
+    /// The schedule file.
+    pub schedule: String,
+    /// realtime or lockstep.
+    pub mode: &'static str,
+    /// The controller.
+    pub controller: String,
+    /// The run id scoping the services.
+    pub run_id: String,
+    /// Simulated time (s).
+    pub duration_s: f64,
+    /// Plant cycles run.
+    pub cycles: u64,
+    /// Cycles the controller's fail-safe held the passive current.
+    pub failsafe_cycles: u64,
+    /// Cycles the plant's own fail-safe held it (controller silent, link bad).
+    pub plant_failsafe_cycles: u64,
+    /// The machine's own wake-up latency, measured just before a realtime run.
+    pub floor: Option<Floor>,
+    /// Ride figures.
+    pub ride: Ride,
+    /// Timing.
+    pub timing: Timing,
+    /// The recording.
+    pub recording: Recording,
+    /// Start-up, loop and shutdown times (null when the loop never ran).
+    pub phases: Option<Phases>,
+    /// Whether the run degraded (a process died, the fail-safe engaged, it stopped early).
+    pub degraded: bool,
+    /// Why.
+    pub degraded_reasons: Vec<String>,
+    /// A signal (Ctrl-C, SIGTERM) stopped the run before its end.
+    pub interrupted: bool,
+    /// The plant's state went non-finite: the cycle and the field.
+    pub non_finite: Option<String>,
+    /// Events, in cycle order.
+    pub events: Vec<Event>,
+    /// How each process ended.
+    pub processes: Processes,
+    /// shm or can.
+    pub transport: Transport,
+    /// With CAN: what each end received and refused.
+    pub can: Option<CanSummary>,
+}
+
+/// The `floor` block: the machine's wake-up latency at the plant's period,
+/// priority and CPU, measured the same minute as the run.
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
+pub struct Floor {
+    /// How long it was probed (s).
+    pub duration_s: f64,
+    /// Its wake-up latency.
+    pub wake_latency_us: Stats,
+}
+
+/// The `can` block.
+#[derive(Debug, Serialize)]
+pub struct CanSummary {
+    /// The interface.
+    pub iface: String,
+    /// Bus load of skyloop's traffic (0 to 1).
+    pub bus_load: f64,
+    /// Frames refused or missing at either end: corrupt, repeated, lost, stale, unmatched, timeouts.
+    pub link_errors: u64,
+    /// Counters of the plant's receiver (commands) and sender.
+    pub plant: Option<skyloop_io::can::e2e::LinkCounters>,
+    /// Counters of the controller's receiver (sensor frames) and sender.
+    pub controller: Option<skyloop_io::can::e2e::LinkCounters>,
+}
+
+/// The `timing` block.
+#[derive(Debug, Serialize)]
+pub struct Timing {
+    /// Plant wake-up latency.
+    pub wake_latency_us: Stats,
+    /// Controller wake-up latency.
+    pub controller_wake_latency_us: Stats,
+    /// Sensor frame published to command taken up by the plant.
+    pub e2e_latency_us: Stats,
+    /// Execution time per task.
+    pub exec_us: ExecTimes,
+    /// Age of the applied command (cycles).
+    pub command_age_cycles: Stats,
+    /// Plant cycles.
+    pub cycles: u64,
+    /// Cycles that ran past their period.
+    pub overruns: u64,
+    /// Commands that missed their deadline.
+    pub deadline_misses: u64,
+    /// Controller wake-ups skipped because its previous cycle ran past them.
+    pub controller_skipped_periods: u64,
+    /// Commands refused because they answer no frame the plant sent.
+    pub unmatched_commands: u64,
+    /// The plant's scheduling policy.
+    pub sched_policy: crate::rt::SchedPolicy,
+    /// The controller's scheduling policy (none without a controller process).
+    pub controller_sched_policy: Option<crate::rt::SchedPolicy>,
+    /// skyloop's own allocations in the real-time loops after start: plant, controller.
+    pub rt_allocations: [u64; 2],
+    /// Allocations inside iceoryx2 in those loops: plant, controller.
+    pub transport_allocations: [u64; 2],
+}
+
+/// Execution times per task.
+#[derive(Debug, Serialize)]
+pub struct ExecTimes {
+    /// The plant task.
+    pub plant: Stats,
+    /// The controller task.
+    pub controller: Stats,
+}
+
+/// The `recording` block.
+#[derive(Debug, Serialize)]
+pub struct Recording {
+    /// The MCAP file (null when recording is off).
+    pub file: Option<String>,
+    /// full, preview or off.
+    pub mode: &'static str,
+    /// protobuf or json.
+    pub encoding: &'static str,
+    /// The topics recorded.
+    pub topics: Vec<&'static str>,
+    /// One cycle in this many is recorded.
+    pub every_cycles: u32,
+    /// The file's size (bytes).
+    pub bytes: u64,
+    /// Records written.
+    pub records: u64,
+    /// Of those, the records in chunks known complete: at least what the file gives back after a
+    /// failed or killed recording (`skyloop mcap-recover` makes such a file whole).
+    pub records_kept: u64,
+    /// Why the recording failed, naming the file.
+    pub error: Option<String>,
+    /// Records dropped for a full queue.
+    pub dropped: u64,
+    /// Command take-ups beyond what one cycle's record holds, not on `/plant/take_up`.
+    pub take_ups_unrecorded: u64,
+}
+
+/// Where a run's time went, from the supervisor's start to its summary.
+#[derive(Debug, Serialize, Deserialize, Clone, Copy, PartialEq)]
+pub struct Phases {
+    /// From the supervisor's start to the first cycle, beyond the planned lead (ms).
+    pub startup_ms: f64,
+    /// The planned lead between the start command and the first cycle (ms).
+    pub lead_ms: f64,
+    /// The loop, first cycle to last (s).
+    pub loop_s: f64,
+    /// From the last cycle to the summary (ms).
+    pub shutdown_ms: f64,
+    /// The whole: the supervisor's start to its summary (s).
+    pub wall_s: f64,
+}
+
+/// How the processes ended.
+#[derive(Debug, Serialize, Default)]
+pub struct Processes {
+    /// The plant.
+    pub plant: Option<ProcessEnd>,
+    /// The controller.
+    pub controller: Option<ProcessEnd>,
+}
+
+/// One process's end.
+#[derive(Debug, Serialize, Clone)]
+pub struct ProcessEnd {
+    /// Its pid.
+    pub pid: u32,
+    /// Its exit status as the OS reports it (`exit status: 0`, `signal: 9 (SIGKILL)`).
+    pub status: String,
+    /// It exited with code 0.
+    pub success: bool,
+}
+
+/// Everything a run leaves to summarise.
+pub(super) struct Collected<'a> {
+    pub schedule: &'a Schedule,
+    /// The schedule file as given.
+    pub source: &'a Path,
+    pub run_id: String,
+    pub plant: PlantResult,
+    pub controller: Option<ControllerResult>,
+    pub processes: Processes,
+    pub floor: Option<Floor>,
+    /// `run.mcap`'s size (B).
+    pub recording_bytes: u64,
+    pub phases: Option<Phases>,
+    /// A signal stopped the run.
+    pub interrupted: bool,
+    /// Degradations the supervisor saw itself (a plant without results, a lockstep abort).
+    pub degraded_reasons: Vec<String>,
+}
+
+/// The summary of what was collected.
+pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
+    let Collected { schedule, source, run_id, plant: p, controller: c, processes, floor, recording_bytes, phases, interrupted, degraded_reasons } = k;
+    let mut reasons = Vec::new();
+    if let Some(end) = &processes.controller {
+        if !end.success {
+            reasons.push(format!("controller process ended: {}", end.status));
+        }
+    }
+    if p.plant_failsafe_cycles > 0 {
+        reasons.push(format!("plant fail-safe engaged for {} cycles", p.plant_failsafe_cycles));
+    }
+    if let Some(why) = &p.stopped_early {
+        reasons.push(format!("stopped early: {why}"));
+    }
+    if let Some(e) = &p.record_error {
+        reasons.push(format!("recording failed: {e}; at least {} records kept in complete chunks", p.records_kept));
+    }
+    if p.records_dropped > 0 {
+        reasons.push(format!("{} records dropped from the recording", p.records_dropped));
+    }
+    if p.take_ups_unrecorded > 0 {
+        reasons.push(format!("{} command take-ups missing from /plant/take_up", p.take_ups_unrecorded));
+    }
+    if p.unmatched_commands > 0 {
+        reasons.push(format!("{} commands refused: they answer no frame the plant sent", p.unmatched_commands));
+    }
+    reasons.extend(degraded_reasons);
+    let run = &schedule.run;
+    RunSummary {
+        schedule: source.display().to_string(),
+        mode: run.mode.name(),
+        controller: p.controller.clone(),
+        run_id,
+        duration_s: p.cycles as f64 * PLANT_STEP_S,
+        cycles: p.cycles,
+        failsafe_cycles: p.controller_failsafe_cycles,
+        plant_failsafe_cycles: p.plant_failsafe_cycles,
+        floor,
+        ride: p.ride,
+        timing: Timing {
+            wake_latency_us: p.wake_latency_us,
+            controller_wake_latency_us: c.as_ref().map(|c| c.wake_latency_us).unwrap_or(p.controller_wake_latency_us),
+            e2e_latency_us: p.e2e_latency_us,
+            exec_us: ExecTimes { plant: p.exec_plant_us, controller: c.as_ref().map(|c| c.exec_us).unwrap_or(p.exec_controller_us) },
+            command_age_cycles: p.command_age_cycles,
+            cycles: p.cycles,
+            overruns: p.overruns,
+            deadline_misses: p.deadline_misses,
+            controller_skipped_periods: c.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
+            unmatched_commands: p.unmatched_commands,
+            sched_policy: p.sched_policy,
+            controller_sched_policy: c.as_ref().map(|c| c.sched_policy),
+            rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
+            transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
+        },
+        phases,
+        recording: Recording {
+            file: (schedule.record.mode != crate::schedule::RecordMode::Off).then(|| "run.mcap".into()),
+            mode: schedule.record.mode.name(),
+            encoding: schedule.record.options.encoding.name(),
+            topics: schedule.record.topics(),
+            every_cycles: schedule.record.options.every_cycles,
+            bytes: recording_bytes,
+            records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
+        degraded: !reasons.is_empty(),
+        degraded_reasons: reasons,
+        interrupted,
+        non_finite: p.non_finite.clone(),
+        events: p.events.clone(),
+        processes,
+        transport: run.transport,
+        can: (run.transport == Transport::Can).then(|| CanSummary {
+            iface: run.can_iface.clone(),
+            bus_load: crate::node::bus::load_of(schedule).unwrap_or(f64::NAN),
+            link_errors: [p.can, c.as_ref().and_then(|c| c.can)].iter().flatten().map(|k| k.errors()).sum(),
+            plant: p.can,
+            controller: c.as_ref().and_then(|c| c.can),
+        }),
+    }
+}
+
