@@ -113,6 +113,9 @@ pub enum RunError {
         /// Why, naming the field.
         why: String,
     },
+    /// A benchmark could not measure: what failed.
+    #[error("bench: {0}")]
+    Bench(String),
     /// A run folder cannot be replayed: what is missing or unreadable, naming the file.
     #[error("replay: {0}")]
     Replay(String),

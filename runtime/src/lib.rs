@@ -14,9 +14,13 @@
 //!   histograms; [`alloc_count`]: proof that the loops allocate nothing;
 //!   [`ride`]: ride and handling figures; [`stats`]: means and confidence
 //!   intervals over a sweep's seeds.
+//! - [`suite`]: `skyloop test`'s runner, records, baselines and statistics;
+//!   [`replay`]: a run again from its decisions; [`bench`]: what `skyloop
+//!   bench` measures.
 #![warn(missing_docs)]
 
 pub mod alloc_count;
+pub mod bench;
 pub mod closed_loop;
 pub mod decisions;
 pub mod error;

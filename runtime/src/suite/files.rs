@@ -25,6 +25,8 @@ fn not_under(root: &Path, rel: &Path) -> RunError {
 }
 
 /// Makes `path` a real folder: a link or file in its place is removed first.
+/// Cases running in parallel make their suite's folder at once: one that
+/// another made meanwhile is as good.
 fn real_dir(path: &Path) -> Result<()> {
     if let Ok(m) = std::fs::symlink_metadata(path) {
         if m.is_dir() {
@@ -32,7 +34,10 @@ fn real_dir(path: &Path) -> Result<()> {
         }
         std::fs::remove_file(path).map_err(RunError::io(path, "replace"))?;
     }
-    std::fs::create_dir(path).map_err(RunError::io(path, "create"))
+    match std::fs::create_dir(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) => Ok(()),
+        other => other.map_err(RunError::io(path, "create")),
+    }
 }
 
 impl OutRoot {
@@ -162,6 +167,25 @@ mod tests {
         assert_eq!(std::fs::read_dir(&victim).unwrap().count(), 1);
         assert!(!std::fs::symlink_metadata(root.join("suite")).unwrap().file_type().is_symlink());
         assert_eq!(std::fs::read_to_string(root.join("index.html")).unwrap(), "report");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn cases_making_their_suite_folder_at_once_all_get_it() {
+        let d = scratch("race");
+        let out = OutRoot::new(&d).unwrap();
+        for round in 0..20 {
+            let suite = format!("s{round}");
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..8).map(|k| {
+                    let (out, suite) = (&out, &suite);
+                    s.spawn(move || out.fresh_dir(&Path::new(suite).join(format!("c{k}"))))
+                }).collect();
+                for h in handles {
+                    h.join().unwrap().unwrap();
+                }
+            });
+        }
         let _ = std::fs::remove_dir_all(&d);
     }
 

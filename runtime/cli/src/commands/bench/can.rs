@@ -1,126 +1,20 @@
-//! The `can` part: a round trip over skyloop's DBC frames with E2E against raw
-//! CAN_RAW frames of the same sizes, on a SocketCAN interface.
+//! The `can` part, printed.
 
-use anyhow::{Context, Result};
-use skyloop_io::can::socket::CanPort;
-use skyloop_runtime::node::bus::{ControllerCan, FromBus, PlantCan};
+use anyhow::Result;
+use skyloop_runtime::bench::can::{can_shape, round_trips_can};
 use skyloop_runtime::schedule::Schedule;
 
-use super::trips::{round_trips, sensor, serve, spawn_echo, Answer, Echo, Pinger};
-use super::{ratio_row, stats_line, BenchArgs, EchoArgs};
+use super::{ratio_row, setup, stats_line, BenchArgs};
 
-pub(super) struct SkyloopCan(PlantCan);
-
-impl Pinger for SkyloopCan {
-    fn send(&mut self, k: u64) -> Result<()> {
-        self.0.send_sensor(k, &sensor(k));
-        Ok(())
-    }
-    fn poll(&mut self) -> Option<Answer> {
-        match self.0.poll()? {
-            FromBus::Command(c) => Some(Answer::Trip(c.cycle)),
-            FromBus::Bad => Some(Answer::Other(format!("a frame refused by its checks (receiver counted {:?})", self.0.counters))),
-        }
-    }
-}
-
-pub(super) struct RawCan {
-    port: CanPort,
-    frames: usize,
-    bytes: usize,
-    fd: bool,
-}
-
-impl Pinger for RawCan {
-    fn send(&mut self, k: u64) -> Result<()> {
-        let mut data = [0u8; 64];
-        data[..8].copy_from_slice(&k.to_le_bytes());
-        for f in 0..self.frames {
-            self.port.send(0x300 + f as u16, &data[..self.bytes], self.fd)?;
-        }
-        Ok(())
-    }
-    fn poll(&mut self) -> Option<Answer> {
-        let r = self.port.recv()?;
-        if r.id == 0x380 {
-            Some(Answer::Trip(u64::from_le_bytes(r.data[..8].try_into().unwrap_or_default())))
-        } else {
-            Some(Answer::Other(format!("frame 0x{:x}", r.id)))
-        }
-    }
-}
-
+/// skyloop's CAN frames against raw CAN_RAW on `--can-iface`.
 pub(super) fn bench(args: &BenchArgs) -> Result<()> {
-    let schedule = Schedule::load(&args.schedule)?;
-    let fd = schedule.can.layout.is_fd();
+    let shape = can_shape(&Schedule::load(&args.schedule)?);
     let n = args.round_trips;
-    let (frames, bytes) = if fd { (1, 64) } else { (5, 8) };
     let place = if std::env::var_os("SKYLOOP_IN_VM").is_some() { "in the qemu guest (software emulation)" } else { "on this host" };
-    println!("CAN round trip on {} {place}, {n} trips: {frames} x {bytes} B out, 1 x {bytes} B back", args.can_iface);
-    // skyloop's frames: DBC packing, E2E, the plant's and controller's code paths.
-    let mut ours = SkyloopCan(PlantCan::open(&args.can_iface, &schedule)?);
-    let mut echo = spawn_echo("can", "can", args)?;
-    let o = round_trips("skyloop CAN frames", &mut ours, &mut echo, n, 100)?.stats_us();
-    drop(ours);
-    let mut raw = RawCan { port: CanPort::open(&args.can_iface)?, frames, bytes, fd };
-    let mut echo = spawn_echo("can-raw", "can", args)?;
-    let r = round_trips("raw CAN_RAW", &mut raw, &mut echo, n, 100)?.stats_us();
-    println!("  skyloop frames:   {}", stats_line(&o));
-    println!("  raw CAN_RAW echo: {}", stats_line(&r));
-    ratio_row("  CAN round trip, skyloop / raw", &o, &r);
+    println!("CAN round trip on {} {place}, {n} trips: {} x {} B out, 1 x {} B back", args.can_iface, shape.frames, shape.bytes, shape.bytes);
+    let p = round_trips_can(&setup(args), n)?;
+    println!("  skyloop frames:   {}", stats_line(&p.ours));
+    println!("  raw CAN_RAW echo: {}", stats_line(&p.raw));
+    ratio_row("  CAN round trip, skyloop / raw", &p.ours, &p.raw);
     Ok(())
-}
-
-pub(super) struct SkyloopCanEcho(ControllerCan);
-
-impl Echo for SkyloopCanEcho {
-    fn answer(&mut self) -> Result<bool> {
-        match self.0.poll() {
-            Some(f) => {
-                self.0.send(f.cycle, &[0.5; 4], 0);
-                Ok(true)
-            }
-            None => Ok(false),
-        }
-    }
-}
-
-pub(super) struct RawCanEcho {
-    port: CanPort,
-    frames: usize,
-    bytes: usize,
-    fd: bool,
-    seen: usize,
-}
-
-impl Echo for RawCanEcho {
-    fn answer(&mut self) -> Result<bool> {
-        let Some(r) = self.port.recv() else { return Ok(false) };
-        if !(0x300..0x305).contains(&r.id) {
-            return Ok(false);
-        }
-        self.seen += 1;
-        if r.id != 0x300 + self.frames as u16 - 1 {
-            return Ok(false);
-        }
-        self.seen = 0;
-        let mut reply = [0u8; 64];
-        reply[..8].copy_from_slice(&r.data[..8]);
-        self.port.send(0x380, &reply[..self.bytes], self.fd)?;
-        Ok(true)
-    }
-}
-
-/// The echo of skyloop's frames.
-pub(super) fn echo_skyloop(args: &EchoArgs) -> Result<()> {
-    let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
-    serve(&mut SkyloopCanEcho(ControllerCan::open(&args.can_iface, &schedule)?))
-}
-
-/// The echo of raw CAN_RAW frames, laid out as the schedule's frames are.
-pub(super) fn echo_raw(args: &EchoArgs) -> Result<()> {
-    let schedule = Schedule::load(args.schedule.as_deref().context("--schedule")?)?;
-    let fd = schedule.can.layout.is_fd();
-    let (frames, bytes) = if fd { (1, 64) } else { (5, 8) };
-    serve(&mut RawCanEcho { port: CanPort::open(&args.can_iface)?, frames, bytes, fd, seen: 0 })
 }

@@ -1,47 +1,18 @@
-//! The `lockstep` part: throughput of the two-process loop in simulated
-//! seconds per wall second, per recording variant in alternating rounds,
-//! beside the one-process `simulate` loop on the same schedule.
+//! The `lockstep` part, printed: each recording variant in alternating rounds,
+//! their medians, and the goals.
 
-use std::process::Command;
-use std::time::Instant;
-
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
+use skyloop_runtime::bench::lockstep::{lockstep_run, one_process_speed, LockstepRun};
+use skyloop_runtime::bench::median;
 use skyloop_runtime::schedule::Schedule;
 
-use super::{median, BenchArgs};
-
-/// One lockstep run's figures, read from its summary.
-pub(super) struct LockstepRun {
-    loop_s: f64,
-    wall_s: f64,
-    startup_ms: f64,
-    shutdown_ms: f64,
-    bytes: f64,
-}
-
-/// A lockstep run of `schedule` with recording `variant` (`--set` overrides), as users run it.
-pub(super) fn lockstep_run(schedule: &std::path::Path, out: &std::path::Path, variant: &[&str]) -> Result<LockstepRun> {
-    let mut cmd = Command::new(std::env::current_exe()?);
-    cmd.arg("run").arg(schedule).args(["--mode", "lockstep", "--out"]).arg(out);
-    for v in variant {
-        cmd.args(["--set", v]);
-    }
-    let o = cmd.output().context("cannot start skyloop run")?;
-    if !o.status.success() {
-        bail!("the lockstep run failed: {}", String::from_utf8_lossy(&o.stderr));
-    }
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
-    let f = |k: &str| s["phases"][k].as_f64().unwrap_or(f64::NAN);
-    Ok(LockstepRun { loop_s: f("loop_s"), wall_s: f("wall_s"), startup_ms: f("startup_ms"), shutdown_ms: f("shutdown_ms"), bytes: s["recording"]["bytes"].as_f64().unwrap_or(0.0) })
-}
+use super::BenchArgs;
 
 pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let sim_s = schedule.duration_s;
     println!("lockstep throughput, {} ({sim_s} s simulated), the two-process run as `skyloop run --mode lockstep` makes it", schedule.name);
-    let started = Instant::now();
-    let _ = skyloop_runtime::closed_loop::simulate(&schedule, schedule.controller, None);
-    let one_process = sim_s / started.elapsed().as_secs_f64();
+    let one_process = one_process_speed(&schedule);
     let out = std::env::temp_dir().join(format!("skyloop-bench-{}", std::process::id()));
     let variants: [(&str, &[&str]); 4] = [
         ("full, protobuf", &[]),

@@ -10,25 +10,20 @@
 //! 4. `can`: round trip over skyloop's DBC frames with E2E against raw CAN_RAW
 //!    frames of the same sizes, on a SocketCAN interface.
 //!
-//! Every round trip runs through one routine ([`trips::round_trips`]) against an echo
-//! process (`skyloop bench-echo`): a ready handshake (the first trip resent
-//! until it is answered: the first frames under emulation are slow), warm-up
-//! trips, then the timed ones; a trip that is not answered fails with what came
-//! back instead.
+//! The measuring is `skyloop_runtime::bench`'s; this command picks the parts,
+//! shows progress and prints each figure beside its baseline.
 
 mod can;
 mod ipc;
 mod lockstep;
-mod trips;
 mod wake;
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
+use skyloop_runtime::bench::Setup;
 use skyloop_runtime::timing::Stats;
-
-pub use trips::echo;
 
 /// The parts of the bench.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -96,6 +91,24 @@ pub struct EchoArgs {
     pub can_iface: String,
 }
 
+/// What the echo process and the runs are made from.
+fn setup(args: &BenchArgs) -> Setup {
+    Setup { schedule: args.schedule.clone(), can_iface: args.can_iface.clone() }
+}
+
+/// The echo side of the round-trip comparisons.
+pub fn echo(args: &EchoArgs) -> Result<()> {
+    use skyloop_runtime::bench::EchoKind as K;
+    let kind = match args.kind {
+        EchoKind::Skyloop => K::Skyloop,
+        EchoKind::Raw => K::Raw,
+        EchoKind::Can => K::Can,
+        EchoKind::CanRaw => K::CanRaw,
+    };
+    let schedule = args.schedule.clone().unwrap_or_default();
+    Ok(skyloop_runtime::bench::echo(kind, &args.run_id, &Setup { schedule, can_iface: args.can_iface.clone() })?)
+}
+
 /// A part's routine: measures, prints each figure beside its baseline.
 type Bench = fn(&BenchArgs) -> Result<()>;
 
@@ -127,9 +140,4 @@ pub(super) fn ratio_row(name: &str, ours: &Stats, base: &Stats) {
 
 pub(super) fn stats_line(s: &Stats) -> String {
     format!("p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us", s.p50, s.p99, s.p999, s.max)
-}
-
-pub(super) fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }

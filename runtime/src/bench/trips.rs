@@ -1,15 +1,18 @@
 //! Round trips: the pinging side's one routine against an echo process
-//! (`skyloop bench-echo`), and the echo's loop.
+//! (`skyloop bench-echo`), and the echo's loop: a ready handshake (the first
+//! trip resent until it is answered: the first frames under emulation are
+//! slow), warm-up trips, then the timed ones; a trip that is not answered
+//! fails with what came back instead.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use super::{fail, Result};
 use skyloop_io::messages::{CommandMsg, SensorMsg};
-use skyloop_runtime::rt::now_ns;
-use skyloop_runtime::timing::Hist;
+use crate::rt::now_ns;
+use crate::timing::Hist;
 
-use super::{BenchArgs, EchoArgs, EchoKind};
+use super::{EchoKind, Setup};
 
 /// What came back on the pinging side.
 pub(super) enum Answer {
@@ -60,10 +63,10 @@ pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: 
                 break;
             }
             if let Ok(Some(status)) = echo.try_wait() {
-                bail!("{name}: the echo process ended before answering: {status}");
+                return Err(fail!("{name}: the echo process ended before answering: {status}"));
             }
             if Instant::now() > give_up {
-                bail!("{name}: the echo process did not answer within {HANDSHAKE_TIMEOUT:?}");
+                return Err(fail!("{name}: the echo process did not answer within {HANDSHAKE_TIMEOUT:?}"));
             }
             k += 1;
         }
@@ -74,7 +77,7 @@ pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: 
             p.send(trip)?;
             if let Err(other) = await_trip(p, trip, t0 + TRIP_TIMEOUT_NS) {
                 let what = other.unwrap_or_else(|| "nothing".into());
-                bail!("{name}: no answer to trip {trip} within 1 s; {what} came back instead");
+                return Err(fail!("{name}: no answer to trip {trip} within 1 s; {what} came back instead"));
             }
             if i > warmup {
                 h.record_ns((now_ns() - t0) as i64);
@@ -87,15 +90,16 @@ pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: 
     result
 }
 
-pub(super) fn spawn_echo(kind: &str, run_id: &str, args: &BenchArgs) -> Result<Child> {
-    let exe = std::env::current_exe()?;
+/// Starts `skyloop bench-echo` serving `kind`.
+pub(super) fn spawn_echo(kind: EchoKind, run_id: &str, setup: &Setup) -> Result<Child> {
+    let exe = std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?;
     Command::new(exe)
-        .args(["bench-echo", "--kind", kind, "--run-id", run_id, "--can-iface", &args.can_iface])
+        .args(["bench-echo", "--kind", kind.name(), "--run-id", run_id, "--can-iface", &setup.can_iface])
         .arg("--schedule")
-        .arg(&args.schedule)
+        .arg(&setup.schedule)
         .stdin(Stdio::null())
         .spawn()
-        .context("cannot start the echo process")
+        .map_err(|e| fail!("cannot start the echo process: {e}"))
 }
 
 pub(super) const SENSOR_BYTES: usize = std::mem::size_of::<SensorMsg>();
@@ -139,12 +143,13 @@ pub(super) fn serve(e: &mut impl Echo) -> Result<()> {
     }
 }
 
-/// The echo side of the round-trip comparisons.
-pub fn echo(args: &EchoArgs) -> Result<()> {
-    match args.kind {
-        EchoKind::Skyloop => super::ipc::echo_skyloop(args),
-        EchoKind::Raw => super::ipc::echo_raw(args),
-        EchoKind::Can => super::can::echo_skyloop(args),
-        EchoKind::CanRaw => super::can::echo_raw(args),
+/// The echo side of the round-trip comparisons: serves `kind` for run `run_id`
+/// (the CAN kinds on `setup`'s interface, laid out as its schedule says).
+pub fn echo(kind: EchoKind, run_id: &str, setup: &Setup) -> Result<()> {
+    match kind {
+        EchoKind::Skyloop => super::ipc::echo_skyloop(run_id),
+        EchoKind::Raw => super::ipc::echo_raw(run_id),
+        EchoKind::Can => super::can::echo_skyloop(setup),
+        EchoKind::CanRaw => super::can::echo_raw(setup),
     }
 }

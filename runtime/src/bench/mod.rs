@@ -1,0 +1,85 @@
+//! What `skyloop bench` measures, each figure beside a baseline measured in
+//! the same call; the command prints them.
+//!
+//! - [`wake`]: the plant node's own wake-up latency in a realtime run against
+//!   `cyclictest -m -p <prio> -i <period>` (rt-tests).
+//! - [`ipc`]: a round trip plant -> controller -> plant over skyloop's services
+//!   and message types against a raw iceoryx2 ping-pong of the same payload
+//!   sizes, and time- against frame-triggered controllers in realtime runs.
+//! - [`lockstep`]: a lockstep run's throughput and phases, and the
+//!   one-process loop's speed.
+//! - [`can`]: a round trip over skyloop's DBC frames with E2E against raw
+//!   CAN_RAW frames of the same sizes.
+//!
+//! Every round trip runs through one routine ([`trips`]) against an echo
+//! process (`skyloop bench-echo`, [`echo`]).
+
+pub mod can;
+pub mod ipc;
+pub mod lockstep;
+pub mod trips;
+pub mod wake;
+
+use std::path::PathBuf;
+
+use crate::timing::Stats;
+
+pub use trips::echo;
+
+/// A bench's failure, said in one line.
+pub type Result<T, E = crate::error::RunError> = std::result::Result<T, E>;
+
+/// A bench failure from its text.
+macro_rules! fail {
+    ($($t:tt)*) => { crate::error::RunError::Bench(format!($($t)*)) };
+}
+pub(crate) use fail;
+
+/// What the echo process and the runs of a bench are made from.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The schedule of the runs (and the CAN layout).
+    pub schedule: PathBuf,
+    /// The CAN interface.
+    pub can_iface: String,
+}
+
+/// A figure of skyloop's and its baseline's, measured the same way.
+#[derive(Debug, Clone, Copy)]
+pub struct Pair {
+    /// skyloop's.
+    pub ours: Stats,
+    /// The baseline's.
+    pub raw: Stats,
+}
+
+/// What an echo process serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EchoKind {
+    /// skyloop's services and messages.
+    Skyloop,
+    /// Plain iceoryx2 byte arrays.
+    Raw,
+    /// skyloop's CAN frames (DBC, E2E).
+    Can,
+    /// Plain CAN_RAW frames of the same sizes.
+    CanRaw,
+}
+
+impl EchoKind {
+    /// Its name on `skyloop bench-echo --kind`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EchoKind::Skyloop => "skyloop",
+            EchoKind::Raw => "raw",
+            EchoKind::Can => "can",
+            EchoKind::CanRaw => "can-raw",
+        }
+    }
+}
+
+/// The median of `v` (the upper one of an even count).
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
