@@ -12,6 +12,10 @@
 //! 4. [`inverse`] turns each corner's desired force into a current in
 //!    `[0, current_max_a]`, respecting that the damper can only dissipate.
 //!
+//! Steps 2 to 4 are the built-in [`ControlLaw`], [`BuiltinLaw`]; the
+//! [`Controller`] is the fail-safe over any law, so a virtual ECU's law gets
+//! skyloop's fail-safe too.
+//!
 //! The step is deterministic and allocates nothing. Like `skyloop-plant` this is a
 //! pure library, and it does not depend on the plant: it reads sensor frames
 //! (`skyloop-core`) and its own [`calibration`], the vehicle and damper as the ECU
@@ -30,6 +34,7 @@ pub mod pid;
 pub mod skyhook;
 
 use calibration::Calibration;
+use skyloop_core::channel::SensorFrame;
 
 use estimator::{Estimate, Estimator, EstimatorParams};
 use failsafe::{ControllerInput, Failsafe, FailsafeParams, Fault};
@@ -83,71 +88,51 @@ pub struct Command {
     pub heave_force_n: f64,
 }
 
-/// The controller.
+/// A control law: what the controller does with a frame its fail-safe let
+/// through. The built-in laws ([`BuiltinLaw`]: sky-hook, and NN-PID over it)
+/// are one implementation; a virtual ECU stepped by the runtime is another.
+/// The fail-safe stays the [`Controller`]'s whatever the law.
+pub trait ControlLaw {
+    /// Four current commands, and what the law says of them, from a good frame.
+    fn command(&mut self, frame: &SensorFrame) -> Command;
+    /// The fail-safe held `current_a` on every corner this cycle instead.
+    fn held(&mut self, current_a: f64);
+    /// The fail-safe released: the law's filters, fed by bad data, restart
+    /// from this first good frame.
+    fn restart(&mut self);
+}
+
+/// The built-in laws: the estimator, the sky-hook reference, the NN-PID's
+/// heave force and roll moment over it, and the inverse damper maps.
 #[derive(Debug, Clone)]
-pub struct Controller {
+pub struct BuiltinLaw {
     p: ControllerParams,
-    failsafe: Failsafe,
     estimator: Estimator,
     inverse: [InverseDamper; 4],
     nnpid: NnPid,
     corner_y_m: [f64; 4],
     axle_y2_m2: [f64; 2],
     last_cmd_a: [f64; 4],
-    was_failsafe: bool,
 }
 
-impl Controller {
-    /// A controller for the calibrated vehicle and dampers, optionally with trained weights.
+impl BuiltinLaw {
+    /// The law for the calibrated vehicle and dampers, optionally with trained weights.
     pub fn new(p: ControllerParams, calibration: &Calibration, weights: Option<Network>) -> Self {
         let corner_y_m = calibration.corner_y_m();
-        Controller {
+        BuiltinLaw {
             p,
-            failsafe: Failsafe::new(p.failsafe),
             estimator: Estimator::new(p.estimator, calibration),
             inverse: [InverseDamper::new(calibration.damper, p.dt_s); 4],
             nnpid: NnPid::new(p.nnpid, weights),
             corner_y_m,
             axle_y2_m2: [0, 2].map(|i| corner_y_m[i] * corner_y_m[i] + corner_y_m[i + 1] * corner_y_m[i + 1]),
             last_cmd_a: [p.failsafe.passive_current_a; 4],
-            was_failsafe: false,
         }
     }
 
-    /// The same controller, at rest, with another network.
-    pub fn with_network(self, net: Network) -> Self {
-        Controller { nnpid: NnPid::new(self.p.nnpid, Some(net)), ..self }
-    }
-
-    /// The NN-PID's network as it stands.
-    pub fn network(&self) -> &Network {
-        self.nnpid.network()
-    }
-
-    /// One cycle from a sensor frame.
-    pub fn step(&mut self, input: &ControllerInput) -> Command {
-        if let Some(fault) = self.failsafe.update(input) {
-            self.was_failsafe = true;
-            let i = self.failsafe.passive_current_a();
-            self.last_cmd_a = [i; 4];
-            return Command { current_cmd_a: [i; 4], failsafe: Some(fault), ..Command::default() };
-        }
-        if self.was_failsafe {
-            // Filters fed by bad data restart from the first good frame.
-            self.was_failsafe = false;
-            self.estimator.reset();
-            self.nnpid.reset();
-        }
-        let est = self.estimator.update(&input.frame);
-        self.control(&est)
-    }
-
-    /// One cycle from the true state (`ideal_sensors`): no estimation, no fail-safe.
-    pub fn step_ideal(&mut self, est: &Estimate) -> Command {
-        self.control(est)
-    }
-
-    fn control(&mut self, est: &Estimate) -> Command {
+    /// One cycle from an estimate of the car's motion (the estimator's, or
+    /// the true state with `ideal_sensors`).
+    pub fn control(&mut self, est: &Estimate) -> Command {
         let mut cmd = Command::default();
         for i in 0..4 {
             self.inverse[i].observe(est.deflection_m[i], est.deflection_rate_mps[i], self.last_cmd_a[i]);
@@ -185,6 +170,84 @@ impl Controller {
         }
         self.last_cmd_a = cmd.current_cmd_a;
         cmd
+    }
+}
+
+impl ControlLaw for BuiltinLaw {
+    #[inline]
+    fn command(&mut self, frame: &SensorFrame) -> Command {
+        let est = self.estimator.update(frame);
+        self.control(&est)
+    }
+
+    #[inline]
+    fn held(&mut self, current_a: f64) {
+        self.last_cmd_a = [current_a; 4];
+    }
+
+    fn restart(&mut self) {
+        self.estimator.reset();
+        self.nnpid.reset();
+    }
+}
+
+/// The controller: its fail-safe over a control law.
+#[derive(Debug, Clone)]
+pub struct Controller<L: ControlLaw = BuiltinLaw> {
+    failsafe: Failsafe,
+    law: L,
+    was_failsafe: bool,
+}
+
+impl<L: ControlLaw> Controller<L> {
+    /// `law` under the fail-safe of `failsafe`.
+    pub fn with_law(failsafe: FailsafeParams, law: L) -> Self {
+        Controller { failsafe: Failsafe::new(failsafe), law, was_failsafe: false }
+    }
+
+    /// One cycle from a sensor frame: the passive current while the fail-safe
+    /// holds, the law's command otherwise.
+    pub fn step(&mut self, input: &ControllerInput) -> Command {
+        if let Some(fault) = self.failsafe.update(input) {
+            self.was_failsafe = true;
+            let i = self.failsafe.passive_current_a();
+            self.law.held(i);
+            return Command { current_cmd_a: [i; 4], failsafe: Some(fault), ..Command::default() };
+        }
+        if self.was_failsafe {
+            self.was_failsafe = false;
+            self.law.restart();
+        }
+        self.law.command(&input.frame)
+    }
+
+    /// The law.
+    pub fn law(&self) -> &L {
+        &self.law
+    }
+}
+
+impl Controller<BuiltinLaw> {
+    /// A controller of the built-in laws for the calibrated vehicle and
+    /// dampers, optionally with trained weights.
+    pub fn new(p: ControllerParams, calibration: &Calibration, weights: Option<Network>) -> Self {
+        Controller::with_law(p.failsafe, BuiltinLaw::new(p, calibration, weights))
+    }
+
+    /// The same controller, at rest, with another network.
+    pub fn with_network(self, net: Network) -> Self {
+        let law = BuiltinLaw { nnpid: NnPid::new(self.law.p.nnpid, Some(net)), ..self.law };
+        Controller { law, ..self }
+    }
+
+    /// The NN-PID's network as it stands.
+    pub fn network(&self) -> &Network {
+        self.law.nnpid.network()
+    }
+
+    /// One cycle from the true state (`ideal_sensors`): no estimation, no fail-safe.
+    pub fn step_ideal(&mut self, est: &Estimate) -> Command {
+        self.law.control(est)
     }
 }
 

@@ -113,6 +113,14 @@ pub enum RunError {
         /// Why, naming the field.
         why: String,
     },
+    /// The plant's state went non-finite: the run stopped there.
+    #[error("{}: the plant's state went non-finite at {why}; the run stopped there", path.display())]
+    NonFinite {
+        /// The schedule.
+        path: PathBuf,
+        /// Cycle, field and value.
+        why: String,
+    },
     /// A benchmark could not measure: what failed.
     #[error("bench: {0}")]
     Bench(String),

@@ -51,8 +51,68 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
             failsafe_cycles += cmd.failsafe.is_some() as u64;
         }
     }
-    let mut trace = plant.finish().trace.expect("the trace was asked for");
+    let outcome = plant.finish();
+    let mut trace = outcome.trace.expect("the trace was asked for");
     trace.failsafe_cycles = failsafe_cycles;
     trace.non_finite = non_finite;
+    trace.ride = outcome.ride;
     trace
+}
+
+/// `summary.json` of a one-process run (`skyloop simulate`, a suite's simulate case).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SimSummary {
+    /// The schedule file.
+    pub schedule: String,
+    /// `simulate`.
+    pub mode: &'static str,
+    /// passive, skyhook or nnpid.
+    pub controller: &'static str,
+    /// Simulated time (s).
+    pub duration_s: f64,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles with the fail-safe engaged.
+    pub failsafe_cycles: u64,
+    /// Ride and handling figures, as the run summarised them.
+    pub ride: crate::ride::Ride,
+    /// Where the plant's state went non-finite (the run stopped there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub non_finite: Option<String>,
+}
+
+impl SimSummary {
+    /// The summary of a run of `schedule` under `kind` that left `trace`.
+    pub fn of(schedule: &Schedule, kind: ControllerKind, trace: &Trace) -> SimSummary {
+        SimSummary {
+            schedule: schedule.path.display().to_string(),
+            mode: "simulate",
+            controller: kind.name(),
+            duration_s: trace.time_s.len() as f64 * crate::schedule::limits::PLANT_STEP_S,
+            cycles: trace.time_s.len() as u64,
+            failsafe_cycles: trace.failsafe_cycles,
+            ride: trace.ride,
+            non_finite: trace.non_finite.map(|(k, field, v)| format!("cycle {k}: {field} = {v}")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ride::Ride;
+    use crate::schedule::limits::PLANT_STEP_S;
+    use crate::schedule::Override;
+
+    #[test]
+    fn the_ride_summarised_as_the_run_goes_is_the_ride_of_its_trace() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/snaking_50kmh.toml");
+        let s = Schedule::resolve(&path, &["duration_s=3".parse::<Override>().unwrap()], None).unwrap().schedule;
+        let trace = simulate(&s, ControllerKind::NnPid, None);
+        assert_eq!(trace.time_s.len(), 3000);
+        // Bit for bit: the meter and a fresh pass over the kept signals see the same samples.
+        assert_eq!(trace.ride, Ride::of(&trace, PLANT_STEP_S));
+        let summary = SimSummary::of(&s, ControllerKind::NnPid, &trace);
+        assert_eq!((summary.cycles, summary.non_finite.as_deref()), (3000, None));
+    }
 }

@@ -27,6 +27,8 @@ pub struct Trace {
     pub failsafe_cycles: u64,
     /// Where the state went non-finite and the run stopped: cycle, field, value.
     pub non_finite: Option<(u64, &'static str, f64)>,
+    /// The ride figures, summarised cycle by cycle as the run went.
+    pub ride: crate::ride::Ride,
 }
 
 impl Trace {
@@ -44,6 +46,7 @@ impl Trace {
             current_a: Vec::with_capacity(n),
             failsafe_cycles: 0,
             non_finite: None,
+            ride: Default::default(),
         }
     }
 

@@ -19,10 +19,8 @@ use super::baseline::{self, Found};
 use super::files::{write_json, OutRoot};
 use super::load::{Case, CaseMode};
 use super::outcome::{read_value, Outcome};
-use crate::closed_loop::{simulate, Trace};
+use crate::closed_loop::{simulate, SimSummary, Trace};
 use crate::error::{Result, RunError};
-use crate::ride::Ride;
-use crate::schedule::limits::PLANT_STEP_S;
 use crate::schedule::Transport;
 use crate::supervisor::{self, RunRequest};
 use crate::verdict::{judge, Against};
@@ -137,17 +135,13 @@ fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
             resolved.write(folder)?;
             let s = &resolved.schedule;
             let trace = simulate(s, s.controller, None);
-            let summary = serde_json::json!({
-                "schedule": case.schedule.display().to_string(),
-                "mode": "simulate",
-                "controller": s.controller.name(),
-                "duration_s": trace.time_s.len() as f64 * PLANT_STEP_S,
-                "cycles": trace.time_s.len(),
-                "failsafe_cycles": trace.failsafe_cycles,
-                "ride": Ride::of(&trace, PLANT_STEP_S),
-            });
-            write_json(&folder.join("summary.json"), &summary)?;
-            Ok((summary, Some(trace)))
+            let summary = SimSummary::of(s, s.controller, &trace);
+            let path = folder.join("summary.json");
+            write_json(&path, &summary)?;
+            if let Some(why) = &summary.non_finite {
+                return Err(RunError::NonFinite { path: case.schedule.clone(), why: why.clone() });
+            }
+            Ok((serde_json::to_value(&summary).map_err(|source| RunError::Json { path, source })?, Some(trace)))
         }
         CaseMode::Lockstep | CaseMode::Realtime => {
             let req = RunRequest { schedule: case.schedule.clone(), overrides: case.overrides.clone(), run: Some(case.run.clone()), out: Some(folder.to_path_buf()), live: false };

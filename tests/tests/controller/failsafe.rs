@@ -101,3 +101,41 @@ fn timeout_engages_after_timeout_cycles() {
     assert_eq!(on, 104, "five cycles without a fresh frame");
     assert_eq!(off, 169);
 }
+
+/// A law of its own: the frame's speed as every corner's current, counting
+/// what the controller tells it.
+#[derive(Default)]
+struct Echoing {
+    held: u32,
+    restarts: u32,
+}
+
+impl skyloop_controller::ControlLaw for Echoing {
+    fn command(&mut self, frame: &SensorFrame) -> skyloop_controller::Command {
+        skyloop_controller::Command { current_cmd_a: [frame.values[Channel::Speed as usize] / 10.0; 4], ..Default::default() }
+    }
+    fn held(&mut self, current_a: f64) {
+        assert_eq!(current_a, 0.3);
+        self.held += 1;
+    }
+    fn restart(&mut self) {
+        self.restarts += 1;
+    }
+}
+
+#[test]
+fn any_law_runs_under_the_controllers_failsafe() {
+    let failsafe = FailsafeParams { passive_current_a: 0.3, timeout_cycles: 5, frozen_cycles: 3, recover_cycles: 20 };
+    let mut c = Controller::with_law(failsafe, Echoing::default());
+    for k in 0..300u32 {
+        let mut input = good(k);
+        if (100..150).contains(&k) {
+            input.frame.values[Channel::RollRate as usize] = f64::NAN;
+        }
+        let cmd = c.step(&input);
+        // The passive current while the fail-safe holds (cycles 100 to 168: released after 20 good frames), the law's command else.
+        let expected = if (100..169).contains(&k) { 0.3 } else { 2.0 };
+        assert_eq!(cmd.current_cmd_a, [expected; 4], "cycle {k}");
+    }
+    assert_eq!((c.law().held, c.law().restarts), (69, 1));
+}

@@ -11,7 +11,9 @@ use serde::Serialize;
 
 use skyloop_runtime::suite::write_json;
 
-use super::simulate::{run_one, Summary};
+use skyloop_runtime::closed_loop::SimSummary;
+
+use super::simulate::run_one;
 use crate::figures::Histories;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_plant::manoeuvre::Manoeuvre;
@@ -31,7 +33,7 @@ pub struct CompareArgs {
 #[derive(Serialize)]
 struct Comparison<'a> {
     schedule: String,
-    runs: Vec<&'a Summary>,
+    runs: Vec<&'a SimSummary>,
 }
 
 const KINDS: [ControllerKind; 3] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid];
@@ -40,7 +42,7 @@ const KINDS: [ControllerKind; 3] = [ControllerKind::Passive, ControllerKind::Sky
 pub fn run(args: &CompareArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out/compare").join(&schedule.name));
-    let runs: Vec<(Summary, Trace)> = KINDS.iter().map(|&k| run_one(&schedule, k)).collect();
+    let runs: Vec<(SimSummary, Trace)> = KINDS.iter().map(|&k| run_one(&schedule, k)).collect();
     print_table(&schedule, &runs);
     write_json(&out.join("compare.json"), &Comparison {
         schedule: schedule.path.display().to_string(),
@@ -55,7 +57,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     Ok(())
 }
 
-fn print_table(schedule: &Schedule, runs: &[(Summary, Trace)]) {
+fn print_table(schedule: &Schedule, runs: &[(SimSummary, Trace)]) {
     println!("{} ({} s, seed {})", schedule.name, schedule.duration_s, schedule.seed);
     println!("{:<26} {:>12} {:>12} {:>9} {:>12} {:>9}", "figure", "passive", "skyhook", "change", "nnpid", "change");
     let base = runs[0].0.ride.named();
@@ -86,14 +88,14 @@ fn print_table(schedule: &Schedule, runs: &[(Summary, Trace)]) {
     println!("{:<26} {:>12} {:>12} {:>9} {:>12}", "failsafe_cycles", runs[0].0.failsafe_cycles, runs[1].0.failsafe_cycles, "", runs[2].0.failsafe_cycles);
 }
 
-fn histories(runs: &[(Summary, Trace)]) -> Vec<Histories<'_>> {
+fn histories(runs: &[(SimSummary, Trace)]) -> Vec<Histories<'_>> {
     runs.iter().map(|(s, t)| Histories::of_trace(s.controller, t)).collect()
 }
 
-fn draw_psd(runs: &[(Summary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
+fn draw_psd(runs: &[(SimSummary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
     crate::figures::draw_psd(&histories(runs), 1e-3, out, name)
 }
 
-fn draw_time(runs: &[(Summary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
+fn draw_time(runs: &[(SimSummary, Trace)], out: &std::path::Path, name: &str) -> Result<()> {
     crate::figures::draw_roll_yaw(&histories(runs), out, name)
 }

@@ -6,12 +6,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use skyloop_runtime::suite::write_json;
-use serde::Serialize;
 
-use skyloop_runtime::ride::Ride;
-use skyloop_runtime::schedule::limits::PLANT_STEP_S;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
-use skyloop_runtime::closed_loop::{simulate, Trace};
+use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
 
 /// Arguments of `skyloop simulate`.
 #[derive(Debug, Args)]
@@ -26,38 +23,10 @@ pub struct SimulateArgs {
     pub out: Option<PathBuf>,
 }
 
-/// `summary.json`.
-#[derive(Debug, Serialize)]
-pub struct Summary {
-    /// The schedule file.
-    pub schedule: String,
-    /// "simulate".
-    pub mode: &'static str,
-    /// passive, skyhook or nnpid.
-    pub controller: &'static str,
-    /// Simulated time (s).
-    pub duration_s: f64,
-    /// Cycles run.
-    pub cycles: u64,
-    /// Cycles with the fail-safe engaged.
-    pub failsafe_cycles: u64,
-    /// Ride and handling figures.
-    pub ride: Ride,
-}
-
 /// Runs one schedule and returns its summary and trace.
-pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> (Summary, Trace) {
+pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> (SimSummary, Trace) {
     let trace = simulate(schedule, kind, None);
-    let summary = Summary {
-        schedule: schedule.path.display().to_string(),
-        mode: "simulate",
-        controller: kind.name(),
-        duration_s: trace.time_s.len() as f64 * PLANT_STEP_S,
-        cycles: trace.time_s.len() as u64,
-        failsafe_cycles: trace.failsafe_cycles,
-        ride: Ride::of(&trace, PLANT_STEP_S),
-    };
-    (summary, trace)
+    (SimSummary::of(schedule, kind, &trace), trace)
 }
 
 /// Runs the command: exit status 1 when the plant's state went non-finite.

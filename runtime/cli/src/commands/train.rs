@@ -12,8 +12,6 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use skyloop_runtime::ride::Ride;
-use skyloop_runtime::schedule::limits::PLANT_STEP_S;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_runtime::closed_loop::{simulate, ControllerTask};
 
@@ -55,7 +53,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             let mut s = s.with_road_seed(road_seed.wrapping_add(1_000_003 * (epoch as u64 + 1)));
             s.seed = s.seed.wrapping_add(1000 * (epoch as u64 + 1));
             let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller));
-            let ride = Ride::of(&trace, PLANT_STEP_S);
+            let ride = trace.ride;
             eprintln!(
                 "train: epoch {} {}: Wk rms {:.4} m/s^2, roll peak {:.4} rad",
                 epoch + 1,
