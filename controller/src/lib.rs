@@ -191,6 +191,25 @@ impl ControlLaw for BuiltinLaw {
     }
 }
 
+/// The same currents every cycle (`law = "constant"`): an open-loop
+/// reference, such as a damper held at a current on a test bench.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConstantLaw {
+    /// The currents (A), fl, fr, rl, rr.
+    pub current_a: [f64; 4],
+}
+
+impl ControlLaw for ConstantLaw {
+    #[inline]
+    fn command(&mut self, _frame: &SensorFrame) -> Command {
+        Command { current_cmd_a: self.current_a, ..Command::default() }
+    }
+
+    fn held(&mut self, _current_a: f64) {}
+
+    fn restart(&mut self) {}
+}
+
 /// The controller: its fail-safe over a control law.
 #[derive(Debug, Clone)]
 pub struct Controller<L: ControlLaw = BuiltinLaw> {

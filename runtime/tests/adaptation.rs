@@ -21,7 +21,7 @@ fn ten_minutes_of_adaptation_keep_the_gains_inside_and_the_ride_no_worse() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/mixed_60kmh.toml");
     let base = Schedule::load(&path).expect("the shipped schedule loads");
     assert!(base.controller_params.nnpid.adapt, "the schedule adapts online");
-    let mut controller = ControllerTask::new(&base, ControllerKind::NnPid).expect("an NN-PID").finish();
+    let mut controller = ControllerTask::new(&base, ControllerKind::NnPid).and_then(ControllerTask::finish).expect("an NN-PID");
     let road_seed = base.random_road.map(|r| r.seed).expect("a random road");
     let mut minutes = Vec::new();
     let mut worst_margin: f64 = 0.5;

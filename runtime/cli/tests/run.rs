@@ -587,3 +587,47 @@ print(hashlib.sha256(ride.encode()).hexdigest()[:16], h.hexdigest()[:16], len(ro
     let got: Vec<&str> = text.split_whitespace().collect();
     assert_eq!(got, [GOLDEN_RIDE, GOLDEN_MESSAGES, "6000"], "digests of ride and messages, and the message count");
 }
+
+#[test]
+fn a_constant_law_holds_its_currents_in_lockstep_as_in_simulate() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = schedules();
+    let text = std::fs::read_to_string(dir.join("ride_grade_b_80kmh.toml")).unwrap().replace("\"../", &format!("\"{}/../", dir.display()));
+    let constant = text.replacen("law = \"nnpid\"", "law = \"constant\"\ncurrents_a = [0.5, 1.0, 1.5, 2.0]", 1);
+    assert_ne!(constant, text);
+    let schedule = scratch("schedule_constant").join("constant.toml");
+    std::fs::write(&schedule, &constant).unwrap();
+    let out = scratch("constant");
+    let s = run(&schedule, "lockstep", "2", &out);
+    assert_eq!((s["controller"].as_str(), s["failsafe_cycles"].as_u64()), (Some("constant"), Some(0)));
+    // The currents the plant applied, read back by a third-party reader: the
+    // passive current until the first command, the constants from then on.
+    let rows = timing_rows(&out.join("run.mcap"));
+    let applied: Vec<Vec<f64>> = rows.iter().filter(|r| r["topic"] == "/controller/command").map(|r| r["current_cmd_a"].as_array().unwrap().iter().map(|c| c.as_f64().unwrap()).collect()).collect();
+    assert_eq!(applied.len(), 2000);
+    let first = applied.iter().position(|a| a != &[0.3; 4]).expect("a command was applied");
+    assert!(first <= 2, "the first command applied at cycle {first}");
+    for (k, a) in applied.iter().enumerate().skip(first) {
+        // The recording keeps currents to 1 uA.
+        assert!(a.iter().zip([0.5, 1.0, 1.5, 2.0]).all(|(x, y)| (x - y).abs() < 1e-6), "cycle {k}: {a:?}");
+    }
+    // The same law in one process gives the same ride, bit for bit (cut to the
+    // same 2 s of the same road: `[run] duration_s`, as `--duration-s` does).
+    let short = scratch("schedule_constant_2s").join("constant.toml");
+    std::fs::write(&short, format!("{constant}\n[run]\nduration_s = 2.0\n")).unwrap();
+    let sim_dir = scratch("constant_simulate");
+    let o = skyloop(&["simulate", short.to_str().unwrap(), "--out", sim_dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(s["ride"], summary(&sim_dir)["ride"]);
+    // A constant law without its currents, with one out of range, or currents for another law: refused naming the key.
+    for (bad, want) in [
+        (text.replacen("law = \"nnpid\"", "law = \"constant\"", 1), "key `controller.currents_a`: law = \"constant\" needs the four currents"),
+        (text.replacen("law = \"nnpid\"", "law = \"constant\"\ncurrents_a = [0.5, 1.0, 1.5, 9.0]", 1), "key `controller.currents_a[3]`: must lie in [0,"),
+        (text.replacen("law = \"nnpid\"", "law = \"nnpid\"\ncurrents_a = [0.5, 1.0, 1.5, 2.0]", 1), "key `controller.currents_a`: is for law = \"constant\" only"),
+    ] {
+        std::fs::write(&short, bad).unwrap();
+        let o = skyloop(&["simulate", short.to_str().unwrap(), "--out", sim_dir.to_str().unwrap()]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.code() == Some(2) && e.contains(want), "{e}");
+    }
+}

@@ -26,12 +26,9 @@ use crate::schedule::{ControllerKind, Schedule};
 /// between runs when given (training); otherwise a fresh one is built.
 pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Trace {
     let mut plant = PlantTask::new(schedule, kind, Keep::Trace);
+    // The controller given (training's, carried between runs), or the task's own.
     let mut own = if controller.is_none() { ControllerTask::new(schedule, kind) } else { None };
-    let mut ctl: Option<&mut Controller> = match controller {
-        Some(c) if kind != ControllerKind::Passive => Some(c),
-        Some(_) => None,
-        None => own.as_mut().map(ControllerTask::controller_mut),
-    };
+    let mut given: Option<&mut Controller> = controller.filter(|_| kind != ControllerKind::Passive);
     let mut current_a = [plant.passive_current_a(); 4];
     let mut failsafe_cycles = 0;
     let mut non_finite = None;
@@ -41,15 +38,16 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
             non_finite = Some((k, field, value));
             break;
         }
-        if let Some(c) = ctl.as_deref_mut() {
-            let cmd = if schedule.ideal_sensors {
-                c.step_ideal(&plant.ideal_estimate())
-            } else {
-                c.step(&ControllerInput { frame, alive_counter: k as u8, fresh: true, link_ok: true })
-            };
-            current_a = cmd.current_cmd_a;
-            failsafe_cycles += cmd.failsafe.is_some() as u64;
-        }
+        let input = ControllerInput { frame, alive_counter: k as u8, fresh: true, link_ok: true };
+        let cmd = match (given.as_deref_mut(), own.as_mut()) {
+            (Some(c), _) if schedule.ideal_sensors => c.step_ideal(&plant.ideal_estimate()),
+            (Some(c), _) => c.step(&input),
+            (None, Some(t)) if schedule.ideal_sensors => t.process_ideal(&plant.ideal_estimate()),
+            (None, Some(t)) => t.process(&input),
+            (None, None) => continue,
+        };
+        current_a = cmd.current_cmd_a;
+        failsafe_cycles += cmd.failsafe.is_some() as u64;
     }
     let outcome = plant.finish();
     let mut trace = outcome.trace.expect("the trace was asked for");
@@ -66,7 +64,7 @@ pub struct SimSummary {
     pub schedule: String,
     /// `simulate`.
     pub mode: &'static str,
-    /// passive, skyhook or nnpid.
+    /// passive, skyhook, nnpid or constant.
     pub controller: &'static str,
     /// Simulated time (s).
     pub duration_s: f64,

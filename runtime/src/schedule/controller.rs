@@ -25,11 +25,13 @@ pub enum ControllerKind {
     Skyhook,
     /// MR dampers under the NN-PID over sky-hook.
     NnPid,
+    /// MR dampers held at `[controller] currents_a`, whatever the frames say.
+    Constant,
 }
 
 impl ControllerKind {
     /// Every kind, in the order `compare` shows them.
-    pub const ALL: [ControllerKind; 3] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid];
+    pub const ALL: [ControllerKind; 4] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid, ControllerKind::Constant];
 
     /// The name used in schedules and summaries.
     pub fn name(self) -> &'static str {
@@ -37,6 +39,7 @@ impl ControllerKind {
             ControllerKind::Passive => "passive",
             ControllerKind::Skyhook => "skyhook",
             ControllerKind::NnPid => "nnpid",
+            ControllerKind::Constant => "constant",
         }
     }
 }
@@ -44,7 +47,7 @@ impl ControllerKind {
 impl std::str::FromStr for ControllerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("`{s}`: use passive, skyhook or nnpid"))
+        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid or constant"))
     }
 }
 
@@ -61,6 +64,8 @@ pub(crate) struct RawController {
     weights: Option<PathBuf>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     lag_compensation: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    currents_a: Option<[f64; 4]>,
     #[serde(default)]
     skyhook: RawSkyhook,
     #[serde(default)]
@@ -153,6 +158,8 @@ pub(crate) struct CheckedController {
     pub calibration: Calibration,
     /// Trained weights, when named.
     pub weights: Option<Network>,
+    /// The currents of `law = "constant"` (A).
+    pub constant_a: Option<[f64; 4]>,
 }
 
 impl RawController {
@@ -224,7 +231,19 @@ impl RawController {
                 return Err(nc.error("hidden", format!("the weights file has {} hidden units", w.hidden())));
             }
         }
+        let constant_a = match (self.law, self.currents_a) {
+            (ControllerKind::Constant, Some(a)) => {
+                for (i, x) in a.iter().enumerate() {
+                    c.within(&format!("currents_a[{i}]"), *x, 0.0, max_a)?;
+                }
+                Some(a)
+            }
+            (ControllerKind::Constant, None) => return Err(c.error("currents_a", "law = \"constant\" needs the four currents, fl, fr, rl, rr (A)")),
+            (_, Some(_)) => return Err(c.error("currents_a", "is for law = \"constant\" only")),
+            (_, None) => None,
+        };
         Ok(CheckedController {
+            constant_a,
             kind: self.law,
             params: ControllerParams {
                 law: if self.law == ControllerKind::NnPid { Law::NnPid } else { Law::Skyhook },

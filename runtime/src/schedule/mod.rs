@@ -76,6 +76,8 @@ pub struct Schedule {
     pub calibration: Calibration,
     /// Trained weights, when the file names them.
     pub weights: Option<Network>,
+    /// The currents of `law = "constant"` (A), fl, fr, rl, rr.
+    pub constant_currents_a: Option<[f64; 4]>,
     /// The recipe of an ISO 8608 road, to draw other roads of the same kind.
     pub random_road: Option<RandomRoad>,
     /// Tasks, overrun policy and injected faults for `skyloop run`.
@@ -343,6 +345,7 @@ impl RawSchedule {
             sensors,
             ideal_sensors: self.sensors.ideal,
             controller: ctl.kind,
+            constant_currents_a: ctl.constant_a,
             controller_params: ctl.params,
             calibration: ctl.calibration,
             weights: ctl.weights,

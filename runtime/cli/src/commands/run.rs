@@ -22,7 +22,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Override the schedule's controller (the same as --set controller.law=K).
-    #[arg(long, value_name = "passive|skyhook|nnpid")]
+    #[arg(long, value_name = "passive|skyhook|nnpid|constant")]
     pub controller: Option<ControllerKind>,
     /// Run only the first S seconds; the road stays the whole schedule's.
     #[arg(long, value_name = "S")]

@@ -15,8 +15,8 @@ use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
 pub struct SimulateArgs {
     /// The schedule (e.g. schedules/ride_grade_b_80kmh.toml).
     pub schedule: PathBuf,
-    /// Override the schedule's controller: passive, skyhook or nnpid.
-    #[arg(long, value_name = "passive|skyhook|nnpid")]
+    /// Override the schedule's controller: passive, skyhook, nnpid or constant.
+    #[arg(long, value_name = "passive|skyhook|nnpid|constant")]
     pub controller: Option<ControllerKind>,
     /// Output folder (default out/<schedule name>/<controller>).
     #[arg(long, value_name = "DIR")]

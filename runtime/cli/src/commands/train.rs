@@ -46,7 +46,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         }
         schedules.push(s);
     }
-    let mut controller = ControllerTask::new(&schedules[0], ControllerKind::NnPid).context("an NN-PID controller")?.finish();
+    let mut controller = ControllerTask::new(&schedules[0], ControllerKind::NnPid).and_then(ControllerTask::finish).context("an NN-PID controller")?;
     for epoch in 0..args.epochs {
         for s in &schedules {
             let road_seed = s.random_road.map(|r| r.seed).unwrap_or(0);
@@ -61,7 +61,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 ride.body_accel_wk_rms_mps2,
                 ride.roll_angle_peak_rad
             );
-            let fresh = ControllerTask::new(&s, ControllerKind::NnPid).context("an NN-PID controller")?.finish();
+            let fresh = ControllerTask::new(&s, ControllerKind::NnPid).and_then(ControllerTask::finish).context("an NN-PID controller")?;
             controller = fresh.with_network(*controller.network());
         }
     }
