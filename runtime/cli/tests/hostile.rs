@@ -264,6 +264,9 @@ fn an_interrupted_suite_fails_what_it_did_not_finish_reports_it_and_exits_3() {
     let suite = root.join("suite.toml");
     std::fs::write(&suite, text).unwrap();
     let (out, junit, report) = (root.join("out"), root.join("junit.xml"), root.join("report"));
+    // What an earlier run left in the last case's folder must not pass for this run's.
+    std::fs::create_dir_all(out.join("i/slow3")).unwrap();
+    std::fs::write(out.join("i/slow3/summary.json"), r#"{"ride": {"body_accel_wk_rms_mps2": 0.1}}"#).unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
         .args(["test", suite.to_str().unwrap(), "--jobs", "1", "--out", out.to_str().unwrap(), "--junit", junit.to_str().unwrap(), "--report", report.to_str().unwrap()])
         .stdout(std::process::Stdio::piped())
@@ -289,6 +292,7 @@ fn an_interrupted_suite_fails_what_it_did_not_finish_reports_it_and_exits_3() {
         let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join(format!("i/slow{k}/verdicts.json"))).unwrap()).unwrap();
         assert!(r["error"].as_str().unwrap().starts_with("interrupted"), "slow{k}: {r}");
     }
+    assert!(!out.join("i/slow3/summary.json").exists(), "the earlier run's summary is gone");
 }
 
 #[test]

@@ -84,11 +84,14 @@ pub fn run_case(index: usize, suite: &str, case: &Case, r: &Runner<'_>) -> Outco
     let started = Instant::now();
     let rel = Path::new(suite).join(&case.name);
     let folder = r.out.path().join(&rel);
-    let ran = if crate::rt::stop_requested() {
-        Err("interrupted: a signal stopped the suite before this case ran".to_string())
-    } else {
-        r.out.fresh_dir(&rel).map_err(|e| e.to_string()).and_then(|f| execute(case, &f).map_err(|e| e.to_string()))
-    };
+    // The folder is emptied first, whatever follows: nothing of an earlier run
+    // may pass for this one's.
+    let ran = r.out.fresh_dir(&rel).map_err(|e| e.to_string()).and_then(|f| {
+        if crate::rt::stop_requested() {
+            return Err("interrupted: a signal stopped the suite before this case ran".to_string());
+        }
+        execute(case, &f).map_err(|e| e.to_string())
+    });
     let (summary, error, trace) = match ran {
         // A run a signal cut short is judged, and fails as interrupted.
         Ok((s, t)) if s["interrupted"] == true => (Some(s), Some("interrupted: a signal stopped the run before its end".to_string()), t),
