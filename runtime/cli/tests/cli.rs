@@ -1,6 +1,8 @@
 //! The `skyloop` command line as a user scripts it: exact CSV headers, one row per
 //! millisecond, and one clear error with a non-zero exit for bad input.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -13,7 +15,7 @@ fn params(name: &str) -> String {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-cli-{}", std::process::id()));
+    let dir = common::scratch_root("cli");
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }

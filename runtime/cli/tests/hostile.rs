@@ -3,6 +3,8 @@
 //! is written, naming the file, the line and the key; a planted victim folder
 //! is left untouched.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -11,10 +13,7 @@ fn skyloop(args: &[&str]) -> Output {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-hostile-{}", std::process::id())).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch_dir("hostile", name)
 }
 
 /// The shipped ride with its name replaced, written into `dir`.

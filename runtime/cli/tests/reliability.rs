@@ -6,6 +6,8 @@
 //! stops the run at once, and a disk that fills stops it with the OS's reason
 //! and still leaves every result.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::Mutex;
@@ -21,10 +23,7 @@ fn schedule(name: &str) -> PathBuf {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-reliability-{}", std::process::id())).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch_dir("reliability", name)
 }
 
 fn start(mode: &str, duration_s: &str, out: &Path) -> (Child, Value) {

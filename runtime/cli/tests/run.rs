@@ -8,6 +8,8 @@
 //! are whatever the machine gives, and what is asserted holds for any of them
 //! (the run replays bit for bit; the decisions it wrote are consistent).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Mutex;
@@ -28,10 +30,7 @@ fn schedules() -> PathBuf {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-run-{}", std::process::id())).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch_dir("run", name)
 }
 
 /// A variant of a shipped schedule in a scratch folder, its parameter paths

@@ -3,6 +3,8 @@
 //! into what one `skyloop test` run gives, a missing case named, and the
 //! statistics over seeds checked against a computation by hand.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -18,10 +20,7 @@ fn skyloop(args: &[&str], env: &[(&str, &str)]) -> Output {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-sweeps-{}", std::process::id())).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch_dir("sweeps", name)
 }
 
 /// Six short simulate cases: two laws on three road seeds.

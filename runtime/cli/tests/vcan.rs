@@ -9,6 +9,8 @@
 //! `scripts/vcan-test` (directly where the kernel has vcan, in a micro-VM
 //! otherwise). Without vcan0 they fail under `CI=true` and say why elsewhere.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
@@ -44,7 +46,7 @@ fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-vcan-{}", std::process::id())).join(name);
+    let dir = common::scratch_root("vcan").join(name);
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }

@@ -3,6 +3,8 @@
 //! checked for missing pictures and broken links and rendered by headless
 //! Chromium, as a person would open it.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Mutex;
@@ -22,10 +24,7 @@ fn root() -> PathBuf {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skyloop-verdicts-{}", std::process::id())).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch_dir("verdicts", name)
 }
 
 /// Every `src="..."` and `href="..."` of an HTML page.
