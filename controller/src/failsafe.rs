@@ -102,7 +102,7 @@ impl Failsafe {
     }
 
     /// The first fault in this cycle's input, if any.
-    fn check(&mut self, input: &ControllerInput) -> Option<Fault> {
+    fn check(&mut self, input: &ControllerInput, channels: bool) -> Option<Fault> {
         if input.fresh {
             self.stale = 0;
         } else {
@@ -125,6 +125,9 @@ impl Failsafe {
         if !input.link_ok {
             return Some(Fault::Link);
         }
+        if !channels {
+            return None;
+        }
         let f = &input.frame;
         for (i, &c) in Channel::ALL.iter().enumerate() {
             let v = f.values[i];
@@ -144,7 +147,14 @@ impl Failsafe {
     /// Updates with this cycle's input; returns the fault that holds the fail-safe
     /// engaged, or `None` when control may act.
     pub fn update(&mut self, input: &ControllerInput) -> Option<Fault> {
-        match self.check(input) {
+        self.update_judging(input, true)
+    }
+
+    /// [`Failsafe::update`], judging each channel (dropout, non-finite, out of
+    /// range) only when `channels`: a law that judges its channels itself
+    /// (a virtual ECU) has only the link watched.
+    pub fn update_judging(&mut self, input: &ControllerInput, channels: bool) -> Option<Fault> {
+        match self.check(input, channels) {
             Some(f) => {
                 self.good = 0;
                 self.engaged = Some(f);

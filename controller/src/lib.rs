@@ -100,6 +100,12 @@ pub trait ControlLaw {
     /// The fail-safe released: the law's filters, fed by bad data, restart
     /// from this first good frame.
     fn restart(&mut self);
+    /// Whether the law judges each channel's validity itself, as a virtual ECU
+    /// does: the fail-safe then watches the link only (timeout, frozen alive
+    /// counter, link errors), and invalid channels reach the law, flagged.
+    fn judges_channels(&self) -> bool {
+        false
+    }
 }
 
 /// The built-in laws: the estimator, the sky-hook reference, the NN-PID's
@@ -227,7 +233,7 @@ impl<L: ControlLaw> Controller<L> {
     /// One cycle from a sensor frame: the passive current while the fail-safe
     /// holds, the law's command otherwise.
     pub fn step(&mut self, input: &ControllerInput) -> Command {
-        if let Some(fault) = self.failsafe.update(input) {
+        if let Some(fault) = self.failsafe.update_judging(input, !self.law.judges_channels()) {
             self.was_failsafe = true;
             let i = self.failsafe.passive_current_a();
             self.law.held(i);

@@ -121,6 +121,17 @@ pub enum RunError {
         /// Cycle, field and value.
         why: String,
     },
+    /// An FMU could not be opened, bound or loaded.
+    #[error(transparent)]
+    Fmu(#[from] skyloop_fmu::FmuError),
+    /// A model (an FMU) failed in the loop: its node stopped at that cycle.
+    #[error("the {role}'s model failed at {why}; it stopped there")]
+    ModelFailed {
+        /// `plant` or `controller`.
+        role: &'static str,
+        /// The cycle and what the FMU returned.
+        why: String,
+    },
     /// A benchmark could not measure: what failed.
     #[error("bench: {0}")]
     Bench(String),

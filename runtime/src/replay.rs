@@ -248,7 +248,7 @@ impl<'a> Replayer<'a> {
             schedule,
             applied: slot.passive(),
             plant,
-            controller: ControllerTask::new(schedule, kind),
+            controller: ControllerTask::new(schedule, kind)?,
             slot,
             bus,
             log,

@@ -21,7 +21,7 @@ fn ten_minutes_of_adaptation_keep_the_gains_inside_and_the_ride_no_worse() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/mixed_60kmh.toml");
     let base = Schedule::load(&path).expect("the shipped schedule loads");
     assert!(base.controller_params.nnpid.adapt, "the schedule adapts online");
-    let mut controller = ControllerTask::new(&base, ControllerKind::NnPid).and_then(ControllerTask::finish).expect("an NN-PID");
+    let mut controller = ControllerTask::builtin(&base, ControllerKind::NnPid).expect("an NN-PID");
     let road_seed = base.random_road.map(|r| r.seed).expect("a random road");
     let mut minutes = Vec::new();
     let mut worst_margin: f64 = 0.5;
@@ -31,7 +31,7 @@ fn ten_minutes_of_adaptation_keep_the_gains_inside_and_the_ride_no_worse() {
         // Minutes 1 and 10 on the same road; the eight between on roads of their own.
         let seed = if minute == 9 { road_seed } else { road_seed + 100 * minute };
         let s = base.with_road_seed(seed);
-        let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller));
+        let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller)).unwrap();
         let ride = Ride::of(&trace, 1e-3);
         let shares = gain_shares(controller.network());
         for l in 0..OUTPUTS {

@@ -8,7 +8,7 @@ use skyloop_runtime::ride::Ride;
 use skyloop_runtime::schedule::{ControllerKind, Schedule};
 
 fn wk(s: &Schedule, kind: ControllerKind) -> f64 {
-    Ride::of(&simulate(s, kind, None), 1e-3).body_accel_wk_rms_mps2
+    Ride::of(&simulate(s, kind, None).unwrap(), 1e-3).body_accel_wk_rms_mps2
 }
 
 #[test]

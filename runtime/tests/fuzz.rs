@@ -139,7 +139,7 @@ fn load_with_parameters(which: usize, text: &str) -> Result<(), TestCaseError> {
         }
         Ok(r) => {
             let s = &r.schedule;
-            let trace = simulate(s, s.controller, None);
+            let trace = simulate(s, s.controller, None).unwrap();
             // Read from the recorded signals, not from the loop's own verdict:
             // every value recorded before the end is finite and every command
             // a current; the run is whole unless it names a

@@ -122,8 +122,8 @@ fn bad_arguments_are_refused() {
         (&["train", "schedules/ride_grade_b_80kmh.toml", "--epochs", "0"], "--epochs"),
         (&["simulate", &schedule("ride_grade_b_80kmh.toml"), "--out", "/proc/no/such/dir"], "/proc/no/such/dir: cannot create"),
         // Flags that name a kind are parsed as that kind, before anything runs.
-        (&["simulate", &ride, "--controller", "pid"], "use passive, skyhook, nnpid or constant"),
-        (&["run", &ride, "--controller", "sky"], "use passive, skyhook, nnpid or constant"),
+        (&["simulate", &ride, "--controller", "pid"], "use passive, skyhook, nnpid, constant or fmu"),
+        (&["run", &ride, "--controller", "sky"], "use passive, skyhook, nnpid, constant or fmu"),
         (&["run", &ride, "--record", "all"], "use full, preview or off"),
     ];
     for (args, names) in cases {

@@ -142,7 +142,7 @@ fn a_state_that_goes_non_finite_stops_the_run_naming_cycle_and_field() {
     let path = schedule("ride_grade_b_80kmh.toml");
     let mut s = skyloop_runtime::schedule::Schedule::load(&path).unwrap();
     s.vehicle.sprung_mass_kg = 1e-300;
-    let trace = skyloop_runtime::closed_loop::simulate(&s, skyloop_runtime::schedule::ControllerKind::Passive, None);
+    let trace = skyloop_runtime::closed_loop::simulate(&s, skyloop_runtime::schedule::ControllerKind::Passive, None).unwrap();
     let (cycle, field, value) = trace.non_finite.expect("the run stopped on a non-finite state");
     assert!(!value.is_finite());
     assert_eq!(trace.time_s.len() as u64, cycle + 1, "it stopped at once, at cycle {cycle} ({field})");

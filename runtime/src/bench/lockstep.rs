@@ -41,8 +41,8 @@ pub fn lockstep_run(schedule: &std::path::Path, out: &std::path::Path, variant: 
 }
 
 /// Simulated seconds per wall second of the one-process loop (`simulate`) on `schedule`.
-pub fn one_process_speed(schedule: &Schedule) -> f64 {
+pub fn one_process_speed(schedule: &Schedule) -> Result<f64> {
     let started = Instant::now();
-    let _ = crate::closed_loop::simulate(schedule, schedule.controller, None);
-    schedule.duration_s / started.elapsed().as_secs_f64()
+    let _ = crate::closed_loop::simulate(schedule, schedule.controller, None)?;
+    Ok(schedule.duration_s / started.elapsed().as_secs_f64())
 }

@@ -3,6 +3,7 @@
 use skyloop_controller::estimator::Estimate;
 use skyloop_controller::failsafe::ControllerInput;
 use skyloop_controller::{Command, ConstantLaw, Controller};
+use skyloop_fmu::{FmuError, FmuLaw};
 
 use crate::schedule::{ControllerKind, Schedule};
 
@@ -14,6 +15,8 @@ enum Laws {
     Builtin(Controller),
     /// `law = "constant"`.
     Constant(Controller<ConstantLaw>),
+    /// `law = "fmu"`: a virtual ECU.
+    Fmu(Controller<FmuLaw>),
 }
 
 /// The controller task of a run.
@@ -22,20 +25,45 @@ pub struct ControllerTask {
 }
 
 impl ControllerTask {
-    /// The controller for a schedule, or none for the passive car.
-    pub fn new(schedule: &Schedule, kind: ControllerKind) -> Option<Self> {
+    /// The controller for a schedule, or none for the passive car. An FMU's
+    /// code is loaded and initialised here, and may fail.
+    pub fn new(schedule: &Schedule, kind: ControllerKind) -> Result<Option<Self>, FmuError> {
         let mut p = schedule.controller_params;
         p.law = match kind {
-            ControllerKind::Passive => return None,
+            ControllerKind::Passive => return Ok(None),
             ControllerKind::Constant => {
                 // A schedule of another law run as constant holds the fail-safe's current.
                 let current_a = schedule.constant_currents_a.unwrap_or([p.failsafe.passive_current_a; 4]);
-                return Some(ControllerTask { controller: Laws::Constant(Controller::with_law(p.failsafe, ConstantLaw { current_a })) });
+                return Ok(Some(ControllerTask { controller: Laws::Constant(Controller::with_law(p.failsafe, ConstantLaw { current_a })) }));
+            }
+            ControllerKind::Fmu => {
+                let spec = schedule.controller_fmu.as_ref().ok_or_else(|| FmuError::new(&schedule.path, "law = \"fmu\" names no FMU"))?;
+                let period_s = schedule.realtime.controller.period_ns as f64 * 1e-9;
+                let law = FmuLaw::open(spec, period_s, p.failsafe.passive_current_a)?;
+                return Ok(Some(ControllerTask { controller: Laws::Fmu(Controller::with_law(p.failsafe, law)) }));
             }
             ControllerKind::Skyhook => skyloop_controller::Law::Skyhook,
             ControllerKind::NnPid => skyloop_controller::Law::NnPid,
         };
-        Some(ControllerTask { controller: Laws::Builtin(Controller::new(p, &schedule.calibration, schedule.weights)) })
+        Ok(Some(ControllerTask { controller: Laws::Builtin(Controller::new(p, &schedule.calibration, schedule.weights)) }))
+    }
+
+    /// The built-in controller of `kind` (sky-hook or NN-PID) for a schedule,
+    /// as training carries it between runs; none for other kinds.
+    pub fn builtin(schedule: &Schedule, kind: ControllerKind) -> Option<Controller> {
+        match kind {
+            ControllerKind::Skyhook | ControllerKind::NnPid => Self::new(schedule, kind).ok().flatten().and_then(Self::finish),
+            _ => None,
+        }
+    }
+
+    /// Why the law can answer no more (an FMU returned an error): the run stops.
+    #[inline]
+    pub fn fault(&self) -> Option<&FmuError> {
+        match &self.controller {
+            Laws::Fmu(c) => c.law().fault(),
+            _ => None,
+        }
     }
 
     /// Answers one sensor frame.
@@ -44,6 +72,7 @@ impl ControllerTask {
         match &mut self.controller {
             Laws::Builtin(c) => c.step(input),
             Laws::Constant(c) => c.step(input),
+            Laws::Fmu(c) => c.step(input),
         }
     }
 
@@ -53,6 +82,8 @@ impl ControllerTask {
         match &mut self.controller {
             Laws::Builtin(c) => c.step_ideal(est),
             Laws::Constant(c) => Command { current_cmd_a: c.law().current_a, ..Command::default() },
+            // Refused by simulate before the run: a virtual ECU takes sensor frames.
+            Laws::Fmu(_) => Command::default(),
         }
     }
 
@@ -60,7 +91,7 @@ impl ControllerTask {
     pub fn controller_mut(&mut self) -> Option<&mut Controller> {
         match &mut self.controller {
             Laws::Builtin(c) => Some(c),
-            Laws::Constant(_) => None,
+            Laws::Constant(_) | Laws::Fmu(_) => None,
         }
     }
 
@@ -68,7 +99,7 @@ impl ControllerTask {
     pub fn finish(self) -> Option<Controller> {
         match self.controller {
             Laws::Builtin(c) => Some(c),
-            Laws::Constant(_) => None,
+            Laws::Constant(_) | Laws::Fmu(_) => None,
         }
     }
 }

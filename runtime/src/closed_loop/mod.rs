@@ -20,18 +20,25 @@ pub use trace::Trace;
 use skyloop_controller::failsafe::ControllerInput;
 use skyloop_controller::Controller;
 
+use crate::error::{Result, RunError};
 use crate::schedule::{ControllerKind, Schedule};
 
 /// Runs a schedule in one process, as fast as possible. `controller` carries over
-/// between runs when given (training); otherwise a fresh one is built.
-pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Trace {
+/// between runs when given (training); otherwise a fresh one is built. Fails
+/// when an FMU cannot be loaded; an FMU that returns an error stops the run
+/// there, its trace kept and the error in `Trace::model_error`.
+pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Result<Trace> {
+    if schedule.ideal_sensors && kind == ControllerKind::Fmu {
+        return Err(RunError::Unsupported { path: schedule.path.clone(), why: "sensors.ideal feeds the true state to a built-in law; a virtual-ECU FMU takes sensor frames" });
+    }
     let mut plant = PlantTask::new(schedule, kind, Keep::Trace);
     // The controller given (training's, carried between runs), or the task's own.
-    let mut own = if controller.is_none() { ControllerTask::new(schedule, kind) } else { None };
+    let mut own = if controller.is_none() { ControllerTask::new(schedule, kind)? } else { None };
     let mut given: Option<&mut Controller> = controller.filter(|_| kind != ControllerKind::Passive);
     let mut current_a = [plant.passive_current_a(); 4];
     let mut failsafe_cycles = 0;
     let mut non_finite = None;
+    let mut model_error = None;
     for k in 0..schedule.cycles() {
         let frame = plant.step(current_a);
         if let Some((field, value)) = plant.non_finite_field() {
@@ -46,6 +53,10 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
             (None, Some(t)) => t.process(&input),
             (None, None) => continue,
         };
+        if let Some(e) = own.as_ref().and_then(ControllerTask::fault) {
+            model_error = Some(format!("cycle {k}: {e}"));
+            break;
+        }
         current_a = cmd.current_cmd_a;
         failsafe_cycles += cmd.failsafe.is_some() as u64;
     }
@@ -53,8 +64,9 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
     let mut trace = outcome.trace.expect("the trace was asked for");
     trace.failsafe_cycles = failsafe_cycles;
     trace.non_finite = non_finite;
+    trace.model_error = model_error;
     trace.ride = outcome.ride;
-    trace
+    Ok(trace)
 }
 
 /// `summary.json` of a one-process run (`skyloop simulate`, a suite's simulate case).
@@ -64,7 +76,7 @@ pub struct SimSummary {
     pub schedule: String,
     /// `simulate`.
     pub mode: &'static str,
-    /// passive, skyhook, nnpid or constant.
+    /// passive, skyhook, nnpid, constant or fmu.
     pub controller: &'static str,
     /// Simulated time (s).
     pub duration_s: f64,
@@ -77,6 +89,9 @@ pub struct SimSummary {
     /// Where the plant's state went non-finite (the run stopped there).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub non_finite: Option<String>,
+    /// The error a model (an FMU) returned, with its cycle (the run stopped there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_error: Option<String>,
 }
 
 impl SimSummary {
@@ -91,6 +106,7 @@ impl SimSummary {
             failsafe_cycles: trace.failsafe_cycles,
             ride: trace.ride,
             non_finite: trace.non_finite.map(|(k, field, v)| format!("cycle {k}: {field} = {v}")),
+            model_error: trace.model_error.clone(),
         }
     }
 }
@@ -106,7 +122,7 @@ mod tests {
     fn the_ride_summarised_as_the_run_goes_is_the_ride_of_its_trace() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/snaking_50kmh.toml");
         let s = Schedule::resolve(&path, &["duration_s=3".parse::<Override>().unwrap()], None).unwrap().schedule;
-        let trace = simulate(&s, ControllerKind::NnPid, None);
+        let trace = simulate(&s, ControllerKind::NnPid, None).unwrap();
         assert_eq!(trace.time_s.len(), 3000);
         // Bit for bit: the meter and a fresh pass over the kept signals see the same samples.
         assert_eq!(trace.ride, Ride::of(&trace, PLANT_STEP_S));

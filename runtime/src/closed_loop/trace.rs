@@ -27,6 +27,8 @@ pub struct Trace {
     pub failsafe_cycles: u64,
     /// Where the state went non-finite and the run stopped: cycle, field, value.
     pub non_finite: Option<(u64, &'static str, f64)>,
+    /// The error a model (an FMU) returned, with its cycle: the run stopped there.
+    pub model_error: Option<String>,
     /// The ride figures, summarised cycle by cycle as the run went.
     pub ride: crate::ride::Ride,
 }
@@ -46,6 +48,7 @@ impl Trace {
             current_a: Vec::with_capacity(n),
             failsafe_cycles: 0,
             non_finite: None,
+            model_error: None,
             ride: Default::default(),
         }
     }

@@ -59,6 +59,9 @@ pub struct ControllerResult {
     /// Decisions written to `controller.decisions` (one a frame processed), and those that did not fit.
     #[serde(default)]
     pub decisions: (u64, u64),
+    /// The error the law's FMU returned, with the frame's cycle: the node stopped there.
+    #[serde(default)]
+    pub model_error: Option<String>,
 }
 
 /// One activation: when it woke and how late (ns).
@@ -209,12 +212,14 @@ struct ControllerNode<'a> {
     /// Frame-triggered over shared memory: wake the plant after each command.
     sleep_on_events: bool,
     decisions: DecisionLog<ControllerDecision>,
+    /// The law's FMU failed answering this frame's cycle: the loop ends.
+    model_error: Option<String>,
 }
 
 /// Runs the controller node.
 pub fn run(args: &NodeArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
-    let Some(task) = ControllerTask::new(&schedule, schedule.controller) else {
+    let Some(task) = ControllerTask::new(&schedule, schedule.controller)? else {
         return Err(RunError::Unsupported { path: schedule.path.clone(), why: "the passive car has no controller to run" });
     };
     let t = schedule.realtime.controller;
@@ -258,6 +263,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         watch: super::watch::SupervisorWatch::new(&ports.control, args.standalone),
         sleep_on_events: super::sleeps_on_events(&schedule),
         decisions,
+        model_error: None,
     };
     let ratio = schedule.realtime.ratio();
     let mut clock = ControllerClock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
@@ -289,9 +295,13 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         notes,
         can: bus.as_ref().map(|b| b.counters),
         decisions,
+        model_error: node.model_error.clone(),
     };
     let flushed = node.decisions.finish();
     write_result(&args.out.join("controller.json"), &result)?;
+    if let Some(why) = node.model_error {
+        return Err(RunError::ModelFailed { role: "controller", why });
+    }
     flushed.map(|_| ())
 }
 
@@ -315,7 +325,7 @@ impl ControllerNode<'_> {
         alloc_count::watch();
         self.watch.reset();
         let mut newest: Option<(SensorMsg, bool)> = None;
-        while !rt::stop_requested() && !self.supervisor_stopped() {
+        while !rt::stop_requested() && !self.supervisor_stopped() && self.model_error.is_none() {
             let Some(wake) = pacing.next(self, link, &mut newest) else {
                 break;
             };
@@ -350,6 +360,11 @@ impl ControllerNode<'_> {
     fn answer<L: ControllerLink>(&mut self, m: &SensorMsg, link_ok: bool, fresh: bool, wake: &Wake, link: &mut L) {
         let input = ControllerInput { frame: frame_of(m), alive_counter: m.alive_counter, fresh, link_ok: link_ok || !fresh };
         let cmd = self.task.process(&input);
+        if let Some(e) = self.task.fault() {
+            // No command answers this frame: the plant's fail-safe, or lockstep's stop, follows.
+            self.model_error = Some(format!("cycle {}: {e}", m.cycle));
+            return;
+        }
         self.last_cycle = Some(m.cycle);
         // Written before the command goes out: a command the plant takes up is always on record.
         self.decisions.push(&ControllerDecision {

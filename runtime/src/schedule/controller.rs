@@ -27,11 +27,13 @@ pub enum ControllerKind {
     NnPid,
     /// MR dampers held at `[controller] currents_a`, whatever the frames say.
     Constant,
+    /// MR dampers under a virtual-ECU FMU (`[controller] fmu`).
+    Fmu,
 }
 
 impl ControllerKind {
     /// Every kind, in the order `compare` shows them.
-    pub const ALL: [ControllerKind; 4] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid, ControllerKind::Constant];
+    pub const ALL: [ControllerKind; 5] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid, ControllerKind::Constant, ControllerKind::Fmu];
 
     /// The name used in schedules and summaries.
     pub fn name(self) -> &'static str {
@@ -40,6 +42,7 @@ impl ControllerKind {
             ControllerKind::Skyhook => "skyhook",
             ControllerKind::NnPid => "nnpid",
             ControllerKind::Constant => "constant",
+            ControllerKind::Fmu => "fmu",
         }
     }
 }
@@ -47,7 +50,7 @@ impl ControllerKind {
 impl std::str::FromStr for ControllerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid or constant"))
+        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid, constant or fmu"))
     }
 }
 
@@ -66,6 +69,8 @@ pub(crate) struct RawController {
     lag_compensation: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     currents_a: Option<[f64; 4]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fmu: Option<skyloop_fmu::Spec>,
     #[serde(default)]
     skyhook: RawSkyhook,
     #[serde(default)]
@@ -160,6 +165,8 @@ pub(crate) struct CheckedController {
     pub weights: Option<Network>,
     /// The currents of `law = "constant"` (A).
     pub constant_a: Option<[f64; 4]>,
+    /// The virtual ECU of `law = "fmu"`, bound and checked.
+    pub fmu: Option<skyloop_fmu::Spec>,
 }
 
 impl RawController {
@@ -168,6 +175,9 @@ impl RawController {
         self.calibration = super::absolute(dir, &self.calibration);
         if let Some(w) = &mut self.weights {
             *w = super::absolute(dir, w);
+        }
+        if let Some(f) = &mut self.fmu {
+            f.anchor(dir);
         }
     }
 
@@ -242,8 +252,21 @@ impl RawController {
             (_, Some(_)) => return Err(c.error("currents_a", "is for law = \"constant\" only")),
             (_, None) => None,
         };
+        let fmu = match (self.law, &self.fmu) {
+            (ControllerKind::Fmu, Some(spec)) => {
+                // The model description is read and every variable bound here, so that a
+                // wrong FMU stops the run before it starts; its code loads in the node.
+                let fmu = skyloop_fmu::Fmu::open(&spec.path).map_err(|e| c.error("fmu", e.to_string()))?;
+                skyloop_fmu::LawBinding::of(&fmu, spec).map_err(|e| c.error("fmu", e.to_string()))?;
+                Some(spec.clone())
+            }
+            (ControllerKind::Fmu, None) => return Err(c.error("fmu", "law = \"fmu\" needs the FMU: fmu = \"PATH\", or a [controller.fmu] table with path")),
+            (_, Some(_)) => return Err(c.error("fmu", "is for law = \"fmu\" only")),
+            (_, None) => None,
+        };
         Ok(CheckedController {
             constant_a,
+            fmu,
             kind: self.law,
             params: ControllerParams {
                 law: if self.law == ControllerKind::NnPid { Law::NnPid } else { Law::Skyhook },

@@ -78,6 +78,8 @@ pub struct Schedule {
     pub weights: Option<Network>,
     /// The currents of `law = "constant"` (A), fl, fr, rl, rr.
     pub constant_currents_a: Option<[f64; 4]>,
+    /// The virtual ECU of `law = "fmu"`.
+    pub controller_fmu: Option<skyloop_fmu::Spec>,
     /// The recipe of an ISO 8608 road, to draw other roads of the same kind.
     pub random_road: Option<RandomRoad>,
     /// Tasks, overrun policy and injected faults for `skyloop run`.
@@ -346,6 +348,7 @@ impl RawSchedule {
             ideal_sensors: self.sensors.ideal,
             controller: ctl.kind,
             constant_currents_a: ctl.constant_a,
+            controller_fmu: ctl.fmu,
             controller_params: ctl.params,
             calibration: ctl.calibration,
             weights: ctl.weights,

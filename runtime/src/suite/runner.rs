@@ -137,10 +137,13 @@ fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
             let resolved = case.resolve()?;
             resolved.write(folder)?;
             let s = &resolved.schedule;
-            let trace = simulate(s, s.controller, None);
+            let trace = simulate(s, s.controller, None)?;
             let summary = SimSummary::of(s, s.controller, &trace);
             let path = folder.join("summary.json");
             write_json(&path, &summary)?;
+            if let Some(why) = &summary.model_error {
+                return Err(RunError::Results { path: case.schedule.clone(), why: format!("{why}; the run stopped there") });
+            }
             if let Some(why) = &summary.non_finite {
                 return Err(RunError::NonFinite { path: case.schedule.clone(), why: why.clone() });
             }

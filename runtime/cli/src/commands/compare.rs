@@ -42,7 +42,7 @@ const KINDS: [ControllerKind; 3] = [ControllerKind::Passive, ControllerKind::Sky
 pub fn run(args: &CompareArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out/compare").join(&schedule.name));
-    let runs: Vec<(SimSummary, Trace)> = KINDS.iter().map(|&k| run_one(&schedule, k)).collect();
+    let runs: Vec<(SimSummary, Trace)> = KINDS.iter().map(|&k| run_one(&schedule, k)).collect::<Result<_>>()?;
     print_table(&schedule, &runs);
     write_json(&out.join("compare.json"), &Comparison {
         schedule: schedule.path.display().to_string(),

@@ -15,8 +15,8 @@ use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
 pub struct SimulateArgs {
     /// The schedule (e.g. schedules/ride_grade_b_80kmh.toml).
     pub schedule: PathBuf,
-    /// Override the schedule's controller: passive, skyhook, nnpid or constant.
-    #[arg(long, value_name = "passive|skyhook|nnpid|constant")]
+    /// Override the schedule's controller: passive, skyhook, nnpid, constant or fmu.
+    #[arg(long, value_name = "passive|skyhook|nnpid|constant|fmu")]
     pub controller: Option<ControllerKind>,
     /// Output folder (default out/<schedule name>/<controller>).
     #[arg(long, value_name = "DIR")]
@@ -24,9 +24,9 @@ pub struct SimulateArgs {
 }
 
 /// Runs one schedule and returns its summary and trace.
-pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> (SimSummary, Trace) {
-    let trace = simulate(schedule, kind, None);
-    (SimSummary::of(schedule, kind, &trace), trace)
+pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> Result<(SimSummary, Trace)> {
+    let trace = simulate(schedule, kind, None)?;
+    Ok((SimSummary::of(schedule, kind, &trace), trace))
 }
 
 /// Runs the command: exit status 1 when the plant's state went non-finite.
@@ -37,7 +37,7 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     // Before the work, not after it: an hour of simulation must not end in "cannot write".
     super::check_writable(&out)?;
     let started = std::time::Instant::now();
-    let (summary, trace) = run_one(&schedule, kind);
+    let (summary, trace) = run_one(&schedule, kind)?;
     let wall_s = started.elapsed().as_secs_f64();
     write_json(&out.join("summary.json"), &summary)?;
     eprintln!(
@@ -52,6 +52,10 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
         println!("{name:<26} {v:>12.5}");
     }
     eprintln!("simulate: wrote {}", out.join("summary.json").display());
+    if let Some(e) = &trace.model_error {
+        eprintln!("skyloop: error: {e}; the run stopped there");
+        return Ok(std::process::ExitCode::from(2));
+    }
     if let Some((k, field, v)) = trace.non_finite {
         eprintln!("skyloop: error: {}: the plant's state went non-finite at cycle {k}: {field} = {v}; the run stopped there", schedule.path.display());
         return Ok(std::process::ExitCode::from(1));

@@ -46,13 +46,13 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         }
         schedules.push(s);
     }
-    let mut controller = ControllerTask::new(&schedules[0], ControllerKind::NnPid).and_then(ControllerTask::finish).context("an NN-PID controller")?;
+    let mut controller = ControllerTask::builtin(&schedules[0], ControllerKind::NnPid).context("an NN-PID controller")?;
     for epoch in 0..args.epochs {
         for s in &schedules {
             let road_seed = s.random_road.map(|r| r.seed).unwrap_or(0);
             let mut s = s.with_road_seed(road_seed.wrapping_add(1_000_003 * (epoch as u64 + 1)));
             s.seed = s.seed.wrapping_add(1000 * (epoch as u64 + 1));
-            let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller));
+            let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller))?;
             let ride = trace.ride;
             eprintln!(
                 "train: epoch {} {}: Wk rms {:.4} m/s^2, roll peak {:.4} rad",
@@ -61,7 +61,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 ride.body_accel_wk_rms_mps2,
                 ride.roll_angle_peak_rad
             );
-            let fresh = ControllerTask::new(&s, ControllerKind::NnPid).and_then(ControllerTask::finish).context("an NN-PID controller")?;
+            let fresh = ControllerTask::builtin(&s, ControllerKind::NnPid).context("an NN-PID controller")?;
             controller = fresh.with_network(*controller.network());
         }
     }

@@ -12,7 +12,7 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let sim_s = schedule.duration_s;
     println!("lockstep throughput, {} ({sim_s} s simulated), the two-process run as `skyloop run --mode lockstep` makes it", schedule.name);
-    let one_process = one_process_speed(&schedule);
+    let one_process = one_process_speed(&schedule)?;
     let out = std::env::temp_dir().join(format!("skyloop-bench-{}", std::process::id()));
     let variants: [(&str, &[&str]); 4] = [
         ("full, protobuf", &[]),

@@ -1,0 +1,21 @@
+//! FMUs as skyloop models, through the `fmi` crate (FMI 3.0 and 2.0,
+//! co-simulation):
+//!
+//! - [`Fmu`]: an FMU opened and its variables read from `modelDescription.xml`;
+//!   [`Instance`] one instance of it, stepped at a fixed communication step;
+//! - [`Spec`]: what a schedule says of an FMU (its file, the renaming of
+//!   skyloop's signal names to the FMU's variables, start values);
+//! - [`FmuLaw`]: a virtual-ECU FMU as a [`skyloop_controller::ControlLaw`],
+//!   under skyloop's fail-safe.
+//!
+//! Every error names the FMU, the variable and the FMI status.
+
+mod error;
+mod law;
+mod model;
+mod spec;
+
+pub use error::FmuError;
+pub use law::{FmuLaw, LawBinding};
+pub use model::{Causality, Fmu, Instance, Type, Variable};
+pub use spec::{Spec, CURRENT_OUTPUTS, VALID_INPUT};

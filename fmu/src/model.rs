@@ -1,0 +1,352 @@
+//! An FMU opened ([`Fmu`]: its archive unpacked, its variables read) and one
+//! instance of it ([`Instance`]), for FMI 3.0 and 2.0 co-simulation.
+//!
+//! Model exchange is not supported: an FMU without a co-simulation interface
+//! is refused by name.
+
+use std::path::{Path, PathBuf};
+
+use fmi::fmi2::import::Fmi2Import;
+use fmi::fmi3::import::Fmi3Import;
+use fmi::schema::traits::FmiModelDescription;
+use fmi::schema::MajorVersion;
+use fmi::traits::FmiImport;
+
+use crate::FmuError;
+
+/// A variable's causality, as skyloop uses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Causality {
+    /// Set by the importer each step.
+    Input,
+    /// Computed by the FMU.
+    Output,
+    /// Fixed or tunable before the run (`start = {..}`).
+    Parameter,
+    /// Anything else (local, independent, calculated parameter, ...).
+    Other,
+}
+
+impl Causality {
+    /// The name `modelDescription.xml` uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Causality::Input => "input",
+            Causality::Output => "output",
+            Causality::Parameter => "parameter",
+            Causality::Other => "local or independent",
+        }
+    }
+}
+
+/// A variable's type, as skyloop uses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Type {
+    /// FMI 3.0 Float64, FMI 2.0 Real.
+    Float64,
+    /// FMI 3.0 Boolean, FMI 2.0 Boolean.
+    Boolean,
+    /// Any other type (named for errors).
+    Other(&'static str),
+}
+
+impl Type {
+    /// The name `modelDescription.xml` uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Type::Float64 => "Float64",
+            Type::Boolean => "Boolean",
+            Type::Other(n) => n,
+        }
+    }
+}
+
+/// One scalar variable of the FMU.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variable {
+    /// Its name.
+    pub name: String,
+    /// Its value reference.
+    pub vr: u32,
+    /// Its causality.
+    pub causality: Causality,
+    /// Its type.
+    pub ty: Type,
+}
+
+enum Import {
+    V3(Fmi3Import),
+    V2(Fmi2Import),
+}
+
+/// An FMU unpacked and described.
+pub struct Fmu {
+    path: PathBuf,
+    import: Import,
+    model_name: String,
+    variables: Vec<Variable>,
+}
+
+impl std::fmt::Debug for Fmu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fmu").field("path", &self.path).field("model_name", &self.model_name).finish()
+    }
+}
+
+impl Fmu {
+    /// Opens the FMU at `path`: unpacks it and reads its model description.
+    /// Loads no code.
+    pub fn open(path: &Path) -> Result<Fmu, FmuError> {
+        let fail = |what: String| FmuError::new(path, what);
+        let peek = fmi::import::peek_descr_path(path).map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
+        let version = peek.major_version().map_err(|e| fail(format!("its fmiVersion: {e}")))?;
+        let (import, model_name, variables) = match version {
+            MajorVersion::FMI3 => {
+                let import: Fmi3Import = fmi::import::from_path(path).map_err(|e| fail(format!("cannot unpack it: {e}")))?;
+                let md = import.model_description();
+                if md.co_simulation.is_none() {
+                    return Err(fail("has no co-simulation interface (skyloop does not run model exchange)".into()));
+                }
+                let variables = md.model_variables.variables.iter().map(variable3).collect();
+                let name = md.model_name().to_string();
+                (Import::V3(import), name, variables)
+            }
+            MajorVersion::FMI2 => {
+                let import: Fmi2Import = fmi::import::from_path(path).map_err(|e| fail(format!("cannot unpack it: {e}")))?;
+                let md = import.model_description();
+                if md.co_simulation.is_none() {
+                    return Err(fail("has no co-simulation interface (skyloop does not run model exchange)".into()));
+                }
+                let variables = md.get_model_variables().map(variable2).collect();
+                let name = md.model_name().to_string();
+                (Import::V2(import), name, variables)
+            }
+            other => return Err(fail(format!("FMI {other:?} is not supported (FMI 2.0 and 3.0 are)"))),
+        };
+        Ok(Fmu { path: path.to_path_buf(), import, model_name, variables })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// `modelName`.
+    pub fn model_name(&self) -> &str {
+        &self.model_name
+    }
+
+    /// 3 or 2.
+    pub fn fmi_version(&self) -> u8 {
+        match self.import {
+            Import::V3(_) => 3,
+            Import::V2(_) => 2,
+        }
+    }
+
+    /// Its scalar variables.
+    pub fn variables(&self) -> &[Variable] {
+        &self.variables
+    }
+
+    /// The variable named `name`.
+    pub fn variable(&self, name: &str) -> Option<&Variable> {
+        self.variables.iter().find(|v| v.name == name)
+    }
+
+    /// The variable `name`, which must have `causality` and `ty`; `role` says
+    /// what skyloop wants it for, in the error.
+    pub fn expect(&self, name: &str, causality: &[Causality], ty: &[Type], role: &str) -> Result<&Variable, FmuError> {
+        let v = self.variable(name).ok_or_else(|| FmuError::new(&self.path, format!("has no variable `{name}` ({role})")))?;
+        if !causality.contains(&v.causality) {
+            let want: Vec<_> = causality.iter().map(|c| c.name()).collect();
+            return Err(FmuError::new(&self.path, format!("variable `{name}` ({role}) has causality {}, not {}", v.causality.name(), want.join(" or "))));
+        }
+        if !ty.contains(&v.ty) {
+            let want: Vec<_> = ty.iter().map(|t| t.name()).collect();
+            return Err(FmuError::new(&self.path, format!("variable `{name}` ({role}) is {}, not {}", v.ty.name(), want.join(" or "))));
+        }
+        Ok(v)
+    }
+
+    /// Loads the FMU's code and makes one co-simulation instance, its
+    /// parameters set from `start` and initialised at time 0, to be stepped
+    /// by `step_s`.
+    pub fn instantiate(self, start: &[(u32, f64)], step_s: f64) -> Result<Instance, FmuError> {
+        let name = "skyloop";
+        let inner = match &self.import {
+            Import::V3(i) => {
+                use fmi::fmi3::{Common, Fmi3Model, GetSet};
+                let mut cs = i.instantiate_cs(name, false, false, false, false, &[]).map_err(|e| load_error(&self.path, e))?;
+                for &(vr, v) in start {
+                    cs.set_float64(&[vr], &[v]).map_err(|e| self.status(format!("fmi3SetFloat64 of start value {v} (value reference {vr})"), e))?;
+                }
+                cs.enter_initialization_mode(None, 0.0, None).map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
+                cs.exit_initialization_mode().map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
+                Inner::V3(cs)
+            }
+            Import::V2(i) => {
+                use fmi::fmi2::instance::Common;
+                let mut cs = i.instantiate_cs(name, false, false).map_err(|e| load_error(&self.path, e))?;
+                cs.setup_experiment(None, 0.0, None).map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
+                for &(vr, v) in start {
+                    cs.set_real(&[vr], &[v]).map_err(|e| self.status(format!("fmi2SetReal of start value {v} (value reference {vr})"), e))?;
+                }
+                cs.enter_initialization_mode().map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
+                cs.exit_initialization_mode().map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
+                Inner::V2(cs)
+            }
+        };
+        Ok(Instance { inner, steps: 0, step_s, fmu: self })
+    }
+
+    fn status(&self, call: String, e: impl std::fmt::Display) -> FmuError {
+        FmuError::new(&self.path, format!("{call} returned {e}"))
+    }
+}
+
+/// A failed load, with a hint for the common case of an FMU that needs its
+/// host to provide a language runtime.
+fn load_error(path: &Path, e: fmi::Error) -> FmuError {
+    let text = e.to_string();
+    let hint = if text.contains("undefined symbol: _Py") || text.contains("undefined symbol: Py") {
+        " (the FMU needs libpython in the process, as a pythonfmu FMU does: start skyloop with LD_PRELOAD=libpython3.X.so)"
+    } else {
+        ""
+    };
+    FmuError::new(path, format!("cannot load its code: {text}{hint}"))
+}
+
+fn variable3(v: &fmi::fmi3::schema::Variable) -> Variable {
+    use fmi::fmi3::schema::{AbstractVariableTrait, Variable as V};
+    let (a, ty): (&dyn AbstractVariableTrait, Type) = match v {
+        V::Float64(x) => (x, Type::Float64),
+        V::Boolean(x) => (x, Type::Boolean),
+        V::Float32(x) => (x, Type::Other("Float32")),
+        V::Int8(x) => (x, Type::Other("Int8")),
+        V::UInt8(x) => (x, Type::Other("UInt8")),
+        V::Int16(x) => (x, Type::Other("Int16")),
+        V::UInt16(x) => (x, Type::Other("UInt16")),
+        V::Int32(x) => (x, Type::Other("Int32")),
+        V::UInt32(x) => (x, Type::Other("UInt32")),
+        V::Int64(x) => (x, Type::Other("Int64")),
+        V::UInt64(x) => (x, Type::Other("UInt64")),
+        V::String(x) => (x, Type::Other("String")),
+        V::Binary(x) => (x, Type::Other("Binary")),
+        V::Clock(x) => (x, Type::Other("Clock")),
+    };
+    use fmi::fmi3::schema::Causality as C;
+    let causality = match a.causality() {
+        C::Input => Causality::Input,
+        C::Output => Causality::Output,
+        C::Parameter | C::StructuralParameter => Causality::Parameter,
+        _ => Causality::Other,
+    };
+    Variable { name: a.name().to_string(), vr: a.value_reference(), causality, ty }
+}
+
+fn variable2(v: &fmi::fmi2::schema::ScalarVariable) -> Variable {
+    use fmi::fmi2::schema::{Causality as C, ScalarVariableElement as E};
+    let ty = match v.elem {
+        E::Real(_) => Type::Float64,
+        E::Boolean(_) => Type::Boolean,
+        E::Integer(_) => Type::Other("Integer"),
+        E::String => Type::Other("String"),
+        E::Enumeration => Type::Other("Enumeration"),
+    };
+    let causality = match v.causality {
+        C::Input => Causality::Input,
+        C::Output => Causality::Output,
+        C::Parameter => Causality::Parameter,
+        _ => Causality::Other,
+    };
+    Variable { name: v.name.clone(), vr: v.value_reference, causality, ty }
+}
+
+// One per run, made before the loop: the size of the larger is no cost.
+#[allow(clippy::large_enum_variant)]
+enum Inner {
+    V3(fmi::fmi3::instance::InstanceCS),
+    V2(fmi::fmi2::instance::InstanceCS),
+}
+
+/// One co-simulation instance, stepped from time 0 by a fixed communication step.
+/// Its calls allocate nothing on skyloop's side; what the FMU's own code does
+/// is the FMU's.
+pub struct Instance {
+    // Declared before `fmu`: the instance is freed before its unpacked archive goes.
+    inner: Inner,
+    steps: u64,
+    step_s: f64,
+    fmu: Fmu,
+}
+
+impl Instance {
+    /// The FMU.
+    pub fn fmu(&self) -> &Fmu {
+        &self.fmu
+    }
+
+    /// The FMU's time: the steps taken so far (s), a count times the step
+    /// rather than a running sum, so that it does not drift.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.step_s
+    }
+
+    /// Sets Float64 inputs.
+    #[inline]
+    pub fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), FmuError> {
+        let r = match &mut self.inner {
+            Inner::V3(cs) => fmi::fmi3::GetSet::set_float64(cs, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::Common::set_real(cs, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
+        };
+        r.map_err(|e| self.call_error("SetFloat64", "SetReal", vrs, e))
+    }
+
+    /// Sets one Boolean input.
+    #[inline]
+    pub fn set_bool(&mut self, vr: u32, value: bool) -> Result<(), FmuError> {
+        let r = match &mut self.inner {
+            Inner::V3(cs) => fmi::fmi3::GetSet::set_boolean(cs, &[vr], &[value]).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::Common::set_boolean(cs, &[vr], &[value as i32]).map(|_| ()).map_err(|e| e.to_string()),
+        };
+        r.map_err(|e| self.call_error("SetBoolean", "SetBoolean", &[vr], e))
+    }
+
+    /// Reads Float64 outputs into `out`.
+    #[inline]
+    pub fn get_f64(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), FmuError> {
+        let r = match &mut self.inner {
+            Inner::V3(cs) => fmi::fmi3::GetSet::get_float64(cs, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::Common::get_real(cs, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
+        };
+        r.map_err(|e| self.call_error("GetFloat64", "GetReal", vrs, e))
+    }
+
+    /// One communication step from the FMU's time.
+    #[inline]
+    pub fn step(&mut self) -> Result<(), FmuError> {
+        let (t, step_s) = (self.time_s(), self.step_s);
+        let r = match &mut self.inner {
+            Inner::V3(cs) => {
+                let (mut event, mut terminate, mut early, mut last) = (false, false, false, 0.0);
+                match fmi::fmi3::CoSimulation::do_step(cs, t, step_s, true, &mut event, &mut terminate, &mut early, &mut last) {
+                    Ok(_) if terminate => Err("a request to terminate".to_string()),
+                    Ok(_) => Ok(()),
+                    Err(e) => Err(e.to_string()),
+                }
+            }
+            Inner::V2(cs) => fmi::fmi2::instance::CoSimulation::do_step(cs, t, step_s, true).map(|_| ()).map_err(|e| e.to_string()),
+        };
+        let call = if self.fmu.fmi_version() == 3 { "fmi3DoStep" } else { "fmi2DoStep" };
+        r.map_err(|e| FmuError::new(&self.fmu.path, format!("{call} at t = {t} s returned {e}")))?;
+        self.steps += 1;
+        Ok(())
+    }
+
+    fn call_error(&self, v3: &str, v2: &str, vrs: &[u32], e: String) -> FmuError {
+        let names: Vec<&str> = vrs.iter().filter_map(|vr| self.fmu.variables.iter().find(|v| v.vr == *vr).map(|v| v.name.as_str())).collect();
+        let call = if self.fmu.fmi_version() == 3 { format!("fmi3{v3}") } else { format!("fmi2{v2}") };
+        FmuError::new(&self.fmu.path, format!("{call} of {} returned {e}", names.join(", ")))
+    }
+}

@@ -1,0 +1,200 @@
+//! FMUs as skyloop's models. A virtual ECU built by pythonfmu3 (a tool that
+//! is not skyloop, from `tests/fmu/Ecu.py`) runs as the controller in
+//! lockstep and in real time; its currents, read from the recording by the
+//! Python mcap reader, are checked against its law computed again from the
+//! recorded sensor frames (`tests/fmu/ecu_check.py`). Wrong FMUs are refused
+//! before the run, naming the FMU and the variable; an FMU that fails mid-run
+//! stops it, naming the cycle.
+//!
+//! A pythonfmu FMU runs Python inside the process that loads it, and needs
+//! libpython there: these tests start skyloop with `LD_PRELOAD` set to the
+//! libpython of the `python3` that built the FMU.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::{Mutex, OnceLock};
+
+use serde_json::Value;
+
+/// Real-time runs share two cores: one at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn tests_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
+}
+
+fn schedules() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    common::scratch_dir("fmu", name)
+}
+
+/// The shared library of the `python3` on the path (pythonfmu FMUs need it loaded).
+fn libpython() -> &'static str {
+    static LIB: OnceLock<String> = OnceLock::new();
+    LIB.get_or_init(|| {
+        let o = Command::new("python3")
+            .args(["-c", "import sysconfig as s, os; print(os.path.join(s.get_config_var('LIBDIR'), s.get_config_var('LDLIBRARY')))"])
+            .output()
+            .expect("python3 runs");
+        let lib = String::from_utf8_lossy(&o.stdout).trim().to_string();
+        assert!(lib.ends_with(".so") || lib.contains(".so."), "python3 has no shared libpython ({lib}): pythonfmu FMUs need one");
+        lib
+    })
+}
+
+fn skyloop(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skyloop")).env("LD_PRELOAD", libpython()).args(args).output().expect("skyloop runs")
+}
+
+fn skyloop_without_python(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skyloop")).env_remove("LD_PRELOAD").args(args).output().expect("skyloop runs")
+}
+
+/// The ECU FMU, built once per test process by pythonfmu3.
+fn ecu_fmu() -> &'static Path {
+    static FMU: OnceLock<PathBuf> = OnceLock::new();
+    FMU.get_or_init(|| {
+        let dir = scratch("ecu_build");
+        let o = Command::new("pythonfmu3").arg("build").arg("-f").arg(tests_dir().join("fmu/Ecu.py")).arg("-d").arg(&dir).output().expect("pythonfmu3 runs (scripts/test installs it)");
+        assert!(o.status.success(), "pythonfmu3 build: {}", String::from_utf8_lossy(&o.stderr));
+        dir.join("Ecu.fmu")
+    })
+}
+
+/// The shipped grade B ride with the ECU FMU as its law (and `extra` after it).
+fn ecu_schedule(name: &str, fmu_table: &str, extra: &str) -> PathBuf {
+    let dir = schedules();
+    let text = std::fs::read_to_string(dir.join("ride_grade_b_80kmh.toml")).unwrap().replace("\"../", &format!("\"{}/../", dir.display()));
+    let text = text.replacen("law = \"nnpid\"", "law = \"fmu\"", 1);
+    let path = scratch(&format!("schedule_{name}")).join(format!("{name}.toml"));
+    std::fs::write(&path, format!("{text}\n{extra}\n[controller.fmu]\npath = \"{}\"\n{fmu_table}\n", ecu_fmu().display())).unwrap();
+    path
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).unwrap()
+}
+
+fn ok(o: &Output) {
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+}
+
+/// The ECU's law checked against the recording: (commands checked, worst error (A), fail-safe commands, commands on invalid frames).
+fn check_law(mcap: &Path, gain: f64) -> (u64, f64, u64, u64) {
+    let o = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(tests_dir().join("fmu/ecu_check.py"))
+        .arg(mcap)
+        .arg(gain.to_string())
+        .arg("0.3")
+        .arg(tests_dir())
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "ecu_check.py: {}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    (v["checked"].as_u64().unwrap(), v["worst_a"].as_f64().unwrap(), v["failsafe"].as_u64().unwrap(), v["invalid"].as_u64().unwrap())
+}
+
+const ECU_TABLE: &str = "inputs = { roll_rate_radps = \"p_radps\" }\nstart = { gain = 0.4 }";
+
+/// A dropout of the rear-right accelerometer: the ECU gets its last valid
+/// value and `valid = false` for 0.2 s.
+const DROPOUT: &str = "[[sensors.fault]]\nchannel = \"accel_rr_mps2\"\nmode = \"dropout\"\nstart_s = 0.5\nend_s = 0.7";
+
+#[test]
+fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_real_time() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = ecu_schedule("ecu", ECU_TABLE, DROPOUT);
+    let s = schedule.to_str().unwrap();
+    for mode in ["lockstep", "realtime"] {
+        let out = scratch(&format!("ecu_{mode}"));
+        ok(&skyloop(&["run", s, "--mode", mode, "--duration-s", "2", "--out", out.to_str().unwrap()]));
+        let sum = summary(&out);
+        assert_eq!(sum["controller"], "fmu");
+        let (checked, worst_a, failsafe, invalid) = check_law(&out.join("run.mcap"), 0.4);
+        eprintln!("{mode}: {checked} commands checked against the ECU's law, worst {worst_a:.2e} A; {failsafe} from the fail-safe, {invalid} on frames with the dropout");
+        // Lockstep answers every frame; real time nearly every one, whatever the machine.
+        assert!(checked >= if mode == "lockstep" { 2000 } else { 1000 }, "{mode}: {checked} commands");
+        // The recording keeps currents to 1 uA and accelerations to 1 mm/s^2.
+        assert!(worst_a < 1e-4, "{mode}: a command differs from the ECU's law by {worst_a} A");
+        assert!(invalid > 0, "{mode}: no command answered a frame of the dropout");
+        // The FMU's step is the controller's execution time, as for a built-in law.
+        let exec = &sum["timing"]["exec_us"]["controller"];
+        assert!(exec["count"].as_u64().unwrap() > 0 && exec["p50"].as_f64().unwrap() > 0.0, "{exec}");
+        if mode == "lockstep" {
+            // The same law in one process: the same ride, bit for bit.
+            let sim = scratch("ecu_simulate");
+            let short = scratch("schedule_ecu_2s").join("ecu.toml");
+            std::fs::write(&short, format!("{}\n[run]\nduration_s = 2.0\n", std::fs::read_to_string(&schedule).unwrap())).unwrap();
+            ok(&skyloop(&["simulate", short.to_str().unwrap(), "--out", sim.to_str().unwrap()]));
+            assert_eq!(sum["ride"], summary(&sim)["ride"]);
+        }
+        // The run replays bit for bit: the FMU is run again on the recorded decisions.
+        let o = skyloop(&["replay", out.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success() && text.contains("equals the run bit for bit"), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+#[test]
+fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
+    let junk = scratch("junk").join("junk.fmu");
+    std::fs::write(&junk, b"not a zip").unwrap();
+    let fmu = ecu_fmu().display().to_string();
+    for (name, table, want) in [
+        ("missing", "inputs = { roll_rate_radps = \"nope\" }".to_string(), format!("FMU {fmu}: has no variable `nope` (the sensor channel roll_rate_radps)")),
+        ("causality", "outputs = { current_fl_a = \"accel_fl_mps2\" }".to_string(), "variable `accel_fl_mps2` (the damper current current_fl_a) has causality input, not output".to_string()),
+        ("type", "inputs = { speed_mps = \"valid\" }".to_string(), "variable `valid` (the sensor channel speed_mps) is Boolean, not Float64".to_string()),
+        ("unknown", "inputs = { speed_kmh = \"x\" }".to_string(), "[controller.fmu] inputs.speed_kmh: skyloop has no input named `speed_kmh`".to_string()),
+        ("start", "start = { nope = 1.0 }".to_string(), "has no variable `nope` (a start value)".to_string()),
+        ("key", "inptus = {}".to_string(), "unknown field `inptus`".to_string()),
+    ] {
+        let schedule = ecu_schedule(&format!("bad_{name}"), &table, "");
+        for args in [vec!["simulate", schedule.to_str().unwrap()], vec!["run", schedule.to_str().unwrap(), "--mode", "lockstep"]] {
+            let out = scratch(&format!("bad_{name}_{}", args[0]));
+            let o = skyloop(&[args.as_slice(), &["--out", out.to_str().unwrap()]].concat());
+            let e = String::from_utf8_lossy(&o.stderr);
+            assert!(o.status.code() == Some(2) && e.contains(&want) && e.contains("controller.fmu"), "{name} ({}): {e}", args[0]);
+            assert!(!out.join("run.mcap").exists(), "{name}: a run started");
+        }
+    }
+    let schedule = ecu_schedule("junk", "", "").to_str().unwrap().to_string();
+    let text = std::fs::read_to_string(&schedule).unwrap().replace(&fmu, &junk.display().to_string());
+    std::fs::write(&schedule, text).unwrap();
+    let o = skyloop(&["simulate", &schedule, "--out", scratch("junk_out").to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && e.contains(&format!("FMU {}: cannot read its modelDescription.xml", junk.display())), "{e}");
+    // Its code needs libpython: without it the load fails, saying so.
+    let schedule = ecu_schedule("no_python", ECU_TABLE, "");
+    let o = skyloop_without_python(&["simulate", schedule.to_str().unwrap(), "--out", scratch("no_python_out").to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && e.contains("cannot load its code") && e.contains("LD_PRELOAD=libpython"), "{e}");
+}
+
+#[test]
+fn an_fmu_that_fails_mid_run_stops_it_naming_the_cycle_and_the_status() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let schedule = ecu_schedule("failing", "start = { fail_after_s = 0.5 }", "");
+    let s = schedule.to_str().unwrap();
+    let sim = scratch("failing_simulate");
+    let o = skyloop(&["simulate", s, "--out", sim.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    // pythonfmu answers a failed step with Discard.
+    assert!(o.status.code() == Some(2) && e.contains("cycle 501: FMU") && e.contains("fmi3DoStep at t = 0.501 s returned Discard"), "{e}");
+    // What ran before is kept: the summary says where it stopped.
+    let sum = summary(&sim);
+    assert!(sum["model_error"].as_str().unwrap().contains("returned Discard"), "{sum}");
+    assert_eq!(sum["cycles"].as_u64(), Some(502));
+    let out = scratch("failing_lockstep");
+    let o = skyloop(&["run", s, "--mode", "lockstep", "--duration-s", "2", "--out", out.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && e.contains("the controller's model failed at cycle 501: FMU") && e.contains("fmi3DoStep at t = 0.501 s returned Discard"), "{e}");
+    let sum = summary(&out);
+    assert!(sum["cycles"].as_u64().unwrap() >= 500, "{sum}");
+    assert!(out.join("run.mcap").exists());
+}
