@@ -6,16 +6,21 @@
 //! - [`Spec`]: what a schedule says of an FMU (its file, the renaming of
 //!   skyloop's signal names to the FMU's variables, start values);
 //! - [`FmuLaw`]: a virtual-ECU FMU as a [`skyloop_controller::ControlLaw`],
-//!   under skyloop's fail-safe.
+//!   under skyloop's fail-safe;
+//! - [`FmuPlant`]: a plant FMU stepped under the four damper currents, giving
+//!   the sensor channels' true values and whatever ride signals it has
+//!   ([`SIGNALS`]).
 //!
 //! Every error names the FMU, the variable and the FMI status.
 
 mod error;
 mod law;
 mod model;
+mod plant;
 mod spec;
 
 pub use error::FmuError;
 pub use law::{FmuLaw, LawBinding};
 pub use model::{Causality, Fmu, Instance, Type, Variable};
+pub use plant::{signal, FmuPlant, PlantBinding, SIGNALS, SIGNAL_COUNT};
 pub use spec::{Spec, CURRENT_OUTPUTS, VALID_INPUT};

@@ -100,9 +100,11 @@ impl Fmu {
         let fail = |what: String| FmuError::new(path, what);
         let peek = fmi::import::peek_descr_path(path).map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
         let version = peek.major_version().map_err(|e| fail(format!("its fmiVersion: {e}")))?;
+        let (dir, xml) = unpack(path)?;
         let (import, model_name, variables) = match version {
             MajorVersion::FMI3 => {
-                let import: Fmi3Import = fmi::import::from_path(path).map_err(|e| fail(format!("cannot unpack it: {e}")))?;
+                let xml = readable::<fmi::fmi3::schema::Fmi3ModelDescription>(&xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+                let import = Fmi3Import::new(dir, &xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let md = import.model_description();
                 if md.co_simulation.is_none() {
                     return Err(fail("has no co-simulation interface (skyloop does not run model exchange)".into()));
@@ -112,7 +114,8 @@ impl Fmu {
                 (Import::V3(import), name, variables)
             }
             MajorVersion::FMI2 => {
-                let import: Fmi2Import = fmi::import::from_path(path).map_err(|e| fail(format!("cannot unpack it: {e}")))?;
+                let xml = readable::<fmi::fmi2::schema::Fmi2ModelDescription>(&xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+                let import = Fmi2Import::new(dir, &xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let md = import.model_description();
                 if md.co_simulation.is_none() {
                     return Err(fail("has no co-simulation interface (skyloop does not run model exchange)".into()));
@@ -203,6 +206,56 @@ impl Fmu {
     fn status(&self, call: String, e: impl std::fmt::Display) -> FmuError {
         FmuError::new(&self.path, format!("{call} returned {e}"))
     }
+}
+
+/// The FMU's archive unpacked into a temporary folder (removed with the
+/// import; the zip crate keeps every entry inside it), and its
+/// `modelDescription.xml`.
+fn unpack(path: &Path) -> Result<(tempfile::TempDir, String), FmuError> {
+    let fail = |what: String| FmuError::new(path, what);
+    let file = std::fs::File::open(path).map_err(|e| fail(format!("cannot open: {e}")))?;
+    let mut zip = zip::ZipArchive::new(file).map_err(|e| fail(format!("not a zip archive: {e}")))?;
+    let dir = tempfile::Builder::new().prefix("skyloop-fmu-").tempdir().map_err(|e| fail(format!("cannot make a folder to unpack it: {e}")))?;
+    zip.extract(dir.path()).map_err(|e| fail(format!("cannot unpack it: {e}")))?;
+    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml")).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+    Ok((dir, xml))
+}
+
+/// The model description as the fmi crate's schema reads it. That schema
+/// refuses attributes it does not know, some of them standard (a Float64's
+/// `unit`, `quantity` and `displayUnit`; BaseUnit's `A`): each one it names is
+/// removed, as skyloop uses none of them, until the text parses.
+fn readable<T: FmiModelDescription>(xml: &str) -> Result<String, String> {
+    let mut text = xml.to_string();
+    for _ in 0..32 {
+        let e = match T::deserialize(&text) {
+            Ok(_) => return Ok(text),
+            Err(e) => e.to_string(),
+        };
+        let Some(name) = e.split("unknown field \"").nth(1).and_then(|r| r.split('"').next()).filter(|n| !n.is_empty()) else {
+            return Err(e);
+        };
+        let stripped = strip_attribute(&text, name);
+        if stripped == text {
+            return Err(e);
+        }
+        text = stripped;
+    }
+    Err("too many attributes the fmi crate's schema does not know".into())
+}
+
+/// `xml` without any attribute `name="..."`.
+fn strip_attribute(xml: &str, name: &str) -> String {
+    let pattern = format!(" {name}=\"");
+    let mut out = String::with_capacity(xml.len());
+    let mut rest = xml;
+    while let Some(at) = rest.find(&pattern) {
+        out.push_str(&rest[..at]);
+        let after = &rest[at + pattern.len()..];
+        rest = after.find('"').map_or("", |end| &after[end + 1..]);
+    }
+    out.push_str(rest);
+    out
 }
 
 /// A failed load, with a hint for the common case of an FMU that needs its

@@ -221,7 +221,14 @@ impl Sensors {
     /// Samples every channel at the plant state `s`.
     pub fn sample(&mut self, s: &State, steer_angle_rad: f64, speed_mps: f64) -> SensorFrame {
         let truth = self.truth(s, steer_angle_rad, speed_mps);
-        let mut frame = SensorFrame { time_s: s.time_s, values: [0.0; CHANNELS], valid: (1u32 << CHANNELS) - 1 };
+        self.sample_truth(s.time_s, &truth, (1u32 << CHANNELS) - 1)
+    }
+
+    /// Samples every channel from its true value at `time_s` (a plant model's
+    /// own, such as an FMU's); a channel whose bit `present` lacks has no
+    /// sensor and is invalid in every frame.
+    pub fn sample_truth(&mut self, time_s: f64, truth: &[f64; CHANNELS], present: u32) -> SensorFrame {
+        let mut frame = SensorFrame { time_s, values: [0.0; CHANNELS], valid: (1u32 << CHANNELS) - 1 };
         for (i, spec) in self.params.channels.iter().enumerate() {
             // Draw noise for every channel every sample, so a fault never shifts the
             // noise of the others.
@@ -234,7 +241,7 @@ impl Sensors {
         }
         let mut faulty = [None; CHANNELS];
         for f in self.params.faults.iter().flatten() {
-            if s.time_s >= f.start_s && s.time_s < f.end_s {
+            if time_s >= f.start_s && time_s < f.end_s {
                 faulty[f.channel as usize] = Some(f.mode);
             }
         }
@@ -255,6 +262,10 @@ impl Sensors {
             }
             if faulty[i].is_none() {
                 self.last[i] = frame.values[i];
+            }
+            if present & (1 << i) == 0 {
+                frame.values[i] = 0.0;
+                frame.valid &= !(1 << i);
             }
         }
         frame

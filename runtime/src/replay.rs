@@ -227,7 +227,7 @@ const SENT_KEPT: usize = 512;
 impl<'a> Replayer<'a> {
     fn new(schedule: &'a Schedule, log: Vec<ControllerDecision>) -> Result<Self> {
         let kind = schedule.controller;
-        let plant = PlantTask::new(schedule, kind, crate::closed_loop::Keep::Trace);
+        let plant = PlantTask::new(schedule, kind, crate::closed_loop::Keep::Trace)?;
         let rt = &schedule.realtime;
         let slot = CommandSlot::new(rt.ratio(), rt.command_timeout_cycles as u64, schedule.controller_params.failsafe.recover_cycles as u64, plant.passive_current_a());
         let bus = match schedule.run.transport {

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 use clap::Args;
-use commands::{bench, compare, damper_bench, mcap_recover, replay, road, run, simulate, test, train};
+use commands::{bench, compare, damper_bench, export_fmu, mcap_recover, replay, road, run, simulate, test, train};
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
 
@@ -51,6 +51,8 @@ enum Command {
     Run(run::RunArgs),
     /// Re-run a run offline from its decisions and check it is the same bit for bit.
     Replay(replay::ReplayArgs),
+    /// Write a schedule's car (vehicle, dampers, road, manoeuvre) as an FMI 3.0 co-simulation FMU.
+    ExportFmu(export_fmu::ExportFmuArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
     PlantNode(NodeCli),
     /// The controller process of a run (started by `run`, or alone on a bench with --standalone).
@@ -129,6 +131,7 @@ fn main() -> ExitCode {
         Command::Road(a) => road::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Train(a) => train::run(a),
+        Command::ExportFmu(a) => export_fmu::run(a),
         Command::PlantNode(a) => node::plant::run(&a.node_args()).map_err(Into::into),
         Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),

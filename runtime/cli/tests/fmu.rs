@@ -198,3 +198,59 @@ fn an_fmu_that_fails_mid_run_stops_it_naming_the_cycle_and_the_status() {
     assert!(sum["cycles"].as_u64().unwrap() >= 500, "{sum}");
     assert!(out.join("run.mcap").exists());
 }
+
+/// The skyloop schedule the round trip exports: the grade B ride, cut to `duration_s`.
+fn ride(name: &str, law: &str, duration_s: f64) -> PathBuf {
+    let dir = schedules();
+    let text = std::fs::read_to_string(dir.join("ride_grade_b_80kmh.toml")).unwrap().replace("\"../", &format!("\"{}/../", dir.display()));
+    let text = text.replacen("law = \"nnpid\"", law, 1);
+    let path = scratch(&format!("schedule_{name}")).join(format!("{name}.toml"));
+    std::fs::write(&path, format!("{text}\n[run]\nduration_s = {duration_s}\n")).unwrap();
+    path
+}
+
+#[test]
+fn the_car_exported_as_an_fmu_passes_fmpy_matches_simulate_and_imports_back_bit_for_bit() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let currents = ["0.5", "1.0", "1.5", "2.0"];
+    let constant = ride("car_constant", &format!("law = \"constant\"\ncurrents_a = [{}]", currents.join(", ")), 2.0);
+    let car = scratch("car").join("car.fmu");
+    ok(&skyloop(&["export-fmu", constant.to_str().unwrap(), "--out", car.to_str().unwrap()]));
+    // FMPy validates it, reads its units, and simulates it as `skyloop simulate` runs the same car.
+    let sim = scratch("car_simulate");
+    ok(&skyloop(&["simulate", constant.to_str().unwrap(), "--out", sim.to_str().unwrap()]));
+    let o = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(tests_dir().join("fmu/car_check.py"))
+        .arg(&car)
+        .arg(sim.join("trace.csv"))
+        .arg("2.0")
+        .args(currents)
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "car_check.py (FMPy): {}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    eprintln!("FMPy against skyloop simulate: {v}");
+    assert_eq!(v["problems"], serde_json::json!([]), "FMPy's validation");
+    assert_eq!(v["units"], serde_json::json!({"heave_accel_mps2": "m/s2", "roll_rad": "rad", "current_fl_a": "A", "tyre_force_fl_n": "N"}));
+    assert_eq!((v["rows"].as_u64(), v["compared"].as_u64()), (Some(2000), Some(2000)));
+    for signal in ["heave_accel_mps2", "roll_rad"] {
+        let rel = v["relative"][signal].as_f64().unwrap();
+        assert!(rel <= 1e-9, "{signal}: FMPy's run of the FMU differs from skyloop simulate by {rel:e} of its largest value");
+    }
+    // Imported back as the plant: in lockstep, the NN-PID on the exported car
+    // rides as on the built-in one.
+    let builtin = ride("car_nnpid", "law = \"nnpid\"", 3.0);
+    let text = std::fs::read_to_string(&builtin).unwrap();
+    let imported = scratch("schedule_car_imported").join("imported.toml");
+    std::fs::write(&imported, text.replacen("[vehicle]\n", &format!("[vehicle]\nfmu = \"{}\"\n", car.display()), 1)).unwrap();
+    let (a, b) = (scratch("car_builtin_lockstep"), scratch("car_imported_lockstep"));
+    ok(&skyloop(&["run", builtin.to_str().unwrap(), "--mode", "lockstep", "--out", a.to_str().unwrap()]));
+    ok(&skyloop(&["run", imported.to_str().unwrap(), "--mode", "lockstep", "--out", b.to_str().unwrap()]));
+    let (ra, rb) = (&summary(&a)["ride"], &summary(&b)["ride"]);
+    assert_eq!(summary(&b)["cycles"], 3000);
+    for (name, x) in ra.as_object().unwrap() {
+        let (x, y) = (x.as_f64().unwrap(), rb[name].as_f64().unwrap_or(f64::NAN));
+        assert!((x - y).abs() <= 1e-9 * x.abs(), "ride.{name}: built-in {x}, imported FMU {y}");
+    }
+}

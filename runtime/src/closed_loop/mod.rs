@@ -31,7 +31,7 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
     if schedule.ideal_sensors && kind == ControllerKind::Fmu {
         return Err(RunError::Unsupported { path: schedule.path.clone(), why: "sensors.ideal feeds the true state to a built-in law; a virtual-ECU FMU takes sensor frames" });
     }
-    let mut plant = PlantTask::new(schedule, kind, Keep::Trace);
+    let mut plant = PlantTask::new(schedule, kind, Keep::Trace)?;
     // The controller given (training's, carried between runs), or the task's own.
     let mut own = if controller.is_none() { ControllerTask::new(schedule, kind)? } else { None };
     let mut given: Option<&mut Controller> = controller.filter(|_| kind != ControllerKind::Passive);
@@ -41,6 +41,10 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
     let mut model_error = None;
     for k in 0..schedule.cycles() {
         let frame = plant.step(current_a);
+        if let Some(e) = plant.fault() {
+            model_error = Some(format!("cycle {k}: {e}"));
+            break;
+        }
         if let Some((field, value)) = plant.non_finite_field() {
             non_finite = Some((k, field, value));
             break;

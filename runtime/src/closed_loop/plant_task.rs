@@ -1,7 +1,11 @@
-//! The plant task: the vehicle on its road with its sensors, one 1 ms step at a time.
+//! The plant task: the vehicle on its road with its sensors, one 1 ms step at
+//! a time. The vehicle is the built-in car, or a plant FMU (`[vehicle] fmu`)
+//! whose outputs fill the same state (signals it lacks stay 0, and the ride
+//! figures made from them are NaN: absent from the summary).
 
 use skyloop_controller::estimator::Estimate;
-use skyloop_core::channel::SensorFrame;
+use skyloop_core::channel::{SensorFrame, CHANNELS};
+use skyloop_fmu::{FmuError, FmuPlant, SIGNAL_COUNT};
 use skyloop_plant::damper::Damper;
 use skyloop_plant::manoeuvre::Scenario;
 use skyloop_plant::sensors::Sensors;
@@ -11,16 +15,27 @@ use super::Trace;
 use crate::ride::{Ride, RideMeter, RideSample};
 use crate::schedule::{ControllerKind, Schedule};
 
+/// The vehicle model.
+enum Body {
+    /// The built-in car on the schedule's road and manoeuvre.
+    Builtin { plant: Plant, scenario: Scenario },
+    /// A plant FMU, with its own road.
+    Fmu(Box<FmuPlant>),
+}
+
 /// The plant task of a run.
 pub struct PlantTask {
-    plant: Plant,
+    body: Body,
+    /// The first error a plant FMU returned: the run stops on it.
+    fault: Option<FmuError>,
     sensors: Sensors,
-    scenario: Scenario,
     state: State,
     trace: Option<Trace>,
     meter: RideMeter,
     dt_s: f64,
     passive_current_a: f64,
+    /// The manoeuvre's steering angle and speed of the last step (rad, m/s).
+    steer_speed: (f64, f64),
 }
 
 /// What a finished plant task leaves.
@@ -44,22 +59,43 @@ impl PlantTask {
     /// The plant for a schedule: the passive car, or four MR dampers under a
     /// controller, settled at static equilibrium under the passive current,
     /// keeping what `keep` says.
-    pub fn new(schedule: &Schedule, kind: ControllerKind, keep: Keep) -> Self {
-        let plant = match kind {
-            ControllerKind::Passive => Plant::passive(schedule.vehicle, IntegrationParams::default()),
-            _ => Plant::new(schedule.vehicle, [Damper::Mr(schedule.mr_damper); 4], IntegrationParams::default()),
-        };
+    /// A plant FMU's code is loaded and initialised here, and may fail.
+    pub fn new(schedule: &Schedule, kind: ControllerKind, keep: Keep) -> Result<Self, FmuError> {
         let passive_current_a = schedule.controller_params.failsafe.passive_current_a;
-        PlantTask {
-            state: plant.static_equilibrium(passive_current_a),
-            dt_s: plant.integration().step_s,
+        let dt_s = IntegrationParams::default().step_s;
+        let (body, state) = match &schedule.vehicle_fmu {
+            Some(spec) => {
+                let fmu = FmuPlant::open(spec, dt_s)?;
+                let mut state = State::default();
+                fill(&mut state, fmu.values(), 0.0);
+                (Body::Fmu(Box::new(fmu)), state)
+            }
+            None => {
+                let plant = match kind {
+                    ControllerKind::Passive => Plant::passive(schedule.vehicle, IntegrationParams::default()),
+                    _ => Plant::new(schedule.vehicle, [Damper::Mr(schedule.mr_damper); 4], IntegrationParams::default()),
+                };
+                let state = plant.static_equilibrium(passive_current_a);
+                (Body::Builtin { plant, scenario: schedule.scenario.clone() }, state)
+            }
+        };
+        Ok(PlantTask {
+            body,
+            fault: None,
+            state,
+            dt_s,
             sensors: Sensors::new(schedule.sensors, &schedule.vehicle, schedule.seed),
-            scenario: schedule.scenario.clone(),
             trace: (keep == Keep::Trace).then(|| Trace::with_capacity(schedule.cycles() as usize)),
-            meter: RideMeter::new(plant.integration().step_s),
-            plant,
+            meter: RideMeter::new(dt_s),
+            steer_speed: (0.0, schedule.scenario.speed_mps),
             passive_current_a,
-        }
+        })
+    }
+
+    /// Why a plant FMU can step no more: the run stops.
+    #[inline]
+    pub fn fault(&self) -> Option<&FmuError> {
+        self.fault.as_ref()
     }
 
     /// The fail-safe passive current (A).
@@ -70,18 +106,39 @@ impl PlantTask {
     /// One step under damper commands `current_a`; returns the sensor frame sampled after it.
     #[inline]
     pub fn step(&mut self, current_a: [f64; 4]) -> SensorFrame {
-        let input = self.scenario.input(self.state.time_s, self.dt_s, &self.state, current_a);
-        self.plant.step(&mut self.state, &input);
+        let frame = match &mut self.body {
+            Body::Builtin { plant, scenario } => {
+                let input = scenario.input(self.state.time_s, self.dt_s, &self.state, current_a);
+                plant.step(&mut self.state, &input);
+                self.steer_speed = (input.steer_angle_rad, input.speed_mps);
+                self.sensors.sample(&self.state, input.steer_angle_rad, input.speed_mps)
+            }
+            Body::Fmu(fmu) => {
+                if self.fault.is_none() {
+                    if let Err(e) = fmu.step(current_a) {
+                        self.fault = Some(e);
+                    }
+                }
+                fill(&mut self.state, fmu.values(), fmu.time_s());
+                let v = fmu.values();
+                let mut truth = [0.0; CHANNELS];
+                truth.copy_from_slice(&v[..CHANNELS]);
+                self.sensors.sample_truth(self.state.time_s, &truth, (fmu.present() & ((1 << CHANNELS) - 1)) as u32)
+            }
+        };
         self.meter.push(&RideSample::of(&self.state));
         if let Some(t) = &mut self.trace {
             t.push(&self.state, current_a);
         }
-        self.sensors.sample(&self.state, input.steer_angle_rad, input.speed_mps)
+        frame
     }
 
     /// Whether the state after the last step is finite (a non-finite one ends the run).
     #[inline]
     pub fn is_finite(&self) -> bool {
+        if let Body::Fmu(fmu) = &self.body {
+            return fmu.values().iter().all(|v| v.is_finite());
+        }
         let s = &self.state;
         s.heave_m.is_finite() && s.pitch_rad.is_finite() && s.roll_rad.is_finite() && s.out.heave_accel_mps2.is_finite() && s.wheel_m.iter().all(|w| w.is_finite())
     }
@@ -90,6 +147,9 @@ impl PlantTask {
     /// for telling the first cycle where a replay leaves its run.
     #[inline]
     pub fn state_hash(&self) -> u64 {
+        if let Body::Fmu(fmu) = &self.body {
+            return crate::decisions::hash_f64(fmu.values());
+        }
         let s = &self.state;
         let d = &s.dampers;
         let w = &s.wheel_m;
@@ -106,9 +166,28 @@ impl PlantTask {
 
     /// The state after the last step, named for a person: the first non-finite field.
     pub fn non_finite_field(&self) -> Option<(&'static str, f64)> {
+        if let Body::Fmu(fmu) = &self.body {
+            return fmu.values().iter().enumerate().find(|(_, v)| !v.is_finite()).map(|(i, v)| (skyloop_fmu::SIGNALS[i].0, *v));
+        }
         let s = &self.state;
         let fields = [("heave_m", s.heave_m), ("pitch_rad", s.pitch_rad), ("roll_rad", s.roll_rad), ("heave_accel_mps2", s.out.heave_accel_mps2)];
         fields.into_iter().chain(s.wheel_m.iter().map(|w| ("wheel_m", *w))).find(|(_, v)| !v.is_finite())
+    }
+
+    /// The true value of every sensor channel after the last step, before
+    /// sensor errors (what an exported car gives).
+    pub fn truth(&self) -> [f64; CHANNELS] {
+        if let Body::Fmu(fmu) = &self.body {
+            let mut truth = [0.0; CHANNELS];
+            truth.copy_from_slice(&fmu.values()[..CHANNELS]);
+            return truth;
+        }
+        self.sensors.truth(&self.state, self.steer_speed.0, self.steer_speed.1)
+    }
+
+    /// The plant step (s).
+    pub fn step_s(&self) -> f64 {
+        self.dt_s
     }
 
     /// The state after the last step.
@@ -117,8 +196,10 @@ impl PlantTask {
     }
 
     /// The true state as the controller's estimate, for `sensors.ideal`.
+    /// (`sensors.ideal` is refused with a plant FMU: it has no vehicle here.)
     pub fn ideal_estimate(&self) -> Estimate {
-        let (v, s) = (&self.plant.vehicle, &self.state);
+        let Body::Builtin { plant, .. } = &self.body else { return Estimate::default() };
+        let (v, s) = (&plant.vehicle, &self.state);
         let mut e = Estimate {
             heave_accel_mps2: s.out.heave_accel_mps2,
             heave_rate_mps: s.heave_rate_mps,
@@ -139,6 +220,50 @@ impl PlantTask {
 
     /// Ends the task: its trace and ride figures.
     pub fn finish(self) -> PlantOutcome {
-        PlantOutcome { ride: self.meter.ride(), trace: self.trace }
+        let mut ride = self.meter.ride();
+        if let Body::Fmu(fmu) = &self.body {
+            absent(&mut ride, fmu.present());
+        }
+        PlantOutcome { ride, trace: self.trace }
+    }
+}
+
+/// The state a plant FMU's signals give (in `skyloop_fmu::SIGNALS` order;
+/// those it lacks are 0), at `time_s`.
+fn fill(s: &mut State, v: &[f64; SIGNAL_COUNT], time_s: f64) {
+    s.time_s = time_s;
+    let o = &mut s.out;
+    let corners = |at: usize| [v[at], v[at + 1], v[at + 2], v[at + 3]];
+    (s.roll_rate_radps, s.pitch_rate_radps, s.yaw_rate_radps) = (v[4], v[5], v[6]);
+    o.deflection_m = corners(7);
+    o.lateral_accel_mps2 = v[11];
+    (s.heave_m, s.heave_rate_mps, o.heave_accel_mps2) = (v[14], v[15], v[16]);
+    (s.pitch_rad, o.pitch_accel_radps2, s.roll_rad, o.roll_accel_radps2) = (v[17], v[18], v[19], v[20]);
+    o.tyre_force_n = corners(21);
+    o.damper_force_n = corners(25);
+    s.wheel_m = corners(29);
+    o.current_eff_a = corners(33);
+}
+
+/// The ride figures a plant FMU cannot give (it lacks a signal they are
+/// made of) made NaN: absent from the summary, never a zero that passes.
+fn absent(ride: &mut Ride, present: u64) {
+    let has = |names: &[&str]| names.iter().all(|n| skyloop_fmu::signal(n).is_some_and(|i| present & (1 << i) != 0));
+    const TYRES: [&str; 4] = ["tyre_force_fl_n", "tyre_force_fr_n", "tyre_force_rl_n", "tyre_force_rr_n"];
+    const DEFLECTIONS: [&str; 4] = ["deflection_fl_m", "deflection_fr_m", "deflection_rl_m", "deflection_rr_m"];
+    let figures: [(&mut f64, &[&str]); 8] = [
+        (&mut ride.body_accel_wk_rms_mps2, &["heave_accel_mps2"]),
+        (&mut ride.body_accel_rms_mps2, &["heave_accel_mps2"]),
+        (&mut ride.pitch_accel_rms_radps2, &["pitch_accel_radps2"]),
+        (&mut ride.roll_accel_rms_radps2, &["roll_accel_radps2"]),
+        (&mut ride.roll_angle_peak_rad, &["roll_rad"]),
+        (&mut ride.yaw_rate_peak_radps, &["yaw_rate_radps"]),
+        (&mut ride.tire_load_rms_n, &TYRES),
+        (&mut ride.suspension_travel_max_m, &DEFLECTIONS),
+    ];
+    for (figure, names) in figures {
+        if !has(names) {
+            *figure = f64::NAN;
+        }
     }
 }

@@ -66,5 +66,24 @@ impl Trace {
         self.deflection_m.push(s.out.deflection_m);
         self.current_a.push(current_a);
     }
-}
 
+    /// Writes every cycle as CSV (`trace.csv` of `skyloop simulate`): one row a
+    /// cycle, time after the step, each number as Rust prints an f64 (it reads
+    /// back to the same bits).
+    pub fn write_csv(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
+        const CORNERS: [&str; 4] = ["fl", "fr", "rl", "rr"];
+        let mut head = vec!["time_s".to_string(), "heave_accel_mps2".into(), "pitch_accel_radps2".into(), "roll_accel_radps2".into(), "roll_rad".into(), "yaw_rate_radps".into()];
+        for (what, unit) in [("tyre_force", "n"), ("deflection", "m"), ("current", "a")] {
+            head.extend(CORNERS.iter().map(|c| format!("{what}_{c}_{unit}")));
+        }
+        writeln!(w, "{}", head.join(","))?;
+        for k in 0..self.time_s.len() {
+            write!(w, "{:?},{:?},{:?},{:?},{:?},{:?}", self.time_s[k], self.heave_accel_mps2[k], self.pitch_accel_radps2[k], self.roll_accel_radps2[k], self.roll_rad[k], self.yaw_rate_radps[k])?;
+            for v in self.tyre_force_n[k].iter().chain(&self.deflection_m[k]).chain(&self.current_a[k]) {
+                write!(w, ",{v:?}")?;
+            }
+            writeln!(w)?;
+        }
+        Ok(())
+    }
+}

@@ -27,6 +27,8 @@ pub enum StopReason {
     SupervisorDied,
     /// The plant's state went non-finite at this cycle.
     NonFinite(u64),
+    /// The plant FMU returned an error at this cycle.
+    ModelFailed(u64),
     /// In lockstep, the controller gave no answer for this long (ms): the
     /// run stops with an error rather than go on without it.
     ControllerSilent(u64),
@@ -42,6 +44,7 @@ impl StopReason {
             StopReason::Recorder => "the recording failed".into(),
             StopReason::SupervisorDied => "the supervisor died: the node stopped on its own".into(),
             StopReason::NonFinite(k) => format!("the plant's state went non-finite at cycle {k}"),
+            StopReason::ModelFailed(k) => format!("the plant's FMU failed at cycle {k}"),
             StopReason::ControllerSilent(ms) => format!("the controller gave no answer for {:.1} s in lockstep (run.lockstep_silence_s)", ms as f64 / 1e3),
         }
     }

@@ -96,6 +96,9 @@ pub struct PlantResult {
     pub stopped_early: Option<String>,
     /// The cycle and the state that went non-finite, if one did.
     pub non_finite: Option<String>,
+    /// The error the plant's FMU returned, with its cycle: the run stopped there.
+    #[serde(default)]
+    pub model_error: Option<String>,
     /// Wall time of the loop (s).
     pub loop_wall_s: f64,
     /// CPU time of the whole process, recorder included (s): over `loop_wall_s`, its CPU share.
@@ -209,7 +212,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE }), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
     };
     let decisions = super::decision_log(&args.out.join(crate::decisions::PLANT_FILE), cycles, &mut notes);
-    let mut node = PlantNode::new(&schedule, &ports, kind, recorder, decisions, args.standalone);
+    let mut node = PlantNode::new(&schedule, &ports, kind, recorder, decisions, args.standalone)?;
     // After the recorder's thread started, so that it keeps the other CPUs.
     let shared_cpu = super::pin_lockstep(&schedule, "plant", &mut notes);
 
@@ -253,16 +256,16 @@ fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
 }
 
 impl<'a> PlantNode<'a> {
-    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, decisions: DecisionLog<PlantDecision>, standalone: bool) -> Self {
+    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, decisions: DecisionLog<PlantDecision>, standalone: bool) -> Result<Self> {
         let rt = &schedule.realtime;
-        let task = PlantTask::new(schedule, kind, Keep::Figures);
+        let task = PlantTask::new(schedule, kind, Keep::Figures)?;
         let slot = CommandSlot::new(
             rt.ratio(),
             rt.command_timeout_cycles as u64,
             schedule.controller_params.failsafe.recover_cycles as u64,
             task.passive_current_a(),
         );
-        PlantNode {
+        Ok(PlantNode {
             schedule,
             ports,
             applied: slot.passive(),
@@ -279,7 +282,7 @@ impl<'a> PlantNode<'a> {
             decisions,
             taken: None,
             bad_decided: 0,
-        }
+        })
     }
 
     /// The loop: cycles until `cycles`, a stop, or the overrun policy ends it.
@@ -312,6 +315,15 @@ impl<'a> PlantNode<'a> {
             let frame = self.task.step(self.applied.current_a);
             decision.applied_hash = hash_f64(&self.applied.current_a);
             decision.state_hash = self.task.state_hash();
+            if self.task.fault().is_some() {
+                // The FMU's step failed: its outputs are the last good ones; nothing more is stepped.
+                self.fill_record(&mut rec, &frame, 0);
+                pacing.record(&self.recorder, rec);
+                self.decisions.push(&decision);
+                stopped = Some(StopReason::ModelFailed(k));
+                k += 1;
+                break;
+            }
             if !self.task.is_finite() {
                 // Nothing after a NaN means anything: stop at once, the bad cycle recorded.
                 let mut rec = rec;
@@ -545,6 +557,10 @@ impl<'a> PlantNode<'a> {
             Some(StopReason::NonFinite(k)) => self.task.non_finite_field().map(|(field, v)| format!("cycle {k}: {field} = {v}")),
             _ => None,
         };
+        let model_error = match stopped {
+            Some(StopReason::ModelFailed(k)) => self.task.fault().map(|e| format!("cycle {k}: {e}")),
+            _ => None,
+        };
         let f = self.figures;
         let outcome = self.task.finish();
         let result = PlantResult {
@@ -578,6 +594,7 @@ impl<'a> PlantNode<'a> {
             notes,
             stopped_early: stopped.map(StopReason::describe),
             non_finite,
+            model_error,
             loop_wall_s: loop_ended_ns.saturating_sub(loop_started_ns) as f64 * 1e-9,
             cpu_s,
             can,

@@ -80,6 +80,8 @@ pub struct Schedule {
     pub constant_currents_a: Option<[f64; 4]>,
     /// The virtual ECU of `law = "fmu"`.
     pub controller_fmu: Option<skyloop_fmu::Spec>,
+    /// A plant FMU in place of the built-in car (`[vehicle] fmu`).
+    pub vehicle_fmu: Option<skyloop_fmu::Spec>,
     /// The recipe of an ISO 8608 road, to draw other roads of the same kind.
     pub random_road: Option<RandomRoad>,
     /// Tasks, overrun policy and injected faults for `skyloop run`.
@@ -131,6 +133,8 @@ struct RawSchedule {
 struct RawVehicle {
     params: PathBuf,
     mr_damper: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fmu: Option<skyloop_fmu::Spec>,
 }
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -209,6 +213,11 @@ pub struct Resolved {
 }
 
 impl Resolved {
+    /// The resolved document: every path absolute, every override in place.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
     /// Writes the resolved document as `dir/schedule.resolved.toml` and returns its path.
     pub fn write(&self, dir: &Path) -> Result<PathBuf, ParamError> {
         let path = dir.join(RESOLVED_FILE);
@@ -307,6 +316,9 @@ impl RawSchedule {
     fn anchor(&mut self, dir: &Path) {
         self.vehicle.params = absolute(dir, &self.vehicle.params);
         self.vehicle.mr_damper = absolute(dir, &self.vehicle.mr_damper);
+        if let Some(f) = &mut self.vehicle.fmu {
+            f.anchor(dir);
+        }
         if let Some(p) = &mut self.sensors.params {
             *p = absolute(dir, p);
         }
@@ -349,6 +361,7 @@ impl RawSchedule {
             controller: ctl.kind,
             constant_currents_a: ctl.constant_a,
             controller_fmu: ctl.fmu,
+            vehicle_fmu: self.vehicle_fmu(&c)?,
             controller_params: ctl.params,
             calibration: ctl.calibration,
             weights: ctl.weights,
@@ -359,6 +372,18 @@ impl RawSchedule {
             record: self.record.check(&c)?,
             expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
+    }
+
+    /// `[vehicle] fmu`, its model description read and bound (its code loads in the plant).
+    fn vehicle_fmu(&self, c: &Checker<'_>) -> Result<Option<skyloop_fmu::Spec>, ParamError> {
+        let Some(spec) = &self.vehicle.fmu else { return Ok(None) };
+        let vc = c.table("vehicle");
+        if self.sensors.ideal {
+            return Err(vc.error("fmu", "sensors.ideal feeds the built-in car's true state to the controller; a plant FMU gives sensor channels"));
+        }
+        let fmu = skyloop_fmu::Fmu::open(&spec.path).map_err(|e| vc.error("fmu", e.to_string()))?;
+        skyloop_fmu::PlantBinding::of(&fmu, spec).map_err(|e| vc.error("fmu", e.to_string()))?;
+        Ok(Some(spec.clone()))
     }
 
     fn realtime_checked(&self, c: &Checker<'_>) -> Result<Realtime, ParamError> {

@@ -107,9 +107,13 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     if missing {
         degraded_reasons.push(format!("plant process ended: {}; recording readable up to its last chunk (skyloop mcap-recover)", plant_end.status));
     }
-    let model_error = controller_result.as_ref().and_then(|c| c.model_error.clone());
-    if let Some(why) = &model_error {
-        degraded_reasons.push(format!("the controller's model failed at {why}"));
+    let model_error = match (&p.model_error, controller_result.as_ref().and_then(|c| c.model_error.clone())) {
+        (Some(why), _) => Some(("plant", why.clone())),
+        (None, Some(why)) => Some(("controller", why)),
+        (None, None) => None,
+    };
+    if let Some((role, why)) = &model_error {
+        degraded_reasons.push(format!("the {role}'s model failed at {why}"));
     }
     let lockstep_abort = watched.lockstep_abort.or_else(|| p.lockstep_abort.clone());
     if let Some(why) = &lockstep_abort {
@@ -138,8 +142,8 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         degraded_reasons,
     });
     crate::node::write_result(&out.join("summary.json"), &summary)?;
-    if let Some(why) = model_error {
-        return Err(RunError::ModelFailed { role: "controller", why });
+    if let Some((role, why)) = model_error {
+        return Err(RunError::ModelFailed { role, why });
     }
     if let Some(why) = lockstep_abort {
         return Err(RunError::LockstepAborted { why });

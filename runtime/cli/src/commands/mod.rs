@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod compare;
 pub mod damper_bench;
+pub mod export_fmu;
 pub mod mcap_recover;
 pub mod replay;
 pub mod report;

@@ -1,9 +1,9 @@
 //! `skyloop simulate`: one schedule in one process, as fast as possible, with a
-//! summary in `DIR/summary.json`.
+//! summary in `DIR/summary.json` and every cycle in `DIR/trace.csv`.
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use skyloop_runtime::suite::write_json;
 
@@ -40,6 +40,9 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     let (summary, trace) = run_one(&schedule, kind)?;
     let wall_s = started.elapsed().as_secs_f64();
     write_json(&out.join("summary.json"), &summary)?;
+    let csv = out.join("trace.csv");
+    let mut w = std::io::BufWriter::new(std::fs::File::create(&csv).with_context(|| format!("{}: cannot create", csv.display()))?);
+    trace.write_csv(&mut w).and_then(|_| std::io::Write::flush(&mut w)).with_context(|| format!("{}: cannot write", csv.display()))?;
     eprintln!(
         "simulate: {} with {}, {} cycles in {:.2} s ({:.0}x real time)",
         schedule.name,
@@ -51,7 +54,7 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     for (name, v) in summary.ride.named() {
         println!("{name:<26} {v:>12.5}");
     }
-    eprintln!("simulate: wrote {}", out.join("summary.json").display());
+    eprintln!("simulate: wrote {} and {}", out.join("summary.json").display(), csv.display());
     if let Some(e) = &trace.model_error {
         eprintln!("skyloop: error: {e}; the run stopped there");
         return Ok(std::process::ExitCode::from(2));
