@@ -254,3 +254,37 @@ fn the_car_exported_as_an_fmu_passes_fmpy_matches_simulate_and_imports_back_bit_
         assert!((x - y).abs() <= 1e-9 * x.abs(), "ride.{name}: built-in {x}, imported FMU {y}");
     }
 }
+
+#[test]
+fn a_plant_fmu_with_some_signals_runs_and_the_figures_it_cannot_give_are_absent() {
+    let dir = scratch("bounce_build");
+    let o = Command::new("pythonfmu3").arg("build").arg("-f").arg(tests_dir().join("fmu/Bounce.py")).arg("-d").arg(&dir).output().expect("pythonfmu3 runs");
+    assert!(o.status.success(), "pythonfmu3 build: {}", String::from_utf8_lossy(&o.stderr));
+    let fmu = dir.join("Bounce.fmu");
+    let base = ride("bounce", "law = \"constant\"\ncurrents_a = [1.0, 1.0, 1.0, 1.0]", 4.0);
+    let text = std::fs::read_to_string(&base).unwrap();
+    let with = |table: &str| {
+        let path = scratch("schedule_bounce_fmu").join("bounce.toml");
+        std::fs::write(&path, format!("{text}\n[vehicle.fmu]\npath = \"{}\"\n{table}\n", fmu.display())).unwrap();
+        path
+    };
+    let out = scratch("bounce_simulate");
+    let schedule = with("start = { amplitude_mps2 = 2.0 }");
+    ok(&skyloop(&["simulate", schedule.to_str().unwrap(), "--out", out.to_str().unwrap()]));
+    let ride = &summary(&out)["ride"];
+    // A 2 m/s^2 sine: its RMS is 2 / sqrt(2), over whole periods (4 s of 1.5 Hz).
+    let rms = ride["body_accel_rms_mps2"].as_f64().unwrap();
+    assert!((rms - 2.0 / 2f64.sqrt()).abs() < 1e-3, "body_accel_rms_mps2 {rms}");
+    for absent in ["roll_angle_peak_rad", "pitch_accel_rms_radps2", "tire_load_rms_n", "suspension_travel_max_m"] {
+        assert!(ride[absent].is_null(), "ride.{absent}: {} from an FMU that has no such signal", ride[absent]);
+    }
+    // A renamed signal it lacks, or a current that is no input: refused before the run.
+    for (table, want) in [
+        ("outputs = { roll_rad = \"phi\" }", "has no variable `phi` (the signal roll_rad)"),
+        ("inputs = { current_fl_a = \"heave_accel_mps2\" }", "variable `heave_accel_mps2` (the damper current current_fl_a) has causality output, not input"),
+    ] {
+        let o = skyloop(&["run", with(table).to_str().unwrap(), "--mode", "lockstep", "--out", scratch("bounce_bad").to_str().unwrap()]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.code() == Some(2) && e.contains("key `vehicle.fmu`") && e.contains(want), "{e}");
+    }
+}
