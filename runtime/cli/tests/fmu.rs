@@ -288,3 +288,41 @@ fn a_plant_fmu_with_some_signals_runs_and_the_figures_it_cannot_give_are_absent(
         assert!(o.status.code() == Some(2) && e.contains("key `vehicle.fmu`") && e.contains(want), "{e}");
     }
 }
+
+#[test]
+fn an_fmi_2_virtual_ecu_built_by_pythonfmu_is_the_controller_too() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("ecu2_build");
+    let o = Command::new("pythonfmu").arg("build").arg("-f").arg(tests_dir().join("fmu/Ecu2.py")).arg("-d").arg(&dir).output().expect("pythonfmu runs (scripts/test installs it)");
+    assert!(o.status.success(), "pythonfmu build: {}", String::from_utf8_lossy(&o.stderr));
+    let schedule = ride("ecu2", "law = \"fmu\"", 2.0);
+    let text = std::fs::read_to_string(&schedule).unwrap();
+    std::fs::write(&schedule, format!("{text}\n[controller.fmu]\npath = \"{}\"\n", dir.join("Ecu2.fmu").display())).unwrap();
+    let out = scratch("ecu2_lockstep");
+    ok(&skyloop(&["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--out", out.to_str().unwrap()]));
+    // Its law, from the recorded frames: the Python mcap reader again.
+    let script = r#"
+import json, sys
+sys.path.insert(0, sys.argv[2])
+from mcap_rows import rows
+frames, take_ups, worst, n = {}, [], 0.0, 0
+for _, topic, r in rows(sys.argv[1], ["/plant/sensors", "/plant/take_up"]):
+    if topic == "/plant/sensors":
+        frames[r["cycle"]] = r
+    else:
+        take_ups.append(r)
+for r in take_ups:
+    c = min(2.0, max(0.0, 1.0 + 50.0 * frames[r["answers_cycle"]]["roll_rate_radps"]))
+    worst = max(worst, max(abs(a - b) for a, b in zip(r["current_cmd_a"], [c, 2.0 - c, c, 2.0 - c])))
+    n += 1
+print(json.dumps({"checked": n, "worst_a": worst}))
+"#;
+    let o = Command::new("python3").env("PYTHONDONTWRITEBYTECODE", "1").arg("-c").arg(script).arg(out.join("run.mcap")).arg(tests_dir()).output().expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["checked"].as_u64(), Some(2000), "{v}");
+    assert!(v["worst_a"].as_f64().unwrap() < 1e-5, "{v}");
+    let sim = scratch("ecu2_simulate");
+    ok(&skyloop(&["simulate", schedule.to_str().unwrap(), "--out", sim.to_str().unwrap()]));
+    assert_eq!(summary(&out)["ride"], summary(&sim)["ride"]);
+}

@@ -1,8 +1,10 @@
 //! The closed loop, once: a plant task and a controller task, each created from
 //! the resolved schedule, stepped one cycle at a time, and finished into its
-//! result. `skyloop simulate` steps them in turn in one process ([`simulate`]);
-//! the plant and controller nodes step the same tasks in their own processes,
-//! paced by a clock or in lockstep, linked by shared memory or CAN.
+//! result. One routine steps them, the plant's loop (`node::plant`), generic
+//! over a pacing and a link: in the plant node, paced by a clock or in
+//! lockstep, linked by shared memory or CAN to the controller node; in
+//! `skyloop simulate` ([`simulate`]), paced by nothing and linked by a call
+//! to the controller on the same thread.
 //!
 //! Whatever runs them, the command computed from cycle k's sensor frame acts
 //! from step k+1: the one-cycle delay of a real ECU.
@@ -17,59 +19,33 @@ pub use plant_task::{Keep, PlantOutcome, PlantTask};
 pub use take_up::{Applied, CommandSlot, SlotEvent, TakeUp};
 pub use trace::Trace;
 
-use skyloop_controller::failsafe::ControllerInput;
 use skyloop_controller::Controller;
 
 use crate::error::{Result, RunError};
+use crate::node::link::Answerer;
 use crate::schedule::{ControllerKind, Schedule};
 
-/// Runs a schedule in one process, as fast as possible. `controller` carries over
-/// between runs when given (training); otherwise a fresh one is built. Fails
-/// when an FMU cannot be loaded; an FMU that returns an error stops the run
-/// there, its trace kept and the error in `Trace::model_error`.
+/// Runs a schedule in one process, as fast as possible: the plant's loop of
+/// the nodes (`node::plant`), paced by nothing and linked by a call to the
+/// controller ([`crate::node::link::InProcess`]). `controller` carries over
+/// between runs when given (training); otherwise the schedule's is built.
+/// Fails when an FMU cannot be loaded; an FMU that returns an error stops
+/// the run there, its trace kept and the error in `Trace::model_error`.
 pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Result<Trace> {
     if schedule.ideal_sensors && kind == ControllerKind::Fmu {
         return Err(RunError::Unsupported { path: schedule.path.clone(), why: "sensors.ideal feeds the true state to a built-in law; a virtual-ECU FMU takes sensor frames" });
     }
-    let mut plant = PlantTask::new(schedule, kind, Keep::Trace)?;
-    // The controller given (training's, carried between runs), or the task's own.
-    let mut own = if controller.is_none() { ControllerTask::new(schedule, kind)? } else { None };
-    let mut given: Option<&mut Controller> = controller.filter(|_| kind != ControllerKind::Passive);
-    let mut current_a = [plant.passive_current_a(); 4];
-    let mut failsafe_cycles = 0;
-    let mut non_finite = None;
-    let mut model_error = None;
-    for k in 0..schedule.cycles() {
-        let frame = plant.step(current_a);
-        if let Some(e) = plant.fault() {
-            model_error = Some(format!("cycle {k}: {e}"));
-            break;
-        }
-        if let Some((field, value)) = plant.non_finite_field() {
-            non_finite = Some((k, field, value));
-            break;
-        }
-        let input = ControllerInput { frame, alive_counter: k as u8, fresh: true, link_ok: true };
-        let cmd = match (given.as_deref_mut(), own.as_mut()) {
-            (Some(c), _) if schedule.ideal_sensors => c.step_ideal(&plant.ideal_estimate()),
-            (Some(c), _) => c.step(&input),
-            (None, Some(t)) if schedule.ideal_sensors => t.process_ideal(&plant.ideal_estimate()),
-            (None, Some(t)) => t.process(&input),
-            (None, None) => continue,
-        };
-        if let Some(e) = own.as_ref().and_then(ControllerTask::fault) {
-            model_error = Some(format!("cycle {k}: {e}"));
-            break;
-        }
-        current_a = cmd.current_cmd_a;
-        failsafe_cycles += cmd.failsafe.is_some() as u64;
-    }
-    let outcome = plant.finish();
-    let mut trace = outcome.trace.expect("the trace was asked for");
-    trace.failsafe_cycles = failsafe_cycles;
-    trace.non_finite = non_finite;
-    trace.model_error = model_error;
-    trace.ride = outcome.ride;
+    let answerer = match controller.filter(|_| kind != ControllerKind::Passive) {
+        Some(c) => Answerer::Given(c),
+        None => ControllerTask::new(schedule, kind)?.map_or(Answerer::Nobody, Answerer::Task),
+    };
+    let (ended, link) = crate::node::plant::in_process(schedule, kind, answerer)?;
+    let mut trace = ended.trace.expect("the trace was asked for");
+    let r = ended.result;
+    trace.failsafe_cycles = r.controller_failsafe_cycles;
+    trace.non_finite = ended.non_finite;
+    trace.model_error = r.model_error.or_else(|| link.failure().map(|(k, e)| format!("cycle {k}: {e}")));
+    trace.ride = r.ride;
     Ok(trace)
 }
 

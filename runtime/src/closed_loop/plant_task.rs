@@ -15,7 +15,8 @@ use super::Trace;
 use crate::ride::{Ride, RideMeter, RideSample};
 use crate::schedule::{ControllerKind, Schedule};
 
-/// The vehicle model.
+/// The vehicle model. One per run, made before the loop: the size of the larger is no cost.
+#[allow(clippy::large_enum_variant)]
 enum Body {
     /// The built-in car on the schedule's road and manoeuvre.
     Builtin { plant: Plant, scenario: Scenario },

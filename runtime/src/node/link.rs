@@ -1,8 +1,17 @@
 //! The link between the nodes for sensor frames and commands, as a type the
-//! loops are built from: iceoryx2 shared memory, or CAN (see [`super::bus`]).
+//! loops are built from: iceoryx2 shared memory, CAN (see [`super::bus`]), or
+//! a call in one process ([`InProcess`], `skyloop simulate`).
 
+use skyloop_controller::estimator::Estimate;
+use skyloop_controller::failsafe::ControllerInput;
+use skyloop_controller::Controller;
+use skyloop_core::channel::SensorFrame;
+use skyloop_core::failsafe::wire_number;
+use skyloop_fmu::FmuError;
 use skyloop_io::messages::{CommandMsg, LockstepMsg, SensorMsg};
 use std::time::Duration;
+
+use crate::closed_loop::ControllerTask;
 
 use skyloop_io::shm::{latest, notify, send, wait, ControllerPorts, PlantPorts, Pub, Sub};
 
@@ -29,6 +38,133 @@ pub trait PlantLink {
     /// no event to sleep on, one pause of a spin.
     fn wait_command(&self, _until_ns: u64) {
         std::hint::spin_loop();
+    }
+    /// Whether the controller wants the plant's true state with the next frame
+    /// (`sensors.ideal`, in one process only).
+    fn wants_truth(&self) -> bool {
+        false
+    }
+    /// The plant's true state as the controller's estimate, before the frame goes out.
+    fn take_truth(&mut self, _estimate: Estimate) {}
+    /// Whether the controller can answer no more (its law failed), in one process.
+    fn peer_failed(&self) -> bool {
+        false
+    }
+}
+
+/// Who answers in one process: the run's own controller task, or one given
+/// to it (training carries a controller from run to run). One per run.
+#[allow(clippy::large_enum_variant)]
+pub enum Answerer<'a> {
+    /// None: the passive car.
+    Nobody,
+    /// The schedule's controller.
+    Task(ControllerTask),
+    /// A built-in controller carried between runs.
+    Given(&'a mut Controller),
+}
+
+/// The in-process link (`skyloop simulate`): a frame sent is answered at once
+/// by the controller, on this thread, as the lockstep controller answers it
+/// (every frame, its period index counting each), and the command waits to be
+/// polled. It is the same loop as the nodes', with the link cut to a call.
+pub struct InProcess<'a> {
+    answerer: Answerer<'a>,
+    ideal: bool,
+    truth: Option<Estimate>,
+    pending: Option<CommandMsg>,
+    task_cycle: u64,
+    /// The frame whose answer failed (an FMU's error), with the error.
+    failed: Option<(u64, FmuError)>,
+}
+
+impl<'a> InProcess<'a> {
+    /// A link to `answerer`; `ideal` feeds it the true state (`sensors.ideal`).
+    pub fn new(answerer: Answerer<'a>, ideal: bool) -> Self {
+        InProcess { answerer, ideal, truth: None, pending: None, task_cycle: 0, failed: None }
+    }
+
+    /// The frame and the error of a failed answer, if one failed.
+    pub fn failure(&self) -> Option<&(u64, FmuError)> {
+        self.failed.as_ref()
+    }
+
+    /// Ends the link, handing back the controller task.
+    pub fn finish(self) -> Option<ControllerTask> {
+        match self.answerer {
+            Answerer::Task(t) => Some(t),
+            Answerer::Given(_) | Answerer::Nobody => None,
+        }
+    }
+}
+
+impl PlantLink for InProcess<'_> {
+    #[inline]
+    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
+        if self.failed.is_some() {
+            return;
+        }
+        let input = ControllerInput {
+            frame: SensorFrame { time_s: msg.time_s, values: msg.values, valid: msg.valid },
+            alive_counter: msg.alive_counter,
+            fresh: true,
+            link_ok: true,
+        };
+        let truth = self.truth.take().filter(|_| self.ideal);
+        let cmd = match (&mut self.answerer, truth) {
+            (Answerer::Nobody, _) => return,
+            (Answerer::Task(t), Some(e)) => t.process_ideal(&e),
+            (Answerer::Task(t), None) => t.process(&input),
+            (Answerer::Given(c), Some(e)) => c.step_ideal(&e),
+            (Answerer::Given(c), None) => c.step(&input),
+        };
+        if let Answerer::Task(t) = &self.answerer {
+            if let Some(e) = t.fault() {
+                self.failed = Some((cycle, e.clone()));
+                return;
+            }
+        }
+        self.pending = Some(CommandMsg {
+            cycle,
+            sensor_published_ns: msg.published_ns,
+            sent_ns: msg.published_ns,
+            wake_latency_ns: 0,
+            exec_ns: 0,
+            task_cycle: self.task_cycle,
+            current_cmd_a: cmd.current_cmd_a,
+            desired_force_n: cmd.desired_force_n,
+            gains: cmd.gains,
+            failsafe: wire_number(cmd.failsafe.map(|f| f.code())),
+            wire_counter: 0,
+            reserved: [0; 6],
+        });
+        self.task_cycle += 1;
+    }
+
+    #[inline]
+    fn poll_command(&mut self) -> Option<CommandMsg> {
+        self.pending.take()
+    }
+
+    fn bad_frames(&self) -> u64 {
+        0
+    }
+
+    #[inline]
+    fn lockstep_done(&mut self, answered: bool) -> bool {
+        answered || self.failed.is_some()
+    }
+
+    fn wants_truth(&self) -> bool {
+        self.ideal
+    }
+
+    fn take_truth(&mut self, estimate: Estimate) {
+        self.truth = Some(estimate);
+    }
+
+    fn peer_failed(&self) -> bool {
+        self.failed.is_some()
     }
 }
 

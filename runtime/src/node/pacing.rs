@@ -29,6 +29,8 @@ pub enum StopReason {
     NonFinite(u64),
     /// The plant FMU returned an error at this cycle.
     ModelFailed(u64),
+    /// The controller's law (an FMU) failed answering this cycle's frame, in one process.
+    ControllerFailed(u64),
     /// In lockstep, the controller gave no answer for this long (ms): the
     /// run stops with an error rather than go on without it.
     ControllerSilent(u64),
@@ -45,6 +47,7 @@ impl StopReason {
             StopReason::SupervisorDied => "the supervisor died: the node stopped on its own".into(),
             StopReason::NonFinite(k) => format!("the plant's state went non-finite at cycle {k}"),
             StopReason::ModelFailed(k) => format!("the plant's FMU failed at cycle {k}"),
+            StopReason::ControllerFailed(k) => format!("the controller's FMU failed at cycle {k}"),
             StopReason::ControllerSilent(ms) => format!("the controller gave no answer for {:.1} s in lockstep (run.lockstep_silence_s)", ms as f64 / 1e3),
         }
     }
@@ -75,6 +78,58 @@ pub trait PlantPacing {
     /// Wake-ups the last cycle's overrun skipped.
     fn skipped_last(&self) -> u32 {
         0
+    }
+    /// Whether `[[inject]]` delays are spun: not in one process, where
+    /// nothing waits on the wall clock.
+    fn injects_delays(&self) -> bool {
+        true
+    }
+}
+
+/// One process (`skyloop simulate`): each step at once, each answer there
+/// before the next step (the in-process link answers as the frame goes out).
+/// No wall clock decides anything.
+pub struct Immediate;
+
+impl PlantPacing for Immediate {
+    #[inline]
+    fn start(&mut self) -> (u64, i64) {
+        (now_ns(), 0)
+    }
+
+    #[inline]
+    fn watch_deadline(&self, _now_ns: u64) -> u64 {
+        u64::MAX
+    }
+
+    #[inline]
+    fn pause(&self) {
+        std::hint::spin_loop();
+    }
+
+    fn waits_for_all(&self) -> bool {
+        true
+    }
+
+    fn deadline_passed(&self, _waited_ns: u64) -> Option<StopReason> {
+        None
+    }
+
+    #[inline]
+    fn record(&self, recorder: &Recorder, r: CycleRecord) {
+        recorder.push_waiting(r);
+    }
+
+    fn finish_cycle(&mut self) -> Option<StopReason> {
+        None
+    }
+
+    fn overruns(&self) -> u64 {
+        0
+    }
+
+    fn injects_delays(&self) -> bool {
+        false
     }
 }
 

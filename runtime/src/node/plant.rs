@@ -18,12 +18,12 @@ use skyloop_io::topics::us;
 use skyloop_io::shm::PlantPorts;
 
 use super::bus::PlantCan;
-use super::link::{LockstepCan, PlantLink, ShmPlant};
-use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
+use super::link::{Answerer, InProcess, LockstepCan, PlantLink, ShmPlant};
+use super::pacing::{Clock, Immediate, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
 use super::watch::SupervisorWatch;
 use super::{write_result, Event, NodeArgs};
 use crate::alloc_count;
-use crate::closed_loop::{Applied, CommandSlot, Keep, PlantTask, SlotEvent, TakeUp};
+use crate::closed_loop::{Applied, CommandSlot, Keep, PlantTask, SlotEvent, TakeUp, Trace};
 use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision};
 use crate::ride::Ride;
 use crate::rt::{self, now_ns, sleep_until, spin_until};
@@ -167,10 +167,12 @@ struct Figures {
     controller_failsafe_cycles: u64,
 }
 
-/// The plant node while it runs.
+/// The plant's loop while it runs: in the plant node, or in one process
+/// with the controller answering through [`InProcess`] (`skyloop simulate`).
 struct PlantNode<'a> {
     schedule: &'a Schedule,
-    ports: &'a PlantPorts,
+    /// None in one process: no supervisor to tell.
+    ports: Option<&'a PlantPorts>,
     task: PlantTask,
     slot: CommandSlot,
     recorder: Recorder,
@@ -212,7 +214,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE }), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
     };
     let decisions = super::decision_log(&args.out.join(crate::decisions::PLANT_FILE), cycles, &mut notes);
-    let mut node = PlantNode::new(&schedule, &ports, kind, recorder, decisions, args.standalone)?;
+    let watch = SupervisorWatch::new(&ports.control, args.standalone);
+    let mut node = PlantNode::new(&schedule, Some(&ports), watch, kind, Keep::Figures, recorder, decisions)?;
     // After the recorder's thread started, so that it keeps the other CPUs.
     let shared_cpu = super::pin_lockstep(&schedule, "plant", &mut notes);
 
@@ -243,7 +246,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         notes.push(format!("{} allocations in the real-time loop", allocations.0));
     }
     let facts = LoopFacts { sched_policy: policy, notes, allocations, loop_started_ns, loop_ended_ns, cpu_s: rt::cpu_time_s(), can: bus.as_ref().map(|b| b.counters) };
-    let (result, record_error) = node.finish(end, facts);
+    let Ended { result, record_error, .. } = node.finish(end, facts);
     write_result(&args.out.join("plant.json"), &result)?;
     match record_error {
         Some(e) => Err(e.into()),
@@ -251,14 +254,40 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     }
 }
 
+/// What the loop leaves when it ends.
+pub(crate) struct Ended {
+    /// The node's result.
+    pub result: PlantResult,
+    /// Why the recording failed, if it did.
+    pub record_error: Option<skyloop_io::record::RecordError>,
+    /// Every cycle's signals, when kept.
+    pub trace: Option<Trace>,
+    /// Where the state went non-finite: cycle, field, value.
+    pub non_finite: Option<(u64, &'static str, f64)>,
+}
+
+/// The same loop in one process (`skyloop simulate`): no clock, no
+/// recording, the controller `answerer` called as each frame goes out. What
+/// it ends with, and the link (its failure, and the controller task).
+pub(crate) fn in_process<'a>(schedule: &Schedule, kind: ControllerKind, answerer: Answerer<'a>) -> Result<(Ended, InProcess<'a>)> {
+    let mut link = InProcess::new(answerer, schedule.ideal_sensors);
+    let decisions = DecisionLog::none(std::path::Path::new(""));
+    let mut node = PlantNode::new(schedule, None, SupervisorWatch::none(), kind, Keep::Trace, Recorder::off(), decisions)?;
+    let started = now_ns();
+    let end = node.run_loop(&mut Immediate, &mut link, schedule.cycles());
+    alloc_count::unwatch();
+    let facts = LoopFacts { sched_policy: rt::SchedPolicy::default(), notes: Vec::new(), allocations: (0, 0), loop_started_ns: started, loop_ended_ns: now_ns(), cpu_s: 0.0, can: None };
+    Ok((node.finish(end, facts), link))
+}
+
 fn sensor_msg(cycle: u64, frame: &SensorFrame) -> SensorMsg {
     SensorMsg { cycle, published_ns: 0, time_s: frame.time_s, values: frame.values, valid: frame.valid, alive_counter: cycle as u8, reserved: [0; 3] }
 }
 
 impl<'a> PlantNode<'a> {
-    fn new(schedule: &'a Schedule, ports: &'a PlantPorts, kind: ControllerKind, recorder: Recorder, decisions: DecisionLog<PlantDecision>, standalone: bool) -> Result<Self> {
+    fn new(schedule: &'a Schedule, ports: Option<&'a PlantPorts>, watch: SupervisorWatch<'a>, kind: ControllerKind, keep: Keep, recorder: Recorder, decisions: DecisionLog<PlantDecision>) -> Result<Self> {
         let rt = &schedule.realtime;
-        let task = PlantTask::new(schedule, kind, Keep::Figures)?;
+        let task = PlantTask::new(schedule, kind, keep)?;
         let slot = CommandSlot::new(
             rt.ratio(),
             rt.command_timeout_cycles as u64,
@@ -277,7 +306,7 @@ impl<'a> PlantNode<'a> {
             last_sent: None,
             figures: Figures::default(),
             events: Vec::with_capacity(MAX_EVENTS),
-            watch: SupervisorWatch::new(&ports.control, standalone),
+            watch,
             sleep_on_events: super::sleeps_on_events(schedule),
             decisions,
             taken: None,
@@ -335,9 +364,17 @@ impl<'a> PlantNode<'a> {
                 k += 1;
                 break;
             }
-            let exec_ns = self.publish(k, &frame, link, woke);
+            let exec_ns = self.publish(k, &frame, pacing, link, woke);
             self.figures.wake.record_ns(wake_ns);
             self.decisions.push(&decision);
+            if link.peer_failed() {
+                // In one process the controller's law failed on this frame: nothing answers it.
+                self.fill_record(&mut rec, &frame, exec_ns);
+                pacing.record(&self.recorder, rec);
+                stopped = Some(StopReason::ControllerFailed(k));
+                k += 1;
+                break;
+            }
             if self.with_controller && k % self.ratio == 0 {
                 if let Some(why) = self.watch(k, pacing, link, &mut rec) {
                     self.fill_record(&mut rec, &frame, exec_ns);
@@ -408,10 +445,13 @@ impl<'a> PlantNode<'a> {
 
     /// Publishes frame k (after any injected delay); returns the cycle's execution time.
     #[inline]
-    fn publish<L: PlantLink>(&mut self, k: u64, frame: &SensorFrame, link: &mut L, woke: u64) -> u64 {
+    fn publish<P: PlantPacing, L: PlantLink>(&mut self, k: u64, frame: &SensorFrame, pacing: &P, link: &mut L, woke: u64) -> u64 {
         let extra = Delay::at(&self.schedule.realtime.plant_delays, k);
-        if extra > 0 {
+        if extra > 0 && pacing.injects_delays() {
             spin_until(now_ns() + extra);
+        }
+        if link.wants_truth() {
+            link.take_truth(self.task.ideal_estimate());
         }
         let mut msg = sensor_msg(k, frame);
         msg.published_ns = now_ns();
@@ -532,11 +572,12 @@ impl<'a> PlantNode<'a> {
 
     #[inline]
     fn heartbeat(&self, state: u32, cycle: u64) {
-        super::heartbeat(&self.ports.heartbeat, HeartbeatMsg::PLANT, state, cycle, self.figures.wake.p99_us(), self.figures.misses);
+        let Some(ports) = self.ports else { return };
+        super::heartbeat(&ports.heartbeat, HeartbeatMsg::PLANT, state, cycle, self.figures.wake.p99_us(), self.figures.misses);
     }
 
     /// Ends the node: the recording closed, the figures and events as its result.
-    fn finish(self, end: LoopEnd, facts: LoopFacts) -> (PlantResult, Option<skyloop_io::record::RecordError>) {
+    fn finish(self, end: LoopEnd, facts: LoopFacts) -> Ended {
         let LoopEnd { cycles, stopped, overruns } = end;
         let LoopFacts { sched_policy, mut notes, allocations, loop_started_ns, loop_ended_ns, cpu_s, can } = facts;
         let (stats, record_error) = self.recorder.finish();
@@ -553,10 +594,11 @@ impl<'a> PlantNode<'a> {
         if let Some(why) = stopped {
             events.push(Event { cycle: cycles, time_s: last_time_s, what: why.describe() });
         }
-        let non_finite = match stopped {
-            Some(StopReason::NonFinite(k)) => self.task.non_finite_field().map(|(field, v)| format!("cycle {k}: {field} = {v}")),
+        let non_finite_at = match stopped {
+            Some(StopReason::NonFinite(k)) => self.task.non_finite_field().map(|(field, v)| (k, field, v)),
             _ => None,
         };
+        let non_finite = non_finite_at.map(|(k, field, v)| format!("cycle {k}: {field} = {v}"));
         let model_error = match stopped {
             Some(StopReason::ModelFailed(k)) => self.task.fault().map(|e| format!("cycle {k}: {e}")),
             _ => None,
@@ -604,7 +646,7 @@ impl<'a> PlantNode<'a> {
             },
             decisions,
         };
-        (result, record_error)
+        Ended { result, record_error, trace: outcome.trace, non_finite: non_finite_at }
     }
 }
 

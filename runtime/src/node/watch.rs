@@ -17,7 +17,8 @@ pub const SUPERVISOR_SILENCE_NS: u64 = 500_000_000;
 
 /// The watch.
 pub struct SupervisorWatch<'a> {
-    control: &'a Sub<ControlMsg>,
+    /// None in one process (`skyloop simulate`): no supervisor.
+    control: Option<&'a Sub<ControlMsg>>,
     last_alive_ns: Cell<u64>,
     standalone: bool,
 }
@@ -25,7 +26,12 @@ pub struct SupervisorWatch<'a> {
 impl<'a> SupervisorWatch<'a> {
     /// A watch from now on; a standalone node has no supervisor to watch.
     pub fn new(control: &'a Sub<ControlMsg>, standalone: bool) -> Self {
-        SupervisorWatch { control, last_alive_ns: Cell::new(now_ns()), standalone }
+        SupervisorWatch { control: Some(control), last_alive_ns: Cell::new(now_ns()), standalone }
+    }
+
+    /// No supervisor at all: the loop runs in the process that called it.
+    pub fn none() -> Self {
+        SupervisorWatch { control: None, last_alive_ns: Cell::new(0), standalone: true }
     }
 
     /// Starts the silence count again (at the loop's start).
@@ -36,8 +42,9 @@ impl<'a> SupervisorWatch<'a> {
     /// Why the node must stop, if it must.
     #[inline]
     pub fn check(&self) -> Option<StopReason> {
+        let control = self.control?;
         let now = now_ns();
-        match in_transport(|| latest(self.control)).map(|c| c.command) {
+        match in_transport(|| latest(control)).map(|c| c.command) {
             Some(ControlMsg::STOP) => return Some(StopReason::Supervisor),
             Some(_) => self.last_alive_ns.set(now),
             None => {}
