@@ -1,5 +1,5 @@
 //! FMUs as skyloop models, through the `fmi` crate (FMI 3.0 and 2.0,
-//! co-simulation):
+//! co-simulation, or model exchange integrated here by fixed-step RK4):
 //!
 //! - [`Fmu`]: an FMU opened and its variables read from `modelDescription.xml`;
 //!   [`Instance`] one instance of it, stepped at a fixed communication step;
@@ -14,6 +14,7 @@
 //! Every error names the FMU, the variable and the FMI status.
 
 mod error;
+mod exchange;
 mod law;
 mod model;
 mod plant;

@@ -1,8 +1,7 @@
 //! An FMU opened ([`Fmu`]: its archive unpacked, its variables read) and one
-//! instance of it ([`Instance`]), for FMI 3.0 and 2.0 co-simulation.
-//!
-//! Model exchange is not supported: an FMU without a co-simulation interface
-//! is refused by name.
+//! instance of it ([`Instance`]), for FMI 3.0 and 2.0: co-simulation, or
+//! model exchange with skyloop's fixed-step solver (`exchange.rs`) where an
+//! FMU has no co-simulation.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +11,7 @@ use fmi::schema::traits::FmiModelDescription;
 use fmi::schema::MajorVersion;
 use fmi::traits::FmiImport;
 
+use crate::exchange::{Exchange, Solver};
 use crate::FmuError;
 
 /// A variable's causality, as skyloop uses it.
@@ -83,6 +83,10 @@ enum Import {
 pub struct Fmu {
     path: PathBuf,
     import: Import,
+    /// Model exchange (integrated here) rather than co-simulation.
+    exchange: bool,
+    /// FMI 2.0's number of continuous states (FMI 3.0 asks the instance).
+    states: usize,
     model_name: String,
     variables: Vec<Variable>,
 }
@@ -101,32 +105,34 @@ impl Fmu {
         let peek = fmi::import::peek_descr_path(path).map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
         let version = peek.major_version().map_err(|e| fail(format!("its fmiVersion: {e}")))?;
         let (dir, xml) = unpack(path)?;
-        let (import, model_name, variables) = match version {
+        let (import, model_name, variables, exchange, states) = match version {
             MajorVersion::FMI3 => {
                 let xml = readable::<fmi::fmi3::schema::Fmi3ModelDescription>(&xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let import = Fmi3Import::new(dir, &xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let md = import.model_description();
-                if md.co_simulation.is_none() {
-                    return Err(fail("has no co-simulation interface (skyloop does not run model exchange)".into()));
+                if md.co_simulation.is_none() && md.model_exchange.is_none() {
+                    return Err(fail("has neither a co-simulation nor a model-exchange interface".into()));
                 }
                 let variables = md.model_variables.variables.iter().map(variable3).collect();
                 let name = md.model_name().to_string();
-                (Import::V3(import), name, variables)
+                let exchange = md.co_simulation.is_none();
+                (Import::V3(import), name, variables, exchange, 0)
             }
             MajorVersion::FMI2 => {
                 let xml = readable::<fmi::fmi2::schema::Fmi2ModelDescription>(&xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let import = Fmi2Import::new(dir, &xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let md = import.model_description();
-                if md.co_simulation.is_none() {
-                    return Err(fail("has no co-simulation interface (skyloop does not run model exchange)".into()));
+                if md.co_simulation.is_none() && md.model_exchange.is_none() {
+                    return Err(fail("has neither a co-simulation nor a model-exchange interface".into()));
                 }
                 let variables = md.get_model_variables().map(variable2).collect();
                 let name = md.model_name().to_string();
-                (Import::V2(import), name, variables)
+                let (exchange, states) = (md.co_simulation.is_none(), md.num_states());
+                (Import::V2(import), name, variables, exchange, states)
             }
             other => return Err(fail(format!("FMI {other:?} is not supported (FMI 2.0 and 3.0 are)"))),
         };
-        Ok(Fmu { path: path.to_path_buf(), import, model_name, variables })
+        Ok(Fmu { path: path.to_path_buf(), import, exchange, states, model_name, variables })
     }
 
     /// The file.
@@ -145,6 +151,11 @@ impl Fmu {
             Import::V3(_) => 3,
             Import::V2(_) => 2,
         }
+    }
+
+    /// Whether it is run by model exchange, integrated by skyloop (it has no co-simulation).
+    pub fn is_model_exchange(&self) -> bool {
+        self.exchange
     }
 
     /// Its scalar variables.
@@ -177,8 +188,8 @@ impl Fmu {
     /// by `step_s`.
     pub fn instantiate(self, start: &[(u32, f64)], step_s: f64) -> Result<Instance, FmuError> {
         let name = "skyloop";
-        let inner = match &self.import {
-            Import::V3(i) => {
+        let inner = match (&self.import, self.exchange) {
+            (Import::V3(i), false) => {
                 use fmi::fmi3::{Common, Fmi3Model, GetSet};
                 let mut cs = i.instantiate_cs(name, false, false, false, false, &[]).map_err(|e| load_error(&self.path, e))?;
                 for &(vr, v) in start {
@@ -188,7 +199,7 @@ impl Fmu {
                 cs.exit_initialization_mode().map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
                 Inner::V3(cs)
             }
-            Import::V2(i) => {
+            (Import::V2(i), false) => {
                 use fmi::fmi2::instance::Common;
                 let mut cs = i.instantiate_cs(name, false, false).map_err(|e| load_error(&self.path, e))?;
                 cs.setup_experiment(None, 0.0, None).map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
@@ -198,6 +209,30 @@ impl Fmu {
                 cs.enter_initialization_mode().map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
                 cs.exit_initialization_mode().map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
                 Inner::V2(cs)
+            }
+            (Import::V3(i), true) => {
+                use fmi::fmi3::{Common, Fmi3Model, GetSet, ModelExchange};
+                let mut me = i.instantiate_me(name, false, false).map_err(|e| load_error(&self.path, e))?;
+                for &(vr, v) in start {
+                    me.set_float64(&[vr], &[v]).map_err(|e| self.status(format!("fmi3SetFloat64 of start value {v} (value reference {vr})"), e))?;
+                }
+                me.enter_initialization_mode(None, 0.0, None).map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
+                me.exit_initialization_mode().map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
+                let next = me.events(true).map_err(|e| FmuError::new(&self.path, e))?;
+                let n = me.get_number_of_continuous_states().map_err(|e| self.status("fmi3GetNumberOfContinuousStates".into(), e))?;
+                Inner::Me3(me, Solver::new(n, next))
+            }
+            (Import::V2(i), true) => {
+                use fmi::fmi2::instance::Common;
+                let mut me = i.instantiate_me(name, false, false).map_err(|e| load_error(&self.path, e))?;
+                me.setup_experiment(None, 0.0, None).map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
+                for &(vr, v) in start {
+                    me.set_real(&[vr], &[v]).map_err(|e| self.status(format!("fmi2SetReal of start value {v} (value reference {vr})"), e))?;
+                }
+                me.enter_initialization_mode().map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
+                me.exit_initialization_mode().map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
+                let next = me.events(true).map_err(|e| FmuError::new(&self.path, e))?;
+                Inner::Me2(me, Solver::new(self.states, next))
             }
         };
         Ok(Instance { inner, steps: 0, step_s, fmu: self })
@@ -321,6 +356,8 @@ fn variable2(v: &fmi::fmi2::schema::ScalarVariable) -> Variable {
 enum Inner {
     V3(fmi::fmi3::instance::InstanceCS),
     V2(fmi::fmi2::instance::InstanceCS),
+    Me3(fmi::fmi3::instance::InstanceME, Solver),
+    Me2(fmi::fmi2::instance::InstanceME, Solver),
 }
 
 /// One co-simulation instance, stepped from time 0 by a fixed communication step.
@@ -352,6 +389,8 @@ impl Instance {
         let r = match &mut self.inner {
             Inner::V3(cs) => fmi::fmi3::GetSet::set_float64(cs, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
             Inner::V2(cs) => fmi::fmi2::instance::Common::set_real(cs, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_float64(me, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me2(me, _) => fmi::fmi2::instance::Common::set_real(me, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
         };
         r.map_err(|e| self.call_error("SetFloat64", "SetReal", vrs, e))
     }
@@ -362,6 +401,8 @@ impl Instance {
         let r = match &mut self.inner {
             Inner::V3(cs) => fmi::fmi3::GetSet::set_boolean(cs, &[vr], &[value]).map(|_| ()).map_err(|e| e.to_string()),
             Inner::V2(cs) => fmi::fmi2::instance::Common::set_boolean(cs, &[vr], &[value as i32]).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_boolean(me, &[vr], &[value]).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me2(me, _) => fmi::fmi2::instance::Common::set_boolean(me, &[vr], &[value as i32]).map(|_| ()).map_err(|e| e.to_string()),
         };
         r.map_err(|e| self.call_error("SetBoolean", "SetBoolean", &[vr], e))
     }
@@ -372,6 +413,8 @@ impl Instance {
         let r = match &mut self.inner {
             Inner::V3(cs) => fmi::fmi3::GetSet::get_float64(cs, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
             Inner::V2(cs) => fmi::fmi2::instance::Common::get_real(cs, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me3(me, _) => fmi::fmi3::GetSet::get_float64(me, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me2(me, _) => fmi::fmi2::instance::Common::get_real(me, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
         };
         r.map_err(|e| self.call_error("GetFloat64", "GetReal", vrs, e))
     }
@@ -390,9 +433,16 @@ impl Instance {
                 }
             }
             Inner::V2(cs) => fmi::fmi2::instance::CoSimulation::do_step(cs, t, step_s, true).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::Me3(me, solver) => solver.step(me, t, step_s),
+            Inner::Me2(me, solver) => solver.step(me, t, step_s),
         };
-        let call = if self.fmu.fmi_version() == 3 { "fmi3DoStep" } else { "fmi2DoStep" };
-        r.map_err(|e| FmuError::new(&self.fmu.path, format!("{call} at t = {t} s returned {e}")))?;
+        let call = match (self.fmu.exchange, self.fmu.fmi_version()) {
+            (true, _) => "the model-exchange step",
+            (false, 3) => "fmi3DoStep",
+            (false, _) => "fmi2DoStep",
+        };
+        // A co-simulation step's error is its status; a model-exchange step's names its call.
+        r.map_err(|e| FmuError::new(&self.fmu.path, if self.fmu.exchange { format!("{call} at t = {t} s: {e}") } else { format!("{call} at t = {t} s returned {e}") }))?;
         self.steps += 1;
         Ok(())
     }

@@ -326,3 +326,58 @@ print(json.dumps({"checked": n, "worst_a": worst}))
     ok(&skyloop(&["simulate", schedule.to_str().unwrap(), "--out", sim.to_str().unwrap()]));
     assert_eq!(summary(&out)["ride"], summary(&sim)["ride"]);
 }
+
+#[test]
+fn a_model_exchange_fmu_is_integrated_as_its_exact_solution_says() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // Lag.c built by the system C compiler, zipped with its model description.
+    let dir = scratch("lag_build");
+    let bin = dir.join("binaries/x86_64-linux");
+    std::fs::create_dir_all(&bin).unwrap();
+    let o = Command::new("cc").args(["-shared", "-fPIC", "-O2", "-o"]).arg(bin.join("Lag.so")).arg(tests_dir().join("fmu/Lag.c")).output().expect("cc runs");
+    assert!(o.status.success(), "cc: {}", String::from_utf8_lossy(&o.stderr));
+    std::fs::copy(tests_dir().join("fmu/Lag.xml"), dir.join("modelDescription.xml")).unwrap();
+    let fmu = dir.join("Lag.fmu");
+    let zip = "import sys, zipfile\nwith zipfile.ZipFile(sys.argv[1], 'w') as z:\n    z.write(sys.argv[2] + '/modelDescription.xml', 'modelDescription.xml')\n    z.write(sys.argv[2] + '/binaries/x86_64-linux/Lag.so', 'binaries/x86_64-linux/Lag.so')\n";
+    let o = Command::new("python3").arg("-c").arg(zip).arg(&fmu).arg(&dir).output().expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let schedule = ride("lag", "law = \"fmu\"", 1.0);
+    let text = std::fs::read_to_string(&schedule).unwrap();
+    std::fs::write(&schedule, format!("{text}\n[controller.fmu]\npath = \"{}\"\nstart = {{ tau_s = 0.02 }}\n", fmu.display())).unwrap();
+    let out = scratch("lag_lockstep");
+    ok(&skyloop(&["run", schedule.to_str().unwrap(), "--mode", "lockstep", "--out", out.to_str().unwrap()]));
+    // The reference: over each 1 ms step with the frame's speed held, the
+    // lag's exact solution; explicit Euler beside it, to show the check can fail.
+    let script = r#"
+import json, math, sys
+sys.path.insert(0, sys.argv[2])
+from mcap_rows import rows
+frames, take_ups = {}, []
+for _, topic, r in rows(sys.argv[1], ["/plant/sensors", "/plant/take_up"]):
+    if topic == "/plant/sensors":
+        frames[r["cycle"]] = r
+    else:
+        take_ups.append(r)
+gain, tau, h = [0.05, 0.04, 0.03, 0.02], 0.02, 0.001
+exact, euler, after = [0.3] * 4, [0.3] * 4, {}
+for j in sorted(frames):
+    u = frames[j]["speed_mps"]
+    exact = [g * u + (x - g * u) * math.exp(-h / tau) for g, x in zip(gain, exact)]
+    euler = [x + h * (g * u - x) / tau for g, x in zip(gain, euler)]
+    after[j] = (exact, euler)
+worst = worst_euler = 0.0
+for t in take_ups:
+    e, f = after[t["answers_cycle"]]
+    worst = max(worst, max(abs(a - b) for a, b in zip(t["current_cmd_a"], e)))
+    worst_euler = max(worst_euler, max(abs(a - b) for a, b in zip(f, e)))
+print(json.dumps({"checked": len(take_ups), "worst_a": worst, "euler_worst_a": worst_euler}))
+"#;
+    let o = Command::new("python3").env("PYTHONDONTWRITEBYTECODE", "1").arg("-c").arg(script).arg(out.join("run.mcap")).arg(tests_dir()).output().expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    eprintln!("model exchange against the exact solution: {v}");
+    assert_eq!(v["checked"].as_u64(), Some(1000), "{v}");
+    // The recording keeps currents to 1 uA; RK4's own error here is about 1e-9 A.
+    assert!(v["worst_a"].as_f64().unwrap() < 1e-6, "{v}");
+    assert!(v["euler_worst_a"].as_f64().unwrap() > 1e-4, "{v}");
+}
