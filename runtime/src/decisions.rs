@@ -256,6 +256,12 @@ impl<R: Record> DecisionLog<R> {
         DecisionLog { map, file: None, capacity: 0, count: 0, overflow: 0, path: path.to_path_buf(), _record: PhantomData }
     }
 
+    /// Whether records are kept at all (the digests that go in them need computing).
+    #[inline]
+    pub fn keeps(&self) -> bool {
+        self.capacity > 0
+    }
+
     /// Appends a record; past the capacity it is counted, not written.
     #[inline]
     pub fn push(&mut self, r: &R) {

@@ -3,8 +3,8 @@
 //! result. One routine steps them, the plant's loop (`node::plant`), generic
 //! over a pacing and a link: in the plant node, paced by a clock or in
 //! lockstep, linked by shared memory or CAN to the controller node; in
-//! `skyloop simulate` ([`simulate`]), paced by nothing and linked by a call
-//! to the controller on the same thread.
+//! `skyloop simulate` ([`simulate`]), in lockstep, linked by a call to the
+//! controller on the same thread.
 //!
 //! Whatever runs them, the command computed from cycle k's sensor frame acts
 //! from step k+1: the one-cycle delay of a real ECU.
@@ -26,7 +26,7 @@ use crate::node::link::Answerer;
 use crate::schedule::{ControllerKind, Schedule};
 
 /// Runs a schedule in one process, as fast as possible: the plant's loop of
-/// the nodes (`node::plant`), paced by nothing and linked by a call to the
+/// the nodes (`node::plant`), in lockstep, linked by a call to the
 /// controller ([`crate::node::link::InProcess`]). `controller` carries over
 /// between runs when given (training); otherwise the schedule's is built.
 /// Fails when an FMU cannot be loaded; an FMU that returns an error stops

@@ -10,9 +10,8 @@ use crate::error::{Result, RunError};
 use serde::{Deserialize, Serialize};
 use skyloop_controller::failsafe::ControllerInput;
 use skyloop_core::channel::SensorFrame;
-use skyloop_core::failsafe::wire_number;
 use skyloop_io::can::e2e::LinkCounters;
-use skyloop_io::messages::{CommandMsg, HeartbeatMsg, SensorMsg};
+use skyloop_io::messages::{HeartbeatMsg, SensorMsg};
 use skyloop_io::shm::ControllerPorts;
 
 use super::bus::ControllerCan;
@@ -383,20 +382,7 @@ impl ControllerNode<'_> {
             spin_until(now_ns() + extra);
         }
         let exec_ns = now_ns() - wake.woke_ns;
-        let msg = CommandMsg {
-            cycle: m.cycle,
-            sensor_published_ns: m.published_ns,
-            sent_ns: now_ns(),
-            wake_latency_ns: wake.latency_ns,
-            exec_ns,
-            task_cycle: self.task_cycle,
-            current_cmd_a: cmd.current_cmd_a,
-            desired_force_n: cmd.desired_force_n,
-            gains: cmd.gains,
-            failsafe: wire_number(cmd.failsafe.map(|f| f.code())),
-            wire_counter: 0,
-            reserved: [0; 6],
-        };
+        let msg = super::command_msg(&cmd, m, self.task_cycle, now_ns(), wake.latency_ns, exec_ns);
         if link.send_command(&msg) {
             if self.sleep_on_events {
                 link.notify_command();

@@ -6,7 +6,6 @@ use skyloop_controller::estimator::Estimate;
 use skyloop_controller::failsafe::ControllerInput;
 use skyloop_controller::Controller;
 use skyloop_core::channel::SensorFrame;
-use skyloop_core::failsafe::wire_number;
 use skyloop_fmu::FmuError;
 use skyloop_io::messages::{CommandMsg, LockstepMsg, SensorMsg};
 use std::time::Duration;
@@ -124,20 +123,7 @@ impl PlantLink for InProcess<'_> {
                 return;
             }
         }
-        self.pending = Some(CommandMsg {
-            cycle,
-            sensor_published_ns: msg.published_ns,
-            sent_ns: msg.published_ns,
-            wake_latency_ns: 0,
-            exec_ns: 0,
-            task_cycle: self.task_cycle,
-            current_cmd_a: cmd.current_cmd_a,
-            desired_force_n: cmd.desired_force_n,
-            gains: cmd.gains,
-            failsafe: wire_number(cmd.failsafe.map(|f| f.code())),
-            wire_counter: 0,
-            reserved: [0; 6],
-        });
+        self.pending = Some(super::command_msg(&cmd, msg, self.task_cycle, msg.published_ns, 0, 0));
         self.task_cycle += 1;
     }
 

@@ -201,3 +201,23 @@ pub fn wait_for_start(
         std::thread::sleep(std::time::Duration::from_micros(500));
     }
 }
+
+/// The command message that answers frame `m` with `cmd`: from the
+/// controller node, or from the in-process link (whose timing is all 0).
+#[inline]
+pub(crate) fn command_msg(cmd: &skyloop_controller::Command, m: &skyloop_io::messages::SensorMsg, task_cycle: u64, sent_ns: u64, wake_latency_ns: i64, exec_ns: u64) -> skyloop_io::messages::CommandMsg {
+    skyloop_io::messages::CommandMsg {
+        cycle: m.cycle,
+        sensor_published_ns: m.published_ns,
+        sent_ns,
+        wake_latency_ns,
+        exec_ns,
+        task_cycle,
+        current_cmd_a: cmd.current_cmd_a,
+        desired_force_n: cmd.desired_force_n,
+        gains: cmd.gains,
+        failsafe: skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
+        wire_counter: 0,
+        reserved: [0; 6],
+    }
+}

@@ -86,53 +86,6 @@ pub trait PlantPacing {
     }
 }
 
-/// One process (`skyloop simulate`): each step at once, each answer there
-/// before the next step (the in-process link answers as the frame goes out).
-/// No wall clock decides anything.
-pub struct Immediate;
-
-impl PlantPacing for Immediate {
-    #[inline]
-    fn start(&mut self) -> (u64, i64) {
-        (now_ns(), 0)
-    }
-
-    #[inline]
-    fn watch_deadline(&self, _now_ns: u64) -> u64 {
-        u64::MAX
-    }
-
-    #[inline]
-    fn pause(&self) {
-        std::hint::spin_loop();
-    }
-
-    fn waits_for_all(&self) -> bool {
-        true
-    }
-
-    fn deadline_passed(&self, _waited_ns: u64) -> Option<StopReason> {
-        None
-    }
-
-    #[inline]
-    fn record(&self, recorder: &Recorder, r: CycleRecord) {
-        recorder.push_waiting(r);
-    }
-
-    fn finish_cycle(&mut self) -> Option<StopReason> {
-        None
-    }
-
-    fn overruns(&self) -> u64 {
-        0
-    }
-
-    fn injects_delays(&self) -> bool {
-        false
-    }
-}
-
 /// Absolute-time wake-ups on `CLOCK_MONOTONIC`, with an overrun policy.
 pub struct Clock {
     planned_ns: u64,
@@ -224,13 +177,22 @@ pub struct Lockstep {
     polls: std::cell::Cell<u32>,
     spin_polls: u32,
     silence_ns: u64,
+    /// In one process (`skyloop simulate`): the answer is there before the
+    /// watch begins, and injected delays are not spun.
+    in_process: bool,
 }
 
 impl Lockstep {
     /// Pacing for a plant that shares its CPU with the controller (see
     /// [`super::pin_lockstep`]) or not.
     pub fn new(shared_cpu: bool, silence_ns: u64) -> Self {
-        Lockstep { polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns }
+        Lockstep { polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns, in_process: false }
+    }
+
+    /// Lockstep in one process, the controller called by the link
+    /// ([`super::link::InProcess`]): no wall clock decides anything.
+    pub fn in_process() -> Self {
+        Lockstep { polls: Default::default(), spin_polls: LOCKSTEP_SPIN_POLLS, silence_ns: u64::MAX, in_process: true }
     }
 }
 
@@ -299,5 +261,9 @@ impl PlantPacing for Lockstep {
 
     fn overruns(&self) -> u64 {
         0
+    }
+
+    fn injects_delays(&self) -> bool {
+        !self.in_process
     }
 }

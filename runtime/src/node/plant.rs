@@ -19,7 +19,7 @@ use skyloop_io::shm::PlantPorts;
 
 use super::bus::PlantCan;
 use super::link::{Answerer, InProcess, LockstepCan, PlantLink, ShmPlant};
-use super::pacing::{Clock, Immediate, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
+use super::pacing::{Clock, Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
 use super::watch::SupervisorWatch;
 use super::{write_result, Event, NodeArgs};
 use crate::alloc_count;
@@ -274,7 +274,7 @@ pub(crate) fn in_process<'a>(schedule: &Schedule, kind: ControllerKind, answerer
     let decisions = DecisionLog::none(std::path::Path::new(""));
     let mut node = PlantNode::new(schedule, None, SupervisorWatch::none(), kind, Keep::Trace, Recorder::off(), decisions)?;
     let started = now_ns();
-    let end = node.run_loop(&mut Immediate, &mut link, schedule.cycles());
+    let end = node.run_loop(&mut Lockstep::in_process(), &mut link, schedule.cycles());
     alloc_count::unwatch();
     let facts = LoopFacts { sched_policy: rt::SchedPolicy::default(), notes: Vec::new(), allocations: (0, 0), loop_started_ns: started, loop_ended_ns: now_ns(), cpu_s: 0.0, can: None };
     Ok((node.finish(end, facts), link))
@@ -342,8 +342,10 @@ impl<'a> PlantNode<'a> {
                 }
             }
             let frame = self.task.step(self.applied.current_a);
-            decision.applied_hash = hash_f64(&self.applied.current_a);
-            decision.state_hash = self.task.state_hash();
+            if self.decisions.keeps() {
+                decision.applied_hash = hash_f64(&self.applied.current_a);
+                decision.state_hash = self.task.state_hash();
+            }
             if self.task.fault().is_some() {
                 // The FMU's step failed: its outputs are the last good ones; nothing more is stepped.
                 self.fill_record(&mut rec, &frame, 0);
