@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod can;
+pub mod live;
 pub mod mcap_read;
 pub mod messages;
 pub mod proto;

@@ -178,6 +178,8 @@ pub struct RecordStats {
     pub kept: u64,
     /// Records the queue could not take.
     pub dropped: u64,
+    /// Records sent to live viewers (`crate::live`), one per `1 / rate_hz`.
+    pub live_sent: u64,
 }
 
 /// Why recording failed.
@@ -247,6 +249,11 @@ impl Recorder {
     /// Starts a recorder writing `path`, with a queue of `capacity` records
     /// drained every `drain_period_ns`, recording what `options` say.
     pub fn start(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions) -> Result<Self, RecordError> {
+        Self::start_with_live(path, capacity, run_name, drain_period_ns, options, None)
+    }
+
+    /// [`Recorder::start`], the writer's thread also feeding `live` viewers.
+    pub fn start_with_live(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions, live: Option<crate::live::Live>) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError::Create { path: path.to_path_buf(), source })?;
         let mut writer = mcap::WriteOptions::new()
             // zstd's fastest level, in this thread: no compression workers competing
@@ -272,7 +279,7 @@ impl Recorder {
         let handle = std::thread::Builder::new()
             .name("skyloop-mcap".into())
             .spawn(move || {
-                let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns)).map_err(|e| write_error(&owned, e));
+                let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns), live).map_err(|e| write_error(&owned, e));
                 f.store(r.is_err(), Ordering::Release);
                 r
             })
@@ -349,6 +356,7 @@ impl Recorder {
             written: self.progress.written.load(Ordering::Acquire),
             kept: self.progress.kept.load(Ordering::Acquire),
             dropped: self.dropped(),
+            live_sent: self.progress.live_sent.load(Ordering::Acquire),
         };
         (stats, error)
     }
@@ -364,7 +372,7 @@ impl Channels {
     fn add<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, run: &str, o: RecordOptions) -> Result<Self, mcap::McapError> {
         let meta = std::collections::BTreeMap::from([("run".to_string(), run.to_string())]);
         // The protobuf schema of a channel is the whole descriptor set, named by the message it holds.
-        let proto = ["skyloop.PlantState", "skyloop.SensorFrame", "skyloop.Command", "skyloop.Timing", "skyloop.TakeUp"];
+        let proto = PROTO_NAMES;
         let json: [Vec<u8>; TOPICS.len()] = [
             schema_of::<PlantState>(),
             schema_of::<SensorFrameMsg>(),
@@ -387,13 +395,16 @@ impl Channels {
     }
 }
 
+/// The protobuf message of each topic, in [`TOPICS`] order.
+pub const PROTO_NAMES: [&str; 5] = ["skyloop.PlantState", "skyloop.SensorFrame", "skyloop.Command", "skyloop.Timing", "skyloop.TakeUp"];
+
 fn schema_of<T: JsonSchema>() -> Vec<u8> {
     serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
 }
 
 /// The protobuf messages, kept between records so their vectors keep their allocations.
 #[derive(Default)]
-struct ProtoScratch {
+pub struct ProtoScratch {
     state: crate::proto::PlantState,
     command: crate::proto::Command,
     take_up: crate::proto::TakeUp,
@@ -401,7 +412,6 @@ struct ProtoScratch {
 
 /// Encodes one message of topic `topic` into `buf`.
 fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: &CycleRecord, topic: usize, take_up: Option<&TakeUp>) -> Result<(), mcap::McapError> {
-    use prost::Message;
     fn json(buf: &mut Vec<u8>, m: &impl serde::Serialize) -> Result<(), mcap::McapError> {
         serde_json::to_writer(buf, m).map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
     }
@@ -412,24 +422,28 @@ fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: 
         (Encoding::Json, 2) => json(buf, &r.command),
         (Encoding::Json, 3) => json(buf, &r.timing),
         (Encoding::Json, _) => json(buf, take_up.unwrap_or(&TakeUp::default())),
-        (Encoding::Protobuf, t) => {
-            let done = match t {
-                0 => {
-                    scratch.state.set(&r.state);
-                    scratch.state.encode(buf)
-                }
-                1 => crate::proto::SensorFrame::from(&r.sensors).encode(buf),
-                2 => {
-                    scratch.command.set(&r.command);
-                    scratch.command.encode(buf)
-                }
-                3 => crate::proto::Timing::from(&r.timing).encode(buf),
-                _ => {
-                    scratch.take_up.set(take_up.unwrap_or(&TakeUp::default()));
-                    scratch.take_up.encode(buf)
-                }
-            };
-            done.map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
+        (Encoding::Protobuf, t) => encode_protobuf(buf, scratch, r, t, take_up).map_err(|e| mcap::McapError::Io(std::io::Error::other(e))),
+    }
+}
+
+/// Encodes one message of topic `topic` (a [`TOPICS`] index) as protobuf into `buf`.
+pub fn encode_protobuf(buf: &mut Vec<u8>, scratch: &mut ProtoScratch, r: &CycleRecord, topic: usize, take_up: Option<&TakeUp>) -> Result<(), prost::EncodeError> {
+    use prost::Message;
+    buf.clear();
+    match topic {
+        0 => {
+            scratch.state.set(&r.state);
+            scratch.state.encode(buf)
+        }
+        1 => crate::proto::SensorFrame::from(&r.sensors).encode(buf),
+        2 => {
+            scratch.command.set(&r.command);
+            scratch.command.encode(buf)
+        }
+        3 => crate::proto::Timing::from(&r.timing).encode(buf),
+        _ => {
+            scratch.take_up.set(take_up.unwrap_or(&TakeUp::default()));
+            scratch.take_up.encode(buf)
         }
     }
 }
@@ -469,6 +483,7 @@ const RECORDS_PER_CHUNK: u64 = 250;
 struct Progress {
     written: AtomicU64,
     kept: AtomicU64,
+    live_sent: AtomicU64,
 }
 
 fn drain(
@@ -478,8 +493,10 @@ fn drain(
     stop: Arc<AtomicBool>,
     progress: &Progress,
     period: Duration,
+    mut live: Option<crate::live::Live>,
 ) -> Result<(), mcap::McapError> {
     let (mut written, mut kept) = (0u64, 0u64);
+    let (mut live_buf, mut live_scratch) = (Vec::with_capacity(4096), ProtoScratch::default());
     let mut take_up_seq = 0u32;
     let mut buf = Vec::with_capacity(4096);
     let mut scratch = ProtoScratch::default();
@@ -488,6 +505,10 @@ fn drain(
         let stopping = stop.load(Ordering::Acquire);
         while let Some(r) = q.pop() {
             write_record(&mut w, &ch, &r, written as u32, &mut take_up_seq, &mut buf, &mut scratch)?;
+            if let Some(l) = &mut live {
+                l.offer(&r, &mut live_buf, &mut live_scratch);
+                progress.live_sent.store(l.sent(), Ordering::Release);
+            }
             written += 1;
             progress.written.store(written, Ordering::Release);
             if written - kept >= RECORDS_PER_CHUNK {

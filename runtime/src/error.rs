@@ -132,6 +132,9 @@ pub enum RunError {
         /// The cycle and what the FMU returned.
         why: String,
     },
+    /// The live view could not start: where, and why.
+    #[error("{0}")]
+    Live(String),
     /// A benchmark could not measure: what failed.
     #[error("bench: {0}")]
     Bench(String),

@@ -75,6 +75,9 @@ pub struct PlantResult {
     pub record_error: Option<String>,
     /// Records dropped.
     pub records_dropped: u64,
+    /// Records sent to live viewers.
+    #[serde(default)]
+    pub live_sent: u64,
     /// Take-ups beyond what one cycle's record holds.
     pub take_ups_unrecorded: u64,
     /// Cycles with the plant's fail-safe engaged.
@@ -211,7 +214,15 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let cycles = schedule.cycles();
     let recorder = match schedule.record.mode {
         RecordMode::Off => Recorder::off(),
-        _ => Recorder::start(&args.out.join("run.mcap"), (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE }), &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options)?,
+        _ => {
+            // The live view's server starts before the loop, in its own threads, fed by the recorder's.
+            let live = match &schedule.live {
+                Some(o) => Some(skyloop_io::live::Live::start(o, &schedule.name).map_err(|e| RunError::Live(e.to_string()))?),
+                None => None,
+            };
+            let queue = (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE });
+            Recorder::start_with_live(&args.out.join("run.mcap"), queue, &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options, live)?
+        }
     };
     let decisions = super::decision_log(&args.out.join(crate::decisions::PLANT_FILE), cycles, &mut notes);
     let watch = SupervisorWatch::new(&ports.control, args.standalone);
@@ -629,6 +640,7 @@ impl<'a> PlantNode<'a> {
             records_kept: stats.kept,
             record_error: record_error.as_ref().map(|e| e.to_string()),
             records_dropped: stats.dropped,
+            live_sent: stats.live_sent,
             take_ups_unrecorded: f.take_ups_unrecorded,
             plant_failsafe_cycles: f.plant_failsafe_cycles,
             controller_failsafe_cycles: f.controller_failsafe_cycles,

@@ -17,6 +17,7 @@ pub mod can;
 pub mod controller;
 pub mod expect;
 pub mod limits;
+pub mod live;
 pub mod manoeuvre;
 pub mod realtime;
 pub mod record;
@@ -92,6 +93,8 @@ pub struct Schedule {
     pub run: RunOptions,
     /// What it records.
     pub record: Recording,
+    /// The live view (`[live]`), if one is asked for.
+    pub live: Option<skyloop_io::live::LiveOptions>,
     /// What must hold of the run.
     pub expectations: Vec<Expectation>,
 }
@@ -124,6 +127,8 @@ struct RawSchedule {
     run: RunOptions,
     #[serde(default)]
     record: record::RawRecord,
+    #[serde(default)]
+    live: live::RawLive,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     expect: Vec<expect::RawExpect>,
 }
@@ -370,6 +375,7 @@ impl RawSchedule {
             can: self.can.check(&c)?,
             run: self.run.clone(),
             record: self.record.check(&c)?,
+            live: self.live.check(&c.table("live"), self.record.check(&c)?.mode != RecordMode::Off)?,
             expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
     }

@@ -154,6 +154,20 @@ pub struct Recording {
     pub dropped: u64,
     /// Command take-ups beyond what one cycle's record holds, not on `/plant/take_up`.
     pub take_ups_unrecorded: u64,
+    /// Where the live view listened, and the records it sent to viewers.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveSummary>,
+}
+
+/// The live view of a run.
+#[derive(Debug, Serialize, Deserialize, Clone, PartialEq)]
+pub struct LiveSummary {
+    /// `host:port`.
+    pub listen: String,
+    /// Messages per topic per second to viewers.
+    pub rate_hz: f64,
+    /// Records sent (each topic's message of one cycle).
+    pub sent: u64,
 }
 
 /// Where a run's time went, from the supervisor's start to its summary.
@@ -274,7 +288,8 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             topics: schedule.record.topics(),
             every_cycles: schedule.record.options.every_cycles,
             bytes: recording_bytes,
-            records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded },
+            records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded,
+            live: schedule.live.as_ref().map(|l| LiveSummary { listen: l.listen.clone(), rate_hz: l.rate_hz, sent: p.live_sent }) },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
         interrupted,

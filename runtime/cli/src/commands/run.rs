@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// (the same as --set record.mode=M).
     #[arg(long, value_name = "full|preview|off")]
     pub record: Option<RecordMode>,
+    /// Serve the run's topics live to Foxglove over WebSocket on HOST:PORT
+    /// (the same as --set live.listen=HOST:PORT; `live.rate_hz` sets the rate, 50 by default).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub live: Option<String>,
     /// Set any schedule key, e.g. `--set road.seed=3` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<Override>,
@@ -51,6 +55,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut overrides = Vec::new();
     if let Some(c) = args.controller {
         overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.name().into()) });
+    }
+    if let Some(l) = &args.live {
+        overrides.push(Override { key: "live.listen".into(), value: toml::Value::String(l.clone()) });
     }
     if let Some(m) = args.record {
         overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.name().into()) });
