@@ -69,7 +69,7 @@ impl Live {
         // Started from a thread of normal policy on any CPU, so that the server's
         // runtime threads do not inherit a real-time node's priority and CPU.
         let server = std::thread::spawn(move || {
-            leave_real_time();
+            crate::record::leave_real_time();
             WebSocketServer::new().name(name).bind(host, port).context(&ctx).start_blocking()
         })
         .join()
@@ -110,20 +110,6 @@ impl Live {
                 }
             }
         }
-    }
-}
-
-/// The calling thread back to the normal policy, allowed on every CPU.
-fn leave_real_time() {
-    // SAFETY: both calls act on the calling thread (0) with fully initialised arguments.
-    unsafe {
-        let param = libc::sched_param { sched_priority: 0 };
-        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-        let mut all: libc::cpu_set_t = std::mem::zeroed();
-        for cpu in 0..libc::CPU_SETSIZE as usize {
-            libc::CPU_SET(cpu, &mut all);
-        }
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &all);
     }
 }
 

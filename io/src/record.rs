@@ -279,6 +279,8 @@ impl Recorder {
         let handle = std::thread::Builder::new()
             .name("skyloop-mcap".into())
             .spawn(move || {
+                // Not real time: the loop that started it keeps its CPU and priority to itself.
+                leave_real_time();
                 let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns), live).map_err(|e| write_error(&owned, e));
                 f.store(r.is_err(), Ordering::Release);
                 r
@@ -400,6 +402,22 @@ pub const PROTO_NAMES: [&str; 5] = ["skyloop.PlantState", "skyloop.SensorFrame",
 
 fn schema_of<T: JsonSchema>() -> Vec<u8> {
     serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
+}
+
+/// The calling thread back to the normal policy, allowed on every CPU: a
+/// thread a real-time loop starts would otherwise inherit its priority and
+/// CPU, and compete with it there.
+pub(crate) fn leave_real_time() {
+    // SAFETY: both calls act on the calling thread (0) with fully initialised arguments.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        let mut all: libc::cpu_set_t = std::mem::zeroed();
+        for cpu in 0..libc::CPU_SETSIZE as usize {
+            libc::CPU_SET(cpu, &mut all);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &all);
+    }
 }
 
 /// The protobuf messages, kept between records so their vectors keep their allocations.
