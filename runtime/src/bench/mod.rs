@@ -10,12 +10,15 @@
 //!   one-process loop's speed.
 //! - [`can`]: a round trip over skyloop's DBC frames with E2E against raw
 //!   CAN_RAW frames of the same sizes.
+//! - [`live`]: realtime runs with the live view and a viewer against runs
+//!   with none, in alternating pairs.
 //!
 //! Every round trip runs through one routine ([`trips`]) against an echo
 //! process (`skyloop bench-echo`, [`echo`]).
 
 pub mod can;
 pub mod ipc;
+pub mod live;
 pub mod lockstep;
 pub mod trips;
 pub mod wake;

@@ -15,6 +15,7 @@
 
 mod can;
 mod ipc;
+mod live;
 mod lockstep;
 mod wake;
 
@@ -36,6 +37,8 @@ pub enum Part {
     Lockstep,
     /// CAN round trip against raw CAN_RAW (needs a CAN interface).
     Can,
+    /// Realtime runs with the live view and a viewer against runs with none.
+    Live,
 }
 
 /// Arguments of `skyloop bench`.
@@ -59,6 +62,9 @@ pub struct BenchArgs {
     /// The CAN interface of the `can` part.
     #[arg(long, default_value = "vcan0")]
     pub can_iface: String,
+    /// Alternating pairs of the live comparison (realtime runs of 4 s).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub live_pairs: u64,
 }
 
 /// Which transport the echo process serves.
@@ -113,7 +119,7 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
 type Bench = fn(&BenchArgs) -> Result<()>;
 
 /// Every part, in the order they run, with its routine.
-const PARTS: [(Part, Bench); 4] = [(Part::Wake, wake::bench), (Part::Ipc, ipc::bench), (Part::Lockstep, lockstep::bench), (Part::Can, can::bench)];
+const PARTS: [(Part, Bench); 5] = [(Part::Wake, wake::bench), (Part::Ipc, ipc::bench), (Part::Lockstep, lockstep::bench), (Part::Can, can::bench), (Part::Live, live::bench)];
 
 /// Runs the command: the parts `--only` names, or all but `can`.
 pub fn run(args: &BenchArgs) -> Result<()> {

@@ -1,0 +1,37 @@
+//! The `live` part, printed: the loop with a live viewer against none.
+
+use anyhow::Result;
+use skyloop_runtime::bench::live::live_pairs;
+
+use super::{setup, BenchArgs};
+
+/// The median of `v` and its range, as `m (lo..hi)`.
+fn spread(mut v: Vec<f64>) -> String {
+    v.sort_by(f64::total_cmp);
+    format!("{:.2}x ({:.2}..{:.2})", v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+/// Alternating pairs of 4 s realtime runs, without and with a viewer.
+pub(super) fn bench(args: &BenchArgs) -> Result<()> {
+    let n = args.live_pairs;
+    println!("the live view's cost: {n} alternating pairs of 4 s realtime runs of {}, recording on, no viewer then a viewer subscribed to every topic", args.schedule.display());
+    let pairs = live_pairs(&setup(args), n, 4.0)?;
+    for (i, p) in pairs.iter().enumerate() {
+        println!(
+            "  pair {}: wake p50 {:>6.1} / {:>6.1} us, p99 {:>7.1} / {:>7.1} us, plant CPU {:>4.1} / {:>4.1} %  (none / viewed; {} messages to the viewer)",
+            i + 1,
+            p.none.wake_p50_us,
+            p.viewed.wake_p50_us,
+            p.none.wake_p99_us,
+            p.viewed.wake_p99_us,
+            p.none.plant_cpu_pct,
+            p.viewed.plant_cpu_pct,
+            p.received
+        );
+    }
+    let p50 = spread(pairs.iter().map(|p| p.viewed.wake_p50_us / p.none.wake_p50_us).collect());
+    let p99 = spread(pairs.iter().map(|p| p.viewed.wake_p99_us / p.none.wake_p99_us).collect());
+    let cpu = spread(pairs.iter().map(|p| p.viewed.plant_cpu_pct / p.none.plant_cpu_pct).collect());
+    println!("  viewed / none, median (range): wake p50 {p50}, wake p99 {p99}, plant CPU share {cpu}; goal within 1.10x at p50");
+    Ok(())
+}
