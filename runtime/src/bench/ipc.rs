@@ -106,12 +106,7 @@ pub fn trigger_runs(setup: &Setup) -> Result<[TriggerRun; 2]> {
         if !o.status.success() {
             return Err(fail!("the {name} run failed: {}", String::from_utf8_lossy(&o.stderr)));
         }
-        let read = |f: &str| -> Result<serde_json::Value> {
-            let path = out.join(f);
-            let text = std::fs::read_to_string(&path).map_err(|e| fail!("{}: {e}", path.display()))?;
-            serde_json::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))
-        };
-        let (s, p, c) = (read("summary.json")?, read("plant.json")?, read("controller.json")?);
+        let (s, p, c) = (super::run_json(&out, "summary.json")?, super::run_json(&out, "plant.json")?, super::run_json(&out, "controller.json")?);
         let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
         let wall = num(&p["loop_wall_s"]);
         runs.push(TriggerRun {

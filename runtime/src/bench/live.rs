@@ -71,12 +71,7 @@ fn run(setup: &Setup, duration_s: f64, live_port: Option<u16>, out: &std::path::
     if !o.status.success() {
         return Err(fail!("a live-bench run failed: {}", String::from_utf8_lossy(&o.stderr)));
     }
-    let read = |f: &str| -> Result<serde_json::Value> {
-        let path = out.join(f);
-        let text = std::fs::read_to_string(&path).map_err(|e| fail!("{}: {e}", path.display()))?;
-        serde_json::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))
-    };
-    let (s, p) = (read("summary.json")?, read("plant.json")?);
+    let (s, p) = (super::run_json(out, "summary.json")?, super::run_json(out, "plant.json")?);
     let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     Ok(LoopFigures {
         wake_p50_us: num(&s["timing"]["wake_latency_us"]["p50"]),

@@ -33,9 +33,7 @@ pub fn lockstep_run(schedule: &std::path::Path, out: &std::path::Path, variant: 
     if !o.status.success() {
         return Err(fail!("the lockstep run failed: {}", String::from_utf8_lossy(&o.stderr)));
     }
-    let path = out.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| fail!("{}: {e}", path.display()))?;
-    let s: serde_json::Value = serde_json::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))?;
+    let s = super::run_json(out, "summary.json")?;
     let f = |k: &str| s["phases"][k].as_f64().unwrap_or(f64::NAN);
     Ok(LockstepRun { loop_s: f("loop_s"), wall_s: f("wall_s"), startup_ms: f("startup_ms"), shutdown_ms: f("shutdown_ms"), bytes: s["recording"]["bytes"].as_f64().unwrap_or(0.0) })
 }

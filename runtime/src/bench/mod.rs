@@ -38,6 +38,13 @@ macro_rules! fail {
 }
 pub(crate) use fail;
 
+/// A run's result file `file` in its folder `dir`, as JSON; an error names the file.
+pub(crate) fn run_json(dir: &std::path::Path, file: &str) -> Result<serde_json::Value> {
+    let path = dir.join(file);
+    let text = std::fs::read_to_string(&path).map_err(|e| fail!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))
+}
+
 /// What the echo process and the runs of a bench are made from.
 #[derive(Debug, Clone)]
 pub struct Setup {

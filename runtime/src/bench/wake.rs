@@ -35,9 +35,7 @@ pub fn plant_wake(schedule: &std::path::Path, duration_s: f64, out: &std::path::
     if !o.status.success() {
         return Err(fail!("the realtime run failed: {}", String::from_utf8_lossy(&o.stderr)));
     }
-    let path = out.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| fail!("{}: {e}", path.display()))?;
-    let s: serde_json::Value = serde_json::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))?;
+    let s = super::run_json(out, "summary.json")?;
     let w = &s["timing"]["wake_latency_us"];
     let f = |k: &str| w[k].as_f64().unwrap_or(f64::NAN);
     Ok(Stats { count: w["count"].as_u64().unwrap_or(0), mean: f("mean"), p50: f("p50"), p90: f("p90"), p99: f("p99"), p999: f("p999"), max: f("max") })
