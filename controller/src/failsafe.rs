@@ -173,4 +173,9 @@ impl Failsafe {
     pub fn passive_current_a(&self) -> f64 {
         self.p.passive_current_a
     }
+
+    /// A new passive-mode current (A), held from the next fault on (and at once while one holds).
+    pub fn set_passive_current_a(&mut self, current_a: f64) {
+        self.p.passive_current_a = current_a;
+    }
 }

@@ -32,6 +32,7 @@ pub mod nn;
 pub mod nnpid;
 pub mod pid;
 pub mod skyhook;
+pub mod tune;
 
 use calibration::Calibration;
 use skyloop_core::channel::SensorFrame;
@@ -104,6 +105,12 @@ pub trait ControlLaw {
     /// does: the fail-safe then watches the link only (timeout, frozen alive
     /// counter, link errors), and invalid channels reach the law, flagged.
     fn judges_channels(&self) -> bool {
+        false
+    }
+    /// Sets [`tune::TABLE`]`[i]` to `value` (checked), from the next frame on;
+    /// false where the law has no such parameter. The fail-safe's current is
+    /// the [`Controller`]'s, never the law's.
+    fn tune(&mut self, _i: usize, _value: f64) -> bool {
         false
     }
 }
@@ -195,6 +202,12 @@ impl ControlLaw for BuiltinLaw {
         self.estimator.reset();
         self.nnpid.reset();
     }
+
+    fn tune(&mut self, i: usize, value: f64) -> bool {
+        tune::set(&mut self.p, i, value);
+        self.nnpid.retune(self.p.nnpid);
+        true
+    }
 }
 
 /// The same currents every cycle (`law = "constant"`): an open-loop
@@ -249,6 +262,17 @@ impl<L: ControlLaw> Controller<L> {
     /// The law.
     pub fn law(&self) -> &L {
         &self.law
+    }
+
+    /// Sets [`tune::TABLE`]`[i]` to `value` between two steps; false where
+    /// neither the fail-safe nor the law has it. The caller checks the value
+    /// with [`tune::check`].
+    pub fn tune(&mut self, i: usize, value: f64) -> bool {
+        if tune::TABLE.get(i).is_some_and(|t| t.name == "failsafe.passive_current_a") {
+            self.failsafe.set_passive_current_a(value);
+            return true;
+        }
+        self.law.tune(i, value)
     }
 }
 

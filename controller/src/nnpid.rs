@@ -175,6 +175,12 @@ impl NnPid {
         &self.net
     }
 
+    /// New parameters from the next step on, the weights and the PIDs' states kept.
+    /// Only what [`crate::tune`] changes (gain limits, learning rate) may differ.
+    pub fn retune(&mut self, p: NnPidParams) {
+        self.p = p;
+    }
+
     /// Back to rest, keeping the weights.
     pub fn reset(&mut self) {
         self.roll.reset();

@@ -22,5 +22,6 @@ pub mod proto;
 pub mod record;
 pub mod shm;
 pub mod topics;
+pub mod xcp;
 /// prost, for readers of the protobuf topics.
 pub use prost;

@@ -54,13 +54,33 @@ pub struct CommandMsg {
     pub failsafe: u8,
     /// The command message's 4-bit E2E counter, where it came over CAN (0 on shared memory).
     pub wire_counter: u8,
+    /// The calibration the controller answered with: the number of the last
+    /// change it applied (0: none; see [`CalibrationMsg`]).
+    pub calibration: u16,
     /// Padding.
-    pub reserved: [u8; 6],
+    pub reserved: [u8; 4],
 }
 
 impl CommandMsg {
     /// `task_cycle` of a command whose transport does not carry it (CAN).
     pub const NO_TASK_CYCLE: u64 = u64::MAX;
+}
+
+/// The most tunables a calibration carries.
+pub const MAX_TUNABLES: usize = 16;
+
+/// A calibration, XCP slave to controller: every tunable's value after change
+/// `seq`. The whole set travels each time, so a controller that sees only the
+/// newest sample still has every change.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct CalibrationMsg {
+    /// The number of the last change it holds, from 1.
+    pub seq: u32,
+    /// How many of `values` are set.
+    pub count: u32,
+    /// The tunables' values, in `skyloop_controller::tune::TABLE` order.
+    pub values: [f64; MAX_TUNABLES],
 }
 
 /// In lockstep over CAN, what the controller says on shared memory after it

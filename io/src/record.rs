@@ -38,7 +38,7 @@ use std::time::{Duration, Instant};
 use crossbeam::queue::ArrayQueue;
 use schemars::JsonSchema;
 
-pub use crate::topics::{AppliedCommand, CycleTiming, PlantState, SensorFrameMsg, TakeUp};
+pub use crate::topics::{AppliedCommand, CalibrationEvent, CycleTiming, PlantState, SensorFrameMsg, TakeUp};
 
 /// Take-ups one cycle records; the loop counts any beyond.
 pub const MAX_TAKE_UPS: usize = 3;
@@ -140,6 +140,17 @@ pub mod topic {
     pub const TIMING: &str = "/timing";
     /// A command taken up by the plant, with the controller's own figures.
     pub const PLANT_TAKE_UP: &str = "/plant/take_up";
+    /// A calibration change through XCP (JSON, recorded with a slave only).
+    pub const CALIBRATION: &str = "/calibration";
+}
+
+/// What the recorder's thread feeds besides the file: the live view and the XCP slave.
+#[derive(Default)]
+pub struct Taps {
+    /// The Foxglove live view.
+    pub live: Option<crate::live::Live>,
+    /// The XCP slave.
+    pub xcp: Option<crate::xcp::Xcp>,
 }
 
 /// The recorded topics, in the order of the topic table above.
@@ -228,6 +239,7 @@ pub struct Recorder {
     path: PathBuf,
     every_cycles: u64,
     off: bool,
+    xcp: Arc<std::sync::Mutex<Option<crate::xcp::XcpStats>>>,
 }
 
 impl Recorder {
@@ -243,6 +255,7 @@ impl Recorder {
             path: PathBuf::new(),
             every_cycles: 1,
             off: true,
+            xcp: Arc::default(),
         }
     }
 
@@ -254,6 +267,11 @@ impl Recorder {
 
     /// [`Recorder::start`], the writer's thread also feeding `live` viewers.
     pub fn start_with_live(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions, live: Option<crate::live::Live>) -> Result<Self, RecordError> {
+        Self::start_with_taps(path, capacity, run_name, drain_period_ns, options, Taps { live, xcp: None })
+    }
+
+    /// [`Recorder::start`], the writer's thread also feeding `taps`.
+    pub fn start_with_taps(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions, taps: Taps) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError::Create { path: path.to_path_buf(), source })?;
         let mut writer = mcap::WriteOptions::new()
             // zstd's fastest level, in this thread: no compression workers competing
@@ -269,19 +287,21 @@ impl Recorder {
             .library(format!("skyloop {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|e| write_error(path, e))?;
-        let channels = Channels::add(&mut writer, run_name, options).map_err(|e| write_error(path, e))?;
+        let channels = Channels::add(&mut writer, run_name, options, taps.xcp.is_some()).map_err(|e| write_error(path, e))?;
         let queue = Arc::new(ArrayQueue::new(capacity.max(1)));
         let stop = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
         let progress = Arc::new(Progress::default());
         let (q, s, f, pr) = (queue.clone(), stop.clone(), failed.clone(), progress.clone());
+        let xcp = Arc::new(std::sync::Mutex::new(None));
+        let xs = xcp.clone();
         let owned = path.to_path_buf();
         let handle = std::thread::Builder::new()
             .name("skyloop-mcap".into())
             .spawn(move || {
                 // Not real time: the loop that started it keeps its CPU and priority to itself.
                 leave_real_time();
-                let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns), live).map_err(|e| write_error(&owned, e));
+                let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns), taps, &xs).map_err(|e| write_error(&owned, e));
                 f.store(r.is_err(), Ordering::Release);
                 r
             })
@@ -296,6 +316,7 @@ impl Recorder {
             path: path.to_path_buf(),
             every_cycles: options.every_cycles.max(1) as u64,
             off: false,
+            xcp,
         })
     }
 
@@ -347,7 +368,13 @@ impl Recorder {
 
     /// Writes what is queued, closes the file and returns the counts, with the
     /// writer's error if it failed: the counts then say how far the file holds.
-    pub fn finish(mut self) -> (RecordStats, Option<RecordError>) {
+    pub fn finish(self) -> (RecordStats, Option<RecordError>) {
+        let (stats, error, _) = self.finish_all();
+        (stats, error)
+    }
+
+    /// [`Recorder::finish`], with what the XCP slave did, where there was one.
+    pub fn finish_all(mut self) -> (RecordStats, Option<RecordError>, Option<crate::xcp::XcpStats>) {
         self.stop.store(true, Ordering::Release);
         let error = match self.handle.take().map(|h| h.join()) {
             Some(Ok(r)) => r.err(),
@@ -360,7 +387,8 @@ impl Recorder {
             dropped: self.dropped(),
             live_sent: self.progress.live_sent.load(Ordering::Acquire),
         };
-        (stats, error)
+        let xcp = self.xcp.lock().ok().and_then(|mut x| x.take());
+        (stats, error, xcp)
     }
 }
 
@@ -368,10 +396,12 @@ impl Recorder {
 struct Channels {
     ids: [Option<u16>; TOPICS.len()],
     encoding: Encoding,
+    /// `/calibration`, with an XCP slave.
+    calibration: Option<u16>,
 }
 
 impl Channels {
-    fn add<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, run: &str, o: RecordOptions) -> Result<Self, mcap::McapError> {
+    fn add<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, run: &str, o: RecordOptions, calibration: bool) -> Result<Self, mcap::McapError> {
         let meta = std::collections::BTreeMap::from([("run".to_string(), run.to_string())]);
         // The protobuf schema of a channel is the whole descriptor set, named by the message it holds.
         let proto = PROTO_NAMES;
@@ -393,7 +423,15 @@ impl Channels {
             };
             ids[i] = Some(w.add_channel(schema, topic, o.encoding.name(), &meta)?);
         }
-        Ok(Channels { ids, encoding: o.encoding })
+        // Rare and small: JSON whatever the encoding, so that any reader shows it as it is.
+        let calibration = match calibration {
+            true => {
+                let schema = w.add_schema("skyloop.CalibrationEvent", "jsonschema", &schema_of::<CalibrationEvent>())?;
+                Some(w.add_channel(schema, topic::CALIBRATION, "json", &meta)?)
+            }
+            false => None,
+        };
+        Ok(Channels { ids, encoding: o.encoding, calibration })
     }
 }
 
@@ -511,8 +549,11 @@ fn drain(
     stop: Arc<AtomicBool>,
     progress: &Progress,
     period: Duration,
-    mut live: Option<crate::live::Live>,
+    taps: Taps,
+    xcp_stats: &std::sync::Mutex<Option<crate::xcp::XcpStats>>,
 ) -> Result<(), mcap::McapError> {
+    let Taps { mut live, mut xcp } = taps;
+    let mut calibration_seq = 0u32;
     let (mut written, mut kept) = (0u64, 0u64);
     let (mut live_buf, mut live_scratch) = (Vec::with_capacity(4096), ProtoScratch::default());
     let mut take_up_seq = 0u32;
@@ -526,6 +567,16 @@ fn drain(
             if let Some(l) = &mut live {
                 l.offer(&r, &mut live_buf, &mut live_scratch);
                 progress.live_sent.store(l.sent(), Ordering::Release);
+            }
+            if let (Some(x), Some(id)) = (&mut xcp, ch.calibration) {
+                for (change, answers, task_cycle) in x.offer(&r) {
+                    let parameter = x.param_name(change.param);
+                    let e = CalibrationEvent { cycle: answers, task_cycle, taken_up_cycle: r.state.cycle, time_s: r.state.time_s, seq: change.seq, parameter, old: change.old, new: change.new };
+                    let log_time = (r.state.time_s * 1e9).round() as u64;
+                    let body = serde_json::to_vec(&e).unwrap_or_default();
+                    w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: calibration_seq, log_time, publish_time: r.wall_ns }, &body)?;
+                    calibration_seq += 1;
+                }
             }
             written += 1;
             progress.written.store(written, Ordering::Release);
@@ -547,6 +598,11 @@ fn drain(
             last_flush = Instant::now();
         }
         std::thread::sleep(period);
+    }
+    if let Some(x) = xcp {
+        if let Ok(mut s) = xcp_stats.lock() {
+            *s = Some(x.finish());
+        }
     }
     w.finish()?;
     progress.kept.store(written, Ordering::Release);

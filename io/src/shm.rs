@@ -1,7 +1,7 @@
 //! iceoryx2 publish-subscribe services of one run, scoped by its run id.
 //!
-//! Services: `skyloop/<run id>/sensor`, `/command`, `/control` and
-//! `/heartbeat`. Subscribers keep the latest few samples with safe overflow (the
+//! Services: `skyloop/<run id>/sensor`, `/command`, `/control`,
+//! `/heartbeat` and `/calibration` (the XCP slave's changes to the controller). Subscribers keep the latest few samples with safe overflow (the
 //! oldest is dropped), so a slow reader always sees the newest frame. Stale
 //! resources left by crashed earlier runs are removed when a node starts.
 //!
@@ -16,7 +16,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::messages::{CommandMsg, ControlMsg, HeartbeatMsg, LockstepMsg, SensorMsg};
+use crate::messages::{CalibrationMsg, CommandMsg, ControlMsg, HeartbeatMsg, LockstepMsg, SensorMsg};
 
 /// An iceoryx2 failure, with the service it concerns.
 #[derive(Debug, Clone)]
@@ -186,6 +186,8 @@ pub mod topic {
     pub const HEARTBEAT: &str = "heartbeat";
     /// Controller to plant, in lockstep over CAN.
     pub const LOCKSTEP: &str = "lockstep";
+    /// XCP slave to controller: a new calibration.
+    pub const CALIBRATION: &str = "calibration";
 }
 
 /// The ports of the plant node.
@@ -222,6 +224,8 @@ pub struct ControllerPorts {
     pub command_ready: Notify,
     /// Its progress, in lockstep over CAN.
     pub lockstep: Pub<LockstepMsg>,
+    /// New calibrations from the XCP slave.
+    pub calibration: Sub<CalibrationMsg>,
 }
 
 /// The ports of the supervisor.
@@ -243,6 +247,7 @@ struct NodeServices {
     _sensor_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
     _command_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
     _lockstep: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, LockstepMsg, ()>,
+    _calibration: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, CalibrationMsg, ()>,
 }
 
 impl Link {
@@ -269,6 +274,7 @@ impl Link {
             sensor_ready: self.listener(topic::SENSOR_READY)?,
             command_ready: self.notifier(topic::COMMAND_READY)?,
             lockstep: self.publisher(topic::LOCKSTEP)?,
+            calibration: self.subscriber(topic::CALIBRATION)?,
         })
     }
 
@@ -280,6 +286,7 @@ impl Link {
             _sensor_ready: self.event(topic::SENSOR_READY)?.1,
             _command_ready: self.event(topic::COMMAND_READY)?.1,
             _lockstep: self.service::<LockstepMsg>(topic::LOCKSTEP)?.1,
+            _calibration: self.service::<CalibrationMsg>(topic::CALIBRATION)?.1,
         };
         Ok(SupervisorPorts { control: self.publisher(topic::CONTROL)?, heartbeat: self.subscriber(topic::HEARTBEAT)?, _services })
     }

@@ -184,6 +184,33 @@ pub struct TakeUp {
     #[serde(skip)]
     #[schemars(skip)]
     pub taken_up_ns: u64,
+    /// The last calibration change the command was computed with (0: none):
+    /// what `/calibration` is written from, not a field.
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub calibration: u16,
+}
+
+/// `/calibration`: a change of a controller parameter through XCP, written
+/// when the plant takes up the first command computed with it.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct CalibrationEvent {
+    /// The sensor cycle that command answers: the first frame the controller processed with the new value.
+    pub cycle: u64,
+    /// The controller task cycle that sent it (null where the transport does not say).
+    pub task_cycle: Option<u64>,
+    /// The plant cycle in which it was taken up.
+    pub taken_up_cycle: u64,
+    /// Simulated time of that plant cycle (s).
+    pub time_s: f64,
+    /// The slave's number of the change, from 1.
+    pub seq: u32,
+    /// The parameter, by its schedule name.
+    pub parameter: String,
+    /// Its value before.
+    pub old: f64,
+    /// Its value after.
+    pub new: f64,
 }
 
 /// Nanoseconds to microseconds.

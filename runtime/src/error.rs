@@ -135,6 +135,9 @@ pub enum RunError {
     /// The live view could not start: where, and why.
     #[error("{0}")]
     Live(String),
+    /// The XCP slave could not start: where, and why.
+    #[error("{0}")]
+    Xcp(String),
     /// A benchmark could not measure: what failed.
     #[error("bench: {0}")]
     Bench(String),

@@ -19,8 +19,10 @@
 //!   bench` measures.
 #![warn(missing_docs)]
 
+pub mod a2l;
 pub mod alloc_count;
 pub mod bench;
+pub mod calibrate;
 pub mod closed_loop;
 pub mod decisions;
 pub mod error;

@@ -91,7 +91,17 @@ pub fn replay(dir: &Path) -> Result<Replay> {
             }
         }
     }
+    // What a calibration tool changed while the run went, applied at the same activations.
+    let controller_json = read_value(&dir.join("controller.json"));
+    if controller_json.as_ref().and_then(|v| v["calibrations_unkept"].as_u64()).unwrap_or(0) > 0 {
+        return Err(failed(format!("{}: more calibrations than were kept; the run cannot be replayed", dir.join("controller.json").display())));
+    }
+    let calibrations: Vec<crate::calibrate::Applied> = match controller_json.as_ref().and_then(|v| v.get("calibrations")) {
+        Some(c) => serde_json::from_value(c.clone()).map_err(|e| failed(format!("{}: field 'calibrations': {e}", dir.join("controller.json").display())))?,
+        None => Vec::new(),
+    };
     let mut r = Replayer::new(&schedule, controller_log)?;
+    r.calibrations = calibrations;
     for (k, d) in plant_log.iter().enumerate() {
         r.cycle(k as u64, d);
     }
@@ -218,6 +228,8 @@ struct Replayer<'a> {
     controller_failsafe_cycles: u64,
     cycles: u64,
     first_difference: Option<String>,
+    /// Calibrations the run applied, by task cycle.
+    calibrations: Vec<crate::calibrate::Applied>,
 }
 
 /// Commands kept for matching against the plant's take-ups: the plant takes up
@@ -261,6 +273,7 @@ impl<'a> Replayer<'a> {
             controller_failsafe_cycles: 0,
             cycles: 0,
             first_difference: None,
+            calibrations: Vec::new(),
         })
     }
 
@@ -344,7 +357,9 @@ impl<'a> Replayer<'a> {
             if crate::node::controller::input_hash(&input) != d.input_hash {
                 self.differs(|| format!("controller task cycle {}: its input from frame {cycle} (the frame it received was not the one the plant sent: lost or mixed on the link?)", d.task_cycle));
             }
-            let cmd = self.controller.as_mut().expect("a controller").process(&input);
+            let controller = self.controller.as_mut().expect("a controller");
+            crate::calibrate::apply_at(controller, &self.calibrations, d.task_cycle);
+            let cmd = controller.process(&input);
             if hash_f64(&cmd.current_cmd_a) != d.command_hash {
                 self.differs(|| format!("controller task cycle {}: the currents it commanded for frame {cycle}", d.task_cycle));
             }
@@ -365,7 +380,7 @@ impl<'a> Replayer<'a> {
                 gains: cmd.gains,
                 failsafe,
                 wire_counter: d.wire_counter,
-                reserved: [0; 6],
+                calibration: 0, reserved: [0; 4],
             });
             if self.sent.len() == SENT_KEPT {
                 self.sent.pop_front();

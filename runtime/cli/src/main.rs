@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 use clap::Args;
-use commands::{bench, compare, damper_bench, export_fmu, mcap_recover, replay, road, run, simulate, test, train};
+use commands::{a2l, bench, compare, damper_bench, export_fmu, mcap_recover, replay, road, run, simulate, test, train};
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
 
@@ -53,6 +53,8 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// Write a schedule's car (vehicle, dampers, road, manoeuvre) as an FMI 3.0 co-simulation FMU.
     ExportFmu(export_fmu::ExportFmuArgs),
+    /// Write the A2L of a schedule's XCP slave: measurements, tunables, IF_DATA XCP.
+    A2l(a2l::A2lArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
     PlantNode(NodeCli),
     /// The controller process of a run (started by `run`, or alone on a bench with --standalone).
@@ -132,6 +134,7 @@ fn main() -> ExitCode {
         Command::Compare(a) => compare::run(a),
         Command::Train(a) => train::run(a),
         Command::ExportFmu(a) => export_fmu::run(a),
+        Command::A2l(a) => a2l::run(a),
         Command::PlantNode(a) => node::plant::run(&a.node_args()).map_err(Into::into),
         Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),

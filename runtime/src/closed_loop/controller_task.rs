@@ -87,6 +87,16 @@ impl ControllerTask {
         }
     }
 
+    /// Sets tunable `i` (`skyloop_controller::tune::TABLE`) to a checked value
+    /// before the next frame; false where this law has no such parameter.
+    pub fn tune(&mut self, i: usize, value: f64) -> bool {
+        match &mut self.controller {
+            Laws::Builtin(c) => c.tune(i, value),
+            Laws::Constant(c) => c.tune(i, value),
+            Laws::Fmu(c) => c.tune(i, value),
+        }
+    }
+
     /// The built-in controller itself (training carries it between runs).
     pub fn controller_mut(&mut self) -> Option<&mut Controller> {
         match &mut self.controller {

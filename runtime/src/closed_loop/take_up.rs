@@ -183,7 +183,7 @@ mod tests {
             gains: [0.0; 6],
             failsafe: 0,
             wire_counter: 0,
-            reserved: [0; 6],
+            calibration: 0, reserved: [0; 4],
         }
     }
 

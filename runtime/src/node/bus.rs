@@ -198,7 +198,7 @@ impl PlantCan {
                 gains: [0.0; 6],
                 failsafe: c.failsafe,
                 wire_counter: c.counter,
-            reserved: [0; 6],
+            calibration: 0, reserved: [0; 4],
             }));
         }
     }

@@ -61,6 +61,16 @@ pub struct ControllerResult {
     /// The error the law's FMU returned, with the frame's cycle: the node stopped there.
     #[serde(default)]
     pub model_error: Option<String>,
+    /// Every calibration it applied through XCP, at its activation: what replay applies again.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub calibrations: Vec<crate::calibrate::Applied>,
+    /// Calibrations applied beyond those kept.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub calibrations_unkept: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// One activation: when it woke and how late (ns).
@@ -213,6 +223,8 @@ struct ControllerNode<'a> {
     decisions: DecisionLog<ControllerDecision>,
     /// The law's FMU failed answering this frame's cycle: the loop ends.
     model_error: Option<String>,
+    /// New calibrations from the XCP slave, applied before a frame is processed.
+    tuner: crate::calibrate::Tuner<'a>,
 }
 
 /// Runs the controller node.
@@ -263,6 +275,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         sleep_on_events: super::sleeps_on_events(&schedule),
         decisions,
         model_error: None,
+        tuner: crate::calibrate::Tuner::new(&schedule, schedule.xcp.is_some().then_some(&ports.calibration)),
     };
     let ratio = schedule.realtime.ratio();
     let mut clock = ControllerClock { planned_ns: start_ns + t.phase_ns, task: t, ratio };
@@ -295,6 +308,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         can: bus.as_ref().map(|b| b.counters),
         decisions,
         model_error: node.model_error.clone(),
+        calibrations: node.tuner.applied(),
+        calibrations_unkept: node.tuner.overflow,
     };
     let flushed = node.decisions.finish();
     write_result(&args.out.join("controller.json"), &result)?;
@@ -358,6 +373,8 @@ impl ControllerNode<'_> {
     #[inline]
     fn answer<L: ControllerLink>(&mut self, m: &SensorMsg, link_ok: bool, fresh: bool, wake: &Wake, link: &mut L) {
         let input = ControllerInput { frame: frame_of(m), alive_counter: m.alive_counter, fresh, link_ok: link_ok || !fresh };
+        // A calibration takes effect here, at the period's boundary, before the frame.
+        self.tuner.poll(&mut self.task, self.task_cycle, m.cycle);
         let cmd = self.task.process(&input);
         if let Some(e) = self.task.fault() {
             // No command answers this frame: the plant's fail-safe, or lockstep's stop, follows.
@@ -382,7 +399,8 @@ impl ControllerNode<'_> {
             spin_until(now_ns() + extra);
         }
         let exec_ns = now_ns() - wake.woke_ns;
-        let msg = super::command_msg(&cmd, m, self.task_cycle, now_ns(), wake.latency_ns, exec_ns);
+        let mut msg = super::command_msg(&cmd, m, self.task_cycle, now_ns(), wake.latency_ns, exec_ns);
+        msg.calibration = self.tuner.seq();
         if link.send_command(&msg) {
             if self.sleep_on_events {
                 link.notify_command();

@@ -218,6 +218,6 @@ pub(crate) fn command_msg(cmd: &skyloop_controller::Command, m: &skyloop_io::mes
         gains: cmd.gains,
         failsafe: skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
         wire_counter: 0,
-        reserved: [0; 6],
+        calibration: 0, reserved: [0; 4],
     }
 }

@@ -180,19 +180,30 @@ pub struct Lockstep {
     /// In one process (`skyloop simulate`): the answer is there before the
     /// watch begins, and injected delays are not spun.
     in_process: bool,
+    /// `run.lockstep_speed_max`: no faster than this many cycles a second of the
+    /// wall clock (none: as fast as it goes), and the first cycle's start.
+    pace: Option<(u64, Option<u64>)>,
+    cycle: u64,
 }
 
 impl Lockstep {
     /// Pacing for a plant that shares its CPU with the controller (see
     /// [`super::pin_lockstep`]) or not.
     pub fn new(shared_cpu: bool, silence_ns: u64) -> Self {
-        Lockstep { polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns, in_process: false }
+        Lockstep { polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns, in_process: false, pace: None, cycle: 0 }
+    }
+
+    /// The same, starting no cycle before `period_ns` of the wall clock per
+    /// cycle has passed: a lockstep run a person can follow, or tune live.
+    /// The clock only delays a cycle; it decides nothing of what the cycle computes.
+    pub fn paced(self, period_ns: Option<u64>) -> Self {
+        Lockstep { pace: period_ns.map(|p| (p, None)), ..self }
     }
 
     /// Lockstep in one process, the controller called by the link
     /// ([`super::link::InProcess`]): no wall clock decides anything.
     pub fn in_process() -> Self {
-        Lockstep { polls: Default::default(), spin_polls: LOCKSTEP_SPIN_POLLS, silence_ns: u64::MAX, in_process: true }
+        Lockstep { polls: Default::default(), spin_polls: LOCKSTEP_SPIN_POLLS, silence_ns: u64::MAX, in_process: true, pace: None, cycle: 0 }
     }
 }
 
@@ -227,6 +238,11 @@ pub fn lockstep_pause(polls: &std::cell::Cell<u32>, spin_polls: u32) {
 impl PlantPacing for Lockstep {
     #[inline]
     fn start(&mut self) -> (u64, i64) {
+        if let Some((period_ns, first)) = &mut self.pace {
+            let first = *first.get_or_insert_with(now_ns);
+            sleep_until(first + self.cycle * *period_ns);
+        }
+        self.cycle += 1;
         (now_ns(), 0)
     }
 

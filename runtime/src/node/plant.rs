@@ -115,6 +115,9 @@ pub struct PlantResult {
     /// Decisions written to `plant.decisions` (one a cycle), and those that did not fit.
     #[serde(default)]
     pub decisions: (u64, u64),
+    /// What the XCP slave did, where there was one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub xcp: Option<crate::calibrate::XcpSummary>,
 }
 
 /// Records the queue to the recorder holds in real time: 32 s at 1 kHz, for a
@@ -220,8 +223,11 @@ pub fn run(args: &NodeArgs) -> Result<()> {
                 Some(o) => Some(skyloop_io::live::Live::start(o, &schedule.name).map_err(|e| RunError::Live(e.to_string()))?),
                 None => None,
             };
+            // So does the XCP slave's.
+            let xcp = crate::calibrate::start_slave(&schedule, &args.run_id)?;
             let queue = (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE });
-            Recorder::start_with_live(&args.out.join("run.mcap"), queue, &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options, live)?
+            let taps = skyloop_io::record::Taps { live, xcp };
+            Recorder::start_with_taps(&args.out.join("run.mcap"), queue, &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options, taps)?
         }
     };
     let decisions = super::decision_log(&args.out.join(crate::decisions::PLANT_FILE), cycles, &mut notes);
@@ -241,13 +247,14 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     sleep_until(start_ns);
     let loop_started_ns = now_ns();
     let rt = &schedule.realtime;
+    let pace = run.lockstep_period_ns(rt.plant.period_ns);
     let end = match (run.mode, bus.as_mut()) {
         (Mode::Realtime, None) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), &mut ShmPlant(&ports), cycles),
         (Mode::Realtime, Some(b)) => node.run_loop(&mut Clock::new(start_ns, rt.plant.period_ns, rt.overrun), b, cycles),
-        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut ShmPlant(&ports), cycles),
+        (Mode::Lockstep, None) => node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()).paced(pace), &mut ShmPlant(&ports), cycles),
         (Mode::Lockstep, Some(b)) => {
             let mut link = LockstepCan { bus: b, progress: &ports.lockstep, seen: Default::default() };
-            node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()), &mut link, cycles)
+            node.run_loop(&mut Lockstep::new(shared_cpu, run.lockstep_silence_ns()).paced(pace), &mut link, cycles)
         }
     };
     let allocations = alloc_count::unwatch();
@@ -550,6 +557,7 @@ impl<'a> PlantNode<'a> {
             controller_wake_latency_us: from_controller.then(|| us(c.wake_latency_ns)),
             current_cmd_a: c.current_cmd_a,
             controller_failsafe: c.failsafe,
+            calibration: c.calibration,
             ..TakeUpRecord::default()
         });
         f.take_ups_unrecorded += !noted as u64;
@@ -593,7 +601,7 @@ impl<'a> PlantNode<'a> {
     fn finish(self, end: LoopEnd, facts: LoopFacts) -> Ended {
         let LoopEnd { cycles, stopped, overruns } = end;
         let LoopFacts { sched_policy, mut notes, allocations, loop_started_ns, loop_ended_ns, cpu_s, can } = facts;
-        let (stats, record_error) = self.recorder.finish();
+        let (stats, record_error, xcp) = self.recorder.finish_all();
         let decisions = (self.decisions.count(), self.decisions.overflow());
         if let Err(e) = self.decisions.finish() {
             notes.push(format!("decisions: {e}"));
@@ -659,6 +667,7 @@ impl<'a> PlantNode<'a> {
                 _ => None,
             },
             decisions,
+            xcp: xcp.as_ref().map(crate::calibrate::XcpSummary::of),
         };
         Ended { result, record_error, trace: outcome.trace, non_finite: non_finite_at }
     }

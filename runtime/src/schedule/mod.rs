@@ -18,6 +18,7 @@ pub mod controller;
 pub mod expect;
 pub mod limits;
 pub mod live;
+pub mod xcp;
 pub mod manoeuvre;
 pub mod realtime;
 pub mod record;
@@ -95,6 +96,8 @@ pub struct Schedule {
     pub record: Recording,
     /// The live view (`[live]`), if one is asked for.
     pub live: Option<skyloop_io::live::LiveOptions>,
+    /// The XCP slave (`[xcp]`), if one is asked for.
+    pub xcp: Option<skyloop_io::xcp::XcpOptions>,
     /// What must hold of the run.
     pub expectations: Vec<Expectation>,
 }
@@ -129,6 +132,8 @@ struct RawSchedule {
     record: record::RawRecord,
     #[serde(default)]
     live: live::RawLive,
+    #[serde(default)]
+    xcp: xcp::RawXcp,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     expect: Vec<expect::RawExpect>,
 }
@@ -346,6 +351,9 @@ impl RawSchedule {
         let manoeuvre = self.manoeuvre.check(&c.table("manoeuvre"))?;
         let sensors = self.sensors(&c.table("sensors"))?;
         let ctl = self.controller.check(&c.table("controller"), self.seed)?;
+        if let Some(x) = self.run.lockstep_speed_max {
+            c.table("run").within("lockstep_speed_max", x, 0.01, 1000.0)?;
+        }
         if let Some(s) = self.run.lockstep_silence_s {
             c.table("run").within("lockstep_silence_s", s, 0.1, 86_400.0)?;
         }
@@ -376,6 +384,10 @@ impl RawSchedule {
             run: self.run.clone(),
             record: self.record.check(&c)?,
             live: self.live.check(&c.table("live"), self.record.check(&c)?.mode != RecordMode::Off)?,
+            xcp: {
+                let r = self.record.check(&c)?;
+                self.xcp.check(&c.table("xcp"), r.mode != RecordMode::Off, r.options.every_cycles)?
+            },
             expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
     }

@@ -100,12 +100,22 @@ pub struct RunOptions {
     /// stopped peer is otherwise waited for: lockstep never goes on without it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lockstep_silence_s: Option<f64>,
+    /// In lockstep, at most this many simulated seconds per second of the wall
+    /// clock (1: real time; default: as fast as it goes): a run a person follows
+    /// in a live view or tunes over XCP. It delays cycles only; the result is the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lockstep_speed_max: Option<f64>,
 }
 
 /// The default of `run.lockstep_silence_s`.
 pub const LOCKSTEP_SILENCE_S: f64 = 60.0;
 
 impl RunOptions {
+    /// The lockstep plant's least wall time per cycle of `step_ns`, from `lockstep_speed_max`.
+    pub fn lockstep_period_ns(&self, step_ns: u64) -> Option<u64> {
+        self.lockstep_speed_max.map(|x| (step_ns as f64 / x).round() as u64)
+    }
+
     /// `lockstep_silence_s` in ns.
     pub fn lockstep_silence_ns(&self) -> u64 {
         (self.lockstep_silence_s.unwrap_or(LOCKSTEP_SILENCE_S) * 1e9) as u64
@@ -114,6 +124,6 @@ impl RunOptions {
 
 impl Default for RunOptions {
     fn default() -> Self {
-        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None, lockstep_cpu: None, lockstep_silence_s: None }
+        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None, lockstep_cpu: None, lockstep_silence_s: None, lockstep_speed_max: None }
     }
 }

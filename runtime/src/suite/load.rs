@@ -188,6 +188,7 @@ impl Suite {
                 duration_s: rc.duration_s,
                 lockstep_cpu: None,
                 lockstep_silence_s: None,
+                lockstep_speed_max: None,
             };
             if mode == CaseMode::Simulate && run.transport == Transport::Can {
                 return Err(cc.error("transport", "a simulate case has no link: use mode = \"lockstep\" for CAN"));

@@ -59,6 +59,13 @@ pub struct RunSummary {
     pub transport: Transport,
     /// With CAN: what each end received and refused.
     pub can: Option<CanSummary>,
+    /// What the XCP slave did, where there was one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub xcp: Option<crate::calibrate::XcpSummary>,
+    /// Every calibration the controller applied through XCP: its task cycle,
+    /// the first frame processed with it, the parameter, old and new value.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub calibrations: Vec<crate::calibrate::Applied>,
 }
 
 /// The `floor` block: the machine's wake-up latency at the plant's period,
@@ -294,7 +301,17 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         degraded_reasons: reasons,
         interrupted,
         non_finite: p.non_finite.clone(),
-        events: p.events.clone(),
+        events: {
+            let mut e = p.events.clone();
+            for a in c.iter().flat_map(|c| &c.calibrations) {
+                let what = format!("calibration {}: {} from {} to {} (controller task cycle {})", a.seq, a.parameter, a.old, a.new, a.task_cycle);
+                e.push(crate::node::Event { cycle: a.frame_cycle, time_s: a.frame_cycle as f64 * PLANT_STEP_S, what });
+            }
+            e.sort_by_key(|e| e.cycle);
+            e
+        },
+        xcp: p.xcp.clone(),
+        calibrations: c.as_ref().map(|c| c.calibrations.clone()).unwrap_or_default(),
         processes,
         transport: run.transport,
         can: (run.transport == Transport::Can).then(|| CanSummary {

@@ -1,5 +1,6 @@
 //! One module per `skyloop` subcommand.
 
+pub mod a2l;
 pub mod bench;
 pub mod compare;
 pub mod damper_bench;

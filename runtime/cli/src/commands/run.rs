@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// (the same as --set live.listen=HOST:PORT; `live.rate_hz` sets the rate, 50 by default).
     #[arg(long, value_name = "HOST:PORT")]
     pub live: Option<String>,
+    /// Serve an XCP slave on UDP HOST:PORT for measurement and calibration
+    /// (the same as --set xcp.listen=HOST:PORT; `skyloop a2l` writes its A2L).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub xcp: Option<String>,
     /// Set any schedule key, e.g. `--set road.seed=3` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<Override>,
@@ -58,6 +62,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     if let Some(l) = &args.live {
         overrides.push(Override { key: "live.listen".into(), value: toml::Value::String(l.clone()) });
+    }
+    if let Some(x) = &args.xcp {
+        overrides.push(Override { key: "xcp.listen".into(), value: toml::Value::String(x.clone()) });
     }
     if let Some(m) = args.record {
         overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.name().into()) });

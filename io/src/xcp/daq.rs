@@ -1,0 +1,262 @@
+//! Dynamic DAQ lists: what the master allocates and fills (FREE_DAQ,
+//! ALLOC_DAQ, ALLOC_ODT, ALLOC_ODT_ENTRY, SET_DAQ_PTR, WRITE_DAQ), how each
+//! list runs (SET_DAQ_LIST_MODE, START_STOP_DAQ_LIST, START_STOP_SYNCH), and
+//! the data packets (DTOs) an event makes of them.
+//!
+//! ODTs are numbered absolutely across the lists (identification field
+//! "absolute ODT number"): a DTO's first byte is its list's first PID plus
+//! the ODT's index. The first ODT of a list in timestamp mode carries a 4-byte
+//! timestamp after the PID.
+
+use super::packet::XcpError;
+use super::slave::Memory;
+
+/// DTO packet identifiers go up to 0xFB; above are the CTO identifiers.
+pub const MAX_ODTS: usize = 0xFC;
+/// Entries an ODT may hold.
+pub const MAX_ENTRIES: usize = 0xFF;
+/// The largest element one entry may name (bytes).
+pub const MAX_ENTRY_BYTES: u8 = 0xFF;
+/// DAQ lists a master may allocate.
+pub const MAX_LISTS: u16 = 64;
+
+/// SET_DAQ_LIST_MODE's mode bits.
+const MODE_ALTERNATING: u8 = 0x01;
+const MODE_STIM: u8 = 0x02;
+const MODE_TIMESTAMP: u8 = 0x10;
+const MODE_PID_OFF: u8 = 0x20;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Entry {
+    ext: u8,
+    address: u32,
+    size: u8,
+}
+
+#[derive(Debug, Clone, Default)]
+struct List {
+    odts: Vec<Vec<Entry>>,
+    mode: u8,
+    event: u16,
+    prescaler: u8,
+    ticks: u8,
+    selected: bool,
+    running: bool,
+    first_pid: u8,
+}
+
+/// Where allocation stands: the standard orders FREE_DAQ, ALLOC_DAQ,
+/// ALLOC_ODT, ALLOC_ODT_ENTRY, and refuses a step back without FREE_DAQ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Stage {
+    Freed,
+    Lists,
+    Odts,
+    Entries,
+}
+
+/// The DAQ lists of one session.
+#[derive(Debug, Clone)]
+pub struct Daq {
+    lists: Vec<List>,
+    stage: Stage,
+    /// SET_DAQ_PTR's list, ODT and entry: where WRITE_DAQ writes next.
+    ptr: Option<(usize, usize, usize)>,
+    max_dto: usize,
+    /// DTOs made and handed on.
+    pub sent: u64,
+}
+
+fn err<T>(e: XcpError) -> Result<T, XcpError> {
+    Err(e)
+}
+
+impl Daq {
+    /// No lists, DTOs of at most `max_dto` bytes.
+    pub fn new(max_dto: usize) -> Self {
+        Daq { lists: Vec::new(), stage: Stage::Freed, ptr: None, max_dto, sent: 0 }
+    }
+
+    /// Whether any list runs.
+    pub fn running(&self) -> bool {
+        self.lists.iter().any(|l| l.running)
+    }
+
+    fn refuse_while_running(&self) -> Result<(), XcpError> {
+        if self.running() {
+            err(XcpError::DaqActive)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// FREE_DAQ: every list gone, DAQ stopped.
+    pub fn free(&mut self) {
+        self.lists.clear();
+        self.stage = Stage::Freed;
+        self.ptr = None;
+    }
+
+    /// ALLOC_DAQ.
+    pub fn alloc_lists(&mut self, count: u16) -> Result<(), XcpError> {
+        self.refuse_while_running()?;
+        if self.stage != Stage::Freed {
+            return err(XcpError::Sequence);
+        }
+        if count > MAX_LISTS {
+            return err(XcpError::MemoryOverflow);
+        }
+        self.lists = vec![List { prescaler: 1, ..List::default() }; count as usize];
+        self.stage = Stage::Lists;
+        Ok(())
+    }
+
+    /// ALLOC_ODT.
+    pub fn alloc_odts(&mut self, list: u16, count: u8) -> Result<(), XcpError> {
+        if !(Stage::Lists..=Stage::Odts).contains(&self.stage) {
+            return err(XcpError::Sequence);
+        }
+        let total: usize = self.lists.iter().map(|l| l.odts.len()).sum();
+        let l = self.lists.get_mut(list as usize).ok_or(XcpError::OutOfRange)?;
+        if total - l.odts.len() + count as usize > MAX_ODTS {
+            return err(XcpError::MemoryOverflow);
+        }
+        l.odts = vec![Vec::new(); count as usize];
+        self.stage = Stage::Odts;
+        self.number_pids();
+        Ok(())
+    }
+
+    /// ALLOC_ODT_ENTRY.
+    pub fn alloc_entries(&mut self, list: u16, odt: u8, count: u8) -> Result<(), XcpError> {
+        if !(Stage::Odts..=Stage::Entries).contains(&self.stage) {
+            return err(XcpError::Sequence);
+        }
+        let o = self.lists.get_mut(list as usize).and_then(|l| l.odts.get_mut(odt as usize)).ok_or(XcpError::OutOfRange)?;
+        *o = vec![Entry::default(); count as usize];
+        self.stage = Stage::Entries;
+        Ok(())
+    }
+
+    fn number_pids(&mut self) {
+        let mut pid = 0usize;
+        for l in &mut self.lists {
+            l.first_pid = pid as u8;
+            pid += l.odts.len();
+        }
+    }
+
+    /// SET_DAQ_PTR.
+    pub fn set_ptr(&mut self, list: u16, odt: u8, entry: u8) -> Result<(), XcpError> {
+        self.refuse_while_running()?;
+        let ok = self.lists.get(list as usize).and_then(|l| l.odts.get(odt as usize)).is_some_and(|o| (entry as usize) < o.len());
+        if !ok {
+            return err(XcpError::OutOfRange);
+        }
+        self.ptr = Some((list as usize, odt as usize, entry as usize));
+        Ok(())
+    }
+
+    /// WRITE_DAQ: the entry at the pointer names `size` bytes at `ext:address`; the pointer moves on.
+    pub fn write(&mut self, bit_offset: u8, size: u8, ext: u8, address: u32, mem: &dyn Memory) -> Result<(), XcpError> {
+        self.refuse_while_running()?;
+        let (l, o, e) = self.ptr.ok_or(XcpError::Sequence)?;
+        if bit_offset != 0xFF || size == 0 {
+            // Bit-wise entries are not supported; a zero size is no element.
+            return err(XcpError::OutOfRange);
+        }
+        if !mem.readable(ext, address, size as usize) {
+            return err(XcpError::AccessDenied);
+        }
+        let odt = &mut self.lists[l].odts[o];
+        if e >= odt.len() {
+            return err(XcpError::OutOfRange);
+        }
+        odt[e] = Entry { ext, address, size };
+        let payload: usize = odt.iter().map(|x| x.size as usize).sum();
+        // The worst case: the first ODT with its timestamp.
+        if 1 + 4 + payload > self.max_dto {
+            odt[e] = Entry::default();
+            return err(XcpError::DaqConfig);
+        }
+        self.ptr = Some((l, o, e + 1));
+        Ok(())
+    }
+
+    /// SET_DAQ_LIST_MODE.
+    pub fn set_mode(&mut self, mode: u8, list: u16, event: u16, prescaler: u8, events: u16) -> Result<(), XcpError> {
+        self.refuse_while_running()?;
+        if mode & (MODE_ALTERNATING | MODE_STIM | MODE_PID_OFF) != 0 {
+            return err(XcpError::ModeNotValid);
+        }
+        if event >= events || prescaler == 0 {
+            return err(XcpError::OutOfRange);
+        }
+        let l = self.lists.get_mut(list as usize).ok_or(XcpError::OutOfRange)?;
+        l.mode = mode;
+        l.event = event;
+        l.prescaler = prescaler;
+        Ok(())
+    }
+
+    /// START_STOP_DAQ_LIST: 0 stop, 1 start, 2 select; the list's first PID.
+    pub fn start_stop_list(&mut self, mode: u8, list: u16) -> Result<u8, XcpError> {
+        let l = self.lists.get_mut(list as usize).ok_or(XcpError::OutOfRange)?;
+        if l.odts.is_empty() || l.odts.iter().any(|o| o.iter().any(|e| e.size == 0)) {
+            return err(XcpError::DaqConfig);
+        }
+        match mode {
+            0 => l.running = false,
+            1 => {
+                l.running = true;
+                l.ticks = 0;
+            }
+            2 => l.selected = true,
+            _ => return err(XcpError::ModeNotValid),
+        }
+        Ok(l.first_pid)
+    }
+
+    /// START_STOP_SYNCH: 0 stop all, 1 start the selected, 2 stop the selected.
+    pub fn start_stop_synch(&mut self, mode: u8) -> Result<(), XcpError> {
+        match mode {
+            0 => self.lists.iter_mut().for_each(|l| l.running = false),
+            1 | 2 => {
+                for l in self.lists.iter_mut().filter(|l| l.selected) {
+                    l.running = mode == 1;
+                    l.ticks = 0;
+                    l.selected = false;
+                }
+            }
+            _ => return err(XcpError::ModeNotValid),
+        }
+        Ok(())
+    }
+
+    /// Event `event` happened at `timestamp` (the slave's clock ticks): every
+    /// running list on it, at its prescaler, gives its DTOs to `send`.
+    pub fn sample(&mut self, event: u16, timestamp: u32, mem: &dyn Memory, dto: &mut Vec<u8>, send: &mut dyn FnMut(&[u8])) {
+        for l in self.lists.iter_mut().filter(|l| l.running && l.event == event) {
+            l.ticks += 1;
+            if l.ticks < l.prescaler {
+                continue;
+            }
+            l.ticks = 0;
+            for (j, odt) in l.odts.iter().enumerate() {
+                dto.clear();
+                dto.push(l.first_pid + j as u8);
+                if j == 0 && l.mode & MODE_TIMESTAMP != 0 {
+                    dto.extend_from_slice(&timestamp.to_le_bytes());
+                }
+                for e in odt {
+                    let at = dto.len();
+                    dto.resize(at + e.size as usize, 0);
+                    // Checked readable when written; a map never shrinks.
+                    let _ = mem.read(e.ext, e.address, &mut dto[at..]);
+                }
+                send(dto);
+                self.sent += 1;
+            }
+        }
+    }
+}

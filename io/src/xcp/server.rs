@@ -1,0 +1,253 @@
+//! XCP on Ethernet over UDP: the slave's own thread answers commands, and
+//! the recorder's thread ([`crate::record`]) stores each cycle it drains and
+//! fires the events, so that neither real-time loop ever waits on a master.
+//!
+//! One master at a time: the last to CONNECT gets the answers and the DTOs.
+//! DTOs are sent without waiting (`MSG_DONTWAIT`): a master that cannot keep
+//! up loses DTOs, counted, and the recorder never stalls.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use socket2::{SockAddr, SockRef};
+
+use super::map::{Change, Map, Param};
+use super::packet::{frame, unframe};
+use super::slave::{EventChannel, Identity, Slave};
+use crate::record::CycleRecord;
+
+/// The event channels, in number order: what the A2L's `EVENT`s say.
+pub const EVENTS: [&str; 2] = ["plant_cycle", "controller_period"];
+
+/// Largest DTO (bytes): well inside one Ethernet frame.
+pub const MAX_DTO: u16 = 1400;
+
+/// Where and what to serve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct XcpOptions {
+    /// `host:port` (UDP) to listen on.
+    pub listen: String,
+}
+
+/// Why the slave could not start.
+#[derive(Debug, thiserror::Error)]
+#[error("XCP on {listen}: {why}")]
+pub struct ServeError {
+    /// The address asked for.
+    pub listen: String,
+    /// What went wrong.
+    pub why: String,
+}
+
+/// Hands each new calibration to the controller: the change's number and every parameter's value.
+pub type Publish = Box<dyn FnMut(u32, &[f64])>;
+/// Makes the [`Publish`] in the slave's thread (an iceoryx2 port stays in the thread that made it).
+pub type MakePublish = Box<dyn FnOnce() -> Result<Publish, String> + Send>;
+
+/// What the slave did, for the run's summary.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct XcpStats {
+    /// Where it listened.
+    pub listen: String,
+    /// Command packets answered.
+    pub commands: u64,
+    /// DTOs sent.
+    pub dtos: u64,
+    /// DTOs the socket would not take at once (a master that does not keep up).
+    pub dtos_dropped: u64,
+    /// Calibrations taken.
+    pub changes: Vec<Change>,
+    /// The parameters' names, by index.
+    pub params: Vec<String>,
+}
+
+struct Shared {
+    slave: Slave,
+    map: Map,
+    master: Option<SocketAddr>,
+    ctr: u16,
+    dtos_dropped: u64,
+    /// Changes handed to the controller.
+    published: usize,
+}
+
+/// A running slave; the recorder's thread holds it and calls [`Xcp::offer`].
+pub struct Xcp {
+    shared: Arc<Mutex<Shared>>,
+    socket: UdpSocket,
+    stop: Arc<AtomicBool>,
+    commands: Arc<AtomicU64>,
+    thread: Option<JoinHandle<()>>,
+    listen: String,
+    /// Plant cycles per controller period.
+    ratio: u64,
+    dto: Vec<u8>,
+    out: Vec<u8>,
+    /// Changes whose take-up has been noted (`recorded`).
+    noted: u32,
+}
+
+fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
+    // A thread that panicked holding it left whole values: go on with them.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Xcp {
+    /// Starts the slave on `options.listen`, serving `params` and telling
+    /// `identity`; `ratio` plant cycles make a controller period.
+    pub fn start(options: &XcpOptions, identity: Identity, params: Vec<Param>, ratio: u64, publish: Option<MakePublish>) -> Result<Xcp, ServeError> {
+        let socket = UdpSocket::bind(&options.listen).map_err(|e| ServeError { listen: options.listen.clone(), why: e.to_string() })?;
+        Self::start_on(socket, identity, params, ratio, publish)
+    }
+
+    /// [`Xcp::start`] on a socket already bound.
+    pub fn start_on(socket: UdpSocket, mut identity: Identity, params: Vec<Param>, ratio: u64, publish: Option<MakePublish>) -> Result<Xcp, ServeError> {
+        let at = socket.local_addr().map(|a| a.to_string()).unwrap_or_default();
+        let fail = |why: String| ServeError { listen: at.clone(), why };
+        socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(|e| fail(e.to_string()))?;
+        let listen = at.clone();
+        identity.events = vec![
+            EventChannel { name: EVENTS[0].into(), cycle: 1, unit: 6 },
+            EventChannel { name: EVENTS[1].into(), cycle: ratio.min(255) as u8, unit: 6 },
+        ];
+        let shared = Arc::new(Mutex::new(Shared { slave: Slave::new(identity, MAX_DTO), map: Map::new(params), master: None, ctr: 0, dtos_dropped: 0, published: 0 }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let commands = Arc::new(AtomicU64::new(0));
+        let (s, st, c, sock) = (shared.clone(), stop.clone(), commands.clone(), socket.try_clone().map_err(|e| fail(e.to_string()))?);
+        let (made_tx, made_rx) = std::sync::mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("skyloop-xcp".into())
+            .spawn(move || {
+                crate::record::leave_real_time();
+                let publish = match publish.map(|make| make()).transpose() {
+                    Ok(p) => {
+                        let _ = made_tx.send(Ok(()));
+                        p
+                    }
+                    Err(e) => {
+                        let _ = made_tx.send(Err(e));
+                        return;
+                    }
+                };
+                serve(&sock, &s, &st, &c, publish);
+            })
+            .map_err(|e| fail(e.to_string()))?;
+        made_rx.recv().map_err(|_| fail("the slave's thread ended at its start".into()))?.map_err(fail)?;
+        Ok(Xcp { shared, socket, stop, commands, thread: Some(thread), listen, ratio: ratio.max(1), dto: Vec::with_capacity(MAX_DTO as usize), out: Vec::with_capacity(MAX_DTO as usize + 4), noted: 0 })
+    }
+
+    /// Where it listens (the port chosen, for port 0).
+    pub fn listen(&self) -> &str {
+        &self.listen
+    }
+
+    /// A cycle the recorder drained: its measurements stored, its events
+    /// fired. Returns the calibrations whose first command this cycle took
+    /// up, with the task cycle and the frame that command answered.
+    pub fn offer(&mut self, r: &CycleRecord) -> Vec<(Change, u64, Option<u64>)> {
+        let mut guard = lock(&self.shared);
+        let sh = &mut *guard;
+        sh.map.store(r);
+        // Timestamps are simulated time, in microseconds.
+        let clock = (r.state.time_s * 1e6).round() as u64 as u32;
+        sh.slave.clock = clock;
+        if let Some(master) = sh.master.filter(|_| sh.slave.connected() && sh.slave.daq.running()) {
+            let sock = SockRef::from(&self.socket);
+            let to = SockAddr::from(master);
+            let (out, ctr, dropped) = (&mut self.out, &mut sh.ctr, &mut sh.dtos_dropped);
+            let mut send = |dto: &[u8]| {
+                out.clear();
+                frame(out, *ctr, dto);
+                *ctr = ctr.wrapping_add(1);
+                if sock.send_to_with_flags(out, &to, libc::MSG_DONTWAIT).is_err() {
+                    *dropped += 1;
+                }
+            };
+            sh.slave.daq.sample(0, clock, &sh.map, &mut self.dto, &mut send);
+            if r.state.cycle % self.ratio == 0 {
+                sh.slave.daq.sample(1, clock, &sh.map, &mut self.dto, &mut send);
+            }
+        }
+        let mut taken = Vec::new();
+        for t in &r.take_ups[..(r.take_ups_len as usize).min(r.take_ups.len())] {
+            let seq = t.calibration as u32;
+            while self.noted < seq && (self.noted as usize) < sh.map.changes.len() {
+                taken.push((sh.map.changes[self.noted as usize], t.answers_cycle, t.task_cycle));
+                self.noted += 1;
+            }
+        }
+        taken
+    }
+
+    /// Parameter `i`'s name.
+    pub fn param_name(&self, i: usize) -> String {
+        lock(&self.shared).map.params.get(i).map(|p| p.name.clone()).unwrap_or_default()
+    }
+
+    /// Stops the slave; what it did.
+    pub fn finish(mut self) -> XcpStats {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        let sh = lock(&self.shared);
+        XcpStats {
+            listen: self.listen.clone(),
+            commands: self.commands.load(Ordering::Acquire),
+            dtos: sh.slave.daq.sent,
+            dtos_dropped: sh.dtos_dropped,
+            changes: sh.map.changes.clone(),
+            params: sh.map.params.iter().map(|p| p.name.clone()).collect(),
+        }
+    }
+}
+
+impl Drop for Xcp {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The slave's thread: answers each datagram's commands, hands new calibrations on.
+fn serve(sock: &UdpSocket, shared: &Mutex<Shared>, stop: &AtomicBool, commands: &AtomicU64, mut publish: Option<Publish>) {
+    let mut buf = vec![0u8; 65536];
+    let (mut res, mut out) = (Vec::with_capacity(256), Vec::with_capacity(2048));
+    while !stop.load(Ordering::Acquire) {
+        let Ok((n, from)) = sock.recv_from(&mut buf) else {
+            continue;
+        };
+        let Some(packets) = unframe(&buf[..n]) else {
+            continue;
+        };
+        out.clear();
+        let mut guard = lock(shared);
+        let sh = &mut *guard;
+        for (_, packet) in packets {
+            if sh.slave.handle(packet, &mut sh.map, &mut res) {
+                commands.fetch_add(1, Ordering::Relaxed);
+                frame(&mut out, sh.ctr, &res);
+                sh.ctr = sh.ctr.wrapping_add(1);
+            }
+        }
+        if sh.slave.connected() {
+            sh.master = Some(from);
+        }
+        if sh.published < sh.map.changes.len() {
+            sh.published = sh.map.changes.len();
+            if let Some(p) = &mut publish {
+                let values: Vec<f64> = sh.map.params.iter().map(|p| p.value).collect();
+                p(sh.published as u32, &values);
+            }
+        }
+        drop(guard);
+        if !out.is_empty() {
+            let _ = sock.send_to(&out, from);
+        }
+    }
+}

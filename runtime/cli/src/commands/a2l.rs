@@ -1,0 +1,31 @@
+//! `skyloop a2l`: the A2L of a schedule's XCP slave.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use skyloop_runtime::schedule::Schedule;
+
+/// Arguments of `skyloop a2l`.
+#[derive(Debug, Args)]
+pub struct A2lArgs {
+    /// The schedule whose run the slave serves (its law says which tunables are writable).
+    pub schedule: PathBuf,
+    /// The A2L to write.
+    #[arg(long, value_name = "FILE.a2l")]
+    pub out: PathBuf,
+    /// Where the slave listens, for the A2L's XCP_ON_UDP_IP (default: the schedule's
+    /// `xcp.listen`, else 127.0.0.1:5555).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub listen: Option<String>,
+}
+
+/// Runs the command.
+pub fn run(args: &A2lArgs) -> Result<()> {
+    let schedule = Schedule::load(&args.schedule)?;
+    let listen = args.listen.clone().or_else(|| schedule.xcp.as_ref().map(|x| x.listen.clone())).unwrap_or_else(|| "127.0.0.1:5555".into());
+    let text = skyloop_runtime::a2l::of_schedule(&schedule, &listen).map_err(anyhow::Error::msg)?;
+    std::fs::write(&args.out, text).with_context(|| format!("{}: cannot write", args.out.display()))?;
+    eprintln!("a2l: wrote {} (XCP on UDP {listen})", args.out.display());
+    Ok(())
+}

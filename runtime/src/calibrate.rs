@@ -1,0 +1,229 @@
+//! Calibration while a run goes: the controller's tunables as the XCP slave
+//! serves them, and the controller's side of a change.
+//!
+//! The slave (in the plant process) sends the whole set of values with the
+//! number of its last change over iceoryx2 (`CalibrationMsg`). The
+//! controller looks for a new set at the start of each activation, before it
+//! processes the frame: a change so takes effect at the next controller
+//! period boundary, never within one. Each command says which change it was
+//! computed with, so the plant's recording can name the first command of each
+//! change, and the controller keeps every change it applied (task cycle,
+//! frame, parameter, old, new) for the summary and for `skyloop replay`,
+//! which applies each at the same activation.
+
+use serde::{Deserialize, Serialize};
+use skyloop_controller::tune::{self, TunableKind, TUNABLES};
+use skyloop_io::messages::CalibrationMsg;
+use skyloop_io::shm::{self, Sub};
+use skyloop_io::xcp::map::Param;
+
+use crate::closed_loop::ControllerTask;
+use crate::schedule::{ControllerKind, Schedule, Transport};
+
+/// The iceoryx2 service calibrations travel on.
+pub const SERVICE: &str = "calibration";
+
+/// Changes a controller keeps; one more is counted, not kept.
+const KEPT: usize = 4096;
+
+/// Whether tunable `i` can be changed in `schedule`'s run: the built-in laws
+/// have all of them, another law only the fail-safe's current; over CAN the
+/// controller may be a real ECU, tuned by its own tools, so none.
+pub fn writable(schedule: &Schedule, i: usize) -> bool {
+    if schedule.run.transport == Transport::Can {
+        return false;
+    }
+    match schedule.controller {
+        ControllerKind::Skyhook | ControllerKind::NnPid => true,
+        ControllerKind::Constant | ControllerKind::Fmu => tune::TABLE[i].name == "failsafe.passive_current_a",
+        ControllerKind::Passive => false,
+    }
+}
+
+/// The tunables of `schedule`'s controller, as the slave serves them.
+pub fn params(schedule: &Schedule) -> Vec<Param> {
+    let values = tune::values(&schedule.controller_params);
+    let current_max_a = schedule.calibration.damper.current_max_a;
+    (0..TUNABLES)
+        .map(|i| {
+            let t = &tune::TABLE[i];
+            let (min, max) = tune::bounds(i, current_max_a);
+            Param {
+                name: t.name.into(),
+                unit: t.unit.into(),
+                doc: t.doc.into(),
+                min,
+                max,
+                switch: t.kind == TunableKind::Switch,
+                writable: writable(schedule, i),
+                value: values[i],
+            }
+        })
+        .collect()
+}
+
+/// One change a controller applied.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Applied {
+    /// The slave's number of the change, from 1.
+    pub seq: u32,
+    /// The controller's task cycle (period index) it took effect at.
+    pub task_cycle: u64,
+    /// The sensor cycle of the first frame processed with it.
+    pub frame_cycle: u64,
+    /// The parameter (`skyloop_controller::tune::TABLE`'s name).
+    pub parameter: String,
+    /// Its value before.
+    pub old: f64,
+    /// Its value after.
+    pub new: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Kept {
+    seq: u32,
+    task_cycle: u64,
+    frame_cycle: u64,
+    param: usize,
+    old: f64,
+    new: f64,
+}
+
+/// The controller's side: where new sets arrive, what it has applied.
+pub struct Tuner<'a> {
+    sub: Option<&'a Sub<CalibrationMsg>>,
+    values: [f64; TUNABLES],
+    seq: u32,
+    kept: Vec<Kept>,
+    /// Changes applied beyond what is kept.
+    pub overflow: u64,
+}
+
+impl<'a> Tuner<'a> {
+    /// A tuner of `schedule`'s controller reading `sub` (none: nothing ever changes).
+    pub fn new(schedule: &Schedule, sub: Option<&'a Sub<CalibrationMsg>>) -> Self {
+        Tuner { sub, values: tune::values(&schedule.controller_params), seq: 0, kept: Vec::with_capacity(KEPT), overflow: 0 }
+    }
+
+    /// The number of the last change applied (what a command carries).
+    #[inline]
+    pub fn seq(&self) -> u16 {
+        self.seq.min(u16::MAX as u32) as u16
+    }
+
+    /// Before activation `task_cycle` processes frame `frame_cycle`: applies
+    /// the newest set, if a new one came. No allocation, one receive.
+    #[inline]
+    pub fn poll(&mut self, task: &mut ControllerTask, task_cycle: u64, frame_cycle: u64) {
+        let Some(msg) = self.sub.and_then(shm::latest) else {
+            return;
+        };
+        if msg.seq <= self.seq {
+            return;
+        }
+        for i in 0..TUNABLES.min(msg.count as usize) {
+            let new = msg.values[i];
+            if new.to_bits() != self.values[i].to_bits() && task.tune(i, new) {
+                let k = Kept { seq: msg.seq, task_cycle, frame_cycle, param: i, old: self.values[i], new };
+                if self.kept.len() < KEPT {
+                    self.kept.push(k);
+                } else {
+                    self.overflow += 1;
+                }
+                self.values[i] = new;
+            }
+        }
+        self.seq = msg.seq;
+    }
+
+    /// The changes applied, in order.
+    pub fn applied(&self) -> Vec<Applied> {
+        self.kept
+            .iter()
+            .map(|k| Applied { seq: k.seq, task_cycle: k.task_cycle, frame_cycle: k.frame_cycle, parameter: tune::TABLE[k.param].name.into(), old: k.old, new: k.new })
+            .collect()
+    }
+}
+
+/// Applies to `task` the changes of `applied` made at activation `task_cycle` (replay).
+pub fn apply_at(task: &mut ControllerTask, applied: &[Applied], task_cycle: u64) {
+    for a in applied.iter().filter(|a| a.task_cycle == task_cycle) {
+        if let Some(i) = tune::index(&a.parameter) {
+            task.tune(i, a.new);
+        }
+    }
+}
+
+/// A calibration set as it travels: `values` in `tune::TABLE` order.
+pub fn message(seq: u32, values: &[f64]) -> CalibrationMsg {
+    let mut m = CalibrationMsg { seq, count: values.len().min(skyloop_io::messages::MAX_TUNABLES) as u32, values: [0.0; skyloop_io::messages::MAX_TUNABLES] };
+    m.values[..m.count as usize].copy_from_slice(&values[..m.count as usize]);
+    m
+}
+
+/// What a run's XCP slave did (the plant's `xcp` in its result and the summary).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct XcpSummary {
+    /// Where it listened (UDP).
+    pub listen: String,
+    /// Command packets answered.
+    pub commands: u64,
+    /// DTOs sent.
+    pub dtos: u64,
+    /// DTOs the socket would not take at once: a master that did not keep up.
+    pub dtos_dropped: u64,
+    /// Every change the slave took, in order (what the controller applied is its `calibrations`).
+    pub changes: Vec<Change>,
+}
+
+/// One change the slave took.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Change {
+    /// Its number, from 1.
+    pub seq: u32,
+    /// The parameter.
+    pub parameter: String,
+    /// Its value before.
+    pub old: f64,
+    /// Its value after.
+    pub new: f64,
+}
+
+impl XcpSummary {
+    /// The summary of a slave's figures.
+    pub fn of(s: &skyloop_io::xcp::XcpStats) -> Self {
+        XcpSummary {
+            listen: s.listen.clone(),
+            commands: s.commands,
+            dtos: s.dtos,
+            dtos_dropped: s.dtos_dropped,
+            changes: s.changes.iter().map(|c| Change { seq: c.seq, parameter: s.params.get(c.param).cloned().unwrap_or_default(), old: c.old, new: c.new }).collect(),
+        }
+    }
+}
+
+/// Starts the XCP slave of a plant node, if its schedule asks for one: the
+/// A2L served by GET_ID is the one `skyloop a2l` writes, and new calibrations
+/// go to the controller on the run's `calibration` service.
+pub fn start_slave(schedule: &Schedule, run_id: &str) -> crate::error::Result<Option<skyloop_io::xcp::Xcp>> {
+    use skyloop_io::xcp::slave::Identity;
+    let Some(o) = &schedule.xcp else { return Ok(None) };
+    let failed = |why: String| crate::error::RunError::Xcp(format!("XCP on {}: {why}", o.listen));
+    let params = params(schedule);
+    // The slave binds first, so that port 0's choice is the A2L's port.
+    let socket = std::net::UdpSocket::bind(&o.listen).map_err(|e| failed(e.to_string()))?;
+    let listen = socket.local_addr().map(|a| a.to_string()).map_err(|e| failed(e.to_string()))?;
+    let a2l = crate::a2l::of_schedule(schedule, &listen).map_err(failed)?;
+    let identity = Identity { text: format!("skyloop {} {}", env!("CARGO_PKG_VERSION"), schedule.name), a2l_name: crate::names::from_text(&schedule.name), a2l: a2l.into_bytes(), events: Vec::new() };
+    let run_id = run_id.to_string();
+    let publish: skyloop_io::xcp::MakePublish = Box::new(move || {
+        let link = skyloop_io::shm::Link::open(&run_id, "plant_xcp").map_err(|e| e.to_string())?;
+        let publisher = link.publisher::<CalibrationMsg>(SERVICE).map_err(|e| e.to_string())?;
+        Ok(Box::new(move |seq: u32, values: &[f64]| {
+            let _keep = &link;
+            let _ = shm::send(&publisher, message(seq, values));
+        }))
+    });
+    let ratio = schedule.realtime.ratio();
+    skyloop_io::xcp::Xcp::start_on(socket, identity, params, ratio, Some(publish)).map(Some).map_err(|e| failed(e.why))
+}
