@@ -1,8 +1,9 @@
 //! iceoryx2 publish-subscribe services of one run, scoped by its run id.
 //!
 //! Services: `skyloop/<run id>/sensor`, `/command`, `/control`,
-//! `/heartbeat` and `/calibration` (the XCP slave's changes to the controller). Subscribers keep the latest few samples with safe overflow (the
-//! oldest is dropped), so a slow reader always sees the newest frame. Stale
+//! `/heartbeat` and `/calibration` (the XCP slave's changes to the
+//! controller). Subscribers keep the latest few samples with safe overflow
+//! (the oldest is dropped), so a slow reader always sees the newest frame. Stale
 //! resources left by crashed earlier runs are removed when a node starts.
 //!
 //! Two event services, `/sensor_ready` and `/command_ready`, let a node sleep

@@ -2,7 +2,9 @@
 //! the schedule, recording on in both, one with no viewer and one with the
 //! live view served and a viewer subscribed to every topic (a WebSocket
 //! client in a thread of this process, `tungstenite`, subprotocol
-//! `foxglove.sdk.v1`). Each run's plant wake-up latency and CPU share.
+//! `foxglove.sdk.v1`); with XCP, also an XCP master sampling every
+//! measurement on the 1 ms event ([`super::xcp_master`]). Each run's plant
+//! wake-up latency and CPU share.
 
 use std::net::TcpStream;
 use std::process::Command;
@@ -36,36 +38,57 @@ pub struct LivePair {
     pub viewed: LoopFigures,
     /// Binary messages the viewer received.
     pub received: u64,
+    /// DTOs the XCP master received (0 without one).
+    pub dtos: u64,
 }
 
-/// `pairs` alternating pairs of `duration_s` realtime runs.
+/// `pairs` alternating pairs of `duration_s` realtime runs: none against a live viewer.
 pub fn live_pairs(setup: &Setup, pairs: u64, duration_s: f64) -> Result<Vec<LivePair>> {
+    watched_pairs(setup, pairs, duration_s, false)
+}
+
+/// `pairs` alternating pairs of `duration_s` realtime runs: none against a
+/// live viewer, and an XCP master with DAQ on every 1 ms event where `xcp`.
+pub fn watched_pairs(setup: &Setup, pairs: u64, duration_s: f64, xcp: bool) -> Result<Vec<LivePair>> {
     let out = std::env::temp_dir().join(format!("skyloop-bench-live-{}", std::process::id()));
     let mut all = Vec::new();
     for _ in 0..pairs {
-        let none = run(setup, duration_s, None, &out)?;
+        let none = run(setup, duration_s, None, None, &out)?;
         let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map_err(|e| fail!("no free port: {e}"))?.port();
-        let (stop, received) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
+        let xcp_port = match xcp {
+            true => Some(std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map_err(|e| fail!("no free port: {e}"))?.port()),
+            false => None,
+        };
+        let (stop, received, dtos) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
         let viewer = {
             let (stop, received) = (stop.clone(), received.clone());
             std::thread::spawn(move || view(port, &stop, &received))
         };
-        let viewed = run(setup, duration_s, Some(port), &out);
+        let master = xcp_port.map(|p| {
+            let (stop, dtos) = (stop.clone(), dtos.clone());
+            std::thread::spawn(move || super::xcp_master::sample(p, &stop, &dtos))
+        });
+        let viewed = run(setup, duration_s, Some(port), xcp_port, &out);
         stop.store(true, Ordering::Release);
         let seen = viewer.join().map_err(|_| fail!("the viewer's thread panicked"))?;
+        let sampled = master.map(|m| m.join().map_err(|_| fail!("the XCP master's thread panicked"))).transpose()?;
         let viewed = viewed?;
         seen?;
-        all.push(LivePair { none, viewed, received: received.load(Ordering::Acquire) });
+        sampled.transpose()?;
+        all.push(LivePair { none, viewed, received: received.load(Ordering::Acquire), dtos: dtos.load(Ordering::Acquire) });
     }
     let _ = std::fs::remove_dir_all(&out);
     Ok(all)
 }
 
-fn run(setup: &Setup, duration_s: f64, live_port: Option<u16>, out: &std::path::Path) -> Result<LoopFigures> {
+fn run(setup: &Setup, duration_s: f64, live_port: Option<u16>, xcp_port: Option<u16>, out: &std::path::Path) -> Result<LoopFigures> {
     let mut cmd = Command::new(std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?);
     cmd.arg("run").arg(&setup.schedule).args(["--mode", "realtime", "--duration-s", &duration_s.to_string(), "--set", "realtime.floor_s=0", "--record", "full", "--out"]).arg(out);
     if let Some(p) = live_port {
         cmd.args(["--live", &format!("127.0.0.1:{p}")]);
+    }
+    if let Some(p) = xcp_port {
+        cmd.args(["--xcp", &format!("127.0.0.1:{p}")]);
     }
     let o = cmd.output().map_err(|e| fail!("cannot start skyloop run: {e}"))?;
     if !o.status.success() {

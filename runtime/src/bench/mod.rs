@@ -10,8 +10,9 @@
 //!   one-process loop's speed.
 //! - [`can`]: a round trip over skyloop's DBC frames with E2E against raw
 //!   CAN_RAW frames of the same sizes.
-//! - [`live`]: realtime runs with the live view and a viewer against runs
-//!   with none, in alternating pairs.
+//! - [`live`]: realtime runs with the live view and a viewer (and, for the
+//!   `xcp` part, an XCP master's DAQ on every 1 ms event, [`xcp_master`])
+//!   against runs with none, in alternating pairs.
 //!
 //! Every round trip runs through one routine ([`trips`]) against an echo
 //! process (`skyloop bench-echo`, [`echo`]).
@@ -22,6 +23,7 @@ pub mod live;
 pub mod lockstep;
 pub mod trips;
 pub mod wake;
+pub mod xcp_master;
 
 use std::path::PathBuf;
 

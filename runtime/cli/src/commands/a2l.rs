@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use skyloop_runtime::schedule::Schedule;
+use skyloop_runtime::schedule::{Override, Schedule};
 
 /// Arguments of `skyloop a2l`.
 #[derive(Debug, Args)]
@@ -18,11 +18,14 @@ pub struct A2lArgs {
     /// `xcp.listen`, else 127.0.0.1:5555).
     #[arg(long, value_name = "HOST:PORT")]
     pub listen: Option<String>,
+    /// Set any schedule key, as `skyloop run --set` does (e.g. `controller.law=constant`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<Override>,
 }
 
 /// Runs the command.
 pub fn run(args: &A2lArgs) -> Result<()> {
-    let schedule = Schedule::load(&args.schedule)?;
+    let schedule = Schedule::resolve(&args.schedule, &args.set, None)?.schedule;
     let listen = args.listen.clone().or_else(|| schedule.xcp.as_ref().map(|x| x.listen.clone())).unwrap_or_else(|| "127.0.0.1:5555".into());
     let text = skyloop_runtime::a2l::of_schedule(&schedule, &listen).map_err(anyhow::Error::msg)?;
     std::fs::write(&args.out, text).with_context(|| format!("{}: cannot write", args.out.display()))?;

@@ -1,7 +1,8 @@
-//! The `live` part, printed: the loop with a live viewer against none.
+//! The `live` and `xcp` parts, printed: the loop with a live viewer (and an
+//! XCP master sampling every measurement each 1 ms) against none.
 
 use anyhow::Result;
-use skyloop_runtime::bench::live::live_pairs;
+use skyloop_runtime::bench::live::watched_pairs;
 
 use super::{setup, BenchArgs};
 
@@ -15,10 +16,26 @@ fn spread(mut v: Vec<f64>) -> String {
 pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let n = args.live_pairs;
     println!("the live view's cost: {n} alternating pairs of 4 s realtime runs of {}, recording on, no viewer then a viewer subscribed to every topic", args.schedule.display());
-    let pairs = live_pairs(&setup(args), n, 4.0)?;
+    watched(args, false)
+}
+
+/// Alternating pairs of 4 s realtime runs, without and with a viewer and an XCP master's DAQ.
+pub(super) fn bench_xcp(args: &BenchArgs) -> Result<()> {
+    let n = args.live_pairs;
+    println!(
+        "XCP and the live view's cost: {n} alternating pairs of 4 s realtime runs of {}, recording on, none then a live viewer on every topic and an XCP master with all {} measurements on the 1 ms event",
+        args.schedule.display(),
+        skyloop_io::xcp::map::signals().len()
+    );
+    watched(args, true)
+}
+
+fn watched(args: &BenchArgs, xcp: bool) -> Result<()> {
+    let n = args.live_pairs;
+    let pairs = watched_pairs(&setup(args), n, 4.0, xcp)?;
     for (i, p) in pairs.iter().enumerate() {
         println!(
-            "  pair {}: wake p50 {:>6.1} / {:>6.1} us, p99 {:>7.1} / {:>7.1} us, plant CPU {:>4.1} / {:>4.1} %  (none / viewed; {} messages to the viewer)",
+            "  pair {}: wake p50 {:>6.1} / {:>6.1} us, p99 {:>7.1} / {:>7.1} us, plant CPU {:>4.1} / {:>4.1} %  (none / viewed; {} messages to the viewer, {} DTOs to the XCP master)",
             i + 1,
             p.none.wake_p50_us,
             p.viewed.wake_p50_us,
@@ -26,7 +43,8 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
             p.viewed.wake_p99_us,
             p.none.plant_cpu_pct,
             p.viewed.plant_cpu_pct,
-            p.received
+            p.received,
+            p.dtos
         );
     }
     let p50 = spread(pairs.iter().map(|p| p.viewed.wake_p50_us / p.none.wake_p50_us).collect());

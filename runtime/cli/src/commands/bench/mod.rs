@@ -39,6 +39,8 @@ pub enum Part {
     Can,
     /// Realtime runs with the live view and a viewer against runs with none.
     Live,
+    /// Realtime runs with an XCP master's DAQ on every 1 ms event and a live viewer against runs with neither.
+    Xcp,
 }
 
 /// Arguments of `skyloop bench`.
@@ -62,7 +64,7 @@ pub struct BenchArgs {
     /// The CAN interface of the `can` part.
     #[arg(long, default_value = "vcan0")]
     pub can_iface: String,
-    /// Alternating pairs of the live comparison (realtime runs of 4 s).
+    /// Alternating pairs of the live and XCP comparisons (realtime runs of 4 s).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
     pub live_pairs: u64,
 }
@@ -119,7 +121,8 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
 type Bench = fn(&BenchArgs) -> Result<()>;
 
 /// Every part, in the order they run, with its routine.
-const PARTS: [(Part, Bench); 5] = [(Part::Wake, wake::bench), (Part::Ipc, ipc::bench), (Part::Lockstep, lockstep::bench), (Part::Can, can::bench), (Part::Live, live::bench)];
+const PARTS: [(Part, Bench); 6] =
+    [(Part::Wake, wake::bench), (Part::Ipc, ipc::bench), (Part::Lockstep, lockstep::bench), (Part::Can, can::bench), (Part::Live, live::bench), (Part::Xcp, live::bench_xcp)];
 
 /// Runs the command: the parts `--only` names, or all but `can`.
 pub fn run(args: &BenchArgs) -> Result<()> {
