@@ -9,7 +9,8 @@
 //!   encoding of recordings.
 //! - [`mcap_read`]: reading a damaged or hostile recording without aborting.
 //! - [`record`]: the MCAP recorder, a non-real-time thread fed by a bounded
-//!   lock-free queue.
+//!   lock-free queue, which also feeds the [`live`] view (Foxglove over
+//!   WebSocket) and the [`xcp`] slave (measurement, DAQ and calibration).
 //!
 //! It knows no physics: it moves the numbers of `skyloop-core`'s frames and commands.
 #![warn(missing_docs)]

@@ -14,6 +14,9 @@
 //!   histograms; [`alloc_count`]: proof that the loops allocate nothing;
 //!   [`ride`]: ride and handling figures; [`stats`]: means and confidence
 //!   intervals over a sweep's seeds.
+//! - [`calibrate`]: the controller's tunables as the XCP slave serves them,
+//!   and a change's way to the controller, the recording and replay;
+//!   [`a2l`]: the slave's A2L.
 //! - [`suite`]: `skyloop test`'s runner, records, baselines and statistics;
 //!   [`replay`]: a run again from its decisions; [`bench`]: what `skyloop
 //!   bench` measures.
