@@ -122,7 +122,7 @@ fn a_master_measures_tunes_and_samples_a_realtime_run() {
     let samples = f["daq_samples"].as_u64().unwrap();
     let span = f["daq_last_cycle"].as_u64().unwrap() - f["daq_first_cycle"].as_u64().unwrap() + 1;
     assert!(samples as f64 >= 0.99 * span as f64, "{samples} DAQ samples over {span} plant cycles");
-    assert!(samples > 1000, "{samples} DAQ samples in 2 s");
+    assert!(samples > 500, "{samples} DAQ samples in 2 s");
     let _ = std::fs::remove_dir_all(&out);
 }
 

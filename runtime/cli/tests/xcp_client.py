@@ -78,6 +78,9 @@ def talk(host, port, out_path, daq_seconds):
         got["addresses"] = len(addr)
         cycle_at, heave_at = addr["plant_state.cycle"], addr["plant_state.heave_m"]
         assert heave_at - cycle_at == 16, "cycle, time_s, heave_m lie together"
+        # The slave is up before the loop: wait for the first cycle stored.
+        while struct.unpack("<Q", x.shortUpload(8, cycle_at, 0))[0] == 0:
+            time.sleep(0.01)
         uploads = []
         for _ in range(5):
             raw = x.shortUpload(24, cycle_at, 0)
