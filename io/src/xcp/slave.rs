@@ -514,4 +514,27 @@ mod tests {
         assert_eq!(&ask(&mut s, &mut m, &[0xF5, 9])[1..], b"plant_1ms");
         assert_eq!(ask(&mut s, &mut m, &[0xD7, 0x00, 0x01, 0x00]), [0xFE, 0x22]);
     }
+
+    proptest::proptest! {
+        /// Whatever a master sends, the slave answers with a response or an
+        /// error packet (or, before CONNECT, nothing), and never panics; DAQ
+        /// then samples whatever was programmed.
+        #[test]
+        fn any_packets_get_an_answer_and_never_a_panic(packets in proptest::collection::vec(proptest::collection::vec(proptest::prelude::any::<u8>(), 0..12), 1..60)) {
+            let (mut s, mut m) = slave();
+            let mut res = Vec::new();
+            for (i, p) in packets.iter().enumerate() {
+                // Connected half the time, so that every command is reached.
+                if i % 2 == 0 {
+                    s.handle(&[0xFF, 0x00], &mut m, &mut res);
+                }
+                if s.handle(p, &mut m, &mut res) {
+                    proptest::prop_assert!(res[0] == 0xFF || (res[0] == 0xFE && res.len() == 2), "{:02X?} -> {:02X?}", p, res);
+                    proptest::prop_assert!(res.len() <= MAX_CTO as usize);
+                }
+            }
+            let mut scratch = Vec::new();
+            s.daq.sample(0, 0, &m, &mut scratch, &mut |d| assert!(d.len() <= 1024));
+        }
+    }
 }
