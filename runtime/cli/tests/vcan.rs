@@ -289,12 +289,19 @@ fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
     let out = scratch("interop");
     let log = out.join("candump.log");
     let mut dump = Command::new("candump")
-        .args(["-L", "vcan0,101:7FF,201:7FF"])
+        .args(["-L", "vcan0,101:7FF,201:7FF,7FF:7FF"])
         .stdout(std::fs::File::create(&log).unwrap())
         .stderr(Stdio::null())
         .spawn()
         .expect("candump (can-utils) runs");
-    std::thread::sleep(std::time::Duration::from_millis(300));
+    // candump is listening once it logs a probe frame (ID 0x7FF, no skyloop
+    // message): under emulation its start-up takes longer than any fixed wait.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !std::fs::read_to_string(&log).unwrap_or_default().contains("7FF#") {
+        assert!(std::time::Instant::now() < until, "candump never logged a probe frame");
+        let _ = Command::new("cansend").args(["vcan0", "7FF#00"]).status();
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
     let schedule = variant("ride_grade_b_80kmh.toml", "interop", "[can]\nlayout = \"classic\"\n");
     let s = run_can(&schedule, "1", &out);
     std::thread::sleep(std::time::Duration::from_millis(300));
@@ -323,6 +330,8 @@ for line in open(sys.argv[2]):
     frame = line.split()[2]
     ident, data = frame.split("#")
     ident, data = int(ident, 16), bytes.fromhex(data)
+    if ident == 0x7FF:
+        continue  # the probe that showed candump listening
     assert crc8(ident.to_bytes(2, "little") + data[:7]) == data[7], line
     msg = db.decode_message(ident, data)
     (sensors if ident == 0x101 else commands).append(msg)
