@@ -84,8 +84,10 @@ fn ok(o: &Output) {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
 }
 
-/// The ECU's law checked against the recording: (commands checked, worst error (A), fail-safe commands, commands on invalid frames).
-fn check_law(mcap: &Path, gain: f64) -> (u64, f64, u64, u64) {
+/// The ECU's law checked against the recording: (commands checked, worst
+/// error (A), fail-safe commands, commands on invalid frames, commands that
+/// held an older frame's valid value because the controller skipped the newest).
+fn check_law(mcap: &Path, gain: f64) -> (u64, f64, u64, u64, u64) {
     let o = Command::new("python3")
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .arg(tests_dir().join("fmu/ecu_check.py"))
@@ -97,7 +99,7 @@ fn check_law(mcap: &Path, gain: f64) -> (u64, f64, u64, u64) {
         .expect("python3 runs");
     assert!(o.status.success(), "ecu_check.py: {}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-    (v["checked"].as_u64().unwrap(), v["worst_a"].as_f64().unwrap(), v["failsafe"].as_u64().unwrap(), v["invalid"].as_u64().unwrap())
+    (v["checked"].as_u64().unwrap(), v["worst_a"].as_f64().unwrap(), v["failsafe"].as_u64().unwrap(), v["invalid"].as_u64().unwrap(), v["older"].as_u64().unwrap())
 }
 
 const ECU_TABLE: &str = "inputs = { roll_rate_radps = \"p_radps\" }\nstart = { gain = 0.4 }";
@@ -116,8 +118,12 @@ fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_re
         ok(&skyloop(&["run", s, "--mode", mode, "--duration-s", "2", "--out", out.to_str().unwrap()]));
         let sum = summary(&out);
         assert_eq!(sum["controller"], "fmu");
-        let (checked, worst_a, failsafe, invalid) = check_law(&out.join("run.mcap"), 0.4);
-        eprintln!("{mode}: {checked} commands checked against the ECU's law, worst {worst_a:.2e} A; {failsafe} from the fail-safe, {invalid} on frames with the dropout");
+        let (checked, worst_a, failsafe, invalid, older) = check_law(&out.join("run.mcap"), 0.4);
+        eprintln!("{mode}: {checked} commands checked against the ECU's law, worst {worst_a:.2e} A; {failsafe} from the fail-safe, {invalid} on frames with the dropout, {older} holding an older frame's value");
+        // Lockstep hands the controller every frame: it always holds the newest.
+        if mode == "lockstep" {
+            assert_eq!(older, 0, "lockstep: a command held an older frame's value");
+        }
         // Lockstep answers every frame; real time nearly every one, whatever the machine.
         assert!(checked >= if mode == "lockstep" { 2000 } else { 1000 }, "{mode}: {checked} commands");
         // The recording keeps currents to 1 uA and accelerations to 1 mm/s^2.

@@ -3,8 +3,15 @@ recording alone (the Python mcap reader): every command the plant took up
 must be the law of the sensor frame it answers, with each invalid channel
 replaced by its last valid value, or the fail-safe's passive current.
 
+In real time the controller may not see every frame (an overrun skips
+periods), so the last valid value it held is that of a frame between the
+last one it is known to have seen valid (one a taken-up command answers) and
+the one it answers. Each such candidate is tried; the closest counts, and
+how many commands held an older frame's value is reported.
+
 Usage: ecu_check.py RUN.mcap GAIN PASSIVE_A TESTS_DIR; prints one JSON line."""
 
+import itertools
 import json
 import math
 import sys
@@ -31,6 +38,10 @@ def law(v, valid, gain):
     ]
 
 
+def is_valid(f, c):
+    return f["valid"] >> BIT[c] & 1 and math.isfinite(f[c])
+
+
 def main():
     path, gain, passive = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
     frames, take_ups = {}, []
@@ -39,26 +50,37 @@ def main():
             frames[r["cycle"]] = r
         else:
             take_ups.append(r)
-    last = {c: 0.0 for c in CHANNELS}
-    held = {}
-    for k in sorted(frames):
-        f = frames[k]
-        ok = True
-        for c in CHANNELS:
-            if f["valid"] >> BIT[c] & 1 and math.isfinite(f[c]):
-                last[c] = f[c]
-            else:
-                ok = False
-        held[k] = (dict(last), ok)
-    worst, checked, failsafe, invalid = 0.0, 0, 0, 0
+    order = sorted(frames)
+    # Frames the controller surely saw: those a taken-up command answers.
+    seen = sorted({t["answers_cycle"] for t in take_ups})
+
+    def candidates(c, k):
+        """The values of channel c the controller may hold when it answers frame k."""
+        if is_valid(frames[k], c):
+            return [frames[k][c]]
+        known = [j for j in seen if j < k and is_valid(frames[j], c)]
+        start = known[-1] if known else None
+        values = [] if known else [0.0]
+        values += [frames[j][c] for j in order if j < k and (start is None or j >= start) and is_valid(frames[j], c)]
+        return list(dict.fromkeys(reversed(values)))  # the newest first
+
+    worst, checked, failsafe, invalid, older = 0.0, 0, 0, 0, 0
     for t in take_ups:
-        values, ok = held[t["answers_cycle"]]
-        want = [passive] * 4 if t["controller_failsafe"] else law(values, ok, gain)
+        k = t["answers_cycle"]
+        ok = all(is_valid(frames[k], c) for c in CHANNELS)
+        if t["controller_failsafe"]:
+            best, index = max(abs(a - passive) for a in t["current_cmd_a"]), 0
+        else:
+            options = itertools.product(*(candidates(c, k) for c in CHANNELS))
+            errors = [max(abs(a - b) for a, b in zip(t["current_cmd_a"], law(dict(zip(CHANNELS, v)), ok, gain))) for v in options]
+            index = min(range(len(errors)), key=errors.__getitem__)
+            best = errors[index]
         failsafe += t["controller_failsafe"] != 0
         invalid += not ok and not t["controller_failsafe"]
-        worst = max(worst, max(abs(a - b) for a, b in zip(t["current_cmd_a"], want)))
+        older += index != 0
+        worst = max(worst, best)
         checked += 1
-    print(json.dumps({"checked": checked, "worst_a": worst, "failsafe": failsafe, "invalid": invalid}))
+    print(json.dumps({"checked": checked, "worst_a": worst, "failsafe": failsafe, "invalid": invalid, "older": older}))
 
 
 main()
