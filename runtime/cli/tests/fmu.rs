@@ -84,10 +84,23 @@ fn ok(o: &Output) {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
 }
 
-/// The ECU's law checked against the recording: (commands checked, worst
-/// error (A), fail-safe commands, commands on invalid frames, commands that
-/// held an older frame's valid value because the controller skipped the newest).
-fn check_law(mcap: &Path, gain: f64) -> (u64, f64, u64, u64, u64) {
+/// What ecu_check.py found: the ECU's law checked against the recording.
+struct LawCheck {
+    /// Commands checked.
+    checked: u64,
+    /// The worst error (A).
+    worst_a: f64,
+    /// Commands from the controller's fail-safe.
+    failsafe: u64,
+    /// Commands of the law on frames with an invalid channel.
+    invalid: u64,
+    /// Commands of the fail-safe on frames with an invalid channel.
+    invalid_failsafe: u64,
+    /// Commands that held an older frame's valid value: the controller skipped the newest.
+    older: u64,
+}
+
+fn check_law(mcap: &Path, gain: f64) -> LawCheck {
     let o = Command::new("python3")
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .arg(tests_dir().join("fmu/ecu_check.py"))
@@ -99,7 +112,8 @@ fn check_law(mcap: &Path, gain: f64) -> (u64, f64, u64, u64, u64) {
         .expect("python3 runs");
     assert!(o.status.success(), "ecu_check.py: {}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-    (v["checked"].as_u64().unwrap(), v["worst_a"].as_f64().unwrap(), v["failsafe"].as_u64().unwrap(), v["invalid"].as_u64().unwrap(), v["older"].as_u64().unwrap())
+    let n = |k: &str| v[k].as_u64().unwrap_or_else(|| panic!("ecu_check.py: no {k}: {v}"));
+    LawCheck { checked: n("checked"), worst_a: v["worst_a"].as_f64().unwrap(), failsafe: n("failsafe"), invalid: n("invalid"), invalid_failsafe: n("invalid_failsafe"), older: n("older") }
 }
 
 const ECU_TABLE: &str = "inputs = { roll_rate_radps = \"p_radps\" }\nstart = { gain = 0.4 }";
@@ -118,7 +132,7 @@ fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_re
         ok(&skyloop(&["run", s, "--mode", mode, "--duration-s", "2", "--out", out.to_str().unwrap()]));
         let sum = summary(&out);
         assert_eq!(sum["controller"], "fmu");
-        let (checked, worst_a, failsafe, invalid, older) = check_law(&out.join("run.mcap"), 0.4);
+        let LawCheck { checked, worst_a, failsafe, invalid, invalid_failsafe, older } = check_law(&out.join("run.mcap"), 0.4);
         eprintln!("{mode}: {checked} commands checked against the ECU's law, worst {worst_a:.2e} A; {failsafe} from the fail-safe, {invalid} on frames with the dropout, {older} holding an older frame's value");
         // Lockstep hands the controller every frame: it always holds the newest.
         if mode == "lockstep" {
@@ -128,7 +142,14 @@ fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_re
         assert!(checked >= if mode == "lockstep" { 2000 } else { 1000 }, "{mode}: {checked} commands");
         // The recording keeps currents to 1 uA and accelerations to 1 mm/s^2.
         assert!(worst_a < 1e-4, "{mode}: a command differs from the ECU's law by {worst_a} A");
-        assert!(invalid > 0, "{mode}: no command answered a frame of the dropout");
+        // Lockstep answers every frame of the dropout with the law. In real
+        // time a stalled machine may have the fail-safe hold through it; then
+        // its passive current, checked above, is what answers.
+        if mode == "lockstep" {
+            assert_eq!(invalid, 200, "lockstep: {invalid} commands answered the dropout's 200 frames with the law");
+        } else {
+            assert!(invalid + invalid_failsafe > 0, "{mode}: no command answered a frame of the dropout");
+        }
         // The FMU's step is the controller's execution time, as for a built-in law.
         let exec = &sum["timing"]["exec_us"]["controller"];
         assert!(exec["count"].as_u64().unwrap() > 0 && exec["p50"].as_f64().unwrap() > 0.0, "{exec}");

@@ -108,7 +108,9 @@ fn check_calibration(out: &Path, figures: &Value) -> u64 {
     let line = text.lines().find(|l| l.contains("the currents it commanded for frame")).unwrap_or_else(|| panic!("{text}"));
     let frame: u64 = line.rsplit(' ').next().unwrap().parse().unwrap();
     let at = a["frame_cycle"].as_u64().unwrap();
-    assert!(frame >= at && frame < at + 1000, "without the change the currents first differ at frame {frame}; it took effect at {at}");
+    // While the controller's fail-safe holds (a stalled machine in real time), its passive current ignores the gain.
+    let held = summary["failsafe_cycles"].as_u64().unwrap();
+    assert!(frame >= at && frame < at + 1000 + held, "without the change the currents first differ at frame {frame}; it took effect at {at}; the fail-safe held {held} cycles");
     eprintln!("calibration took effect at frame {at} (task cycle {}); untuned commands first differ at frame {frame}", a["task_cycle"]);
     frame
 }

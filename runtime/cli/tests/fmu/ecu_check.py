@@ -64,7 +64,7 @@ def main():
         values += [frames[j][c] for j in order if j < k and (start is None or j >= start) and is_valid(frames[j], c)]
         return list(dict.fromkeys(reversed(values)))  # the newest first
 
-    worst, checked, failsafe, invalid, older = 0.0, 0, 0, 0, 0
+    worst, checked, failsafe, invalid, older, invalid_failsafe = 0.0, 0, 0, 0, 0, 0
     for t in take_ups:
         k = t["answers_cycle"]
         ok = all(is_valid(frames[k], c) for c in CHANNELS)
@@ -77,10 +77,11 @@ def main():
             best = errors[index]
         failsafe += t["controller_failsafe"] != 0
         invalid += not ok and not t["controller_failsafe"]
+        invalid_failsafe += not ok and t["controller_failsafe"] != 0
         older += index != 0
         worst = max(worst, best)
         checked += 1
-    print(json.dumps({"checked": checked, "worst_a": worst, "failsafe": failsafe, "invalid": invalid, "older": older}))
+    print(json.dumps({"checked": checked, "worst_a": worst, "failsafe": failsafe, "invalid": invalid, "older": older, "invalid_failsafe": invalid_failsafe}))
 
 
 main()
