@@ -57,8 +57,10 @@ pub struct CommandMsg {
     /// The calibration the controller answered with: the number of the last
     /// change it applied (0: none; see [`CalibrationMsg`]).
     pub calibration: u16,
-    /// Padding.
-    pub reserved: [u8; 4],
+    /// Where it came over CAN: which command message the plant received this
+    /// was, from 1, refused ones counted (0 on shared memory). With the 4-bit
+    /// counter it tells apart two commands for one frame 16 messages apart.
+    pub wire_index: u32,
 }
 
 impl CommandMsg {

@@ -174,14 +174,23 @@ fn u32_at(b: &[u8], at: usize) -> u32 {
 }
 
 /// Who sent a command, as the plant sees it: the controller's task cycle over
-/// shared memory, or the message's 4-bit E2E counter over CAN (high bit set).
+/// shared memory; over CAN (high bit set) the message's 4-bit E2E counter in
+/// bits 0 to 3 and which command message the plant received it as
+/// ([`CommandMsg::wire_index`](skyloop_io::messages::CommandMsg), 0 in
+/// recordings from before it was kept) in bits 4 to 35.
 #[inline]
-pub fn command_tag(task_cycle: u64, wire_counter: u8) -> u64 {
-    if task_cycle == skyloop_io::messages::CommandMsg::NO_TASK_CYCLE {
-        CAN_TAG | wire_counter as u64
+pub fn command_tag(c: &skyloop_io::messages::CommandMsg) -> u64 {
+    if c.task_cycle == skyloop_io::messages::CommandMsg::NO_TASK_CYCLE {
+        CAN_TAG | (c.wire_index as u64) << 4 | (c.wire_counter & 0x0F) as u64
     } else {
-        task_cycle
+        c.task_cycle
     }
+}
+
+/// The parts of a CAN [`command_tag`]: (E2E counter, wire index).
+#[inline]
+pub fn can_tag_parts(tag: u64) -> (u8, u32) {
+    ((tag & 0x0F) as u8, (tag >> 4) as u32)
 }
 
 /// Marks a [`command_tag`] made from a CAN counter.

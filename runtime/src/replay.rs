@@ -164,6 +164,9 @@ struct Sent {
     task_cycle: u64,
     frame_cycle: u64,
     wire_counter: u8,
+    /// On CAN, the command messages on the wire up to and including this
+    /// one's copies: the plant received it as one numbered at most this.
+    wire_last: u64,
     /// None: the wire refused it (a current outside the DBC's range), nothing went out.
     command: Option<CommandMsg>,
 }
@@ -209,6 +212,17 @@ impl Bus {
     }
 }
 
+/// The activation whose command the plant took over CAN, as message `index`
+/// (0: not kept), with E2E `counter`, answering the frame the link names
+/// `frame_cycle`. Two activations with both are 16 messages apart at least
+/// (the controller answers one frame again while no new one comes): the one
+/// taken is the first whose messages reach the plant's number, since messages
+/// lost on the way only lower it. Without a number, the newest.
+fn taken_over_can(sent: &VecDeque<Sent>, counter: u8, frame_cycle: u64, index: u32) -> Option<Sent> {
+    let mut with_both = sent.iter().filter(|s| s.wire_counter == counter && s.frame_cycle == frame_cycle);
+    if index == 0 { with_both.next_back() } else { with_both.find(|s| s.wire_last >= index as u64) }.copied()
+}
+
 /// The replay while it runs.
 struct Replayer<'a> {
     schedule: &'a Schedule,
@@ -223,6 +237,8 @@ struct Replayer<'a> {
     bad: u64,
     /// Whole frames the replayed bus has assembled (CAN).
     arrivals: u64,
+    /// Command messages the replayed controller put on the bus (CAN).
+    wire_messages: u64,
     misses: u64,
     plant_failsafe_cycles: u64,
     controller_failsafe_cycles: u64,
@@ -268,6 +284,7 @@ impl<'a> Replayer<'a> {
             sent: VecDeque::with_capacity(SENT_KEPT),
             bad: 0,
             arrivals: 0,
+            wire_messages: 0,
             misses: 0,
             plant_failsafe_cycles: 0,
             controller_failsafe_cycles: 0,
@@ -320,10 +337,9 @@ impl<'a> Replayer<'a> {
     /// Latches the command decision `d` says the plant took before step k.
     fn latch(&mut self, k: u64, d: &PlantDecision) {
         let found = if d.taken_tag & CAN_TAG != 0 {
-            let counter = (d.taken_tag & 0x0F) as u8;
-            // CAN carries the answered cycle and a 4-bit counter: the newest activation with both.
-            let low = |c: u64| if self.schedule.can.layout.is_fd() { c & 0xFFFF_FFFF } else { c & 0xFFFF };
-            self.sent.iter().rev().find(|s| s.wire_counter == counter && s.frame_cycle == low(d.taken_answers)).copied()
+            let (counter, index) = decisions::can_tag_parts(d.taken_tag);
+            let low = if self.schedule.can.layout.is_fd() { d.taken_answers & 0xFFFF_FFFF } else { d.taken_answers & 0xFFFF };
+            taken_over_can(&self.sent, counter, low, index)
         } else {
             self.sent.iter().rev().find(|s| s.task_cycle == d.taken_tag).copied()
         };
@@ -380,12 +396,16 @@ impl<'a> Replayer<'a> {
                 gains: cmd.gains,
                 failsafe,
                 wire_counter: d.wire_counter,
-                calibration: 0, reserved: [0; 4],
+                calibration: 0, wire_index: 0,
             });
             if self.sent.len() == SENT_KEPT {
                 self.sent.pop_front();
             }
-            self.sent.push_back(Sent { task_cycle: d.task_cycle, frame_cycle: cycle, wire_counter: d.wire_counter, command });
+            if can && command.is_some() {
+                let fault = CanFault::at(&self.schedule.can.faults, crate::schedule::can::Message::Command, cycle);
+                self.wire_messages += fault_copies(fault).0 as u64;
+            }
+            self.sent.push_back(Sent { task_cycle: d.task_cycle, frame_cycle: cycle, wire_counter: d.wire_counter, wire_last: self.wire_messages, command });
         }
     }
 
@@ -407,5 +427,31 @@ impl<'a> Replayer<'a> {
             first_difference,
         };
         (summary, outcome.trace.expect("the replay keeps a trace"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sent(task_cycle: u64, frame_cycle: u64, wire_counter: u8, wire_last: u64) -> Sent {
+        Sent { task_cycle, frame_cycle, wire_counter, wire_last, command: None }
+    }
+
+    #[test]
+    fn a_command_over_can_is_the_first_activation_whose_messages_reach_the_plants_number() {
+        // No new frame after 300: the controller answers it 17 times, with
+        // counters 1..=15, 0, 1; the first and the last share counter 1.
+        let log: VecDeque<Sent> = (0..17).map(|i| sent(1000 + i, 300, ((i + 1) % 16) as u8, 41 + i)).collect();
+        // The plant took the first (message 41), before the fail-safe's answers came.
+        assert_eq!(taken_over_can(&log, 1, 300, 41).map(|s| s.task_cycle), Some(1000));
+        // Or the last (message 57).
+        assert_eq!(taken_over_can(&log, 1, 300, 57).map(|s| s.task_cycle), Some(1016));
+        // Three messages lost before the first: it still is the first.
+        assert_eq!(taken_over_can(&log, 1, 300, 38).map(|s| s.task_cycle), Some(1000));
+        // A recording without numbers takes the newest, as before.
+        assert_eq!(taken_over_can(&log, 1, 300, 0).map(|s| s.task_cycle), Some(1016));
+        // Nothing with that counter and frame: none.
+        assert!(taken_over_can(&log, 1, 301, 41).is_none());
     }
 }

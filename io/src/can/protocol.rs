@@ -286,6 +286,52 @@ pub fn answered_cycle(last_sent: Option<u64>, answers: u64, bits: u32) -> Option
     Some(k - back)
 }
 
+/// Whether a command's `answers` field still names one frame. Classic CAN's
+/// 4-bit field repeats every 16 frames, so [`answered_cycle`] takes the newest
+/// frame with those bits. That is right while commands keep coming: the
+/// controller answers the newest frame it has. A command that ends a silence
+/// of a whole span (16 frames sent, none answered) may answer an older frame
+/// with the same bits, one still unanswered, such as a command delayed 120 ms.
+/// Its frame, and so its age, cannot be told: the plant refuses it as stale.
+/// The next command, coming within 16 frames, is taken again. A controller
+/// that answers frames more than 16 old while its commands keep coming cannot
+/// be told from one that answers fresh frames: classic CAN needs a controller
+/// that answers the newest frame it has, as skyloop's does.
+#[derive(Debug, Clone, Copy)]
+pub struct AnswerGuard {
+    span: u64,
+    last_taken: Option<u64>,
+    sent_at_last_arrival: Option<u64>,
+}
+
+impl AnswerGuard {
+    /// A guard for an `answers` field of `bits` bits.
+    pub fn new(bits: u32) -> AnswerGuard {
+        AnswerGuard { span: if bits >= 64 { u64::MAX } else { 1 << bits }, last_taken: None, sent_at_last_arrival: None }
+    }
+
+    /// Called for each command that arrives when the plant's last frame is
+    /// `last_sent`, with `cycle` the frame [`answered_cycle`] names (`None`
+    /// when none): whether that frame is in doubt.
+    #[inline]
+    pub fn in_doubt(&mut self, last_sent: u64, cycle: Option<u64>) -> bool {
+        let silent = self.sent_at_last_arrival.is_some_and(|s| last_sent.saturating_sub(s) >= self.span);
+        self.sent_at_last_arrival = Some(last_sent);
+        let Some(cycle) = cycle else { return false };
+        // An older frame with the same bits that the controller may still be
+        // answering: one after the last taken up, or that one again (a
+        // controller without a new frame answers its last one again).
+        let older_open = cycle >= self.span && self.last_taken.is_some_and(|t| cycle - self.span >= t);
+        silent && older_open
+    }
+
+    /// The plant took up the command answering `cycle`.
+    #[inline]
+    pub fn taken(&mut self, cycle: u64) {
+        self.last_taken = Some(cycle);
+    }
+}
+
 /// Encoder and decoder of the damper command.
 #[derive(Debug, Clone)]
 pub struct CommandWire {
@@ -394,6 +440,48 @@ pub fn bus_load(payloads: &[usize], fd: bool, period_s: f64, bitrate: f64, data_
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_command_after_a_silent_span_whose_older_frame_is_unanswered_is_in_doubt() {
+        let mut g = AnswerGuard::new(4);
+        // Commands every frame: each answers the newest frame with its bits.
+        for k in 1..=99 {
+            assert!(!g.in_doubt(k, Some(k)));
+            g.taken(k);
+        }
+        // The command for frame 100 comes 120 frames late: its bits name 212 as well.
+        let named = answered_cycle(Some(220), 100 & 15, 4);
+        assert_eq!(named, Some(212));
+        assert!(g.in_doubt(220, named));
+        // A command after a silence that names the last frame taken up again
+        // may be a late repeat of that frame's answer: in doubt too.
+        let mut h = AnswerGuard::new(4);
+        assert!(!h.in_doubt(280, Some(280)));
+        h.taken(280);
+        assert!(h.in_doubt(300, Some(296)));
+        // The controller then answers the newest frame again: taken at once.
+        assert!(!g.in_doubt(221, Some(221)));
+        g.taken(221);
+        assert!(!g.in_doubt(222, Some(222)));
+    }
+
+    #[test]
+    fn a_stalled_plant_or_a_first_command_is_not_in_doubt() {
+        let mut g = AnswerGuard::new(4);
+        // The first command, however late the controller starts.
+        assert!(!g.in_doubt(40, Some(39)));
+        g.taken(39);
+        // The plant itself stalls: no frames, so no silence of the link.
+        assert!(!g.in_doubt(41, Some(41)));
+        g.taken(41);
+        // 20 frames without a command, but the older frame with its bits was answered.
+        assert!(!g.in_doubt(61, Some(56)));
+        g.taken(56);
+        // CAN FD's 32 bits never repeat within a run.
+        let mut fd = AnswerGuard::new(32);
+        fd.taken(1);
+        assert!(!fd.in_doubt(5000, Some(4999)));
+    }
 
     #[test]
     fn every_classic_counter_at_the_start_of_a_run() {

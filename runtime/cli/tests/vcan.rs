@@ -239,21 +239,32 @@ fn vcan_lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_res
 }
 
 #[test]
-fn vcan_a_realtime_run_with_misses_replays_bit_for_bit() {
+fn vcan_a_realtime_run_with_misses_and_a_late_command_replays_bit_for_bit() {
     if !vcan_ready() {
         return;
     }
     for layout in ["classic", "fd"] {
-        // Misses made certain: 1.5 ms more controller work on its cycles 100 to 149.
+        // Misses made certain: 1.5 ms more controller work on its cycles 100
+        // to 149. Then each command for frames 500 to 599 30 ms late: a few, as
+        // the controller then skips to the newest frame. The plant judges each
+        // as its layout allows (on classic CAN one that ends a silence of 16
+        // frames is refused: its 4-bit answer cannot tell its frame), and what
+        // it took up must be what the replayed controller sent. Longer delays
+        // overflow the controller's socket, and the frames lost there cannot
+        // be replayed.
         let schedule = variant(
             "ride_grade_b_80kmh.toml",
             &format!("rt_{layout}"),
-            &format!("[can]\nlayout = \"{layout}\"\n[[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 100\nto_cycle = 149\n"),
+            &format!(
+                "[can]\nlayout = \"{layout}\"\n[[can.fault]]\nmessage = \"command\"\nkind = \"delay\"\ndelay_us = 30000\nfrom_cycle = 500\nto_cycle = 600\n\
+                 [[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 100\nto_cycle = 149\n"
+            ),
         );
         let out = scratch(&format!("rt_replay_{layout}"));
         let s = run_can_in(&schedule, "realtime", "1", &out);
         let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
-        eprintln!("{layout}: realtime over CAN with {misses} misses, {} overruns, link errors {}", s["timing"]["overruns"], s["can"]["link_errors"]);
+        let p = &s["can"]["plant"];
+        eprintln!("{layout}: realtime over CAN with {misses} misses, {} overruns, link errors {}; the plant refused {} stale and {} unmatched", s["timing"]["overruns"], s["can"]["link_errors"], p["stale"], p["unmatched"]);
         assert!(misses >= 1, "{layout}: the injected delay must show");
         replays_bit_for_bit(&out);
     }

@@ -183,7 +183,7 @@ mod tests {
             gains: [0.0; 6],
             failsafe: 0,
             wire_counter: 0,
-            calibration: 0, reserved: [0; 4],
+            calibration: 0, wire_index: 0,
         }
     }
 

@@ -6,7 +6,7 @@
 use crate::error::Result;
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
-use skyloop_io::can::protocol::{answered_cycle, bus_load, CommandWire, SensorAssembly, SensorFromBus, SensorWire, ANSWER_WINDOW, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::protocol::{answered_cycle, bus_load, AnswerGuard, CommandWire, SensorAssembly, SensorFromBus, SensorWire, ANSWER_WINDOW, MAX_SENSOR_MESSAGES};
 use skyloop_io::can::socket::{realtime_ns, CanPort};
 use skyloop_io::can::SKYLOOP_DBC;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
@@ -93,6 +93,7 @@ pub struct PlantCan {
     frames: [([u8; 64], u16, usize); MAX_SENSOR_MESSAGES],
     faults: Vec<CanFault>,
     stale_after_ns: u64,
+    guard: AnswerGuard,
     frames_in: u64,
     delivered: u64,
 }
@@ -124,6 +125,7 @@ impl PlantCan {
             // Staleness is a wall-clock notion: in lockstep a command is judged by
             // its counters and the cycle it answers alone.
             stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep { u64::MAX } else { schedule.can.stale_after_ns },
+            guard: AnswerGuard::new(schedule.can.layout.answer_bits()),
             frames_in: 0,
             delivered: 0,
         })
@@ -172,20 +174,25 @@ impl PlantCan {
                 continue;
             };
             self.frames_in += 1;
+            let named = if c.link_ok { answered_cycle(self.last_sent, c.answers, self.sensor.layout().answer_bits()) } else { None };
+            // Staleness is judged in real time only (see `open`).
+            let in_doubt = self.stale_after_ns != u64::MAX && self.guard.in_doubt(self.last_sent.unwrap_or(0), named);
             if !c.link_ok {
                 return Some(FromBus::Bad);
             }
-            let Some(cycle) = answered_cycle(self.last_sent, c.answers, self.sensor.layout().answer_bits()) else {
+            let Some(cycle) = named else {
                 // It answers no frame this plant sent: never take it up.
                 self.counters.unmatched += 1;
                 return Some(FromBus::Bad);
             };
             let sent = self.sent_ns[(cycle % ANSWER_WINDOW) as usize];
             let rx = kernel_rx_monotonic(c.kernel_rx_ns);
-            if rx.saturating_sub(sent) > self.stale_after_ns {
+            // A frame in doubt may be far older than the one its bits name.
+            if in_doubt || rx.saturating_sub(sent) > self.stale_after_ns {
                 self.counters.stale += 1;
                 return Some(FromBus::Bad);
             }
+            self.guard.taken(cycle);
             return Some(FromBus::Command(CommandMsg {
                 cycle,
                 sensor_published_ns: sent,
@@ -198,7 +205,8 @@ impl PlantCan {
                 gains: [0.0; 6],
                 failsafe: c.failsafe,
                 wire_counter: c.counter,
-            calibration: 0, reserved: [0; 4],
+                calibration: 0,
+                wire_index: self.frames_in as u32,
             }));
         }
     }

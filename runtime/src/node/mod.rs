@@ -218,6 +218,6 @@ pub(crate) fn command_msg(cmd: &skyloop_controller::Command, m: &skyloop_io::mes
         gains: cmd.gains,
         failsafe: skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
         wire_counter: 0,
-        calibration: 0, reserved: [0; 4],
+        calibration: 0, wire_index: 0,
     }
 }

@@ -537,7 +537,7 @@ impl<'a> PlantNode<'a> {
                 self.figures.unmatched += 1;
                 return;
             }
-            TakeUp::Taken => self.taken = Some((command_tag(c.task_cycle, c.wire_counter), c.cycle)),
+            TakeUp::Taken => self.taken = Some((command_tag(&c), c.cycle)),
         }
         let f = &mut self.figures;
         let lat = t_ns as i64 - c.sensor_published_ns as i64;

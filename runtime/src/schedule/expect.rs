@@ -44,11 +44,17 @@ pub const SCALARS: [&str; 16] = [
     "floor.duration_s",
 ];
 
+/// Each end's link counters (`can.plant.stale`, `can.controller.lost`, ...).
+pub const LINK_COUNTERS: [&str; 9] = ["ok", "corrupt", "repeated", "lost", "stale", "unmatched", "timeouts", "refused", "send_errors"];
+
 /// Every metric path some run's summary holds (`simulate` has ride figures and
 /// fail-safe cycles only; `can.*` needs `transport = "can"`; `floor.*` a realtime run).
 pub fn metric_paths() -> Vec<String> {
     let mut v: Vec<String> = SCALARS.iter().map(|s| s.to_string()).collect();
     v.extend(crate::ride::FIGURES.iter().map(|r| format!("ride.{r}")));
+    for side in ["plant", "controller"] {
+        v.extend(LINK_COUNTERS.iter().map(|k| format!("can.{side}.{k}")));
+    }
     for h in HISTOGRAMS {
         v.extend(QUANTILES.iter().map(|q| format!("{h}.{q}")));
     }
