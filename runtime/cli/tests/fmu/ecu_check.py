@@ -4,9 +4,10 @@ must be the law of the sensor frame it answers, with each invalid channel
 replaced by its last valid value, or the fail-safe's passive current.
 
 In real time the controller may not see every frame (an overrun skips
-periods), so the last valid value it held is that of a frame between the
-last one it is known to have seen valid (one a taken-up command answers) and
-the one it answers. Each such candidate is tried; the closest counts, and
+periods, and while the fail-safe holds the law gets no frame), so the last
+valid value it held is that of a frame between the last one it is known to
+have taken valid (one a taken-up command of the law answers) and the one it
+answers. Each such candidate is tried; the closest counts, and
 how many commands held an older frame's value is reported.
 
 Usage: ecu_check.py RUN.mcap GAIN PASSIVE_A TESTS_DIR; prints one JSON line."""
@@ -51,8 +52,9 @@ def main():
         else:
             take_ups.append(r)
     order = sorted(frames)
-    # Frames the controller surely saw: those a taken-up command answers.
-    seen = sorted({t["answers_cycle"] for t in take_ups})
+    # Frames the law surely took its values from: those a taken-up command of
+    # the law answers (while the fail-safe holds, the law steps on what it held).
+    seen = sorted({t["answers_cycle"] for t in take_ups if not t["controller_failsafe"]})
 
     def candidates(c, k):
         """The values of channel c the controller may hold when it answers frame k."""
