@@ -213,14 +213,18 @@ impl Bus {
 }
 
 /// The activation whose command the plant took over CAN, as message `index`
-/// (0: not kept), with E2E `counter`, answering the frame the link names
-/// `frame_cycle`. Two activations with both are 16 messages apart at least
-/// (the controller answers one frame again while no new one comes): the one
-/// taken is the first whose messages reach the plant's number, since messages
-/// lost on the way only lower it. Without a number, the newest.
+/// (0: not kept), with E2E `counter`, answering the frame the plant named
+/// `frame_cycle`. The plant's number pins it: the first activation with that
+/// counter whose messages reach the number (messages lost on the way only
+/// lower it, and counters repeat only 16 messages apart). Its frame may differ
+/// from the one the plant named: classic CAN's 4-bit answer names the newest
+/// frame with those bits, and a controller lagging 16 frames answered an
+/// older one; the replay then latches it as the plant did, naming that frame.
+/// Without a number, or past what the replay sent, the newest activation with
+/// the counter and the frame.
 fn taken_over_can(sent: &VecDeque<Sent>, counter: u8, frame_cycle: u64, index: u32) -> Option<Sent> {
-    let mut with_both = sent.iter().filter(|s| s.wire_counter == counter && s.frame_cycle == frame_cycle);
-    if index == 0 { with_both.next_back() } else { with_both.find(|s| s.wire_last >= index as u64) }.copied()
+    let at_index = if index == 0 { None } else { sent.iter().find(|s| s.wire_counter == counter && s.wire_last >= index as u64) };
+    at_index.or_else(|| sent.iter().rev().find(|s| s.wire_counter == counter && s.frame_cycle == frame_cycle)).copied()
 }
 
 /// The replay while it runs.
@@ -348,7 +352,10 @@ impl<'a> Replayer<'a> {
                 c.cycle = d.taken_answers;
                 self.slot.latch(c);
             }
-            None => self.differs(|| format!("cycle {k}: the run took up a command (tag {:#x}, answering frame {}) that the replayed controller did not send", d.taken_tag, d.taken_answers)),
+            None => {
+                let sent = self.wire_messages;
+                self.differs(|| format!("cycle {k}: the run took up a command (tag {:#x}, answering frame {}) that the replayed controller did not send ({sent} command messages sent by then)", d.taken_tag, d.taken_answers))
+            }
         }
     }
 
@@ -449,9 +456,14 @@ mod tests {
         assert_eq!(taken_over_can(&log, 1, 300, 57).map(|s| s.task_cycle), Some(1016));
         // Three messages lost before the first: it still is the first.
         assert_eq!(taken_over_can(&log, 1, 300, 38).map(|s| s.task_cycle), Some(1000));
-        // A recording without numbers takes the newest, as before.
+        // A recording without numbers takes the newest, as before; so does a
+        // number beyond what the replay sent.
         assert_eq!(taken_over_can(&log, 1, 300, 0).map(|s| s.task_cycle), Some(1016));
-        // Nothing with that counter and frame: none.
-        assert!(taken_over_can(&log, 1, 301, 41).is_none());
+        assert_eq!(taken_over_can(&log, 1, 300, 90).map(|s| s.task_cycle), Some(1016));
+        // The plant named frame 316 (classic CAN's 4 bits of 300): its number
+        // still pins the activation.
+        assert_eq!(taken_over_can(&log, 1, 316, 41).map(|s| s.task_cycle), Some(1000));
+        // Nothing with that counter and frame, and no number: none.
+        assert!(taken_over_can(&log, 1, 301, 0).is_none());
     }
 }
