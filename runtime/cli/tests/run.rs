@@ -284,9 +284,10 @@ fn killed_controller_engages_the_plant_failsafe_and_leaves_a_readable_mcap() {
     let rows = timing_rows(&out.join("run.mcap"));
     let commands: Vec<&Value> = rows.iter().filter(|r| r["topic"] == "/controller/command").collect();
     assert_eq!(commands.len(), 4000);
-    let first_failsafe = commands.iter().position(|r| r["plant_failsafe"] == true).expect("fail-safe recorded");
-    assert!(first_failsafe > 1000 && first_failsafe < 3500, "{first_failsafe}");
-    assert!(commands[first_failsafe..].iter().all(|r| r["plant_failsafe"] == true));
+    // From the kill to the end: a latency spike before it may engage the fail-safe briefly too.
+    let last_normal = commands.iter().rposition(|r| r["plant_failsafe"] != true).expect("commands before the kill");
+    let held_from = last_normal + 1;
+    assert!(held_from > 1000 && held_from < 3500, "the fail-safe holds from cycle {held_from} to the end");
     // The passive current, as a 32-bit float records it.
     assert!(commands[3999]["current_cmd_a"].as_array().unwrap().iter().all(|c| (c.as_f64().unwrap() - 0.3).abs() < 1e-6));
     // The controller's decisions up to its death survived the SIGKILL: the run replays.
