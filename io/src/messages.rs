@@ -5,7 +5,7 @@
 //! the machine that runs both ends.
 
 use iceoryx2::prelude::ZeroCopySend;
-use skyloop_core::channel::CHANNELS;
+use skyloop_core::channel::{SensorFrame, CHANNELS};
 
 /// A sensor frame, plant to controller.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -27,6 +27,21 @@ pub struct SensorMsg {
     pub reserved: [u8; 3],
 }
 
+impl SensorMsg {
+    /// Frame `cycle` as the plant sends it, not yet stamped (`published_ns` 0);
+    /// its alive counter is the cycle's low byte.
+    #[inline]
+    pub fn of(cycle: u64, frame: &SensorFrame) -> SensorMsg {
+        SensorMsg { cycle, published_ns: 0, time_s: frame.time_s, values: frame.values, valid: frame.valid, alive_counter: cycle as u8, reserved: [0; 3] }
+    }
+
+    /// The frame it carries.
+    #[inline]
+    pub fn frame(&self) -> SensorFrame {
+        SensorFrame { time_s: self.time_s, values: self.values, valid: self.valid }
+    }
+}
+
 /// A damper command, controller to plant.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -35,7 +50,10 @@ pub struct CommandMsg {
     pub cycle: u64,
     /// That frame's `published_ns`, echoed.
     pub sensor_published_ns: u64,
-    /// When the controller published this command (ns).
+    /// When the controller published this command (ns), on shared memory; 0
+    /// where the transport does not carry it (CAN) and in replay. Not an
+    /// identity: commands are told apart by `task_cycle`, or on CAN by their
+    /// wire counter and index (`skyloop_runtime::decisions::command_tag`).
     pub sent_ns: u64,
     /// The controller's wake-up latency this cycle (ns, actual minus planned).
     pub wake_latency_ns: i64,
@@ -66,6 +84,28 @@ pub struct CommandMsg {
 impl CommandMsg {
     /// `task_cycle` of a command whose transport does not carry it (CAN).
     pub const NO_TASK_CYCLE: u64 = u64::MAX;
+
+    /// The one constructor: currents `current_cmd_a` with fail-safe code
+    /// `failsafe`, answering frame `cycle`, everything else 0 (set the rest
+    /// with struct update syntax).
+    #[inline]
+    pub fn new(cycle: u64, current_cmd_a: [f64; 4], failsafe: u8) -> CommandMsg {
+        CommandMsg {
+            cycle,
+            sensor_published_ns: 0,
+            sent_ns: 0,
+            wake_latency_ns: 0,
+            exec_ns: 0,
+            task_cycle: 0,
+            current_cmd_a,
+            desired_force_n: [0.0; 4],
+            gains: [0.0; 6],
+            failsafe,
+            wire_counter: 0,
+            calibration: 0,
+            wire_index: 0,
+        }
+    }
 }
 
 /// The most tunables a calibration carries.

@@ -3,11 +3,13 @@
 //! thin layer on top.
 //!
 //! - [`schedule`]: run files, loaded in two phases and resolved once per run.
-//! - [`closed_loop`]: the plant task and the controller task, and the
-//!   one-process loop that steps them ([`closed_loop::simulate`]).
-//! - [`node`]: the plant and controller processes, built from a pacing
-//!   ([`node::pacing`]: clock or lockstep) and a link ([`node::link`]: shared
-//!   memory or CAN).
+//! - [`closed_loop`]: the plant task and the controller task, the two loops
+//!   that step them, generic over a pacing (periodic or lockstep), a link
+//!   and a clock, and the one-process run ([`closed_loop::simulate`]).
+//! - [`node`]: the plant and controller processes, the shells around those
+//!   loops, with their links over shared memory and CAN.
+//! - [`can_wire`]: the CAN wire model (codecs, bus load, faults), once for
+//!   the live bus and for replay.
 //! - [`supervisor`]: spawns, starts, watches and summarises the two nodes.
 //! - [`error`]: the executor's one error type, [`error::RunError`].
 //! - [`rt`]: clock, absolute sleeps and real-time set-up; [`timing`]:
@@ -16,16 +18,17 @@
 //!   intervals over a sweep's seeds.
 //! - [`calibrate`]: the controller's tunables as the XCP slave serves them,
 //!   and a change's way to the controller, the recording and replay;
-//!   [`a2l`]: the slave's A2L.
+//!   [`calibrate::a2l`]: the slave's A2L.
 //! - [`suite`]: `skyloop test`'s runner, records, baselines and statistics;
 //!   [`replay`]: a run again from its decisions; [`bench`]: what `skyloop
 //!   bench` measures.
 #![warn(missing_docs)]
 
-pub mod a2l;
 pub mod alloc_count;
 pub mod bench;
 pub mod calibrate;
+pub use calibrate::a2l;
+pub mod can_wire;
 pub mod closed_loop;
 pub mod decisions;
 pub mod error;

@@ -17,21 +17,18 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use skyloop_controller::failsafe::ControllerInput;
 use skyloop_core::channel::SensorFrame;
-use skyloop_core::failsafe::wire_number;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
-use skyloop_io::can::protocol::{CommandWire, SensorAssembly, SensorWire, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::protocol::SensorAssembly;
 use skyloop_io::can::socket::Received;
-use skyloop_io::messages::CommandMsg;
+use skyloop_io::messages::{CommandMsg, SensorMsg};
 
-use crate::closed_loop::{CommandSlot, ControllerTask, PlantTask, Trace};
+use crate::can_wire::{sensor_frame, CanWire};
+use crate::closed_loop::{command_msg, controller_input, input_hash, CommandSlot, ControllerTask, PlantTask, Trace};
 use crate::decisions::{self, hash_f64, ControllerDecision, PlantDecision, CAN_TAG, NONE};
 use crate::error::{Result, RunError};
-use crate::node::bus::fault_copies;
 use crate::ride::Ride;
-use crate::schedule::limits::PLANT_STEP_S;
-use crate::schedule::{CanFault, ControllerKind, Schedule, Transport, RESOLVED_FILE};
+use crate::schedule::{ControllerKind, Schedule, Transport, RESOLVED_FILE};
 
 /// What a replay gives: the run's figures computed again.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -172,30 +169,24 @@ struct Sent {
 }
 
 /// The bus between the replayed plant and controller, for `transport = "can"`:
-/// the same codecs and the same faults as the nodes', minus the wall clock.
+/// the nodes' wire model ([`crate::can_wire`]), its messages handed straight
+/// to the receiving codec, minus the socket and the wall clock.
 struct Bus {
-    sensor: SensorWire,
-    command: CommandWire,
+    wire: CanWire,
     asm: SensorAssembly,
     counters: LinkCounters,
-    frames: [([u8; 64], u16, usize); MAX_SENSOR_MESSAGES],
-    faults: Vec<CanFault>,
 }
 
 impl Bus {
     /// Sends frame k over the bus: the frame the controller assembles from it, if it completes.
     fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8)> {
-        let n = self.sensor.encode(&frame.values, frame.valid, k, &mut self.counters, &mut self.frames);
-        let (copies, corrupt) = fault_copies(CanFault::at(&self.faults, crate::schedule::can::Message::Sensor, k));
+        let messages = self.wire.sensor_messages(k, &frame.values, frame.valid, &mut self.counters);
         let mut whole = None;
-        for (data, id, len) in self.frames.iter_mut().take(n) {
-            if corrupt {
-                data[0] ^= 0x01;
-            }
-            let r = Received { id: *id, data: *data, len: *len, kernel_rx_ns: None };
-            for _ in 0..copies {
-                if let Some(f) = self.sensor.take(&r, &mut self.asm, &mut self.counters) {
-                    whole = Some((f.cycle, SensorFrame { time_s: f.cycle as f64 * PLANT_STEP_S, values: f.values, valid: f.valid }, f.counter));
+        for (data, id, len) in messages.iter() {
+            let r = Received { id, data: *data, len, kernel_rx_ns: None };
+            for _ in 0..messages.faulted.copies {
+                if let Some(f) = self.wire.sensor.take(&r, &mut self.asm, &mut self.counters) {
+                    whole = Some((f.cycle, sensor_frame(&f), f.counter));
                 }
             }
         }
@@ -205,9 +196,9 @@ impl Bus {
     /// The currents of a command as they come off the wire, or None when the wire refuses them.
     fn command_of(&mut self, current_a: &[f64; 4], failsafe: u8, cycle: u64, counter: u8) -> Option<([f64; 4], u8)> {
         let mut out = [0u8; 64];
-        let (id, len) = self.command.encode(current_a, failsafe, cycle, counter, &mut self.counters, &mut out)?;
+        let (id, len) = self.wire.command.encode(current_a, failsafe, cycle, counter, &mut self.counters, &mut out)?;
         let r = Received { id, data: out, len, kernel_rx_ns: None };
-        let c = self.command.take(&r, &mut Sequence::default(), &mut self.counters)?;
+        let c = self.wire.command.take(&r, &mut Sequence::default(), &mut self.counters)?;
         Some((c.current_cmd_a, c.failsafe))
     }
 }
@@ -263,17 +254,7 @@ impl<'a> Replayer<'a> {
         let rt = &schedule.realtime;
         let slot = CommandSlot::new(rt.ratio(), rt.command_timeout_cycles as u64, schedule.controller_params.failsafe.recover_cycles as u64, plant.passive_current_a());
         let bus = match schedule.run.transport {
-            Transport::Can if kind != ControllerKind::Passive => {
-                let (sensor, command) = crate::node::bus::wires(schedule)?;
-                Some(Bus {
-                    sensor,
-                    command,
-                    asm: SensorAssembly::default(),
-                    counters: LinkCounters::default(),
-                    frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES],
-                    faults: schedule.can.faults.clone(),
-                })
-            }
+            Transport::Can if kind != ControllerKind::Passive => Some(Bus { wire: CanWire::new(schedule)?, asm: SensorAssembly::default(), counters: LinkCounters::default() }),
             _ => None,
         };
         Ok(Replayer {
@@ -376,8 +357,8 @@ impl<'a> Replayer<'a> {
                 break;
             }
             self.next += 1;
-            let input = ControllerInput { frame, alive_counter, fresh: d.fresh, link_ok: d.link_ok || !d.fresh };
-            if crate::node::controller::input_hash(&input) != d.input_hash {
+            let input = controller_input(frame, alive_counter, d.fresh, d.link_ok);
+            if input_hash(&input) != d.input_hash {
                 self.differs(|| format!("controller task cycle {}: its input from frame {cycle} (the frame it received was not the one the plant sent: lost or mixed on the link?)", d.task_cycle));
             }
             let controller = self.controller.as_mut().expect("a controller");
@@ -386,31 +367,18 @@ impl<'a> Replayer<'a> {
             if hash_f64(&cmd.current_cmd_a) != d.command_hash {
                 self.differs(|| format!("controller task cycle {}: the currents it commanded for frame {cycle}", d.task_cycle));
             }
-            let failsafe = wire_number(cmd.failsafe.map(|f| f.code()));
-            let on_wire = match &mut self.bus {
-                None => Some((cmd.current_cmd_a, failsafe)),
-                Some(bus) => bus.command_of(&cmd.current_cmd_a, failsafe, cycle, d.wire_counter),
+            // As the controller sent it (its frame named by the cycle the
+            // frame carried), then as the wire gives it to the plant.
+            let sent = CommandMsg { wire_counter: d.wire_counter, ..command_msg(&cmd, &SensorMsg::of(cycle, &frame), d.task_cycle) };
+            let command = match &mut self.bus {
+                None => Some(sent),
+                Some(bus) => bus.command_of(&sent.current_cmd_a, sent.failsafe, cycle, d.wire_counter).map(|(current_cmd_a, failsafe)| CommandMsg { current_cmd_a, failsafe, ..sent }),
             };
-            let command = on_wire.map(|(current_cmd_a, failsafe)| CommandMsg {
-                cycle,
-                sensor_published_ns: 0,
-                sent_ns: d.task_cycle,
-                wake_latency_ns: 0,
-                exec_ns: 0,
-                task_cycle: d.task_cycle,
-                current_cmd_a,
-                desired_force_n: cmd.desired_force_n,
-                gains: cmd.gains,
-                failsafe,
-                wire_counter: d.wire_counter,
-                calibration: 0, wire_index: 0,
-            });
             if self.sent.len() == SENT_KEPT {
                 self.sent.pop_front();
             }
-            if can && command.is_some() {
-                let fault = CanFault::at(&self.schedule.can.faults, crate::schedule::can::Message::Command, cycle);
-                self.wire_messages += fault_copies(fault).0 as u64;
+            if let (Some(bus), Some(_)) = (&self.bus, command) {
+                self.wire_messages += bus.wire.command_fault(cycle).copies as u64;
             }
             self.sent.push_back(Sent { task_cycle: d.task_cycle, frame_cycle: cycle, wire_counter: d.wire_counter, wire_last: self.wire_messages, command });
         }

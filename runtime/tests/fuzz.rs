@@ -188,8 +188,7 @@ proptest! {
 }
 
 fn check(slot: &mut CommandSlot, cycle: u64, last_sent: Option<u64>) -> Result<(), TestCaseError> {
-    let cmd = CommandMsg { cycle, sensor_published_ns: 0, sent_ns: cycle ^ 0x5555, wake_latency_ns: 0, exec_ns: 0, task_cycle: 0, current_cmd_a: [1.0; 4], desired_force_n: [0.0; 4], gains: [0.0; 6], failsafe: 0, wire_counter: 0,
-            calibration: 0, wire_index: 0 };
+    let cmd = CommandMsg { task_cycle: cycle ^ 0x5555, ..CommandMsg::new(cycle, [1.0; 4], 0) };
     let r = slot.take_up(cmd, last_sent);
     if last_sent.is_none_or(|s| cycle > s) {
         prop_assert_eq!(r, TakeUp::Unmatched);

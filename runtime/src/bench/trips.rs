@@ -110,8 +110,7 @@ pub(super) fn sensor(k: u64) -> SensorMsg {
 }
 
 pub(super) fn command(cycle: u64) -> CommandMsg {
-    CommandMsg { cycle, sensor_published_ns: 0, sent_ns: 0, wake_latency_ns: 0, exec_ns: 0, task_cycle: 0, current_cmd_a: [0.5; 4], desired_force_n: [0.0; 4], gains: [0.0; 6], failsafe: 0, wire_counter: 0,
-            calibration: 0, wire_index: 0 }
+    CommandMsg::new(cycle, [0.5; 4], 0)
 }
 
 /// The answering end of one transport.

@@ -3,9 +3,46 @@
 use skyloop_controller::estimator::Estimate;
 use skyloop_controller::failsafe::ControllerInput;
 use skyloop_controller::{Command, ConstantLaw, Controller};
+use skyloop_core::channel::SensorFrame;
 use skyloop_fmu::{FmuError, FmuLaw};
+use skyloop_io::messages::{CommandMsg, SensorMsg};
 
+use crate::decisions::hash_f64;
 use crate::schedule::{ControllerKind, Schedule};
+
+/// The input the controller task processes: `frame` with its alive counter,
+/// `fresh` when it is a new frame, `link_ok` when the link passed it. A frame
+/// seen again carries no new link error: its check counted once. The one rule
+/// of the controller node, the in-process link and replay, which bit-for-bit
+/// replay depends on keeping equal.
+#[inline]
+pub fn controller_input(frame: SensorFrame, alive_counter: u8, fresh: bool, link_ok: bool) -> ControllerInput {
+    ControllerInput { frame, alive_counter, fresh, link_ok: link_ok || !fresh }
+}
+
+/// A digest of everything a controller input holds.
+#[inline]
+pub fn input_hash(i: &ControllerInput) -> u64 {
+    use skyloop_core::channel::CHANNELS;
+    let mut all = [0.0; CHANNELS + 5];
+    all[..CHANNELS].copy_from_slice(&i.frame.values);
+    all[CHANNELS..].copy_from_slice(&[i.frame.time_s, i.frame.valid as f64, i.alive_counter as f64, i.fresh as u8 as f64, i.link_ok as u8 as f64]);
+    hash_f64(&all)
+}
+
+/// The command message with which activation `task_cycle` answers frame `m`
+/// with `cmd`; its timing (`sent_ns`, `wake_latency_ns`, `exec_ns`) is the
+/// sender's to set.
+#[inline]
+pub fn command_msg(cmd: &Command, m: &SensorMsg, task_cycle: u64) -> CommandMsg {
+    CommandMsg {
+        sensor_published_ns: m.published_ns,
+        task_cycle,
+        desired_force_n: cmd.desired_force_n,
+        gains: cmd.gains,
+        ..CommandMsg::new(m.cycle, cmd.current_cmd_a, skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())))
+    }
+}
 
 /// The controller of a run, by its law: each one under the fail-safe. One
 /// per run, made before the loop: the size of the larger is no cost.
@@ -87,15 +124,6 @@ impl ControllerTask {
         }
     }
 
-    /// Sets tunable `i` (`skyloop_controller::tune::TABLE`) to a checked value
-    /// before the next frame; false where this law has no such parameter.
-    pub fn tune(&mut self, i: usize, value: f64) -> bool {
-        match &mut self.controller {
-            Laws::Builtin(c) => c.tune(i, value),
-            Laws::Constant(c) => c.tune(i, value),
-            Laws::Fmu(c) => c.tune(i, value),
-        }
-    }
 
     /// The built-in controller itself (training carries it between runs).
     pub fn controller_mut(&mut self) -> Option<&mut Controller> {
@@ -110,6 +138,16 @@ impl ControllerTask {
         match self.controller {
             Laws::Builtin(c) => Some(c),
             Laws::Constant(_) | Laws::Fmu(_) => None,
+        }
+    }
+}
+
+impl crate::calibrate::Tunable for ControllerTask {
+    fn tune(&mut self, i: usize, value: f64) -> bool {
+        match &mut self.controller {
+            Laws::Builtin(c) => c.tune(i, value),
+            Laws::Constant(c) => c.tune(i, value),
+            Laws::Fmu(c) => c.tune(i, value),
         }
     }
 }

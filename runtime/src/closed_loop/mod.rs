@@ -1,33 +1,63 @@
 //! The closed loop, once: a plant task and a controller task, each created from
 //! the resolved schedule, stepped one cycle at a time, and finished into its
-//! result. One routine steps them, the plant's loop (`node::plant`), generic
-//! over a pacing and a link: in the plant node, paced by a clock or in
-//! lockstep, linked by shared memory or CAN to the controller node; in
-//! `skyloop simulate` ([`simulate`]), in lockstep, linked by a call to the
-//! controller on the same thread.
+//! result, and the two loops that step them ([`plant_loop`], [`controller_loop`]),
+//! generic over a pacing ([`pacing`]), a link ([`link`]), a [`clock`] and a
+//! run control ([`control`]). The nodes (`crate::node`) are the process
+//! shells around them: the plant loop paced by a clock or in lockstep, linked
+//! by shared memory or CAN to the controller loop. `skyloop simulate`
+//! ([`simulate`]) runs the plant loop in lockstep in one process, linked by a
+//! call to the controller on the same thread ([`link::InProcess`]); replay
+//! (`crate::replay`) steps the same tasks and the same slot.
 //!
 //! Whatever runs them, the command computed from cycle k's sensor frame acts
 //! from step k+1: the one-cycle delay of a real ECU.
 
+pub mod clock;
+pub mod control;
+pub mod controller_loop;
 mod controller_task;
+pub mod link;
+pub mod pacing;
+pub mod plant_loop;
 mod plant_task;
 mod take_up;
-mod trace;
 
-pub use controller_task::ControllerTask;
+pub use controller_task::{command_msg, controller_input, input_hash, ControllerTask};
 pub use plant_task::{Keep, PlantOutcome, PlantTask};
 pub use take_up::{Applied, CommandSlot, SlotEvent, TakeUp};
-pub use trace::Trace;
+pub use crate::ride::Trace;
 
+use serde::{Deserialize, Serialize};
 use skyloop_controller::Controller;
 
 use crate::error::{Result, RunError};
-use crate::node::link::Answerer;
+use link::Answerer;
 use crate::schedule::{ControllerKind, Schedule};
 
+/// A notable moment of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Plant cycle.
+    pub cycle: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// What happened.
+    pub what: String,
+}
+
+/// Whether both loops' waits sleep on iceoryx2 events: a frame-triggered
+/// controller over shared memory in real time (lockstep spins, which is faster).
+pub fn sleeps_on_events(schedule: &Schedule) -> bool {
+    use crate::schedule::{Mode, Transport, Trigger};
+    schedule.run.mode == Mode::Realtime
+        && schedule.run.transport == Transport::Shm
+        && schedule.realtime.controller_trigger == Trigger::Frame
+        && schedule.controller != ControllerKind::Passive
+}
+
 /// Runs a schedule in one process, as fast as possible: the plant's loop of
-/// the nodes (`node::plant`), in lockstep, linked by a call to the
-/// controller ([`crate::node::link::InProcess`]). `controller` carries over
+/// the nodes ([`plant_loop`]), in lockstep, linked by a call to the
+/// controller ([`link::InProcess`]). `controller` carries over
 /// between runs when given (training); otherwise the schedule's is built.
 /// Fails when an FMU cannot be loaded; an FMU that returns an error stops
 /// the run there, its trace kept and the error in `Trace::model_error`.
@@ -39,7 +69,7 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
         Some(c) => Answerer::Given(c),
         None => ControllerTask::new(schedule, kind)?.map_or(Answerer::Nobody, Answerer::Task),
     };
-    let (ended, link) = crate::node::plant::in_process(schedule, kind, answerer)?;
+    let (ended, link) = plant_loop::in_process(schedule, kind, answerer)?;
     let mut trace = ended.trace.expect("the trace was asked for");
     let r = ended.result;
     trace.failsafe_cycles = r.controller_failsafe_cycles;

@@ -11,6 +11,8 @@
 
 use skyloop_io::messages::CommandMsg;
 
+use crate::decisions::command_tag;
+
 /// What became of a command offered to the slot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TakeUp {
@@ -91,7 +93,7 @@ impl CommandSlot {
         if last_sent.is_none_or(|k| c.cycle > k) {
             return TakeUp::Unmatched;
         }
-        if self.latched.is_some_and(|l| l.cycle == c.cycle && l.sent_ns == c.sent_ns) {
+        if self.latched.is_some_and(|l| l.cycle == c.cycle && command_tag(&l) == command_tag(&c)) {
             return TakeUp::Repeated;
         }
         self.latch(c);
@@ -171,20 +173,7 @@ mod tests {
     use super::*;
 
     fn cmd(cycle: u64, current_a: f64) -> CommandMsg {
-        CommandMsg {
-            cycle,
-            sensor_published_ns: 0,
-            sent_ns: cycle + 1,
-            wake_latency_ns: 0,
-            exec_ns: 0,
-            task_cycle: cycle,
-            current_cmd_a: [current_a; 4],
-            desired_force_n: [0.0; 4],
-            gains: [0.0; 6],
-            failsafe: 0,
-            wire_counter: 0,
-            calibration: 0, wire_index: 0,
-        }
+        CommandMsg { task_cycle: cycle, ..CommandMsg::new(cycle, [current_a; 4], 0) }
     }
 
     #[test]

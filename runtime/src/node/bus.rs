@@ -3,62 +3,27 @@
 //! receive and the schedule's bus faults applied on send. Run control and
 //! heartbeats stay on shared memory.
 
+use crate::can_wire::{load_of, CanWire, Faulted};
 use crate::error::Result;
-use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
-use skyloop_io::can::protocol::{answered_cycle, bus_load, AnswerGuard, CommandWire, SensorAssembly, SensorFromBus, SensorWire, ANSWER_WINDOW, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::protocol::{answered_cycle, AnswerGuard, SensorAssembly, SensorFromBus, ANSWER_WINDOW};
 use skyloop_io::can::socket::{realtime_ns, CanPort};
-use skyloop_io::can::SKYLOOP_DBC;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use crate::rt::{now_ns, spin_until};
-use crate::schedule::can::Message;
-use crate::schedule::{CanFault, CanFaultKind, Schedule};
+use crate::schedule::Schedule;
 
 /// Above this share of the bus's capacity, frames queue: a warning at set-up.
 const BUS_LOAD_WARN: f64 = 0.7;
 
-/// The sensor and command codecs of the schedule's layout, from skyloop's DBC.
-pub fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
-    let db = Database::parse(std::path::Path::new("io/dbc/skyloop.dbc"), SKYLOOP_DBC)?;
-    let layout = schedule.can.layout;
-    Ok((SensorWire::new(&db, layout)?, CommandWire::new(&db, layout)?))
-}
-
-/// The bus load of skyloop's traffic at 1 kHz with a controller period of `controller_period_s`.
-pub fn load_of(schedule: &Schedule) -> Result<f64> {
-    let (s, c) = wires(schedule)?;
-    let fd = schedule.can.layout.is_fd();
-    let sensor: Vec<usize> = s.messages().map(|m| m.size).collect();
-    let ctl_period = schedule.realtime.controller.period_ns as f64 * 1e-9;
-    Ok(bus_load(&sensor, fd, crate::schedule::limits::PLANT_STEP_S, schedule.can.bitrate, schedule.can.data_bitrate)
-        + bus_load(&[c.message().size], fd, ctl_period, schedule.can.bitrate, schedule.can.data_bitrate))
-}
-
-/// What a fault makes of one message: how many copies go out, and whether
-/// their payload is corrupted. The one reading of [`CanFaultKind`] for the
-/// nodes and for replay.
-#[inline]
-pub fn fault_copies(fault: Option<CanFaultKind>) -> (u32, bool) {
-    match fault {
-        Some(CanFaultKind::Drop) | Some(CanFaultKind::BusOff) => (0, false),
-        Some(CanFaultKind::Corrupt) => (1, true),
-        Some(CanFaultKind::Duplicate) => (2, false),
-        Some(CanFaultKind::Delay(_)) | None => (1, false),
-    }
-}
-
-/// Sends one message as the fault says; returns the copies that went out.
-fn send_with_fault(port: &CanPort, id: u16, data: &mut [u8], fd: bool, fault: Option<CanFaultKind>, counters: &mut LinkCounters) -> u32 {
-    if let Some(CanFaultKind::Delay(ns)) = fault {
-        spin_until(now_ns() + ns);
-    }
-    let (copies, corrupt) = fault_copies(fault);
-    if corrupt {
-        data[0] ^= 0x01;
+/// Sends one message as its fault says, the fault already applied to its
+/// payload; returns the copies that went out.
+fn send_faulted(port: &CanPort, id: u16, data: &[u8], fd: bool, faulted: Faulted, counters: &mut LinkCounters) -> u32 {
+    if faulted.delay_ns > 0 {
+        spin_until(now_ns() + faulted.delay_ns);
     }
     let mut sent = 0;
-    for _ in 0..copies {
+    for _ in 0..faulted.copies {
         if port.send(id, data, fd).is_err() {
             counters.send_errors += 1;
         } else {
@@ -83,15 +48,12 @@ fn kernel_rx_monotonic(kernel_rx_ns: Option<u64>) -> u64 {
 /// The plant's end of the CAN link.
 pub struct PlantCan {
     port: CanPort,
-    sensor: SensorWire,
-    command: CommandWire,
+    wire: CanWire,
     seq: Sequence,
     /// What was received and refused.
     pub counters: LinkCounters,
     sent_ns: [u64; ANSWER_WINDOW as usize],
     last_sent: Option<u64>,
-    frames: [([u8; 64], u16, usize); MAX_SENSOR_MESSAGES],
-    faults: Vec<CanFault>,
     stale_after_ns: u64,
     guard: AnswerGuard,
     frames_in: u64,
@@ -110,18 +72,15 @@ impl PlantCan {
     /// Opens `iface` for the plant and prints the bus load.
     pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
         let port = CanPort::open(iface)?;
-        let (sensor, command) = wires(schedule)?;
+        let wire = CanWire::new(schedule)?;
         announce_load(schedule, iface)?;
         Ok(PlantCan {
             port,
-            sensor,
-            command,
+            wire,
             seq: Sequence::default(),
             counters: LinkCounters::default(),
             sent_ns: [0; ANSWER_WINDOW as usize],
             last_sent: None,
-            frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES],
-            faults: schedule.can.faults.clone(),
             // Staleness is a wall-clock notion: in lockstep a command is judged by
             // its counters and the cycle it answers alone.
             stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep { u64::MAX } else { schedule.can.stale_after_ns },
@@ -134,15 +93,13 @@ impl PlantCan {
     /// Sends sensor frame `cycle`.
     #[inline]
     pub fn send_sensor(&mut self, cycle: u64, m: &SensorMsg) {
-        let n = self.sensor.encode(&m.values, m.valid, cycle, &mut self.counters, &mut self.frames);
-        let fault = CanFault::at(&self.faults, Message::Sensor, cycle);
+        let fd = self.wire.sensor.layout().is_fd();
+        let messages = self.wire.sensor_messages(cycle, &m.values, m.valid, &mut self.counters);
         self.sent_ns[(cycle % ANSWER_WINDOW) as usize] = now_ns();
         self.last_sent = Some(cycle);
-        let fd = self.sensor.layout().is_fd();
-        let mut whole = n > 0;
-        for k in 0..n {
-            let (ref mut data, id, len) = self.frames[k];
-            whole &= send_with_fault(&self.port, id, &mut data[..len], fd, fault, &mut self.counters) > 0;
+        let mut whole = !messages.is_empty();
+        for (data, id, len) in messages.iter() {
+            whole &= send_faulted(&self.port, id, &data[..len], fd, messages.faulted, &mut self.counters) > 0;
         }
         self.delivered += whole as u64;
     }
@@ -170,11 +127,11 @@ impl PlantCan {
     pub fn poll(&mut self) -> Option<FromBus> {
         loop {
             let r = self.port.recv()?;
-            let Some(c) = self.command.take(&r, &mut self.seq, &mut self.counters) else {
+            let Some(c) = self.wire.command.take(&r, &mut self.seq, &mut self.counters) else {
                 continue;
             };
             self.frames_in += 1;
-            let named = if c.link_ok { answered_cycle(self.last_sent, c.answers, self.sensor.layout().answer_bits()) } else { None };
+            let named = if c.link_ok { answered_cycle(self.last_sent, c.answers, self.wire.sensor.layout().answer_bits()) } else { None };
             // Staleness is judged in real time only (see `open`).
             let in_doubt = self.stale_after_ns != u64::MAX && self.guard.in_doubt(self.last_sent.unwrap_or(0), named);
             if !c.link_ok {
@@ -193,20 +150,13 @@ impl PlantCan {
                 return Some(FromBus::Bad);
             }
             self.guard.taken(cycle);
+            // CAN carries neither the task cycle nor the controller's timing.
             return Some(FromBus::Command(CommandMsg {
-                cycle,
                 sensor_published_ns: sent,
-                sent_ns: rx,
-                wake_latency_ns: 0,
-                exec_ns: 0,
                 task_cycle: CommandMsg::NO_TASK_CYCLE,
-                current_cmd_a: c.current_cmd_a,
-                desired_force_n: [0.0; 4],
-                gains: [0.0; 6],
-                failsafe: c.failsafe,
                 wire_counter: c.counter,
-                calibration: 0,
                 wire_index: self.frames_in as u32,
+                ..CommandMsg::new(cycle, c.current_cmd_a, c.failsafe)
             }));
         }
     }
@@ -230,14 +180,12 @@ fn announce_load(schedule: &Schedule, iface: &str) -> Result<()> {
 /// The controller's end of the CAN link.
 pub struct ControllerCan {
     port: CanPort,
-    sensor: SensorWire,
-    command: CommandWire,
+    wire: CanWire,
     asm: SensorAssembly,
     /// What was received and refused.
     pub counters: LinkCounters,
     counter: u8,
     out: [u8; 64],
-    faults: Vec<CanFault>,
     /// Whole sensor frames assembled so far.
     pub arrivals: u64,
     /// Command messages put on the bus so far.
@@ -248,8 +196,8 @@ impl ControllerCan {
     /// Opens `iface` for the controller.
     pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
         let port = CanPort::open(iface)?;
-        let (sensor, command) = wires(schedule)?;
-        Ok(ControllerCan { port, sensor, command, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], faults: schedule.can.faults.clone(), arrivals: 0, messages_sent: 0 })
+        let wire = CanWire::new(schedule)?;
+        Ok(ControllerCan { port, wire, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], arrivals: 0, messages_sent: 0 })
     }
 
     /// The newest whole sensor frame waiting, if any.
@@ -257,7 +205,7 @@ impl ControllerCan {
     pub fn poll(&mut self) -> Option<SensorFromBus> {
         let mut newest = None;
         while let Some(r) = self.port.recv() {
-            if let Some(f) = self.sensor.take(&r, &mut self.asm, &mut self.counters) {
+            if let Some(f) = self.wire.sensor.take(&r, &mut self.asm, &mut self.counters) {
                 self.arrivals += 1;
                 // An older bad frame still taints the link check of the newest.
                 let ok = f.link_ok && newest.map(|n: SensorFromBus| n.link_ok).unwrap_or(true);
@@ -277,10 +225,11 @@ impl ControllerCan {
     #[inline]
     pub fn send(&mut self, cycle: u64, current_cmd_a: &[f64; 4], failsafe: u8) {
         self.counter = self.counter.wrapping_add(1) & 0x0F;
-        let fault = CanFault::at(&self.faults, Message::Command, cycle);
-        if let Some((id, len)) = self.command.encode(current_cmd_a, failsafe, cycle, self.counter, &mut self.counters, &mut self.out) {
+        let faulted = self.wire.command_fault(cycle);
+        if let Some((id, len)) = self.wire.command.encode(current_cmd_a, failsafe, cycle, self.counter, &mut self.counters, &mut self.out) {
             let mut data = self.out;
-            self.messages_sent += send_with_fault(&self.port, id, &mut data[..len], self.command.message().size > 8, fault, &mut self.counters) as u64;
+            faulted.apply(&mut data[..len]);
+            self.messages_sent += send_faulted(&self.port, id, &data[..len], self.wire.command.message().size > 8, faulted, &mut self.counters) as u64;
         }
     }
 }

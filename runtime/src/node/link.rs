@@ -1,183 +1,16 @@
-//! The link between the nodes for sensor frames and commands, as a type the
-//! loops are built from: iceoryx2 shared memory, CAN (see [`super::bus`]), or
-//! a call in one process ([`InProcess`], `skyloop simulate`).
+//! The nodes' links, the traits of [`crate::closed_loop::link`] over the
+//! transports: iceoryx2 shared memory, and CAN (see [`super::bus`]), each
+//! alone in real time and with the lockstep progress beside it.
 
-use skyloop_controller::estimator::Estimate;
-use skyloop_controller::failsafe::ControllerInput;
-use skyloop_controller::Controller;
-use skyloop_core::channel::SensorFrame;
-use skyloop_fmu::FmuError;
 use skyloop_io::messages::{CommandMsg, LockstepMsg, SensorMsg};
 use std::time::Duration;
-
-use crate::closed_loop::ControllerTask;
 
 use skyloop_io::shm::{latest, notify, send, wait, ControllerPorts, PlantPorts, Pub, Sub};
 
 use super::bus::{ControllerCan, FromBus, PlantCan};
 use crate::alloc_count::in_transport;
-
-/// The plant's end: sends sensor frames, receives commands.
-pub trait PlantLink {
-    /// Sends sensor frame `cycle`.
-    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg);
-    /// The newest command that passed the link's checks, if one is waiting.
-    fn poll_command(&mut self) -> Option<CommandMsg>;
-    /// Command frames refused by the link's checks so far.
-    fn bad_frames(&self) -> u64;
-    /// In lockstep: whether all the controller will send for the last frame
-    /// is in, `answered` saying whether the answer to it was taken up. On
-    /// shared memory that answer is all; see [`LockstepCan`] for CAN.
-    fn lockstep_done(&mut self, answered: bool) -> bool {
-        answered
-    }
-    /// Wakes a frame-triggered controller after a frame was sent.
-    fn notify_frame(&self) {}
-    /// Sleeps until a command may have come, or `until_ns`; where the link has
-    /// no event to sleep on, one pause of a spin.
-    fn wait_command(&self, _until_ns: u64) {
-        std::hint::spin_loop();
-    }
-    /// Whether the controller wants the plant's true state with the next frame
-    /// (`sensors.ideal`, in one process only).
-    fn wants_truth(&self) -> bool {
-        false
-    }
-    /// The plant's true state as the controller's estimate, before the frame goes out.
-    fn take_truth(&mut self, _estimate: Estimate) {}
-    /// Whether the controller can answer no more (its law failed), in one process.
-    fn peer_failed(&self) -> bool {
-        false
-    }
-}
-
-/// Who answers in one process: the run's own controller task, or one given
-/// to it (training carries a controller from run to run). One per run.
-#[allow(clippy::large_enum_variant)]
-pub enum Answerer<'a> {
-    /// None: the passive car.
-    Nobody,
-    /// The schedule's controller.
-    Task(ControllerTask),
-    /// A built-in controller carried between runs.
-    Given(&'a mut Controller),
-}
-
-/// The in-process link (`skyloop simulate`): a frame sent is answered at once
-/// by the controller, on this thread, as the lockstep controller answers it
-/// (every frame, its period index counting each), and the command waits to be
-/// polled. It is the same loop as the nodes', with the link cut to a call.
-pub struct InProcess<'a> {
-    answerer: Answerer<'a>,
-    ideal: bool,
-    truth: Option<Estimate>,
-    pending: Option<CommandMsg>,
-    task_cycle: u64,
-    /// The frame whose answer failed (an FMU's error), with the error.
-    failed: Option<(u64, FmuError)>,
-}
-
-impl<'a> InProcess<'a> {
-    /// A link to `answerer`; `ideal` feeds it the true state (`sensors.ideal`).
-    pub fn new(answerer: Answerer<'a>, ideal: bool) -> Self {
-        InProcess { answerer, ideal, truth: None, pending: None, task_cycle: 0, failed: None }
-    }
-
-    /// The frame and the error of a failed answer, if one failed.
-    pub fn failure(&self) -> Option<&(u64, FmuError)> {
-        self.failed.as_ref()
-    }
-
-    /// Ends the link, handing back the controller task.
-    pub fn finish(self) -> Option<ControllerTask> {
-        match self.answerer {
-            Answerer::Task(t) => Some(t),
-            Answerer::Given(_) | Answerer::Nobody => None,
-        }
-    }
-}
-
-impl PlantLink for InProcess<'_> {
-    #[inline]
-    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
-        if self.failed.is_some() {
-            return;
-        }
-        let input = ControllerInput {
-            frame: SensorFrame { time_s: msg.time_s, values: msg.values, valid: msg.valid },
-            alive_counter: msg.alive_counter,
-            fresh: true,
-            link_ok: true,
-        };
-        let truth = self.truth.take().filter(|_| self.ideal);
-        let cmd = match (&mut self.answerer, truth) {
-            (Answerer::Nobody, _) => return,
-            (Answerer::Task(t), Some(e)) => t.process_ideal(&e),
-            (Answerer::Task(t), None) => t.process(&input),
-            (Answerer::Given(c), Some(e)) => c.step_ideal(&e),
-            (Answerer::Given(c), None) => c.step(&input),
-        };
-        if let Answerer::Task(t) = &self.answerer {
-            if let Some(e) = t.fault() {
-                self.failed = Some((cycle, e.clone()));
-                return;
-            }
-        }
-        self.pending = Some(super::command_msg(&cmd, msg, self.task_cycle, msg.published_ns, 0, 0));
-        self.task_cycle += 1;
-    }
-
-    #[inline]
-    fn poll_command(&mut self) -> Option<CommandMsg> {
-        self.pending.take()
-    }
-
-    fn bad_frames(&self) -> u64 {
-        0
-    }
-
-    #[inline]
-    fn lockstep_done(&mut self, answered: bool) -> bool {
-        answered || self.failed.is_some()
-    }
-
-    fn wants_truth(&self) -> bool {
-        self.ideal
-    }
-
-    fn take_truth(&mut self, estimate: Estimate) {
-        self.truth = Some(estimate);
-    }
-
-    fn peer_failed(&self) -> bool {
-        self.failed.is_some()
-    }
-}
-
-/// The controller's end: receives sensor frames, sends commands.
-pub trait ControllerLink {
-    /// The newest sensor frame waiting, with whether it passed the link's checks.
-    fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)>;
-    /// Sends a command; false when the transport refused it.
-    fn send_command(&mut self, msg: &CommandMsg) -> bool;
-    /// Sleeps until a frame may have come, or `timeout_ns` passes (one spin
-    /// pause where the link has no event to sleep on).
-    fn wait_sensor(&self, _timeout_ns: u64) {
-        std::hint::spin_loop();
-    }
-    /// Wakes the plant after a command was sent to a frame-triggered loop.
-    fn notify_command(&self) {}
-    /// The E2E counter the next command will carry on the wire (0 where there is none).
-    fn next_wire_counter(&self) -> u8 {
-        0
-    }
-    /// Whole frames assembled so far, where the link assembles them (CAN).
-    fn arrivals(&self) -> u64 {
-        0
-    }
-    /// After each frame dealt with (lockstep over CAN: says so to the plant).
-    fn done_with_frame(&mut self) {}
-}
+use crate::can_wire::sensor_frame;
+use crate::closed_loop::link::{ControllerLink, PlantLink};
 
 /// The plant's end on shared memory.
 pub struct ShmPlant<'a>(pub &'a PlantPorts);
@@ -301,18 +134,7 @@ impl ControllerLink for ShmController<'_> {
 impl ControllerLink for ControllerCan {
     #[inline]
     fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)> {
-        in_transport(|| self.poll()).map(|f| {
-            let msg = SensorMsg {
-                cycle: f.cycle,
-                published_ns: 0,
-                time_s: f.cycle as f64 * crate::schedule::limits::PLANT_STEP_S,
-                values: f.values,
-                valid: f.valid,
-                alive_counter: f.counter,
-                reserved: [0; 3],
-            };
-            (msg, f.link_ok)
-        })
+        in_transport(|| self.poll()).map(|f| (SensorMsg { alive_counter: f.counter, ..SensorMsg::of(f.cycle, &sensor_frame(&f)) }, f.link_ok))
     }
 
     #[inline]

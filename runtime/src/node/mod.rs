@@ -1,17 +1,22 @@
-//! The two processes of a run: the plant node and the controller node. Each can
-//! also run alone against the other side on a bench (`--standalone`).
+//! The two processes of a run, the plant node and the controller node: the
+//! shells around the loops of [`crate::closed_loop`]. A shell loads the
+//! schedule, sets up the process (results folder, signals, real time, the
+//! run's services), opens the transport, waits for the supervisor's start,
+//! runs its loop and writes its result. Each node can also run alone against
+//! the other side on a bench (`--standalone`).
 
 pub mod bus;
 pub mod controller;
 pub mod link;
-pub mod pacing;
 pub mod plant;
 pub mod watch;
 
 use std::path::{Path, PathBuf};
 
 use crate::error::{Result, RunError};
-use serde::{Deserialize, Serialize};
+use crate::schedule::limits::START_TIMEOUT_NS;
+use crate::schedule::Schedule;
+use serde::Serialize;
 
 /// What both nodes are started with. Everything else, pacing and transport
 /// included, is in the (resolved) schedule.
@@ -27,35 +32,98 @@ pub struct NodeArgs {
     pub standalone: bool,
 }
 
+/// Which node a shell is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The plant node.
+    Plant,
+    /// The controller node.
+    Controller,
+}
+
+impl Role {
+    /// Its name in notes and in the services' node name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Controller => "controller",
+        }
+    }
+
+    /// Its number in heartbeats (`HeartbeatMsg::PLANT` or `CONTROLLER`).
+    pub fn heartbeat_node(self) -> u32 {
+        use skyloop_io::messages::HeartbeatMsg;
+        match self {
+            Role::Plant => HeartbeatMsg::PLANT,
+            Role::Controller => HeartbeatMsg::CONTROLLER,
+        }
+    }
+}
+
 /// What each node sets up the same way before its loop.
-pub struct StartUp {
+pub struct Shell {
+    /// Which node.
+    pub role: Role,
+    /// The schedule it runs.
+    pub schedule: Schedule,
     /// The run's iceoryx2 services.
     pub link: skyloop_io::shm::Link,
     /// What set-up could not do, each said once (and printed).
     pub notes: Vec<String>,
     /// The scheduling policy the loop will run under.
     pub policy: crate::rt::SchedPolicy,
+    /// Started without a supervisor.
+    pub standalone: bool,
 }
 
-/// The start-up both nodes share: the results folder, stop signals, death
-/// with the supervisor, the run's services, then real-time set-up (realtime
-/// mode, the node's `task`). `role` names the node in notes and in the
-/// services' node name. The lockstep CPU ([`pin_lockstep`]) comes later, once
-/// the node's own threads (the recorder) are started, so they keep the others.
-pub fn start_up(args: &NodeArgs, schedule: &crate::schedule::Schedule, role: &'static str, task: crate::schedule::Task) -> Result<StartUp> {
-    std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
-    crate::rt::handle_stop_signals();
-    if !args.standalone {
-        crate::rt::die_with_parent();
+impl Shell {
+    /// The start-up both nodes share: the schedule, the results folder, stop
+    /// signals, death with the supervisor, the run's services, then real-time
+    /// set-up (realtime mode, the node's task). `prepare` refuses a schedule
+    /// this node cannot run, or makes what the node needs of it (its task),
+    /// before anything is set up. The lockstep CPU ([`pin_lockstep`]) comes
+    /// later, once the node's own threads (the recorder) are started, so
+    /// they keep the others.
+    pub fn open<T>(args: &NodeArgs, role: Role, prepare: impl FnOnce(&Schedule) -> Result<T>) -> Result<(Shell, T)> {
+        let schedule = Schedule::load(&args.schedule)?;
+        let prepared = prepare(&schedule)?;
+        std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
+        crate::rt::handle_stop_signals();
+        if !args.standalone {
+            crate::rt::die_with_parent();
+        }
+        let link = skyloop_io::shm::Link::open(&args.run_id, &format!("skyloop-{}", role.name()))?;
+        let task = match role {
+            Role::Plant => schedule.realtime.plant,
+            Role::Controller => schedule.realtime.controller,
+        };
+        let setup = (schedule.run.mode == crate::schedule::Mode::Realtime).then(|| crate::rt::make_realtime(task.priority, task.cpu));
+        let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
+        for n in &notes {
+            eprintln!("{}: {n}", role.name());
+        }
+        let policy = crate::rt::SchedPolicy::of(setup.as_ref());
+        Ok((Shell { role, schedule, link, notes, policy, standalone: args.standalone }, prepared))
     }
-    let link = skyloop_io::shm::Link::open(&args.run_id, &format!("skyloop-{role}"))?;
-    let setup = (schedule.run.mode == crate::schedule::Mode::Realtime).then(|| crate::rt::make_realtime(task.priority, task.cpu));
-    let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
-    for n in &notes {
-        eprintln!("{role}: {n}");
+
+    /// In lockstep, pins this thread to the CPU the two nodes share; see [`pin_lockstep`].
+    pub fn pin_lockstep(&mut self) -> bool {
+        pin_lockstep(&self.schedule, self.role.name(), &mut self.notes)
     }
-    let policy = crate::rt::SchedPolicy::of(setup.as_ref());
-    Ok(StartUp { link, notes, policy })
+
+    /// The loop's start on the monotonic clock: the supervisor's, or `lead_ns`
+    /// from now when standalone; `None` when the supervisor stopped the run first.
+    pub fn start_ns(&self, control: &skyloop_io::shm::Sub<skyloop_io::messages::ControlMsg>, beat: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>, lead_ns: u64) -> Result<Option<u64>> {
+        if self.standalone {
+            return Ok(Some(crate::rt::now_ns() + lead_ns));
+        }
+        wait_for_start(control, beat, self.role.heartbeat_node())
+    }
+
+    /// The node's decision file, `file` in `out`, with room for `capacity` records.
+    pub fn decision_log<R: crate::decisions::Record>(&mut self, out: &Path, file: &str, capacity: u64) -> crate::decisions::DecisionLog<R> {
+        decision_log(&out.join(file), capacity, &mut self.notes)
+    }
 }
 
 /// Writes a node's result file whole: under a temporary name, then renamed, so
@@ -76,12 +144,6 @@ pub fn write_result(path: &Path, value: &impl Serialize) -> Result<()> {
         RunError::io(&tmp, "write")(e)
     })
 }
-
-/// How long the nodes may take to report ready, and a node to see the start.
-pub const START_TIMEOUT_NS: u64 = 30_000_000_000;
-
-/// A node's heartbeat while it runs: every this many cycles (plant) or activations (controller).
-pub const HEARTBEAT_EVERY: u64 = 100;
 
 /// A file of zeros the supervisor writes into the output folder at the start,
 /// given up when a result cannot be written for want of space: the space of
@@ -116,27 +178,6 @@ pub fn decision_log<R: crate::decisions::Record>(path: &Path, capacity: u64, not
     }
 }
 
-/// Whether both nodes' waits sleep on iceoryx2 events: a frame-triggered
-/// controller over shared memory in real time (lockstep spins, which is faster).
-pub fn sleeps_on_events(schedule: &crate::schedule::Schedule) -> bool {
-    use crate::schedule::{ControllerKind, Mode, Transport, Trigger};
-    schedule.run.mode == Mode::Realtime
-        && schedule.run.transport == Transport::Shm
-        && schedule.realtime.controller_trigger == Trigger::Frame
-        && schedule.controller != ControllerKind::Passive
-}
-
-/// A notable moment of a run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Event {
-    /// Plant cycle.
-    pub cycle: u64,
-    /// Simulated time (s).
-    pub time_s: f64,
-    /// What happened.
-    pub what: String,
-}
-
 /// Sends a heartbeat of `node` (`HeartbeatMsg::PLANT` or `CONTROLLER`).
 #[inline]
 pub fn heartbeat(port: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>, node: u32, state: u32, cycle: u64, p99_us: f64, misses: u64) {
@@ -161,7 +202,7 @@ pub fn heartbeat(port: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>
 /// the two waiting nodes and stalled the pair for a scheduler tick: half of a
 /// lockstep run went in such stalls (e2e p999 1.2 ms against p50 3.5 us).
 /// Returns whether the CPU is shared; a failure to pin becomes a note.
-pub fn pin_lockstep(schedule: &crate::schedule::Schedule, role: &str, notes: &mut Vec<String>) -> bool {
+pub fn pin_lockstep(schedule: &Schedule, role: &str, notes: &mut Vec<String>) -> bool {
     if schedule.run.mode != crate::schedule::Mode::Lockstep {
         return false;
     }
@@ -199,25 +240,5 @@ pub fn wait_for_start(
         }
         // Short: a lockstep start is 2 ms ahead.
         std::thread::sleep(std::time::Duration::from_micros(500));
-    }
-}
-
-/// The command message that answers frame `m` with `cmd`: from the
-/// controller node, or from the in-process link (whose timing is all 0).
-#[inline]
-pub(crate) fn command_msg(cmd: &skyloop_controller::Command, m: &skyloop_io::messages::SensorMsg, task_cycle: u64, sent_ns: u64, wake_latency_ns: i64, exec_ns: u64) -> skyloop_io::messages::CommandMsg {
-    skyloop_io::messages::CommandMsg {
-        cycle: m.cycle,
-        sensor_published_ns: m.published_ns,
-        sent_ns,
-        wake_latency_ns,
-        exec_ns,
-        task_cycle,
-        current_cmd_a: cmd.current_cmd_a,
-        desired_force_n: cmd.desired_force_n,
-        gains: cmd.gains,
-        failsafe: skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
-        wire_counter: 0,
-        calibration: 0, wire_index: 0,
     }
 }

@@ -39,6 +39,9 @@ pub const MAX_ENTRIES: usize = 64;
 /// Longest CAN staleness limit (us): one second.
 pub const STALE_MAX_US: u64 = 1_000_000;
 
+/// How long the nodes may take to report ready, and a node to see the start (ns).
+pub const START_TIMEOUT_NS: u64 = 30_000_000_000;
+
 /// Most cycles any fail-safe or timeout counter may be set to: 10 s at 1 kHz.
 pub const COUNTER_MAX_CYCLES: u64 = 10_000;
 

@@ -13,9 +13,7 @@ use crate::verdict::Verdict;
 /// The record's name in a case folder.
 pub const RECORD_FILE: &str = "verdicts.json";
 
-/// The most a result file (`verdicts.json`, `summary.json`, a manifest, a
-/// baseline) may hold: a few kB each, a manifest some MB at 10 000 cases.
-pub const MAX_RESULT_BYTES: u64 = 64 << 20;
+pub use crate::supervisor::MAX_RESULT_BYTES;
 
 /// The longest wall time a record may claim (s): about 116 days.
 const MAX_WALL_S: f64 = 1e7;

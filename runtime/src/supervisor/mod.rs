@@ -20,8 +20,8 @@ use skyloop_io::shm::{send, Link};
 pub use summary::{CanSummary, ExecTimes, Floor, Phases, ProcessEnd, Processes, Recording, RunSummary, Timing};
 
 use crate::error::{Result, RunError};
-use crate::node::controller::ControllerResult;
-use crate::node::plant::PlantResult;
+use crate::closed_loop::controller_loop::ControllerResult;
+use crate::closed_loop::plant_loop::PlantResult;
 use crate::rt::now_ns;
 use crate::schedule::{ControllerKind, Mode, Override, RunOptions, Schedule};
 
@@ -41,6 +41,10 @@ pub struct RunRequest {
     /// Show the live cycle count on a terminal (off when runs go in parallel).
     pub live: bool,
 }
+
+/// The most a result file (`verdicts.json`, `summary.json`, a manifest, a
+/// baseline) may hold: a few kB each, a manifest some MB at 10 000 cases.
+pub const MAX_RESULT_BYTES: u64 = 64 << 20;
 
 /// The lead of a real-time start: every node must have the time base before it.
 pub const REALTIME_LEAD_NS: u64 = 100_000_000;
@@ -200,7 +204,7 @@ fn read_result<T: serde::de::DeserializeOwned>(path: &Path) -> std::result::Resu
     if !path.exists() {
         return Ok(None);
     }
-    let text = skyloop_core::params::read_bounded(path, crate::suite::MAX_RESULT_BYTES, "a node's result").map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = skyloop_core::params::read_bounded(path, MAX_RESULT_BYTES, "a node's result").map_err(|e| format!("{}: {e}", path.display()))?;
     serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: not a node's result: {e}", path.display()))
 }
 

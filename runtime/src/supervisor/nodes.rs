@@ -50,7 +50,7 @@ pub(super) fn wait_end(child: &mut Child, within: Duration) -> ProcessEnd {
 /// that ends first or the start-up timeout, kills both and says which.
 pub(super) fn wait_ready(ports: &SupervisorPorts, plant: &mut Child, controller: &mut Option<Child>) -> Result<()> {
     let mut ready = [false, controller.is_none()];
-    let give_up = Instant::now() + Duration::from_nanos(crate::node::START_TIMEOUT_NS);
+    let give_up = Instant::now() + Duration::from_nanos(crate::schedule::limits::START_TIMEOUT_NS);
     let kill = |plant: &mut Child, controller: &mut Option<Child>| {
         let _ = plant.kill();
         if let Some(c) = controller.as_mut() {

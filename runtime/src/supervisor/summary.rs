@@ -6,9 +6,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::node::controller::ControllerResult;
-use crate::node::plant::PlantResult;
-use crate::node::Event;
+use crate::closed_loop::controller_loop::ControllerResult;
+use crate::closed_loop::plant_loop::PlantResult;
+use crate::closed_loop::Event;
 use crate::ride::Ride;
 use crate::schedule::limits::PLANT_STEP_S;
 use crate::schedule::{Schedule, Transport};
@@ -305,7 +305,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             let mut e = p.events.clone();
             for a in c.iter().flat_map(|c| &c.calibrations) {
                 let what = format!("calibration {}: {} from {} to {} (controller task cycle {})", a.seq, a.parameter, a.old, a.new, a.task_cycle);
-                e.push(crate::node::Event { cycle: a.frame_cycle, time_s: a.frame_cycle as f64 * PLANT_STEP_S, what });
+                e.push(crate::closed_loop::Event { cycle: a.frame_cycle, time_s: a.frame_cycle as f64 * PLANT_STEP_S, what });
             }
             e.sort_by_key(|e| e.cycle);
             e
@@ -316,7 +316,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         transport: run.transport,
         can: (run.transport == Transport::Can).then(|| CanSummary {
             iface: run.can_iface.clone(),
-            bus_load: crate::node::bus::load_of(schedule).unwrap_or(f64::NAN),
+            bus_load: crate::can_wire::load_of(schedule).unwrap_or(f64::NAN),
             link_errors: [p.can, c.as_ref().and_then(|c| c.can)].iter().flatten().map(|k| k.errors()).sum(),
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),

@@ -11,13 +11,14 @@
 //! frame, parameter, old, new) for the summary and for `skyloop replay`,
 //! which applies each at the same activation.
 
+pub mod a2l;
+
 use serde::{Deserialize, Serialize};
 use skyloop_controller::tune::{self, TunableKind, TUNABLES};
 use skyloop_io::messages::CalibrationMsg;
 use skyloop_io::shm::{self, Sub};
 use skyloop_io::xcp::map::Param;
 
-use crate::closed_loop::ControllerTask;
 use crate::schedule::{ControllerKind, Schedule, Transport};
 
 /// The iceoryx2 service calibrations travel on.
@@ -89,6 +90,13 @@ struct Kept {
     new: f64,
 }
 
+/// What a calibration changes: the controller task of a run.
+pub trait Tunable {
+    /// Sets tunable `i` (`skyloop_controller::tune::TABLE`) to a checked value
+    /// before the next frame; false where this law has no such parameter.
+    fn tune(&mut self, i: usize, value: f64) -> bool;
+}
+
 /// The controller's side: where new sets arrive, what it has applied.
 pub struct Tuner<'a> {
     sub: Option<&'a Sub<CalibrationMsg>>,
@@ -114,7 +122,7 @@ impl<'a> Tuner<'a> {
     /// Before activation `task_cycle` processes frame `frame_cycle`: applies
     /// the newest set, if a new one came. No allocation, one receive.
     #[inline]
-    pub fn poll(&mut self, task: &mut ControllerTask, task_cycle: u64, frame_cycle: u64) {
+    pub fn poll(&mut self, task: &mut impl Tunable, task_cycle: u64, frame_cycle: u64) {
         let Some(msg) = self.sub.and_then(shm::latest) else {
             return;
         };
@@ -146,7 +154,7 @@ impl<'a> Tuner<'a> {
 }
 
 /// Applies to `task` the changes of `applied` made at activation `task_cycle` (replay).
-pub fn apply_at(task: &mut ControllerTask, applied: &[Applied], task_cycle: u64) {
+pub fn apply_at(task: &mut impl Tunable, applied: &[Applied], task_cycle: u64) {
     for a in applied.iter().filter(|a| a.task_cycle == task_cycle) {
         if let Some(i) = tune::index(&a.parameter) {
             task.tune(i, a.new);
@@ -213,7 +221,7 @@ pub fn start_slave(schedule: &Schedule, run_id: &str) -> crate::error::Result<Op
     // The slave binds first, so that port 0's choice is the A2L's port.
     let socket = std::net::UdpSocket::bind(&o.listen).map_err(|e| failed(e.to_string()))?;
     let listen = socket.local_addr().map(|a| a.to_string()).map_err(|e| failed(e.to_string()))?;
-    let a2l = crate::a2l::of_schedule(schedule, &listen).map_err(failed)?;
+    let a2l = a2l::of_schedule(schedule, &listen).map_err(failed)?;
     let identity = Identity { text: format!("skyloop {} {}", env!("CARGO_PKG_VERSION"), schedule.name), a2l_name: crate::names::from_text(&schedule.name), a2l: a2l.into_bytes(), events: Vec::new() };
     let run_id = run_id.to_string();
     let publish: skyloop_io::xcp::MakePublish = Box::new(move || {

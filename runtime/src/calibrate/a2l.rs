@@ -218,5 +218,5 @@ pub fn write(module: &str, listen: &str, params: &[Param], controller_period_ms:
 /// The A2L of a schedule's run, its slave on `listen`.
 pub fn of_schedule(schedule: &Schedule, listen: &str) -> Result<String, String> {
     let period_ms = (schedule.realtime.controller.period_ns / 1_000_000).max(1);
-    write(&schedule.name, listen, &crate::calibrate::params(schedule), period_ms)
+    write(&schedule.name, listen, &super::params(schedule), period_ms)
 }

@@ -1,9 +1,10 @@
-//! How a node's loop is paced, as a type the loop is built from: against the
-//! wall clock ([`Clock`]) or in lockstep with the other node ([`Lockstep`]).
+//! How the plant's loop is paced, as a type the loop is built from: periodic
+//! wake-ups on a clock ([`Periodic`]) or in lockstep with the controller
+//! ([`Lockstep`]). Each reads time through the [`Clock`] it is given.
 
 use skyloop_io::record::{CycleRecord, Recorder};
 
-use crate::rt::{now_ns, sleep_until};
+use super::clock::Clock;
 use crate::schedule::Overrun;
 
 /// Margin before the next wake-up at which the plant stops watching for a command (ns).
@@ -23,7 +24,7 @@ pub enum StopReason {
     /// The recorder failed: the run stops rather than lose what it would record.
     Recorder,
     /// The supervisor died (its parent-death signal, or no sign of life for
-    /// [`super::watch::SUPERVISOR_SILENCE_NS`]).
+    /// a while: see the node's watch).
     SupervisorDied,
     /// The plant's state went non-finite at this cycle.
     NonFinite(u64),
@@ -86,8 +87,17 @@ pub trait PlantPacing {
     }
 }
 
-/// Absolute-time wake-ups on `CLOCK_MONOTONIC`, with an overrun policy.
-pub struct Clock {
+/// The wake-ups a cycle that ended at `now_ns` ran past, the one planned at
+/// `planned_ns` (before `now_ns`) included, on a period of `period_ns`: the
+/// periods an overrun skips. The one reckoning of both loops.
+#[inline]
+pub fn periods_behind(planned_ns: u64, period_ns: u64, now_ns: u64) -> u64 {
+    (now_ns - planned_ns) / period_ns + 1
+}
+
+/// Absolute-time wake-ups on a clock, with an overrun policy.
+pub struct Periodic<C: Clock> {
+    clock: C,
     planned_ns: u64,
     period_ns: u64,
     policy: Overrun,
@@ -96,18 +106,18 @@ pub struct Clock {
     skipped_last: u32,
 }
 
-impl Clock {
-    /// Cycle 0 at `start_ns`, then every `period_ns`.
-    pub fn new(start_ns: u64, period_ns: u64, policy: Overrun) -> Self {
-        Clock { planned_ns: start_ns, period_ns, policy, overruns: 0, in_a_row: 0, skipped_last: 0 }
+impl<C: Clock> Periodic<C> {
+    /// Cycle 0 at `start_ns`, then every `period_ns`, on `clock`.
+    pub fn new(clock: C, start_ns: u64, period_ns: u64, policy: Overrun) -> Self {
+        Periodic { clock, planned_ns: start_ns, period_ns, policy, overruns: 0, in_a_row: 0, skipped_last: 0 }
     }
 }
 
-impl PlantPacing for Clock {
+impl<C: Clock> PlantPacing for Periodic<C> {
     #[inline]
     fn start(&mut self) -> (u64, i64) {
-        sleep_until(self.planned_ns);
-        let woke = now_ns();
+        self.clock.sleep_until(self.planned_ns);
+        let woke = self.clock.now_ns();
         (woke, woke as i64 - self.planned_ns as i64)
     }
 
@@ -140,7 +150,7 @@ impl PlantPacing for Clock {
     fn finish_cycle(&mut self) -> Option<StopReason> {
         self.planned_ns += self.period_ns;
         self.skipped_last = 0;
-        let now = now_ns();
+        let now = self.clock.now_ns();
         if now <= self.planned_ns {
             self.in_a_row = 0;
             return None;
@@ -150,7 +160,7 @@ impl PlantPacing for Clock {
         self.in_a_row += 1;
         match self.policy {
             Overrun::Skip => {
-                let behind = (now - self.planned_ns) / self.period_ns + 1;
+                let behind = periods_behind(self.planned_ns, self.period_ns, now);
                 self.planned_ns += behind * self.period_ns;
                 self.skipped_last = behind.min(u32::MAX as u64) as u32;
                 None
@@ -173,7 +183,8 @@ impl PlantPacing for Clock {
 /// as it takes, like a debugger's breakpoint: a slow or stopped controller is
 /// waited for and the result is the same. Only a controller silent for
 /// `silence_ns` (`run.lockstep_silence_s`) stops the run, with an error.
-pub struct Lockstep {
+pub struct Lockstep<C: Clock> {
+    clock: C,
     polls: std::cell::Cell<u32>,
     spin_polls: u32,
     silence_ns: u64,
@@ -186,11 +197,11 @@ pub struct Lockstep {
     cycle: u64,
 }
 
-impl Lockstep {
-    /// Pacing for a plant that shares its CPU with the controller (see
-    /// [`super::pin_lockstep`]) or not.
-    pub fn new(shared_cpu: bool, silence_ns: u64) -> Self {
-        Lockstep { polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns, in_process: false, pace: None, cycle: 0 }
+impl<C: Clock> Lockstep<C> {
+    /// Pacing for a plant that shares its CPU with the controller (the nodes
+    /// pin both to one in lockstep) or not; `clock` only paces and times it.
+    pub fn new(clock: C, shared_cpu: bool, silence_ns: u64) -> Self {
+        Lockstep { clock, polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns, in_process: false, pace: None, cycle: 0 }
     }
 
     /// The same, starting no cycle before `period_ns` of the wall clock per
@@ -202,8 +213,8 @@ impl Lockstep {
 
     /// Lockstep in one process, the controller called by the link
     /// ([`super::link::InProcess`]): no wall clock decides anything.
-    pub fn in_process() -> Self {
-        Lockstep { polls: Default::default(), spin_polls: LOCKSTEP_SPIN_POLLS, silence_ns: u64::MAX, in_process: true, pace: None, cycle: 0 }
+    pub fn in_process(clock: C) -> Self {
+        Lockstep { clock, polls: Default::default(), spin_polls: LOCKSTEP_SPIN_POLLS, silence_ns: u64::MAX, in_process: true, pace: None, cycle: 0 }
     }
 }
 
@@ -235,15 +246,15 @@ pub fn lockstep_pause(polls: &std::cell::Cell<u32>, spin_polls: u32) {
     }
 }
 
-impl PlantPacing for Lockstep {
+impl<C: Clock> PlantPacing for Lockstep<C> {
     #[inline]
     fn start(&mut self) -> (u64, i64) {
         if let Some((period_ns, first)) = &mut self.pace {
-            let first = *first.get_or_insert_with(now_ns);
-            sleep_until(first + self.cycle * *period_ns);
+            let first = *first.get_or_insert_with(|| self.clock.now_ns());
+            self.clock.sleep_until(first + self.cycle * *period_ns);
         }
         self.cycle += 1;
-        (now_ns(), 0)
+        (self.clock.now_ns(), 0)
     }
 
     #[inline]
