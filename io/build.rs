@@ -7,9 +7,14 @@ use prost::Message;
 
 fn main() {
     println!("cargo:rerun-if-changed=proto/skyloop.proto");
-    let fds = protox::compile(["proto/skyloop.proto"], ["proto"]).expect("proto/skyloop.proto compiles");
+    let fds =
+        protox::compile(["proto/skyloop.proto"], ["proto"]).expect("proto/skyloop.proto compiles");
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
-    std::fs::write(out.join("skyloop.fds.bin"), fds.encode_to_vec()).expect("OUT_DIR takes the descriptor set");
+    std::fs::write(out.join("skyloop.fds.bin"), fds.encode_to_vec())
+        .expect("OUT_DIR takes the descriptor set");
     // Serialize too, so a reader can turn a decoded message into the JSON twin.
-    prost_build::Config::new().type_attribute(".", "#[derive(serde::Serialize)]").compile_fds(fds).expect("prost generates the message types");
+    prost_build::Config::new()
+        .type_attribute(".", "#[derive(serde::Serialize)]")
+        .compile_fds(fds)
+        .expect("prost generates the message types");
 }

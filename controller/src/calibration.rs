@@ -67,8 +67,18 @@ fn axle(c: &Checker<'_>, r: &RawAxle) -> Result<AxleCalibration, ParamError> {
     Ok(AxleCalibration {
         track_m: c.within("track_m", r.track_m, 0.5, 3.0)?,
         spring_rate_n_per_m: c.within("spring_rate_n_per_m", r.spring_rate_n_per_m, 1e3, 1e7)?,
-        anti_roll_bar_rate_n_per_m: c.within("anti_roll_bar_rate_n_per_m", r.anti_roll_bar_rate_n_per_m, 0.0, 1e7)?,
-        tyre_stiffness_n_per_m: c.within("tyre_stiffness_n_per_m", r.tyre_stiffness_n_per_m, 1e4, 1e8)?,
+        anti_roll_bar_rate_n_per_m: c.within(
+            "anti_roll_bar_rate_n_per_m",
+            r.anti_roll_bar_rate_n_per_m,
+            0.0,
+            1e7,
+        )?,
+        tyre_stiffness_n_per_m: c.within(
+            "tyre_stiffness_n_per_m",
+            r.tyre_stiffness_n_per_m,
+            1e4,
+            1e8,
+        )?,
     })
 }
 
@@ -84,7 +94,12 @@ impl Calibration {
         let _ = (&raw.name, &raw.source);
         let c = Checker::with_text(path, text);
         Ok(Calibration {
-            cg_to_front_axle_m: c.within("cg_to_front_axle_m", raw.cg_to_front_axle_m, 0.1, 10.0)?,
+            cg_to_front_axle_m: c.within(
+                "cg_to_front_axle_m",
+                raw.cg_to_front_axle_m,
+                0.1,
+                10.0,
+            )?,
             cg_to_rear_axle_m: c.within("cg_to_rear_axle_m", raw.cg_to_rear_axle_m, 0.1, 10.0)?,
             front: axle(&c.table("front"), &raw.front)?,
             rear: axle(&c.table("rear"), &raw.rear)?,
@@ -103,7 +118,12 @@ impl Calibration {
 
     /// Longitudinal position of each corner from the centre of gravity, forward positive (m).
     pub fn corner_x_m(&self) -> [f64; CORNERS] {
-        [self.cg_to_front_axle_m, self.cg_to_front_axle_m, -self.cg_to_rear_axle_m, -self.cg_to_rear_axle_m]
+        [
+            self.cg_to_front_axle_m,
+            self.cg_to_front_axle_m,
+            -self.cg_to_rear_axle_m,
+            -self.cg_to_rear_axle_m,
+        ]
     }
 
     /// Lateral position of each corner, left positive (m).

@@ -23,7 +23,10 @@ pub struct CurrentPoly {
 impl CurrentPoly {
     fn check(c: &Checker<'_>, key: &str, v: &[f64]) -> Result<Self, ParamError> {
         if v.is_empty() || v.len() > MAX_COEFFS {
-            return Err(c.error(key, format!("needs 1 to {MAX_COEFFS} coefficients, got {}", v.len())));
+            return Err(c.error(
+                key,
+                format!("needs 1 to {MAX_COEFFS} coefficients, got {}", v.len()),
+            ));
         }
         let mut coeffs = [0.0; MAX_COEFFS];
         for (i, &x) in v.iter().enumerate() {
@@ -35,7 +38,10 @@ impl CurrentPoly {
     /// The value at `current_a` (Horner's rule).
     #[inline]
     pub fn at(&self, current_a: f64) -> f64 {
-        self.coeffs.iter().rev().fold(0.0, |acc, &c| acc * current_a + c)
+        self.coeffs
+            .iter()
+            .rev()
+            .fold(0.0, |acc, &c| acc * current_a + c)
     }
 }
 
@@ -95,11 +101,17 @@ impl DamperMap {
             c1_ns_per_m: CurrentPoly::check(c, "c1_ns_per_m", &r.c1_ns_per_m)?,
         };
         if m.gamma_per_m2 < m.beta_per_m2.abs() {
-            return Err(c.error("gamma_per_m2", "must be at least |beta_per_m2| (the backward-Euler step needs a unique root)"));
+            return Err(c.error(
+                "gamma_per_m2",
+                "must be at least |beta_per_m2| (the backward-Euler step needs a unique root)",
+            ));
         }
         for k in 0..=20 {
             let i = m.current_max_a * k as f64 / 20.0;
-            if m.alpha_n_per_m.at(i) < 0.0 || m.c0_ns_per_m.at(i) <= 0.0 || m.c1_ns_per_m.at(i) <= 0.0 {
+            if m.alpha_n_per_m.at(i) < 0.0
+                || m.c0_ns_per_m.at(i) <= 0.0
+                || m.c1_ns_per_m.at(i) <= 0.0
+            {
                 return Err(c.error("alpha_n_per_m", format!("alpha must be >= 0 and c0, c1 > 0 over [0, current_max_a]; not at {i:.3} A")));
             }
         }
@@ -118,7 +130,11 @@ impl DamperMap {
 
     /// Every force coefficient (`alpha`, `c0`, `c1`, `k0`, `k1`) times `factor`.
     pub fn scaled(mut self, factor: f64) -> Self {
-        for p in [&mut self.alpha_n_per_m, &mut self.c0_ns_per_m, &mut self.c1_ns_per_m] {
+        for p in [
+            &mut self.alpha_n_per_m,
+            &mut self.c0_ns_per_m,
+            &mut self.c1_ns_per_m,
+        ] {
             for c in p.coeffs.iter_mut() {
                 *c *= factor;
             }
@@ -145,15 +161,27 @@ impl DamperMap {
     /// under command `current_cmd_a`; returns the force without the accumulator
     /// preload (N, positive resisting compression).
     #[inline]
-    pub fn advance(&self, s: &mut DamperModelState, h_s: f64, x_m: f64, v_mps: f64, current_cmd_a: f64) -> f64 {
+    pub fn advance(
+        &self,
+        s: &mut DamperModelState,
+        h_s: f64,
+        x_m: f64,
+        v_mps: f64,
+        current_cmd_a: f64,
+    ) -> f64 {
         let cmd = self.clamp_a(current_cmd_a);
         // The inverse's predictions start at the commanded current: no lag to advance.
         if s.current_eff_a != cmd {
             s.current_eff_a = cmd + (s.current_eff_a - cmd) * (-self.eta_per_s * h_s).exp();
         }
         let i = s.current_eff_a;
-        let (alpha, c0, c1) = (self.alpha_n_per_m.at(i), self.c0_ns_per_m.at(i), self.c1_ns_per_m.at(i));
-        let y_rate = |z: f64, y: f64| (alpha * z + c0 * v_mps + self.k0_n_per_m * (x_m - y)) / (c0 + c1);
+        let (alpha, c0, c1) = (
+            self.alpha_n_per_m.at(i),
+            self.c0_ns_per_m.at(i),
+            self.c1_ns_per_m.at(i),
+        );
+        let y_rate =
+            |z: f64, y: f64| (alpha * z + c0 * v_mps + self.k0_n_per_m * (x_m - y)) / (c0 + c1);
         // Backward Euler for z with u = v - dy/dt held over the step: for n = 2,
         // |z'| is the positive root of a quadratic, taken in the form that does not cancel.
         let u = v_mps - y_rate(s.z_m, s.y_m);
@@ -166,7 +194,8 @@ impl DamperMap {
         };
         // Implicit Euler for y, linear in y'.
         let k = self.k0_n_per_m / (c0 + c1);
-        s.y_m = (s.y_m + h_s * (alpha * s.z_m + c0 * v_mps + self.k0_n_per_m * x_m) / (c0 + c1)) / (1.0 + k * h_s);
+        s.y_m = (s.y_m + h_s * (alpha * s.z_m + c0 * v_mps + self.k0_n_per_m * x_m) / (c0 + c1))
+            / (1.0 + k * h_s);
         c1 * y_rate(s.z_m, s.y_m) + self.k1_n_per_m * x_m
     }
 }

@@ -16,8 +16,8 @@
 //!   at low frequency, scaled up by `1 + K_susp / K_tyre` for the roll the tyres
 //!   add under the suspension.
 
-use skyloop_core::channel::{Channel, SensorFrame};
 use crate::calibration::Calibration;
+use skyloop_core::channel::{Channel, SensorFrame};
 
 /// What the controller knows of the car each cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -57,7 +57,12 @@ pub struct EstimatorParams {
 
 impl Default for EstimatorParams {
     fn default() -> Self {
-        EstimatorParams { dt_s: 1e-3, highpass_hz: 0.2, rate_filter_hz: 30.0, roll_filter_s: 0.3 }
+        EstimatorParams {
+            dt_s: 1e-3,
+            highpass_hz: 0.2,
+            rate_filter_hz: 30.0,
+            roll_filter_s: 0.3,
+        }
     }
 }
 
@@ -84,7 +89,10 @@ impl Estimator {
     pub fn new(p: EstimatorParams, vehicle: &Calibration) -> Self {
         let axle_roll = |a: &crate::calibration::AxleCalibration| {
             let b2 = a.track_m * a.track_m;
-            (b2 * (a.spring_rate_n_per_m / 2.0 + a.anti_roll_bar_rate_n_per_m), b2 * a.tyre_stiffness_n_per_m / 2.0)
+            (
+                b2 * (a.spring_rate_n_per_m / 2.0 + a.anti_roll_bar_rate_n_per_m),
+                b2 * a.tyre_stiffness_n_per_m / 2.0,
+            )
         };
         let (sf, tf) = axle_roll(&vehicle.front);
         let (sr, tr) = axle_roll(&vehicle.rear);
@@ -115,8 +123,20 @@ impl Estimator {
     /// Updates with a validated frame.
     pub fn update(&mut self, f: &SensorFrame) -> Estimate {
         let dt = self.p.dt_s;
-        let acc = [Channel::AccelFl, Channel::AccelFr, Channel::AccelRl, Channel::AccelRr].map(|c| f.get(c));
-        let defl = [Channel::DeflectionFl, Channel::DeflectionFr, Channel::DeflectionRl, Channel::DeflectionRr].map(|c| f.get(c));
+        let acc = [
+            Channel::AccelFl,
+            Channel::AccelFr,
+            Channel::AccelRl,
+            Channel::AccelRr,
+        ]
+        .map(|c| f.get(c));
+        let defl = [
+            Channel::DeflectionFl,
+            Channel::DeflectionFr,
+            Channel::DeflectionRl,
+            Channel::DeflectionRr,
+        ]
+        .map(|c| f.get(c));
         let roll_rate = f.get(Channel::RollRate);
         let pitch_rate = f.get(Channel::PitchRate);
         let (a, b) = (self.cg_to_front_m, self.cg_to_rear_m);
@@ -125,14 +145,16 @@ impl Estimator {
         let heave_accel = (b * front + a * rear) / (a + b);
         let track_f = self.corner_y_m[0] - self.corner_y_m[1];
         let track_r = self.corner_y_m[2] - self.corner_y_m[3];
-        let roll_from_defl = 0.5 * ((defl[1] - defl[0]) / track_f + (defl[3] - defl[2]) / track_r) * self.roll_gain;
+        let roll_from_defl =
+            0.5 * ((defl[1] - defl[0]) / track_f + (defl[3] - defl[2]) / track_r) * self.roll_gain;
         if !self.started {
             self.started = true;
             self.defl_pos_m = defl;
             self.roll_rad = roll_from_defl;
         }
         self.heave_rate_mps = self.leak * self.heave_rate_mps + dt * heave_accel;
-        self.roll_rad = self.roll_blend * (self.roll_rad + dt * roll_rate) + (1.0 - self.roll_blend) * roll_from_defl;
+        self.roll_rad = self.roll_blend * (self.roll_rad + dt * roll_rate)
+            + (1.0 - self.roll_blend) * roll_from_defl;
         let w = 2.0 * std::f64::consts::PI * self.p.rate_filter_hz;
         let mut e = Estimate {
             heave_accel_mps2: heave_accel,
@@ -148,7 +170,8 @@ impl Estimator {
             let err = defl[i] - self.defl_pos_m[i];
             self.defl_rate_mps[i] += dt * (w * w * err - 1.4 * w * self.defl_rate_mps[i]);
             self.defl_pos_m[i] += dt * self.defl_rate_mps[i];
-            let body = self.heave_rate_mps + self.corner_y_m[i] * roll_rate - self.corner_x_m[i] * pitch_rate;
+            let body = self.heave_rate_mps + self.corner_y_m[i] * roll_rate
+                - self.corner_x_m[i] * pitch_rate;
             e.body_corner_velocity_mps[i] = body;
             e.deflection_rate_mps[i] = self.defl_rate_mps[i];
             e.wheel_velocity_mps[i] = body + self.defl_rate_mps[i];

@@ -57,7 +57,12 @@ pub struct FailsafeParams {
 
 impl Default for FailsafeParams {
     fn default() -> Self {
-        FailsafeParams { passive_current_a: 0.3, timeout_cycles: 5, frozen_cycles: 3, recover_cycles: 20 }
+        FailsafeParams {
+            passive_current_a: 0.3,
+            timeout_cycles: 5,
+            frozen_cycles: 3,
+            recover_cycles: 20,
+        }
     }
 }
 
@@ -65,10 +70,10 @@ impl Default for FailsafeParams {
 pub const CHANNEL_LIMITS: [f64; CHANNELS] = [
     100.0, 100.0, 100.0, 100.0, // accelerometers: 10 g
     5.0, 5.0, 5.0, // gyro (rad/s)
-    0.5, 0.5, 0.5, 0.5, // deflection (m)
-    30.0, // lateral acceleration (m/s^2)
+    0.5, 0.5, 0.5, 0.5,   // deflection (m)
+    30.0,  // lateral acceleration (m/s^2)
     100.0, // speed (m/s)
-    1.0, // road-wheel steer (rad)
+    1.0,   // road-wheel steer (rad)
 ];
 
 /// One cycle's input to the controller.
@@ -98,7 +103,14 @@ pub struct Failsafe {
 impl Failsafe {
     /// A monitor with control active until the first fault.
     pub fn new(p: FailsafeParams) -> Self {
-        Failsafe { p, last_alive: None, frozen: 0, stale: 0, good: p.recover_cycles, engaged: None }
+        Failsafe {
+            p,
+            last_alive: None,
+            frozen: 0,
+            stale: 0,
+            good: p.recover_cycles,
+            engaged: None,
+        }
     }
 
     /// The first fault in this cycle's input, if any.

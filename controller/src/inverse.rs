@@ -25,12 +25,22 @@ pub struct InverseDamper {
 impl InverseDamper {
     /// An inverse for `params` at a cycle of `dt_s`.
     pub fn new(params: DamperMap, dt_s: f64) -> Self {
-        InverseDamper { params, step_s: dt_s, state: DamperModelState::default() }
+        InverseDamper {
+            params,
+            step_s: dt_s,
+            state: DamperModelState::default(),
+        }
     }
 
     /// Advances the observer over the last cycle.
     pub fn observe(&mut self, deflection_m: f64, rate_mps: f64, current_cmd_a: f64) {
-        self.params.advance(&mut self.state, self.step_s, deflection_m, rate_mps, current_cmd_a);
+        self.params.advance(
+            &mut self.state,
+            self.step_s,
+            deflection_m,
+            rate_mps,
+            current_cmd_a,
+        );
     }
 
     /// The predicted force one cycle ahead at effective current `current_a`.
@@ -38,7 +48,8 @@ impl InverseDamper {
         let mut s = self.state;
         s.current_eff_a = self.params.clamp_a(current_a);
         let x = deflection_m + rate_mps * self.step_s;
-        self.params.advance(&mut s, self.step_s, x, rate_mps, current_a)
+        self.params
+            .advance(&mut s, self.step_s, x, rate_mps, current_a)
     }
 
     /// The current that gives `force_n` (N, positive resisting compression) next cycle.

@@ -138,7 +138,8 @@ impl BuiltinLaw {
             inverse: [InverseDamper::new(calibration.damper, p.dt_s); 4],
             nnpid: NnPid::new(p.nnpid, weights),
             corner_y_m,
-            axle_y2_m2: [0, 2].map(|i| corner_y_m[i] * corner_y_m[i] + corner_y_m[i + 1] * corner_y_m[i + 1]),
+            axle_y2_m2: [0, 2]
+                .map(|i| corner_y_m[i] * corner_y_m[i] + corner_y_m[i + 1] * corner_y_m[i + 1]),
             last_cmd_a: [p.failsafe.passive_current_a; 4],
         }
     }
@@ -148,8 +149,15 @@ impl BuiltinLaw {
     pub fn control(&mut self, est: &Estimate) -> Command {
         let mut cmd = Command::default();
         for i in 0..4 {
-            self.inverse[i].observe(est.deflection_m[i], est.deflection_rate_mps[i], self.last_cmd_a[i]);
-            cmd.desired_force_n[i] = self.p.skyhook.force_n(est.body_corner_velocity_mps[i], est.wheel_velocity_mps[i]);
+            self.inverse[i].observe(
+                est.deflection_m[i],
+                est.deflection_rate_mps[i],
+                self.last_cmd_a[i],
+            );
+            cmd.desired_force_n[i] = self
+                .p
+                .skyhook
+                .force_n(est.body_corner_velocity_mps[i], est.wheel_velocity_mps[i]);
         }
         if self.p.law == Law::NnPid {
             let share = self.p.nnpid.roll_front_share;
@@ -160,16 +168,25 @@ impl BuiltinLaw {
             // A steady roll is beyond a damper: ask for the moment only while the
             // body rolls the way the moment resists, fast enough to be damped.
             let gate = self.p.nnpid.roll_rate_gate_radps;
-            let rolling = gate <= 0.0 || (out.roll_moment_nm * est.roll_rate_radps < 0.0 && est.roll_rate_radps.abs() > gate);
+            let rolling = gate <= 0.0
+                || (out.roll_moment_nm * est.roll_rate_radps < 0.0
+                    && est.roll_rate_radps.abs() > gate);
             for left in [0, 2] {
                 let axle_moment = out.roll_moment_nm * if left == 0 { share } else { 1.0 - share };
-                let pair = [left, left + 1].map(|i| axle_moment * self.corner_y_m[i] / self.axle_y2_m2[left / 2]);
+                let pair = [left, left + 1]
+                    .map(|i| axle_moment * self.corner_y_m[i] / self.axle_y2_m2[left / 2]);
                 // A semi-active damper only resists its own motion. The axle's roll
                 // pair is asked for only when both of its dampers can give their
                 // half; one half alone would be a heave kick, not a roll moment.
-                let both = rolling && (0..2).all(|k| pair[k] * est.deflection_rate_mps[left + k] >= 0.0);
+                let both =
+                    rolling && (0..2).all(|k| pair[k] * est.deflection_rate_mps[left + k] >= 0.0);
                 for k in 0..2 {
-                    cmd.desired_force_n[left + k] += 0.25 * out.heave_force_n + if both || !self.p.nnpid.balanced_roll { pair[k] } else { 0.0 };
+                    cmd.desired_force_n[left + k] += 0.25 * out.heave_force_n
+                        + if both || !self.p.nnpid.balanced_roll {
+                            pair[k]
+                        } else {
+                            0.0
+                        };
                 }
             }
             cmd.gains = out.gains;
@@ -177,9 +194,16 @@ impl BuiltinLaw {
             cmd.heave_force_n = out.heave_force_n;
         }
         for i in 0..4 {
-            let target = self.inverse[i].current_for_a(cmd.desired_force_n[i], est.deflection_m[i], est.deflection_rate_mps[i]);
-            cmd.current_cmd_a[i] =
-                if self.p.lag_compensation { self.inverse[i].lead_command_a(target, self.p.dt_s) } else { target };
+            let target = self.inverse[i].current_for_a(
+                cmd.desired_force_n[i],
+                est.deflection_m[i],
+                est.deflection_rate_mps[i],
+            );
+            cmd.current_cmd_a[i] = if self.p.lag_compensation {
+                self.inverse[i].lead_command_a(target, self.p.dt_s)
+            } else {
+                target
+            };
         }
         self.last_cmd_a = cmd.current_cmd_a;
         cmd
@@ -221,7 +245,10 @@ pub struct ConstantLaw {
 impl ControlLaw for ConstantLaw {
     #[inline]
     fn command(&mut self, _frame: &SensorFrame) -> Command {
-        Command { current_cmd_a: self.current_a, ..Command::default() }
+        Command {
+            current_cmd_a: self.current_a,
+            ..Command::default()
+        }
     }
 
     fn held(&mut self, _current_a: f64) {}
@@ -240,17 +267,28 @@ pub struct Controller<L: ControlLaw = BuiltinLaw> {
 impl<L: ControlLaw> Controller<L> {
     /// `law` under the fail-safe of `failsafe`.
     pub fn with_law(failsafe: FailsafeParams, law: L) -> Self {
-        Controller { failsafe: Failsafe::new(failsafe), law, was_failsafe: false }
+        Controller {
+            failsafe: Failsafe::new(failsafe),
+            law,
+            was_failsafe: false,
+        }
     }
 
     /// One cycle from a sensor frame: the passive current while the fail-safe
     /// holds, the law's command otherwise.
     pub fn step(&mut self, input: &ControllerInput) -> Command {
-        if let Some(fault) = self.failsafe.update_judging(input, !self.law.judges_channels()) {
+        if let Some(fault) = self
+            .failsafe
+            .update_judging(input, !self.law.judges_channels())
+        {
             self.was_failsafe = true;
             let i = self.failsafe.passive_current_a();
             self.law.held(i);
-            return Command { current_cmd_a: [i; 4], failsafe: Some(fault), ..Command::default() };
+            return Command {
+                current_cmd_a: [i; 4],
+                failsafe: Some(fault),
+                ..Command::default()
+            };
         }
         if self.was_failsafe {
             self.was_failsafe = false;
@@ -268,7 +306,10 @@ impl<L: ControlLaw> Controller<L> {
     /// neither the fail-safe nor the law has it. The caller checks the value
     /// with [`tune::check`].
     pub fn tune(&mut self, i: usize, value: f64) -> bool {
-        if tune::TABLE.get(i).is_some_and(|t| t.name == "failsafe.passive_current_a") {
+        if tune::TABLE
+            .get(i)
+            .is_some_and(|t| t.name == "failsafe.passive_current_a")
+        {
             self.failsafe.set_passive_current_a(value);
             return true;
         }
@@ -285,7 +326,10 @@ impl Controller<BuiltinLaw> {
 
     /// The same controller, at rest, with another network.
     pub fn with_network(self, net: Network) -> Self {
-        let law = BuiltinLaw { nnpid: NnPid::new(self.law.p.nnpid, Some(net)), ..self.law };
+        let law = BuiltinLaw {
+            nnpid: NnPid::new(self.law.p.nnpid, Some(net)),
+            ..self.law
+        };
         Controller { law, ..self }
     }
 
@@ -307,7 +351,11 @@ fn share_roll(force_n: &mut [f64; 4], corner_y_m: &[f64; 4], front_share: f64) {
     let half_diff = [0, 2].map(|l| 0.5 * (force_n[l] - force_n[l + 1]));
     let moment = 2.0 * (half_diff[0] * corner_y_m[0] + half_diff[1] * corner_y_m[2]);
     for (axle, l) in [(0, 0), (1, 2)] {
-        let share = if axle == 0 { front_share } else { 1.0 - front_share };
+        let share = if axle == 0 {
+            front_share
+        } else {
+            1.0 - front_share
+        };
         let change = share * moment / (2.0 * corner_y_m[l]) - half_diff[axle];
         force_n[l] += change;
         force_n[l + 1] -= change;

@@ -11,7 +11,11 @@ pub struct LowPass {
 impl LowPass {
     /// A filter with corner `corner_hz` stepped every `dt_s`; a corner of 0 passes everything.
     pub fn new(corner_hz: f64, dt_s: f64) -> Self {
-        let a = if corner_hz > 0.0 { 1.0 - (-2.0 * std::f64::consts::PI * corner_hz * dt_s).exp() } else { 1.0 };
+        let a = if corner_hz > 0.0 {
+            1.0 - (-2.0 * std::f64::consts::PI * corner_hz * dt_s).exp()
+        } else {
+            1.0
+        };
         LowPass { a, y: None }
     }
 

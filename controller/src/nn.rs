@@ -96,7 +96,11 @@ impl Network {
 
     /// Forward pass.
     pub fn forward(&self, x: [f64; INPUTS]) -> Activations {
-        let mut a = Activations { x, hidden: [0.0; MAX_HIDDEN], out: [0.0; OUTPUTS] };
+        let mut a = Activations {
+            x,
+            hidden: [0.0; MAX_HIDDEN],
+            out: [0.0; OUTPUTS],
+        };
         for i in 0..self.hidden {
             let mut net = self.b_hid[i];
             for j in 0..INPUTS {
@@ -116,7 +120,13 @@ impl Network {
 
     /// One gradient-descent step `w -= rate * dL/dw`, given `dL/dK_l` and the gain
     /// limits `K_max_l`, for the forward pass `a`.
-    pub fn descend(&mut self, a: &Activations, dloss_dgain: &[f64; OUTPUTS], gain_max: &[f64; OUTPUTS], rate: f64) {
+    pub fn descend(
+        &mut self,
+        a: &Activations,
+        dloss_dgain: &[f64; OUTPUTS],
+        gain_max: &[f64; OUTPUTS],
+        rate: f64,
+    ) {
         let g = self.gradient(a, dloss_dgain, gain_max);
         for i in 0..self.hidden {
             for j in 0..INPUTS {
@@ -149,7 +159,12 @@ impl Network {
     }
 
     /// `dL/dw` for every weight, laid out as the network itself.
-    pub fn gradient(&self, a: &Activations, dloss_dgain: &[f64; OUTPUTS], gain_max: &[f64; OUTPUTS]) -> Network {
+    pub fn gradient(
+        &self,
+        a: &Activations,
+        dloss_dgain: &[f64; OUTPUTS],
+        gain_max: &[f64; OUTPUTS],
+    ) -> Network {
         let mut g = Network::zeroed(self.hidden, self.theta0);
         let mut delta_out = [0.0; OUTPUTS];
         for l in 0..OUTPUTS {
@@ -203,9 +218,16 @@ impl Network {
             theta0: self.theta0,
             trained_on,
             epochs,
-            w_hidden: self.w_hid[..self.hidden].iter().map(|r| r.to_vec()).collect(),
+            w_hidden: self.w_hid[..self.hidden]
+                .iter()
+                .map(|r| r.to_vec())
+                .collect(),
             b_hidden: self.b_hid[..self.hidden].to_vec(),
-            w_output: self.w_out.iter().map(|r| r[..self.hidden].to_vec()).collect(),
+            w_output: self
+                .w_out
+                .iter()
+                .map(|r| r[..self.hidden].to_vec())
+                .collect(),
             b_output: self.b_out.to_vec(),
         };
         let text = serde_json::to_string_pretty(&f).map_err(std::io::Error::other)?;
@@ -218,13 +240,22 @@ impl Network {
         let text = std::fs::read_to_string(path).map_err(|e| at(format!("cannot read: {e}")))?;
         let f: WeightsFile = serde_json::from_str(&text).map_err(|e| at(e.to_string()))?;
         if f.format != WEIGHTS_FORMAT {
-            return Err(at(format!("key `format`: expected \"{WEIGHTS_FORMAT}\", got \"{}\"", f.format)));
+            return Err(at(format!(
+                "key `format`: expected \"{WEIGHTS_FORMAT}\", got \"{}\"",
+                f.format
+            )));
         }
         if f.version != WEIGHTS_VERSION {
-            return Err(at(format!("key `version`: this skyloop reads version {WEIGHTS_VERSION}, got {}", f.version)));
+            return Err(at(format!(
+                "key `version`: this skyloop reads version {WEIGHTS_VERSION}, got {}",
+                f.version
+            )));
         }
         if f.inputs != INPUTS || f.outputs != OUTPUTS || f.hidden == 0 || f.hidden > MAX_HIDDEN {
-            return Err(at(format!("shape {}-{}-{} is not {INPUTS}-(1..{MAX_HIDDEN})-{OUTPUTS}", f.inputs, f.hidden, f.outputs)));
+            return Err(at(format!(
+                "shape {}-{}-{} is not {INPUTS}-(1..{MAX_HIDDEN})-{OUTPUTS}",
+                f.inputs, f.hidden, f.outputs
+            )));
         }
         let h = f.hidden;
         let shape_ok = f.w_hidden.len() == h
@@ -236,12 +267,21 @@ impl Network {
         if !shape_ok {
             return Err(at("weight arrays do not match the declared shape".into()));
         }
-        let all = f.w_hidden.iter().flatten().chain(&f.b_hidden).chain(f.w_output.iter().flatten()).chain(&f.b_output);
+        let all = f
+            .w_hidden
+            .iter()
+            .flatten()
+            .chain(&f.b_hidden)
+            .chain(f.w_output.iter().flatten())
+            .chain(&f.b_output);
         if let Some(bad) = all.clone().find(|w| !w.is_finite()) {
             return Err(at(format!("weight {bad} is not finite")));
         }
         if !(f.theta0.is_finite() && f.theta0 > 0.0) {
-            return Err(at(format!("key `theta0`: must be greater than zero, got {}", f.theta0)));
+            return Err(at(format!(
+                "key `theta0`: must be greater than zero, got {}",
+                f.theta0
+            )));
         }
         let mut n = Network::zeroed(h, f.theta0);
         for i in 0..h {

@@ -195,21 +195,40 @@ impl NnPid {
         let roll_rad = self.roll_lowpass.step(roll_rad);
         let e_roll = -roll_rad;
         let e_heave = -heave_accel_mps2;
-        let n = [e_roll / self.p.roll_error_scale_rad, e_heave / self.p.heave_error_scale_mps2];
+        let n = [
+            e_roll / self.p.roll_error_scale_rad,
+            e_heave / self.p.heave_error_scale_mps2,
+        ];
         if let (true, Some((act, sens))) = (self.p.adapt, self.last) {
             let mut dloss = [0.0; OUTPUTS];
-            let effort = [self.roll.output() / self.p.roll_moment_max_nm, self.heave.output() / self.p.heave_force_max_n];
+            let effort = [
+                self.roll.output() / self.p.roll_moment_max_nm,
+                self.heave.output() / self.p.heave_force_max_n,
+            ];
             for l in 0..OUTPUTS {
-                let (lp, u_scale) = if l < 3 { (0, self.p.roll_moment_max_nm) } else { (1, self.p.heave_force_max_n) };
+                let (lp, u_scale) = if l < 3 {
+                    (0, self.p.roll_moment_max_nm)
+                } else {
+                    (1, self.p.heave_force_max_n)
+                };
                 dloss[l] = (-n[lp] + self.p.effort_weight * effort[lp]) * sens[l] / u_scale;
             }
-            self.net.descend(&act, &dloss, &self.p.gain_max, self.p.learning_rate);
+            self.net
+                .descend(&act, &dloss, &self.p.gain_max, self.p.learning_rate);
             if self.p.weight_leak_per_s > 0.0 {
-                self.net.relax_towards(&self.start, self.p.weight_leak_per_s * self.p.dt_s);
+                self.net
+                    .relax_towards(&self.start, self.p.weight_leak_per_s * self.p.dt_s);
             }
         }
         let k = self.p.rate_scale_s / self.p.dt_s;
-        let x = [n[0], (n[0] - self.last_n[0]) * k, 1.0, n[1], (n[1] - self.last_n[1]) * k, 1.0];
+        let x = [
+            n[0],
+            (n[0] - self.last_n[0]) * k,
+            1.0,
+            n[1],
+            (n[1] - self.last_n[1]) * k,
+            1.0,
+        ];
         let act = self.net.forward(x);
         let mut gains = [0.0; OUTPUTS];
         for l in 0..OUTPUTS {
@@ -218,10 +237,28 @@ impl NnPid {
         let rs = self.roll.tuned_sensitivity(e_roll);
         let hs = self.heave.tuned_sensitivity(e_heave);
         let sens = [rs[0], rs[1], rs[2], hs[0], hs[1], hs[2]];
-        let roll_moment_nm = self.roll.step_tuned(Gains { kp: gains[0], ki: gains[1], kd: gains[2] }, e_roll);
-        let heave_force_n = self.heave.step_tuned(Gains { kp: gains[3], ki: gains[4], kd: gains[5] }, e_heave);
+        let roll_moment_nm = self.roll.step_tuned(
+            Gains {
+                kp: gains[0],
+                ki: gains[1],
+                kd: gains[2],
+            },
+            e_roll,
+        );
+        let heave_force_n = self.heave.step_tuned(
+            Gains {
+                kp: gains[3],
+                ki: gains[4],
+                kd: gains[5],
+            },
+            e_heave,
+        );
         self.last = Some((act, sens));
         self.last_n = n;
-        NnPidOutput { roll_moment_nm, heave_force_n, gains }
+        NnPidOutput {
+            roll_moment_nm,
+            heave_force_n,
+            gains,
+        }
     }
 }

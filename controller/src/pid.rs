@@ -49,12 +49,24 @@ pub struct IncrementalPid {
 impl IncrementalPid {
     /// A PID at rest (zero output, zero error history).
     pub fn new(dt_s: f64, u_min: f64, u_max: f64) -> Self {
-        IncrementalPid { dt_s, u_min, u_max, e1: 0.0, e2: 0.0, u: 0.0, integral: 0.0 }
+        IncrementalPid {
+            dt_s,
+            u_min,
+            u_max,
+            e1: 0.0,
+            e2: 0.0,
+            u: 0.0,
+            integral: 0.0,
+        }
     }
 
     /// The output's sensitivity to each gain for error `e` now: `d du / d(Kp, Ki, Kd)`.
     pub fn sensitivity(&self, e: f64) -> [f64; 3] {
-        [e - self.e1, self.dt_s * e, (e - 2.0 * self.e1 + self.e2) / self.dt_s]
+        [
+            e - self.e1,
+            self.dt_s * e,
+            (e - 2.0 * self.e1 + self.e2) / self.dt_s,
+        ]
     }
 
     /// One sample with error `e`; returns the new output.
@@ -70,7 +82,8 @@ impl IncrementalPid {
     /// One sample with gains that may differ from the last sample's (see the module doc).
     pub fn step_tuned(&mut self, g: Gains, e: f64) -> f64 {
         self.integral = (self.integral + g.ki * self.dt_s * e).clamp(self.u_min, self.u_max);
-        self.u = (g.kp * e + g.kd * (e - self.e1) / self.dt_s + self.integral).clamp(self.u_min, self.u_max);
+        self.u = (g.kp * e + g.kd * (e - self.e1) / self.dt_s + self.integral)
+            .clamp(self.u_min, self.u_max);
         self.e2 = self.e1;
         self.e1 = e;
         self.u

@@ -48,10 +48,18 @@ impl Skyhook {
     pub fn force_n(&self, body_velocity_mps: f64, wheel_velocity_mps: f64) -> f64 {
         let relative = body_velocity_mps - wheel_velocity_mps;
         let sky_ok = body_velocity_mps * relative > 0.0;
-        let sky = if sky_ok { -self.c_sky_ns_per_m * body_velocity_mps } else { 0.0 };
+        let sky = if sky_ok {
+            -self.c_sky_ns_per_m * body_velocity_mps
+        } else {
+            0.0
+        };
         // Compression rate is -relative; the damper force must share its sign.
         let ground_wanted = self.c_ground_ns_per_m * wheel_velocity_mps;
-        let ground = if ground_wanted * -relative > 0.0 { ground_wanted } else { 0.0 };
+        let ground = if ground_wanted * -relative > 0.0 {
+            ground_wanted
+        } else {
+            0.0
+        };
         match self.law {
             SkyhookLaw::OnOff => {
                 if sky_ok {

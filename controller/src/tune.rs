@@ -38,12 +38,32 @@ pub struct Tunable {
 /// Stands for the calibrated damper's `current_max_a` in [`Tunable::max`].
 pub const CURRENT_MAX: f64 = f64::INFINITY;
 
-const fn real(name: &'static str, unit: &'static str, doc: &'static str, min: f64, max: f64) -> Tunable {
-    Tunable { name, unit, doc, min, max, kind: TunableKind::Real }
+const fn real(
+    name: &'static str,
+    unit: &'static str,
+    doc: &'static str,
+    min: f64,
+    max: f64,
+) -> Tunable {
+    Tunable {
+        name,
+        unit,
+        doc,
+        min,
+        max,
+        kind: TunableKind::Real,
+    }
 }
 
 const fn switch(name: &'static str, doc: &'static str) -> Tunable {
-    Tunable { name, unit: "", doc, min: 0.0, max: 1.0, kind: TunableKind::Switch }
+    Tunable {
+        name,
+        unit: "",
+        doc,
+        min: 0.0,
+        max: 1.0,
+        kind: TunableKind::Switch,
+    }
 }
 
 /// How many tunables there are.
@@ -52,19 +72,91 @@ pub const TUNABLES: usize = 13;
 /// Every tunable, in a fixed order: an index into this table names one.
 /// The bounds are those `runtime/src/schedule/controller.rs` checks a schedule against.
 pub const TABLE: [Tunable; TUNABLES] = [
-    real("skyhook.c_sky_ns_per_m", "N s/m", "sky-hook damping", 0.0, 1e6),
-    real("nnpid.roll_gain_max_kp", "N m/rad", "largest roll Kp the network may set", 0.0, 1e7),
-    real("nnpid.roll_gain_max_ki", "N m/(rad s)", "largest roll Ki", 0.0, 1e7),
-    real("nnpid.roll_gain_max_kd", "N m s/rad", "largest roll Kd", 0.0, 1e7),
-    real("nnpid.heave_gain_max_kp", "N s2/m", "largest heave Kp", 0.0, 1e7),
-    real("nnpid.heave_gain_max_ki", "N s/m", "largest heave Ki", 0.0, 1e7),
-    real("nnpid.heave_gain_max_kd", "N s3/m", "largest heave Kd", 0.0, 1e7),
-    real("nnpid.roll_front_share", "", "share of the roll moment asked of the front axle", 0.0, 2.0),
-    real("nnpid.roll_rate_gate_radps", "rad/s", "roll rate below which no roll moment is asked (0: always)", 0.0, 10.0),
-    switch("nnpid.skyhook_roll_share", "sky-hook's roll part shared between the axles as the NN-PID's is (1: on)"),
-    switch("nnpid.balanced_roll", "an axle's roll pair asked only when both its dampers can give their half (1: on)"),
-    real("failsafe.passive_current_a", "A", "the fail-safe's passive current", 0.0, CURRENT_MAX),
-    real("nnpid.learning_rate", "", "the network's learning rate", 0.0, 10.0),
+    real(
+        "skyhook.c_sky_ns_per_m",
+        "N s/m",
+        "sky-hook damping",
+        0.0,
+        1e6,
+    ),
+    real(
+        "nnpid.roll_gain_max_kp",
+        "N m/rad",
+        "largest roll Kp the network may set",
+        0.0,
+        1e7,
+    ),
+    real(
+        "nnpid.roll_gain_max_ki",
+        "N m/(rad s)",
+        "largest roll Ki",
+        0.0,
+        1e7,
+    ),
+    real(
+        "nnpid.roll_gain_max_kd",
+        "N m s/rad",
+        "largest roll Kd",
+        0.0,
+        1e7,
+    ),
+    real(
+        "nnpid.heave_gain_max_kp",
+        "N s2/m",
+        "largest heave Kp",
+        0.0,
+        1e7,
+    ),
+    real(
+        "nnpid.heave_gain_max_ki",
+        "N s/m",
+        "largest heave Ki",
+        0.0,
+        1e7,
+    ),
+    real(
+        "nnpid.heave_gain_max_kd",
+        "N s3/m",
+        "largest heave Kd",
+        0.0,
+        1e7,
+    ),
+    real(
+        "nnpid.roll_front_share",
+        "",
+        "share of the roll moment asked of the front axle",
+        0.0,
+        2.0,
+    ),
+    real(
+        "nnpid.roll_rate_gate_radps",
+        "rad/s",
+        "roll rate below which no roll moment is asked (0: always)",
+        0.0,
+        10.0,
+    ),
+    switch(
+        "nnpid.skyhook_roll_share",
+        "sky-hook's roll part shared between the axles as the NN-PID's is (1: on)",
+    ),
+    switch(
+        "nnpid.balanced_roll",
+        "an axle's roll pair asked only when both its dampers can give their half (1: on)",
+    ),
+    real(
+        "failsafe.passive_current_a",
+        "A",
+        "the fail-safe's passive current",
+        0.0,
+        CURRENT_MAX,
+    ),
+    real(
+        "nnpid.learning_rate",
+        "",
+        "the network's learning rate",
+        0.0,
+        10.0,
+    ),
 ];
 
 /// The index of the tunable named `name`.
@@ -124,14 +216,25 @@ pub struct OutOfRange {
 
 impl std::fmt::Display for OutOfRange {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} = {} is outside [{}, {}]", self.name, self.value, self.min, self.max)
+        write!(
+            f,
+            "{} = {} is outside [{}, {}]",
+            self.name, self.value, self.min, self.max
+        )
     }
 }
 
 /// Tunable `i`'s bounds, the damper's largest current standing for [`CURRENT_MAX`].
 pub fn bounds(i: usize, current_max_a: f64) -> (f64, f64) {
     let t = &TABLE[i];
-    (t.min, if t.max == CURRENT_MAX { current_max_a } else { t.max })
+    (
+        t.min,
+        if t.max == CURRENT_MAX {
+            current_max_a
+        } else {
+            t.max
+        },
+    )
 }
 
 /// Whether `value` may be given to tunable `i`: finite, within its bounds, and
@@ -143,7 +246,12 @@ pub fn check(i: usize, value: f64, current_max_a: f64) -> Result<(), OutOfRange>
     if value.is_finite() && value >= min && value <= max && switch_ok {
         Ok(())
     } else {
-        Err(OutOfRange { name: t.name, value, min, max })
+        Err(OutOfRange {
+            name: t.name,
+            value,
+            min,
+            max,
+        })
     }
 }
 
@@ -157,7 +265,11 @@ mod tests {
         ControllerParams {
             law: crate::Law::NnPid,
             dt_s: 1e-3,
-            skyhook: Skyhook { law: SkyhookLaw::OnOff, c_sky_ns_per_m: 2500.0, c_ground_ns_per_m: 0.0 },
+            skyhook: Skyhook {
+                law: SkyhookLaw::OnOff,
+                c_sky_ns_per_m: 2500.0,
+                c_ground_ns_per_m: 0.0,
+            },
             nnpid: NnPidParams::default(),
             failsafe: crate::failsafe::FailsafeParams::default(),
             estimator: crate::estimator::EstimatorParams::default(),
@@ -170,13 +282,21 @@ mod tests {
         for i in 0..TUNABLES {
             let mut p = params();
             let (min, max) = bounds(i, 2.0);
-            let v = if TABLE[i].kind == TunableKind::Switch { 1.0 - values(&p)[i] } else { min + 0.37 * (max - min) };
+            let v = if TABLE[i].kind == TunableKind::Switch {
+                1.0 - values(&p)[i]
+            } else {
+                min + 0.37 * (max - min)
+            };
             set(&mut p, i, v);
             let after = values(&p);
             assert_eq!(after[i], v, "{}", TABLE[i].name);
             let before = values(&params());
             for j in (0..TUNABLES).filter(|&j| j != i) {
-                assert_eq!(after[j], before[j], "setting {} changed {}", TABLE[i].name, TABLE[j].name);
+                assert_eq!(
+                    after[j], before[j],
+                    "setting {} changed {}",
+                    TABLE[i].name, TABLE[j].name
+                );
             }
         }
     }

@@ -104,4 +104,3 @@ impl SensorFrame {
         self.valid & (1 << c as usize) != 0
     }
 }
-

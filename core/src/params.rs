@@ -47,7 +47,12 @@ const MAX_ECHO_CHARS: usize = 80;
 
 /// Reads a parameter file as text.
 pub fn read_file(path: &Path) -> Result<String, ParamError> {
-    let whole = |problem: String| ParamError { file: path.to_path_buf(), line: None, key: String::new(), problem };
+    let whole = |problem: String| ParamError {
+        file: path.to_path_buf(),
+        line: None,
+        key: String::new(),
+        problem,
+    };
     read_bounded(path, MAX_FILE_BYTES, "a parameter file").map_err(whole)
 }
 
@@ -57,7 +62,8 @@ pub fn read_file(path: &Path) -> Result<String, ParamError> {
 /// nothing blocks. `what` names the kind of file in the error.
 pub fn read_bounded(path: &Path, limit: u64, what: &str) -> Result<String, String> {
     let bytes = read_bounded_bytes(path, limit, what)?;
-    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text (byte {})", e.utf8_error().valid_up_to()))
+    String::from_utf8(bytes)
+        .map_err(|e| format!("is not UTF-8 text (byte {})", e.utf8_error().valid_up_to()))
 }
 
 /// [`read_bounded`] of any bytes (a recording, say), not only text.
@@ -65,11 +71,16 @@ pub fn read_bounded_bytes(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>
     use std::io::Read;
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
     if !meta.is_file() {
-        return Err(format!("is not a regular file ({}); {what} must be one", kind_of(&meta)));
+        return Err(format!(
+            "is not a regular file ({}); {what} must be one",
+            kind_of(&meta)
+        ));
     }
     let file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
     let mut bytes = Vec::new();
-    file.take(limit + 1).read_to_end(&mut bytes).map_err(|e| format!("cannot read: {e}"))?;
+    file.take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read: {e}"))?;
     if bytes.len() as u64 > limit {
         return Err(format!("is more than the {limit} bytes {what} may have"));
     }
@@ -93,22 +104,41 @@ fn kind_of(meta: &std::fs::Metadata) -> &'static str {
 /// one line: toml's message with the line of its span and the key on that line.
 pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ParamError> {
     toml::from_str(text).map_err(|e| {
-        let mut line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        let mut line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
         let mut key = line.map(|l| key_at_line(text, l)).unwrap_or_default();
         // Tagged tables are read whole, so serde points at the table: find the field in it.
-        if let Some(field) = e.message().strip_prefix("unknown field `").and_then(|r| r.split('`').next()) {
-            let dotted = if key.is_empty() { field.to_string() } else { format!("{key}.{field}") };
+        if let Some(field) = e
+            .message()
+            .strip_prefix("unknown field `")
+            .and_then(|r| r.split('`').next())
+        {
+            let dotted = if key.is_empty() {
+                field.to_string()
+            } else {
+                format!("{key}.{field}")
+            };
             if let Some(l) = key_line(text, &dotted) {
                 (line, key) = (Some(l), dotted);
             }
         }
         // Likewise for a value: find the key in the table that holds it.
-        if let Some(value) = e.message().strip_prefix("unknown variant `").and_then(|r| r.split('`').next()) {
+        if let Some(value) = e
+            .message()
+            .strip_prefix("unknown variant `")
+            .and_then(|r| r.split('`').next())
+        {
             if let Some((l, k)) = value_line(text, &key, value) {
                 (line, key) = (Some(l), k);
             }
         }
-        ParamError { file: path.to_path_buf(), line, key, problem: one_line(e.message()) }
+        ParamError {
+            file: path.to_path_buf(),
+            line,
+            key,
+            problem: one_line(e.message()),
+        }
     })
 }
 
@@ -151,7 +181,14 @@ fn value_line(text: &str, table: &str, value: &str) -> Option<(usize, String)> {
             if let Some((k, v)) = l.split_once('=') {
                 if v.trim() == quoted || v.trim().starts_with(&format!("{quoted} ")) {
                     let k = k.trim();
-                    return Some((n + 1, if table.is_empty() { k.to_string() } else { format!("{table}.{k}") }));
+                    return Some((
+                        n + 1,
+                        if table.is_empty() {
+                            k.to_string()
+                        } else {
+                            format!("{table}.{k}")
+                        },
+                    ));
                 }
             }
         }
@@ -176,7 +213,11 @@ fn key_at_line(text: &str, line: usize) -> String {
             if key.is_empty() || !l.contains('=') {
                 return table;
             }
-            return if table.is_empty() { key.to_string() } else { format!("{table}.{key}") };
+            return if table.is_empty() {
+                key.to_string()
+            } else {
+                format!("{table}.{key}")
+            };
         }
     }
     String::new()
@@ -192,17 +233,29 @@ pub struct Checker<'a> {
 impl<'a> Checker<'a> {
     /// A checker for keys at the top level of `file`.
     pub fn new(file: &'a Path) -> Self {
-        Checker { file, text: None, prefix: String::new() }
+        Checker {
+            file,
+            text: None,
+            prefix: String::new(),
+        }
     }
 
     /// A checker that also names the line of each key, found in the file's `text`.
     pub fn with_text(file: &'a Path, text: &'a str) -> Self {
-        Checker { file, text: Some(text), prefix: String::new() }
+        Checker {
+            file,
+            text: Some(text),
+            prefix: String::new(),
+        }
     }
 
     /// A checker for the keys of table `table` (e.g. `front`).
     pub fn table(&self, table: &str) -> Checker<'a> {
-        Checker { file: self.file, text: self.text, prefix: format!("{}{}.", self.prefix, table) }
+        Checker {
+            file: self.file,
+            text: self.text,
+            prefix: format!("{}{}.", self.prefix, table),
+        }
     }
 
     /// The error for `key` with `problem`.
@@ -263,7 +316,9 @@ struct Headers {
 
 impl Headers {
     fn new() -> Self {
-        Headers { counts: std::collections::HashMap::new() }
+        Headers {
+            counts: std::collections::HashMap::new(),
+        }
     }
 
     /// The indexed path of header line `line` (trimmed), if it is one.
@@ -381,15 +436,30 @@ mod tests {
 
     #[test]
     fn toml_errors_are_one_line_with_line_and_key() {
-        let e = parse_toml::<Small>(Path::new("s.toml"), "duration_s = 1.0\n[road]\nkind = \"flta\"\n").unwrap_err();
+        let e = parse_toml::<Small>(
+            Path::new("s.toml"),
+            "duration_s = 1.0\n[road]\nkind = \"flta\"\n",
+        )
+        .unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
         assert_eq!(e.key, "road.kind");
-        assert!(e.problem.contains("flta") && e.problem.contains("flat"), "{e}");
+        assert!(
+            e.problem.contains("flta") && e.problem.contains("flat"),
+            "{e}"
+        );
         assert!(!e.to_string().contains('\n'));
-        let e = parse_toml::<Small>(Path::new("s.toml"), "duration_s = 1.0\n[road]\nkind = \"sine\"\namplitude = 2\n").unwrap_err();
+        let e = parse_toml::<Small>(
+            Path::new("s.toml"),
+            "duration_s = 1.0\n[road]\nkind = \"sine\"\namplitude = 2\n",
+        )
+        .unwrap_err();
         assert_eq!(e.line, Some(4), "{e}");
         assert!(e.problem.contains("amplitude"), "{e}");
-        let e = parse_toml::<Small>(Path::new("s.toml"), &format!("duration_s = {}\n", "9".repeat(5000))).unwrap_err();
+        let e = parse_toml::<Small>(
+            Path::new("s.toml"),
+            &format!("duration_s = {}\n", "9".repeat(5000)),
+        )
+        .unwrap_err();
         assert!(e.to_string().len() < 600, "{}", e.to_string().len());
     }
 }

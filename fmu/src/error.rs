@@ -16,6 +16,9 @@ pub struct FmuError {
 impl FmuError {
     /// An error of the FMU at `fmu`.
     pub fn new(fmu: impl Into<PathBuf>, what: impl Into<String>) -> Self {
-        FmuError { fmu: fmu.into(), what: what.into() }
+        FmuError {
+            fmu: fmu.into(),
+            what: what.into(),
+        }
     }
 }

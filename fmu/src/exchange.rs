@@ -33,7 +33,12 @@ pub(crate) struct Solver {
 impl Solver {
     /// A solver for `n` states, after the initial event iteration gave `next_event_s`.
     pub fn new(n: usize, next_event_s: Option<f64>) -> Solver {
-        Solver { x: vec![0.0; n], xt: vec![0.0; n], k: std::array::from_fn(|_| vec![0.0; n]), next_event_s }
+        Solver {
+            x: vec![0.0; n],
+            xt: vec![0.0; n],
+            k: std::array::from_fn(|_| vec![0.0; n]),
+            next_event_s,
+        }
     }
 
     /// One step of `h` from `t`.
@@ -63,7 +68,9 @@ impl Solver {
             fmu.time(t + h)?;
         }
         let asked = fmu.completed()?;
-        let due = self.next_event_s.is_some_and(|te| te <= t + h * (1.0 + 1e-9));
+        let due = self
+            .next_event_s
+            .is_some_and(|te| te <= t + h * (1.0 + 1e-9));
         if asked || due {
             self.next_event_s = fmu.events(false)?;
         }
@@ -73,20 +80,29 @@ impl Solver {
 
 impl Exchange for fmi::fmi3::instance::InstanceME {
     fn states(&mut self, x: &mut [f64]) -> Result<(), String> {
-        fmi::fmi3::ModelExchange::get_continuous_states(self, x).map(|_| ()).map_err(|e| format!("fmi3GetContinuousStates returned {e}"))
+        fmi::fmi3::ModelExchange::get_continuous_states(self, x)
+            .map(|_| ())
+            .map_err(|e| format!("fmi3GetContinuousStates returned {e}"))
     }
     fn derivatives(&mut self, dx: &mut [f64]) -> Result<(), String> {
-        fmi::fmi3::ModelExchange::get_continuous_state_derivatives(self, dx).map(|_| ()).map_err(|e| format!("fmi3GetContinuousStateDerivatives returned {e}"))
+        fmi::fmi3::ModelExchange::get_continuous_state_derivatives(self, dx)
+            .map(|_| ())
+            .map_err(|e| format!("fmi3GetContinuousStateDerivatives returned {e}"))
     }
     fn time(&mut self, t: f64) -> Result<(), String> {
-        fmi::fmi3::ModelExchange::set_time(self, t).map(|_| ()).map_err(|e| format!("fmi3SetTime({t}) returned {e}"))
+        fmi::fmi3::ModelExchange::set_time(self, t)
+            .map(|_| ())
+            .map_err(|e| format!("fmi3SetTime({t}) returned {e}"))
     }
     fn set_states(&mut self, x: &[f64]) -> Result<(), String> {
-        fmi::fmi3::ModelExchange::set_continuous_states(self, x).map(|_| ()).map_err(|e| format!("fmi3SetContinuousStates returned {e}"))
+        fmi::fmi3::ModelExchange::set_continuous_states(self, x)
+            .map(|_| ())
+            .map_err(|e| format!("fmi3SetContinuousStates returned {e}"))
     }
     fn completed(&mut self) -> Result<bool, String> {
         let (mut enter, mut terminate) = (false, false);
-        fmi::fmi3::ModelExchange::completed_integrator_step(self, true, &mut enter, &mut terminate).map_err(|e| format!("fmi3CompletedIntegratorStep returned {e}"))?;
+        fmi::fmi3::ModelExchange::completed_integrator_step(self, true, &mut enter, &mut terminate)
+            .map_err(|e| format!("fmi3CompletedIntegratorStep returned {e}"))?;
         if terminate {
             return Err("fmi3CompletedIntegratorStep asked to terminate".into());
         }
@@ -95,12 +111,14 @@ impl Exchange for fmi::fmi3::instance::InstanceME {
     fn events(&mut self, entered: bool) -> Result<Option<f64>, String> {
         use fmi::fmi3::Common;
         if !entered {
-            self.enter_event_mode().map_err(|e| format!("fmi3EnterEventMode returned {e}"))?;
+            self.enter_event_mode()
+                .map_err(|e| format!("fmi3EnterEventMode returned {e}"))?;
         }
         let mut flags = fmi::EventFlags::default();
         for _ in 0..1000 {
             flags = fmi::EventFlags::default();
-            self.update_discrete_states(&mut flags).map_err(|e| format!("fmi3UpdateDiscreteStates returned {e}"))?;
+            self.update_discrete_states(&mut flags)
+                .map_err(|e| format!("fmi3UpdateDiscreteStates returned {e}"))?;
             if flags.terminate_simulation {
                 return Err("fmi3UpdateDiscreteStates asked to terminate".into());
             }
@@ -108,27 +126,42 @@ impl Exchange for fmi::fmi3::instance::InstanceME {
                 break;
             }
         }
-        fmi::fmi3::ModelExchange::enter_continuous_time_mode(self).map_err(|e| format!("fmi3EnterContinuousTimeMode returned {e}"))?;
+        fmi::fmi3::ModelExchange::enter_continuous_time_mode(self)
+            .map_err(|e| format!("fmi3EnterContinuousTimeMode returned {e}"))?;
         Ok(flags.next_event_time)
     }
 }
 
 impl Exchange for fmi::fmi2::instance::InstanceME {
     fn states(&mut self, x: &mut [f64]) -> Result<(), String> {
-        fmi::fmi2::instance::ModelExchange::get_continuous_states(self, x).map(|_| ()).map_err(|e| format!("fmi2GetContinuousStates returned {e}"))
+        fmi::fmi2::instance::ModelExchange::get_continuous_states(self, x)
+            .map(|_| ())
+            .map_err(|e| format!("fmi2GetContinuousStates returned {e}"))
     }
     fn derivatives(&mut self, dx: &mut [f64]) -> Result<(), String> {
-        fmi::fmi2::instance::ModelExchange::get_derivatives(self, dx).map(|_| ()).map_err(|e| format!("fmi2GetDerivatives returned {e}"))
+        fmi::fmi2::instance::ModelExchange::get_derivatives(self, dx)
+            .map(|_| ())
+            .map_err(|e| format!("fmi2GetDerivatives returned {e}"))
     }
     fn time(&mut self, t: f64) -> Result<(), String> {
-        fmi::fmi2::instance::ModelExchange::set_time(self, t).map(|_| ()).map_err(|e| format!("fmi2SetTime({t}) returned {e}"))
+        fmi::fmi2::instance::ModelExchange::set_time(self, t)
+            .map(|_| ())
+            .map_err(|e| format!("fmi2SetTime({t}) returned {e}"))
     }
     fn set_states(&mut self, x: &[f64]) -> Result<(), String> {
-        fmi::fmi2::instance::ModelExchange::set_continuous_states(self, x).map(|_| ()).map_err(|e| format!("fmi2SetContinuousStates returned {e}"))
+        fmi::fmi2::instance::ModelExchange::set_continuous_states(self, x)
+            .map(|_| ())
+            .map_err(|e| format!("fmi2SetContinuousStates returned {e}"))
     }
     fn completed(&mut self) -> Result<bool, String> {
         let (mut enter, mut terminate) = (false, false);
-        fmi::fmi2::instance::ModelExchange::completed_integrator_step(self, true, &mut enter, &mut terminate).map_err(|e| format!("fmi2CompletedIntegratorStep returned {e}"))?;
+        fmi::fmi2::instance::ModelExchange::completed_integrator_step(
+            self,
+            true,
+            &mut enter,
+            &mut terminate,
+        )
+        .map_err(|e| format!("fmi2CompletedIntegratorStep returned {e}"))?;
         if terminate {
             return Err("fmi2CompletedIntegratorStep asked to terminate".into());
         }
@@ -137,12 +170,14 @@ impl Exchange for fmi::fmi2::instance::InstanceME {
     fn events(&mut self, entered: bool) -> Result<Option<f64>, String> {
         use fmi::fmi2::instance::ModelExchange;
         if !entered {
-            self.enter_event_mode().map_err(|e| format!("fmi2EnterEventMode returned {e}"))?;
+            self.enter_event_mode()
+                .map_err(|e| format!("fmi2EnterEventMode returned {e}"))?;
         }
         let mut flags = fmi::EventFlags::default();
         for _ in 0..1000 {
             flags = fmi::EventFlags::default();
-            self.new_discrete_states(&mut flags).map_err(|e| format!("fmi2NewDiscreteStates returned {e}"))?;
+            self.new_discrete_states(&mut flags)
+                .map_err(|e| format!("fmi2NewDiscreteStates returned {e}"))?;
             if flags.terminate_simulation {
                 return Err("fmi2NewDiscreteStates asked to terminate".into());
             }
@@ -150,7 +185,8 @@ impl Exchange for fmi::fmi2::instance::InstanceME {
                 break;
             }
         }
-        self.enter_continuous_time_mode().map_err(|e| format!("fmi2EnterContinuousTimeMode returned {e}"))?;
+        self.enter_continuous_time_mode()
+            .map_err(|e| format!("fmi2EnterContinuousTimeMode returned {e}"))?;
         Ok(flags.next_event_time)
     }
 }

@@ -37,33 +37,57 @@ impl LawBinding {
         let fail = |what: String| FmuError::new(fmu.path(), what);
         let mut names: Vec<&str> = Channel::ALL.iter().map(|c| c.name()).collect();
         names.push(VALID_INPUT);
-        spec.check_names(&names, &CURRENT_OUTPUTS).map_err(|(key, why)| fail(format!("[controller.fmu] {key}: {why}")))?;
+        spec.check_names(&names, &CURRENT_OUTPUTS)
+            .map_err(|(key, why)| fail(format!("[controller.fmu] {key}: {why}")))?;
         let mut inputs = Vec::new();
         for c in Channel::ALL {
             let var = spec.input(c.name());
             let renamed = spec.inputs.contains_key(c.name());
             if fmu.variable(var).is_some() || renamed {
-                let v = fmu.expect(var, &[Causality::Input], &[Type::Float64], &format!("the sensor channel {}", c.name()))?;
+                let v = fmu.expect(
+                    var,
+                    &[Causality::Input],
+                    &[Type::Float64],
+                    &format!("the sensor channel {}", c.name()),
+                )?;
                 inputs.push((c as usize, v.vr));
             }
         }
         let valid_name = spec.input(VALID_INPUT);
-        let valid = match fmu.variable(valid_name).is_some() || spec.inputs.contains_key(VALID_INPUT) {
-            true => {
-                let v = fmu.expect(valid_name, &[Causality::Input], &[Type::Boolean, Type::Float64], "whether the frame's channels are valid")?;
-                Some((v.vr, v.ty))
-            }
-            false => None,
-        };
+        let valid =
+            match fmu.variable(valid_name).is_some() || spec.inputs.contains_key(VALID_INPUT) {
+                true => {
+                    let v = fmu.expect(
+                        valid_name,
+                        &[Causality::Input],
+                        &[Type::Boolean, Type::Float64],
+                        "whether the frame's channels are valid",
+                    )?;
+                    Some((v.vr, v.ty))
+                }
+                false => None,
+            };
         let mut outputs = [0; 4];
         for (i, name) in CURRENT_OUTPUTS.iter().enumerate() {
-            outputs[i] = fmu.expect(spec.output(name), &[Causality::Output], &[Type::Float64], &format!("the damper current {name}"))?.vr;
+            outputs[i] = fmu
+                .expect(
+                    spec.output(name),
+                    &[Causality::Output],
+                    &[Type::Float64],
+                    &format!("the damper current {name}"),
+                )?
+                .vr;
         }
         if inputs.is_empty() {
             return Err(fail(format!("takes none of the sensor channels as an input (named as /plant/sensors names them, such as {}, or renamed in [controller.fmu] inputs)", Channel::RollRate.name())));
         }
         let start = starts(fmu, spec)?;
-        Ok(LawBinding { inputs, valid, outputs, start })
+        Ok(LawBinding {
+            inputs,
+            valid,
+            outputs,
+            start,
+        })
     }
 }
 
@@ -73,9 +97,17 @@ pub(crate) fn starts(fmu: &Fmu, spec: &Spec) -> Result<Vec<(u32, f64)>, FmuError
         .iter()
         .map(|(name, value)| {
             if !value.is_finite() {
-                return Err(FmuError::new(fmu.path(), format!("start value of `{name}` is {value}")));
+                return Err(FmuError::new(
+                    fmu.path(),
+                    format!("start value of `{name}` is {value}"),
+                ));
             }
-            let v = fmu.expect(name, &[Causality::Parameter, Causality::Input], &[Type::Float64], "a start value")?;
+            let v = fmu.expect(
+                name,
+                &[Causality::Parameter, Causality::Input],
+                &[Type::Float64],
+                "a start value",
+            )?;
             Ok((v.vr, *value))
         })
         .collect()
@@ -136,7 +168,8 @@ impl FmuLaw {
         for i in 0..self.count {
             self.in_values[i] = self.last_valid[self.channels[i]];
         }
-        self.instance.set_f64(&self.in_vrs[..self.count], &self.in_values[..self.count])?;
+        self.instance
+            .set_f64(&self.in_vrs[..self.count], &self.in_values[..self.count])?;
         match self.valid {
             Some((vr, Type::Boolean)) => self.instance.set_bool(vr, all_valid)?,
             Some((vr, _)) => self.instance.set_f64(&[vr], &[all_valid as u8 as f64])?,
@@ -161,7 +194,10 @@ impl FmuLaw {
         self.instance.get_f64(&self.out_vrs, &mut out)?;
         if let Some(i) = out.iter().position(|a| !a.is_finite()) {
             let t = self.instance.time_s();
-            return Err(FmuError::new(self.instance.fmu().path(), format!("output {} is {} at t = {t} s", CURRENT_OUTPUTS[i], out[i])));
+            return Err(FmuError::new(
+                self.instance.fmu().path(),
+                format!("output {} is {} at t = {t} s", CURRENT_OUTPUTS[i], out[i]),
+            ));
         }
         Ok(out)
     }
@@ -182,7 +218,10 @@ impl ControlLaw for FmuLaw {
                 Err(e) => self.fault = Some(e),
             }
         }
-        Command { current_cmd_a: self.last_a, ..Command::default() }
+        Command {
+            current_cmd_a: self.last_a,
+            ..Command::default()
+        }
     }
 
     fn held(&mut self, _current_a: f64) {

@@ -93,7 +93,10 @@ pub struct Fmu {
 
 impl std::fmt::Debug for Fmu {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Fmu").field("path", &self.path).field("model_name", &self.model_name).finish()
+        f.debug_struct("Fmu")
+            .field("path", &self.path)
+            .field("model_name", &self.model_name)
+            .finish()
     }
 }
 
@@ -102,16 +105,23 @@ impl Fmu {
     /// Loads no code.
     pub fn open(path: &Path) -> Result<Fmu, FmuError> {
         let fail = |what: String| FmuError::new(path, what);
-        let peek = fmi::import::peek_descr_path(path).map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
-        let version = peek.major_version().map_err(|e| fail(format!("its fmiVersion: {e}")))?;
+        let peek = fmi::import::peek_descr_path(path)
+            .map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
+        let version = peek
+            .major_version()
+            .map_err(|e| fail(format!("its fmiVersion: {e}")))?;
         let (dir, xml) = unpack(path)?;
         let (import, model_name, variables, exchange, states) = match version {
             MajorVersion::FMI3 => {
-                let xml = readable::<fmi::fmi3::schema::Fmi3ModelDescription>(&xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
-                let import = Fmi3Import::new(dir, &xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+                let xml = readable::<fmi::fmi3::schema::Fmi3ModelDescription>(&xml)
+                    .map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+                let import = Fmi3Import::new(dir, &xml)
+                    .map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let md = import.model_description();
                 if md.co_simulation.is_none() && md.model_exchange.is_none() {
-                    return Err(fail("has neither a co-simulation nor a model-exchange interface".into()));
+                    return Err(fail(
+                        "has neither a co-simulation nor a model-exchange interface".into(),
+                    ));
                 }
                 let variables = md.model_variables.variables.iter().map(variable3).collect();
                 let name = md.model_name().to_string();
@@ -119,20 +129,35 @@ impl Fmu {
                 (Import::V3(import), name, variables, exchange, 0)
             }
             MajorVersion::FMI2 => {
-                let xml = readable::<fmi::fmi2::schema::Fmi2ModelDescription>(&xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
-                let import = Fmi2Import::new(dir, &xml).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+                let xml = readable::<fmi::fmi2::schema::Fmi2ModelDescription>(&xml)
+                    .map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+                let import = Fmi2Import::new(dir, &xml)
+                    .map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
                 let md = import.model_description();
                 if md.co_simulation.is_none() && md.model_exchange.is_none() {
-                    return Err(fail("has neither a co-simulation nor a model-exchange interface".into()));
+                    return Err(fail(
+                        "has neither a co-simulation nor a model-exchange interface".into(),
+                    ));
                 }
                 let variables = md.get_model_variables().map(variable2).collect();
                 let name = md.model_name().to_string();
                 let (exchange, states) = (md.co_simulation.is_none(), md.num_states());
                 (Import::V2(import), name, variables, exchange, states)
             }
-            other => return Err(fail(format!("FMI {other:?} is not supported (FMI 2.0 and 3.0 are)"))),
+            other => {
+                return Err(fail(format!(
+                    "FMI {other:?} is not supported (FMI 2.0 and 3.0 are)"
+                )))
+            }
         };
-        Ok(Fmu { path: path.to_path_buf(), import, exchange, states, model_name, variables })
+        Ok(Fmu {
+            path: path.to_path_buf(),
+            import,
+            exchange,
+            states,
+            model_name,
+            variables,
+        })
     }
 
     /// The file.
@@ -170,15 +195,37 @@ impl Fmu {
 
     /// The variable `name`, which must have `causality` and `ty`; `role` says
     /// what skyloop wants it for, in the error.
-    pub fn expect(&self, name: &str, causality: &[Causality], ty: &[Type], role: &str) -> Result<&Variable, FmuError> {
-        let v = self.variable(name).ok_or_else(|| FmuError::new(&self.path, format!("has no variable `{name}` ({role})")))?;
+    pub fn expect(
+        &self,
+        name: &str,
+        causality: &[Causality],
+        ty: &[Type],
+        role: &str,
+    ) -> Result<&Variable, FmuError> {
+        let v = self.variable(name).ok_or_else(|| {
+            FmuError::new(&self.path, format!("has no variable `{name}` ({role})"))
+        })?;
         if !causality.contains(&v.causality) {
             let want: Vec<_> = causality.iter().map(|c| c.name()).collect();
-            return Err(FmuError::new(&self.path, format!("variable `{name}` ({role}) has causality {}, not {}", v.causality.name(), want.join(" or "))));
+            return Err(FmuError::new(
+                &self.path,
+                format!(
+                    "variable `{name}` ({role}) has causality {}, not {}",
+                    v.causality.name(),
+                    want.join(" or ")
+                ),
+            ));
         }
         if !ty.contains(&v.ty) {
             let want: Vec<_> = ty.iter().map(|t| t.name()).collect();
-            return Err(FmuError::new(&self.path, format!("variable `{name}` ({role}) is {}, not {}", v.ty.name(), want.join(" or "))));
+            return Err(FmuError::new(
+                &self.path,
+                format!(
+                    "variable `{name}` ({role}) is {}, not {}",
+                    v.ty.name(),
+                    want.join(" or ")
+                ),
+            ));
         }
         Ok(v)
     }
@@ -191,51 +238,96 @@ impl Fmu {
         let inner = match (&self.import, self.exchange) {
             (Import::V3(i), false) => {
                 use fmi::fmi3::{Common, Fmi3Model, GetSet};
-                let mut cs = i.instantiate_cs(name, false, false, false, false, &[]).map_err(|e| load_error(&self.path, e))?;
+                let mut cs = i
+                    .instantiate_cs(name, false, false, false, false, &[])
+                    .map_err(|e| load_error(&self.path, e))?;
                 for &(vr, v) in start {
-                    cs.set_float64(&[vr], &[v]).map_err(|e| self.status(format!("fmi3SetFloat64 of start value {v} (value reference {vr})"), e))?;
+                    cs.set_float64(&[vr], &[v]).map_err(|e| {
+                        self.status(
+                            format!("fmi3SetFloat64 of start value {v} (value reference {vr})"),
+                            e,
+                        )
+                    })?;
                 }
-                cs.enter_initialization_mode(None, 0.0, None).map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
-                cs.exit_initialization_mode().map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
+                cs.enter_initialization_mode(None, 0.0, None)
+                    .map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
+                cs.exit_initialization_mode()
+                    .map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
                 Inner::V3(cs)
             }
             (Import::V2(i), false) => {
                 use fmi::fmi2::instance::Common;
-                let mut cs = i.instantiate_cs(name, false, false).map_err(|e| load_error(&self.path, e))?;
-                cs.setup_experiment(None, 0.0, None).map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
+                let mut cs = i
+                    .instantiate_cs(name, false, false)
+                    .map_err(|e| load_error(&self.path, e))?;
+                cs.setup_experiment(None, 0.0, None)
+                    .map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
                 for &(vr, v) in start {
-                    cs.set_real(&[vr], &[v]).map_err(|e| self.status(format!("fmi2SetReal of start value {v} (value reference {vr})"), e))?;
+                    cs.set_real(&[vr], &[v]).map_err(|e| {
+                        self.status(
+                            format!("fmi2SetReal of start value {v} (value reference {vr})"),
+                            e,
+                        )
+                    })?;
                 }
-                cs.enter_initialization_mode().map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
-                cs.exit_initialization_mode().map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
+                cs.enter_initialization_mode()
+                    .map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
+                cs.exit_initialization_mode()
+                    .map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
                 Inner::V2(cs)
             }
             (Import::V3(i), true) => {
                 use fmi::fmi3::{Common, Fmi3Model, GetSet, ModelExchange};
-                let mut me = i.instantiate_me(name, false, false).map_err(|e| load_error(&self.path, e))?;
+                let mut me = i
+                    .instantiate_me(name, false, false)
+                    .map_err(|e| load_error(&self.path, e))?;
                 for &(vr, v) in start {
-                    me.set_float64(&[vr], &[v]).map_err(|e| self.status(format!("fmi3SetFloat64 of start value {v} (value reference {vr})"), e))?;
+                    me.set_float64(&[vr], &[v]).map_err(|e| {
+                        self.status(
+                            format!("fmi3SetFloat64 of start value {v} (value reference {vr})"),
+                            e,
+                        )
+                    })?;
                 }
-                me.enter_initialization_mode(None, 0.0, None).map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
-                me.exit_initialization_mode().map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
+                me.enter_initialization_mode(None, 0.0, None)
+                    .map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
+                me.exit_initialization_mode()
+                    .map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
                 let next = me.events(true).map_err(|e| FmuError::new(&self.path, e))?;
-                let n = me.get_number_of_continuous_states().map_err(|e| self.status("fmi3GetNumberOfContinuousStates".into(), e))?;
+                let n = me
+                    .get_number_of_continuous_states()
+                    .map_err(|e| self.status("fmi3GetNumberOfContinuousStates".into(), e))?;
                 Inner::Me3(me, Solver::new(n, next))
             }
             (Import::V2(i), true) => {
                 use fmi::fmi2::instance::Common;
-                let mut me = i.instantiate_me(name, false, false).map_err(|e| load_error(&self.path, e))?;
-                me.setup_experiment(None, 0.0, None).map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
+                let mut me = i
+                    .instantiate_me(name, false, false)
+                    .map_err(|e| load_error(&self.path, e))?;
+                me.setup_experiment(None, 0.0, None)
+                    .map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
                 for &(vr, v) in start {
-                    me.set_real(&[vr], &[v]).map_err(|e| self.status(format!("fmi2SetReal of start value {v} (value reference {vr})"), e))?;
+                    me.set_real(&[vr], &[v]).map_err(|e| {
+                        self.status(
+                            format!("fmi2SetReal of start value {v} (value reference {vr})"),
+                            e,
+                        )
+                    })?;
                 }
-                me.enter_initialization_mode().map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
-                me.exit_initialization_mode().map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
+                me.enter_initialization_mode()
+                    .map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
+                me.exit_initialization_mode()
+                    .map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
                 let next = me.events(true).map_err(|e| FmuError::new(&self.path, e))?;
                 Inner::Me2(me, Solver::new(self.states, next))
             }
         };
-        Ok(Instance { inner, steps: 0, step_s, fmu: self })
+        Ok(Instance {
+            inner,
+            steps: 0,
+            step_s,
+            fmu: self,
+        })
     }
 
     fn status(&self, call: String, e: impl std::fmt::Display) -> FmuError {
@@ -249,10 +341,16 @@ impl Fmu {
 fn unpack(path: &Path) -> Result<(tempfile::TempDir, String), FmuError> {
     let fail = |what: String| FmuError::new(path, what);
     let file = std::fs::File::open(path).map_err(|e| fail(format!("cannot open: {e}")))?;
-    let mut zip = zip::ZipArchive::new(file).map_err(|e| fail(format!("not a zip archive: {e}")))?;
-    let dir = tempfile::Builder::new().prefix("skyloop-fmu-").tempdir().map_err(|e| fail(format!("cannot make a folder to unpack it: {e}")))?;
-    zip.extract(dir.path()).map_err(|e| fail(format!("cannot unpack it: {e}")))?;
-    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml")).map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
+    let mut zip =
+        zip::ZipArchive::new(file).map_err(|e| fail(format!("not a zip archive: {e}")))?;
+    let dir = tempfile::Builder::new()
+        .prefix("skyloop-fmu-")
+        .tempdir()
+        .map_err(|e| fail(format!("cannot make a folder to unpack it: {e}")))?;
+    zip.extract(dir.path())
+        .map_err(|e| fail(format!("cannot unpack it: {e}")))?;
+    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml"))
+        .map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
     Ok((dir, xml))
 }
 
@@ -267,7 +365,12 @@ fn readable<T: FmiModelDescription>(xml: &str) -> Result<String, String> {
             Ok(_) => return Ok(text),
             Err(e) => e.to_string(),
         };
-        let Some(name) = e.split("unknown field \"").nth(1).and_then(|r| r.split('"').next()).filter(|n| !n.is_empty()) else {
+        let Some(name) = e
+            .split("unknown field \"")
+            .nth(1)
+            .and_then(|r| r.split('"').next())
+            .filter(|n| !n.is_empty())
+        else {
             return Err(e);
         };
         let stripped = strip_attribute(&text, name);
@@ -330,7 +433,12 @@ fn variable3(v: &fmi::fmi3::schema::Variable) -> Variable {
         C::Parameter | C::StructuralParameter => Causality::Parameter,
         _ => Causality::Other,
     };
-    Variable { name: a.name().to_string(), vr: a.value_reference(), causality, ty }
+    Variable {
+        name: a.name().to_string(),
+        vr: a.value_reference(),
+        causality,
+        ty,
+    }
 }
 
 fn variable2(v: &fmi::fmi2::schema::ScalarVariable) -> Variable {
@@ -348,7 +456,12 @@ fn variable2(v: &fmi::fmi2::schema::ScalarVariable) -> Variable {
         C::Parameter => Causality::Parameter,
         _ => Causality::Other,
     };
-    Variable { name: v.name.clone(), vr: v.value_reference, causality, ty }
+    Variable {
+        name: v.name.clone(),
+        vr: v.value_reference,
+        causality,
+        ty,
+    }
 }
 
 // One per run, made before the loop: the size of the larger is no cost.
@@ -387,10 +500,18 @@ impl Instance {
     #[inline]
     pub fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), FmuError> {
         let r = match &mut self.inner {
-            Inner::V3(cs) => fmi::fmi3::GetSet::set_float64(cs, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::V2(cs) => fmi::fmi2::instance::Common::set_real(cs, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_float64(me, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::Me2(me, _) => fmi::fmi2::instance::Common::set_real(me, vrs, values).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V3(cs) => fmi::fmi3::GetSet::set_float64(cs, vrs, values)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::Common::set_real(cs, vrs, values)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_float64(me, vrs, values)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::Me2(me, _) => fmi::fmi2::instance::Common::set_real(me, vrs, values)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
         };
         r.map_err(|e| self.call_error("SetFloat64", "SetReal", vrs, e))
     }
@@ -399,10 +520,20 @@ impl Instance {
     #[inline]
     pub fn set_bool(&mut self, vr: u32, value: bool) -> Result<(), FmuError> {
         let r = match &mut self.inner {
-            Inner::V3(cs) => fmi::fmi3::GetSet::set_boolean(cs, &[vr], &[value]).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::V2(cs) => fmi::fmi2::instance::Common::set_boolean(cs, &[vr], &[value as i32]).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_boolean(me, &[vr], &[value]).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::Me2(me, _) => fmi::fmi2::instance::Common::set_boolean(me, &[vr], &[value as i32]).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V3(cs) => fmi::fmi3::GetSet::set_boolean(cs, &[vr], &[value])
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::Common::set_boolean(cs, &[vr], &[value as i32])
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_boolean(me, &[vr], &[value])
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::Me2(me, _) => {
+                fmi::fmi2::instance::Common::set_boolean(me, &[vr], &[value as i32])
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }
         };
         r.map_err(|e| self.call_error("SetBoolean", "SetBoolean", &[vr], e))
     }
@@ -411,10 +542,18 @@ impl Instance {
     #[inline]
     pub fn get_f64(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), FmuError> {
         let r = match &mut self.inner {
-            Inner::V3(cs) => fmi::fmi3::GetSet::get_float64(cs, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::V2(cs) => fmi::fmi2::instance::Common::get_real(cs, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::Me3(me, _) => fmi::fmi3::GetSet::get_float64(me, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
-            Inner::Me2(me, _) => fmi::fmi2::instance::Common::get_real(me, vrs, out).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V3(cs) => fmi::fmi3::GetSet::get_float64(cs, vrs, out)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::Common::get_real(cs, vrs, out)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::Me3(me, _) => fmi::fmi3::GetSet::get_float64(me, vrs, out)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            Inner::Me2(me, _) => fmi::fmi2::instance::Common::get_real(me, vrs, out)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
         };
         r.map_err(|e| self.call_error("GetFloat64", "GetReal", vrs, e))
     }
@@ -426,13 +565,24 @@ impl Instance {
         let r = match &mut self.inner {
             Inner::V3(cs) => {
                 let (mut event, mut terminate, mut early, mut last) = (false, false, false, 0.0);
-                match fmi::fmi3::CoSimulation::do_step(cs, t, step_s, true, &mut event, &mut terminate, &mut early, &mut last) {
+                match fmi::fmi3::CoSimulation::do_step(
+                    cs,
+                    t,
+                    step_s,
+                    true,
+                    &mut event,
+                    &mut terminate,
+                    &mut early,
+                    &mut last,
+                ) {
                     Ok(_) if terminate => Err("a request to terminate".to_string()),
                     Ok(_) => Ok(()),
                     Err(e) => Err(e.to_string()),
                 }
             }
-            Inner::V2(cs) => fmi::fmi2::instance::CoSimulation::do_step(cs, t, step_s, true).map(|_| ()).map_err(|e| e.to_string()),
+            Inner::V2(cs) => fmi::fmi2::instance::CoSimulation::do_step(cs, t, step_s, true)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
             Inner::Me3(me, solver) => solver.step(me, t, step_s),
             Inner::Me2(me, solver) => solver.step(me, t, step_s),
         };
@@ -442,14 +592,39 @@ impl Instance {
             (false, _) => "fmi2DoStep",
         };
         // A co-simulation step's error is its status; a model-exchange step's names its call.
-        r.map_err(|e| FmuError::new(&self.fmu.path, if self.fmu.exchange { format!("{call} at t = {t} s: {e}") } else { format!("{call} at t = {t} s returned {e}") }))?;
+        r.map_err(|e| {
+            FmuError::new(
+                &self.fmu.path,
+                if self.fmu.exchange {
+                    format!("{call} at t = {t} s: {e}")
+                } else {
+                    format!("{call} at t = {t} s returned {e}")
+                },
+            )
+        })?;
         self.steps += 1;
         Ok(())
     }
 
     fn call_error(&self, v3: &str, v2: &str, vrs: &[u32], e: String) -> FmuError {
-        let names: Vec<&str> = vrs.iter().filter_map(|vr| self.fmu.variables.iter().find(|v| v.vr == *vr).map(|v| v.name.as_str())).collect();
-        let call = if self.fmu.fmi_version() == 3 { format!("fmi3{v3}") } else { format!("fmi2{v2}") };
-        FmuError::new(&self.fmu.path, format!("{call} of {} returned {e}", names.join(", ")))
+        let names: Vec<&str> = vrs
+            .iter()
+            .filter_map(|vr| {
+                self.fmu
+                    .variables
+                    .iter()
+                    .find(|v| v.vr == *vr)
+                    .map(|v| v.name.as_str())
+            })
+            .collect();
+        let call = if self.fmu.fmi_version() == 3 {
+            format!("fmi3{v3}")
+        } else {
+            format!("fmi2{v2}")
+        };
+        FmuError::new(
+            &self.fmu.path,
+            format!("{call} of {} returned {e}", names.join(", ")),
+        )
     }
 }

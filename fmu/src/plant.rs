@@ -12,23 +12,51 @@ use crate::FmuError;
 /// writes it) and meaning. The first fourteen are the sensor channels, in
 /// frame order; then the ride and state signals.
 pub const SIGNALS: [(&str, &str, &str); 37] = [
-    ("accel_fl_mps2", "m/s2", "Body vertical acceleration above the front-left wheel"),
-    ("accel_fr_mps2", "m/s2", "Body vertical acceleration above the front-right wheel"),
-    ("accel_rl_mps2", "m/s2", "Body vertical acceleration above the rear-left wheel"),
-    ("accel_rr_mps2", "m/s2", "Body vertical acceleration above the rear-right wheel"),
+    (
+        "accel_fl_mps2",
+        "m/s2",
+        "Body vertical acceleration above the front-left wheel",
+    ),
+    (
+        "accel_fr_mps2",
+        "m/s2",
+        "Body vertical acceleration above the front-right wheel",
+    ),
+    (
+        "accel_rl_mps2",
+        "m/s2",
+        "Body vertical acceleration above the rear-left wheel",
+    ),
+    (
+        "accel_rr_mps2",
+        "m/s2",
+        "Body vertical acceleration above the rear-right wheel",
+    ),
     ("roll_rate_radps", "rad/s", "Roll rate"),
     ("pitch_rate_radps", "rad/s", "Pitch rate"),
     ("yaw_rate_radps", "rad/s", "Yaw rate"),
-    ("deflection_fl_m", "m", "Suspension deflection front-left, compression positive"),
+    (
+        "deflection_fl_m",
+        "m",
+        "Suspension deflection front-left, compression positive",
+    ),
     ("deflection_fr_m", "m", "Suspension deflection front-right"),
     ("deflection_rl_m", "m", "Suspension deflection rear-left"),
     ("deflection_rr_m", "m", "Suspension deflection rear-right"),
-    ("lateral_accel_mps2", "m/s2", "Lateral acceleration of the CG"),
+    (
+        "lateral_accel_mps2",
+        "m/s2",
+        "Lateral acceleration of the CG",
+    ),
     ("speed_mps", "m/s", "Vehicle speed"),
     ("steer_angle_rad", "rad", "Road-wheel steering angle"),
     ("heave_m", "m", "Body heave at the CG, from static"),
     ("heave_rate_mps", "m/s", "Body heave rate"),
-    ("heave_accel_mps2", "m/s2", "Body heave acceleration at the CG"),
+    (
+        "heave_accel_mps2",
+        "m/s2",
+        "Body heave acceleration at the CG",
+    ),
     ("pitch_rad", "rad", "Pitch angle, nose down positive"),
     ("pitch_accel_radps2", "rad/s2", "Pitch acceleration"),
     ("roll_rad", "rad", "Roll angle, left side up positive"),
@@ -37,10 +65,26 @@ pub const SIGNALS: [(&str, &str, &str); 37] = [
     ("tyre_force_fr_n", "N", "Vertical tyre force fr"),
     ("tyre_force_rl_n", "N", "Vertical tyre force rl"),
     ("tyre_force_rr_n", "N", "Vertical tyre force rr"),
-    ("damper_force_fl_n", "N", "Damper force fl, resisting compression positive"),
-    ("damper_force_fr_n", "N", "Damper force fr, resisting compression positive"),
-    ("damper_force_rl_n", "N", "Damper force rl, resisting compression positive"),
-    ("damper_force_rr_n", "N", "Damper force rr, resisting compression positive"),
+    (
+        "damper_force_fl_n",
+        "N",
+        "Damper force fl, resisting compression positive",
+    ),
+    (
+        "damper_force_fr_n",
+        "N",
+        "Damper force fr, resisting compression positive",
+    ),
+    (
+        "damper_force_rl_n",
+        "N",
+        "Damper force rl, resisting compression positive",
+    ),
+    (
+        "damper_force_rr_n",
+        "N",
+        "Damper force rr, resisting compression positive",
+    ),
     ("wheel_fl_m", "m", "Wheel vertical position fl, from static"),
     ("wheel_fr_m", "m", "Wheel vertical position fr, from static"),
     ("wheel_rl_m", "m", "Wheel vertical position rl, from static"),
@@ -85,22 +129,45 @@ impl PlantBinding {
     /// each signal it has (renamed or by its own name) a Float64 output.
     pub fn of(fmu: &Fmu, spec: &Spec) -> Result<PlantBinding, FmuError> {
         let names: Vec<&str> = SIGNALS.iter().map(|s| s.0).collect();
-        spec.check_names(&CURRENT_OUTPUTS, &names).map_err(|(key, why)| FmuError::new(fmu.path(), format!("[vehicle.fmu] {key}: {why}")))?;
+        spec.check_names(&CURRENT_OUTPUTS, &names)
+            .map_err(|(key, why)| {
+                FmuError::new(fmu.path(), format!("[vehicle.fmu] {key}: {why}"))
+            })?;
         let mut inputs = [0; 4];
         for (i, name) in CURRENT_OUTPUTS.iter().enumerate() {
-            inputs[i] = fmu.expect(spec.input(name), &[Causality::Input], &[Type::Float64], &format!("the damper current {name}"))?.vr;
+            inputs[i] = fmu
+                .expect(
+                    spec.input(name),
+                    &[Causality::Input],
+                    &[Type::Float64],
+                    &format!("the damper current {name}"),
+                )?
+                .vr;
         }
         let mut outputs = Vec::new();
         for (i, (name, _, _)) in SIGNALS.iter().enumerate() {
             let var = spec.output(name);
             if fmu.variable(var).is_some() || spec.outputs.contains_key(*name) {
-                outputs.push((i, fmu.expect(var, &[Causality::Output], &[Type::Float64], &format!("the signal {name}"))?.vr));
+                outputs.push((
+                    i,
+                    fmu.expect(
+                        var,
+                        &[Causality::Output],
+                        &[Type::Float64],
+                        &format!("the signal {name}"),
+                    )?
+                    .vr,
+                ));
             }
         }
         if outputs.is_empty() {
             return Err(FmuError::new(fmu.path(), "gives none of skyloop's signals as an output (the sensor channels' names, such as accel_fl_mps2, or renamed in [vehicle.fmu] outputs)"));
         }
-        Ok(PlantBinding { inputs, outputs, start: starts(fmu, spec)? })
+        Ok(PlantBinding {
+            inputs,
+            outputs,
+            start: starts(fmu, spec)?,
+        })
     }
 }
 
@@ -153,7 +220,8 @@ impl FmuPlant {
 
     fn read(&mut self) -> Result<(), FmuError> {
         let n = self.count;
-        self.instance.get_f64(&self.out_vrs[..n], &mut self.got[..n])?;
+        self.instance
+            .get_f64(&self.out_vrs[..n], &mut self.got[..n])?;
         for k in 0..n {
             self.values[self.signals[k]] = self.got[k];
         }

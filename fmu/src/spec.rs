@@ -8,7 +8,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 /// The damper currents' names, fl, fr, rl, rr: a virtual ECU's outputs, a plant's inputs.
-pub const CURRENT_OUTPUTS: [&str; 4] = ["current_fl_a", "current_fr_a", "current_rl_a", "current_rr_a"];
+pub const CURRENT_OUTPUTS: [&str; 4] = [
+    "current_fl_a",
+    "current_fr_a",
+    "current_rl_a",
+    "current_rr_a",
+];
 
 /// The name of a virtual ECU's optional input that says whether every channel
 /// it takes was valid in this frame.
@@ -29,7 +34,6 @@ pub struct Spec {
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub start: BTreeMap<String, f64>,
 }
-
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -54,11 +58,21 @@ impl<'de> Deserialize<'de> for Spec {
                 f.write_str("the FMU's path, or a table with path, inputs, outputs and start")
             }
             fn visit_str<E: serde::de::Error>(self, path: &str) -> Result<Spec, E> {
-                Ok(Spec { path: path.into(), inputs: BTreeMap::new(), outputs: BTreeMap::new(), start: BTreeMap::new() })
+                Ok(Spec {
+                    path: path.into(),
+                    inputs: BTreeMap::new(),
+                    outputs: BTreeMap::new(),
+                    start: BTreeMap::new(),
+                })
             }
             fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Spec, A::Error> {
                 let t = Table::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
-                Ok(Spec { path: t.path, inputs: t.inputs, outputs: t.outputs, start: t.start })
+                Ok(Spec {
+                    path: t.path,
+                    inputs: t.inputs,
+                    outputs: t.outputs,
+                    start: t.start,
+                })
             }
         }
         d.deserialize_any(Form)
@@ -86,9 +100,19 @@ impl Spec {
     /// `inputs`, `outputs` keys among `outputs`. The error names the table
     /// and the key.
     pub fn check_names(&self, inputs: &[&str], outputs: &[&str]) -> Result<(), (String, String)> {
-        for (table, map, known) in [("inputs", &self.inputs, inputs), ("outputs", &self.outputs, outputs)] {
+        for (table, map, known) in [
+            ("inputs", &self.inputs, inputs),
+            ("outputs", &self.outputs, outputs),
+        ] {
             if let Some(k) = map.keys().find(|k| !known.contains(&k.as_str())) {
-                return Err((format!("{table}.{k}"), format!("skyloop has no {} named `{k}`: use one of {}", &table[..table.len() - 1], known.join(", "))));
+                return Err((
+                    format!("{table}.{k}"),
+                    format!(
+                        "skyloop has no {} named `{k}`: use one of {}",
+                        &table[..table.len() - 1],
+                        known.join(", ")
+                    ),
+                ));
             }
         }
         Ok(())
@@ -107,16 +131,28 @@ mod tests {
     #[test]
     fn a_path_alone_or_a_table_say_the_same() {
         let short: Doc = toml::from_str("fmu = \"law.fmu\"").unwrap();
-        let long: Doc = toml::from_str("[fmu]\npath = \"law.fmu\"\ninputs = { roll_rate_radps = \"p\" }").unwrap();
+        let long: Doc =
+            toml::from_str("[fmu]\npath = \"law.fmu\"\ninputs = { roll_rate_radps = \"p\" }")
+                .unwrap();
         assert_eq!(short.fmu.path, long.fmu.path);
-        assert_eq!((short.fmu.input("roll_rate_radps"), long.fmu.input("roll_rate_radps")), ("roll_rate_radps", "p"));
+        assert_eq!(
+            (
+                short.fmu.input("roll_rate_radps"),
+                long.fmu.input("roll_rate_radps")
+            ),
+            ("roll_rate_radps", "p")
+        );
         assert!(toml::from_str::<Doc>("[fmu]\npath = \"a\"\ninptus = {}").is_err());
     }
 
     #[test]
     fn a_renamed_name_skyloop_lacks_is_named() {
-        let d: Doc = toml::from_str("[fmu]\npath = \"a\"\noutputs = { current_fx_a = \"i\" }").unwrap();
-        let (key, why) = d.fmu.check_names(&["speed_mps"], &CURRENT_OUTPUTS).unwrap_err();
+        let d: Doc =
+            toml::from_str("[fmu]\npath = \"a\"\noutputs = { current_fx_a = \"i\" }").unwrap();
+        let (key, why) = d
+            .fmu
+            .check_names(&["speed_mps"], &CURRENT_OUTPUTS)
+            .unwrap_err();
         assert_eq!(key, "outputs.current_fx_a");
         assert!(why.contains("current_fl_a"), "{why}");
     }

@@ -14,7 +14,9 @@ use std::time::{Duration, Instant};
 
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 
-use crate::record::{encode_protobuf, CycleRecord, ProtoScratch, MAX_TAKE_UPS, PROTO_NAMES, TOPICS};
+use crate::record::{
+    encode_protobuf, CycleRecord, ProtoScratch, MAX_TAKE_UPS, PROTO_NAMES, TOPICS,
+};
 
 /// Why the live view could not start.
 #[derive(Debug, thiserror::Error)]
@@ -50,15 +52,27 @@ pub struct Live {
 impl Live {
     /// Starts the server on `options.listen`, advertising every topic.
     pub fn start(options: &LiveOptions, run: &str) -> Result<Live, LiveError> {
-        let fail = |why: String| LiveError { listen: options.listen.clone(), why };
-        let (host, port) = options.listen.rsplit_once(':').ok_or_else(|| fail("write it as host:port".into()))?;
-        let port: u16 = port.parse().map_err(|_| fail(format!("`{port}` is not a port")))?;
+        let fail = |why: String| LiveError {
+            listen: options.listen.clone(),
+            why,
+        };
+        let (host, port) = options
+            .listen
+            .rsplit_once(':')
+            .ok_or_else(|| fail("write it as host:port".into()))?;
+        let port: u16 = port
+            .parse()
+            .map_err(|_| fail(format!("`{port}` is not a port")))?;
         let context = Context::new();
         let mut channels = Vec::with_capacity(TOPICS.len());
         for (topic, name) in TOPICS.iter().zip(PROTO_NAMES) {
             let ch = ChannelBuilder::new(*topic)
                 .message_encoding("protobuf")
-                .schema(Schema::new(name, "protobuf", crate::proto::FILE_DESCRIPTOR_SET))
+                .schema(Schema::new(
+                    name,
+                    "protobuf",
+                    crate::proto::FILE_DESCRIPTOR_SET,
+                ))
                 .add_metadata("run", run)
                 .context(&context)
                 .build_raw()
@@ -70,12 +84,23 @@ impl Live {
         // runtime threads do not inherit a real-time node's priority and CPU.
         let server = std::thread::spawn(move || {
             crate::record::leave_real_time();
-            WebSocketServer::new().name(name).bind(host, port).context(&ctx).start_blocking()
+            WebSocketServer::new()
+                .name(name)
+                .bind(host, port)
+                .context(&ctx)
+                .start_blocking()
         })
         .join()
         .map_err(|_| fail("the server's thread panicked".into()))?
         .map_err(|e| fail(e.to_string()))?;
-        Ok(Live { channels, every: Duration::from_secs_f64(1.0 / options.rate_hz), next: None, sent: 0, server: Some(server), _context: context })
+        Ok(Live {
+            channels,
+            every: Duration::from_secs_f64(1.0 / options.rate_hz),
+            next: None,
+            sent: 0,
+            server: Some(server),
+            _context: context,
+        })
     }
 
     /// The port it listens on.
@@ -98,14 +123,22 @@ impl Live {
             _ => self.next = Some(now + self.every),
         }
         self.sent += 1;
-        let log_time = PartialMetadata { log_time: Some((r.state.time_s * 1e9).round() as u64) };
+        let log_time = PartialMetadata {
+            log_time: Some((r.state.time_s * 1e9).round() as u64),
+        };
         for (topic, ch) in self.channels.iter().enumerate() {
             if !ch.has_sinks() {
                 continue;
             }
-            let take_ups = if topic == 4 { (r.take_ups_len as usize).min(MAX_TAKE_UPS) } else { 1 };
+            let take_ups = if topic == 4 {
+                (r.take_ups_len as usize).min(MAX_TAKE_UPS)
+            } else {
+                1
+            };
             for k in 0..take_ups {
-                if encode_protobuf(buf, scratch, r, topic, (topic == 4).then(|| &r.take_ups[k])).is_ok() {
+                if encode_protobuf(buf, scratch, r, topic, (topic == 4).then(|| &r.take_ups[k]))
+                    .is_ok()
+                {
                     ch.log_with_meta(buf, log_time);
                 }
             }

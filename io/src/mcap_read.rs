@@ -42,7 +42,13 @@ pub fn sound_prefix(bytes: &[u8]) -> (usize, Option<String>) {
         let op = bytes[at];
         let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().expect("8 bytes"));
         if len > (rest - 9) as u64 {
-            return (at, Some(format!("the record at byte {at} says {len} bytes, {} are left", rest - 9)));
+            return (
+                at,
+                Some(format!(
+                    "the record at byte {at} says {len} bytes, {} are left",
+                    rest - 9
+                )),
+            );
         }
         let body = &bytes[at + 9..at + 9 + len as usize];
         if op == OP_CHUNK {
@@ -54,7 +60,14 @@ pub fn sound_prefix(bytes: &[u8]) -> (usize, Option<String>) {
         if op == OP_FOOTER {
             // Only the closing magic may follow the footer.
             let tail = &bytes[at..];
-            return if tail == MAGIC { (bytes.len(), None) } else { (at - 9 - len as usize, Some("the footer is not followed by the closing magic".into())) };
+            return if tail == MAGIC {
+                (bytes.len(), None)
+            } else {
+                (
+                    at - 9 - len as usize,
+                    Some("the footer is not followed by the closing magic".into()),
+                )
+            };
         }
     }
     (at, None)
@@ -65,16 +78,28 @@ pub fn sound_prefix(bytes: &[u8]) -> (usize, Option<String>) {
 /// that size with its CRC, and every record inside fits in it. (The `mcap`
 /// reader allocates what an inner record's length says.)
 fn check_chunk(body: &[u8]) -> Result<(), String> {
-    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+    let u64_at = |i: usize| {
+        body.get(i..i + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+    };
     let uncompressed = u64_at(16).ok_or("too short")?;
     if uncompressed > MAX_CHUNK_BYTES {
-        return Err(format!("claims {uncompressed} bytes uncompressed, more than {MAX_CHUNK_BYTES}"));
+        return Err(format!(
+            "claims {uncompressed} bytes uncompressed, more than {MAX_CHUNK_BYTES}"
+        ));
     }
-    let name_len = body.get(28..32).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize).ok_or("too short")?;
-    let records_at = 32usize.checked_add(name_len).ok_or("bad compression name")?;
+    let name_len = body
+        .get(28..32)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize)
+        .ok_or("too short")?;
+    let records_at = 32usize
+        .checked_add(name_len)
+        .ok_or("bad compression name")?;
     let records_len = u64_at(records_at).ok_or("compression name longer than the chunk")?;
     if records_len > (body.len() - records_at - 8) as u64 {
-        return Err(format!("its records say {records_len} bytes, the chunk holds fewer"));
+        return Err(format!(
+            "its records say {records_len} bytes, the chunk holds fewer"
+        ));
     }
     if name_len == 0 && records_len != uncompressed {
         return Err("uncompressed, yet its two sizes differ".into());
@@ -82,21 +107,41 @@ fn check_chunk(body: &[u8]) -> Result<(), String> {
     let records = &body[records_at + 8..records_at + 8 + records_len as usize];
     let plain = match &body[32..records_at] {
         b"" => std::borrow::Cow::Borrowed(records),
-        b"zstd" => std::borrow::Cow::Owned(zstd::bulk::decompress(records, uncompressed as usize).map_err(|e| format!("does not decompress: {e}"))?),
-        other => return Err(format!("compression `{}` is not read here", String::from_utf8_lossy(other))),
+        b"zstd" => std::borrow::Cow::Owned(
+            zstd::bulk::decompress(records, uncompressed as usize)
+                .map_err(|e| format!("does not decompress: {e}"))?,
+        ),
+        other => {
+            return Err(format!(
+                "compression `{}` is not read here",
+                String::from_utf8_lossy(other)
+            ))
+        }
     };
     if plain.len() as u64 != uncompressed {
-        return Err(format!("decompresses to {} bytes, not the {uncompressed} it claims", plain.len()));
+        return Err(format!(
+            "decompresses to {} bytes, not the {uncompressed} it claims",
+            plain.len()
+        ));
     }
-    let crc = body.get(24..28).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes"))).ok_or("too short")?;
+    let crc = body
+        .get(24..28)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+        .ok_or("too short")?;
     if crc != 0 && CRC32.checksum(&plain) != crc {
         return Err("its CRC does not match its records".into());
     }
     let mut at = 0;
     while at < plain.len() {
-        let len = plain.get(at + 1..at + 9).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes"))).ok_or("a record header cut inside")?;
+        let len = plain
+            .get(at + 1..at + 9)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .ok_or("a record header cut inside")?;
         if len > (plain.len() - at - 9) as u64 {
-            return Err(format!("a record inside says {len} bytes, {} are left", plain.len() - at - 9));
+            return Err(format!(
+                "a record inside says {len} bytes, {} are left",
+                plain.len() - at - 9
+            ));
         }
         at += 9 + len as usize;
     }
@@ -109,7 +154,10 @@ const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 /// Streams the messages of the sound prefix of `bytes` to `each`, and returns
 /// how many it saw and why the file stopped short, if it did: the reader's own
 /// error, the framing's, or a panic of the reader, caught.
-pub fn for_each_message(bytes: &[u8], mut each: impl FnMut(&mcap::Message<'_>)) -> Result<(u64, Option<String>), String> {
+pub fn for_each_message(
+    bytes: &[u8],
+    mut each: impl FnMut(&mcap::Message<'_>),
+) -> Result<(u64, Option<String>), String> {
     let (sound, short) = sound_prefix(bytes);
     if sound == 0 {
         return Err(short.unwrap_or_else(|| "empty".into()));
@@ -135,7 +183,11 @@ pub fn for_each_message(bytes: &[u8], mut each: impl FnMut(&mcap::Message<'_>)) 
     match result {
         Ok(err) => Ok((n, short.or(err))),
         Err(p) => {
-            let what = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+            let what = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
             Ok((n, Some(format!("the mcap reader failed inside ({what})"))))
         }
     }
@@ -154,7 +206,9 @@ mod tests {
         let (n, why) = sound_prefix(&f);
         assert_eq!(n, MAGIC.len());
         assert!(why.unwrap().contains("says 18446744073709551615 bytes"));
-        assert!(for_each_message(b"not mcap", |_| {}).unwrap_err().contains("no MCAP magic"));
+        assert!(for_each_message(b"not mcap", |_| {})
+            .unwrap_err()
+            .contains("no MCAP magic"));
         assert!(for_each_message(b"", |_| {}).is_err());
     }
 

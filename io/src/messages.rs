@@ -32,13 +32,25 @@ impl SensorMsg {
     /// its alive counter is the cycle's low byte.
     #[inline]
     pub fn of(cycle: u64, frame: &SensorFrame) -> SensorMsg {
-        SensorMsg { cycle, published_ns: 0, time_s: frame.time_s, values: frame.values, valid: frame.valid, alive_counter: cycle as u8, reserved: [0; 3] }
+        SensorMsg {
+            cycle,
+            published_ns: 0,
+            time_s: frame.time_s,
+            values: frame.values,
+            valid: frame.valid,
+            alive_counter: cycle as u8,
+            reserved: [0; 3],
+        }
     }
 
     /// The frame it carries.
     #[inline]
     pub fn frame(&self) -> SensorFrame {
-        SensorFrame { time_s: self.time_s, values: self.values, valid: self.valid }
+        SensorFrame {
+            time_s: self.time_s,
+            values: self.values,
+            valid: self.valid,
+        }
     }
 }
 

@@ -151,7 +151,9 @@ const SUFFIXES: [(&str, &str, f64); 9] = [
 /// The JSON twin's name and value of a decoded protobuf field.
 fn to_si(name: &str, v: serde_json::Value) -> (String, serde_json::Value) {
     use serde_json::Value;
-    let Some((suffix, si, factor)) = SUFFIXES.iter().find(|(s, _, _)| name.ends_with(s)) else { return (name.to_string(), v) };
+    let Some((suffix, si, factor)) = SUFFIXES.iter().find(|(s, _, _)| name.ends_with(s)) else {
+        return (name.to_string(), v);
+    };
     let scale = |x: &Value| match x.as_i64() {
         Some(n) if n == NOT_FINITE as i64 => Value::from(f64::NAN),
         Some(n) => Value::from(n as f64 * factor),
@@ -164,13 +166,17 @@ fn to_si(name: &str, v: serde_json::Value) -> (String, serde_json::Value) {
     (format!("{}{}", &name[..name.len() - suffix.len()], si), v)
 }
 
-
 /// A recorded message as JSON, whichever its encoding (`protobuf` or `json`, the
 /// channel's message encoding), with the fields and SI units of [`crate::topics`]
 /// (a protobuf message's fixed-point fields scaled back, and `time_s` from its
 /// `log_time_ns`): for readers in Rust that handle both. None for an unknown
 /// topic or a message that does not decode.
-pub fn to_json(topic_name: &str, encoding: &str, data: &[u8], log_time_ns: u64) -> Option<serde_json::Value> {
+pub fn to_json(
+    topic_name: &str,
+    encoding: &str,
+    data: &[u8],
+    log_time_ns: u64,
+) -> Option<serde_json::Value> {
     use prost::Message;
     if encoding == "json" {
         return serde_json::from_slice(data).ok();
@@ -186,9 +192,15 @@ pub fn to_json(topic_name: &str, encoding: &str, data: &[u8], log_time_ns: u64) 
         topic::PLANT_TAKE_UP => v::<TakeUp>(data),
         _ => None,
     }?;
-    let serde_json::Value::Object(fields) = decoded else { return None };
-    let mut out: serde_json::Map<String, serde_json::Value> = fields.into_iter().map(|(k, v)| to_si(&k, v)).collect();
-    out.insert("time_s".into(), serde_json::Value::from(log_time_ns as f64 / 1e9));
+    let serde_json::Value::Object(fields) = decoded else {
+        return None;
+    };
+    let mut out: serde_json::Map<String, serde_json::Value> =
+        fields.into_iter().map(|(k, v)| to_si(&k, v)).collect();
+    out.insert(
+        "time_s".into(),
+        serde_json::Value::from(log_time_ns as f64 / 1e9),
+    );
     Some(serde_json::Value::Object(out))
 }
 
@@ -220,14 +232,20 @@ mod tests {
         p.set(&s);
         let bytes = p.encode_to_vec();
         let back = PlantState::decode(bytes.as_slice()).unwrap();
-        assert_eq!((back.cycle, back.roll_urad, back.wheel_um.as_slice()), (9, -10_000, &[1000, -12_346, 3_000_000, 4_000_000][..]));
+        assert_eq!(
+            (back.cycle, back.roll_urad, back.wheel_um.as_slice()),
+            (9, -10_000, &[1000, -12_346, 3_000_000, 4_000_000][..])
+        );
         assert_eq!(back.heave_accel_mmps2, NOT_FINITE);
         assert_eq!(back.tyre_force_n, [4000, 0, -1, i32::MAX]);
         let j = to_json("/plant/state", "protobuf", &bytes, 9_000_000).unwrap();
         assert_eq!(j["time_s"], 0.009);
         assert!((j["wheel_m"][1].as_f64().unwrap() - -0.0123456).abs() <= 0.5e-6);
         assert!((j["roll_rad"].as_f64().unwrap() - -0.01).abs() <= 0.5e-6);
-        assert!(j["heave_accel_mps2"].is_null(), "a non-finite value reads back as null: {j}");
+        assert!(
+            j["heave_accel_mps2"].is_null(),
+            "a non-finite value reads back as null: {j}"
+        );
         assert!(j.get("wheel_um").is_none());
     }
 
@@ -235,16 +253,45 @@ mod tests {
     fn every_fixed_point_field_has_a_json_twin_of_the_same_name_in_si() {
         use schemars::schema_for;
         let names = |schema: schemars::Schema| -> Vec<String> {
-            let mut v: Vec<String> = schema.as_value()["properties"].as_object().unwrap().keys().cloned().collect();
+            let mut v: Vec<String> = schema.as_value()["properties"]
+                .as_object()
+                .unwrap()
+                .keys()
+                .cloned()
+                .collect();
             v.sort();
             v
         };
         let cases: [(&str, Vec<u8>, Vec<String>); 5] = [
-            ("/plant/state", PlantState::default().encode_to_vec(), names(schema_for!(topics::PlantState))),
-            ("/plant/sensors", SensorFrame { accel_fl_mmps2: Some(0), ..Default::default() }.encode_to_vec(), names(schema_for!(topics::SensorFrameMsg))),
-            ("/controller/command", Command::default().encode_to_vec(), names(schema_for!(topics::AppliedCommand))),
-            ("/timing", Timing::default().encode_to_vec(), names(schema_for!(topics::CycleTiming))),
-            ("/plant/take_up", TakeUp::default().encode_to_vec(), names(schema_for!(topics::TakeUp))),
+            (
+                "/plant/state",
+                PlantState::default().encode_to_vec(),
+                names(schema_for!(topics::PlantState)),
+            ),
+            (
+                "/plant/sensors",
+                SensorFrame {
+                    accel_fl_mmps2: Some(0),
+                    ..Default::default()
+                }
+                .encode_to_vec(),
+                names(schema_for!(topics::SensorFrameMsg)),
+            ),
+            (
+                "/controller/command",
+                Command::default().encode_to_vec(),
+                names(schema_for!(topics::AppliedCommand)),
+            ),
+            (
+                "/timing",
+                Timing::default().encode_to_vec(),
+                names(schema_for!(topics::CycleTiming)),
+            ),
+            (
+                "/plant/take_up",
+                TakeUp::default().encode_to_vec(),
+                names(schema_for!(topics::TakeUp)),
+            ),
         ];
         for (topic, bytes, json_names) in cases {
             let j = to_json(topic, "protobuf", &bytes, 0).unwrap();
@@ -274,7 +321,13 @@ mod tests {
         }
         pub fn names(bytes: &[u8]) -> Vec<String> {
             use prost::Message;
-            Set::decode(bytes).unwrap().file.into_iter().flat_map(|f| f.message_type).filter_map(|d| d.name).collect()
+            Set::decode(bytes)
+                .unwrap()
+                .file
+                .into_iter()
+                .flat_map(|f| f.message_type)
+                .filter_map(|d| d.name)
+                .collect()
         }
     }
 }

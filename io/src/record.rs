@@ -38,7 +38,9 @@ use std::time::{Duration, Instant};
 use crossbeam::queue::ArrayQueue;
 use schemars::JsonSchema;
 
-pub use crate::topics::{AppliedCommand, CalibrationEvent, CycleTiming, PlantState, SensorFrameMsg, TakeUp};
+pub use crate::topics::{
+    AppliedCommand, CalibrationEvent, CycleTiming, PlantState, SensorFrameMsg, TakeUp,
+};
 
 /// Take-ups one cycle records; the loop counts any beyond.
 pub const MAX_TAKE_UPS: usize = 3;
@@ -66,7 +68,10 @@ impl CycleRecord {
     /// The record of cycle `cycle`, woken at `wall_ns` with `wake_latency_ns`; nothing taken up yet.
     #[inline]
     pub fn at(cycle: u64, wall_ns: u64, wake_latency_ns: i64) -> Self {
-        let mut r = CycleRecord { wall_ns, ..CycleRecord::default() };
+        let mut r = CycleRecord {
+            wall_ns,
+            ..CycleRecord::default()
+        };
         r.state.cycle = cycle;
         r.sensors.cycle = cycle;
         r.command.cycle = cycle;
@@ -101,7 +106,10 @@ impl CycleRecord {
         if n == MAX_TAKE_UPS {
             return false;
         }
-        self.take_ups[n] = TakeUp { cycle: self.state.cycle, ..t };
+        self.take_ups[n] = TakeUp {
+            cycle: self.state.cycle,
+            ..t
+        };
         self.take_ups_len += 1;
         true
     }
@@ -154,7 +162,13 @@ pub struct Taps {
 }
 
 /// The recorded topics, in the order of the topic table above.
-pub const TOPICS: [&str; 5] = [topic::PLANT_STATE, topic::PLANT_SENSORS, topic::CONTROLLER_COMMAND, topic::TIMING, topic::PLANT_TAKE_UP];
+pub const TOPICS: [&str; 5] = [
+    topic::PLANT_STATE,
+    topic::PLANT_SENSORS,
+    topic::CONTROLLER_COMMAND,
+    topic::TIMING,
+    topic::PLANT_TAKE_UP,
+];
 
 /// What a run records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -169,7 +183,11 @@ pub struct RecordOptions {
 
 impl Default for RecordOptions {
     fn default() -> Self {
-        RecordOptions { encoding: Encoding::Protobuf, topics: (1 << TOPICS.len()) - 1, every_cycles: 1 }
+        RecordOptions {
+            encoding: Encoding::Protobuf,
+            topics: (1 << TOPICS.len()) - 1,
+            every_cycles: 1,
+        }
     }
 }
 
@@ -225,7 +243,10 @@ fn write_error(path: &Path, e: mcap::McapError) -> RecordError {
         mcap::McapError::Io(io) => io.to_string(),
         other => other.to_string(),
     };
-    RecordError::Write { path: path.to_path_buf(), reason }
+    RecordError::Write {
+        path: path.to_path_buf(),
+        reason,
+    }
 }
 
 /// A running recorder.
@@ -261,18 +282,48 @@ impl Recorder {
 
     /// Starts a recorder writing `path`, with a queue of `capacity` records
     /// drained every `drain_period_ns`, recording what `options` say.
-    pub fn start(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions) -> Result<Self, RecordError> {
+    pub fn start(
+        path: &Path,
+        capacity: usize,
+        run_name: &str,
+        drain_period_ns: u64,
+        options: RecordOptions,
+    ) -> Result<Self, RecordError> {
         Self::start_with_live(path, capacity, run_name, drain_period_ns, options, None)
     }
 
     /// [`Recorder::start`], the writer's thread also feeding `live` viewers.
-    pub fn start_with_live(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions, live: Option<crate::live::Live>) -> Result<Self, RecordError> {
-        Self::start_with_taps(path, capacity, run_name, drain_period_ns, options, Taps { live, xcp: None })
+    pub fn start_with_live(
+        path: &Path,
+        capacity: usize,
+        run_name: &str,
+        drain_period_ns: u64,
+        options: RecordOptions,
+        live: Option<crate::live::Live>,
+    ) -> Result<Self, RecordError> {
+        Self::start_with_taps(
+            path,
+            capacity,
+            run_name,
+            drain_period_ns,
+            options,
+            Taps { live, xcp: None },
+        )
     }
 
     /// [`Recorder::start`], the writer's thread also feeding `taps`.
-    pub fn start_with_taps(path: &Path, capacity: usize, run_name: &str, drain_period_ns: u64, options: RecordOptions, taps: Taps) -> Result<Self, RecordError> {
-        let file = File::create(path).map_err(|source| RecordError::Create { path: path.to_path_buf(), source })?;
+    pub fn start_with_taps(
+        path: &Path,
+        capacity: usize,
+        run_name: &str,
+        drain_period_ns: u64,
+        options: RecordOptions,
+        taps: Taps,
+    ) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut writer = mcap::WriteOptions::new()
             // zstd's fastest level, in this thread: no compression workers competing
             // with the real-time loops for a small machine's cores.
@@ -287,12 +338,18 @@ impl Recorder {
             .library(format!("skyloop {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|e| write_error(path, e))?;
-        let channels = Channels::add(&mut writer, run_name, options, taps.xcp.is_some()).map_err(|e| write_error(path, e))?;
+        let channels = Channels::add(&mut writer, run_name, options, taps.xcp.is_some())
+            .map_err(|e| write_error(path, e))?;
         let queue = Arc::new(ArrayQueue::new(capacity.max(1)));
         let stop = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
         let progress = Arc::new(Progress::default());
-        let (q, s, f, pr) = (queue.clone(), stop.clone(), failed.clone(), progress.clone());
+        let (q, s, f, pr) = (
+            queue.clone(),
+            stop.clone(),
+            failed.clone(),
+            progress.clone(),
+        );
         let xcp = Arc::new(std::sync::Mutex::new(None));
         let xs = xcp.clone();
         let owned = path.to_path_buf();
@@ -301,7 +358,17 @@ impl Recorder {
             .spawn(move || {
                 // Not real time: the loop that started it keeps its CPU and priority to itself.
                 leave_real_time();
-                let r = drain(writer, channels, q, s, &pr, Duration::from_nanos(drain_period_ns), taps, &xs).map_err(|e| write_error(&owned, e));
+                let r = drain(
+                    writer,
+                    channels,
+                    q,
+                    s,
+                    &pr,
+                    Duration::from_nanos(drain_period_ns),
+                    taps,
+                    &xs,
+                )
+                .map_err(|e| write_error(&owned, e));
                 f.store(r.is_err(), Ordering::Release);
                 r
             })
@@ -374,7 +441,13 @@ impl Recorder {
     }
 
     /// [`Recorder::finish`], with what the XCP slave did, where there was one.
-    pub fn finish_all(mut self) -> (RecordStats, Option<RecordError>, Option<crate::xcp::XcpStats>) {
+    pub fn finish_all(
+        mut self,
+    ) -> (
+        RecordStats,
+        Option<RecordError>,
+        Option<crate::xcp::XcpStats>,
+    ) {
         self.stop.store(true, Ordering::Release);
         let error = match self.handle.take().map(|h| h.join()) {
             Some(Ok(r)) => r.err(),
@@ -401,7 +474,12 @@ struct Channels {
 }
 
 impl Channels {
-    fn add<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>, run: &str, o: RecordOptions, calibration: bool) -> Result<Self, mcap::McapError> {
+    fn add<W: std::io::Write + std::io::Seek>(
+        w: &mut mcap::Writer<W>,
+        run: &str,
+        o: RecordOptions,
+        calibration: bool,
+    ) -> Result<Self, mcap::McapError> {
         let meta = std::collections::BTreeMap::from([("run".to_string(), run.to_string())]);
         // The protobuf schema of a channel is the whole descriptor set, named by the message it holds.
         let proto = PROTO_NAMES;
@@ -418,7 +496,9 @@ impl Channels {
                 continue;
             }
             let schema = match o.encoding {
-                Encoding::Protobuf => w.add_schema(proto[i], "protobuf", crate::proto::FILE_DESCRIPTOR_SET)?,
+                Encoding::Protobuf => {
+                    w.add_schema(proto[i], "protobuf", crate::proto::FILE_DESCRIPTOR_SET)?
+                }
                 Encoding::Json => w.add_schema(proto[i], "jsonschema", &json[i])?,
             };
             ids[i] = Some(w.add_channel(schema, topic, o.encoding.name(), &meta)?);
@@ -426,17 +506,31 @@ impl Channels {
         // Rare and small: JSON whatever the encoding, so that any reader shows it as it is.
         let calibration = match calibration {
             true => {
-                let schema = w.add_schema("skyloop.CalibrationEvent", "jsonschema", &schema_of::<CalibrationEvent>())?;
+                let schema = w.add_schema(
+                    "skyloop.CalibrationEvent",
+                    "jsonschema",
+                    &schema_of::<CalibrationEvent>(),
+                )?;
                 Some(w.add_channel(schema, topic::CALIBRATION, "json", &meta)?)
             }
             false => None,
         };
-        Ok(Channels { ids, encoding: o.encoding, calibration })
+        Ok(Channels {
+            ids,
+            encoding: o.encoding,
+            calibration,
+        })
     }
 }
 
 /// The protobuf message of each topic, in [`TOPICS`] order.
-pub const PROTO_NAMES: [&str; 5] = ["skyloop.PlantState", "skyloop.SensorFrame", "skyloop.Command", "skyloop.Timing", "skyloop.TakeUp"];
+pub const PROTO_NAMES: [&str; 5] = [
+    "skyloop.PlantState",
+    "skyloop.SensorFrame",
+    "skyloop.Command",
+    "skyloop.Timing",
+    "skyloop.TakeUp",
+];
 
 fn schema_of<T: JsonSchema>() -> Vec<u8> {
     serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
@@ -467,7 +561,14 @@ pub struct ProtoScratch {
 }
 
 /// Encodes one message of topic `topic` into `buf`.
-fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: &CycleRecord, topic: usize, take_up: Option<&TakeUp>) -> Result<(), mcap::McapError> {
+fn encode(
+    buf: &mut Vec<u8>,
+    encoding: Encoding,
+    scratch: &mut ProtoScratch,
+    r: &CycleRecord,
+    topic: usize,
+    take_up: Option<&TakeUp>,
+) -> Result<(), mcap::McapError> {
     fn json(buf: &mut Vec<u8>, m: &impl serde::Serialize) -> Result<(), mcap::McapError> {
         serde_json::to_writer(buf, m).map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
     }
@@ -478,12 +579,19 @@ fn encode(buf: &mut Vec<u8>, encoding: Encoding, scratch: &mut ProtoScratch, r: 
         (Encoding::Json, 2) => json(buf, &r.command),
         (Encoding::Json, 3) => json(buf, &r.timing),
         (Encoding::Json, _) => json(buf, take_up.unwrap_or(&TakeUp::default())),
-        (Encoding::Protobuf, t) => encode_protobuf(buf, scratch, r, t, take_up).map_err(|e| mcap::McapError::Io(std::io::Error::other(e))),
+        (Encoding::Protobuf, t) => encode_protobuf(buf, scratch, r, t, take_up)
+            .map_err(|e| mcap::McapError::Io(std::io::Error::other(e))),
     }
 }
 
 /// Encodes one message of topic `topic` (a [`TOPICS`] index) as protobuf into `buf`.
-pub fn encode_protobuf(buf: &mut Vec<u8>, scratch: &mut ProtoScratch, r: &CycleRecord, topic: usize, take_up: Option<&TakeUp>) -> Result<(), prost::EncodeError> {
+pub fn encode_protobuf(
+    buf: &mut Vec<u8>,
+    scratch: &mut ProtoScratch,
+    r: &CycleRecord,
+    topic: usize,
+    take_up: Option<&TakeUp>,
+) -> Result<(), prost::EncodeError> {
     use prost::Message;
     buf.clear();
     match topic {
@@ -517,14 +625,30 @@ fn write_record<W: std::io::Write + std::io::Seek>(
     if let Some(id) = ch.ids[4] {
         for t in &r.take_ups[..(r.take_ups_len as usize).min(MAX_TAKE_UPS)] {
             encode(buf, ch.encoding, scratch, r, 4, Some(t))?;
-            w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: *take_up_seq, log_time, publish_time: t.taken_up_ns }, buf)?;
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence: *take_up_seq,
+                    log_time,
+                    publish_time: t.taken_up_ns,
+                },
+                buf,
+            )?;
             *take_up_seq = take_up_seq.wrapping_add(1);
         }
     }
     for topic in 0..4 {
         if let Some(id) = ch.ids[topic] {
             encode(buf, ch.encoding, scratch, r, topic, None)?;
-            w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: seq, log_time, publish_time: r.wall_ns }, buf)?;
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence: seq,
+                    log_time,
+                    publish_time: r.wall_ns,
+                },
+                buf,
+            )?;
         }
     }
     Ok(())
@@ -542,6 +666,8 @@ struct Progress {
     live_sent: AtomicU64,
 }
 
+// The writer thread's whole state, handed over once at its start.
+#[allow(clippy::too_many_arguments)]
 fn drain(
     mut w: mcap::Writer<BufWriter<File>>,
     ch: Channels,
@@ -563,7 +689,15 @@ fn drain(
     loop {
         let stopping = stop.load(Ordering::Acquire);
         while let Some(r) = q.pop() {
-            write_record(&mut w, &ch, &r, written as u32, &mut take_up_seq, &mut buf, &mut scratch)?;
+            write_record(
+                &mut w,
+                &ch,
+                &r,
+                written as u32,
+                &mut take_up_seq,
+                &mut buf,
+                &mut scratch,
+            )?;
             if let Some(l) = &mut live {
                 l.offer(&r, &mut live_buf, &mut live_scratch);
                 progress.live_sent.store(l.sent(), Ordering::Release);
@@ -571,10 +705,27 @@ fn drain(
             if let (Some(x), Some(id)) = (&mut xcp, ch.calibration) {
                 for (change, answers, task_cycle) in x.offer(&r) {
                     let parameter = x.param_name(change.param);
-                    let e = CalibrationEvent { cycle: answers, task_cycle, taken_up_cycle: r.state.cycle, time_s: r.state.time_s, seq: change.seq, parameter, old: change.old, new: change.new };
+                    let e = CalibrationEvent {
+                        cycle: answers,
+                        task_cycle,
+                        taken_up_cycle: r.state.cycle,
+                        time_s: r.state.time_s,
+                        seq: change.seq,
+                        parameter,
+                        old: change.old,
+                        new: change.new,
+                    };
                     let log_time = (r.state.time_s * 1e9).round() as u64;
                     let body = serde_json::to_vec(&e).unwrap_or_default();
-                    w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: calibration_seq, log_time, publish_time: r.wall_ns }, &body)?;
+                    w.write_to_known_channel(
+                        &mcap::records::MessageHeader {
+                            channel_id: id,
+                            sequence: calibration_seq,
+                            log_time,
+                            publish_time: r.wall_ns,
+                        },
+                        &body,
+                    )?;
                     calibration_seq += 1;
                 }
             }

@@ -17,7 +17,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::messages::{CalibrationMsg, CommandMsg, ControlMsg, HeartbeatMsg, LockstepMsg, SensorMsg};
+use crate::messages::{
+    CalibrationMsg, CommandMsg, ControlMsg, HeartbeatMsg, LockstepMsg, SensorMsg,
+};
 
 /// An iceoryx2 failure, with the service it concerns.
 #[derive(Debug, Clone)]
@@ -76,26 +78,47 @@ impl Link {
     /// Opens a node named `name` for run `run_id`, removing stale resources first.
     /// Signal handling stays with skyloop (Ctrl-C ends a run cleanly).
     pub fn open(run_id: &str, name: &str) -> Result<Self, ShmError> {
-        let err = |what: String| ShmError { service: format!("node {name}"), what };
+        let err = |what: String| ShmError {
+            service: format!("node {name}"),
+            what,
+        };
         // iceoryx2 warns that it runs on its default configuration; that is intended.
         set_log_level(LogLevel::Error);
-        let node_name: NodeName = name.try_into().map_err(|e| err(format!("bad node name: {e:?}")))?;
+        let node_name: NodeName = name
+            .try_into()
+            .map_err(|e| err(format!("bad node name: {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err(format!("cannot create node: {e:?}")))?;
         let cleaned = node.try_cleanup_dead_nodes();
-        Ok(Link { node, run_id: run_id.to_string(), cleaned_dead_nodes: cleaned.cleanups })
+        Ok(Link {
+            node,
+            run_id: run_id.to_string(),
+            cleaned_dead_nodes: cleaned.cleanups,
+        })
     }
 
     fn service<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<(String, iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>), ShmError> {
+    ) -> Result<
+        (
+            String,
+            iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        ),
+        ShmError,
+    > {
         let name = service_name(&self.run_id, topic);
-        let err = |what: String| ShmError { service: name.clone(), what };
-        let sname: ServiceName = name.as_str().try_into().map_err(|e| err(format!("bad service name: {e:?}")))?;
+        let err = |what: String| ShmError {
+            service: name.clone(),
+            what,
+        };
+        let sname: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| err(format!("bad service name: {e:?}")))?;
         let factory = self
             .node
             .service_builder(&sname)
@@ -110,36 +133,74 @@ impl Link {
         Ok((name, factory))
     }
 
-    fn event(&self, topic: &str) -> Result<(String, iceoryx2::service::port_factory::event::PortFactory<ipc::Service>), ShmError> {
+    fn event(
+        &self,
+        topic: &str,
+    ) -> Result<
+        (
+            String,
+            iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+        ),
+        ShmError,
+    > {
         let name = service_name(&self.run_id, topic);
-        let err = |what: String| ShmError { service: name.clone(), what };
-        let sname: ServiceName = name.as_str().try_into().map_err(|e| err(format!("bad service name: {e:?}")))?;
-        let factory = self.node.service_builder(&sname).event().open_or_create().map_err(|e| err(format!("cannot open or create: {e:?}")))?;
+        let err = |what: String| ShmError {
+            service: name.clone(),
+            what,
+        };
+        let sname: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| err(format!("bad service name: {e:?}")))?;
+        let factory = self
+            .node
+            .service_builder(&sname)
+            .event()
+            .open_or_create()
+            .map_err(|e| err(format!("cannot open or create: {e:?}")))?;
         Ok((name, factory))
     }
 
     /// A notifier on event `topic`.
     pub fn notifier(&self, topic: &str) -> Result<Notify, ShmError> {
         let (name, f) = self.event(topic)?;
-        f.notifier_builder().create().map_err(|e| ShmError { service: name, what: format!("cannot create notifier: {e:?}") })
+        f.notifier_builder().create().map_err(|e| ShmError {
+            service: name,
+            what: format!("cannot create notifier: {e:?}"),
+        })
     }
 
     /// A listener on event `topic`.
     pub fn listener(&self, topic: &str) -> Result<Wait, ShmError> {
         let (name, f) = self.event(topic)?;
-        f.listener_builder().create().map_err(|e| ShmError { service: name, what: format!("cannot create listener: {e:?}") })
+        f.listener_builder().create().map_err(|e| ShmError {
+            service: name,
+            what: format!("cannot create listener: {e:?}"),
+        })
     }
 
     /// A publisher on `topic`.
-    pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(&self, topic: &str) -> Result<Pub<T>, ShmError> {
+    pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Pub<T>, ShmError> {
         let (name, f) = self.service::<T>(topic)?;
-        f.publisher_builder().create().map_err(|e| ShmError { service: name, what: format!("cannot create publisher: {e:?}") })
+        f.publisher_builder().create().map_err(|e| ShmError {
+            service: name,
+            what: format!("cannot create publisher: {e:?}"),
+        })
     }
 
     /// A subscriber on `topic`.
-    pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(&self, topic: &str) -> Result<Sub<T>, ShmError> {
+    pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Sub<T>, ShmError> {
         let (name, f) = self.service::<T>(topic)?;
-        f.subscriber_builder().create().map_err(|e| ShmError { service: name, what: format!("cannot create subscriber: {e:?}") })
+        f.subscriber_builder().create().map_err(|e| ShmError {
+            service: name,
+            what: format!("cannot create subscriber: {e:?}"),
+        })
     }
 }
 
@@ -156,9 +217,16 @@ pub enum SendError {
 
 /// Sends one value.
 #[inline]
-pub fn send<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(p: &Pub<T>, value: T) -> Result<(), SendError> {
+pub fn send<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    p: &Pub<T>,
+    value: T,
+) -> Result<(), SendError> {
     let sample = p.loan_uninit().map_err(|_| SendError::Loan)?;
-    sample.write_payload(value).send().map(|_| ()).map_err(|_| SendError::Send)
+    sample
+        .write_payload(value)
+        .send()
+        .map(|_| ())
+        .map_err(|_| SendError::Send)
 }
 
 /// Drains a subscriber and returns the newest value, if any arrived.
@@ -243,12 +311,28 @@ pub struct SupervisorPorts {
 
 /// Holds the services between the nodes open for as long as it lives.
 struct NodeServices {
-    _sensor: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SensorMsg, ()>,
-    _command: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, CommandMsg, ()>,
+    _sensor: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        SensorMsg,
+        (),
+    >,
+    _command: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        CommandMsg,
+        (),
+    >,
     _sensor_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
     _command_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-    _lockstep: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, LockstepMsg, ()>,
-    _calibration: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, CalibrationMsg, ()>,
+    _lockstep: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        LockstepMsg,
+        (),
+    >,
+    _calibration: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        CalibrationMsg,
+        (),
+    >,
 }
 
 impl Link {
@@ -289,6 +373,10 @@ impl Link {
             _lockstep: self.service::<LockstepMsg>(topic::LOCKSTEP)?.1,
             _calibration: self.service::<CalibrationMsg>(topic::CALIBRATION)?.1,
         };
-        Ok(SupervisorPorts { control: self.publisher(topic::CONTROL)?, heartbeat: self.subscriber(topic::HEARTBEAT)?, _services })
+        Ok(SupervisorPorts {
+            control: self.publisher(topic::CONTROL)?,
+            heartbeat: self.subscriber(topic::HEARTBEAT)?,
+            _services,
+        })
     }
 }

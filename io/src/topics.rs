@@ -224,11 +224,26 @@ mod tests {
     use super::*;
     use skyloop_core::channel::Channel;
 
-    fn keys_and_required<T: Serialize + JsonSchema + Default>() -> (Vec<String>, Vec<String>, Vec<String>) {
+    fn keys_and_required<T: Serialize + JsonSchema + Default>(
+    ) -> (Vec<String>, Vec<String>, Vec<String>) {
         let schema = serde_json::to_value(schemars::schema_for!(T)).unwrap();
-        let mut props: Vec<String> = schema["properties"].as_object().unwrap().keys().cloned().collect();
-        let mut required: Vec<String> = schema["required"].as_array().map(|r| r.iter().map(|v| v.as_str().unwrap().to_string()).collect()).unwrap_or_default();
-        let mut written: Vec<String> = serde_json::to_value(T::default()).unwrap().as_object().unwrap().keys().cloned().collect();
+        let mut props: Vec<String> = schema["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        let mut required: Vec<String> = schema["required"]
+            .as_array()
+            .map(|r| r.iter().map(|v| v.as_str().unwrap().to_string()).collect())
+            .unwrap_or_default();
+        let mut written: Vec<String> = serde_json::to_value(T::default())
+            .unwrap()
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
         props.sort();
         required.sort();
         written.sort();
@@ -237,7 +252,12 @@ mod tests {
 
     fn check<T: Serialize + JsonSchema + Default>() {
         let (props, required, written) = keys_and_required::<T>();
-        assert_eq!(props, written, "{}: the schema's properties are the fields written", std::any::type_name::<T>());
+        assert_eq!(
+            props,
+            written,
+            "{}: the schema's properties are the fields written",
+            std::any::type_name::<T>()
+        );
         let value = serde_json::to_value(T::default()).unwrap();
         for k in &required {
             assert!(!value[k].is_null(), "{k} is required and written");
@@ -264,6 +284,9 @@ mod tests {
         assert_eq!(props.len(), CHANNELS + 3);
         let mut nan = values;
         nan[4] = f64::NAN;
-        assert!(serde_json::to_value(SensorFrameMsg::of(7, 0.0, &nan, 0)).unwrap()["roll_rate_radps"].is_null());
+        assert!(
+            serde_json::to_value(SensorFrameMsg::of(7, 0.0, &nan, 0)).unwrap()["roll_rate_radps"]
+                .is_null()
+        );
     }
 }

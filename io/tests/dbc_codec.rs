@@ -36,7 +36,11 @@ fn cantools_decode(dbc: &Path, id: u32, data: &[u8]) -> serde_json::Value {
         .arg(data.iter().map(|b| format!("{b:02x}")).collect::<String>())
         .output()
         .expect("python3 runs");
-    assert!(o.status.success(), "cantools (pip install cantools): {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "cantools (pip install cantools): {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
@@ -49,7 +53,11 @@ fn intel_and_motorola_signals_decode_in_cantools_as_written() {
     let db = Database::parse(&path, TEST_DBC).unwrap();
     let m = db.message("MIXED").unwrap();
     // MotoS11's DBC maximum (99.7) is more than its 11 bits hold (99.3): the largest case stays within the bits.
-    let cases: [[f64; 6]; 3] = [[10.0, -64.0, 0.0, -105.4, -2.0, 0.0], [2057.5, 63.75, 65535.0, 99.3, 1.0, 7.0], [777.5, -0.25, 4660.0, -3.0, -1.0, 5.0]];
+    let cases: [[f64; 6]; 3] = [
+        [10.0, -64.0, 0.0, -105.4, -2.0, 0.0],
+        [2057.5, 63.75, 65535.0, 99.3, 1.0, 7.0],
+        [777.5, -0.25, 4660.0, -3.0, -1.0, 5.0],
+    ];
     for values in cases {
         let mut data = [0u8; 8];
         for (s, v) in m.signals.iter().zip(values) {
@@ -58,15 +66,27 @@ fn intel_and_motorola_signals_decode_in_cantools_as_written() {
         let decoded = cantools_decode(&path, m.id as u32, &data);
         for (s, v) in m.signals.iter().zip(values) {
             let theirs = decoded[&s.name].as_f64().unwrap();
-            assert!((theirs - v).abs() < 1e-9, "{}: wrote {v}, cantools reads {theirs}", s.name);
-            assert!((s.decode(&data) - v).abs() < 1e-9, "{}: we read back {}", s.name, s.decode(&data));
+            assert!(
+                (theirs - v).abs() < 1e-9,
+                "{}: wrote {v}, cantools reads {theirs}",
+                s.name
+            );
+            assert!(
+                (s.decode(&data) - v).abs() < 1e-9,
+                "{}: we read back {}",
+                s.name,
+                s.decode(&data)
+            );
         }
     }
     // Out of range, and NaN, are refused.
     let mut data = [0u8; 8];
     assert!(m.signals[0].encode(&mut data, 9.0).is_err());
     assert!(m.signals[3].encode(&mut data, f64::NAN).is_err());
-    assert!(m.signals[3].encode(&mut data, 99.7).is_err(), "within [min|max] but beyond the 11 bits");
+    assert!(
+        m.signals[3].encode(&mut data, 99.7).is_err(),
+        "within [min|max] but beyond the 11 bits"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -90,7 +110,9 @@ fn crc8_j1850_has_its_published_check_value_and_sequences_are_judged() {
 fn skyloop_frames_round_trip_and_decode_in_cantools() {
     let dbc_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("dbc/skyloop.dbc");
     let db = Database::load(&dbc_path).unwrap();
-    let values = [0.31, -0.27, 1.5, -2.0, 0.012, -0.034, 0.25, 0.021, -0.018, 0.003, 0.0, 3.2, 22.22, -0.05];
+    let values = [
+        0.31, -0.27, 1.5, -2.0, 0.012, -0.034, 0.25, 0.021, -0.018, 0.003, 0.0, 3.2, 22.22, -0.05,
+    ];
     for layout in [Layout::Classic, Layout::Fd] {
         let wire = SensorWire::new(&db, layout).unwrap();
         let mut counters = LinkCounters::default();
@@ -102,7 +124,12 @@ fn skyloop_frames_round_trip_and_decode_in_cantools() {
         for (data, id, len) in out.iter().take(n) {
             let decoded = cantools_decode(&dbc_path, *id as u32, &data[..*len]);
             assert!(decoded.as_object().unwrap().len() >= 6);
-            let r = Received { id: *id, data: *data, len: *len, kernel_rx_ns: None };
+            let r = Received {
+                id: *id,
+                data: *data,
+                len: *len,
+                kernel_rx_ns: None,
+            };
             whole = wire.take(&r, &mut asm, &mut counters).or(whole);
         }
         let f = whole.expect("a whole frame");
@@ -114,14 +141,27 @@ fn skyloop_frames_round_trip_and_decode_in_cantools() {
         let (mut data, id, len) = out[0];
         data[1] ^= 0x10;
         let mut asm = SensorAssembly::default();
-        wire.take(&Received { id, data, len, kernel_rx_ns: None }, &mut asm, &mut counters);
+        wire.take(
+            &Received {
+                id,
+                data,
+                len,
+                kernel_rx_ns: None,
+            },
+            &mut asm,
+            &mut counters,
+        );
         assert_eq!(counters.corrupt, 1);
         // Commands: currents out of the DBC's range are refused, not sent.
         let cmd = CommandWire::new(&db, layout).unwrap();
         let mut buf = [0u8; 64];
-        assert!(cmd.encode(&[0.3, 1.2, 2.0, 0.0], 0, 1234, 5, &mut counters, &mut buf).is_some());
+        assert!(cmd
+            .encode(&[0.3, 1.2, 2.0, 0.0], 0, 1234, 5, &mut counters, &mut buf)
+            .is_some());
         let refused_before = counters.refused;
-        assert!(cmd.encode(&[0.3, 1.2, 99.0, 0.0], 0, 1234, 5, &mut counters, &mut buf).is_none());
+        assert!(cmd
+            .encode(&[0.3, 1.2, 99.0, 0.0], 0, 1234, 5, &mut counters, &mut buf)
+            .is_none());
         assert_eq!(counters.refused, refused_before + 1);
     }
 }

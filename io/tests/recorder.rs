@@ -2,23 +2,31 @@
 //! `push_waiting`, and a full queue under `push` counts what it drops. The file
 //! is read back with the mcap crate's reader, message by message.
 
-use skyloop_io::record::{CycleRecord, Recorder, TakeUp, Encoding, RecordOptions};
+use skyloop_io::record::{CycleRecord, Encoding, RecordOptions, Recorder, TakeUp};
 
 fn messages_on(path: &std::path::Path, topic: &str) -> usize {
     let bytes = std::fs::read(path).unwrap();
-    mcap::MessageStream::new(&bytes).unwrap().filter(|m| m.as_ref().unwrap().channel.topic == topic).count()
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == topic)
+        .count()
 }
 
 fn record(k: u64) -> CycleRecord {
     let mut r = CycleRecord::at(k, k * 1_000_000, 0);
-    r.add_take_up(TakeUp { answers_cycle: k, task_cycle: Some(k), ..TakeUp::default() });
+    r.add_take_up(TakeUp {
+        answers_cycle: k,
+        task_cycle: Some(k),
+        ..TakeUp::default()
+    });
     r.set_time(k as f64 * 1e-3);
     r
 }
 
 #[test]
 fn push_waiting_through_a_tiny_queue_loses_nothing() {
-    let path = std::env::temp_dir().join(format!("skyloop-recorder-wait-{}.mcap", std::process::id()));
+    let path =
+        std::env::temp_dir().join(format!("skyloop-recorder-wait-{}.mcap", std::process::id()));
     // Four places against 5000 records: the writer, which naps 10 ms between
     // drains, is far behind most of the time.
     let rec = Recorder::start(&path, 4, "test", 10_000_000, RecordOptions::default()).unwrap();
@@ -35,7 +43,8 @@ fn push_waiting_through_a_tiny_queue_loses_nothing() {
 
 #[test]
 fn push_on_a_full_queue_counts_every_drop() {
-    let path = std::env::temp_dir().join(format!("skyloop-recorder-drop-{}.mcap", std::process::id()));
+    let path =
+        std::env::temp_dir().join(format!("skyloop-recorder-drop-{}.mcap", std::process::id()));
     let rec = Recorder::start(&path, 4, "test", 10_000_000, RecordOptions::default()).unwrap();
     for k in 0..5000 {
         rec.push(record(k));
@@ -45,7 +54,10 @@ fn push_on_a_full_queue_counts_every_drop() {
     // Whatever the timing, written and dropped account for every record, and the
     // file holds exactly the written ones.
     assert_eq!(stats.written + stats.dropped, 5000);
-    assert!(stats.dropped > 0, "5000 records into 4 places in microseconds dropped none");
+    assert!(
+        stats.dropped > 0,
+        "5000 records into 4 places in microseconds dropped none"
+    );
     assert_eq!(messages_on(&path, "/timing") as u64, stats.written);
     std::fs::remove_file(&path).ok();
 }
@@ -53,12 +65,22 @@ fn push_on_a_full_queue_counts_every_drop() {
 #[test]
 fn a_writer_on_a_full_device_reports_the_os_reason_and_how_far_it_got() {
     // /dev/full takes opens and refuses every write with ENOSPC.
-    let rec = Recorder::start(std::path::Path::new("/dev/full"), 64, "test", 1_000_000, RecordOptions::default());
+    let rec = Recorder::start(
+        std::path::Path::new("/dev/full"),
+        64,
+        "test",
+        1_000_000,
+        RecordOptions::default(),
+    );
     let rec = match rec {
         Ok(r) => r,
         Err(e) => {
             // The header already failed: the error names the file and the reason.
-            assert!(e.to_string().contains("/dev/full") && e.to_string().contains("No space left on device"), "{e}");
+            assert!(
+                e.to_string().contains("/dev/full")
+                    && e.to_string().contains("No space left on device"),
+                "{e}"
+            );
             return;
         }
     };
@@ -68,7 +90,10 @@ fn a_writer_on_a_full_device_reports_the_os_reason_and_how_far_it_got() {
     assert!(rec.failed());
     let (stats, error) = rec.finish();
     let e = error.expect("an error from a full device").to_string();
-    assert!(e.contains("/dev/full: cannot write: No space left on device"), "{e}");
+    assert!(
+        e.contains("/dev/full: cannot write: No space left on device"),
+        "{e}"
+    );
     assert_eq!(stats.kept, 0, "nothing reached the device");
     assert!(stats.written < 2000 && stats.dropped > 0, "{stats:?}");
 }
@@ -76,9 +101,17 @@ fn a_writer_on_a_full_device_reports_the_os_reason_and_how_far_it_got() {
 #[test]
 fn a_preview_records_one_cycle_in_n_of_the_chosen_topics_in_either_encoding() {
     for encoding in [Encoding::Protobuf, Encoding::Json] {
-        let path = std::env::temp_dir().join(format!("skyloop-recorder-preview-{}-{}.mcap", std::process::id(), encoding.name()));
+        let path = std::env::temp_dir().join(format!(
+            "skyloop-recorder-preview-{}-{}.mcap",
+            std::process::id(),
+            encoding.name()
+        ));
         // /plant/state and /timing only, every tenth cycle.
-        let options = RecordOptions { encoding, topics: 0b01001, every_cycles: 10 };
+        let options = RecordOptions {
+            encoding,
+            topics: 0b01001,
+            every_cycles: 10,
+        };
         let rec = Recorder::start(&path, 64, "test", 1_000_000, options).unwrap();
         for k in 0..1000 {
             rec.push_waiting(record(k));
@@ -88,7 +121,10 @@ fn a_preview_records_one_cycle_in_n_of_the_chosen_topics_in_either_encoding() {
         assert_eq!((stats.written, stats.dropped), (100, 0));
         assert_eq!(messages_on(&path, "/plant/state"), 100);
         assert_eq!(messages_on(&path, "/timing"), 100);
-        assert_eq!(messages_on(&path, "/plant/sensors") + messages_on(&path, "/plant/take_up"), 0);
+        assert_eq!(
+            messages_on(&path, "/plant/sensors") + messages_on(&path, "/plant/take_up"),
+            0
+        );
         std::fs::remove_file(&path).ok();
     }
 }

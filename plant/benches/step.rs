@@ -19,7 +19,9 @@ const BATCHES: usize = 200;
 const GOAL_NS: f64 = 5_000.0;
 
 fn params(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("params").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("params")
+        .join(name)
 }
 
 /// Median and 99th percentile of per-step nanoseconds over `BATCHES` batches.
@@ -44,9 +46,19 @@ fn main() {
     let v = VehicleParams::load(&params("light_bus.toml")).expect("vehicle");
     let mr = MrParams::load(&params("mr_damper_paper_table1.toml")).expect("damper");
     let integration = IntegrationParams::default();
-    let profile = Profile::iso8608(RoadClass::C, 1, -v.wheelbase_m(), 2000.0, v.front.track_m, 1.0);
+    let profile = Profile::iso8608(
+        RoadClass::C,
+        1,
+        -v.wheelbase_m(),
+        2000.0,
+        v.front.track_m,
+        1.0,
+    );
     let sc = Scenario {
-        road: Road { surface: Surface::Random(profile), wheelbase_m: v.wheelbase_m() },
+        road: Road {
+            surface: Surface::Random(profile),
+            wheelbase_m: v.wheelbase_m(),
+        },
         speed_mps: 80.0 / 3.6,
         manoeuvre: Manoeuvre::paper_snaking(),
     };
@@ -64,9 +76,15 @@ fn main() {
             .collect()
     };
 
-    println!("skyloop-plant step, {} substeps of {} us, {BATCHES} batches of {BATCH} steps", integration.substeps,
-        integration.step_s / integration.substeps as f64 * 1e6);
-    println!("{:<44} {:>10} {:>10} {:>14}", "", "p50 ns", "p99 ns", "x real time");
+    println!(
+        "skyloop-plant step, {} substeps of {} us, {BATCHES} batches of {BATCH} steps",
+        integration.substeps,
+        integration.step_s / integration.substeps as f64 * 1e6
+    );
+    println!(
+        "{:<44} {:>10} {:>10} {:>14}",
+        "", "p50 ns", "p99 ns", "x real time"
+    );
     let row = |name: &str, (p50, p99): (f64, f64)| {
         println!("{name:<44} {p50:>10.0} {p99:>10.0} {:>14.0}", 1e6 / p50);
     };
@@ -105,7 +123,11 @@ fn main() {
     });
     row("scenario input (road lookup, driver)", input_cost);
 
-    let verdict = if mr_step.0 <= GOAL_NS { "meets" } else { "misses" };
+    let verdict = if mr_step.0 <= GOAL_NS {
+        "meets"
+    } else {
+        "misses"
+    };
     println!(
         "MR step p50 {:.2} us: {verdict} the goal of {:.1} us ({:.0}x real time on one core)",
         mr_step.0 / 1e3,

@@ -25,7 +25,9 @@ pub fn wk_magnitude(f_hz: f64) -> f64 {
     let high = s * s / (s * s + s * w1 / q1 + w1 * w1);
     let low = Complex::new(w2 * w2, 0.0) / (s * s + s * w2 / q2 + w2 * w2);
     let transition = (1.0 + s / w3) / (1.0 + s / (q4 * w4) + s * s / (w4 * w4));
-    let step = (1.0 + s / (q5 * w5) + s * s / (w5 * w5)) / (1.0 + s / (q6 * w6) + s * s / (w6 * w6)) * (w5 * w5 / (w6 * w6));
+    let step = (1.0 + s / (q5 * w5) + s * s / (w5 * w5))
+        / (1.0 + s / (q6 * w6) + s * s / (w6 * w6))
+        * (w5 * w5 / (w6 * w6));
     (high * low * transition * step).norm()
 }
 
@@ -62,9 +64,19 @@ impl Biquad {
     fn bilinear(n: [f64; 3], d: [f64; 3], w_rad: f64, dt_s: f64) -> Self {
         let k = w_rad / (w_rad * dt_s / 2.0).tan();
         let k2 = k * k;
-        let at = |c: [f64; 3]| [c[2] * k2 + c[1] * k + c[0], 2.0 * (c[0] - c[2] * k2), c[2] * k2 - c[1] * k + c[0]];
+        let at = |c: [f64; 3]| {
+            [
+                c[2] * k2 + c[1] * k + c[0],
+                2.0 * (c[0] - c[2] * k2),
+                c[2] * k2 - c[1] * k + c[0],
+            ]
+        };
         let (nb, da) = (at(n), at(d));
-        Biquad { b: [nb[0] / da[0], nb[1] / da[0], nb[2] / da[0]], a: [da[1] / da[0], da[2] / da[0]], z: [0.0; 2] }
+        Biquad {
+            b: [nb[0] / da[0], nb[1] / da[0], nb[2] / da[0]],
+            a: [da[1] / da[0], da[2] / da[0]],
+            z: [0.0; 2],
+        }
     }
 
     #[inline]
@@ -97,7 +109,12 @@ impl WkFilter {
         // Coefficients as [s^0, s^1, s^2].
         let high = Biquad::bilinear([0.0, 0.0, 1.0], [w1 * w1, w1 / q1, 1.0], w1, dt_s);
         let low = Biquad::bilinear([w2 * w2, 0.0, 0.0], [w2 * w2, w2 / q2, 1.0], w2, dt_s);
-        let transition = Biquad::bilinear([1.0, 1.0 / w3, 0.0], [1.0, 1.0 / (q4 * w4), 1.0 / (w4 * w4)], w4, dt_s);
+        let transition = Biquad::bilinear(
+            [1.0, 1.0 / w3, 0.0],
+            [1.0, 1.0 / (q4 * w4), 1.0 / (w4 * w4)],
+            w4,
+            dt_s,
+        );
         let g = w5 * w5 / (w6 * w6);
         let step = Biquad::bilinear(
             [g, g / (q5 * w5), g / (w5 * w5)],
@@ -105,7 +122,11 @@ impl WkFilter {
             (w5 * w6).sqrt(),
             dt_s,
         );
-        WkFilter { sections: [high, low, transition, step], sum_sq: 0.0, samples: 0 }
+        WkFilter {
+            sections: [high, low, transition, step],
+            sum_sq: 0.0,
+            samples: 0,
+        }
     }
 
     /// Weights one sample and adds it to the running RMS; returns the weighted sample.

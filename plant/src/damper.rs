@@ -26,8 +26,8 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 use crate::poly::Poly;
+use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 
 /// A checked Spencer MR damper parameter set, SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,7 +106,10 @@ impl MrParams {
         };
         if p.gamma_per_m2 < p.beta_per_m2.abs() {
             // The implicit Bouc-Wen step needs it; both shipped sets have it.
-            return Err(c.error("gamma_per_m2", "must be at least |beta_per_m2| (a hardening or neutral Bouc-Wen loop)"));
+            return Err(c.error(
+                "gamma_per_m2",
+                "must be at least |beta_per_m2| (a hardening or neutral Bouc-Wen loop)",
+            ));
         }
         // The model is only physical where these stay positive over the current range.
         for k in 0..=20 {
@@ -154,7 +157,11 @@ pub struct MrState {
 impl MrState {
     /// At rest with the effective current already at `current_a`.
     pub fn at_rest(params: &MrParams, current_a: f64) -> Self {
-        MrState { y_m: 0.0, z_m: 0.0, current_eff_a: params.clamp_current_a(current_a) }
+        MrState {
+            y_m: 0.0,
+            z_m: 0.0,
+            current_eff_a: params.clamp_current_a(current_a),
+        }
     }
 }
 
@@ -168,7 +175,10 @@ pub struct MrStepper {
 impl MrStepper {
     /// Constants for substeps of `h_s` seconds.
     pub fn new(params: &MrParams, h_s: f64) -> Self {
-        MrStepper { h_s, current_decay: (-params.eta_per_s * h_s).exp() }
+        MrStepper {
+            h_s,
+            current_decay: (-params.eta_per_s * h_s).exp(),
+        }
     }
 
     /// The substep length (s).
@@ -200,7 +210,8 @@ impl MrStepper {
         s.z_m = implicit_z(p, s.z_m, v_mps - y_rate, h);
 
         let k0h = p.k0_n_per_m * inv_c * h;
-        s.y_m = (s.y_m + h * (alpha * s.z_m + c0 * v_mps + p.k0_n_per_m * x_m) * inv_c) / (1.0 + k0h);
+        s.y_m =
+            (s.y_m + h * (alpha * s.z_m + c0 * v_mps + p.k0_n_per_m * x_m) * inv_c) / (1.0 + k0h);
         let y_rate = (alpha * s.z_m + c0 * v_mps + p.k0_n_per_m * (x_m - s.y_m)) * inv_c;
         c1 * y_rate + p.k1_n_per_m * (x_m - p.x0_m)
     }
@@ -255,7 +266,10 @@ pub struct PassiveDamper {
 impl PassiveDamper {
     /// A linear damper with the same coefficient both ways.
     pub fn linear(damping_ns_per_m: f64) -> Self {
-        PassiveDamper { compression_ns_per_m: damping_ns_per_m, rebound_ns_per_m: damping_ns_per_m }
+        PassiveDamper {
+            compression_ns_per_m: damping_ns_per_m,
+            rebound_ns_per_m: damping_ns_per_m,
+        }
     }
 
     /// The force at velocity `v_mps` (N, positive resisting compression).
@@ -314,12 +328,23 @@ impl SineBench {
         let h = self.sample_period_s / self.substeps as f64;
         let stepper = MrStepper::new(p, h);
         let mut s = MrState::at_rest(p, current_a);
-        let samples = (self.cycles / self.frequency_hz / self.sample_period_s + 1e-9).floor() as u64;
-        let motion = |t: f64| (self.amplitude_m * (w * t).sin(), self.amplitude_m * w * (w * t).cos());
+        let samples =
+            (self.cycles / self.frequency_hz / self.sample_period_s + 1e-9).floor() as u64;
+        let motion = |t: f64| {
+            (
+                self.amplitude_m * (w * t).sin(),
+                self.amplitude_m * w * (w * t).cos(),
+            )
+        };
         // The force at t = 0 from the initial state, before any time has passed.
         let (x, v) = motion(0.0);
         let mut force_n = initial_force(p, &s, x, v);
-        sink(BenchSample { t_s: 0.0, x_m: x, v_mps: v, force_n });
+        sink(BenchSample {
+            t_s: 0.0,
+            x_m: x,
+            v_mps: v,
+            force_n,
+        });
         for k in 1..=samples {
             for j in 1..=self.substeps {
                 let t = (k - 1) as f64 * self.sample_period_s + j as f64 * h;
@@ -328,7 +353,12 @@ impl SineBench {
             }
             let t = k as f64 * self.sample_period_s;
             let (x, v) = motion(t);
-            sink(BenchSample { t_s: t, x_m: x, v_mps: v, force_n });
+            sink(BenchSample {
+                t_s: t,
+                x_m: x,
+                v_mps: v,
+                force_n,
+            });
         }
     }
 }
@@ -336,7 +366,11 @@ impl SineBench {
 /// The Spencer force for a state without advancing it.
 pub fn initial_force(p: &MrParams, s: &MrState, x_m: f64, v_mps: f64) -> f64 {
     let i = s.current_eff_a;
-    let (alpha, c0, c1) = (p.alpha_n_per_m.eval(i), p.c0_ns_per_m.eval(i), p.c1_ns_per_m.eval(i));
+    let (alpha, c0, c1) = (
+        p.alpha_n_per_m.eval(i),
+        p.c0_ns_per_m.eval(i),
+        p.c1_ns_per_m.eval(i),
+    );
     let y_rate = (alpha * s.z_m + c0 * v_mps + p.k0_n_per_m * (x_m - s.y_m)) / (c0 + c1);
     c1 * y_rate + p.k1_n_per_m * (x_m - p.x0_m)
 }

@@ -56,13 +56,25 @@ impl Manoeuvre {
     /// The paper's snaking test: six stakes 30 m apart. The 1.5 m offset (a lateral
     /// acceleration near 3.2 m/s^2 at 50 km/h) and the 0.5 s preview are assumptions.
     pub fn paper_snaking() -> Self {
-        Manoeuvre::Snaking { spacing_m: 30.0, stakes: 6, amplitude_m: 1.5, first_stake_m: 45.0, preview_s: 0.5 }
+        Manoeuvre::Snaking {
+            spacing_m: 30.0,
+            stakes: 6,
+            amplitude_m: 1.5,
+            first_stake_m: 45.0,
+            preview_s: 0.5,
+        }
     }
 
     /// The lateral position of the snaking path at distance `x_m`, zero elsewhere.
     pub fn path_y_m(&self, x_m: f64) -> f64 {
         match *self {
-            Manoeuvre::Snaking { spacing_m, stakes, amplitude_m, first_stake_m, .. } => {
+            Manoeuvre::Snaking {
+                spacing_m,
+                stakes,
+                amplitude_m,
+                first_stake_m,
+                ..
+            } => {
                 let start = first_stake_m - 0.5 * spacing_m;
                 let s = x_m - start;
                 if s <= 0.0 || s >= stakes as f64 * spacing_m {
@@ -79,7 +91,12 @@ impl Manoeuvre {
     pub fn steer_angle_rad(&self, t_s: f64, s: &State, wheelbase_m: f64, speed_mps: f64) -> f64 {
         match *self {
             Manoeuvre::Straight => 0.0,
-            Manoeuvre::SineSteer { amplitude_rad, frequency_hz, start_s, cycles } => {
+            Manoeuvre::SineSteer {
+                amplitude_rad,
+                frequency_hz,
+                start_s,
+                cycles,
+            } => {
                 let tau = t_s - start_s;
                 if tau < 0.0 || tau > cycles / frequency_hz {
                     0.0
@@ -87,7 +104,11 @@ impl Manoeuvre {
                     amplitude_rad * (2.0 * std::f64::consts::PI * frequency_hz * tau).sin()
                 }
             }
-            Manoeuvre::StepSteer { amplitude_rad, start_s, ramp_s } => {
+            Manoeuvre::StepSteer {
+                amplitude_rad,
+                start_s,
+                ramp_s,
+            } => {
                 let tau = t_s - start_s;
                 if tau < 0.0 {
                     0.0
@@ -108,7 +129,9 @@ impl Manoeuvre {
                 let local_y = -sin_y * dx + cos_y * dy;
                 let dist2 = local_x * local_x + local_y * local_y;
                 let curvature = 2.0 * local_y / dist2;
-                (wheelbase_m * curvature).atan().clamp(-STEER_LIMIT_RAD, STEER_LIMIT_RAD)
+                (wheelbase_m * curvature)
+                    .atan()
+                    .clamp(-STEER_LIMIT_RAD, STEER_LIMIT_RAD)
             }
         }
     }
@@ -139,7 +162,12 @@ impl Scenario {
             current_cmd_a,
             road_height_m: now,
             road_rate_mps: rate,
-            steer_angle_rad: self.manoeuvre.steer_angle_rad(t_s, s, self.road.wheelbase_m, self.speed_mps),
+            steer_angle_rad: self.manoeuvre.steer_angle_rad(
+                t_s,
+                s,
+                self.road.wheelbase_m,
+                self.speed_mps,
+            ),
             speed_mps: self.speed_mps,
         }
     }

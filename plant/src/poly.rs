@@ -15,7 +15,10 @@ pub struct Poly {
 impl Poly {
     /// A constant polynomial.
     pub const fn constant(c: f64) -> Self {
-        Poly { coeffs: [c, 0.0, 0.0, 0.0], len: 1 }
+        Poly {
+            coeffs: [c, 0.0, 0.0, 0.0],
+            len: 1,
+        }
     }
 
     /// Checks and builds a polynomial from a parameter file's array `key`.
@@ -23,10 +26,16 @@ impl Poly {
         if coeffs.is_empty() || coeffs.len() > MAX_COEFFS {
             return Err(check.error(
                 key,
-                format!("needs 1 to {MAX_COEFFS} coefficients [p0, p1, ...], got {}", coeffs.len()),
+                format!(
+                    "needs 1 to {MAX_COEFFS} coefficients [p0, p1, ...], got {}",
+                    coeffs.len()
+                ),
             ));
         }
-        let mut p = Poly { coeffs: [0.0; MAX_COEFFS], len: coeffs.len() };
+        let mut p = Poly {
+            coeffs: [0.0; MAX_COEFFS],
+            len: coeffs.len(),
+        };
         for (i, &c) in coeffs.iter().enumerate() {
             p.coeffs[i] = check.within(&format!("{key}[{i}]"), c, -1e9, 1e9)?;
         }

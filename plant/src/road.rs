@@ -59,8 +59,16 @@ pub enum RoadClass {
 
 impl RoadClass {
     /// All classes, best first.
-    pub const ALL: [RoadClass; 8] =
-        [RoadClass::A, RoadClass::B, RoadClass::C, RoadClass::D, RoadClass::E, RoadClass::F, RoadClass::G, RoadClass::H];
+    pub const ALL: [RoadClass; 8] = [
+        RoadClass::A,
+        RoadClass::B,
+        RoadClass::C,
+        RoadClass::D,
+        RoadClass::E,
+        RoadClass::F,
+        RoadClass::G,
+        RoadClass::H,
+    ];
 
     /// Parses `A` to `H` (either case).
     pub fn parse(s: &str) -> Option<Self> {
@@ -99,7 +107,14 @@ pub struct Profile {
 
 impl Profile {
     /// An ISO 8608 profile covering `[start_m, start_m + length_m]`.
-    pub fn iso8608(class: RoadClass, seed: u64, start_m: f64, length_m: f64, track_m: f64, coherence_decay: f64) -> Self {
+    pub fn iso8608(
+        class: RoadClass,
+        seed: u64,
+        start_m: f64,
+        length_m: f64,
+        track_m: f64,
+        coherence_decay: f64,
+    ) -> Self {
         let spacing = GRID_SPACING_M;
         let needed = (length_m / spacing).ceil() as usize + 2;
         let n = needed.max(1024).next_power_of_two();
@@ -245,7 +260,12 @@ impl Road {
         match &self.surface {
             Surface::Flat => 0.0,
             Surface::Random(p) => p.height_m(x_m, right),
-            Surface::Bump { at_m, length_m, height_m, tracks } => {
+            Surface::Bump {
+                at_m,
+                length_m,
+                height_m,
+                tracks,
+            } => {
                 let s = x_m - at_m;
                 if tracks.covers(right) && (0.0..=*length_m).contains(&s) {
                     0.5 * height_m * (1.0 - (2.0 * PI * s / length_m).cos())
@@ -253,7 +273,13 @@ impl Road {
                     0.0
                 }
             }
-            Surface::Pothole { at_m, length_m, depth_m, edge_m, tracks } => {
+            Surface::Pothole {
+                at_m,
+                length_m,
+                depth_m,
+                edge_m,
+                tracks,
+            } => {
                 let s = x_m - at_m;
                 if !tracks.covers(right) || !(0.0..=*length_m).contains(&s) {
                     return 0.0;
@@ -266,7 +292,10 @@ impl Road {
                     -0.5 * depth_m * (1.0 - (PI * from_edge / edge).cos())
                 }
             }
-            Surface::Sine { amplitude_m, wavelength_m } => amplitude_m * (2.0 * PI * x_m / wavelength_m).sin(),
+            Surface::Sine {
+                amplitude_m,
+                wavelength_m,
+            } => amplitude_m * (2.0 * PI * x_m / wavelength_m).sin(),
         }
     }
 

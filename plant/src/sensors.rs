@@ -16,9 +16,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 
-use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 use crate::vehicle::State;
 use crate::vehicle_params::VehicleParams;
+use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 
 pub use skyloop_core::channel::{Channel, SensorFrame, CHANNELS};
 
@@ -60,10 +60,23 @@ pub struct Fault {
 
 impl Fault {
     /// Checks a fault entry (`channel`, `mode`, `start_s`, `end_s`) of a parameter file.
-    pub fn check(t: &Checker<'_>, channel: &str, mode: FaultMode, start_s: f64, end_s: f64) -> Result<Self, ParamError> {
+    pub fn check(
+        t: &Checker<'_>,
+        channel: &str,
+        mode: FaultMode,
+        start_s: f64,
+        end_s: f64,
+    ) -> Result<Self, ParamError> {
         let channel = Channel::from_name(channel).ok_or_else(|| {
             let names: Vec<_> = Channel::ALL.iter().map(|c| c.name()).collect();
-            t.error("channel", format!("unknown channel `{}`; known: {}", skyloop_core::params::echo(channel), names.join(", ")))
+            t.error(
+                "channel",
+                format!(
+                    "unknown channel `{}`; known: {}",
+                    skyloop_core::params::echo(channel),
+                    names.join(", ")
+                ),
+            )
         })?;
         // A fault window lies within the longest run (3600 s).
         let start_s = t.within("start_s", start_s, 0.0, 3600.0)?;
@@ -71,7 +84,12 @@ impl Fault {
         if end_s <= start_s {
             return Err(t.error("end_s", "must be after start_s"));
         }
-        Ok(Fault { channel, mode, start_s, end_s })
+        Ok(Fault {
+            channel,
+            mode,
+            start_s,
+            end_s,
+        })
     }
 }
 
@@ -89,7 +107,10 @@ pub struct SensorParams {
 impl Default for SensorParams {
     /// Ideal sensors: no noise, no bias, no quantisation, no faults.
     fn default() -> Self {
-        SensorParams { channels: [ChannelSpec::default(); CHANNELS], faults: [None; MAX_FAULTS] }
+        SensorParams {
+            channels: [ChannelSpec::default(); CHANNELS],
+            faults: [None; MAX_FAULTS],
+        }
     }
 }
 
@@ -140,7 +161,10 @@ impl SensorParams {
             let t = c.table(&format!("channel.{name}"));
             let id = Channel::from_name(name).ok_or_else(|| {
                 let names: Vec<_> = Channel::ALL.iter().map(|c| c.name()).collect();
-                c.error(&format!("channel.{name}"), format!("unknown channel; known: {}", names.join(", ")))
+                c.error(
+                    &format!("channel.{name}"),
+                    format!("unknown channel; known: {}", names.join(", ")),
+                )
             })?;
             p.channels[id as usize] = ChannelSpec {
                 // Far beyond any channel's range (an accelerometer's 10 g is 98 m/s^2).
@@ -150,10 +174,19 @@ impl SensorParams {
             };
         }
         if raw.fault.len() > MAX_FAULTS {
-            return Err(c.error("fault", format!("at most {MAX_FAULTS} faults, got {}", raw.fault.len())));
+            return Err(c.error(
+                "fault",
+                format!("at most {MAX_FAULTS} faults, got {}", raw.fault.len()),
+            ));
         }
         for (k, f) in raw.fault.iter().enumerate() {
-            p.faults[k] = Some(Fault::check(&c.table(&format!("fault[{k}]")), &f.channel, f.mode, f.start_s, f.end_s)?);
+            p.faults[k] = Some(Fault::check(
+                &c.table(&format!("fault[{k}]")),
+                &f.channel,
+                f.mode,
+                f.start_s,
+                f.end_s,
+            )?);
         }
         Ok(p)
     }
@@ -204,7 +237,8 @@ impl Sensors {
             // corner only. Kept small-angle with the two-track model too: a real
             // one tilted by 0.05 rad of roll would also read g sin(roll) and the
             // lateral acceleration times sin(roll), which this leaves out.
-            v[i] = o.heave_accel_mps2 + self.corner_y_m[i] * o.roll_accel_radps2 - self.corner_x_m[i] * o.pitch_accel_radps2;
+            v[i] = o.heave_accel_mps2 + self.corner_y_m[i] * o.roll_accel_radps2
+                - self.corner_x_m[i] * o.pitch_accel_radps2;
             v[Channel::DeflectionFl as usize + i] = o.deflection_m[i];
         }
         v[Channel::RollRate as usize] = s.roll_rate_radps;
@@ -227,8 +261,17 @@ impl Sensors {
     /// Samples every channel from its true value at `time_s` (a plant model's
     /// own, such as an FMU's); a channel whose bit `present` lacks has no
     /// sensor and is invalid in every frame.
-    pub fn sample_truth(&mut self, time_s: f64, truth: &[f64; CHANNELS], present: u32) -> SensorFrame {
-        let mut frame = SensorFrame { time_s, values: [0.0; CHANNELS], valid: (1u32 << CHANNELS) - 1 };
+    pub fn sample_truth(
+        &mut self,
+        time_s: f64,
+        truth: &[f64; CHANNELS],
+        present: u32,
+    ) -> SensorFrame {
+        let mut frame = SensorFrame {
+            time_s,
+            values: [0.0; CHANNELS],
+            valid: (1u32 << CHANNELS) - 1,
+        };
         for (i, spec) in self.params.channels.iter().enumerate() {
             // Draw noise for every channel every sample, so a fault never shifts the
             // noise of the others.

@@ -22,8 +22,9 @@ pub fn welch(signal: &[f64], spacing: f64, segment_len: usize) -> Psd {
     while n * 2 <= segment_len.min(signal.len()) {
         n *= 2;
     }
-    let window: Vec<f64> =
-        (0..n).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos()).collect();
+    let window: Vec<f64> = (0..n)
+        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos())
+        .collect();
     let window_power: f64 = window.iter().map(|w| w * w).sum();
     let fft = FftPlanner::new().plan_fft_forward(n);
     let mut acc = vec![0.0; n / 2 + 1];
@@ -53,5 +54,8 @@ pub fn welch(signal: &[f64], spacing: f64, segment_len: usize) -> Psd {
             a * scale * one_sided
         })
         .collect();
-    Psd { frequency: (0..=n / 2).map(|k| k as f64 * df).collect(), psd }
+    Psd {
+        frequency: (0..=n / 2).map(|k| k as f64 * df).collect(),
+        psd,
+    }
 }

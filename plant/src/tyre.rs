@@ -176,7 +176,10 @@ mod tests {
             let h = 1e-6;
             let slope = (t.lateral_force_n(h, fz) - t.lateral_force_n(-h, fz)) / (2.0 * h);
             let ky = t.cornering_stiffness_n_per_rad(fz);
-            assert!((slope - ky).abs() < 1e-4 * ky, "{fz} N: slope {slope} vs Ky {ky}");
+            assert!(
+                (slope - ky).abs() < 1e-4 * ky,
+                "{fz} N: slope {slope} vs Ky {ky}"
+            );
         }
     }
 
@@ -184,7 +187,9 @@ mod tests {
     fn force_peaks_at_the_friction_limit_and_is_odd() {
         let t = tyre();
         let fz = 7000.0;
-        let peak = (0..2000).map(|k| t.lateral_force_n(k as f64 * 1e-3, fz)).fold(0.0, f64::max);
+        let peak = (0..2000)
+            .map(|k| t.lateral_force_n(k as f64 * 1e-3, fz))
+            .fold(0.0, f64::max);
         let d = t.peak_friction(fz) * fz;
         assert!((peak - d).abs() < 1e-3 * d, "peak {peak} vs D {d}");
         assert_eq!(t.lateral_force_n(-0.05, fz), -t.lateral_force_n(0.05, fz));
@@ -197,7 +202,8 @@ mod tests {
         // than two at Fz.
         let t = tyre();
         let (fz, df) = (7000.0, 2000.0);
-        let pair = t.cornering_stiffness_n_per_rad(fz + df) + t.cornering_stiffness_n_per_rad(fz - df);
+        let pair =
+            t.cornering_stiffness_n_per_rad(fz + df) + t.cornering_stiffness_n_per_rad(fz - df);
         assert!(pair < 2.0 * t.cornering_stiffness_n_per_rad(fz));
     }
 }

@@ -64,7 +64,10 @@ pub struct IntegrationParams {
 
 impl Default for IntegrationParams {
     fn default() -> Self {
-        IntegrationParams { step_s: 1e-3, substeps: 10 }
+        IntegrationParams {
+            step_s: 1e-3,
+            substeps: 10,
+        }
     }
 }
 
@@ -199,7 +202,12 @@ struct LateralForces {
 
 impl LateralForces {
     /// No lateral force: below the lateral model's speed.
-    const NONE: LateralForces = LateralForces { sum_n: 0.0, yaw_moment_nm: 0.0, wheel_n: [0.0; 4], axle_n: [0.0; 4] };
+    const NONE: LateralForces = LateralForces {
+        sum_n: 0.0,
+        yaw_moment_nm: 0.0,
+        wheel_n: [0.0; 4],
+        axle_n: [0.0; 4],
+    };
 }
 
 struct CornerKinematics {
@@ -209,7 +217,11 @@ struct CornerKinematics {
 
 impl Plant {
     /// A plant with the given dampers.
-    pub fn new(vehicle: VehicleParams, dampers: [Damper; 4], integration: IntegrationParams) -> Self {
+    pub fn new(
+        vehicle: VehicleParams,
+        dampers: [Damper; 4],
+        integration: IntegrationParams,
+    ) -> Self {
         let substep_s = integration.step_s / integration.substeps.max(1) as f64;
         let steppers = dampers.map(|d| match d {
             Damper::Mr(p) => Some(MrStepper::new(&p, substep_s)),
@@ -224,8 +236,12 @@ impl Plant {
             corner_x_m: [0, 1, 2, 3].map(|i| vehicle.corner_x_m(i)),
             corner_y_m: [0, 1, 2, 3].map(|i| vehicle.corner_y_m(i)),
             static_compression_m: [0, 1, 2, 3].map(|i| vehicle.static_compression_m(i)),
-            link_transfer: [0, 1, 2, 3].map(|i| vehicle.roll_axis_height_m / vehicle.axle(i).track_m * vehicle.corner_y_m(i).signum()),
-            axle_stiffness_n_per_rad: [0, 2].map(|i| vehicle.static_axle_cornering_stiffness_n_per_rad(i)),
+            link_transfer: [0, 1, 2, 3].map(|i| {
+                vehicle.roll_axis_height_m / vehicle.axle(i).track_m
+                    * vehicle.corner_y_m(i).signum()
+            }),
+            axle_stiffness_n_per_rad: [0, 2]
+                .map(|i| vehicle.static_axle_cornering_stiffness_n_per_rad(i)),
         }
     }
 
@@ -268,11 +284,15 @@ impl Plant {
     fn kinematics(&self, s: &State) -> CornerKinematics {
         let (sin_p, cos_p) = s.pitch_rad.sin_cos();
         let (sin_r, cos_r) = s.roll_rad.sin_cos();
-        let mut k = CornerKinematics { compression_m: [0.0; 4], compression_rate_mps: [0.0; 4] };
+        let mut k = CornerKinematics {
+            compression_m: [0.0; 4],
+            compression_rate_mps: [0.0; 4],
+        };
         for i in 0..4 {
             let (x, y) = (self.corner_x_m[i], self.corner_y_m[i]);
             let z_c = s.heave_m + y * sin_r - x * sin_p;
-            let z_c_rate = s.heave_rate_mps + y * cos_r * s.roll_rate_radps - x * cos_p * s.pitch_rate_radps;
+            let z_c_rate =
+                s.heave_rate_mps + y * cos_r * s.roll_rate_radps - x * cos_p * s.pitch_rate_radps;
             k.compression_m[i] = s.wheel_m[i] - z_c;
             k.compression_rate_mps[i] = s.wheel_rate_mps[i] - z_c_rate;
         }
@@ -295,7 +315,8 @@ impl Plant {
             f[i] = force;
         }
         for (left, axle) in [(0, &self.vehicle.front), (2, &self.vehicle.rear)] {
-            let bar = axle.anti_roll_bar_rate_n_per_m * (compression_m[left] - compression_m[left + 1]);
+            let bar =
+                axle.anti_roll_bar_rate_n_per_m * (compression_m[left] - compression_m[left + 1]);
             f[left] += bar;
             f[left + 1] -= bar;
         }
@@ -325,7 +346,8 @@ impl Plant {
                     (Damper::Mr(p), Some(st)) => {
                         // The accumulator preload k1 * x0 belongs to the static corner load,
                         // carried by the spring calibration, so the car sees k1 * x only.
-                        st.advance(p, &mut s.dampers[i], x, rate, input.current_cmd_a[i]) + p.k1_n_per_m * p.x0_m
+                        st.advance(p, &mut s.dampers[i], x, rate, input.current_cmd_a[i])
+                            + p.k1_n_per_m * p.x0_m
                     }
                     (Damper::Passive(p), _) => p.force_n(rate),
                     (Damper::Mr(_), None) => 0.0,
@@ -340,7 +362,9 @@ impl Plant {
                 let deflection = q - s.wheel_m[i];
                 if deflection > 0.0 {
                     let rate = input.road_rate_mps[i] - s.wheel_rate_mps[i];
-                    tyre_n[i] = (axle.tyre_stiffness_n_per_m * deflection + axle.tyre_damping_ns_per_m * rate).max(0.0);
+                    tyre_n[i] = (axle.tyre_stiffness_n_per_m * deflection
+                        + axle.tyre_damping_ns_per_m * rate)
+                        .max(0.0);
                 }
             }
 
@@ -421,7 +445,13 @@ impl Plant {
 
     /// Four Magic Formula tyres: lag each wheel's slip by its relaxation length over
     /// this substep, then its force at its own load.
-    fn two_track(&self, s: &mut State, input: &Input, steer_sin_cos: (f64, f64), tyre_n: &[f64; 4]) -> LateralForces {
+    fn two_track(
+        &self,
+        s: &mut State,
+        input: &Input,
+        steer_sin_cos: (f64, f64),
+        tyre_n: &[f64; 4],
+    ) -> LateralForces {
         let v = &self.vehicle;
         let h = self.substep_s;
         let (vy, r, u) = (s.lateral_velocity_mps, s.yaw_rate_radps, input.speed_mps);
@@ -440,12 +470,20 @@ impl Plant {
             s.tyre_slip_rad[i] += blend * (slip - s.tyre_slip_rad[i]);
             let fy = tyres * v.tyre.lateral_force_n(s.tyre_slip_rad[i], load_n);
             f.wheel_n[i] = fy;
-            let (fx_body, fy_body) = if i < 2 { (-fy * sin_d, fy * cos_d) } else { (0.0, fy) };
+            let (fx_body, fy_body) = if i < 2 {
+                (-fy * sin_d, fy * cos_d)
+            } else {
+                (0.0, fy)
+            };
             f.sum_n += fy_body;
             f.yaw_moment_nm += x * fy_body - y * fx_body;
         }
         for left in [0, 2] {
-            let axle = if left == 0 { (f.wheel_n[0] + f.wheel_n[1]) * cos_d } else { f.wheel_n[2] + f.wheel_n[3] };
+            let axle = if left == 0 {
+                (f.wheel_n[0] + f.wheel_n[1]) * cos_d
+            } else {
+                f.wheel_n[2] + f.wheel_n[3]
+            };
             f.axle_n[left] = axle;
             f.axle_n[left + 1] = axle;
         }
@@ -481,7 +519,8 @@ impl Plant {
             + 0.5 * v.total_mass_kg() * s.lateral_velocity_mps.powi(2)
             + 0.5 * v.yaw_inertia_kg_m2 * s.yaw_rate_radps.powi(2);
         let arm_m = v.cg_height_m - v.roll_axis_height_m;
-        let mut potential = v.sprung_mass_kg * GRAVITY_MPS2 * (s.heave_m + arm_m * (s.roll_rad.cos() - 1.0));
+        let mut potential =
+            v.sprung_mass_kg * GRAVITY_MPS2 * (s.heave_m + arm_m * (s.roll_rad.cos() - 1.0));
         for i in 0..4 {
             let axle = v.axle(i);
             kinetic += 0.5 * axle.unsprung_mass_kg * s.wheel_rate_mps[i].powi(2);
@@ -504,6 +543,9 @@ impl Plant {
             let diff = k.compression_m[left] - k.compression_m[left + 1];
             potential += 0.5 * axle.anti_roll_bar_rate_n_per_m * diff * diff;
         }
-        Energy { kinetic_j: kinetic, potential_j: potential }
+        Energy {
+            kinetic_j: kinetic,
+            potential_j: potential,
+        }
     }
 }

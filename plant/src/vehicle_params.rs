@@ -136,17 +136,52 @@ impl RawAxle {
         Ok(AxleParams {
             track_m: c.within("track_m", self.track_m, 0.5, 3.0)?,
             unsprung_mass_kg: c.within("unsprung_mass_kg", self.unsprung_mass_kg, 5.0, 2000.0)?,
-            spring_rate_n_per_m: c.within("spring_rate_n_per_m", self.spring_rate_n_per_m, 1e3, 1e7)?,
-            anti_roll_bar_rate_n_per_m: c.within("anti_roll_bar_rate_n_per_m", self.anti_roll_bar_rate_n_per_m, 0.0, 1e7)?,
-            tyre_stiffness_n_per_m: c.within("tyre_stiffness_n_per_m", self.tyre_stiffness_n_per_m, 1e4, 1e8)?,
-            tyre_damping_ns_per_m: c.within("tyre_damping_ns_per_m", self.tyre_damping_ns_per_m, 0.0, 1e5)?,
+            spring_rate_n_per_m: c.within(
+                "spring_rate_n_per_m",
+                self.spring_rate_n_per_m,
+                1e3,
+                1e7,
+            )?,
+            anti_roll_bar_rate_n_per_m: c.within(
+                "anti_roll_bar_rate_n_per_m",
+                self.anti_roll_bar_rate_n_per_m,
+                0.0,
+                1e7,
+            )?,
+            tyre_stiffness_n_per_m: c.within(
+                "tyre_stiffness_n_per_m",
+                self.tyre_stiffness_n_per_m,
+                1e4,
+                1e8,
+            )?,
+            tyre_damping_ns_per_m: c.within(
+                "tyre_damping_ns_per_m",
+                self.tyre_damping_ns_per_m,
+                0.0,
+                1e5,
+            )?,
             jounce_travel_m: c.within("jounce_travel_m", self.jounce_travel_m, 0.005, 0.5)?,
             rebound_travel_m: c.within("rebound_travel_m", self.rebound_travel_m, 0.005, 0.5)?,
-            bump_stop_rate_n_per_m: c.within("bump_stop_rate_n_per_m", self.bump_stop_rate_n_per_m, 0.0, 1e9)?,
+            bump_stop_rate_n_per_m: c.within(
+                "bump_stop_rate_n_per_m",
+                self.bump_stop_rate_n_per_m,
+                0.0,
+                1e9,
+            )?,
             tyres_per_corner: c.count("tyres_per_corner", self.tyres_per_corner, 1, 2)? as u32,
             passive_damper: PassiveDamper {
-                compression_ns_per_m: c.within("passive_compression_ns_per_m", self.passive_compression_ns_per_m, 0.0, 1e6)?,
-                rebound_ns_per_m: c.within("passive_rebound_ns_per_m", self.passive_rebound_ns_per_m, 0.0, 1e6)?,
+                compression_ns_per_m: c.within(
+                    "passive_compression_ns_per_m",
+                    self.passive_compression_ns_per_m,
+                    0.0,
+                    1e6,
+                )?,
+                rebound_ns_per_m: c.within(
+                    "passive_rebound_ns_per_m",
+                    self.passive_rebound_ns_per_m,
+                    0.0,
+                    1e6,
+                )?,
             },
         })
     }
@@ -169,7 +204,12 @@ impl VehicleParams {
         let p = VehicleParams {
             sprung_mass_kg: b.within("sprung_mass_kg", r.sprung_mass_kg, 100.0, 50_000.0)?,
             roll_inertia_kg_m2: b.within("roll_inertia_kg_m2", r.roll_inertia_kg_m2, 10.0, 1e6)?,
-            pitch_inertia_kg_m2: b.within("pitch_inertia_kg_m2", r.pitch_inertia_kg_m2, 10.0, 1e6)?,
+            pitch_inertia_kg_m2: b.within(
+                "pitch_inertia_kg_m2",
+                r.pitch_inertia_kg_m2,
+                10.0,
+                1e6,
+            )?,
             yaw_inertia_kg_m2: b.within("yaw_inertia_kg_m2", r.yaw_inertia_kg_m2, 10.0, 1e6)?,
             cg_to_front_axle_m: b.within("cg_to_front_axle_m", r.cg_to_front_axle_m, 0.2, 10.0)?,
             cg_to_rear_axle_m: b.within("cg_to_rear_axle_m", r.cg_to_rear_axle_m, 0.2, 10.0)?,
@@ -227,7 +267,11 @@ impl VehicleParams {
     /// Static sprung load on corner `i` (N): the body's weight split by the lever rule,
     /// half to each side (the CG is on the centre line).
     pub fn static_sprung_load_n(&self, corner: usize) -> f64 {
-        let share = if corner < 2 { self.cg_to_rear_axle_m } else { self.cg_to_front_axle_m };
+        let share = if corner < 2 {
+            self.cg_to_rear_axle_m
+        } else {
+            self.cg_to_front_axle_m
+        };
         0.5 * self.sprung_mass_kg * GRAVITY_MPS2 * share / self.wheelbase_m()
     }
 
@@ -240,7 +284,10 @@ impl VehicleParams {
     /// loads (N/rad): the single-track model's axle stiffness.
     pub fn static_axle_cornering_stiffness_n_per_rad(&self, corner: usize) -> f64 {
         let n = self.axle(corner).tyres_per_corner as f64;
-        2.0 * n * self.tyre.cornering_stiffness_n_per_rad(self.static_tyre_load_n(corner) / n)
+        2.0 * n
+            * self
+                .tyre
+                .cornering_stiffness_n_per_rad(self.static_tyre_load_n(corner) / n)
     }
 
     /// Spring compression at static equilibrium (m).

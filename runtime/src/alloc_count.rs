@@ -66,7 +66,10 @@ static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new
 /// Starts counting this thread's allocations from zero.
 pub fn watch() {
     TRANSPORT_COUNT.with(|c| c.set(0));
-    TRACE.store(std::env::var_os("SKYLOOP_ALLOC_TRACE").is_some(), std::sync::atomic::Ordering::Relaxed);
+    TRACE.store(
+        std::env::var_os("SKYLOOP_ALLOC_TRACE").is_some(),
+        std::sync::atomic::Ordering::Relaxed,
+    );
     COUNT.with(|c| c.set(0));
     WATCHING.with(|w| w.set(true));
 }

@@ -8,7 +8,9 @@
 use skyloop_core::channel::{SensorFrame, CHANNELS};
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::LinkCounters;
-use skyloop_io::can::protocol::{bus_load, CommandWire, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES};
+use skyloop_io::can::protocol::{
+    bus_load, CommandWire, SensorFromBus, SensorWire, MAX_SENSOR_MESSAGES,
+};
 use skyloop_io::can::SKYLOOP_DBC;
 
 use crate::error::Result;
@@ -20,7 +22,10 @@ use crate::schedule::{CanFault, CanFaultKind, Schedule};
 pub fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
     let db = Database::parse(std::path::Path::new("io/dbc/skyloop.dbc"), SKYLOOP_DBC)?;
     let layout = schedule.can.layout;
-    Ok((SensorWire::new(&db, layout)?, CommandWire::new(&db, layout)?))
+    Ok((
+        SensorWire::new(&db, layout)?,
+        CommandWire::new(&db, layout)?,
+    ))
 }
 
 /// The bus load of skyloop's traffic at 1 kHz with the schedule's controller period.
@@ -29,8 +34,19 @@ pub fn load_of(schedule: &Schedule) -> Result<f64> {
     let fd = schedule.can.layout.is_fd();
     let sensor: Vec<usize> = s.messages().map(|m| m.size).collect();
     let ctl_period = schedule.realtime.controller.period_ns as f64 * 1e-9;
-    Ok(bus_load(&sensor, fd, PLANT_STEP_S, schedule.can.bitrate, schedule.can.data_bitrate)
-        + bus_load(&[c.message().size], fd, ctl_period, schedule.can.bitrate, schedule.can.data_bitrate))
+    Ok(bus_load(
+        &sensor,
+        fd,
+        PLANT_STEP_S,
+        schedule.can.bitrate,
+        schedule.can.data_bitrate,
+    ) + bus_load(
+        &[c.message().size],
+        fd,
+        ctl_period,
+        schedule.can.bitrate,
+        schedule.can.data_bitrate,
+    ))
 }
 
 /// What a fault makes of one message: the one reading of [`CanFaultKind`].
@@ -54,8 +70,16 @@ impl Faulted {
             Some(CanFaultKind::Duplicate) => (2, false),
             Some(CanFaultKind::Delay(_)) | None => (1, false),
         };
-        let delay_ns = if let Some(CanFaultKind::Delay(ns)) = fault { ns } else { 0 };
-        Faulted { copies, corrupt, delay_ns }
+        let delay_ns = if let Some(CanFaultKind::Delay(ns)) = fault {
+            ns
+        } else {
+            0
+        };
+        Faulted {
+            copies,
+            corrupt,
+            delay_ns,
+        }
     }
 
     /// Corrupts `payload` where the fault says so: one flipped bit, which its E2E check catches.
@@ -79,7 +103,9 @@ impl SensorMessages {
     /// Each message: its payload, id and length.
     #[inline]
     pub fn iter(&self) -> impl Iterator<Item = (&[u8; 64], u16, usize)> {
-        self.frames[..self.n].iter().map(|(data, id, len)| (data, *id, *len))
+        self.frames[..self.n]
+            .iter()
+            .map(|(data, id, len)| (data, *id, *len))
     }
 
     /// Whether the frame made no message (its values did not encode).
@@ -102,15 +128,31 @@ impl CanWire {
     /// The wire of `schedule`'s layout and faults.
     pub fn new(schedule: &Schedule) -> Result<CanWire> {
         let (sensor, command) = wires(schedule)?;
-        Ok(CanWire { sensor, command, faults: schedule.can.faults.clone() })
+        Ok(CanWire {
+            sensor,
+            command,
+            faults: schedule.can.faults.clone(),
+        })
     }
 
     /// Sensor frame `cycle` as messages on the wire, its fault applied to
     /// each payload.
     #[inline]
-    pub fn sensor_messages(&self, cycle: u64, values: &[f64; CHANNELS], valid: u32, counters: &mut LinkCounters) -> SensorMessages {
-        let mut m = SensorMessages { frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES], n: 0, faulted: Faulted::of(CanFault::at(&self.faults, Message::Sensor, cycle)) };
-        m.n = self.sensor.encode(values, valid, cycle, counters, &mut m.frames);
+    pub fn sensor_messages(
+        &self,
+        cycle: u64,
+        values: &[f64; CHANNELS],
+        valid: u32,
+        counters: &mut LinkCounters,
+    ) -> SensorMessages {
+        let mut m = SensorMessages {
+            frames: [([0; 64], 0, 0); MAX_SENSOR_MESSAGES],
+            n: 0,
+            faulted: Faulted::of(CanFault::at(&self.faults, Message::Sensor, cycle)),
+        };
+        m.n = self
+            .sensor
+            .encode(values, valid, cycle, counters, &mut m.frames);
         for (data, _, len) in m.frames.iter_mut().take(m.n) {
             m.faulted.apply(&mut data[..*len]);
         }
@@ -127,7 +169,11 @@ impl CanWire {
 /// A whole sensor frame as it came off the wire: its time is its cycle's.
 #[inline]
 pub fn sensor_frame(f: &SensorFromBus) -> SensorFrame {
-    SensorFrame { time_s: f.cycle as f64 * PLANT_STEP_S, values: f.values, valid: f.valid }
+    SensorFrame {
+        time_s: f.cycle as f64 * PLANT_STEP_S,
+        values: f.values,
+        valid: f.valid,
+    }
 }
 
 #[cfg(test)]
@@ -136,11 +182,25 @@ mod tests {
 
     #[test]
     fn each_fault_kind_reads_one_way() {
-        assert_eq!(Faulted::of(None), Faulted { copies: 1, corrupt: false, delay_ns: 0 });
+        assert_eq!(
+            Faulted::of(None),
+            Faulted {
+                copies: 1,
+                corrupt: false,
+                delay_ns: 0
+            }
+        );
         assert_eq!(Faulted::of(Some(CanFaultKind::Drop)).copies, 0);
         assert_eq!(Faulted::of(Some(CanFaultKind::BusOff)).copies, 0);
         assert_eq!(Faulted::of(Some(CanFaultKind::Duplicate)).copies, 2);
-        assert_eq!(Faulted::of(Some(CanFaultKind::Delay(5_000))), Faulted { copies: 1, corrupt: false, delay_ns: 5_000 });
+        assert_eq!(
+            Faulted::of(Some(CanFaultKind::Delay(5_000))),
+            Faulted {
+                copies: 1,
+                corrupt: false,
+                delay_ns: 5_000
+            }
+        );
         let mut payload = [0x10u8, 0x20];
         Faulted::of(Some(CanFaultKind::Corrupt)).apply(&mut payload);
         assert_eq!(payload, [0x11, 0x20]);

@@ -79,7 +79,11 @@ impl PlantDecision {
 
     /// A record with nothing taken yet.
     pub fn empty() -> Self {
-        PlantDecision { taken_tag: NONE, taken_answers: NONE, ..Default::default() }
+        PlantDecision {
+            taken_tag: NONE,
+            taken_answers: NONE,
+            ..Default::default()
+        }
     }
 
     /// Whether flag `f` is set.
@@ -241,28 +245,53 @@ impl<R: Record> DecisionLog<R> {
     fn make(path: &Path, capacity: u64) -> Result<Self> {
         use std::os::fd::AsRawFd;
         let bytes = HEADER_BYTES as u64 + capacity * R::BYTES as u64;
-        let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(RunError::io(path, "create"))?;
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(path)
+            .map_err(RunError::io(path, "create"))?;
         // SAFETY: posix_fallocate on a file descriptor this function owns.
         let err = unsafe { libc::posix_fallocate(file.as_raw_fd(), 0, bytes as libc::off_t) };
         if err != 0 {
-            return Err(RunError::io(path, "reserve room for")(std::io::Error::from_raw_os_error(err)));
+            return Err(RunError::io(path, "reserve room for")(
+                std::io::Error::from_raw_os_error(err),
+            ));
         }
         // SAFETY: the file was created just now by this process and is not
         // truncated while mapped; no other process writes it.
-        let mut map = unsafe { memmap2::MmapOptions::new().populate().map_mut(&file) }.map_err(RunError::io(path, "map"))?;
+        let mut map = unsafe { memmap2::MmapOptions::new().populate().map_mut(&file) }
+            .map_err(RunError::io(path, "map"))?;
         map[0..8].copy_from_slice(&MAGIC);
         map[8..12].copy_from_slice(&R::KIND.to_le_bytes());
         map[12..16].copy_from_slice(&(R::BYTES as u32).to_le_bytes());
         map[16..24].copy_from_slice(&capacity.to_le_bytes());
         map[COUNT_AT..COUNT_AT + 8].copy_from_slice(&0u64.to_le_bytes());
-        Ok(DecisionLog { map, file: Some(file), capacity, count: 0, overflow: 0, path: path.to_path_buf(), _record: PhantomData })
+        Ok(DecisionLog {
+            map,
+            file: Some(file),
+            capacity,
+            count: 0,
+            overflow: 0,
+            path: path.to_path_buf(),
+            _record: PhantomData,
+        })
     }
 
     /// A log with no room: every record is counted as not kept (when the file
     /// could not be made; the run goes on, and replay says it cannot).
     pub fn none(path: &Path) -> Self {
         let map = MmapMut::map_anon(HEADER_BYTES).expect("a page of anonymous memory");
-        DecisionLog { map, file: None, capacity: 0, count: 0, overflow: 0, path: path.to_path_buf(), _record: PhantomData }
+        DecisionLog {
+            map,
+            file: None,
+            capacity: 0,
+            count: 0,
+            overflow: 0,
+            path: path.to_path_buf(),
+            _record: PhantomData,
+        }
     }
 
     /// Whether records are kept at all (the digests that go in them need computing).
@@ -309,9 +338,12 @@ impl<R: Record> DecisionLog<R> {
     /// Writes the file out to disk, cut to the records written.
     pub fn finish(self) -> Result<u64> {
         let Some(file) = self.file else { return Ok(0) };
-        self.map.flush().map_err(RunError::io(&self.path, "write"))?;
+        self.map
+            .flush()
+            .map_err(RunError::io(&self.path, "write"))?;
         drop(self.map);
-        file.set_len(HEADER_BYTES as u64 + self.count * R::BYTES as u64).map_err(RunError::io(&self.path, "write"))?;
+        file.set_len(HEADER_BYTES as u64 + self.count * R::BYTES as u64)
+            .map_err(RunError::io(&self.path, "write"))?;
         Ok(self.count)
     }
 }
@@ -329,14 +361,23 @@ pub fn read<R: Record>(path: &Path) -> std::result::Result<Vec<R>, String> {
     }
     let (kind, size) = (u32_at(&bytes, 8), u32_at(&bytes, 12) as usize);
     if kind != R::KIND || size != R::BYTES {
-        return Err(format!("{shown}: holds records of kind {kind} and {size} bytes, not the {} expected", R::BYTES));
+        return Err(format!(
+            "{shown}: holds records of kind {kind} and {size} bytes, not the {} expected",
+            R::BYTES
+        ));
     }
     let count = u64_at(&bytes, COUNT_AT);
     let room = (bytes.len() - HEADER_BYTES) / size;
     if count > room as u64 {
-        return Err(format!("{shown}: says {count} records but holds room for {room}"));
+        return Err(format!(
+            "{shown}: says {count} records but holds room for {room}"
+        ));
     }
-    Ok(bytes[HEADER_BYTES..].chunks_exact(size).take(count as usize).map(R::get).collect())
+    Ok(bytes[HEADER_BYTES..]
+        .chunks_exact(size)
+        .take(count as usize)
+        .map(R::get)
+        .collect())
 }
 
 #[cfg(test)]
@@ -350,7 +391,14 @@ mod tests {
         let path = dir.join(PLANT_FILE);
         let mut log = DecisionLog::<PlantDecision>::create(&path, 3).unwrap();
         let recs: Vec<PlantDecision> = (0..4u64)
-            .map(|k| PlantDecision { taken_tag: k, taken_answers: k + 7, applied_hash: k * 3, state_hash: !k, flags: k as u32, skipped_periods: 2 })
+            .map(|k| PlantDecision {
+                taken_tag: k,
+                taken_answers: k + 7,
+                applied_hash: k * 3,
+                state_hash: !k,
+                flags: k as u32,
+                skipped_periods: 2,
+            })
             .collect();
         log.push(&recs[0]);
         // Not finished: what a SIGKILL leaves is the mapped pages as written.
@@ -367,14 +415,19 @@ mod tests {
         let e = read::<ControllerDecision>(&path).unwrap_err();
         assert!(e.contains("plant.decisions") && e.contains("kind 1"), "{e}");
         std::fs::write(&path, b"garbage").unwrap();
-        assert!(read::<PlantDecision>(&path).unwrap_err().contains("not a skyloop decision file"));
+        assert!(read::<PlantDecision>(&path)
+            .unwrap_err()
+            .contains("not a skyloop decision file"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn the_hash_tells_one_bit_apart() {
         assert_eq!(hash_f64(&[1.0, 2.0]), hash_f64(&[1.0, 2.0]));
-        assert_ne!(hash_f64(&[1.0, 2.0]), hash_f64(&[1.0, f64::from_bits(2.0f64.to_bits() + 1)]));
+        assert_ne!(
+            hash_f64(&[1.0, 2.0]),
+            hash_f64(&[1.0, f64::from_bits(2.0f64.to_bits() + 1)])
+        );
         assert_ne!(hash_f64(&[0.0]), hash_f64(&[-0.0]));
     }
 }

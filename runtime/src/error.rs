@@ -100,7 +100,9 @@ pub enum RunError {
     },
     /// A lockstep run could not go on without changing its result: a node
     /// ended or fell silent. The summary is written and says what happened.
-    #[error("lockstep stopped: {why}; a lockstep run waits for its peer and never goes on without it")]
+    #[error(
+        "lockstep stopped: {why}; a lockstep run waits for its peer and never goes on without it"
+    )]
     LockstepAborted {
         /// Which node, and what became of it.
         why: String,
@@ -156,7 +158,10 @@ pub enum RunError {
 
 impl RunError {
     /// An I/O failure on `path`.
-    pub fn io(path: impl Into<PathBuf>, what: &'static str) -> impl FnOnce(std::io::Error) -> RunError {
+    pub fn io(
+        path: impl Into<PathBuf>,
+        what: &'static str,
+    ) -> impl FnOnce(std::io::Error) -> RunError {
         let path = path.into();
         move |source| RunError::Io { path, what, source }
     }

@@ -24,7 +24,9 @@ use skyloop_io::can::socket::Received;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use crate::can_wire::{sensor_frame, CanWire};
-use crate::closed_loop::{command_msg, controller_input, input_hash, CommandSlot, ControllerTask, PlantTask, Trace};
+use crate::closed_loop::{
+    command_msg, controller_input, input_hash, CommandSlot, ControllerTask, PlantTask, Trace,
+};
 use crate::decisions::{self, hash_f64, ControllerDecision, PlantDecision, CAN_TAG, NONE};
 use crate::error::{Result, RunError};
 use crate::ride::Ride;
@@ -71,39 +73,74 @@ pub fn replay(dir: &Path) -> Result<Replay> {
     let schedule = Schedule::load(&dir.join(RESOLVED_FILE))?;
     let kind = schedule.controller;
     for file in ["plant.json", "controller.json"] {
-        let notes = read_value(&dir.join(file)).map(|v| v["notes"].clone()).unwrap_or_default();
-        if let Some(n) = notes.as_array().into_iter().flatten().filter_map(|n| n.as_str()).find(|n| n.starts_with("decisions:")) {
+        let notes = read_value(&dir.join(file))
+            .map(|v| v["notes"].clone())
+            .unwrap_or_default();
+        if let Some(n) = notes
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|n| n.as_str())
+            .find(|n| n.starts_with("decisions:"))
+        {
             return Err(failed(format!("{}: {n}", dir.join(file).display())));
         }
     }
-    let plant_log = decisions::read::<PlantDecision>(&dir.join(decisions::PLANT_FILE)).map_err(failed)?;
+    let plant_log =
+        decisions::read::<PlantDecision>(&dir.join(decisions::PLANT_FILE)).map_err(failed)?;
     let controller_log = match kind {
         ControllerKind::Passive => Vec::new(),
-        _ => decisions::read::<ControllerDecision>(&dir.join(decisions::CONTROLLER_FILE)).map_err(failed)?,
+        _ => decisions::read::<ControllerDecision>(&dir.join(decisions::CONTROLLER_FILE))
+            .map_err(failed)?,
     };
-    for (file, overflow) in [("plant.json", "decisions"), ("controller.json", "decisions")] {
+    for (file, overflow) in [
+        ("plant.json", "decisions"),
+        ("controller.json", "decisions"),
+    ] {
         if let Some(v) = read_value(&dir.join(file)) {
             if v[overflow][1].as_u64().unwrap_or(0) > 0 {
-                return Err(failed(format!("{}: {} decisions did not fit the decision file; the run cannot be replayed", dir.join(file).display(), v[overflow][1])));
+                return Err(failed(format!(
+                    "{}: {} decisions did not fit the decision file; the run cannot be replayed",
+                    dir.join(file).display(),
+                    v[overflow][1]
+                )));
             }
         }
     }
     // What a calibration tool changed while the run went, applied at the same activations.
     let controller_json = read_value(&dir.join("controller.json"));
-    if controller_json.as_ref().and_then(|v| v["calibrations_unkept"].as_u64()).unwrap_or(0) > 0 {
-        return Err(failed(format!("{}: more calibrations than were kept; the run cannot be replayed", dir.join("controller.json").display())));
+    if controller_json
+        .as_ref()
+        .and_then(|v| v["calibrations_unkept"].as_u64())
+        .unwrap_or(0)
+        > 0
+    {
+        return Err(failed(format!(
+            "{}: more calibrations than were kept; the run cannot be replayed",
+            dir.join("controller.json").display()
+        )));
     }
-    let calibrations: Vec<crate::calibrate::Applied> = match controller_json.as_ref().and_then(|v| v.get("calibrations")) {
-        Some(c) => serde_json::from_value(c.clone()).map_err(|e| failed(format!("{}: field 'calibrations': {e}", dir.join("controller.json").display())))?,
-        None => Vec::new(),
-    };
+    let calibrations: Vec<crate::calibrate::Applied> =
+        match controller_json.as_ref().and_then(|v| v.get("calibrations")) {
+            Some(c) => serde_json::from_value(c.clone()).map_err(|e| {
+                failed(format!(
+                    "{}: field 'calibrations': {e}",
+                    dir.join("controller.json").display()
+                ))
+            })?,
+            None => Vec::new(),
+        };
     let mut r = Replayer::new(&schedule, controller_log)?;
     r.calibrations = calibrations;
     for (k, d) in plant_log.iter().enumerate() {
         r.cycle(k as u64, d);
     }
     let (summary, trace) = r.finish(dir);
-    Ok(Replay { summary, trace, decisions: plant_log })
+    Ok(Replay {
+        summary,
+        trace,
+        decisions: plant_log,
+    })
 }
 
 /// The run's own figures, from `summary.json`, or `plant.json` for a node run on its own.
@@ -114,7 +151,10 @@ pub fn run_figures(dir: &Path) -> Result<(PathBuf, serde_json::Value)> {
             return Ok((path, v));
         }
     }
-    Err(failed(format!("{}: neither summary.json nor plant.json is there (or readable) to compare the replay with", dir.display())))
+    Err(failed(format!(
+        "{}: neither summary.json nor plant.json is there (or readable) to compare the replay with",
+        dir.display()
+    )))
 }
 
 fn read_value(path: &Path) -> Option<serde_json::Value> {
@@ -129,12 +169,28 @@ pub fn compare(replay: &ReplaySummary, run: &serde_json::Value) -> Vec<String> {
     }
     let ours = serde_json::to_value(replay).expect("a summary serialises");
     // The run's summary names the controller's fail-safe `failsafe_cycles`; plant.json `controller_failsafe_cycles`.
-    let theirs_failsafe = if run.get("failsafe_cycles").is_some() { "failsafe_cycles" } else { "controller_failsafe_cycles" };
-    let misses = if run.get("timing").is_some() { &run["timing"]["deadline_misses"] } else { &run["deadline_misses"] };
+    let theirs_failsafe = if run.get("failsafe_cycles").is_some() {
+        "failsafe_cycles"
+    } else {
+        "controller_failsafe_cycles"
+    };
+    let misses = if run.get("timing").is_some() {
+        &run["timing"]["deadline_misses"]
+    } else {
+        &run["deadline_misses"]
+    };
     let pairs = [
         ("cycles", &ours["cycles"], &run["cycles"]),
-        ("failsafe_cycles", &ours["failsafe_cycles"], &run[theirs_failsafe]),
-        ("plant_failsafe_cycles", &ours["plant_failsafe_cycles"], &run["plant_failsafe_cycles"]),
+        (
+            "failsafe_cycles",
+            &ours["failsafe_cycles"],
+            &run[theirs_failsafe],
+        ),
+        (
+            "plant_failsafe_cycles",
+            &ours["plant_failsafe_cycles"],
+            &run["plant_failsafe_cycles"],
+        ),
         ("deadline_misses", &ours["deadline_misses"], misses),
     ];
     for (name, a, b) in pairs {
@@ -146,7 +202,10 @@ pub fn compare(replay: &ReplaySummary, run: &serde_json::Value) -> Vec<String> {
     if let (Some(a), Some(b)) = (ours["ride"].as_object(), run["ride"].as_object()) {
         for (key, va) in a {
             if b.get(key) != Some(va) {
-                out.push(format!("ride.{key}: replay {va}, run {}", b.get(key).unwrap_or(&serde_json::Value::Null)));
+                out.push(format!(
+                    "ride.{key}: replay {va}, run {}",
+                    b.get(key).unwrap_or(&serde_json::Value::Null)
+                ));
             }
         }
     } else {
@@ -180,10 +239,17 @@ struct Bus {
 impl Bus {
     /// Sends frame k over the bus: the frame the controller assembles from it, if it completes.
     fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8)> {
-        let messages = self.wire.sensor_messages(k, &frame.values, frame.valid, &mut self.counters);
+        let messages = self
+            .wire
+            .sensor_messages(k, &frame.values, frame.valid, &mut self.counters);
         let mut whole = None;
         for (data, id, len) in messages.iter() {
-            let r = Received { id, data: *data, len, kernel_rx_ns: None };
+            let r = Received {
+                id,
+                data: *data,
+                len,
+                kernel_rx_ns: None,
+            };
             for _ in 0..messages.faulted.copies {
                 if let Some(f) = self.wire.sensor.take(&r, &mut self.asm, &mut self.counters) {
                     whole = Some((f.cycle, sensor_frame(&f), f.counter));
@@ -194,11 +260,32 @@ impl Bus {
     }
 
     /// The currents of a command as they come off the wire, or None when the wire refuses them.
-    fn command_of(&mut self, current_a: &[f64; 4], failsafe: u8, cycle: u64, counter: u8) -> Option<([f64; 4], u8)> {
+    fn command_of(
+        &mut self,
+        current_a: &[f64; 4],
+        failsafe: u8,
+        cycle: u64,
+        counter: u8,
+    ) -> Option<([f64; 4], u8)> {
         let mut out = [0u8; 64];
-        let (id, len) = self.wire.command.encode(current_a, failsafe, cycle, counter, &mut self.counters, &mut out)?;
-        let r = Received { id, data: out, len, kernel_rx_ns: None };
-        let c = self.wire.command.take(&r, &mut Sequence::default(), &mut self.counters)?;
+        let (id, len) = self.wire.command.encode(
+            current_a,
+            failsafe,
+            cycle,
+            counter,
+            &mut self.counters,
+            &mut out,
+        )?;
+        let r = Received {
+            id,
+            data: out,
+            len,
+            kernel_rx_ns: None,
+        };
+        let c = self
+            .wire
+            .command
+            .take(&r, &mut Sequence::default(), &mut self.counters)?;
         Some((c.current_cmd_a, c.failsafe))
     }
 }
@@ -213,9 +300,25 @@ impl Bus {
 /// older one; the replay then latches it as the plant did, naming that frame.
 /// Without a number, or past what the replay sent, the newest activation with
 /// the counter and the frame.
-fn taken_over_can(sent: &VecDeque<Sent>, counter: u8, frame_cycle: u64, index: u32) -> Option<Sent> {
-    let at_index = if index == 0 { None } else { sent.iter().find(|s| s.wire_counter == counter && s.wire_last >= index as u64) };
-    at_index.or_else(|| sent.iter().rev().find(|s| s.wire_counter == counter && s.frame_cycle == frame_cycle)).copied()
+fn taken_over_can(
+    sent: &VecDeque<Sent>,
+    counter: u8,
+    frame_cycle: u64,
+    index: u32,
+) -> Option<Sent> {
+    let at_index = if index == 0 {
+        None
+    } else {
+        sent.iter()
+            .find(|s| s.wire_counter == counter && s.wire_last >= index as u64)
+    };
+    at_index
+        .or_else(|| {
+            sent.iter()
+                .rev()
+                .find(|s| s.wire_counter == counter && s.frame_cycle == frame_cycle)
+        })
+        .copied()
 }
 
 /// The replay while it runs.
@@ -252,9 +355,18 @@ impl<'a> Replayer<'a> {
         let kind = schedule.controller;
         let plant = PlantTask::new(schedule, kind, crate::closed_loop::Keep::Trace)?;
         let rt = &schedule.realtime;
-        let slot = CommandSlot::new(rt.ratio(), rt.command_timeout_cycles as u64, schedule.controller_params.failsafe.recover_cycles as u64, plant.passive_current_a());
+        let slot = CommandSlot::new(
+            rt.ratio(),
+            rt.command_timeout_cycles as u64,
+            schedule.controller_params.failsafe.recover_cycles as u64,
+            plant.passive_current_a(),
+        );
         let bus = match schedule.run.transport {
-            Transport::Can if kind != ControllerKind::Passive => Some(Bus { wire: CanWire::new(schedule)?, asm: SensorAssembly::default(), counters: LinkCounters::default() }),
+            Transport::Can if kind != ControllerKind::Passive => Some(Bus {
+                wire: CanWire::new(schedule)?,
+                asm: SensorAssembly::default(),
+                counters: LinkCounters::default(),
+            }),
             _ => None,
         };
         Ok(Replayer {
@@ -295,19 +407,35 @@ impl<'a> Replayer<'a> {
                 self.bad += 1;
             }
             let a = self.slot.select(k, self.bad);
-            for (name, flag, ours) in [("deadline miss", PlantDecision::DEADLINE_MISS, a.deadline_miss), ("plant fail-safe", PlantDecision::PLANT_FAILSAFE, a.plant_failsafe)] {
+            for (name, flag, ours) in [
+                (
+                    "deadline miss",
+                    PlantDecision::DEADLINE_MISS,
+                    a.deadline_miss,
+                ),
+                (
+                    "plant fail-safe",
+                    PlantDecision::PLANT_FAILSAFE,
+                    a.plant_failsafe,
+                ),
+            ] {
                 if ours != d.has(flag) {
-                    self.differs(|| format!("cycle {k}: {name}: replay {ours}, run {}", d.has(flag)));
+                    self.differs(|| {
+                        format!("cycle {k}: {name}: replay {ours}, run {}", d.has(flag))
+                    });
                 }
             }
             self.misses += a.deadline_miss as u64;
             self.plant_failsafe_cycles += a.plant_failsafe as u64;
-            self.controller_failsafe_cycles += (a.command.is_some() && a.controller_failsafe != 0) as u64;
+            self.controller_failsafe_cycles +=
+                (a.command.is_some() && a.controller_failsafe != 0) as u64;
             self.applied = a;
         }
         let current_a = self.applied.current_a;
         if hash_f64(&current_a) != d.applied_hash {
-            self.differs(|| format!("cycle {k}: the currents applied ({current_a:?} A in the replay)"));
+            self.differs(|| {
+                format!("cycle {k}: the currents applied ({current_a:?} A in the replay)")
+            });
         }
         let frame = self.plant.step(current_a);
         self.cycles += 1;
@@ -323,10 +451,18 @@ impl<'a> Replayer<'a> {
     fn latch(&mut self, k: u64, d: &PlantDecision) {
         let found = if d.taken_tag & CAN_TAG != 0 {
             let (counter, index) = decisions::can_tag_parts(d.taken_tag);
-            let low = if self.schedule.can.layout.is_fd() { d.taken_answers & 0xFFFF_FFFF } else { d.taken_answers & 0xFFFF };
+            let low = if self.schedule.can.layout.is_fd() {
+                d.taken_answers & 0xFFFF_FFFF
+            } else {
+                d.taken_answers & 0xFFFF
+            };
             taken_over_can(&self.sent, counter, low, index)
         } else {
-            self.sent.iter().rev().find(|s| s.task_cycle == d.taken_tag).copied()
+            self.sent
+                .iter()
+                .rev()
+                .find(|s| s.task_cycle == d.taken_tag)
+                .copied()
         };
         match found.and_then(|s| s.command) {
             Some(mut c) => {
@@ -348,11 +484,17 @@ impl<'a> Replayer<'a> {
             None => Some((k, *frame, k as u8)),
             Some(bus) => bus.carry(k, frame),
         };
-        let Some((cycle, frame, alive_counter)) = input_frame else { return };
+        let Some((cycle, frame, alive_counter)) = input_frame else {
+            return;
+        };
         self.arrivals += 1;
         let can = self.bus.is_some();
         while let Some(d) = self.log.get(self.next).copied() {
-            let this_frame = if can { d.arrival as u64 == self.arrivals } else { d.frame_cycle == cycle };
+            let this_frame = if can {
+                d.arrival as u64 == self.arrivals
+            } else {
+                d.frame_cycle == cycle
+            };
             if !this_frame {
                 break;
             }
@@ -365,14 +507,28 @@ impl<'a> Replayer<'a> {
             crate::calibrate::apply_at(controller, &self.calibrations, d.task_cycle);
             let cmd = controller.process(&input);
             if hash_f64(&cmd.current_cmd_a) != d.command_hash {
-                self.differs(|| format!("controller task cycle {}: the currents it commanded for frame {cycle}", d.task_cycle));
+                self.differs(|| {
+                    format!(
+                        "controller task cycle {}: the currents it commanded for frame {cycle}",
+                        d.task_cycle
+                    )
+                });
             }
             // As the controller sent it (its frame named by the cycle the
             // frame carried), then as the wire gives it to the plant.
-            let sent = CommandMsg { wire_counter: d.wire_counter, ..command_msg(&cmd, &SensorMsg::of(cycle, &frame), d.task_cycle) };
+            let sent = CommandMsg {
+                wire_counter: d.wire_counter,
+                ..command_msg(&cmd, &SensorMsg::of(cycle, &frame), d.task_cycle)
+            };
             let command = match &mut self.bus {
                 None => Some(sent),
-                Some(bus) => bus.command_of(&sent.current_cmd_a, sent.failsafe, cycle, d.wire_counter).map(|(current_cmd_a, failsafe)| CommandMsg { current_cmd_a, failsafe, ..sent }),
+                Some(bus) => bus
+                    .command_of(&sent.current_cmd_a, sent.failsafe, cycle, d.wire_counter)
+                    .map(|(current_cmd_a, failsafe)| CommandMsg {
+                        current_cmd_a,
+                        failsafe,
+                        ..sent
+                    }),
             };
             if self.sent.len() == SENT_KEPT {
                 self.sent.pop_front();
@@ -380,7 +536,13 @@ impl<'a> Replayer<'a> {
             if let (Some(bus), Some(_)) = (&self.bus, command) {
                 self.wire_messages += bus.wire.command_fault(cycle).copies as u64;
             }
-            self.sent.push_back(Sent { task_cycle: d.task_cycle, frame_cycle: cycle, wire_counter: d.wire_counter, wire_last: self.wire_messages, command });
+            self.sent.push_back(Sent {
+                task_cycle: d.task_cycle,
+                frame_cycle: cycle,
+                wire_counter: d.wire_counter,
+                wire_last: self.wire_messages,
+                command,
+            });
         }
     }
 
@@ -410,27 +572,53 @@ mod tests {
     use super::*;
 
     fn sent(task_cycle: u64, frame_cycle: u64, wire_counter: u8, wire_last: u64) -> Sent {
-        Sent { task_cycle, frame_cycle, wire_counter, wire_last, command: None }
+        Sent {
+            task_cycle,
+            frame_cycle,
+            wire_counter,
+            wire_last,
+            command: None,
+        }
     }
 
     #[test]
     fn a_command_over_can_is_the_first_activation_whose_messages_reach_the_plants_number() {
         // No new frame after 300: the controller answers it 17 times, with
         // counters 1..=15, 0, 1; the first and the last share counter 1.
-        let log: VecDeque<Sent> = (0..17).map(|i| sent(1000 + i, 300, ((i + 1) % 16) as u8, 41 + i)).collect();
+        let log: VecDeque<Sent> = (0..17)
+            .map(|i| sent(1000 + i, 300, ((i + 1) % 16) as u8, 41 + i))
+            .collect();
         // The plant took the first (message 41), before the fail-safe's answers came.
-        assert_eq!(taken_over_can(&log, 1, 300, 41).map(|s| s.task_cycle), Some(1000));
+        assert_eq!(
+            taken_over_can(&log, 1, 300, 41).map(|s| s.task_cycle),
+            Some(1000)
+        );
         // Or the last (message 57).
-        assert_eq!(taken_over_can(&log, 1, 300, 57).map(|s| s.task_cycle), Some(1016));
+        assert_eq!(
+            taken_over_can(&log, 1, 300, 57).map(|s| s.task_cycle),
+            Some(1016)
+        );
         // Three messages lost before the first: it still is the first.
-        assert_eq!(taken_over_can(&log, 1, 300, 38).map(|s| s.task_cycle), Some(1000));
+        assert_eq!(
+            taken_over_can(&log, 1, 300, 38).map(|s| s.task_cycle),
+            Some(1000)
+        );
         // A recording without numbers takes the newest, as before; so does a
         // number beyond what the replay sent.
-        assert_eq!(taken_over_can(&log, 1, 300, 0).map(|s| s.task_cycle), Some(1016));
-        assert_eq!(taken_over_can(&log, 1, 300, 90).map(|s| s.task_cycle), Some(1016));
+        assert_eq!(
+            taken_over_can(&log, 1, 300, 0).map(|s| s.task_cycle),
+            Some(1016)
+        );
+        assert_eq!(
+            taken_over_can(&log, 1, 300, 90).map(|s| s.task_cycle),
+            Some(1016)
+        );
         // The plant named frame 316 (classic CAN's 4 bits of 300): its number
         // still pins the activation.
-        assert_eq!(taken_over_can(&log, 1, 316, 41).map(|s| s.task_cycle), Some(1000));
+        assert_eq!(
+            taken_over_can(&log, 1, 316, 41).map(|s| s.task_cycle),
+            Some(1000)
+        );
         // Nothing with that counter and frame, and no number: none.
         assert!(taken_over_can(&log, 1, 301, 0).is_none());
     }

@@ -200,13 +200,30 @@ impl StepResponse {
         if end - half_steer_s < 2.0 {
             return None;
         }
-        let last: Vec<f64> = time_s.iter().zip(yaw_rate_radps).filter(|(t, _)| **t > end - 1.0).map(|(_, r)| *r).collect();
+        let last: Vec<f64> = time_s
+            .iter()
+            .zip(yaw_rate_radps)
+            .filter(|(t, _)| **t > end - 1.0)
+            .map(|(_, r)| *r)
+            .collect();
         let steady = last.iter().sum::<f64>() / last.len() as f64;
         if steady.abs() < 1e-6 {
             return None;
         }
-        let after = || time_s.iter().zip(yaw_rate_radps).filter(|(t, _)| **t >= half_steer_s).map(|(t, r)| (*t, r / steady));
-        let (peak_t, peak) = after().fold((half_steer_s, f64::MIN), |best, x| if x.1 > best.1 { x } else { best });
+        let after = || {
+            time_s
+                .iter()
+                .zip(yaw_rate_radps)
+                .filter(|(t, _)| **t >= half_steer_s)
+                .map(|(t, r)| (*t, r / steady))
+        };
+        let (peak_t, peak) = after().fold((half_steer_s, f64::MIN), |best, x| {
+            if x.1 > best.1 {
+                x
+            } else {
+                best
+            }
+        });
         let t90 = after().find(|x| x.1 >= 0.9)?.0;
         Some(StepResponse {
             yaw_rate_steady_radps: steady,
@@ -287,14 +304,34 @@ impl Trace {
     /// back to the same bits).
     pub fn write_csv(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
         const CORNERS: [&str; 4] = ["fl", "fr", "rl", "rr"];
-        let mut head = vec!["time_s".to_string(), "heave_accel_mps2".into(), "pitch_accel_radps2".into(), "roll_accel_radps2".into(), "roll_rad".into(), "yaw_rate_radps".into()];
+        let mut head = vec![
+            "time_s".to_string(),
+            "heave_accel_mps2".into(),
+            "pitch_accel_radps2".into(),
+            "roll_accel_radps2".into(),
+            "roll_rad".into(),
+            "yaw_rate_radps".into(),
+        ];
         for (what, unit) in [("tyre_force", "n"), ("deflection", "m"), ("current", "a")] {
             head.extend(CORNERS.iter().map(|c| format!("{what}_{c}_{unit}")));
         }
         writeln!(w, "{}", head.join(","))?;
         for k in 0..self.time_s.len() {
-            write!(w, "{:?},{:?},{:?},{:?},{:?},{:?}", self.time_s[k], self.heave_accel_mps2[k], self.pitch_accel_radps2[k], self.roll_accel_radps2[k], self.roll_rad[k], self.yaw_rate_radps[k])?;
-            for v in self.tyre_force_n[k].iter().chain(&self.deflection_m[k]).chain(&self.current_a[k]) {
+            write!(
+                w,
+                "{:?},{:?},{:?},{:?},{:?},{:?}",
+                self.time_s[k],
+                self.heave_accel_mps2[k],
+                self.pitch_accel_radps2[k],
+                self.roll_accel_radps2[k],
+                self.roll_rad[k],
+                self.yaw_rate_radps[k]
+            )?;
+            for v in self.tyre_force_n[k]
+                .iter()
+                .chain(&self.deflection_m[k])
+                .chain(&self.current_a[k])
+            {
                 write!(w, ",{v:?}")?;
             }
             writeln!(w)?;
@@ -324,9 +361,20 @@ mod tests {
         let mut tyre = 0.0;
         for i in 0..4 {
             let mean = t.tyre_force_n.iter().map(|f| f[i]).sum::<f64>() / n;
-            tyre += (t.tyre_force_n.iter().map(|f| (f[i] - mean).powi(2)).sum::<f64>() / n).sqrt() / 4.0;
+            tyre += (t
+                .tyre_force_n
+                .iter()
+                .map(|f| (f[i] - mean).powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt()
+                / 4.0;
         }
-        let travel = t.deflection_m.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        let travel = t
+            .deflection_m
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
         (rms, tyre, travel)
     }
 
@@ -345,14 +393,19 @@ mod tests {
                 if tau < 0.0 {
                     0.0
                 } else {
-                    0.3 * (1.0 - (-z * wn * tau).exp() * ((wd * tau).cos() + z / (1.0 - z * z).sqrt() * (wd * tau).sin()))
+                    0.3 * (1.0
+                        - (-z * wn * tau).exp()
+                            * ((wd * tau).cos() + z / (1.0 - z * z).sqrt() * (wd * tau).sin()))
                 }
             })
             .collect();
         let r = StepResponse::of(&t, &y, start).unwrap();
         let overshoot = (-std::f64::consts::PI * z / (1.0 - z * z).sqrt()).exp();
         assert!((r.yaw_rate_overshoot - overshoot).abs() < 1e-3, "{r:?}");
-        assert!((r.yaw_rate_peak_time_s - std::f64::consts::PI / wd).abs() < 1.5e-3, "{r:?}");
+        assert!(
+            (r.yaw_rate_peak_time_s - std::f64::consts::PI / wd).abs() < 1.5e-3,
+            "{r:?}"
+        );
         assert!((r.yaw_rate_steady_radps - 0.3).abs() < 1e-6);
     }
 
@@ -362,20 +415,31 @@ mod tests {
         for k in 0..5000 {
             let x = k as f64 * 1e-3;
             t.time_s.push(x);
-            t.heave_accel_mps2.push((7.0 * x).sin() + 0.3 * (53.0 * x).cos());
+            t.heave_accel_mps2
+                .push((7.0 * x).sin() + 0.3 * (53.0 * x).cos());
             t.pitch_accel_radps2.push(0.0);
             t.roll_accel_radps2.push(0.0);
             t.roll_rad.push(-0.02 * (x - 2.0));
             t.yaw_rate_radps.push(0.0);
             // A large static load under a small dynamic one: the case a naive running variance gets wrong.
-            t.tyre_force_n.push([4000.0 + 100.0 * (11.0 * x).sin(), 4000.0, 3500.0 + (x * 3.0).cos(), 3500.0]);
-            t.deflection_m.push([0.01 * (5.0 * x).sin(), 0.0, -0.03 * x / 5.0, 0.0]);
+            t.tyre_force_n.push([
+                4000.0 + 100.0 * (11.0 * x).sin(),
+                4000.0,
+                3500.0 + (x * 3.0).cos(),
+                3500.0,
+            ]);
+            t.deflection_m
+                .push([0.01 * (5.0 * x).sin(), 0.0, -0.03 * x / 5.0, 0.0]);
             t.current_a.push([0.0; 4]);
         }
         let ride = Ride::of(&t, 1e-3);
         let (rms, tyre, travel) = two_pass(&t);
         assert!((ride.body_accel_rms_mps2 / rms - 1.0).abs() < 1e-12);
-        assert!((ride.tire_load_rms_n / tyre - 1.0).abs() < 1e-9, "{} vs {tyre}", ride.tire_load_rms_n);
+        assert!(
+            (ride.tire_load_rms_n / tyre - 1.0).abs() < 1e-9,
+            "{} vs {tyre}",
+            ride.tire_load_rms_n
+        );
         assert_eq!(ride.suspension_travel_max_m, travel);
         assert!((ride.roll_angle_peak_rad - 0.06).abs() < 1e-4);
     }

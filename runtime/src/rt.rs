@@ -4,14 +4,18 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use thread_priority::unix::{
-    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadSchedulePolicy,
+    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+    ThreadSchedulePolicy,
 };
 use thread_priority::ThreadPriority;
 
 /// `CLOCK_MONOTONIC` now (ns). Served by the vDSO: no system call.
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: ts is a valid timespec to write into.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -21,10 +25,20 @@ pub fn now_ns() -> u64 {
 /// `TIMER_ABSTIME`), resuming after signals.
 #[inline]
 pub fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t, tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
     loop {
         // SAFETY: ts is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
         if rc != libc::EINTR {
             return;
         }
@@ -94,11 +108,16 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
     // SAFETY: plain system call with flags.
     let memory_locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
     if !memory_locked {
-        notes.push(format!("mlockall failed ({}); page faults may add latency", std::io::Error::last_os_error()));
+        notes.push(format!(
+            "mlockall failed ({}); page faults may add latency",
+            std::io::Error::last_os_error()
+        ));
     }
     prefault_stack();
     if let Err(e) = hold_cpu_dma_latency_zero() {
-        notes.push(format!("cannot hold /dev/cpu_dma_latency at 0 ({e}); idle CPUs may sleep deeply and wake late"));
+        notes.push(format!(
+            "cannot hold /dev/cpu_dma_latency at 0 ({e}); idle CPUs may sleep deeply and wake late"
+        ));
     }
     let mut pinned = None;
     if let Some(c) = cpu {
@@ -110,10 +129,24 @@ pub fn make_realtime(priority: u8, cpu: Option<usize>) -> RtSetup {
     let fifo = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
     let prio = ThreadPriority::Crossplatform(priority.clamp(1, 99).try_into().unwrap_or_default());
     match set_thread_priority_and_policy(thread_native_id(), prio, fifo) {
-        Ok(()) => RtSetup { policy: SchedPolicy::Fifo, priority, cpu: pinned, memory_locked, notes },
+        Ok(()) => RtSetup {
+            policy: SchedPolicy::Fifo,
+            priority,
+            cpu: pinned,
+            memory_locked,
+            notes,
+        },
         Err(e) => {
-            notes.push(format!("no privilege for SCHED_FIFO ({e:?}); running under SCHED_OTHER"));
-            RtSetup { policy: SchedPolicy::Other, priority: 0, cpu: pinned, memory_locked, notes }
+            notes.push(format!(
+                "no privilege for SCHED_FIFO ({e:?}); running under SCHED_OTHER"
+            ));
+            RtSetup {
+                policy: SchedPolicy::Other,
+                priority: 0,
+                cpu: pinned,
+                memory_locked,
+                notes,
+            }
         }
     }
 }
@@ -141,7 +174,9 @@ pub fn allowed_cpus() -> Vec<usize> {
         if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
             return Vec::new();
         }
-        (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
     }
 }
 
@@ -160,7 +195,9 @@ fn hold_cpu_dma_latency_zero() -> std::io::Result<()> {
     if HELD.get().is_some() {
         return Ok(());
     }
-    let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency")?;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")?;
     f.write_all(&0i32.to_ne_bytes())?;
     let _ = HELD.set(f);
     Ok(())
@@ -179,7 +216,12 @@ fn prefault_stack() {
 
 /// The machine's own wake-up latency floor: `duration_s` of absolute sleeps
 /// every `period_ns` on a thread with the task's real-time set-up, before a run.
-pub fn wake_floor(period_ns: u64, priority: u8, cpu: Option<usize>, duration_s: f64) -> crate::timing::Hist {
+pub fn wake_floor(
+    period_ns: u64,
+    priority: u8,
+    cpu: Option<usize>,
+    duration_s: f64,
+) -> crate::timing::Hist {
     let cycles = (duration_s * 1e9 / period_ns as f64) as u64;
     std::thread::spawn(move || {
         let _ = make_realtime(priority, cpu);
@@ -205,7 +247,13 @@ pub fn die_with_parent() {
     // SAFETY: plain system calls with constant arguments.
     unsafe {
         PARENT.store(libc::getppid(), Ordering::Relaxed);
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
         if libc::getppid() != PARENT.load(Ordering::Relaxed) {
             STOP.store(true, Ordering::Relaxed);
         }

@@ -22,7 +22,9 @@ pub struct Estimate {
 
 /// The two-sided 95 % quantile of Student's t with `dof` degrees of freedom.
 pub fn t_975(dof: usize) -> f64 {
-    StudentsT::new(0.0, 1.0, dof as f64).map(|t| t.inverse_cdf(0.975)).unwrap_or(f64::NAN)
+    StudentsT::new(0.0, 1.0, dof as f64)
+        .map(|t| t.inverse_cdf(0.975))
+        .unwrap_or(f64::NAN)
 }
 
 /// The estimate of `x`'s mean; None for fewer than two finite values (no spread to say).
@@ -35,7 +37,13 @@ pub fn estimate(x: &[f64]) -> Option<Estimate> {
     let mean = v.iter().sum::<f64>() / n as f64;
     let sd = (v.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
     let half = t_975(n - 1) * sd / (n as f64).sqrt();
-    Some(Estimate { n, mean, sd, low: mean - half, high: mean + half })
+    Some(Estimate {
+        n,
+        mean,
+        sd,
+        low: mean - half,
+        high: mean + half,
+    })
 }
 
 #[cfg(test)]
@@ -45,8 +53,19 @@ mod tests {
     #[test]
     fn t_quantiles_match_the_published_table() {
         // Two-sided 95 % critical values of Student's t (any statistics table).
-        for (dof, t) in [(1, 12.706), (2, 4.303), (9, 2.262), (29, 2.045), (49, 2.010), (1000, 1.962)] {
-            assert!((t_975(dof) - t).abs() < 1e-3, "dof {dof}: {} vs {t}", t_975(dof));
+        for (dof, t) in [
+            (1, 12.706),
+            (2, 4.303),
+            (9, 2.262),
+            (29, 2.045),
+            (49, 2.010),
+            (1000, 1.962),
+        ] {
+            assert!(
+                (t_975(dof) - t).abs() < 1e-3,
+                "dof {dof}: {} vs {t}",
+                t_975(dof)
+            );
         }
     }
 
@@ -57,7 +76,10 @@ mod tests {
         assert_eq!((e.n, e.mean), (5, 3.0));
         assert!((e.sd - 2.5f64.sqrt()).abs() < 1e-12);
         let half = 2.776_445 * 2.5f64.sqrt() / 5f64.sqrt();
-        assert!((e.high - 3.0 - half).abs() < 1e-5 && (3.0 - e.low - half).abs() < 1e-5, "{e:?}");
+        assert!(
+            (e.high - 3.0 - half).abs() < 1e-5 && (3.0 - e.low - half).abs() < 1e-5,
+            "{e:?}"
+        );
         assert!(estimate(&[1.0]).is_none());
     }
 
@@ -66,15 +88,19 @@ mod tests {
         // Uniform samples on [0, 1) from a fixed LCG: mean 0.5.
         let mut seed = 7u64;
         let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
         let trials = 2000;
-        let covered = (0..trials).filter(|_| {
-            let x: Vec<f64> = (0..10).map(|_| next()).collect();
-            let e = estimate(&x).unwrap();
-            e.low <= 0.5 && 0.5 <= e.high
-        }).count();
+        let covered = (0..trials)
+            .filter(|_| {
+                let x: Vec<f64> = (0..10).map(|_| next()).collect();
+                let e = estimate(&x).unwrap();
+                e.low <= 0.5 && 0.5 <= e.high
+            })
+            .count();
         let rate = covered as f64 / trials as f64;
         assert!((rate - 0.95).abs() < 0.02, "coverage {rate}");
     }

@@ -59,7 +59,15 @@ impl Hist {
             return Stats::default();
         }
         let q = |p: f64| h.value_at_quantile(p) as f64 * scale;
-        Stats { count: h.len(), mean: h.mean() * scale, p50: q(0.5), p90: q(0.9), p99: q(0.99), p999: q(0.999), max: h.max() as f64 * scale }
+        Stats {
+            count: h.len(),
+            mean: h.mean() * scale,
+            p50: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            p999: q(0.999),
+            max: h.max() as f64 * scale,
+        }
     }
 
     /// The figures in microseconds.
@@ -87,5 +95,8 @@ pub fn table_row(name: &str, s: &Stats) -> String {
 
 /// The header of the printed timing table.
 pub fn table_header() -> String {
-    format!("{:<28} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "(us)", "count", "mean", "p50", "p90", "p99", "p99.9", "max")
+    format!(
+        "{:<28} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "(us)", "count", "mean", "p50", "p90", "p99", "p99.9", "max"
+    )
 }

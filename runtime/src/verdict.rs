@@ -49,7 +49,10 @@ pub enum Against<'a> {
 
 /// Judges every expectation on `summary`, with `baseline` for `max_vs_baseline`.
 pub fn judge(expectations: &[Expectation], summary: &Value, baseline: Against<'_>) -> Vec<Verdict> {
-    expectations.iter().map(|e| judge_one(e, summary, baseline)).collect()
+    expectations
+        .iter()
+        .map(|e| judge_one(e, summary, baseline))
+        .collect()
 }
 
 #[derive(Default)]
@@ -61,7 +64,8 @@ struct Judged {
 impl Judged {
     fn check(&mut self, measured: f64, ok: bool, bound: String) {
         if !ok {
-            self.failures.push(format!("{} is not {bound}", shown(Some(measured))));
+            self.failures
+                .push(format!("{} is not {bound}", shown(Some(measured))));
         }
         self.bounds.push(bound);
     }
@@ -87,11 +91,26 @@ fn judge_one(e: &Expectation, summary: &Value, baseline: Against<'_>) -> Verdict
                 let bound = format!("<= {r} x baseline");
                 match baseline {
                     Against::Baseline(b) => match figure(b, &e.metric) {
-                        Some(b) => j.check(m, m <= r * b, format!("<= {r} x baseline {} = {}", shown(Some(b)), shown(Some(r * b)))),
-                        None => j.cannot(bound, &format!("the baseline has no figure {}", e.metric)),
+                        Some(b) => j.check(
+                            m,
+                            m <= r * b,
+                            format!(
+                                "<= {r} x baseline {} = {}",
+                                shown(Some(b)),
+                                shown(Some(r * b))
+                            ),
+                        ),
+                        None => {
+                            j.cannot(bound, &format!("the baseline has no figure {}", e.metric))
+                        }
                     },
-                    Against::Unusable(why) => j.cannot(bound, &format!("the baseline cannot be used: {why}")),
-                    Against::Nothing => j.cannot(bound, "no baseline to compare with (run with --baseline DIR)"),
+                    Against::Unusable(why) => {
+                        j.cannot(bound, &format!("the baseline cannot be used: {why}"))
+                    }
+                    Against::Nothing => j.cannot(
+                        bound,
+                        "no baseline to compare with (run with --baseline DIR)",
+                    ),
                 }
             }
             if let Some(r) = e.max_vs_floor {
@@ -102,13 +121,19 @@ fn judge_one(e: &Expectation, summary: &Value, baseline: Against<'_>) -> Verdict
                 }
             }
         }
-        None => j.failures.push(format!("{} is not in this run's summary", e.metric)),
+        None => j
+            .failures
+            .push(format!("{} is not in this run's summary", e.metric)),
     }
     Verdict {
         name: e.name.clone(),
         metric: e.metric.clone(),
         measured,
-        bound: if j.bounds.is_empty() { "-".into() } else { j.bounds.join(", ") },
+        bound: if j.bounds.is_empty() {
+            "-".into()
+        } else {
+            j.bounds.join(", ")
+        },
         pass: j.failures.is_empty(),
         failure: (!j.failures.is_empty()).then(|| j.failures.join("; ")),
         why: e.why.clone(),
@@ -116,7 +141,8 @@ fn judge_one(e: &Expectation, summary: &Value, baseline: Against<'_>) -> Verdict
 }
 
 fn shown(v: Option<f64>) -> String {
-    v.map(skyloop_core::numbers::significant).unwrap_or_else(|| "nothing".into())
+    v.map(skyloop_core::numbers::significant)
+        .unwrap_or_else(|| "nothing".into())
 }
 
 #[cfg(test)]
@@ -124,28 +150,110 @@ mod tests {
     use super::*;
 
     fn expect(metric: &str) -> Expectation {
-        Expectation { name: metric.into(), metric: metric.into(), max: None, min: None, max_vs_baseline: None, max_vs_floor: None, why: None }
+        Expectation {
+            name: metric.into(),
+            metric: metric.into(),
+            max: None,
+            min: None,
+            max_vs_baseline: None,
+            max_vs_floor: None,
+            why: None,
+        }
     }
 
     #[test]
     fn bounds_hold_or_fail_with_their_reason() {
         let s: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 30.0}, "deadline_misses": 0}, "floor": {"wake_latency_us": {"p99": 25.0}}, "degraded": true});
-        let v = judge(&[Expectation { max: Some(0.0), ..expect("timing.deadline_misses") }], &s, Against::Nothing);
+        let v = judge(
+            &[Expectation {
+                max: Some(0.0),
+                ..expect("timing.deadline_misses")
+            }],
+            &s,
+            Against::Nothing,
+        );
         assert!(v[0].pass);
-        let v = judge(&[Expectation { max_vs_floor: Some(1.3), ..expect("timing.wake_latency_us.p99") }], &s, Against::Nothing);
+        let v = judge(
+            &[Expectation {
+                max_vs_floor: Some(1.3),
+                ..expect("timing.wake_latency_us.p99")
+            }],
+            &s,
+            Against::Nothing,
+        );
         assert!(v[0].pass, "30 <= 1.3 x 25: {v:?}");
-        let v = judge(&[Expectation { max_vs_floor: Some(1.1), ..expect("timing.wake_latency_us.p99") }], &s, Against::Nothing);
-        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("27.5"), "{v:?}");
-        let v = judge(&[Expectation { min: Some(1.0), ..expect("degraded") }], &s, Against::Nothing);
+        let v = judge(
+            &[Expectation {
+                max_vs_floor: Some(1.1),
+                ..expect("timing.wake_latency_us.p99")
+            }],
+            &s,
+            Against::Nothing,
+        );
+        assert!(
+            !v[0].pass && v[0].failure.as_deref().unwrap().contains("27.5"),
+            "{v:?}"
+        );
+        let v = judge(
+            &[Expectation {
+                min: Some(1.0),
+                ..expect("degraded")
+            }],
+            &s,
+            Against::Nothing,
+        );
         assert!(v[0].pass);
-        let v = judge(&[Expectation { max: Some(1.0), ..expect("ride.body_accel_wk_rms_mps2") }], &s, Against::Nothing);
-        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("not in this run's summary"));
+        let v = judge(
+            &[Expectation {
+                max: Some(1.0),
+                ..expect("ride.body_accel_wk_rms_mps2")
+            }],
+            &s,
+            Against::Nothing,
+        );
+        assert!(
+            !v[0].pass
+                && v[0]
+                    .failure
+                    .as_deref()
+                    .unwrap()
+                    .contains("not in this run's summary")
+        );
         let b: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 20.0}}});
-        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Against::Baseline(&b));
+        let v = judge(
+            &[Expectation {
+                max_vs_baseline: Some(1.4),
+                ..expect("timing.wake_latency_us.p99")
+            }],
+            &s,
+            Against::Baseline(&b),
+        );
         assert!(!v[0].pass, "30 > 1.4 x 20");
-        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Against::Nothing);
+        let v = judge(
+            &[Expectation {
+                max_vs_baseline: Some(1.4),
+                ..expect("timing.wake_latency_us.p99")
+            }],
+            &s,
+            Against::Nothing,
+        );
         assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("no baseline"));
-        let v = judge(&[Expectation { max_vs_baseline: Some(1.4), ..expect("timing.wake_latency_us.p99") }], &s, Against::Unusable("b/x.json: not JSON"));
-        assert!(!v[0].pass && v[0].failure.as_deref().unwrap().contains("b/x.json: not JSON"), "{v:?}");
+        let v = judge(
+            &[Expectation {
+                max_vs_baseline: Some(1.4),
+                ..expect("timing.wake_latency_us.p99")
+            }],
+            &s,
+            Against::Unusable("b/x.json: not JSON"),
+        );
+        assert!(
+            !v[0].pass
+                && v[0]
+                    .failure
+                    .as_deref()
+                    .unwrap()
+                    .contains("b/x.json: not JSON"),
+            "{v:?}"
+        );
     }
 }

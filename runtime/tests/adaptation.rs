@@ -20,7 +20,10 @@ fn gain_shares(net: &skyloop_controller::nn::Network) -> [f64; OUTPUTS] {
 fn ten_minutes_of_adaptation_keep_the_gains_inside_and_the_ride_no_worse() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/mixed_60kmh.toml");
     let base = Schedule::load(&path).expect("the shipped schedule loads");
-    assert!(base.controller_params.nnpid.adapt, "the schedule adapts online");
+    assert!(
+        base.controller_params.nnpid.adapt,
+        "the schedule adapts online"
+    );
     let mut controller = ControllerTask::builtin(&base, ControllerKind::NnPid).expect("an NN-PID");
     let road_seed = base.random_road.map(|r| r.seed).expect("a random road");
     let mut minutes = Vec::new();
@@ -29,7 +32,11 @@ fn ten_minutes_of_adaptation_keep_the_gains_inside_and_the_ride_no_worse() {
     let mut drift: f64 = 0.0;
     for minute in 0..10u64 {
         // Minutes 1 and 10 on the same road; the eight between on roads of their own.
-        let seed = if minute == 9 { road_seed } else { road_seed + 100 * minute };
+        let seed = if minute == 9 {
+            road_seed
+        } else {
+            road_seed + 100 * minute
+        };
         let s = base.with_road_seed(seed);
         let trace = simulate(&s, ControllerKind::NnPid, Some(&mut controller)).unwrap();
         let ride = Ride::of(&trace, 1e-3);
@@ -52,10 +59,23 @@ fn ten_minutes_of_adaptation_keep_the_gains_inside_and_the_ride_no_worse() {
     // its limit (the trained network rests its roll Kp at 96 %), and none
     // moved by more than 5 % of its range: the leak holds them near the start.
     eprintln!("resting gains over their limits at the start: {start:.3?}");
-    assert!(worst_margin > 0.01, "a gain came within {worst_margin} of a bound");
+    assert!(
+        worst_margin > 0.01,
+        "a gain came within {worst_margin} of a bound"
+    );
     assert!(drift < 0.05, "a gain moved by {drift} of its range");
     let (first, last) = (minutes[0], minutes[9]);
     // Stated tolerance 1 %: the same road, so only the adaptation differs.
-    assert!(last.body_accel_wk_rms_mps2 <= 1.01 * first.body_accel_wk_rms_mps2, "Wk {} then {}", first.body_accel_wk_rms_mps2, last.body_accel_wk_rms_mps2);
-    assert!(last.roll_angle_peak_rad <= 1.01 * first.roll_angle_peak_rad, "roll {} then {}", first.roll_angle_peak_rad, last.roll_angle_peak_rad);
+    assert!(
+        last.body_accel_wk_rms_mps2 <= 1.01 * first.body_accel_wk_rms_mps2,
+        "Wk {} then {}",
+        first.body_accel_wk_rms_mps2,
+        last.body_accel_wk_rms_mps2
+    );
+    assert!(
+        last.roll_angle_peak_rad <= 1.01 * first.roll_angle_peak_rad,
+        "roll {} then {}",
+        first.roll_angle_peak_rad,
+        last.roll_angle_peak_rad
+    );
 }

@@ -27,8 +27,16 @@ fn a_damper_map_20_percent_off_still_controls_the_car() {
                 kind.name(),
                 100.0 * (w / passive - 1.0)
             );
-            assert!(w < 0.92 * passive, "{}: x{factor} map gives Wk {w}, passive {passive}", kind.name());
-            assert!((w / on - 1.0).abs() < 0.10, "{}: x{factor} map gives Wk {w}, calibrated {on}", kind.name());
+            assert!(
+                w < 0.92 * passive,
+                "{}: x{factor} map gives Wk {w}, passive {passive}",
+                kind.name()
+            );
+            assert!(
+                (w / on - 1.0).abs() < 0.10,
+                "{}: x{factor} map gives Wk {w}, calibrated {on}",
+                kind.name()
+            );
         }
     }
 }

@@ -13,7 +13,9 @@ use skyloop_runtime::closed_loop::{simulate, CommandSlot, TakeUp};
 use skyloop_runtime::schedule::Schedule;
 
 fn shipped(name: &str) -> (PathBuf, String) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules").join(name);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../schedules")
+        .join(name);
     let text = std::fs::read_to_string(&path).unwrap();
     (path, text)
 }
@@ -24,7 +26,10 @@ fn load(path: &Path, text: &str) {
         let line = e.to_string();
         assert!(!line.contains('\n'), "more than one line: {line}");
         // It names the schedule, or the file a mutated path now points at.
-        assert!(!e.file.as_os_str().is_empty() && line.starts_with(&e.file.display().to_string()), "names no file: {line}");
+        assert!(
+            !e.file.as_os_str().is_empty() && line.starts_with(&e.file.display().to_string()),
+            "names no file: {line}"
+        );
         assert!(line.len() < 1200, "{} characters", line.len());
     }
 }
@@ -121,20 +126,37 @@ const PARAMETER_FILES: [&str; 5] = [
 fn load_with_parameters(which: usize, text: &str) -> Result<(), TestCaseError> {
     let (schedule_path, schedule) = shipped("ride_grade_b_80kmh.toml");
     let name = PARAMETER_FILES[which];
-    let dir = std::env::temp_dir().join(format!("skyloop-fuzz-{}-{:?}", std::process::id(), std::thread::current().id()));
+    let dir = std::env::temp_dir().join(format!(
+        "skyloop-fuzz-{}-{:?}",
+        std::process::id(),
+        std::thread::current().id()
+    ));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join(Path::new(name).file_name().unwrap());
     std::fs::write(&file, text).unwrap();
     // The Spencer damper is not in the shipped schedule: it takes the damper's place.
     let spelled = if which == 4 { PARAMETER_FILES[1] } else { name };
-    let schedule = schedule.replace(&format!("\"{spelled}\""), &format!("{:?}", file.display().to_string()));
-    let result = Schedule::resolve_text(&schedule_path, &format!("{schedule}\n[run]\nduration_s = 0.1\n"), &[], None);
+    let schedule = schedule.replace(
+        &format!("\"{spelled}\""),
+        &format!("{:?}", file.display().to_string()),
+    );
+    let result = Schedule::resolve_text(
+        &schedule_path,
+        &format!("{schedule}\n[run]\nduration_s = 0.1\n"),
+        &[],
+        None,
+    );
     let _ = std::fs::remove_dir_all(&dir);
     match result {
         Err(e) => {
             let line = e.to_string();
             prop_assert!(!line.contains('\n'), "more than one line: {}", line);
-            prop_assert!(line.starts_with(&file.display().to_string()) || line.starts_with(&e.file.display().to_string()), "names no file: {}", line);
+            prop_assert!(
+                line.starts_with(&file.display().to_string())
+                    || line.starts_with(&e.file.display().to_string()),
+                "names no file: {}",
+                line
+            );
             prop_assert!(line.len() < 1200, "{} characters", line.len());
         }
         Ok(r) => {
@@ -146,15 +168,50 @@ fn load_with_parameters(which: usize, text: &str) -> Result<(), TestCaseError> {
             // non-finite value, recorded as its last sample, at that very cycle.
             let n = trace.time_s.len();
             let good = n - trace.non_finite.is_some() as usize;
-            let signals = [&trace.heave_accel_mps2, &trace.pitch_accel_radps2, &trace.roll_accel_radps2, &trace.roll_rad, &trace.yaw_rate_radps];
-            prop_assert!(signals.iter().all(|v| v.len() == n && v[..good].iter().all(|x| x.is_finite())), "a recorded signal is not finite");
-            prop_assert!(trace.tyre_force_n[..good].iter().chain(&trace.deflection_m[..good]).flatten().all(|x| x.is_finite()), "a recorded force or deflection is not finite");
-            prop_assert!(trace.current_a.iter().flatten().all(|a| a.is_finite() && *a >= 0.0), "a current command is not a finite current");
+            let signals = [
+                &trace.heave_accel_mps2,
+                &trace.pitch_accel_radps2,
+                &trace.roll_accel_radps2,
+                &trace.roll_rad,
+                &trace.yaw_rate_radps,
+            ];
+            prop_assert!(
+                signals
+                    .iter()
+                    .all(|v| v.len() == n && v[..good].iter().all(|x| x.is_finite())),
+                "a recorded signal is not finite"
+            );
+            prop_assert!(
+                trace.tyre_force_n[..good]
+                    .iter()
+                    .chain(&trace.deflection_m[..good])
+                    .flatten()
+                    .all(|x| x.is_finite()),
+                "a recorded force or deflection is not finite"
+            );
+            prop_assert!(
+                trace
+                    .current_a
+                    .iter()
+                    .flatten()
+                    .all(|a| a.is_finite() && *a >= 0.0),
+                "a current command is not a finite current"
+            );
             match trace.non_finite {
                 None => prop_assert_eq!(n as u64, s.cycles()),
                 Some((cycle, field, value)) => {
-                    prop_assert!(!value.is_finite(), "{} = {} is called non-finite", field, value);
-                    prop_assert!(n as u64 == cycle + 1 && cycle < s.cycles(), "stopped after {} cycles, named cycle {}", n, cycle);
+                    prop_assert!(
+                        !value.is_finite(),
+                        "{} = {} is called non-finite",
+                        field,
+                        value
+                    );
+                    prop_assert!(
+                        n as u64 == cycle + 1 && cycle < s.cycles(),
+                        "stopped after {} cycles, named cycle {}",
+                        n,
+                        cycle
+                    );
                 }
             }
         }
@@ -188,7 +245,10 @@ proptest! {
 }
 
 fn check(slot: &mut CommandSlot, cycle: u64, last_sent: Option<u64>) -> Result<(), TestCaseError> {
-    let cmd = CommandMsg { task_cycle: cycle ^ 0x5555, ..CommandMsg::new(cycle, [1.0; 4], 0) };
+    let cmd = CommandMsg {
+        task_cycle: cycle ^ 0x5555,
+        ..CommandMsg::new(cycle, [1.0; 4], 0)
+    };
     let r = slot.take_up(cmd, last_sent);
     if last_sent.is_none_or(|s| cycle > s) {
         prop_assert_eq!(r, TakeUp::Unmatched);

@@ -9,7 +9,9 @@ use skyloop_plant::vehicle_params::VehicleParams;
 
 /// `plant/params/<name>`.
 pub fn param_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../plant/params").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../plant/params")
+        .join(name)
 }
 
 /// The shipped light bus.
@@ -29,17 +31,27 @@ pub fn spencer() -> MrParams {
 
 /// The shipped ECU calibration (`controller/params/ecu_light_bus.toml`).
 pub fn ecu_calibration() -> Calibration {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../controller/params/ecu_light_bus.toml");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../controller/params/ecu_light_bus.toml");
     Calibration::load(&path).expect("ecu_light_bus.toml loads")
 }
 
 /// The shipped ECU calibration with the plant damper `mr` as its damper map,
 /// written out as a calibration file would state it.
 pub fn ecu_calibration_for(mr: &MrParams) -> Calibration {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../controller/params/ecu_light_bus.toml");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../controller/params/ecu_light_bus.toml");
     let text = std::fs::read_to_string(&path).expect("ecu_light_bus.toml reads");
     let head = &text[..text.find("[damper]").expect("a [damper] table")];
-    let list = |c: &[f64]| format!("[{}]", c.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", "));
+    let list = |c: &[f64]| {
+        format!(
+            "[{}]",
+            c.iter()
+                .map(|x| format!("{x:e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
     let damper = format!(
         "[damper]\na = {:e}\nbeta_per_m2 = {:e}\ngamma_per_m2 = {:e}\nk0_n_per_m = {:e}\nk1_n_per_m = {:e}\neta_per_s = {:e}\ncurrent_max_a = {:e}\nalpha_n_per_m = {}\nc0_ns_per_m = {}\nc1_ns_per_m = {}\n",
         mr.a, mr.beta_per_m2, mr.gamma_per_m2, mr.k0_n_per_m, mr.k1_n_per_m, mr.eta_per_s, mr.current_max_a,

@@ -16,13 +16,27 @@ static ALLOC: CountingAlloc = CountingAlloc;
 fn stepping_plant_road_and_sensors_allocates_nothing() {
     let v = light_bus();
     let plant = Plant::new(v, [Damper::Mr(table1()); 4], IntegrationParams::default());
-    let profile = Profile::iso8608(RoadClass::C, 1, -v.wheelbase_m(), 300.0, v.front.track_m, 1.0);
+    let profile = Profile::iso8608(
+        RoadClass::C,
+        1,
+        -v.wheelbase_m(),
+        300.0,
+        v.front.track_m,
+        1.0,
+    );
     let sc = Scenario {
-        road: Road { surface: Surface::Random(profile), wheelbase_m: v.wheelbase_m() },
+        road: Road {
+            surface: Surface::Random(profile),
+            wheelbase_m: v.wheelbase_m(),
+        },
         speed_mps: 22.0,
         manoeuvre: Manoeuvre::paper_snaking(),
     };
-    let mut sensors = Sensors::new(SensorParams::load(&param_path("sensors_bench.toml")).unwrap(), &v, 3);
+    let mut sensors = Sensors::new(
+        SensorParams::load(&param_path("sensors_bench.toml")).unwrap(),
+        &v,
+        3,
+    );
     let mut s = plant.static_equilibrium(1.0);
 
     // The check itself must be able to fail.
@@ -50,17 +64,35 @@ fn controller_step_allocates_nothing() {
 
     let v = light_bus();
     let plant = Plant::new(v, [Damper::Mr(table1()); 4], IntegrationParams::default());
-    let profile = Profile::iso8608(RoadClass::C, 2, -v.wheelbase_m(), 300.0, v.front.track_m, 1.0);
+    let profile = Profile::iso8608(
+        RoadClass::C,
+        2,
+        -v.wheelbase_m(),
+        300.0,
+        v.front.track_m,
+        1.0,
+    );
     let sc = Scenario {
-        road: Road { surface: Surface::Random(profile), wheelbase_m: v.wheelbase_m() },
+        road: Road {
+            surface: Surface::Random(profile),
+            wheelbase_m: v.wheelbase_m(),
+        },
         speed_mps: 22.0,
         manoeuvre: Manoeuvre::paper_snaking(),
     };
-    let mut sensors = Sensors::new(SensorParams::load(&param_path("sensors_bench.toml")).unwrap(), &v, 3);
+    let mut sensors = Sensors::new(
+        SensorParams::load(&param_path("sensors_bench.toml")).unwrap(),
+        &v,
+        3,
+    );
     let p = ControllerParams {
         law: Law::NnPid,
         dt_s: 1e-3,
-        skyhook: Skyhook { law: SkyhookLaw::Hybrid { alpha: 0.7 }, c_sky_ns_per_m: 6000.0, c_ground_ns_per_m: 2000.0 },
+        skyhook: Skyhook {
+            law: SkyhookLaw::Hybrid { alpha: 0.7 },
+            c_sky_ns_per_m: 6000.0,
+            c_ground_ns_per_m: 2000.0,
+        },
         nnpid: NnPidParams::default(),
         failsafe: FailsafeParams::default(),
         estimator: EstimatorParams::default(),
@@ -74,7 +106,14 @@ fn controller_step_allocates_nothing() {
         let input = sc.input(s.time_s, 1e-3, &s, cmd);
         plant.step(&mut s, &input);
         let frame = sensors.sample(&s, input.steer_angle_rad, input.speed_mps);
-        cmd = c.step(&ControllerInput { frame, alive_counter: k as u8, fresh: k % 97 != 0, link_ok: true }).current_cmd_a;
+        cmd = c
+            .step(&ControllerInput {
+                frame,
+                alive_counter: k as u8,
+                fresh: k % 97 != 0,
+                link_ok: true,
+            })
+            .current_cmd_a;
     }
     assert_eq!(unwatch().0, 0, "allocations in the controller step");
 }

@@ -48,39 +48,66 @@ const UNITS: [(&str, [i32; 5]); 9] = [
 pub fn export(schedule: &Path, out: &Path, library: &Path) -> Result<(), String> {
     let resolved = Schedule::resolve(schedule, &[], None).map_err(|e| e.to_string())?;
     let s = &resolved.schedule;
-    let (doc, files) = fmu_schedule(resolved.text(), s.controller_params.failsafe.passive_current_a)?;
+    let (doc, files) = fmu_schedule(
+        resolved.text(),
+        s.controller_params.failsafe.passive_current_a,
+    )?;
     let seed = s.random_road.map(|r| r.seed);
     if seed.is_some_and(|n| n >= crate::model::SCHEDULE_SEED as u64) {
-        return Err(format!("{}: the road seed must be below 2^32 - 1 for the FMU's UInt32 road_seed", schedule.display()));
+        return Err(format!(
+            "{}: the road seed must be below 2^32 - 1 for the FMU's UInt32 road_seed",
+            schedule.display()
+        ));
     }
     let xml = model_description(s, seed)?;
-    let lib = std::fs::read(library).map_err(|e| format!("{}: {e} (build it with `cargo build --release -p skyloop-car-fmu`)", library.display()))?;
+    let lib = std::fs::read(library).map_err(|e| {
+        format!(
+            "{}: {e} (build it with `cargo build --release -p skyloop-car-fmu`)",
+            library.display()
+        )
+    })?;
     let tmp = out.with_extension("fmu.tmp");
-    let file = std::fs::File::create(&tmp).map_err(|e| format!("{}: cannot create: {e}", tmp.display()))?;
+    let file = std::fs::File::create(&tmp)
+        .map_err(|e| format!("{}: cannot create: {e}", tmp.display()))?;
     let mut zip = zip::ZipWriter::new(file);
-    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let opts = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
     let mut add = |name: &str, bytes: &[u8]| -> Result<(), String> {
-        zip.start_file(name, opts).and_then(|_| zip.write_all(bytes).map_err(Into::into)).map_err(|e| format!("{}: {name}: {e}", tmp.display()))
+        zip.start_file(name, opts)
+            .and_then(|_| zip.write_all(bytes).map_err(Into::into))
+            .map_err(|e| format!("{}: {name}: {e}", tmp.display()))
     };
     add("modelDescription.xml", xml.as_bytes())?;
-    add(&format!("binaries/x86_64-linux/{MODEL_IDENTIFIER}.so"), &lib)?;
+    add(
+        &format!("binaries/x86_64-linux/{MODEL_IDENTIFIER}.so"),
+        &lib,
+    )?;
     add(&format!("resources/{SCHEDULE_FILE}"), doc.as_bytes())?;
     for (name, path) in &files {
         let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
         add(&format!("resources/{name}"), &bytes)?;
     }
-    zip.finish().map_err(|e| format!("{}: {e}", tmp.display()))?;
+    zip.finish()
+        .map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, out).map_err(|e| format!("{}: cannot write: {e}", out.display()))
 }
 
 /// The FMU's own schedule from a resolved one: each file it names renamed
 /// into the resources folder (returned with its source), the controller made
 /// the constant passive current (the inputs drive the dampers).
-fn fmu_schedule(resolved: &str, passive_a: f64) -> Result<(String, Vec<(String, PathBuf)>), String> {
-    let mut doc: toml::Table = toml::from_str(resolved).map_err(|e| format!("the resolved schedule: {e}"))?;
+fn fmu_schedule(
+    resolved: &str,
+    passive_a: f64,
+) -> Result<(String, Vec<(String, PathBuf)>), String> {
+    let mut doc: toml::Table =
+        toml::from_str(resolved).map_err(|e| format!("the resolved schedule: {e}"))?;
     let mut files = Vec::new();
     let mut rename = |table: &str, key: &str, name: &str, doc: &mut toml::Table| {
-        if let Some(toml::Value::String(p)) = doc.get_mut(table).and_then(|t| t.as_table_mut()).and_then(|t| t.get_mut(key)) {
+        if let Some(toml::Value::String(p)) = doc
+            .get_mut(table)
+            .and_then(|t| t.as_table_mut())
+            .and_then(|t| t.get_mut(key))
+        {
             files.push((name.to_string(), PathBuf::from(p.as_str())));
             *p = name.to_string();
         }
@@ -97,19 +124,33 @@ fn fmu_schedule(resolved: &str, passive_a: f64) -> Result<(String, Vec<(String, 
             c.remove(key);
         }
         c.insert("law".into(), "constant".into());
-        c.insert("currents_a".into(), toml::Value::Array(vec![passive_a.into(); 4]));
+        c.insert(
+            "currents_a".into(),
+            toml::Value::Array(vec![passive_a.into(); 4]),
+        );
     }
     let text = toml::to_string(&doc).map_err(|e| format!("the FMU's schedule: {e}"))?;
-    Ok((format!("# The car of a skyloop schedule, as its FMU runs it.\n{text}"), files))
+    Ok((
+        format!("# The car of a skyloop schedule, as its FMU runs it.\n{text}"),
+        files,
+    ))
 }
 
 /// `modelDescription.xml` for the schedule `s` (its road seed, if it has an ISO 8608 road).
 pub fn model_description(s: &Schedule, seed: Option<u64>) -> Result<String, String> {
     let meta = crate::model_metadata();
     let vr = |name: &str| -> Result<u32, String> {
-        meta.model_variables.find_by_name(name).map(|v| v.value_reference()).ok_or_else(|| format!("the car model has no variable `{name}`"))
+        meta.model_variables
+            .find_by_name(name)
+            .map(|v| v.value_reference())
+            .ok_or_else(|| format!("the car model has no variable `{name}`"))
     };
-    let esc = |t: &str| t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;");
+    let esc = |t: &str| {
+        t.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+            .replace('"', "&quot;")
+    };
     let mut x = String::new();
     x.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     x.push_str(&format!(
@@ -133,19 +174,32 @@ pub fn model_description(s: &Schedule, seed: Option<u64>) -> Result<String, Stri
             // ampere is named without its base unit, which both read.
             x.push_str(&format!("    <Unit name=\"{}\"/>\n", esc(name)));
         } else {
-            x.push_str(&format!("    <Unit name=\"{}\"><BaseUnit{base}/></Unit>\n", esc(name)));
+            x.push_str(&format!(
+                "    <Unit name=\"{}\"><BaseUnit{base}/></Unit>\n",
+                esc(name)
+            ));
         }
     }
     x.push_str("  </UnitDefinitions>\n");
-    x.push_str(&format!("  <DefaultExperiment startTime=\"0\" stopTime=\"{}\" stepSize=\"{}\"/>\n", s.duration_s, skyloop_runtime::schedule::limits::PLANT_STEP_S));
+    x.push_str(&format!(
+        "  <DefaultExperiment startTime=\"0\" stopTime=\"{}\" stepSize=\"{}\"/>\n",
+        s.duration_s,
+        skyloop_runtime::schedule::limits::PLANT_STEP_S
+    ));
     x.push_str("  <ModelVariables>\n");
     x.push_str("    <Float64 name=\"time\" valueReference=\"");
     // `time` is the independent variable; the derive does not make one, so it takes a reference none uses.
-    let max_vr = meta.model_variables.iter_abstract().map(|v| v.value_reference()).max().unwrap_or(0);
+    let max_vr = meta
+        .model_variables
+        .iter_abstract()
+        .map(|v| v.value_reference())
+        .max()
+        .unwrap_or(0);
     x.push_str(&format!("{}\" causality=\"independent\" variability=\"continuous\" description=\"Simulation time\" unit=\"s\"/>\n", max_vr + 1));
     let seed_text = match seed {
         Some(n) => format!("Seed of the ISO 8608 road's phases (the schedule's: {n})"),
-        None => "Seed of an ISO 8608 road's phases (this schedule's road is not one: no effect)".to_string(),
+        None => "Seed of an ISO 8608 road's phases (this schedule's road is not one: no effect)"
+            .to_string(),
     };
     x.push_str(&format!(
         "    <UInt32 name=\"road_seed\" valueReference=\"{}\" causality=\"parameter\" variability=\"fixed\" start=\"{}\" description=\"{}\"/>\n",

@@ -28,7 +28,12 @@ impl std::fmt::Debug for Car {
 
 /// skyloop's car (vehicle, MR dampers, road, manoeuvre) as an FMU.
 #[derive(FmuModel, Default, Debug)]
-#[model(description = "skyloop's full car with four MR dampers on its schedule's road", co_simulation = true, model_exchange = false, user_model = false)]
+#[model(
+    description = "skyloop's full car with four MR dampers on its schedule's road",
+    co_simulation = true,
+    model_exchange = false,
+    user_model = false
+)]
 pub struct SkyloopCar {
     /// Seed of the ISO 8608 road (the schedule's own unless set: FMI 3.0's
     /// UInt32, so seeds up to 2^32 - 2).
@@ -166,8 +171,13 @@ impl SkyloopCar {
     fn load(&mut self, resources: &std::path::Path) -> Result<(), String> {
         let path = resources.join(SCHEDULE_FILE);
         let schedule = Schedule::load(&path).map_err(|e| e.to_string())?;
-        let schedule = if self.road_seed == SCHEDULE_SEED { schedule } else { schedule.with_road_seed(self.road_seed as u64) };
-        let task = PlantTask::new(&schedule, ControllerKind::Constant, Keep::Figures).map_err(|e| e.to_string())?;
+        let schedule = if self.road_seed == SCHEDULE_SEED {
+            schedule
+        } else {
+            schedule.with_road_seed(self.road_seed as u64)
+        };
+        let task = PlantTask::new(&schedule, ControllerKind::Constant, Keep::Figures)
+            .map_err(|e| e.to_string())?;
         self.car = Some(Car { task });
         self.publish();
         Ok(())
@@ -179,16 +189,65 @@ impl SkyloopCar {
         let t = car.task.truth();
         let s = car.task.state();
         let o = &s.out;
-        [self.accel_fl_mps2, self.accel_fr_mps2, self.accel_rl_mps2, self.accel_rr_mps2] = [t[0], t[1], t[2], t[3]];
-        [self.roll_rate_radps, self.pitch_rate_radps, self.yaw_rate_radps] = [t[4], t[5], t[6]];
-        [self.deflection_fl_m, self.deflection_fr_m, self.deflection_rl_m, self.deflection_rr_m] = [t[7], t[8], t[9], t[10]];
-        [self.lateral_accel_mps2, self.speed_mps, self.steer_angle_rad] = [t[11], t[12], t[13]];
-        (self.heave_m, self.heave_rate_mps, self.heave_accel_mps2) = (s.heave_m, s.heave_rate_mps, o.heave_accel_mps2);
-        (self.pitch_rad, self.pitch_accel_radps2, self.roll_rad, self.roll_accel_radps2) = (s.pitch_rad, o.pitch_accel_radps2, s.roll_rad, o.roll_accel_radps2);
-        [self.tyre_force_fl_n, self.tyre_force_fr_n, self.tyre_force_rl_n, self.tyre_force_rr_n] = o.tyre_force_n;
-        [self.damper_force_fl_n, self.damper_force_fr_n, self.damper_force_rl_n, self.damper_force_rr_n] = o.damper_force_n;
-        [self.wheel_fl_m, self.wheel_fr_m, self.wheel_rl_m, self.wheel_rr_m] = s.wheel_m;
-        [self.current_eff_fl_a, self.current_eff_fr_a, self.current_eff_rl_a, self.current_eff_rr_a] = o.current_eff_a;
+        [
+            self.accel_fl_mps2,
+            self.accel_fr_mps2,
+            self.accel_rl_mps2,
+            self.accel_rr_mps2,
+        ] = [t[0], t[1], t[2], t[3]];
+        [
+            self.roll_rate_radps,
+            self.pitch_rate_radps,
+            self.yaw_rate_radps,
+        ] = [t[4], t[5], t[6]];
+        [
+            self.deflection_fl_m,
+            self.deflection_fr_m,
+            self.deflection_rl_m,
+            self.deflection_rr_m,
+        ] = [t[7], t[8], t[9], t[10]];
+        [
+            self.lateral_accel_mps2,
+            self.speed_mps,
+            self.steer_angle_rad,
+        ] = [t[11], t[12], t[13]];
+        (self.heave_m, self.heave_rate_mps, self.heave_accel_mps2) =
+            (s.heave_m, s.heave_rate_mps, o.heave_accel_mps2);
+        (
+            self.pitch_rad,
+            self.pitch_accel_radps2,
+            self.roll_rad,
+            self.roll_accel_radps2,
+        ) = (
+            s.pitch_rad,
+            o.pitch_accel_radps2,
+            s.roll_rad,
+            o.roll_accel_radps2,
+        );
+        [
+            self.tyre_force_fl_n,
+            self.tyre_force_fr_n,
+            self.tyre_force_rl_n,
+            self.tyre_force_rr_n,
+        ] = o.tyre_force_n;
+        [
+            self.damper_force_fl_n,
+            self.damper_force_fr_n,
+            self.damper_force_rl_n,
+            self.damper_force_rr_n,
+        ] = o.damper_force_n;
+        [
+            self.wheel_fl_m,
+            self.wheel_fr_m,
+            self.wheel_rl_m,
+            self.wheel_rr_m,
+        ] = s.wheel_m;
+        [
+            self.current_eff_fl_a,
+            self.current_eff_fr_a,
+            self.current_eff_rl_a,
+            self.current_eff_rr_a,
+        ] = o.current_eff_a;
     }
 }
 
@@ -197,13 +256,25 @@ impl UserModel for SkyloopCar {
 
     fn configurate(&mut self, context: &dyn Context<Self>) -> Result<(), Fmi3Error> {
         self.load(context.resource_path()).map_err(|e| {
-            context.log(Fmi3Status::from(Fmi3Error::Error), DefaultLoggingCategory::default(), format_args!("skyloop car: {e}"));
+            context.log(
+                Fmi3Status::from(Fmi3Error::Error),
+                DefaultLoggingCategory::default(),
+                format_args!("skyloop car: {e}"),
+            );
             Fmi3Error::Error
         })
     }
 
-    fn do_step(&mut self, context: &mut dyn Context<Self>, t: f64, step_s: f64, _no_prior: bool) -> Result<CSDoStepResult, Fmi3Error> {
-        let Some(car) = &mut self.car else { return Err(Fmi3Error::Error) };
+    fn do_step(
+        &mut self,
+        context: &mut dyn Context<Self>,
+        t: f64,
+        step_s: f64,
+        _no_prior: bool,
+    ) -> Result<CSDoStepResult, Fmi3Error> {
+        let Some(car) = &mut self.car else {
+            return Err(Fmi3Error::Error);
+        };
         // The car steps at its own fixed 1 ms: a communication step must be a whole number of them.
         let plant_s = car.task.step_s();
         let steps = (step_s / plant_s).round();
@@ -211,7 +282,12 @@ impl UserModel for SkyloopCar {
             context.log(Fmi3Status::from(Fmi3Error::Error), DefaultLoggingCategory::default(), format_args!("skyloop car: a step of {step_s} s is not a whole number of its {plant_s} s steps"));
             return Err(Fmi3Error::Error);
         }
-        let current_a = [self.current_fl_a, self.current_fr_a, self.current_rl_a, self.current_rr_a];
+        let current_a = [
+            self.current_fl_a,
+            self.current_fr_a,
+            self.current_rl_a,
+            self.current_rr_a,
+        ];
         for _ in 0..steps as u64 {
             car.task.step(current_a);
         }

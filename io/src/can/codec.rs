@@ -118,11 +118,17 @@ pub struct Database {
 impl Database {
     /// Parses DBC text that came from `path` (named in errors).
     pub fn parse(path: &Path, text: &str) -> Result<Self, DbcError> {
-        let dbc = Dbc::try_from(text).map_err(|e| DbcError::Parse { path: path.to_path_buf(), detail: format!("{e:?}") })?;
+        let dbc = Dbc::try_from(text).map_err(|e| DbcError::Parse {
+            path: path.to_path_buf(),
+            detail: format!("{e:?}"),
+        })?;
         let mut messages = Vec::new();
         for m in &dbc.messages {
             let MessageId::Standard(id) = m.id else {
-                return Err(DbcError::ExtendedId { path: path.to_path_buf(), message: m.name.clone() });
+                return Err(DbcError::ExtendedId {
+                    path: path.to_path_buf(),
+                    message: m.name.clone(),
+                });
             };
             let size = m.size as usize;
             let mut signals = Vec::new();
@@ -138,25 +144,45 @@ impl Database {
                     min: number(&s.min),
                     max: number(&s.max),
                 };
-                if sig.size == 0 || sig.size > 64 || sig.factor == 0.0 || !sig.bits().iter().all(|&b| (b as usize) < size * 8) {
-                    return Err(DbcError::SignalDoesNotFit { path: path.to_path_buf(), message: m.name.clone(), signal: s.name.clone(), size });
+                if sig.size == 0
+                    || sig.size > 64
+                    || sig.factor == 0.0
+                    || !sig.bits().iter().all(|&b| (b as usize) < size * 8)
+                {
+                    return Err(DbcError::SignalDoesNotFit {
+                        path: path.to_path_buf(),
+                        message: m.name.clone(),
+                        signal: s.name.clone(),
+                        size,
+                    });
                 }
                 signals.push(sig);
             }
-            messages.push(MessageCodec { name: m.name.clone(), id, size, signals });
+            messages.push(MessageCodec {
+                name: m.name.clone(),
+                id,
+                size,
+                signals,
+            });
         }
         Ok(Database { messages })
     }
 
     /// Reads and parses a DBC file.
     pub fn load(path: &Path) -> Result<Self, DbcError> {
-        let text = std::fs::read_to_string(path).map_err(|source| DbcError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| DbcError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::parse(path, &text)
     }
 
     /// The message named `name`.
     pub fn message(&self, name: &str) -> Result<&MessageCodec, DbcError> {
-        self.messages.iter().find(|m| m.name == name).ok_or_else(|| DbcError::NoMessage(name.to_string()))
+        self.messages
+            .iter()
+            .find(|m| m.name == name)
+            .ok_or_else(|| DbcError::NoMessage(name.to_string()))
     }
 }
 
@@ -190,14 +216,21 @@ impl SignalCodec {
         let raw = ((value - self.offset) / self.factor).round();
         // The DBC's [min|max] may claim more than the bits hold: refuse that too.
         let (lo, hi) = if self.signed {
-            (-(2f64.powi(self.size as i32 - 1)), 2f64.powi(self.size as i32 - 1) - 1.0)
+            (
+                -(2f64.powi(self.size as i32 - 1)),
+                2f64.powi(self.size as i32 - 1) - 1.0,
+            )
         } else {
             (0.0, 2f64.powi(self.size as i32) - 1.0)
         };
         if raw < lo || raw > hi {
             return Err(value);
         }
-        let raw = if self.signed { raw as i64 as u64 } else { raw as u64 };
+        let raw = if self.signed {
+            raw as i64 as u64
+        } else {
+            raw as u64
+        };
         self.put_raw(data, raw);
         Ok(())
     }
@@ -205,7 +238,11 @@ impl SignalCodec {
     /// Writes a raw (unscaled) value.
     #[inline]
     pub fn put_raw(&self, data: &mut [u8], raw: u64) {
-        let mut b = if self.motorola { self.motorola_lsb() } else { self.start_bit };
+        let mut b = if self.motorola {
+            self.motorola_lsb()
+        } else {
+            self.start_bit
+        };
         for i in 0..self.size {
             let bit = (raw >> i) & 1;
             let (byte, shift) = ((b / 8) as usize, b % 8);
@@ -217,7 +254,11 @@ impl SignalCodec {
     /// Reads the raw (unscaled) value.
     #[inline]
     pub fn get_raw(&self, data: &[u8]) -> u64 {
-        let mut b = if self.motorola { self.motorola_lsb() } else { self.start_bit };
+        let mut b = if self.motorola {
+            self.motorola_lsb()
+        } else {
+            self.start_bit
+        };
         let mut raw = 0u64;
         for i in 0..self.size {
             raw |= (((data[(b / 8) as usize] >> (b % 8)) & 1) as u64) << i;
@@ -265,6 +306,12 @@ impl SignalCodec {
 impl MessageCodec {
     /// The index of signal `name`.
     pub fn signal(&self, name: &str) -> Result<usize, DbcError> {
-        self.signals.iter().position(|s| s.name == name).ok_or_else(|| DbcError::NoSignal { message: self.name.clone(), signal: name.to_string() })
+        self.signals
+            .iter()
+            .position(|s| s.name == name)
+            .ok_or_else(|| DbcError::NoSignal {
+                message: self.name.clone(),
+                signal: name.to_string(),
+            })
     }
 }

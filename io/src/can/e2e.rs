@@ -130,9 +130,17 @@ mod tests {
         assert_eq!(s.check(15), Verdict::Ok);
         assert_eq!(s.check(0), Verdict::Ok, "15 -> 0 is the next value");
         assert_eq!(s.check(0), Verdict::Repeated);
-        assert_eq!(s.check(1), Verdict::Ok, "a repeat does not move the sequence");
+        assert_eq!(
+            s.check(1),
+            Verdict::Ok,
+            "a repeat does not move the sequence"
+        );
         assert_eq!(s.check(4), Verdict::Lost(2));
-        assert_eq!(s.check(3), Verdict::Lost(14), "a step back reads as a long gap");
+        assert_eq!(
+            s.check(3),
+            Verdict::Lost(14),
+            "a step back reads as a long gap"
+        );
     }
 
     #[test]
@@ -142,7 +150,10 @@ mod tests {
         assert!(c.count(Verdict::Ok));
         assert!(!c.count(Verdict::Repeated));
         assert!(!c.count(Verdict::Corrupt));
-        assert!(!c.count(Verdict::Lost(3)), "after a gap the message itself arrived, but the link is not clean");
+        assert!(
+            !c.count(Verdict::Lost(3)),
+            "after a gap the message itself arrived, but the link is not clean"
+        );
         assert_eq!((c.ok, c.repeated, c.corrupt, c.lost), (3, 1, 1, 3));
     }
 
@@ -153,7 +164,11 @@ mod tests {
         let mut frame = [0x11u8, 0x22, 0x33, 0x00];
         let crc = crc8(0x123, &frame, 3);
         frame[3] = crc;
-        assert_eq!(crc8(0x123, &frame, 3), crc, "the CRC byte itself does not count");
+        assert_eq!(
+            crc8(0x123, &frame, 3),
+            crc,
+            "the CRC byte itself does not count"
+        );
         frame[0] ^= 1;
         assert_ne!(crc8(0x123, &frame, 3), crc);
     }

@@ -35,8 +35,20 @@ impl Layout {
 
 /// The DBC signal names of the channels, `Channel::ALL` order.
 const CHANNEL_SIGNALS: [&str; CHANNELS] = [
-    "AccelFl", "AccelFr", "AccelRl", "AccelRr", "RollRate", "PitchRate", "YawRate", "DeflectionFl", "DeflectionFr",
-    "DeflectionRl", "DeflectionRr", "LateralAccel", "Speed", "SteerAngle",
+    "AccelFl",
+    "AccelFr",
+    "AccelRl",
+    "AccelRr",
+    "RollRate",
+    "PitchRate",
+    "YawRate",
+    "DeflectionFl",
+    "DeflectionFr",
+    "DeflectionRl",
+    "DeflectionRr",
+    "LateralAccel",
+    "Speed",
+    "SteerAngle",
 ];
 
 /// Most messages one sensor frame needs.
@@ -60,7 +72,10 @@ fn crc_byte_of(m: &MessageCodec, crc: usize) -> usize {
         m.signals[crc].put_raw(&mut d, 0xFF);
         d
     };
-    data_probe.iter().position(|&b| b == 0xFF).unwrap_or(m.size - 1)
+    data_probe
+        .iter()
+        .position(|&b| b == 0xFF)
+        .unwrap_or(m.size - 1)
 }
 
 /// Encoder and decoder of the sensor frame.
@@ -102,7 +117,16 @@ pub struct SensorAssembly {
 
 impl Default for SensorAssembly {
     fn default() -> Self {
-        SensorAssembly { values: [0.0; CHANNELS], valid: 0, counter: None, got: 0, ok: true, cycle: 0, rx: None, seq: [Sequence::default(); MAX_SENSOR_MESSAGES] }
+        SensorAssembly {
+            values: [0.0; CHANNELS],
+            valid: 0,
+            counter: None,
+            got: 0,
+            ok: true,
+            cycle: 0,
+            rx: None,
+            seq: [Sequence::default(); MAX_SENSOR_MESSAGES],
+        }
     }
 }
 
@@ -112,21 +136,50 @@ impl SensorWire {
         let mut parts = Vec::new();
         let names: Vec<(String, Vec<usize>, String)> = match layout {
             Layout::Classic => (0..5)
-                .map(|k| (format!("SKY_Sensor{}", k + 1), (3 * k..(3 * k + 3).min(CHANNELS)).collect(), format!("Sensor{}", k + 1)))
+                .map(|k| {
+                    (
+                        format!("SKY_Sensor{}", k + 1),
+                        (3 * k..(3 * k + 3).min(CHANNELS)).collect(),
+                        format!("Sensor{}", k + 1),
+                    )
+                })
                 .collect(),
-            Layout::Fd => vec![("SKY_SensorFD".into(), (0..CHANNELS).collect(), "FdSensor".into())],
+            Layout::Fd => vec![(
+                "SKY_SensorFD".into(),
+                (0..CHANNELS).collect(),
+                "FdSensor".into(),
+            )],
         };
         for (msg_name, channels, prefix) in names {
             let msg = db.message(&msg_name)?.clone();
             let fd = layout == Layout::Fd;
             let sig = |n: &str| msg.signal(&if fd { format!("Fd{n}") } else { n.to_string() });
-            let chans = channels.iter().map(|&c| Ok((c, sig(CHANNEL_SIGNALS[c])?))).collect::<Result<Vec<_>, DbcError>>()?;
-            let valid = if fd { msg.signal("FdValid")? } else { msg.signal(&format!("{prefix}Valid"))? };
+            let chans = channels
+                .iter()
+                .map(|&c| Ok((c, sig(CHANNEL_SIGNALS[c])?)))
+                .collect::<Result<Vec<_>, DbcError>>()?;
+            let valid = if fd {
+                msg.signal("FdValid")?
+            } else {
+                msg.signal(&format!("{prefix}Valid"))?
+            };
             let counter = msg.signal(&format!("{prefix}Counter"))?;
             let crc = msg.signal(&format!("{prefix}Crc"))?;
-            let cycle = if fd { Some(msg.signal("FdCycle")?) } else { msg.signal("Cycle").ok() };
+            let cycle = if fd {
+                Some(msg.signal("FdCycle")?)
+            } else {
+                msg.signal("Cycle").ok()
+            };
             let crc_byte = crc_byte_of(&msg, crc);
-            parts.push(Part { msg, channels: chans, valid, counter, crc, crc_byte, cycle });
+            parts.push(Part {
+                msg,
+                channels: chans,
+                valid,
+                counter,
+                crc,
+                crc_byte,
+                cycle,
+            });
         }
         Ok(SensorWire { layout, parts })
     }
@@ -167,7 +220,11 @@ impl SensorWire {
             }
             p.msg.signals[p.valid].put_raw(d, bits);
             if let Some(cs) = p.cycle {
-                let width = if self.layout == Layout::Fd { 0xFFFF_FFFF } else { 0xFFFF };
+                let width = if self.layout == Layout::Fd {
+                    0xFFFF_FFFF
+                } else {
+                    0xFFFF
+                };
                 p.msg.signals[cs].put_raw(d, cycle & width);
             }
             p.msg.signals[p.counter].put_raw(d, counter as u64);
@@ -181,7 +238,12 @@ impl SensorWire {
 
     /// Takes one received message; returns a whole frame when its last message arrives.
     #[inline]
-    pub fn take(&self, r: &Received, asm: &mut SensorAssembly, counters: &mut LinkCounters) -> Option<SensorFromBus> {
+    pub fn take(
+        &self,
+        r: &Received,
+        asm: &mut SensorAssembly,
+        counters: &mut LinkCounters,
+    ) -> Option<SensorFromBus> {
         let k = self.parts.iter().position(|p| p.msg.id == r.id)?;
         let p = &self.parts[k];
         let d = &r.data[..r.len.min(64)];
@@ -191,7 +253,9 @@ impl SensorWire {
             return None;
         }
         let counter = p.msg.signals[p.counter].get_raw(d) as u8;
-        let verdict = if p.msg.signals[p.crc].get_raw(d) as u8 != crc8(p.msg.id, &d[..p.msg.size], p.crc_byte) {
+        let verdict = if p.msg.signals[p.crc].get_raw(d) as u8
+            != crc8(p.msg.id, &d[..p.msg.size], p.crc_byte)
+        {
             Verdict::Corrupt
         } else {
             asm.seq[k].check(counter)
@@ -229,7 +293,14 @@ impl SensorWire {
         if asm.got.count_ones() as usize == self.parts.len() {
             asm.got = 0;
             asm.counter = None;
-            return Some(SensorFromBus { values: asm.values, valid: asm.valid, counter, cycle: asm.cycle, link_ok: asm.ok, kernel_rx_ns: asm.rx });
+            return Some(SensorFromBus {
+                values: asm.values,
+                valid: asm.valid,
+                counter,
+                cycle: asm.cycle,
+                link_ok: asm.ok,
+                kernel_rx_ns: asm.rx,
+            });
         }
         None
     }
@@ -275,7 +346,11 @@ impl Layout {
 #[inline]
 pub fn answered_cycle(last_sent: Option<u64>, answers: u64, bits: u32) -> Option<u64> {
     let k = last_sent?;
-    let mask = if bits >= 64 { u64::MAX } else { (1u64 << bits) - 1 };
+    let mask = if bits >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << bits) - 1
+    };
     if answers & !mask != 0 {
         return None;
     }
@@ -307,7 +382,11 @@ pub struct AnswerGuard {
 impl AnswerGuard {
     /// A guard for an `answers` field of `bits` bits.
     pub fn new(bits: u32) -> AnswerGuard {
-        AnswerGuard { span: if bits >= 64 { u64::MAX } else { 1 << bits }, last_taken: None, sent_at_last_arrival: None }
+        AnswerGuard {
+            span: if bits >= 64 { u64::MAX } else { 1 << bits },
+            last_taken: None,
+            sent_at_last_arrival: None,
+        }
     }
 
     /// Called for each command that arrives when the plant's last frame is
@@ -315,13 +394,16 @@ impl AnswerGuard {
     /// when none): whether that frame is in doubt.
     #[inline]
     pub fn in_doubt(&mut self, last_sent: u64, cycle: Option<u64>) -> bool {
-        let silent = self.sent_at_last_arrival.is_some_and(|s| last_sent.saturating_sub(s) >= self.span);
+        let silent = self
+            .sent_at_last_arrival
+            .is_some_and(|s| last_sent.saturating_sub(s) >= self.span);
         self.sent_at_last_arrival = Some(last_sent);
         let Some(cycle) = cycle else { return false };
         // An older frame with the same bits that the controller may still be
         // answering: one after the last taken up, or that one again (a
         // controller without a new frame answers its last one again).
-        let older_open = cycle >= self.span && self.last_taken.is_some_and(|t| cycle - self.span >= t);
+        let older_open =
+            cycle >= self.span && self.last_taken.is_some_and(|t| cycle - self.span >= t);
         silent && older_open
     }
 
@@ -349,13 +431,38 @@ impl CommandWire {
     /// Resolves the command message of `layout` in `db`.
     pub fn new(db: &Database, layout: Layout) -> Result<Self, DbcError> {
         let fd = layout == Layout::Fd;
-        let msg = db.message(if fd { "SKY_DamperCmdFD" } else { "SKY_DamperCmd" })?.clone();
+        let msg = db
+            .message(if fd {
+                "SKY_DamperCmdFD"
+            } else {
+                "SKY_DamperCmd"
+            })?
+            .clone();
         let p = if fd { "Fd" } else { "" };
         let s = |n: &str| msg.signal(&format!("{p}{n}"));
-        let currents = [s("CurrentFl")?, s("CurrentFr")?, s("CurrentRl")?, s("CurrentRr")?];
-        let (failsafe, answers, counter, crc) = (s("CmdFailsafe")?, s("CmdAnswers")?, s("CmdCounter")?, s("CmdCrc")?);
+        let currents = [
+            s("CurrentFl")?,
+            s("CurrentFr")?,
+            s("CurrentRl")?,
+            s("CurrentRr")?,
+        ];
+        let (failsafe, answers, counter, crc) = (
+            s("CmdFailsafe")?,
+            s("CmdAnswers")?,
+            s("CmdCounter")?,
+            s("CmdCrc")?,
+        );
         let crc_byte = crc_byte_of(&msg, crc);
-        Ok(CommandWire { layout, msg, currents, failsafe, answers, counter, crc, crc_byte })
+        Ok(CommandWire {
+            layout,
+            msg,
+            currents,
+            failsafe,
+            answers,
+            counter,
+            crc,
+            crc_byte,
+        })
     }
 
     /// The message it sends.
@@ -366,16 +473,31 @@ impl CommandWire {
     /// Encodes a command answering `cycle`; out-of-range currents are refused (the
     /// command is not sent) and counted.
     #[inline]
-    pub fn encode(&self, c: &[f64; 4], failsafe: u8, cycle: u64, counter: u8, counters: &mut LinkCounters, out: &mut [u8; 64]) -> Option<(u16, usize)> {
+    pub fn encode(
+        &self,
+        c: &[f64; 4],
+        failsafe: u8,
+        cycle: u64,
+        counter: u8,
+        counters: &mut LinkCounters,
+        out: &mut [u8; 64],
+    ) -> Option<(u16, usize)> {
         out.fill(0);
         for i in 0..4 {
-            if self.msg.signals[self.currents[i]].encode(out, c[i]).is_err() {
+            if self.msg.signals[self.currents[i]]
+                .encode(out, c[i])
+                .is_err()
+            {
                 counters.refused += 1;
                 return None;
             }
         }
         self.msg.signals[self.failsafe].put_raw(out, failsafe as u64);
-        let answers = if self.layout == Layout::Fd { cycle & 0xFFFF_FFFF } else { cycle & 0x0F };
+        let answers = if self.layout == Layout::Fd {
+            cycle & 0xFFFF_FFFF
+        } else {
+            cycle & 0x0F
+        };
         self.msg.signals[self.answers].put_raw(out, answers);
         self.msg.signals[self.counter].put_raw(out, (counter & 0x0F) as u64);
         let crc = crc8(self.msg.id, &out[..self.msg.size], self.crc_byte);
@@ -385,14 +507,29 @@ impl CommandWire {
 
     /// Decodes a received message, if it is the command.
     #[inline]
-    pub fn take(&self, r: &Received, seq: &mut Sequence, counters: &mut LinkCounters) -> Option<CommandOnBus> {
+    pub fn take(
+        &self,
+        r: &Received,
+        seq: &mut Sequence,
+        counters: &mut LinkCounters,
+    ) -> Option<CommandOnBus> {
         if r.id != self.msg.id {
             return None;
         }
         let d = &r.data[..r.len.min(64)];
-        if r.len < self.msg.size || self.msg.signals[self.crc].get_raw(d) as u8 != crc8(self.msg.id, &d[..self.msg.size], self.crc_byte) {
+        if r.len < self.msg.size
+            || self.msg.signals[self.crc].get_raw(d) as u8
+                != crc8(self.msg.id, &d[..self.msg.size], self.crc_byte)
+        {
             counters.corrupt += 1;
-            return Some(CommandOnBus { current_cmd_a: [0.0; 4], failsafe: 0, answers: 0, link_ok: false, counter: 0, kernel_rx_ns: r.kernel_rx_ns });
+            return Some(CommandOnBus {
+                current_cmd_a: [0.0; 4],
+                failsafe: 0,
+                answers: 0,
+                link_ok: false,
+                counter: 0,
+                kernel_rx_ns: r.kernel_rx_ns,
+            });
         }
         let counter = self.msg.signals[self.counter].get_raw(d) as u8;
         let verdict = seq.check(counter);
@@ -427,7 +564,13 @@ pub fn frame_bits(payload: usize, fd: bool) -> (f64, f64) {
 }
 
 /// Bus load (0..1) of frames of `payloads` bytes each sent every `period_s`.
-pub fn bus_load(payloads: &[usize], fd: bool, period_s: f64, bitrate: f64, data_bitrate: f64) -> f64 {
+pub fn bus_load(
+    payloads: &[usize],
+    fd: bool,
+    period_s: f64,
+    bitrate: f64,
+    data_bitrate: f64,
+) -> f64 {
     payloads
         .iter()
         .map(|&p| {
@@ -511,7 +654,11 @@ mod tests {
         assert_eq!(answered_cycle(Some(3), 0, 32), Some(0));
         // Ahead of the plant: the old `k - ((k - a) & mask)` wrapped to about u64::MAX here.
         for a in [4u64, 5, 100, 0xFFFF_FFF0, 0xFFFF_FFFF] {
-            assert_eq!(answered_cycle(Some(3), a, 32), None, "answers {a} ahead of frame 3");
+            assert_eq!(
+                answered_cycle(Some(3), a, 32),
+                None,
+                "answers {a} ahead of frame 3"
+            );
         }
         // After the 32-bit field wrapped.
         let k = (1u64 << 32) + 5;
@@ -520,7 +667,10 @@ mod tests {
         assert_eq!(answered_cycle(Some(k), 6, 32), None, "ahead by one");
         // Older than the plant keeps.
         assert_eq!(answered_cycle(Some(1000), 1000 - ANSWER_WINDOW, 32), None);
-        assert_eq!(answered_cycle(Some(1000), 1000 - ANSWER_WINDOW + 1, 32), Some(1000 - ANSWER_WINDOW + 1));
+        assert_eq!(
+            answered_cycle(Some(1000), 1000 - ANSWER_WINDOW + 1, 32),
+            Some(1000 - ANSWER_WINDOW + 1)
+        );
         // A spread of foreign values never names a frame the plant did not send.
         let mut x = 0x9E37_79B9_7F4A_7C15u64;
         for _ in 0..10_000 {
@@ -547,7 +697,10 @@ mod fuzz {
 
     fn wires(layout: Layout) -> (SensorWire, CommandWire) {
         let db = Database::parse(std::path::Path::new("skyloop.dbc"), SKYLOOP_DBC).unwrap();
-        (SensorWire::new(&db, layout).unwrap(), CommandWire::new(&db, layout).unwrap())
+        (
+            SensorWire::new(&db, layout).unwrap(),
+            CommandWire::new(&db, layout).unwrap(),
+        )
     }
 
     proptest! {

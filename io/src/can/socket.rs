@@ -76,7 +76,9 @@ impl CanPort {
         if probe < 0 {
             let e = std::io::Error::last_os_error();
             return Err(match e.raw_os_error() {
-                Some(libc::EAFNOSUPPORT) | Some(libc::EPROTONOSUPPORT) => CanError::NoCanSupport(iface.into()),
+                Some(libc::EAFNOSUPPORT) | Some(libc::EPROTONOSUPPORT) => {
+                    CanError::NoCanSupport(iface.into())
+                }
                 Some(libc::EPERM) | Some(libc::EACCES) => CanError::NoPermission(iface.into()),
                 _ => CanError::Other(iface.into(), e.to_string()),
             });
@@ -97,8 +99,12 @@ impl CanPort {
         })?;
         let other = |e: std::io::Error| CanError::Other(iface.into(), e.to_string());
         sock.set_nonblocking(true).map_err(other)?;
-        sock.set_timestamping(libc::SOF_TIMESTAMPING_RX_SOFTWARE | libc::SOF_TIMESTAMPING_SOFTWARE).map_err(other)?;
-        Ok(CanPort { sock, iface: iface.into() })
+        sock.set_timestamping(libc::SOF_TIMESTAMPING_RX_SOFTWARE | libc::SOF_TIMESTAMPING_SOFTWARE)
+            .map_err(other)?;
+        Ok(CanPort {
+            sock,
+            iface: iface.into(),
+        })
     }
 
     /// The interface name.
@@ -109,12 +115,15 @@ impl CanPort {
     /// Sends a classic frame (`data` up to 8 bytes) or a CAN FD frame.
     #[inline]
     pub fn send(&self, id: u16, data: &[u8], fd: bool) -> std::io::Result<()> {
-        let sid = StandardId::new(id).ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+        let sid = StandardId::new(id)
+            .ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
         if fd {
-            let f = CanFdFrame::new(sid, data).ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+            let f = CanFdFrame::new(sid, data)
+                .ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
             self.sock.write_frame(&f)
         } else {
-            let f = CanDataFrame::new(sid, data).ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+            let f = CanDataFrame::new(sid, data)
+                .ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
             self.sock.write_frame(&f)
         }
     }
@@ -123,7 +132,11 @@ impl CanPort {
     #[inline]
     pub fn recv(&self) -> Option<Received> {
         let (frame, ts) = self.sock.read_frame_with_timestamps().ok()?;
-        let kernel_rx_ns = ts.sw.or(ts.socket).and_then(|t| t.duration_since(SystemTime::UNIX_EPOCH).ok()).map(|d| d.as_nanos() as u64);
+        let kernel_rx_ns = ts
+            .sw
+            .or(ts.socket)
+            .and_then(|t| t.duration_since(SystemTime::UNIX_EPOCH).ok())
+            .map(|d| d.as_nanos() as u64);
         let (id, bytes): (u16, &[u8]) = match &frame {
             CanAnyFrame::Normal(f) => (raw_id(f.id()), f.data()),
             CanAnyFrame::Fd(f) => (raw_id(f.id()), f.data()),
@@ -132,7 +145,12 @@ impl CanPort {
         let mut data = [0u8; 64];
         let len = bytes.len().min(64);
         data[..len].copy_from_slice(&bytes[..len]);
-        Some(Received { id, data, len, kernel_rx_ns })
+        Some(Received {
+            id,
+            data,
+            len,
+            kernel_rx_ns,
+        })
     }
 }
 
@@ -146,7 +164,10 @@ fn raw_id(id: embedded_can::Id) -> u16 {
 /// Now on the clock kernel timestamps use (CLOCK_REALTIME, ns).
 #[inline]
 pub fn realtime_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: ts is a valid timespec to write into.
     unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64

@@ -74,7 +74,13 @@ fn err<T>(e: XcpError) -> Result<T, XcpError> {
 impl Daq {
     /// No lists, DTOs of at most `max_dto` bytes.
     pub fn new(max_dto: usize) -> Self {
-        Daq { lists: Vec::new(), stage: Stage::Freed, ptr: None, max_dto, sent: 0 }
+        Daq {
+            lists: Vec::new(),
+            stage: Stage::Freed,
+            ptr: None,
+            max_dto,
+            sent: 0,
+        }
     }
 
     /// Whether any list runs.
@@ -106,7 +112,13 @@ impl Daq {
         if count > MAX_LISTS {
             return err(XcpError::MemoryOverflow);
         }
-        self.lists = vec![List { prescaler: 1, ..List::default() }; count as usize];
+        self.lists = vec![
+            List {
+                prescaler: 1,
+                ..List::default()
+            };
+            count as usize
+        ];
         self.stage = Stage::Lists;
         Ok(())
     }
@@ -117,7 +129,10 @@ impl Daq {
             return err(XcpError::Sequence);
         }
         let total: usize = self.lists.iter().map(|l| l.odts.len()).sum();
-        let l = self.lists.get_mut(list as usize).ok_or(XcpError::OutOfRange)?;
+        let l = self
+            .lists
+            .get_mut(list as usize)
+            .ok_or(XcpError::OutOfRange)?;
         if total - l.odts.len() + count as usize > MAX_ODTS {
             return err(XcpError::MemoryOverflow);
         }
@@ -132,7 +147,11 @@ impl Daq {
         if !(Stage::Odts..=Stage::Entries).contains(&self.stage) {
             return err(XcpError::Sequence);
         }
-        let o = self.lists.get_mut(list as usize).and_then(|l| l.odts.get_mut(odt as usize)).ok_or(XcpError::OutOfRange)?;
+        let o = self
+            .lists
+            .get_mut(list as usize)
+            .and_then(|l| l.odts.get_mut(odt as usize))
+            .ok_or(XcpError::OutOfRange)?;
         *o = vec![Entry::default(); count as usize];
         self.stage = Stage::Entries;
         Ok(())
@@ -149,7 +168,11 @@ impl Daq {
     /// SET_DAQ_PTR.
     pub fn set_ptr(&mut self, list: u16, odt: u8, entry: u8) -> Result<(), XcpError> {
         self.refuse_while_running()?;
-        let ok = self.lists.get(list as usize).and_then(|l| l.odts.get(odt as usize)).is_some_and(|o| (entry as usize) < o.len());
+        let ok = self
+            .lists
+            .get(list as usize)
+            .and_then(|l| l.odts.get(odt as usize))
+            .is_some_and(|o| (entry as usize) < o.len());
         if !ok {
             return err(XcpError::OutOfRange);
         }
@@ -158,7 +181,14 @@ impl Daq {
     }
 
     /// WRITE_DAQ: the entry at the pointer names `size` bytes at `ext:address`; the pointer moves on.
-    pub fn write(&mut self, bit_offset: u8, size: u8, ext: u8, address: u32, mem: &dyn Memory) -> Result<(), XcpError> {
+    pub fn write(
+        &mut self,
+        bit_offset: u8,
+        size: u8,
+        ext: u8,
+        address: u32,
+        mem: &dyn Memory,
+    ) -> Result<(), XcpError> {
         self.refuse_while_running()?;
         let (l, o, e) = self.ptr.ok_or(XcpError::Sequence)?;
         if bit_offset != 0xFF || size == 0 {
@@ -184,7 +214,14 @@ impl Daq {
     }
 
     /// SET_DAQ_LIST_MODE.
-    pub fn set_mode(&mut self, mode: u8, list: u16, event: u16, prescaler: u8, events: u16) -> Result<(), XcpError> {
+    pub fn set_mode(
+        &mut self,
+        mode: u8,
+        list: u16,
+        event: u16,
+        prescaler: u8,
+        events: u16,
+    ) -> Result<(), XcpError> {
         self.refuse_while_running()?;
         if mode & (MODE_ALTERNATING | MODE_STIM | MODE_PID_OFF) != 0 {
             return err(XcpError::ModeNotValid);
@@ -192,7 +229,10 @@ impl Daq {
         if event >= events || prescaler == 0 {
             return err(XcpError::OutOfRange);
         }
-        let l = self.lists.get_mut(list as usize).ok_or(XcpError::OutOfRange)?;
+        let l = self
+            .lists
+            .get_mut(list as usize)
+            .ok_or(XcpError::OutOfRange)?;
         l.mode = mode;
         l.event = event;
         l.prescaler = prescaler;
@@ -201,7 +241,10 @@ impl Daq {
 
     /// START_STOP_DAQ_LIST: 0 stop, 1 start, 2 select; the list's first PID.
     pub fn start_stop_list(&mut self, mode: u8, list: u16) -> Result<u8, XcpError> {
-        let l = self.lists.get_mut(list as usize).ok_or(XcpError::OutOfRange)?;
+        let l = self
+            .lists
+            .get_mut(list as usize)
+            .ok_or(XcpError::OutOfRange)?;
         if l.odts.is_empty() || l.odts.iter().any(|o| o.iter().any(|e| e.size == 0)) {
             return err(XcpError::DaqConfig);
         }
@@ -235,8 +278,19 @@ impl Daq {
 
     /// Event `event` happened at `timestamp` (the slave's clock ticks): every
     /// running list on it, at its prescaler, gives its DTOs to `send`.
-    pub fn sample(&mut self, event: u16, timestamp: u32, mem: &dyn Memory, dto: &mut Vec<u8>, send: &mut dyn FnMut(&[u8])) {
-        for l in self.lists.iter_mut().filter(|l| l.running && l.event == event) {
+    pub fn sample(
+        &mut self,
+        event: u16,
+        timestamp: u32,
+        mem: &dyn Memory,
+        dto: &mut Vec<u8>,
+        send: &mut dyn FnMut(&[u8]),
+    ) {
+        for l in self
+            .lists
+            .iter_mut()
+            .filter(|l| l.running && l.event == event)
+        {
             l.ticks += 1;
             if l.ticks < l.prescaler {
                 continue;

@@ -120,7 +120,16 @@ impl Builder {
         let size = kind.size() as u32;
         self.next = self.next.div_ceil(size) * size;
         let name = format!("{}.{}", self.short, field);
-        self.signals.push(Signal { name, topic: self.topic, field, unit, doc, kind, address: self.next, get });
+        self.signals.push(Signal {
+            name,
+            topic: self.topic,
+            field,
+            unit,
+            doc,
+            kind,
+            address: self.next,
+            get,
+        });
         self.next += size;
     }
 
@@ -128,14 +137,39 @@ impl Builder {
         self.add(field.into(), unit, doc.into(), Kind::F64, Get::F(g));
     }
 
-    fn opt(&mut self, field: &str, unit: &'static str, doc: &str, g: fn(&CycleRecord) -> Option<f64>) {
-        self.add(field.into(), unit, format!("{doc} (NaN: none)"), Kind::F64, Get::OptF(g));
+    fn opt(
+        &mut self,
+        field: &str,
+        unit: &'static str,
+        doc: &str,
+        g: fn(&CycleRecord) -> Option<f64>,
+    ) {
+        self.add(
+            field.into(),
+            unit,
+            format!("{doc} (NaN: none)"),
+            Kind::F64,
+            Get::OptF(g),
+        );
     }
 
     /// `stem_fl_unit` and its three siblings, from an array field `stem_unit`.
-    fn corners(&mut self, stem: &str, suffix: &str, unit: &'static str, doc: &str, g: fn(&CycleRecord) -> [f64; 4]) {
+    fn corners(
+        &mut self,
+        stem: &str,
+        suffix: &str,
+        unit: &'static str,
+        doc: &str,
+        g: fn(&CycleRecord) -> [f64; 4],
+    ) {
         for (i, c) in CORNERS.iter().enumerate() {
-            self.add(format!("{stem}_{c}_{suffix}"), unit, format!("{doc}, {c}"), Kind::F64, Get::Corner(g, i));
+            self.add(
+                format!("{stem}_{c}_{suffix}"),
+                unit,
+                format!("{doc}, {c}"),
+                Kind::F64,
+                Get::Corner(g, i),
+            );
         }
     }
 
@@ -147,66 +181,221 @@ impl Builder {
 /// Every measurement, in address order.
 pub fn signals() -> Vec<Signal> {
     use crate::record::topic;
-    let mut b = Builder { signals: Vec::new(), topic: "", short: "", next: 0 };
+    let mut b = Builder {
+        signals: Vec::new(),
+        topic: "",
+        short: "",
+        next: 0,
+    };
     b.block(topic::PLANT_STATE, "plant_state", 0);
     b.count("cycle", "plant cycle", |r| r.state.cycle);
     b.f("time_s", "s", "simulated time", |r| r.state.time_s);
-    b.f("heave_m", "m", "heave at the centre of gravity, up positive", |r| r.state.heave_m);
-    b.f("heave_rate_mps", "m/s", "heave rate", |r| r.state.heave_rate_mps);
-    b.f("pitch_rad", "rad", "pitch, nose down positive", |r| r.state.pitch_rad);
-    b.f("pitch_rate_radps", "rad/s", "pitch rate", |r| r.state.pitch_rate_radps);
-    b.f("roll_rad", "rad", "roll, left side up positive", |r| r.state.roll_rad);
-    b.f("roll_rate_radps", "rad/s", "roll rate", |r| r.state.roll_rate_radps);
-    b.f("yaw_rate_radps", "rad/s", "yaw rate, left positive", |r| r.state.yaw_rate_radps);
-    b.f("heave_accel_mps2", "m/s2", "heave acceleration", |r| r.state.heave_accel_mps2);
-    b.f("pitch_accel_radps2", "rad/s2", "pitch acceleration", |r| r.state.pitch_accel_radps2);
-    b.f("roll_accel_radps2", "rad/s2", "roll acceleration", |r| r.state.roll_accel_radps2);
-    b.f("lateral_accel_mps2", "m/s2", "lateral acceleration", |r| r.state.lateral_accel_mps2);
+    b.f(
+        "heave_m",
+        "m",
+        "heave at the centre of gravity, up positive",
+        |r| r.state.heave_m,
+    );
+    b.f("heave_rate_mps", "m/s", "heave rate", |r| {
+        r.state.heave_rate_mps
+    });
+    b.f("pitch_rad", "rad", "pitch, nose down positive", |r| {
+        r.state.pitch_rad
+    });
+    b.f("pitch_rate_radps", "rad/s", "pitch rate", |r| {
+        r.state.pitch_rate_radps
+    });
+    b.f("roll_rad", "rad", "roll, left side up positive", |r| {
+        r.state.roll_rad
+    });
+    b.f("roll_rate_radps", "rad/s", "roll rate", |r| {
+        r.state.roll_rate_radps
+    });
+    b.f("yaw_rate_radps", "rad/s", "yaw rate, left positive", |r| {
+        r.state.yaw_rate_radps
+    });
+    b.f("heave_accel_mps2", "m/s2", "heave acceleration", |r| {
+        r.state.heave_accel_mps2
+    });
+    b.f("pitch_accel_radps2", "rad/s2", "pitch acceleration", |r| {
+        r.state.pitch_accel_radps2
+    });
+    b.f("roll_accel_radps2", "rad/s2", "roll acceleration", |r| {
+        r.state.roll_accel_radps2
+    });
+    b.f("lateral_accel_mps2", "m/s2", "lateral acceleration", |r| {
+        r.state.lateral_accel_mps2
+    });
     b.corners("wheel", "m", "m", "wheel displacement", |r| r.state.wheel_m);
-    b.corners("deflection", "m", "m", "suspension deflection from static, compression positive", |r| r.state.deflection_m);
-    b.corners("damper_force", "n", "N", "damper force, resisting compression positive", |r| r.state.damper_force_n);
-    b.corners("tyre_force", "n", "N", "tyre force", |r| r.state.tyre_force_n);
-    b.corners("current_eff", "a", "A", "effective (lagged) damper current", |r| r.state.current_eff_a);
+    b.corners(
+        "deflection",
+        "m",
+        "m",
+        "suspension deflection from static, compression positive",
+        |r| r.state.deflection_m,
+    );
+    b.corners(
+        "damper_force",
+        "n",
+        "N",
+        "damper force, resisting compression positive",
+        |r| r.state.damper_force_n,
+    );
+    b.corners("tyre_force", "n", "N", "tyre force", |r| {
+        r.state.tyre_force_n
+    });
+    b.corners(
+        "current_eff",
+        "a",
+        "A",
+        "effective (lagged) damper current",
+        |r| r.state.current_eff_a,
+    );
 
     b.block(topic::PLANT_SENSORS, "plant_sensors", 1);
     b.count("cycle", "plant cycle", |r| r.sensors.cycle);
     b.f("time_s", "s", "simulated time", |r| r.sensors.time_s);
-    b.add("valid".into(), "", "bit i set: channel i delivered a value".into(), Kind::U32, Get::U32(|r| r.sensors.valid));
-    b.opt("accel_fl_mps2", "m/s2", "body acceleration above the front-left wheel", |r| r.sensors.accel_fl_mps2);
-    b.opt("accel_fr_mps2", "m/s2", "body acceleration, front right", |r| r.sensors.accel_fr_mps2);
-    b.opt("accel_rl_mps2", "m/s2", "body acceleration, rear left", |r| r.sensors.accel_rl_mps2);
-    b.opt("accel_rr_mps2", "m/s2", "body acceleration, rear right", |r| r.sensors.accel_rr_mps2);
-    b.opt("roll_rate_radps", "rad/s", "roll rate", |r| r.sensors.roll_rate_radps);
-    b.opt("pitch_rate_radps", "rad/s", "pitch rate", |r| r.sensors.pitch_rate_radps);
-    b.opt("yaw_rate_radps", "rad/s", "yaw rate", |r| r.sensors.yaw_rate_radps);
-    b.opt("deflection_fl_m", "m", "deflection, front left", |r| r.sensors.deflection_fl_m);
-    b.opt("deflection_fr_m", "m", "deflection, front right", |r| r.sensors.deflection_fr_m);
-    b.opt("deflection_rl_m", "m", "deflection, rear left", |r| r.sensors.deflection_rl_m);
-    b.opt("deflection_rr_m", "m", "deflection, rear right", |r| r.sensors.deflection_rr_m);
-    b.opt("lateral_accel_mps2", "m/s2", "lateral acceleration", |r| r.sensors.lateral_accel_mps2);
+    b.add(
+        "valid".into(),
+        "",
+        "bit i set: channel i delivered a value".into(),
+        Kind::U32,
+        Get::U32(|r| r.sensors.valid),
+    );
+    b.opt(
+        "accel_fl_mps2",
+        "m/s2",
+        "body acceleration above the front-left wheel",
+        |r| r.sensors.accel_fl_mps2,
+    );
+    b.opt(
+        "accel_fr_mps2",
+        "m/s2",
+        "body acceleration, front right",
+        |r| r.sensors.accel_fr_mps2,
+    );
+    b.opt(
+        "accel_rl_mps2",
+        "m/s2",
+        "body acceleration, rear left",
+        |r| r.sensors.accel_rl_mps2,
+    );
+    b.opt(
+        "accel_rr_mps2",
+        "m/s2",
+        "body acceleration, rear right",
+        |r| r.sensors.accel_rr_mps2,
+    );
+    b.opt("roll_rate_radps", "rad/s", "roll rate", |r| {
+        r.sensors.roll_rate_radps
+    });
+    b.opt("pitch_rate_radps", "rad/s", "pitch rate", |r| {
+        r.sensors.pitch_rate_radps
+    });
+    b.opt("yaw_rate_radps", "rad/s", "yaw rate", |r| {
+        r.sensors.yaw_rate_radps
+    });
+    b.opt("deflection_fl_m", "m", "deflection, front left", |r| {
+        r.sensors.deflection_fl_m
+    });
+    b.opt("deflection_fr_m", "m", "deflection, front right", |r| {
+        r.sensors.deflection_fr_m
+    });
+    b.opt("deflection_rl_m", "m", "deflection, rear left", |r| {
+        r.sensors.deflection_rl_m
+    });
+    b.opt("deflection_rr_m", "m", "deflection, rear right", |r| {
+        r.sensors.deflection_rr_m
+    });
+    b.opt("lateral_accel_mps2", "m/s2", "lateral acceleration", |r| {
+        r.sensors.lateral_accel_mps2
+    });
     b.opt("speed_mps", "m/s", "speed", |r| r.sensors.speed_mps);
-    b.opt("steer_angle_rad", "rad", "road-wheel steering angle", |r| r.sensors.steer_angle_rad);
+    b.opt("steer_angle_rad", "rad", "road-wheel steering angle", |r| {
+        r.sensors.steer_angle_rad
+    });
 
     b.block(topic::CONTROLLER_COMMAND, "command", 2);
     b.count("cycle", "plant cycle", |r| r.command.cycle);
     b.f("time_s", "s", "simulated time", |r| r.command.time_s);
-    b.corners("current_cmd", "a", "A", "damper current applied", |r| r.command.current_cmd_a);
-    b.add("answers_cycle".into(), "", "the sensor cycle the applied command answered (all ones: none yet)".into(), Kind::U64, Get::OptU(|r| r.command.answers_cycle));
-    b.add("controller_failsafe".into(), "", "the command's fail-safe code (0: control active)".into(), Kind::U8, Get::Byte(|r| r.command.controller_failsafe));
-    b.add("plant_failsafe".into(), "", "the plant's own fail-safe held the passive current".into(), Kind::U8, Get::Flag(|r| r.command.plant_failsafe));
+    b.corners("current_cmd", "a", "A", "damper current applied", |r| {
+        r.command.current_cmd_a
+    });
+    b.add(
+        "answers_cycle".into(),
+        "",
+        "the sensor cycle the applied command answered (all ones: none yet)".into(),
+        Kind::U64,
+        Get::OptU(|r| r.command.answers_cycle),
+    );
+    b.add(
+        "controller_failsafe".into(),
+        "",
+        "the command's fail-safe code (0: control active)".into(),
+        Kind::U8,
+        Get::Byte(|r| r.command.controller_failsafe),
+    );
+    b.add(
+        "plant_failsafe".into(),
+        "",
+        "the plant's own fail-safe held the passive current".into(),
+        Kind::U8,
+        Get::Flag(|r| r.command.plant_failsafe),
+    );
 
     b.block(topic::TIMING, "timing", 3);
     b.count("cycle", "plant cycle", |r| r.timing.cycle);
     b.f("time_s", "s", "simulated time", |r| r.timing.time_s);
-    b.f("wake_latency_us", "us", "wake-up latency", |r| r.timing.wake_latency_us);
-    b.f("exec_us", "us", "plant execution time", |r| r.timing.exec_us);
-    b.opt("e2e_latency_us", "us", "end-to-end latency of the last command taken up", |r| r.timing.e2e_latency_us);
-    b.opt("controller_exec_us", "us", "the controller's execution time reported with it", |r| r.timing.controller_exec_us);
-    b.add("taken_up_answers_cycle".into(), "", "the sensor cycle it answers (all ones: none)".into(), Kind::U64, Get::OptU(|r| r.timing.taken_up_answers_cycle));
-    b.add("taken_up_task_cycle".into(), "", "the controller task cycle that sent it (all ones: none)".into(), Kind::U64, Get::OptU(|r| r.timing.taken_up_task_cycle));
-    b.opt("controller_wake_latency_us", "us", "the controller's wake-up latency reported with it", |r| r.timing.controller_wake_latency_us);
-    b.count("command_age_cycles", "age of the applied command (cycles)", |r| r.timing.command_age_cycles);
-    b.add("deadline_miss".into(), "", "the frame due an answer was not answered in time".into(), Kind::U8, Get::Flag(|r| r.timing.deadline_miss));
+    b.f("wake_latency_us", "us", "wake-up latency", |r| {
+        r.timing.wake_latency_us
+    });
+    b.f("exec_us", "us", "plant execution time", |r| {
+        r.timing.exec_us
+    });
+    b.opt(
+        "e2e_latency_us",
+        "us",
+        "end-to-end latency of the last command taken up",
+        |r| r.timing.e2e_latency_us,
+    );
+    b.opt(
+        "controller_exec_us",
+        "us",
+        "the controller's execution time reported with it",
+        |r| r.timing.controller_exec_us,
+    );
+    b.add(
+        "taken_up_answers_cycle".into(),
+        "",
+        "the sensor cycle it answers (all ones: none)".into(),
+        Kind::U64,
+        Get::OptU(|r| r.timing.taken_up_answers_cycle),
+    );
+    b.add(
+        "taken_up_task_cycle".into(),
+        "",
+        "the controller task cycle that sent it (all ones: none)".into(),
+        Kind::U64,
+        Get::OptU(|r| r.timing.taken_up_task_cycle),
+    );
+    b.opt(
+        "controller_wake_latency_us",
+        "us",
+        "the controller's wake-up latency reported with it",
+        |r| r.timing.controller_wake_latency_us,
+    );
+    b.count(
+        "command_age_cycles",
+        "age of the applied command (cycles)",
+        |r| r.timing.command_age_cycles,
+    );
+    b.add(
+        "deadline_miss".into(),
+        "",
+        "the frame due an answer was not answered in time".into(),
+        Kind::U8,
+        Get::Flag(|r| r.timing.deadline_miss),
+    );
     b.signals
 }
 
@@ -274,8 +463,17 @@ impl Map {
     /// A map of every recorded field and of `params`.
     pub fn new(params: Vec<Param>) -> Self {
         let signals = signals();
-        let end = signals.iter().map(|s| s.address as usize + s.kind.size()).max().unwrap_or(0);
-        Map { image: vec![0; end - MEASUREMENT_BASE as usize], signals, params, changes: Vec::new() }
+        let end = signals
+            .iter()
+            .map(|s| s.address as usize + s.kind.size())
+            .max()
+            .unwrap_or(0);
+        Map {
+            image: vec![0; end - MEASUREMENT_BASE as usize],
+            signals,
+            params,
+            changes: Vec::new(),
+        }
     }
 
     /// The measurements of cycle record `r`.
@@ -308,7 +506,9 @@ impl Map {
 
 impl Memory for Map {
     fn readable(&self, ext: u8, address: u32, len: usize) -> bool {
-        let m = address.checked_sub(MEASUREMENT_BASE).is_some_and(|at| at as usize + len <= self.image.len());
+        let m = address
+            .checked_sub(MEASUREMENT_BASE)
+            .is_some_and(|at| at as usize + len <= self.image.len());
         ext == 0 && (m || self.param_bytes(address, len).is_some())
     }
 
@@ -316,11 +516,17 @@ impl Memory for Map {
         if ext != 0 {
             return Err(XcpError::AccessDenied);
         }
-        if let Some(at) = address.checked_sub(MEASUREMENT_BASE).map(|a| a as usize).filter(|a| a + out.len() <= self.image.len()) {
+        if let Some(at) = address
+            .checked_sub(MEASUREMENT_BASE)
+            .map(|a| a as usize)
+            .filter(|a| a + out.len() <= self.image.len())
+        {
             out.copy_from_slice(&self.image[at..at + out.len()]);
             return Ok(());
         }
-        let bytes = self.param_bytes(address, out.len()).ok_or(XcpError::AccessDenied)?;
+        let bytes = self
+            .param_bytes(address, out.len())
+            .ok_or(XcpError::AccessDenied)?;
         out.copy_from_slice(&bytes);
         Ok(())
     }
@@ -329,7 +535,9 @@ impl Memory for Map {
         if ext != 0 || !self.readable(ext, address, data.len()) {
             return Err(XcpError::AccessDenied);
         }
-        let i = address.checked_sub(CALIBRATION_BASE).ok_or(XcpError::WriteProtected)?;
+        let i = address
+            .checked_sub(CALIBRATION_BASE)
+            .ok_or(XcpError::WriteProtected)?;
         let (i, offset) = ((i / SLOT) as usize, i % SLOT);
         let p = &self.params[i];
         // A parameter is written whole, or not at all.
@@ -339,14 +547,23 @@ impl Memory for Map {
         if !p.writable {
             return Err(XcpError::WriteProtected);
         }
-        let new = if p.switch { data[0] as f64 } else { f64::from_le_bytes(data.try_into().map_err(|_| XcpError::OutOfRange)?) };
+        let new = if p.switch {
+            data[0] as f64
+        } else {
+            f64::from_le_bytes(data.try_into().map_err(|_| XcpError::OutOfRange)?)
+        };
         let switch_ok = !p.switch || new == 0.0 || new == 1.0;
         if !(new.is_finite() && new >= p.min && new <= p.max && switch_ok) {
             return Err(XcpError::OutOfRange);
         }
         if new.to_bits() != p.value.to_bits() {
             let seq = self.changes.len() as u32 + 1;
-            self.changes.push(Change { seq, param: i, old: p.value, new });
+            self.changes.push(Change {
+                seq,
+                param: i,
+                old: p.value,
+                new,
+            });
             self.params[i].value = new;
         }
         Ok(())
@@ -368,14 +585,23 @@ mod tests {
             writable,
             value,
         };
-        vec![p("skyhook.c_sky_ns_per_m", 1e6, false, true, 2500.0), p("nnpid.balanced_roll", 1.0, true, true, 1.0), p("x", 1.0, false, false, 0.5)]
+        vec![
+            p("skyhook.c_sky_ns_per_m", 1e6, false, true, 2500.0),
+            p("nnpid.balanced_roll", 1.0, true, true, 1.0),
+            p("x", 1.0, false, false, 0.5),
+        ]
     }
 
     #[test]
     fn signals_do_not_overlap_and_name_every_field_once() {
         let s = signals();
         for w in s.windows(2) {
-            assert!(w[0].address as usize + w[0].kind.size() <= w[1].address as usize, "{} overlaps {}", w[0].name, w[1].name);
+            assert!(
+                w[0].address as usize + w[0].kind.size() <= w[1].address as usize,
+                "{} overlaps {}",
+                w[0].name,
+                w[1].name
+            );
         }
         let mut names: Vec<_> = s.iter().map(|x| x.name.clone()).collect();
         names.sort();
@@ -401,9 +627,15 @@ mod tests {
         };
         assert_eq!(u64::from_le_bytes(read(&m, "plant_state.cycle")), 42);
         assert_eq!(f64::from_le_bytes(read(&m, "plant_state.heave_m")), -0.0123);
-        assert_eq!(f64::from_le_bytes(read(&m, "plant_state.tyre_force_rl_n")), 3.5);
+        assert_eq!(
+            f64::from_le_bytes(read(&m, "plant_state.tyre_force_rl_n")),
+            3.5
+        );
         assert!(f64::from_le_bytes(read(&m, "plant_sensors.speed_mps")).is_nan());
-        assert_eq!(u64::from_le_bytes(read(&m, "command.answers_cycle")), u64::MAX);
+        assert_eq!(
+            u64::from_le_bytes(read(&m, "command.answers_cycle")),
+            u64::MAX
+        );
     }
 
     #[test]
@@ -411,14 +643,45 @@ mod tests {
         let mut m = Map::new(params());
         let a = Param::address(0);
         assert_eq!(m.write(0, a, &3000.0f64.to_le_bytes()), Ok(()));
-        assert_eq!(m.write(0, a, &(-1.0f64).to_le_bytes()), Err(XcpError::OutOfRange));
-        assert_eq!(m.write(0, a, &f64::NAN.to_le_bytes()), Err(XcpError::OutOfRange));
+        assert_eq!(
+            m.write(0, a, &(-1.0f64).to_le_bytes()),
+            Err(XcpError::OutOfRange)
+        );
+        assert_eq!(
+            m.write(0, a, &f64::NAN.to_le_bytes()),
+            Err(XcpError::OutOfRange)
+        );
         assert_eq!(m.write(0, a + 4, &[0; 4]), Err(XcpError::OutOfRange));
-        assert_eq!(m.write(0, Param::address(1), &[2]), Err(XcpError::OutOfRange));
+        assert_eq!(
+            m.write(0, Param::address(1), &[2]),
+            Err(XcpError::OutOfRange)
+        );
         assert_eq!(m.write(0, Param::address(1), &[0]), Ok(()));
-        assert_eq!(m.write(0, Param::address(2), &0.25f64.to_le_bytes()), Err(XcpError::WriteProtected));
-        assert_eq!(m.write(0, MEASUREMENT_BASE, &[0; 8]), Err(XcpError::WriteProtected));
-        assert_eq!(m.changes, vec![Change { seq: 1, param: 0, old: 2500.0, new: 3000.0 }, Change { seq: 2, param: 1, old: 1.0, new: 0.0 }]);
+        assert_eq!(
+            m.write(0, Param::address(2), &0.25f64.to_le_bytes()),
+            Err(XcpError::WriteProtected)
+        );
+        assert_eq!(
+            m.write(0, MEASUREMENT_BASE, &[0; 8]),
+            Err(XcpError::WriteProtected)
+        );
+        assert_eq!(
+            m.changes,
+            vec![
+                Change {
+                    seq: 1,
+                    param: 0,
+                    old: 2500.0,
+                    new: 3000.0
+                },
+                Change {
+                    seq: 2,
+                    param: 1,
+                    old: 1.0,
+                    new: 0.0
+                }
+            ]
+        );
         let mut b = [0u8; 8];
         m.read(0, a, &mut b).unwrap();
         assert_eq!(f64::from_le_bytes(b), 3000.0);

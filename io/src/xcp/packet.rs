@@ -114,8 +114,13 @@ mod tests {
 
     #[test]
     fn several_messages_share_a_datagram_and_a_short_one_is_refused() {
-        let d = [0x01, 0x00, 0x05, 0x00, 0xFD, 0x02, 0x00, 0x06, 0x00, 0xFA, 0x01];
-        assert_eq!(unframe(&d).unwrap(), vec![(5, &[0xFD][..]), (6, &[0xFA, 0x01][..])]);
+        let d = [
+            0x01, 0x00, 0x05, 0x00, 0xFD, 0x02, 0x00, 0x06, 0x00, 0xFA, 0x01,
+        ];
+        assert_eq!(
+            unframe(&d).unwrap(),
+            vec![(5, &[0xFD][..]), (6, &[0xFA, 0x01][..])]
+        );
         assert!(unframe(&d[..10]).is_none());
         assert!(unframe(&[0x00, 0x00, 0x00, 0x00]).is_none());
     }

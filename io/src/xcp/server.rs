@@ -98,25 +98,68 @@ fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 impl Xcp {
     /// Starts the slave on `options.listen`, serving `params` and telling
     /// `identity`; `ratio` plant cycles make a controller period.
-    pub fn start(options: &XcpOptions, identity: Identity, params: Vec<Param>, ratio: u64, publish: Option<MakePublish>) -> Result<Xcp, ServeError> {
-        let socket = UdpSocket::bind(&options.listen).map_err(|e| ServeError { listen: options.listen.clone(), why: e.to_string() })?;
+    pub fn start(
+        options: &XcpOptions,
+        identity: Identity,
+        params: Vec<Param>,
+        ratio: u64,
+        publish: Option<MakePublish>,
+    ) -> Result<Xcp, ServeError> {
+        let socket = UdpSocket::bind(&options.listen).map_err(|e| ServeError {
+            listen: options.listen.clone(),
+            why: e.to_string(),
+        })?;
         Self::start_on(socket, identity, params, ratio, publish)
     }
 
     /// [`Xcp::start`] on a socket already bound.
-    pub fn start_on(socket: UdpSocket, mut identity: Identity, params: Vec<Param>, ratio: u64, publish: Option<MakePublish>) -> Result<Xcp, ServeError> {
-        let at = socket.local_addr().map(|a| a.to_string()).unwrap_or_default();
-        let fail = |why: String| ServeError { listen: at.clone(), why };
-        socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(|e| fail(e.to_string()))?;
+    pub fn start_on(
+        socket: UdpSocket,
+        mut identity: Identity,
+        params: Vec<Param>,
+        ratio: u64,
+        publish: Option<MakePublish>,
+    ) -> Result<Xcp, ServeError> {
+        let at = socket
+            .local_addr()
+            .map(|a| a.to_string())
+            .unwrap_or_default();
+        let fail = |why: String| ServeError {
+            listen: at.clone(),
+            why,
+        };
+        socket
+            .set_read_timeout(Some(Duration::from_millis(50)))
+            .map_err(|e| fail(e.to_string()))?;
         let listen = at.clone();
         identity.events = vec![
-            EventChannel { name: EVENTS[0].into(), cycle: 1, unit: 6 },
-            EventChannel { name: EVENTS[1].into(), cycle: ratio.min(255) as u8, unit: 6 },
+            EventChannel {
+                name: EVENTS[0].into(),
+                cycle: 1,
+                unit: 6,
+            },
+            EventChannel {
+                name: EVENTS[1].into(),
+                cycle: ratio.min(255) as u8,
+                unit: 6,
+            },
         ];
-        let shared = Arc::new(Mutex::new(Shared { slave: Slave::new(identity, MAX_DTO), map: Map::new(params), master: None, ctr: 0, dtos_dropped: 0, published: 0 }));
+        let shared = Arc::new(Mutex::new(Shared {
+            slave: Slave::new(identity, MAX_DTO),
+            map: Map::new(params),
+            master: None,
+            ctr: 0,
+            dtos_dropped: 0,
+            published: 0,
+        }));
         let stop = Arc::new(AtomicBool::new(false));
         let commands = Arc::new(AtomicU64::new(0));
-        let (s, st, c, sock) = (shared.clone(), stop.clone(), commands.clone(), socket.try_clone().map_err(|e| fail(e.to_string()))?);
+        let (s, st, c, sock) = (
+            shared.clone(),
+            stop.clone(),
+            commands.clone(),
+            socket.try_clone().map_err(|e| fail(e.to_string()))?,
+        );
         let (made_tx, made_rx) = std::sync::mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("skyloop-xcp".into())
@@ -135,8 +178,22 @@ impl Xcp {
                 serve(&sock, &s, &st, &c, publish);
             })
             .map_err(|e| fail(e.to_string()))?;
-        made_rx.recv().map_err(|_| fail("the slave's thread ended at its start".into()))?.map_err(fail)?;
-        Ok(Xcp { shared, socket, stop, commands, thread: Some(thread), listen, ratio: ratio.max(1), dto: Vec::with_capacity(MAX_DTO as usize), out: Vec::with_capacity(MAX_DTO as usize + 4), noted: 0 })
+        made_rx
+            .recv()
+            .map_err(|_| fail("the slave's thread ended at its start".into()))?
+            .map_err(fail)?;
+        Ok(Xcp {
+            shared,
+            socket,
+            stop,
+            commands,
+            thread: Some(thread),
+            listen,
+            ratio: ratio.max(1),
+            dto: Vec::with_capacity(MAX_DTO as usize),
+            out: Vec::with_capacity(MAX_DTO as usize + 4),
+            noted: 0,
+        })
     }
 
     /// Where it listens (the port chosen, for port 0).
@@ -154,7 +211,10 @@ impl Xcp {
         // Timestamps are simulated time, in microseconds.
         let clock = (r.state.time_s * 1e6).round() as u64 as u32;
         sh.slave.clock = clock;
-        if let Some(master) = sh.master.filter(|_| sh.slave.connected() && sh.slave.daq.running()) {
+        if let Some(master) = sh
+            .master
+            .filter(|_| sh.slave.connected() && sh.slave.daq.running())
+        {
             let sock = SockRef::from(&self.socket);
             let to = SockAddr::from(master);
             let (out, ctr, dropped) = (&mut self.out, &mut sh.ctr, &mut sh.dtos_dropped);
@@ -162,20 +222,31 @@ impl Xcp {
                 out.clear();
                 frame(out, *ctr, dto);
                 *ctr = ctr.wrapping_add(1);
-                if sock.send_to_with_flags(out, &to, libc::MSG_DONTWAIT).is_err() {
+                if sock
+                    .send_to_with_flags(out, &to, libc::MSG_DONTWAIT)
+                    .is_err()
+                {
                     *dropped += 1;
                 }
             };
-            sh.slave.daq.sample(0, clock, &sh.map, &mut self.dto, &mut send);
+            sh.slave
+                .daq
+                .sample(0, clock, &sh.map, &mut self.dto, &mut send);
             if r.state.cycle % self.ratio == 0 {
-                sh.slave.daq.sample(1, clock, &sh.map, &mut self.dto, &mut send);
+                sh.slave
+                    .daq
+                    .sample(1, clock, &sh.map, &mut self.dto, &mut send);
             }
         }
         let mut taken = Vec::new();
         for t in &r.take_ups[..(r.take_ups_len as usize).min(r.take_ups.len())] {
             let seq = t.calibration as u32;
             while self.noted < seq && (self.noted as usize) < sh.map.changes.len() {
-                taken.push((sh.map.changes[self.noted as usize], t.answers_cycle, t.task_cycle));
+                taken.push((
+                    sh.map.changes[self.noted as usize],
+                    t.answers_cycle,
+                    t.task_cycle,
+                ));
                 self.noted += 1;
             }
         }
@@ -184,7 +255,12 @@ impl Xcp {
 
     /// Parameter `i`'s name.
     pub fn param_name(&self, i: usize) -> String {
-        lock(&self.shared).map.params.get(i).map(|p| p.name.clone()).unwrap_or_default()
+        lock(&self.shared)
+            .map
+            .params
+            .get(i)
+            .map(|p| p.name.clone())
+            .unwrap_or_default()
     }
 
     /// Stops the slave; what it did.
@@ -215,7 +291,13 @@ impl Drop for Xcp {
 }
 
 /// The slave's thread: answers each datagram's commands, hands new calibrations on.
-fn serve(sock: &UdpSocket, shared: &Mutex<Shared>, stop: &AtomicBool, commands: &AtomicU64, mut publish: Option<Publish>) {
+fn serve(
+    sock: &UdpSocket,
+    shared: &Mutex<Shared>,
+    stop: &AtomicBool,
+    commands: &AtomicU64,
+    mut publish: Option<Publish>,
+) {
     let mut buf = vec![0u8; 65536];
     let (mut res, mut out) = (Vec::with_capacity(256), Vec::with_capacity(2048));
     while !stop.load(Ordering::Acquire) {

@@ -79,31 +79,134 @@ struct Command {
 }
 
 const COMMANDS: &[Command] = &[
-    Command { code: cmd::CONNECT, len: 2, run: Slave::connect },
-    Command { code: cmd::DISCONNECT, len: 1, run: Slave::disconnect },
-    Command { code: cmd::GET_STATUS, len: 1, run: Slave::get_status },
-    Command { code: cmd::SYNCH, len: 1, run: |_, _, _, _| Err(XcpError::CmdSynch) },
-    Command { code: cmd::GET_COMM_MODE_INFO, len: 1, run: Slave::get_comm_mode_info },
-    Command { code: cmd::GET_ID, len: 2, run: Slave::get_id },
-    Command { code: cmd::SET_MTA, len: 8, run: Slave::set_mta },
-    Command { code: cmd::UPLOAD, len: 2, run: Slave::upload },
-    Command { code: cmd::SHORT_UPLOAD, len: 8, run: Slave::short_upload },
-    Command { code: cmd::DOWNLOAD, len: 2, run: Slave::download },
-    Command { code: cmd::SHORT_DOWNLOAD, len: 8, run: Slave::short_download },
-    Command { code: cmd::CLEAR_DAQ_LIST, len: 4, run: |_, _, _, _| Ok(()) },
-    Command { code: cmd::SET_DAQ_PTR, len: 6, run: |s, p, _, _| s.daq.set_ptr(word(p, 2), p[4], p[5]) },
-    Command { code: cmd::WRITE_DAQ, len: 8, run: |s, p, m, _| s.daq.write(p[1], p[2], p[3], dword(p, 4), m) },
-    Command { code: cmd::SET_DAQ_LIST_MODE, len: 8, run: Slave::set_daq_list_mode },
-    Command { code: cmd::START_STOP_DAQ_LIST, len: 4, run: Slave::start_stop_daq_list },
-    Command { code: cmd::START_STOP_SYNCH, len: 2, run: |s, p, _, _| s.daq.start_stop_synch(p[1]) },
-    Command { code: cmd::GET_DAQ_CLOCK, len: 1, run: Slave::get_daq_clock },
-    Command { code: cmd::GET_DAQ_PROCESSOR_INFO, len: 1, run: Slave::get_daq_processor_info },
-    Command { code: cmd::GET_DAQ_RESOLUTION_INFO, len: 1, run: Slave::get_daq_resolution_info },
-    Command { code: cmd::GET_DAQ_EVENT_INFO, len: 4, run: Slave::get_daq_event_info },
-    Command { code: cmd::FREE_DAQ, len: 1, run: |s, _, _, _| Ok(s.daq.free()) },
-    Command { code: cmd::ALLOC_DAQ, len: 4, run: |s, p, _, _| s.daq.alloc_lists(word(p, 2)) },
-    Command { code: cmd::ALLOC_ODT, len: 5, run: |s, p, _, _| s.daq.alloc_odts(word(p, 2), p[4]) },
-    Command { code: cmd::ALLOC_ODT_ENTRY, len: 6, run: |s, p, _, _| s.daq.alloc_entries(word(p, 2), p[4], p[5]) },
+    Command {
+        code: cmd::CONNECT,
+        len: 2,
+        run: Slave::connect,
+    },
+    Command {
+        code: cmd::DISCONNECT,
+        len: 1,
+        run: Slave::disconnect,
+    },
+    Command {
+        code: cmd::GET_STATUS,
+        len: 1,
+        run: Slave::get_status,
+    },
+    Command {
+        code: cmd::SYNCH,
+        len: 1,
+        run: |_, _, _, _| Err(XcpError::CmdSynch),
+    },
+    Command {
+        code: cmd::GET_COMM_MODE_INFO,
+        len: 1,
+        run: Slave::get_comm_mode_info,
+    },
+    Command {
+        code: cmd::GET_ID,
+        len: 2,
+        run: Slave::get_id,
+    },
+    Command {
+        code: cmd::SET_MTA,
+        len: 8,
+        run: Slave::set_mta,
+    },
+    Command {
+        code: cmd::UPLOAD,
+        len: 2,
+        run: Slave::upload,
+    },
+    Command {
+        code: cmd::SHORT_UPLOAD,
+        len: 8,
+        run: Slave::short_upload,
+    },
+    Command {
+        code: cmd::DOWNLOAD,
+        len: 2,
+        run: Slave::download,
+    },
+    Command {
+        code: cmd::SHORT_DOWNLOAD,
+        len: 8,
+        run: Slave::short_download,
+    },
+    Command {
+        code: cmd::CLEAR_DAQ_LIST,
+        len: 4,
+        run: |_, _, _, _| Ok(()),
+    },
+    Command {
+        code: cmd::SET_DAQ_PTR,
+        len: 6,
+        run: |s, p, _, _| s.daq.set_ptr(word(p, 2), p[4], p[5]),
+    },
+    Command {
+        code: cmd::WRITE_DAQ,
+        len: 8,
+        run: |s, p, m, _| s.daq.write(p[1], p[2], p[3], dword(p, 4), m),
+    },
+    Command {
+        code: cmd::SET_DAQ_LIST_MODE,
+        len: 8,
+        run: Slave::set_daq_list_mode,
+    },
+    Command {
+        code: cmd::START_STOP_DAQ_LIST,
+        len: 4,
+        run: Slave::start_stop_daq_list,
+    },
+    Command {
+        code: cmd::START_STOP_SYNCH,
+        len: 2,
+        run: |s, p, _, _| s.daq.start_stop_synch(p[1]),
+    },
+    Command {
+        code: cmd::GET_DAQ_CLOCK,
+        len: 1,
+        run: Slave::get_daq_clock,
+    },
+    Command {
+        code: cmd::GET_DAQ_PROCESSOR_INFO,
+        len: 1,
+        run: Slave::get_daq_processor_info,
+    },
+    Command {
+        code: cmd::GET_DAQ_RESOLUTION_INFO,
+        len: 1,
+        run: Slave::get_daq_resolution_info,
+    },
+    Command {
+        code: cmd::GET_DAQ_EVENT_INFO,
+        len: 4,
+        run: Slave::get_daq_event_info,
+    },
+    Command {
+        code: cmd::FREE_DAQ,
+        len: 1,
+        run: |s, _, _, _| {
+            s.daq.free();
+            Ok(())
+        },
+    },
+    Command {
+        code: cmd::ALLOC_DAQ,
+        len: 4,
+        run: |s, p, _, _| s.daq.alloc_lists(word(p, 2)),
+    },
+    Command {
+        code: cmd::ALLOC_ODT,
+        len: 5,
+        run: |s, p, _, _| s.daq.alloc_odts(word(p, 2), p[4]),
+    },
+    Command {
+        code: cmd::ALLOC_ODT_ENTRY,
+        len: 6,
+        run: |s, p, _, _| s.daq.alloc_entries(word(p, 2), p[4], p[5]),
+    },
 ];
 
 fn word(p: &[u8], at: usize) -> u16 {
@@ -117,7 +220,14 @@ fn dword(p: &[u8], at: usize) -> u32 {
 impl Slave {
     /// A slave not yet connected, telling `identity`, sending DTOs of at most `max_dto` bytes.
     pub fn new(identity: Identity, max_dto: u16) -> Self {
-        Slave { connected: false, mta: Mta::Memory { ext: 0, address: 0 }, daq: Daq::new(max_dto as usize), identity, max_dto, clock: 0 }
+        Slave {
+            connected: false,
+            mta: Mta::Memory { ext: 0, address: 0 },
+            daq: Daq::new(max_dto as usize),
+            identity,
+            max_dto,
+            clock: 0,
+        }
     }
 
     /// Whether a master is connected.
@@ -164,20 +274,35 @@ impl Slave {
         Ok(())
     }
 
-    fn disconnect(&mut self, _: &[u8], _: &mut dyn Memory, _: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn disconnect(
+        &mut self,
+        _: &[u8],
+        _: &mut dyn Memory,
+        _: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         self.connected = false;
         self.daq.free();
         Ok(())
     }
 
-    fn get_status(&mut self, _: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn get_status(
+        &mut self,
+        _: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         let running = if self.daq.running() { 0x40 } else { 0 };
         // Session status, no resource protected, reserved, session configuration id 0.
         res.extend_from_slice(&[running, 0x00, 0x00, 0x00, 0x00]);
         Ok(())
     }
 
-    fn get_comm_mode_info(&mut self, _: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn get_comm_mode_info(
+        &mut self,
+        _: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         // No master block mode, no interleaving; driver version 1.0.
         res.extend_from_slice(&[0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x10]);
         Ok(())
@@ -201,7 +326,10 @@ impl Slave {
     }
 
     fn set_mta(&mut self, p: &[u8], _: &mut dyn Memory, _: &mut Vec<u8>) -> Result<(), XcpError> {
-        self.mta = Mta::Memory { ext: p[3], address: dword(p, 4) };
+        self.mta = Mta::Memory {
+            ext: p[3],
+            address: dword(p, 4),
+        };
         Ok(())
     }
 
@@ -214,7 +342,10 @@ impl Slave {
                 *address = address.wrapping_add(n as u32);
             }
             Mta::Bytes { bytes, at: from } => {
-                let end = from.checked_add(n).filter(|&e| e <= bytes.len()).ok_or(XcpError::OutOfRange)?;
+                let end = from
+                    .checked_add(n)
+                    .filter(|&e| e <= bytes.len())
+                    .ok_or(XcpError::OutOfRange)?;
                 res.extend_from_slice(&bytes[*from..end]);
                 *from = end;
             }
@@ -222,7 +353,12 @@ impl Slave {
         Ok(())
     }
 
-    fn upload(&mut self, p: &[u8], mem: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn upload(
+        &mut self,
+        p: &[u8],
+        mem: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         let n = p[1] as usize;
         // No slave block mode: an upload fits one response.
         if n == 0 || n > MAX_CTO as usize - 1 {
@@ -231,8 +367,16 @@ impl Slave {
         self.read_mta(n, mem, res)
     }
 
-    fn short_upload(&mut self, p: &[u8], mem: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
-        self.mta = Mta::Memory { ext: p[3], address: dword(p, 4) };
+    fn short_upload(
+        &mut self,
+        p: &[u8],
+        mem: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
+        self.mta = Mta::Memory {
+            ext: p[3],
+            address: dword(p, 4),
+        };
         self.upload(p, mem, res)
     }
 
@@ -247,7 +391,12 @@ impl Slave {
         }
     }
 
-    fn download(&mut self, p: &[u8], mem: &mut dyn Memory, _: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn download(
+        &mut self,
+        p: &[u8],
+        mem: &mut dyn Memory,
+        _: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         let n = p[1] as usize;
         if n == 0 || n > MAX_CTO as usize - 2 {
             return Err(XcpError::OutOfRange);
@@ -256,34 +405,63 @@ impl Slave {
         self.write_mta(data, mem)
     }
 
-    fn short_download(&mut self, p: &[u8], mem: &mut dyn Memory, _: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn short_download(
+        &mut self,
+        p: &[u8],
+        mem: &mut dyn Memory,
+        _: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         let n = p[1] as usize;
         if n == 0 || n > MAX_CTO as usize - 8 {
             return Err(XcpError::OutOfRange);
         }
         let data = p.get(8..8 + n).ok_or(XcpError::CmdSyntax)?;
-        self.mta = Mta::Memory { ext: p[3], address: dword(p, 4) };
+        self.mta = Mta::Memory {
+            ext: p[3],
+            address: dword(p, 4),
+        };
         self.write_mta(data, mem)
     }
 
-    fn set_daq_list_mode(&mut self, p: &[u8], _: &mut dyn Memory, _: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn set_daq_list_mode(
+        &mut self,
+        p: &[u8],
+        _: &mut dyn Memory,
+        _: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         let events = self.identity.events.len() as u16;
-        self.daq.set_mode(p[1], word(p, 2), word(p, 4), p[6], events)
+        self.daq
+            .set_mode(p[1], word(p, 2), word(p, 4), p[6], events)
     }
 
-    fn start_stop_daq_list(&mut self, p: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn start_stop_daq_list(
+        &mut self,
+        p: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         let first_pid = self.daq.start_stop_list(p[1], word(p, 2))?;
         res.push(first_pid);
         Ok(())
     }
 
-    fn get_daq_clock(&mut self, _: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn get_daq_clock(
+        &mut self,
+        _: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         res.extend_from_slice(&[0x00, 0x00, 0x00]);
         res.extend_from_slice(&self.clock.to_le_bytes());
         Ok(())
     }
 
-    fn get_daq_processor_info(&mut self, _: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn get_daq_processor_info(
+        &mut self,
+        _: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         // Dynamic configuration, prescaler and timestamps supported; no
         // resume, bit-wise STIM, PID_OFF or overload indication.
         res.push(0x13);
@@ -294,18 +472,42 @@ impl Slave {
         Ok(())
     }
 
-    fn get_daq_resolution_info(&mut self, _: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
+    fn get_daq_resolution_info(
+        &mut self,
+        _: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
         // Byte granularity for DAQ and STIM; a 4-byte timestamp of 1 us ticks, not fixed.
         res.extend_from_slice(&[0x01, MAX_ENTRY_BYTES, 0x01, 0x00, 0x34]);
         res.extend_from_slice(&1u16.to_le_bytes());
         Ok(())
     }
 
-    fn get_daq_event_info(&mut self, p: &[u8], _: &mut dyn Memory, res: &mut Vec<u8>) -> Result<(), XcpError> {
-        let e = self.identity.events.get(word(p, 2) as usize).ok_or(XcpError::OutOfRange)?;
+    fn get_daq_event_info(
+        &mut self,
+        p: &[u8],
+        _: &mut dyn Memory,
+        res: &mut Vec<u8>,
+    ) -> Result<(), XcpError> {
+        let e = self
+            .identity
+            .events
+            .get(word(p, 2) as usize)
+            .ok_or(XcpError::OutOfRange)?;
         // DAQ direction; one list may take it, or all (0xFF); priority 0.
-        res.extend_from_slice(&[0x04, 0xFF, e.name.len().min(255) as u8, e.cycle, e.unit, 0x00]);
-        self.mta = Mta::Bytes { bytes: e.name.as_bytes().to_vec(), at: 0 };
+        res.extend_from_slice(&[
+            0x04,
+            0xFF,
+            e.name.len().min(255) as u8,
+            e.cycle,
+            e.unit,
+            0x00,
+        ]);
+        self.mta = Mta::Bytes {
+            bytes: e.name.as_bytes().to_vec(),
+            at: 0,
+        };
         Ok(())
     }
 }
@@ -348,7 +550,11 @@ mod tests {
             text: "skyloop".into(),
             a2l_name: "ride".into(),
             a2l: b"ASAP2_VERSION 1 71".to_vec(),
-            events: vec![EventChannel { name: "plant_1ms".into(), cycle: 1, unit: 6 }],
+            events: vec![EventChannel {
+                name: "plant_1ms".into(),
+                cycle: 1,
+                unit: 6,
+            }],
         };
         let mut b = [0u8; 256];
         for (i, x) in b.iter_mut().enumerate() {
@@ -372,9 +578,18 @@ mod tests {
         // CONNECT normal mode: RES, resource (CAL/PAG, DAQ), comm mode basic
         // (Intel, byte granularity, optional info), MAX_CTO, MAX_DTO (word),
         // protocol and transport layer versions.
-        assert_eq!(ask(&mut s, &mut m, &[0xFF, 0x00]), [0xFF, 0x05, 0x80, 0xFF, 0x00, 0x04, 0x01, 0x01]);
-        assert_eq!(ask(&mut s, &mut m, &[0xFD]), [0xFF, 0x00, 0x00, 0x00, 0x00, 0x00]);
-        assert_eq!(ask(&mut s, &mut m, &[0xFB]), [0xFF, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x10]);
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xFF, 0x00]),
+            [0xFF, 0x05, 0x80, 0xFF, 0x00, 0x04, 0x01, 0x01]
+        );
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xFD]),
+            [0xFF, 0x00, 0x00, 0x00, 0x00, 0x00]
+        );
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xFB]),
+            [0xFF, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x10]
+        );
         // SYNCH is answered by the error ERR_CMD_SYNCH.
         assert_eq!(ask(&mut s, &mut m, &[0xFC]), [0xFE, 0x00]);
         assert_eq!(ask(&mut s, &mut m, &[0xFE]), [0xFF]);
@@ -386,7 +601,10 @@ mod tests {
         let (mut s, mut m) = slave();
         ask(&mut s, &mut m, &[0xFF, 0x00]);
         // BUILD_CHECKSUM and PROGRAM_START are not served.
-        assert_eq!(ask(&mut s, &mut m, &[0xF3, 0, 0, 0, 0x10, 0, 0, 0]), [0xFE, 0x20]);
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xF3, 0, 0, 0, 0x10, 0, 0, 0]),
+            [0xFE, 0x20]
+        );
         assert_eq!(ask(&mut s, &mut m, &[0xD2, 0]), [0xFE, 0x20]);
         // SET_MTA without its address.
         assert_eq!(ask(&mut s, &mut m, &[0xF6, 0x00, 0x00]), [0xFE, 0x21]);
@@ -397,9 +615,18 @@ mod tests {
         let (mut s, mut m) = slave();
         ask(&mut s, &mut m, &[0xFF, 0x00]);
         // GET_ID type 1: mode 0 (upload), reserved word, length dword.
-        assert_eq!(ask(&mut s, &mut m, &[0xFA, 0x01]), [0xFF, 0x00, 0x00, 0x00, 0x04, 0x00, 0x00, 0x00]);
-        assert_eq!(ask(&mut s, &mut m, &[0xF5, 0x04]), [0xFF, b'r', b'i', b'd', b'e']);
-        assert_eq!(ask(&mut s, &mut m, &[0xF5, 0x01]), [0xFE, XcpError::OutOfRange as u8]);
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xFA, 0x01]),
+            [0xFF, 0x00, 0x00, 0x00, 0x04, 0x00, 0x00, 0x00]
+        );
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xF5, 0x04]),
+            [0xFF, b'r', b'i', b'd', b'e']
+        );
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xF5, 0x01]),
+            [0xFE, XcpError::OutOfRange as u8]
+        );
         assert_eq!(ask(&mut s, &mut m, &[0xFA, 0x04])[4], 18);
         assert_eq!(&ask(&mut s, &mut m, &[0xF5, 0x05])[1..], b"ASAP2");
         assert_eq!(&ask(&mut s, &mut m, &[0xF5, 0x08])[1..], b"_VERSION");
@@ -410,28 +637,67 @@ mod tests {
         let (mut s, mut m) = slave();
         ask(&mut s, &mut m, &[0xFF, 0x00]);
         // SET_MTA to 0x00001010, extension 0.
-        assert_eq!(ask(&mut s, &mut m, &[0xF6, 0x00, 0x00, 0x00, 0x10, 0x10, 0x00, 0x00]), [0xFF]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xF6, 0x00, 0x00, 0x00, 0x10, 0x10, 0x00, 0x00]
+            ),
+            [0xFF]
+        );
         assert_eq!(ask(&mut s, &mut m, &[0xF5, 0x03]), [0xFF, 0x10, 0x11, 0x12]);
         assert_eq!(ask(&mut s, &mut m, &[0xF5, 0x02]), [0xFF, 0x13, 0x14]);
         // SHORT_UPLOAD 4 bytes at 0x000010FC.
-        assert_eq!(ask(&mut s, &mut m, &[0xF4, 0x04, 0x00, 0x00, 0xFC, 0x10, 0x00, 0x00]), [0xFF, 0xFC, 0xFD, 0xFE, 0xFF]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xF4, 0x04, 0x00, 0x00, 0xFC, 0x10, 0x00, 0x00]
+            ),
+            [0xFF, 0xFC, 0xFD, 0xFE, 0xFF]
+        );
         // Past the end of the map, and another address extension.
-        assert_eq!(ask(&mut s, &mut m, &[0xF4, 0x04, 0x00, 0x00, 0xFE, 0x10, 0x00, 0x00]), [0xFE, 0x24]);
-        assert_eq!(ask(&mut s, &mut m, &[0xF4, 0x01, 0x00, 0x01, 0x00, 0x10, 0x00, 0x00]), [0xFE, 0x24]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xF4, 0x04, 0x00, 0x00, 0xFE, 0x10, 0x00, 0x00]
+            ),
+            [0xFE, 0x24]
+        );
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xF4, 0x01, 0x00, 0x01, 0x00, 0x10, 0x00, 0x00]
+            ),
+            [0xFE, 0x24]
+        );
     }
 
     #[test]
     fn download_writes_what_the_memory_takes_and_refuses_the_rest() {
         let (mut s, mut m) = slave();
         ask(&mut s, &mut m, &[0xFF, 0x00]);
-        ask(&mut s, &mut m, &[0xF6, 0x00, 0x00, 0x00, 0x80, 0x10, 0x00, 0x00]);
+        ask(
+            &mut s,
+            &mut m,
+            &[0xF6, 0x00, 0x00, 0x00, 0x80, 0x10, 0x00, 0x00],
+        );
         assert_eq!(ask(&mut s, &mut m, &[0xF0, 0x01, 0x42]), [0xFF]);
         assert_eq!(m.0[0x80], 0x42);
         // The MTA moved on to 0x1081; an out-of-range value there is refused.
         assert_eq!(ask(&mut s, &mut m, &[0xF0, 0x01, 0x90]), [0xFE, 0x22]);
         assert_eq!(m.0[0x81], 0x81);
         // SHORT_DOWNLOAD into read-only memory.
-        assert_eq!(ask(&mut s, &mut m, &[0xED, 0x01, 0x00, 0x00, 0x00, 0x10, 0x00, 0x00, 0x01]), [0xFE, 0x23]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xED, 0x01, 0x00, 0x00, 0x00, 0x10, 0x00, 0x00, 0x01]
+            ),
+            [0xFE, 0x23]
+        );
         // DOWNLOAD that says more bytes than it holds.
         assert_eq!(ask(&mut s, &mut m, &[0xF0, 0x04, 0x01]), [0xFE, 0x21]);
     }
@@ -439,7 +705,10 @@ mod tests {
     /// The sequence a master sends to measure: one list of two ODTs on event 0, with timestamps.
     fn program_daq(s: &mut Slave, m: &mut Bytes) {
         let steps: &[(&[u8], &[u8])] = &[
-            (&[0xFF, 0x00], &[0xFF, 0x05, 0x80, 0xFF, 0x00, 0x04, 0x01, 0x01]),
+            (
+                &[0xFF, 0x00],
+                &[0xFF, 0x05, 0x80, 0xFF, 0x00, 0x04, 0x01, 0x01],
+            ),
             // GET_DAQ_PROCESSOR_INFO: dynamic, prescaler, timestamps; MAX_DAQ 64, one event, MIN_DAQ 0, key byte 0.
             (&[0xDA], &[0xFF, 0x13, 0x40, 0x00, 0x01, 0x00, 0x00, 0x00]),
             // GET_DAQ_RESOLUTION_INFO: granularity 1, entries up to 255 bytes, 4-byte 1 us timestamps, 1 tick.
@@ -472,15 +741,28 @@ mod tests {
         assert_eq!(ask(&mut s, &mut m, &[0xFD])[1], 0x40, "DAQ running");
         let mut dtos = Vec::new();
         let mut scratch = Vec::new();
-        s.daq.sample(1, 7, &m, &mut scratch, &mut |d| dtos.push(d.to_vec()));
+        s.daq
+            .sample(1, 7, &m, &mut scratch, &mut |d| dtos.push(d.to_vec()));
         assert!(dtos.is_empty(), "another event");
-        s.daq.sample(0, 0x01020304, &m, &mut scratch, &mut |d| dtos.push(d.to_vec()));
-        assert_eq!(dtos, vec![vec![0x00, 0x04, 0x03, 0x02, 0x01, 0x00, 0x01, 0x20], vec![0x01, 0xF0, 0xF1, 0xF2, 0xF3]]);
+        s.daq.sample(0, 0x01020304, &m, &mut scratch, &mut |d| {
+            dtos.push(d.to_vec())
+        });
+        assert_eq!(
+            dtos,
+            vec![
+                vec![0x00, 0x04, 0x03, 0x02, 0x01, 0x00, 0x01, 0x20],
+                vec![0x01, 0xF0, 0xF1, 0xF2, 0xF3]
+            ]
+        );
         // Programming while running is refused; START_STOP_SYNCH stop all ends it.
-        assert_eq!(ask(&mut s, &mut m, &[0xE2, 0x00, 0x00, 0x00, 0x00, 0x00]), [0xFE, 0x11]);
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xE2, 0x00, 0x00, 0x00, 0x00, 0x00]),
+            [0xFE, 0x11]
+        );
         assert_eq!(ask(&mut s, &mut m, &[0xDD, 0x00]), [0xFF]);
         dtos.clear();
-        s.daq.sample(0, 1, &m, &mut scratch, &mut |d| dtos.push(d.to_vec()));
+        s.daq
+            .sample(0, 1, &m, &mut scratch, &mut |d| dtos.push(d.to_vec()));
         assert!(dtos.is_empty());
     }
 
@@ -489,7 +771,10 @@ mod tests {
         let (mut s, mut m) = slave();
         ask(&mut s, &mut m, &[0xFF, 0x00]);
         // ALLOC_ODT before ALLOC_DAQ.
-        assert_eq!(ask(&mut s, &mut m, &[0xD4, 0x00, 0x00, 0x00, 0x02]), [0xFE, 0x29]);
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xD4, 0x00, 0x00, 0x00, 0x02]),
+            [0xFE, 0x29]
+        );
         ask(&mut s, &mut m, &[0xD5, 0x00, 0x01, 0x00]);
         ask(&mut s, &mut m, &[0xD4, 0x00, 0x00, 0x00, 0x01]);
         ask(&mut s, &mut m, &[0xD3, 0x00, 0x00, 0x00, 0x00, 0x01]);
@@ -497,20 +782,51 @@ mod tests {
         assert_eq!(ask(&mut s, &mut m, &[0xD5, 0x00, 0x01, 0x00]), [0xFE, 0x29]);
         ask(&mut s, &mut m, &[0xE2, 0x00, 0x00, 0x00, 0x00, 0x00]);
         // An entry outside the map, then a bit-wise one.
-        assert_eq!(ask(&mut s, &mut m, &[0xE1, 0xFF, 0x04, 0x00, 0x00, 0x20, 0x00, 0x00]), [0xFE, 0x24]);
-        assert_eq!(ask(&mut s, &mut m, &[0xE1, 0x03, 0x01, 0x00, 0x00, 0x10, 0x00, 0x00]), [0xFE, 0x22]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xE1, 0xFF, 0x04, 0x00, 0x00, 0x20, 0x00, 0x00]
+            ),
+            [0xFE, 0x24]
+        );
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xE1, 0x03, 0x01, 0x00, 0x00, 0x10, 0x00, 0x00]
+            ),
+            [0xFE, 0x22]
+        );
         // Starting a list whose entry was never written; an event that does not exist.
         assert_eq!(ask(&mut s, &mut m, &[0xDE, 0x01, 0x00, 0x00]), [0xFE, 0x2A]);
-        assert_eq!(ask(&mut s, &mut m, &[0xE0, 0x00, 0x00, 0x00, 0x05, 0x00, 0x01, 0x00]), [0xFE, 0x22]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xE0, 0x00, 0x00, 0x00, 0x05, 0x00, 0x01, 0x00]
+            ),
+            [0xFE, 0x22]
+        );
         // STIM is not supported.
-        assert_eq!(ask(&mut s, &mut m, &[0xE0, 0x02, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00]), [0xFE, 0x27]);
+        assert_eq!(
+            ask(
+                &mut s,
+                &mut m,
+                &[0xE0, 0x02, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00]
+            ),
+            [0xFE, 0x27]
+        );
     }
 
     #[test]
     fn event_info_names_the_event() {
         let (mut s, mut m) = slave();
         ask(&mut s, &mut m, &[0xFF, 0x00]);
-        assert_eq!(ask(&mut s, &mut m, &[0xD7, 0x00, 0x00, 0x00]), [0xFF, 0x04, 0xFF, 9, 1, 6, 0]);
+        assert_eq!(
+            ask(&mut s, &mut m, &[0xD7, 0x00, 0x00, 0x00]),
+            [0xFF, 0x04, 0xFF, 9, 1, 6, 0]
+        );
         assert_eq!(&ask(&mut s, &mut m, &[0xF5, 9])[1..], b"plant_1ms");
         assert_eq!(ask(&mut s, &mut m, &[0xD7, 0x00, 0x01, 0x00]), [0xFE, 0x22]);
     }

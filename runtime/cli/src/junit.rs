@@ -26,12 +26,26 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
                     .verdicts
                     .iter()
                     .filter(|v| !v.pass)
-                    .map(|v| format!("{}: {} measured {}, bound {}: {}", v.name, v.metric, column(v.measured), v.bound, v.failure.as_deref().unwrap_or("")))
+                    .map(|v| {
+                        format!(
+                            "{}: {} measured {}, bound {}: {}",
+                            v.name,
+                            v.metric,
+                            column(v.measured),
+                            v.bound,
+                            v.failure.as_deref().unwrap_or("")
+                        )
+                    })
                     .collect();
                 let mut st = TestCaseStatus::non_success(NonSuccessKind::Failure);
                 let message = match &o.error {
                     Some(e) => format!("the run failed: {e}"),
-                    None => format!("{} of {} expectations failed: {}", failed.len(), o.verdicts.len(), failed.first().cloned().unwrap_or_default()),
+                    None => format!(
+                        "{} of {} expectations failed: {}",
+                        failed.len(),
+                        o.verdicts.len(),
+                        failed.first().cloned().unwrap_or_default()
+                    ),
                 };
                 st.set_message(xml_text(&message));
                 st.set_description(xml_text(&failed.join("\n")));
@@ -40,17 +54,40 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
             let mut tc = TestCase::new(o.name.as_str(), status);
             tc.set_classname(format!("{suite}.{}", o.mode.name()));
             tc.set_time(Duration::from_secs_f64(o.wall_s));
-            let lines: Vec<String> = o.verdicts.iter().map(|v| format!("{} {} = {} ({})", if v.pass { "ok" } else { "FAIL" }, v.metric, column(v.measured), v.bound)).collect();
-            tc.set_system_out(xml_text(&format!("case index: {}\nrun folder: {}\n{}", o.index, o.folder.display(), lines.join("\n"))));
+            let lines: Vec<String> = o
+                .verdicts
+                .iter()
+                .map(|v| {
+                    format!(
+                        "{} {} = {} ({})",
+                        if v.pass { "ok" } else { "FAIL" },
+                        v.metric,
+                        column(v.measured),
+                        v.bound
+                    )
+                })
+                .collect();
+            tc.set_system_out(xml_text(&format!(
+                "case index: {}\nrun folder: {}\n{}",
+                o.index,
+                o.folder.display(),
+                lines.join("\n")
+            )));
             ts.add_test_case(tc);
         }
         report.add_test_suite(ts);
     }
-    let text = report.to_string().context("cannot serialise the JUnit report")?;
+    let text = report
+        .to_string()
+        .context("cannot serialise the JUnit report")?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    Ok(skyloop_runtime::suite::write_replacing(path, text.as_bytes())?)
+    Ok(skyloop_runtime::suite::write_replacing(
+        path,
+        text.as_bytes(),
+    )?)
 }
 
 /// `s` without the characters XML 1.0 forbids (most control characters, the
@@ -64,6 +101,9 @@ fn xml_text(s: &str) -> String {
 mod tests {
     #[test]
     fn characters_xml_forbids_are_dropped() {
-        assert_eq!(super::xml_text("a\u{FFFF}b\u{FFFE}c\u{1}d\te\u{10000}"), "abcd\te\u{10000}");
+        assert_eq!(
+            super::xml_text("a\u{FFFF}b\u{FFFE}c\u{1}d\te\u{10000}"),
+            "abcd\te\u{10000}"
+        );
     }
 }

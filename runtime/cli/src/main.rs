@@ -7,7 +7,10 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 use clap::Args;
-use commands::{a2l, bench, compare, damper_bench, export_fmu, mcap_recover, replay, road, run, simulate, test, train};
+use commands::{
+    a2l, bench, compare, damper_bench, export_fmu, mcap_recover, replay, road, run, simulate, test,
+    train,
+};
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
 
@@ -88,7 +91,12 @@ struct NodeCli {
 
 impl NodeCli {
     fn node_args(&self) -> NodeArgs {
-        NodeArgs { schedule: self.schedule.clone(), run_id: self.run_id.clone(), out: self.out.clone(), standalone: self.standalone }
+        NodeArgs {
+            schedule: self.schedule.clone(),
+            run_id: self.run_id.clone(),
+            out: self.out.clone(),
+            standalone: self.standalone,
+        }
     }
 }
 
@@ -140,7 +148,11 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::McapRecover(a) => mcap_recover::run(a),
         Command::BenchEcho(a) => bench::echo(a),
-        Command::Test(_) | Command::Report(_) | Command::Run(_) | Command::Simulate(_) | Command::Replay(_) => unreachable!("handled above"),
+        Command::Test(_)
+        | Command::Report(_)
+        | Command::Run(_)
+        | Command::Simulate(_)
+        | Command::Replay(_) => unreachable!("handled above"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

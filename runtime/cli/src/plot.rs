@@ -42,8 +42,12 @@ fn register_font() -> Result<()> {
     static ONCE: Once = Once::new();
     let mut result = Ok(());
     ONCE.call_once(|| {
-        result = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
-            .map_err(|_| anyhow!("the built-in DejaVu Sans font could not be loaded"));
+        result = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        )
+        .map_err(|_| anyhow!("the built-in DejaVu Sans font could not be loaded"));
     });
     result
 }
@@ -65,14 +69,21 @@ pub fn grid(out: &Path, title: &str, panels: &[Panel<'_>], columns: usize) -> Re
     let size = (760 * columns as u32, 80 + 460 * rows as u32);
     // Both backends measure text with the font, so register it for either.
     register_font()?;
-    match out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+    match out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
         Some("png") => {
             let root = BitMapBackend::new(out, size).into_drawing_area();
-            draw(&root, title, panels, (rows, columns)).map_err(|e| anyhow!("{}: {e}", out.display()))
+            draw(&root, title, panels, (rows, columns))
+                .map_err(|e| anyhow!("{}: {e}", out.display()))
         }
         Some("svg") => {
             let root = SVGBackend::new(out, size).into_drawing_area();
-            draw(&root, title, panels, (rows, columns)).map_err(|e| anyhow!("{}: {e}", out.display()))
+            draw(&root, title, panels, (rows, columns))
+                .map_err(|e| anyhow!("{}: {e}", out.display()))
         }
         _ => bail!("{}: plot files end in .png or .svg", out.display()),
     }
@@ -114,7 +125,12 @@ fn color(k: usize, n: usize) -> RGBColor {
     PALETTE[k % PALETTE.len()]
 }
 
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, panels: &[Panel<'_>], shape: (usize, usize)) -> Result<(), String>
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[Panel<'_>],
+    shape: (usize, usize),
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
@@ -130,21 +146,32 @@ where
             (false, false) => chart(&plot, panel, x0..x1, y0..y1).map_err(err)?,
             (true, false) => chart(&plot, panel, (x0..x1).log_scale(), y0..y1).map_err(err)?,
             (false, true) => chart(&plot, panel, x0..x1, (y0..y1).log_scale()).map_err(err)?,
-            (true, true) => chart(&plot, panel, (x0..x1).log_scale(), (y0..y1).log_scale()).map_err(err)?,
+            (true, true) => {
+                chart(&plot, panel, (x0..x1).log_scale(), (y0..y1).log_scale()).map_err(err)?
+            }
         }
         let n = panel.series.len().max(1);
         for (k, s) in panel.series.iter().enumerate() {
             let y = 60 + 24 * k as i32;
             let c = color(k, n);
-            legend.draw(&PathElement::new(vec![(4, y), (28, y)], c.stroke_width(3))).map_err(err)?;
-            legend.draw(&Text::new(s.label.clone(), (34, y - 8), ("sans-serif", 15))).map_err(err)?;
+            legend
+                .draw(&PathElement::new(vec![(4, y), (28, y)], c.stroke_width(3)))
+                .map_err(err)?;
+            legend
+                .draw(&Text::new(s.label.clone(), (34, y - 8), ("sans-serif", 15)))
+                .map_err(err)?;
         }
     }
     root.present().map_err(err)?;
     Ok(())
 }
 
-fn chart<DB, X, Y>(area: &DrawingArea<DB, Shift>, panel: &Panel<'_>, x: X, y: Y) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+fn chart<DB, X, Y>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel<'_>,
+    x: X,
+    y: Y,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
 where
     DB: DrawingBackend,
     X: AsRangedCoord<Value = f64>,
@@ -158,10 +185,20 @@ where
         .x_label_area_size(45)
         .y_label_area_size(80)
         .build_cartesian_2d(x, y)?;
-    chart.configure_mesh().x_desc(panel.x_label).y_desc(panel.y_label).label_style(("sans-serif", 14)).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label)
+        .y_desc(panel.y_label)
+        .label_style(("sans-serif", 14))
+        .draw()?;
     let n = panel.series.len().max(1);
     for (k, s) in panel.series.iter().enumerate() {
-        let pts = s.points.iter().copied().filter(|&(px, py)| px.is_finite() && py.is_finite() && (!panel.log_x || px > 0.0) && (!panel.log_y || py > 0.0));
+        let pts = s.points.iter().copied().filter(|&(px, py)| {
+            px.is_finite()
+                && py.is_finite()
+                && (!panel.log_x || px > 0.0)
+                && (!panel.log_y || py > 0.0)
+        });
         // Thick polylines spike past sharp turns (miter joins): dense series are drawn thin.
         let width = if s.points.len() > 400 { 1 } else { 2 };
         chart.draw_series(LineSeries::new(pts, color(k, n).stroke_width(width)))?;

@@ -7,11 +7,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop")).args(args).output().expect("skyloop runs")
+    Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args(args)
+        .output()
+        .expect("skyloop runs")
 }
 
 fn params(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../plant/params").join(name).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../plant/params")
+        .join(name)
+        .display()
+        .to_string()
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -28,14 +35,27 @@ fn stderr(o: &Output) -> String {
 fn damper_bench_writes_one_row_per_ms() {
     let csv = scratch("bench.csv");
     let o = skyloop(&[
-        "damper-bench", "--params", &params("mr_damper_paper_table1.toml"), "--current-a", "1.0",
-        "--amplitude-m", "0.03", "--frequency-hz", "0.3", "--cycles", "2", "--csv", csv.to_str().unwrap(),
+        "damper-bench",
+        "--params",
+        &params("mr_damper_paper_table1.toml"),
+        "--current-a",
+        "1.0",
+        "--amplitude-m",
+        "0.03",
+        "--frequency-hz",
+        "0.3",
+        "--cycles",
+        "2",
+        "--csv",
+        csv.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("t_s,x_m,v_mps,force_n"));
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
     // Two cycles at 0.3 Hz: 6.667 s, rows at 0, 1, ..., 6666 ms.
     assert_eq!(rows.len(), 6667);
     for (k, r) in rows.iter().enumerate() {
@@ -46,14 +66,25 @@ fn damper_bench_writes_one_row_per_ms() {
         assert!(r[3].is_finite());
     }
     // Starts from rest: z = y = 0, so the first force is viscous only, far below yield.
-    assert!(rows[0][3].abs() < 300.0 && rows[500][3] > 800.0, "{:?} {:?}", rows[0], rows[500]);
+    assert!(
+        rows[0][3].abs() < 300.0 && rows[500][3] > 800.0,
+        "{:?} {:?}",
+        rows[0],
+        rows[500]
+    );
 }
 
 #[test]
 fn damper_bench_draws_png_and_svg() {
     for ext in ["png", "svg"] {
         let out = scratch(&format!("loops.{ext}"));
-        let o = skyloop(&["damper-bench", "--params", &params("mr_damper_spencer1997.toml"), "--plot", out.to_str().unwrap()]);
+        let o = skyloop(&[
+            "damper-bench",
+            "--params",
+            &params("mr_damper_spencer1997.toml"),
+            "--plot",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
         let bytes = std::fs::read(&out).unwrap();
         if ext == "png" {
@@ -68,12 +99,26 @@ fn damper_bench_draws_png_and_svg() {
 #[test]
 fn road_writes_four_tracks() {
     let csv = scratch("road.csv");
-    let o = skyloop(&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "2", "--seed", "4", "--csv", csv.to_str().unwrap()]);
+    let o = skyloop(&[
+        "road",
+        "--class",
+        "B",
+        "--speed-kmh",
+        "80",
+        "--duration-s",
+        "2",
+        "--seed",
+        "4",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("t_s,q_fl_m,q_fr_m,q_rl_m,q_rr_m"));
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
     assert_eq!(rows.len(), 2001);
     // The rear follows the front one wheelbase (3.3 m) later: 148.5 ms at 80 km/h.
     let delay: f64 = 3.3 / (80.0 / 3.6);
@@ -81,10 +126,26 @@ fn road_writes_four_tracks() {
     let later = k + (delay * 1e3) as usize;
     let frac = delay * 1e3 - (delay * 1e3).floor();
     let rear = rows[later][3] + frac * (rows[later + 1][3] - rows[later][3]);
-    assert!((rear - rows[k][1]).abs() < 2e-4, "rear {rear} vs front {}", rows[k][1]);
+    assert!(
+        (rear - rows[k][1]).abs() < 2e-4,
+        "rear {rear} vs front {}",
+        rows[k][1]
+    );
     // Same seed, same road.
     let again = scratch("road2.csv");
-    skyloop(&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "2", "--seed", "4", "--csv", again.to_str().unwrap()]);
+    skyloop(&[
+        "road",
+        "--class",
+        "B",
+        "--speed-kmh",
+        "80",
+        "--duration-s",
+        "2",
+        "--seed",
+        "4",
+        "--csv",
+        again.to_str().unwrap(),
+    ]);
     assert_eq!(text, std::fs::read_to_string(&again).unwrap());
 }
 
@@ -92,12 +153,26 @@ fn road_writes_four_tracks() {
 fn bad_parameter_file_names_file_and_key() {
     let bad = scratch("bad_damper.toml");
     let text = std::fs::read_to_string(params("mr_damper_paper_table1.toml")).unwrap();
-    std::fs::write(&bad, text.replace("current_max_a = 2.0", "current_max_a = -1.0")).unwrap();
+    std::fs::write(
+        &bad,
+        text.replace("current_max_a = 2.0", "current_max_a = -1.0"),
+    )
+    .unwrap();
     let csv = scratch("never.csv");
-    let o = skyloop(&["damper-bench", "--params", bad.to_str().unwrap(), "--csv", csv.to_str().unwrap()]);
+    let o = skyloop(&[
+        "damper-bench",
+        "--params",
+        bad.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
-    assert!(e.contains("bad_damper.toml:") && e.contains(": key `current_max_a`: must lie in [0.01, 20], got -1"), "{e}");
+    assert!(
+        e.contains("bad_damper.toml:")
+            && e.contains(": key `current_max_a`: must lie in [0.01, 20], got -1"),
+        "{e}"
+    );
     assert_eq!(e.lines().count(), 1, "one clear error: {e}");
 }
 
@@ -108,23 +183,155 @@ fn bad_arguments_are_refused() {
     let table1 = params("mr_damper_paper_table1.toml");
     let ride = schedule("ride_grade_b_80kmh.toml");
     let cases: [(&[&str], &str); 15] = [
-        (&["road", "--class", "Z", "--speed-kmh", "80", "--duration-s", "1", "--csv", csv], "--class"),
-        (&["road", "--class", "B", "--speed-kmh", "-80", "--duration-s", "1", "--csv", csv], "--speed-kmh"),
-        (&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "NaN", "--csv", csv], "--duration-s"),
-        (&["damper-bench", "--params", "/nonexistent.toml", "--csv", csv], "/nonexistent.toml"),
-        (&["damper-bench", "--params", &table1, "--current-a", "3", "--csv", csv], "--current-a"),
+        (
+            &[
+                "road",
+                "--class",
+                "Z",
+                "--speed-kmh",
+                "80",
+                "--duration-s",
+                "1",
+                "--csv",
+                csv,
+            ],
+            "--class",
+        ),
+        (
+            &[
+                "road",
+                "--class",
+                "B",
+                "--speed-kmh",
+                "-80",
+                "--duration-s",
+                "1",
+                "--csv",
+                csv,
+            ],
+            "--speed-kmh",
+        ),
+        (
+            &[
+                "road",
+                "--class",
+                "B",
+                "--speed-kmh",
+                "80",
+                "--duration-s",
+                "NaN",
+                "--csv",
+                csv,
+            ],
+            "--duration-s",
+        ),
+        (
+            &[
+                "damper-bench",
+                "--params",
+                "/nonexistent.toml",
+                "--csv",
+                csv,
+            ],
+            "/nonexistent.toml",
+        ),
+        (
+            &[
+                "damper-bench",
+                "--params",
+                &table1,
+                "--current-a",
+                "3",
+                "--csv",
+                csv,
+            ],
+            "--current-a",
+        ),
         // Numbers that made commands run without end or panic: refused in one line.
-        (&["road", "--class", "B", "--speed-kmh", "80", "--duration-s", "1e308", "--csv", csv], "--duration-s: must lie in [0.001, 3600]"),
-        (&["road", "--class", "B", "--speed-kmh", "1e308", "--duration-s", "1", "--csv", csv], "--speed-kmh: must lie in [0.1, 216]"),
-        (&["damper-bench", "--params", &table1, "--cycles", "1e300", "--csv", csv], "--cycles: must lie in [0.01, 1000]"),
-        (&["damper-bench", "--params", &table1, "--frequency-hz", "1e-6", "--plot", csv], "--frequency-hz: must lie in [0.01, 100]"),
+        (
+            &[
+                "road",
+                "--class",
+                "B",
+                "--speed-kmh",
+                "80",
+                "--duration-s",
+                "1e308",
+                "--csv",
+                csv,
+            ],
+            "--duration-s: must lie in [0.001, 3600]",
+        ),
+        (
+            &[
+                "road",
+                "--class",
+                "B",
+                "--speed-kmh",
+                "1e308",
+                "--duration-s",
+                "1",
+                "--csv",
+                csv,
+            ],
+            "--speed-kmh: must lie in [0.1, 216]",
+        ),
+        (
+            &[
+                "damper-bench",
+                "--params",
+                &table1,
+                "--cycles",
+                "1e300",
+                "--csv",
+                csv,
+            ],
+            "--cycles: must lie in [0.01, 1000]",
+        ),
+        (
+            &[
+                "damper-bench",
+                "--params",
+                &table1,
+                "--frequency-hz",
+                "1e-6",
+                "--plot",
+                csv,
+            ],
+            "--frequency-hz: must lie in [0.01, 100]",
+        ),
         (&["bench", "--wake-cycles", "0"], "--wake-cycles"),
-        (&["train", "schedules/ride_grade_b_80kmh.toml", "--epochs", "0"], "--epochs"),
-        (&["simulate", &schedule("ride_grade_b_80kmh.toml"), "--out", "/proc/no/such/dir"], "/proc/no/such/dir: cannot create"),
+        (
+            &[
+                "train",
+                "schedules/ride_grade_b_80kmh.toml",
+                "--epochs",
+                "0",
+            ],
+            "--epochs",
+        ),
+        (
+            &[
+                "simulate",
+                &schedule("ride_grade_b_80kmh.toml"),
+                "--out",
+                "/proc/no/such/dir",
+            ],
+            "/proc/no/such/dir: cannot create",
+        ),
         // Flags that name a kind are parsed as that kind, before anything runs.
-        (&["simulate", &ride, "--controller", "pid"], "use passive, skyhook, nnpid, constant or fmu"),
-        (&["run", &ride, "--controller", "sky"], "use passive, skyhook, nnpid, constant or fmu"),
-        (&["run", &ride, "--record", "all"], "use full, preview or off"),
+        (
+            &["simulate", &ride, "--controller", "pid"],
+            "use passive, skyhook, nnpid, constant or fmu",
+        ),
+        (
+            &["run", &ride, "--controller", "sky"],
+            "use passive, skyhook, nnpid, constant or fmu",
+        ),
+        (
+            &["run", &ride, "--record", "all"],
+            "use full, preview or off",
+        ),
     ];
     for (args, names) in cases {
         let o = skyloop(args);
@@ -136,7 +343,11 @@ fn bad_arguments_are_refused() {
 }
 
 fn schedule(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules").join(name).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../schedules")
+        .join(name)
+        .display()
+        .to_string()
 }
 
 #[test]
@@ -144,16 +355,33 @@ fn simulate_writes_a_summary_and_repeats_bit_for_bit() {
     let mut texts = Vec::new();
     for run in 0..2 {
         let out = scratch(&format!("sim{run}"));
-        let o = skyloop(&["simulate", &schedule("snaking_50kmh.toml"), "--controller", "nnpid", "--out", out.to_str().unwrap()]);
+        let o = skyloop(&[
+            "simulate",
+            &schedule("snaking_50kmh.toml"),
+            "--controller",
+            "nnpid",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
         texts.push(std::fs::read_to_string(out.join("summary.json")).unwrap());
     }
     assert_eq!(texts[0], texts[1], "same seed, same summary");
     let s = &texts[0];
     for key in [
-        "\"schedule\"", "\"mode\": \"simulate\"", "\"controller\": \"nnpid\"", "\"duration_s\": 25.0", "\"cycles\": 25000",
-        "\"body_accel_wk_rms_mps2\"", "\"body_accel_rms_mps2\"", "\"pitch_accel_rms_radps2\"", "\"roll_accel_rms_radps2\"",
-        "\"roll_angle_peak_rad\"", "\"yaw_rate_peak_radps\"", "\"tire_load_rms_n\"", "\"suspension_travel_max_m\"",
+        "\"schedule\"",
+        "\"mode\": \"simulate\"",
+        "\"controller\": \"nnpid\"",
+        "\"duration_s\": 25.0",
+        "\"cycles\": 25000",
+        "\"body_accel_wk_rms_mps2\"",
+        "\"body_accel_rms_mps2\"",
+        "\"pitch_accel_rms_radps2\"",
+        "\"roll_accel_rms_radps2\"",
+        "\"roll_angle_peak_rad\"",
+        "\"yaw_rate_peak_radps\"",
+        "\"tire_load_rms_n\"",
+        "\"suspension_travel_max_m\"",
     ] {
         assert!(s.contains(key), "summary lacks {key}: {s}");
     }
@@ -162,11 +390,28 @@ fn simulate_writes_a_summary_and_repeats_bit_for_bit() {
 #[test]
 fn compare_writes_a_table_and_plots() {
     let out = scratch("cmp");
-    let o = skyloop(&["compare", &schedule("snaking_50kmh.toml"), "--out", out.to_str().unwrap()]);
+    let o = skyloop(&[
+        "compare",
+        &schedule("snaking_50kmh.toml"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
-    assert!(table.contains("passive") && table.contains("skyhook") && table.contains("nnpid") && table.contains('%'), "{table}");
-    for f in ["psd.png", "roll_yaw.png", "compare.json", "passive/summary.json", "nnpid/summary.json"] {
+    assert!(
+        table.contains("passive")
+            && table.contains("skyhook")
+            && table.contains("nnpid")
+            && table.contains('%'),
+        "{table}"
+    );
+    for f in [
+        "psd.png",
+        "roll_yaw.png",
+        "compare.json",
+        "passive/summary.json",
+        "nnpid/summary.json",
+    ] {
         assert!(out.join(f).exists(), "{f}");
     }
 }
@@ -176,7 +421,11 @@ fn compare_writes_a_table_and_plots() {
 fn variant_text(text: &str, name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
     let path = scratch(name);
-    std::fs::write(&path, text.replace("\"../", &format!("\"{}/../", dir.display()))).unwrap();
+    std::fs::write(
+        &path,
+        text.replace("\"../", &format!("\"{}/../", dir.display())),
+    )
+    .unwrap();
     path
 }
 
@@ -201,13 +450,30 @@ fn bad_schedule_names_file_line_and_key() {
     ];
     for (k, (bad, line_has, want)) in cases.iter().enumerate() {
         let path = variant_text(bad, &format!("bad_{k}.toml"));
-        let o = skyloop(&["simulate", path.to_str().unwrap(), "--out", scratch("never").to_str().unwrap()]);
+        let o = skyloop(&[
+            "simulate",
+            path.to_str().unwrap(),
+            "--out",
+            scratch("never").to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "case {k}");
         let e = stderr(&o);
-        assert!(e.contains(&format!("bad_{k}.toml")) && e.contains(want), "case {k}: {e}");
+        assert!(
+            e.contains(&format!("bad_{k}.toml")) && e.contains(want),
+            "case {k}: {e}"
+        );
         assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
-        let line = bad.lines().enumerate().filter(|(_, l)| l.contains(line_has)).map(|(n, _)| n + 1).last().unwrap();
-        assert!(e.contains(&format!(".toml:{line}: key")), "case {k}, line {line}: {e}");
+        let line = bad
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.contains(line_has))
+            .map(|(n, _)| n + 1)
+            .last()
+            .unwrap();
+        assert!(
+            e.contains(&format!(".toml:{line}: key")),
+            "case {k}, line {line}: {e}"
+        );
     }
 }
 
@@ -215,17 +481,45 @@ fn bad_schedule_names_file_line_and_key() {
 fn overrides_and_run_options_reach_the_nodes_through_the_resolved_schedule() {
     let out = scratch("resolved");
     let o = skyloop(&[
-        "run", &schedule("snaking_50kmh.toml"), "--mode", "lockstep", "--duration-s", "0.5", "--set", "controller.law=skyhook",
-        "--set", "controller.skyhook.c_sky_ns_per_m=4000", "--out", out.to_str().unwrap(),
+        "run",
+        &schedule("snaking_50kmh.toml"),
+        "--mode",
+        "lockstep",
+        "--duration-s",
+        "0.5",
+        "--set",
+        "controller.law=skyhook",
+        "--set",
+        "controller.skyhook.c_sky_ns_per_m=4000",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let resolved = std::fs::read_to_string(out.join("schedule.resolved.toml")).unwrap();
-    assert!(resolved.contains("law = \"skyhook\"") && resolved.contains("c_sky_ns_per_m = 4000"), "{resolved}");
-    assert!(resolved.contains("mode = \"lockstep\"") && resolved.contains("duration_s = 0.5"), "{resolved}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        resolved.contains("law = \"skyhook\"") && resolved.contains("c_sky_ns_per_m = 4000"),
+        "{resolved}"
+    );
+    assert!(
+        resolved.contains("mode = \"lockstep\"") && resolved.contains("duration_s = 0.5"),
+        "{resolved}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["controller"], "skyhook");
     assert_eq!(summary["cycles"], 500);
-    let bad = skyloop(&["run", &schedule("snaking_50kmh.toml"), "--set", "controller.lawz=skyhook", "--out", out.to_str().unwrap()]);
+    let bad = skyloop(&[
+        "run",
+        &schedule("snaking_50kmh.toml"),
+        "--set",
+        "controller.lawz=skyhook",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(bad.status.code(), Some(2));
-    assert!(stderr(&bad).contains("controller.lawz") && stderr(&bad).contains("unknown field `lawz`"), "{}", stderr(&bad));
+    assert!(
+        stderr(&bad).contains("controller.lawz") && stderr(&bad).contains("unknown field `lawz`"),
+        "{}",
+        stderr(&bad)
+    );
 }

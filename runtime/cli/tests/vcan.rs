@@ -28,7 +28,10 @@ fn vcan_ready() -> bool {
 }
 
 fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop")).args(args).output().expect("skyloop runs")
+    Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args(args)
+        .output()
+        .expect("skyloop runs")
 }
 
 fn schedules() -> PathBuf {
@@ -39,7 +42,9 @@ fn schedules() -> PathBuf {
 /// made absolute, since the source tree may be read-only here.
 fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
     let dir = schedules();
-    let text = std::fs::read_to_string(dir.join(base)).unwrap().replace("\"../", &format!("\"{}/../", dir.display()));
+    let text = std::fs::read_to_string(dir.join(base))
+        .unwrap()
+        .replace("\"../", &format!("\"{}/../", dir.display()));
     let path = scratch(name).join("schedule.toml");
     std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
     path
@@ -57,10 +62,25 @@ fn run_can(schedule: &Path, duration: &str, out: &Path) -> Value {
 
 fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value {
     let o = skyloop(&[
-        "run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", "vcan0", "--mode", mode, "--duration-s", duration,
-        "--out", out.to_str().unwrap(),
+        "run",
+        schedule.to_str().unwrap(),
+        "--transport",
+        "can",
+        "--can-iface",
+        "vcan0",
+        "--mode",
+        mode,
+        "--duration-s",
+        duration,
+        "--out",
+        out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
@@ -68,7 +88,11 @@ fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value 
 fn replays_bit_for_bit(dir: &Path) {
     let o = skyloop(&["replay", dir.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success() && text.contains("equals the run bit for bit"), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success() && text.contains("equals the run bit for bit"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 /// Waits until the plant of the run in `out` has stepped `cycles` cycles (its
@@ -76,9 +100,16 @@ fn replays_bit_for_bit(dir: &Path) {
 fn controller_pid_once_running(out: &Path, cycles: usize) -> u64 {
     let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
     while std::time::Instant::now() < until {
-        let running = skyloop_runtime::decisions::read::<skyloop_runtime::decisions::PlantDecision>(&out.join("plant.decisions")).map(|d| d.len() >= cycles).unwrap_or(false);
+        let running =
+            skyloop_runtime::decisions::read::<skyloop_runtime::decisions::PlantDecision>(
+                &out.join("plant.decisions"),
+            )
+            .map(|d| d.len() >= cycles)
+            .unwrap_or(false);
         if running {
-            let p: Value = serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).unwrap()).unwrap();
+            let p: Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).unwrap())
+                    .unwrap();
             return p["controller"].as_u64().unwrap();
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
@@ -96,7 +127,11 @@ fn python(script: &str, args: &[&str]) -> String {
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests"))
         .output()
         .expect("python3");
-    assert!(o.status.success(), "python: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "python: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -112,10 +147,12 @@ for _, _, d in rows(sys.argv[1], ["/controller/command"]):
 "#,
         &[mcap.to_str().unwrap()],
     );
-    out.lines().map(|l| {
-        let v: Vec<u64> = l.split(' ').map(|x| x.parse().unwrap()).collect();
-        (v[0], v[1], v[2] == 1)
-    }).collect()
+    out.lines()
+        .map(|l| {
+            let v: Vec<u64> = l.split(' ').map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1], v[2] == 1)
+        })
+        .collect()
 }
 
 #[test]
@@ -124,11 +161,29 @@ fn vcan_closed_loop_over_classic_and_fd_is_clean() {
         return;
     }
     let shm_dir = scratch("shm");
-    let o = skyloop(&["run", schedules().join("ride_grade_b_80kmh.toml").to_str().unwrap(), "--mode", "lockstep", "--duration-s", "2", "--out", shm_dir.to_str().unwrap()]);
+    let o = skyloop(&[
+        "run",
+        schedules()
+            .join("ride_grade_b_80kmh.toml")
+            .to_str()
+            .unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration-s",
+        "2",
+        "--out",
+        shm_dir.to_str().unwrap(),
+    ]);
     assert!(o.status.success());
-    let shm: Value = serde_json::from_str(&std::fs::read_to_string(shm_dir.join("summary.json")).unwrap()).unwrap();
+    let shm: Value =
+        serde_json::from_str(&std::fs::read_to_string(shm_dir.join("summary.json")).unwrap())
+            .unwrap();
     for layout in ["classic", "fd"] {
-        let schedule = variant("ride_grade_b_80kmh.toml", layout, &format!("[can]\nlayout = \"{layout}\"\n"));
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            layout,
+            &format!("[can]\nlayout = \"{layout}\"\n"),
+        );
         let s = run_can(&schedule, "2", &scratch(&format!("loop_{layout}")));
         assert_eq!(s["transport"], "can");
         assert_eq!(s["degraded"], false, "{s}");
@@ -142,8 +197,14 @@ fn vcan_closed_loop_over_classic_and_fd_is_clean() {
             }
         }
         // Quantised to the DBC's resolutions, the ride is the shared-memory ride within 2 %.
-        let (a, b) = (s["ride"]["body_accel_wk_rms_mps2"].as_f64().unwrap(), shm["ride"]["body_accel_wk_rms_mps2"].as_f64().unwrap());
-        eprintln!("{layout}: Wk rms over CAN {a:.5}, over shared memory {b:.5}; bus load {:.1} %", can["bus_load"].as_f64().unwrap() * 100.0);
+        let (a, b) = (
+            s["ride"]["body_accel_wk_rms_mps2"].as_f64().unwrap(),
+            shm["ride"]["body_accel_wk_rms_mps2"].as_f64().unwrap(),
+        );
+        eprintln!(
+            "{layout}: Wk rms over CAN {a:.5}, over shared memory {b:.5}; bus load {:.1} %",
+            can["bus_load"].as_f64().unwrap() * 100.0
+        );
         assert!((a / b - 1.0).abs() < 0.02, "{a} vs {b}");
     }
 }
@@ -176,25 +237,50 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
     let (p, c) = (&s["can"]["plant"], &s["can"]["controller"]);
     eprintln!("plant received {p}\ncontroller received {c}");
     // Detected where they happen.
-    assert!(c["lost"].as_u64().unwrap() >= 10, "dropped sensor frames: {c}");
-    assert!(c["corrupt"].as_u64().unwrap() >= 10, "corrupt sensor frames: {c}");
-    assert!(c["repeated"].as_u64().unwrap() >= 10 * 5, "duplicated sensor frames: {c}");
+    assert!(
+        c["lost"].as_u64().unwrap() >= 10,
+        "dropped sensor frames: {c}"
+    );
+    assert!(
+        c["corrupt"].as_u64().unwrap() >= 10,
+        "corrupt sensor frames: {c}"
+    );
+    assert!(
+        c["repeated"].as_u64().unwrap() >= 10 * 5,
+        "duplicated sensor frames: {c}"
+    );
     assert!(p["corrupt"].as_u64().unwrap() >= 5, "corrupt commands: {p}");
     // Lockstep waits for both copies of a duplicated command: each is seen.
-    assert!(p["repeated"].as_u64().unwrap() >= 10, "duplicated commands: {p}");
-    assert_eq!(p["stale"], 0, "delayed commands are waited for in lockstep: {p}");
+    assert!(
+        p["repeated"].as_u64().unwrap() >= 10,
+        "duplicated commands: {p}"
+    );
+    assert_eq!(
+        p["stale"], 0,
+        "delayed commands are waited for in lockstep: {p}"
+    );
     assert_eq!(s["degraded"], true);
     // Each window engages a fail-safe shortly after it starts and releases it before the next.
     let rows = command_rows(&out.join("run.mcap"));
     assert_eq!(rows.len(), 2800);
     for (m, k, a, _, _) in faults {
-        let engaged = rows[a as usize..a as usize + 150].iter().any(|r| r.1 != 0 || r.2);
+        let engaged = rows[a as usize..a as usize + 150]
+            .iter()
+            .any(|r| r.1 != 0 || r.2);
         assert!(engaged, "{m} {k} at {a}: no fail-safe engaged");
-        let released = rows[a as usize + 250..a as usize + 300].iter().all(|r| r.1 == 0 && !r.2);
+        let released = rows[a as usize + 250..a as usize + 300]
+            .iter()
+            .all(|r| r.1 == 0 && !r.2);
         assert!(released, "{m} {k} at {a}: fail-safe not released");
     }
-    assert!(rows[..290].iter().all(|r| r.1 == 0 && !r.2), "clean before the first fault");
-    assert!(rows[1790..2090].iter().all(|r| r.1 == 0 && !r.2), "the delayed commands engaged no fail-safe");
+    assert!(
+        rows[..290].iter().all(|r| r.1 == 0 && !r.2),
+        "clean before the first fault"
+    );
+    assert!(
+        rows[1790..2090].iter().all(|r| r.1 == 0 && !r.2),
+        "the delayed commands engaged no fail-safe"
+    );
     // The faults act by cycle: the same run again gives the same figures, and the replay does too.
     let again = run_can(&schedule, "2.8", &scratch("faults_again"));
     for key in ["ride", "failsafe_cycles", "plant_failsafe_cycles", "events"] {
@@ -210,7 +296,11 @@ fn vcan_lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_res
         return;
     }
     for layout in ["classic", "fd"] {
-        let schedule = variant("ride_grade_b_80kmh.toml", &format!("ls_{layout}"), &format!("[can]\nlayout = \"{layout}\"\n"));
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            &format!("ls_{layout}"),
+            &format!("[can]\nlayout = \"{layout}\"\n"),
+        );
         let plain = run_can(&schedule, "2", &scratch(&format!("ls_plain_{layout}")));
         // 5 ms more controller work in each of its first 300 periods, and the
         // controller stopped for 2 s once the loop runs.
@@ -222,19 +312,42 @@ fn vcan_lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_res
             .spawn()
             .unwrap();
         let pid = controller_pid_once_running(&out, 20).to_string();
-        assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+        assert!(Command::new("kill")
+            .args(["-STOP", &pid])
+            .status()
+            .unwrap()
+            .success());
         std::thread::sleep(std::time::Duration::from_secs(2));
-        assert!(Command::new("kill").args(["-CONT", &pid]).status().unwrap().success());
+        assert!(Command::new("kill")
+            .args(["-CONT", &pid])
+            .status()
+            .unwrap()
+            .success());
         assert!(child.wait().unwrap().success());
-        let s: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-        for key in ["ride", "cycles", "failsafe_cycles", "plant_failsafe_cycles", "degraded", "events"] {
+        let s: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        for key in [
+            "ride",
+            "cycles",
+            "failsafe_cycles",
+            "plant_failsafe_cycles",
+            "degraded",
+            "events",
+        ] {
             assert_eq!(s[key], plain[key], "{layout}: {key}");
         }
         assert_eq!(s["can"]["plant"], plain["can"]["plant"], "{layout}");
         assert_eq!(s["degraded"], false, "{layout}: {s}");
         let loop_s = s["phases"]["loop_s"].as_f64().unwrap();
-        eprintln!("{layout}: lockstep loop {:.2} s undisturbed, {loop_s:.2} s slowed and stopped", plain["phases"]["loop_s"].as_f64().unwrap());
-        assert!(loop_s >= 3.5, "{layout}: the delay and the stop were waited for: {loop_s} s");
+        eprintln!(
+            "{layout}: lockstep loop {:.2} s undisturbed, {loop_s:.2} s slowed and stopped",
+            plain["phases"]["loop_s"].as_f64().unwrap()
+        );
+        assert!(
+            loop_s >= 3.5,
+            "{layout}: the delay and the stop were waited for: {loop_s} s"
+        );
     }
 }
 
@@ -277,18 +390,38 @@ fn vcan_errors_name_the_interface() {
     }
     let schedule = schedules().join("ride_grade_b_80kmh.toml");
     let try_iface = |iface: &str| {
-        let o = skyloop(&["run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", iface, "--mode", "lockstep", "--duration-s", "0.1", "--out", scratch("err").to_str().unwrap()]);
+        let o = skyloop(&[
+            "run",
+            schedule.to_str().unwrap(),
+            "--transport",
+            "can",
+            "--can-iface",
+            iface,
+            "--mode",
+            "lockstep",
+            "--duration-s",
+            "0.1",
+            "--out",
+            scratch("err").to_str().unwrap(),
+        ]);
         assert!(!o.status.success());
         String::from_utf8_lossy(&o.stderr).into_owned()
     };
     let e = try_iface("vcan9");
     assert!(e.contains("CAN interface vcan9: no such interface"), "{e}");
     // An interface that exists but is down.
-    let made = Command::new("ip").args(["link", "add", "dev", "vcan7", "type", "vcan"]).status().map(|s| s.success()).unwrap_or(false);
+    let made = Command::new("ip")
+        .args(["link", "add", "dev", "vcan7", "type", "vcan"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
     if made {
         let e = try_iface("vcan7");
         let _ = Command::new("ip").args(["link", "del", "vcan7"]).status();
-        assert!(e.contains("CAN interface vcan7: the interface is down"), "{e}");
+        assert!(
+            e.contains("CAN interface vcan7: the interface is down"),
+            "{e}"
+        );
     }
 }
 
@@ -308,12 +441,22 @@ fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
     // candump is listening once it logs a probe frame (ID 0x7FF, no skyloop
     // message): under emulation its start-up takes longer than any fixed wait.
     let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    while !std::fs::read_to_string(&log).unwrap_or_default().contains("7FF#") {
-        assert!(std::time::Instant::now() < until, "candump never logged a probe frame");
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("7FF#")
+    {
+        assert!(
+            std::time::Instant::now() < until,
+            "candump never logged a probe frame"
+        );
         let _ = Command::new("cansend").args(["vcan0", "7FF#00"]).status();
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
-    let schedule = variant("ride_grade_b_80kmh.toml", "interop", "[can]\nlayout = \"classic\"\n");
+    let schedule = variant(
+        "ride_grade_b_80kmh.toml",
+        "interop",
+        "[can]\nlayout = \"classic\"\n",
+    );
     let s = run_can(&schedule, "1", &out);
     std::thread::sleep(std::time::Duration::from_millis(300));
     let _ = dump.kill();
@@ -353,7 +496,11 @@ worst_accel = max(abs(s["AccelFl"] - state["/plant/sensors"][k]["accel_fl_mps2"]
 worst_current = max(max(abs(c["Current" + w] - state["/controller/command"][k + 1]["current_cmd_a"][i]) for i, w in enumerate(["Fl", "Fr", "Rl", "Rr"])) for k, c in enumerate(commands[:-1]))
 print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands), "worst_accel": worst_accel, "worst_current": worst_current}))
 "##,
-        &[dbc.to_str().unwrap(), log.to_str().unwrap(), out.join("run.mcap").to_str().unwrap()],
+        &[
+            dbc.to_str().unwrap(),
+            log.to_str().unwrap(),
+            out.join("run.mcap").to_str().unwrap(),
+        ],
     );
     let r: Value = serde_json::from_str(report.trim()).unwrap();
     eprintln!("candump + cantools: {r}");
@@ -384,7 +531,15 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
     );
     let out = scratch("forged_out");
     let mut plant = Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(["plant-node", schedule.to_str().unwrap(), "--run-id", &format!("forged{}", std::process::id()), "--out", out.to_str().unwrap(), "--standalone"])
+        .args([
+            "plant-node",
+            schedule.to_str().unwrap(),
+            "--run-id",
+            &format!("forged{}", std::process::id()),
+            "--out",
+            out.to_str().unwrap(),
+            "--standalone",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -401,21 +556,40 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
     // under emulation) cannot decide how many reach it; bounded in case it hangs.
     let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
     while std::time::Instant::now() < until && plant.try_wait().unwrap().is_none() {
-        let (id, len) = wire.encode(&[1.5; 4], 0, 0xFFFF_0000 + sent, sent as u8, &mut counters, &mut frame).unwrap();
+        let (id, len) = wire
+            .encode(
+                &[1.5; 4],
+                0,
+                0xFFFF_0000 + sent,
+                sent as u8,
+                &mut counters,
+                &mut frame,
+            )
+            .unwrap();
         port.send(id, &frame[..len], true).unwrap();
         sent += 1;
         std::thread::sleep(std::time::Duration::from_millis(1));
     }
     let o = plant.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let p: Value = serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
+    let p: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
     let can = &p["can"];
-    eprintln!("{sent} forged commands sent; plant: {can}, fail-safe cycles {} of {}", p["plant_failsafe_cycles"], p["cycles"]);
+    eprintln!(
+        "{sent} forged commands sent; plant: {can}, fail-safe cycles {} of {}",
+        p["plant_failsafe_cycles"], p["cycles"]
+    );
     // Those sent before the plant's socket opened never reach it; every one that
     // did and passed E2E was refused as answering no frame it sent.
-    let (ok, unmatched) = (can["ok"].as_u64().unwrap(), can["unmatched"].as_u64().unwrap());
+    let (ok, unmatched) = (
+        can["ok"].as_u64().unwrap(),
+        can["unmatched"].as_u64().unwrap(),
+    );
     assert!(ok >= 300 && unmatched + 2 >= ok, "{sent} sent: {p}");
-    assert_eq!(p["unmatched_commands"], can["unmatched"], "the result counts what the link refused");
+    assert_eq!(
+        p["unmatched_commands"], can["unmatched"],
+        "the result counts what the link refused"
+    );
     let taken = python(
         "import sys\nfrom mcap.reader import make_reader\nprint(sum(1 for _ in make_reader(open(sys.argv[1], 'rb')).iter_messages(topics=['/plant/take_up'])))",
         &[out.join("run.mcap").to_str().unwrap()],
@@ -423,5 +597,8 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
     assert_eq!(taken.trim(), "0", "forged commands were taken up");
     // With no good command the plant held its fail-safe throughout (after the first timeout).
     let rows = command_rows(&out.join("run.mcap"));
-    assert!(rows.iter().skip(100).all(|r| r.2), "the plant left its fail-safe without a controller");
+    assert!(
+        rows.iter().skip(100).all(|r| r.2),
+        "the plant left its fail-safe without a controller"
+    );
 }

@@ -35,21 +35,38 @@ fn skyloop(args: &[&str]) -> Command {
 }
 
 fn ok(o: &Output) -> String {
-    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 /// A UDP port nobody uses now.
 fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+    serde_json::from_str(
+        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
 }
 
 fn python(args: &[&str]) -> Output {
-    Command::new("python3").env("PYTHONDONTWRITEBYTECODE", "1").arg(tests_dir().join("xcp_client.py")).args(args).output().expect("python3 runs")
+    Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(tests_dir().join("xcp_client.py"))
+        .args(args)
+        .output()
+        .expect("python3 runs")
 }
 
 /// A run with `args` and a slave on a free port, the master talking to it
@@ -59,7 +76,22 @@ fn run_with_master(name: &str, args: &[&str], daq_s: &str) -> (PathBuf, Value) {
     let out = common::scratch_dir("xcp", name);
     let port = free_port().to_string();
     let listen = format!("127.0.0.1:{port}");
-    let mut run = skyloop(&[&["run", schedule().to_str().unwrap(), "--xcp", &listen, "--out", out.to_str().unwrap()], args].concat()).spawn().expect("skyloop runs");
+    let mut run = skyloop(
+        &[
+            &[
+                "run",
+                schedule().to_str().unwrap(),
+                "--xcp",
+                &listen,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            args,
+        ]
+        .concat(),
+    )
+    .spawn()
+    .expect("skyloop runs");
     let seen = out.with_extension("master.json");
     let talk = python(&["talk", "127.0.0.1", &port, seen.to_str().unwrap(), daq_s]);
     let status = run.wait().unwrap();
@@ -76,36 +108,84 @@ fn run_with_master(name: &str, args: &[&str], daq_s: &str) -> (PathBuf, Value) {
 /// differs at the change's frame or after. The first difference's frame.
 fn check_calibration(out: &Path, figures: &Value) -> u64 {
     let gain = &figures["gain"];
-    assert_eq!(gain["read_back"], gain["new"], "the slave reads back the gain it took");
-    assert!(figures["out_of_range"].as_str().unwrap().contains("ERR_OUT_OF_RANGE"), "{figures}");
-    assert_eq!(figures["gain_after_refusal"], gain["new"], "a refused value changes nothing");
-    assert!(figures["unknown"].as_str().unwrap().contains("ERR_CMD_UNKNOWN"), "{figures}");
+    assert_eq!(
+        gain["read_back"], gain["new"],
+        "the slave reads back the gain it took"
+    );
+    assert!(
+        figures["out_of_range"]
+            .as_str()
+            .unwrap()
+            .contains("ERR_OUT_OF_RANGE"),
+        "{figures}"
+    );
+    assert_eq!(
+        figures["gain_after_refusal"], gain["new"],
+        "a refused value changes nothing"
+    );
+    assert!(
+        figures["unknown"]
+            .as_str()
+            .unwrap()
+            .contains("ERR_CMD_UNKNOWN"),
+        "{figures}"
+    );
     let summary = json(&out.join("summary.json"));
-    let applied = summary["calibrations"].as_array().expect("summary.calibrations");
+    let applied = summary["calibrations"]
+        .as_array()
+        .expect("summary.calibrations");
     assert_eq!(applied.len(), 1, "{applied:?}");
     let a = &applied[0];
-    assert_eq!((a["parameter"].as_str().unwrap(), &a["old"], &a["new"]), ("skyhook.c_sky_ns_per_m", &gain["old"], &gain["new"]));
+    assert_eq!(
+        (a["parameter"].as_str().unwrap(), &a["old"], &a["new"]),
+        ("skyhook.c_sky_ns_per_m", &gain["old"], &gain["new"])
+    );
     assert_eq!(summary["xcp"]["changes"].as_array().unwrap().len(), 1);
     let recorded = figures["calibration"].as_array().unwrap();
     assert_eq!(recorded.len(), 1, "one /calibration message: {recorded:?}");
-    assert_eq!((&recorded[0]["cycle"], &recorded[0]["task_cycle"], &recorded[0]["new"]), (&a["frame_cycle"], &a["task_cycle"], &a["new"]));
-    assert!(summary["events"].as_array().unwrap().iter().any(|e| e["what"].as_str().unwrap().starts_with("calibration 1: skyhook.c_sky_ns_per_m")));
-    let same = skyloop(&["replay", out.to_str().unwrap()]).output().unwrap();
+    assert_eq!(
+        (
+            &recorded[0]["cycle"],
+            &recorded[0]["task_cycle"],
+            &recorded[0]["new"]
+        ),
+        (&a["frame_cycle"], &a["task_cycle"], &a["new"])
+    );
+    assert!(summary["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|e| e["what"]
+            .as_str()
+            .unwrap()
+            .starts_with("calibration 1: skyhook.c_sky_ns_per_m")));
+    let same = skyloop(&["replay", out.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(ok(&same).contains("equals the run bit for bit"));
     // The same run without the change: the controller's commands part from the run's at its frame, not before.
     let untuned = out.with_extension("untuned");
     let _ = std::fs::remove_dir_all(&untuned);
     std::fs::create_dir_all(&untuned).unwrap();
-    for f in std::fs::read_dir(out).unwrap().flatten().filter(|f| f.path().is_file()) {
+    for f in std::fs::read_dir(out)
+        .unwrap()
+        .flatten()
+        .filter(|f| f.path().is_file())
+    {
         std::fs::copy(f.path(), untuned.join(f.file_name())).unwrap();
     }
     let mut c = json(&untuned.join("controller.json"));
     c.as_object_mut().unwrap().remove("calibrations");
     std::fs::write(untuned.join("controller.json"), c.to_string()).unwrap();
-    let differs = skyloop(&["replay", untuned.to_str().unwrap()]).output().unwrap();
+    let differs = skyloop(&["replay", untuned.to_str().unwrap()])
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&differs.stdout);
     assert_eq!(differs.status.code(), Some(1), "{text}");
-    let line = text.lines().find(|l| l.contains("the currents it commanded for frame")).unwrap_or_else(|| panic!("{text}"));
+    let line = text
+        .lines()
+        .find(|l| l.contains("the currents it commanded for frame"))
+        .unwrap_or_else(|| panic!("{text}"));
     let frame: u64 = line.rsplit(' ').next().unwrap().parse().unwrap();
     let at = a["frame_cycle"].as_u64().unwrap();
     // While the controller's fail-safe holds (a stalled machine in real time), its passive current ignores the gain.
@@ -117,13 +197,23 @@ fn check_calibration(out: &Path, figures: &Value) -> u64 {
 
 #[test]
 fn a_master_measures_tunes_and_samples_a_realtime_run() {
-    let (out, f) = run_with_master("realtime", &["--mode", "realtime", "--duration-s", "12"], "2");
+    let (out, f) = run_with_master(
+        "realtime",
+        &["--mode", "realtime", "--duration-s", "12"],
+        "2",
+    );
     check_calibration(&out, &f);
-    assert_eq!(f["uploads"], 6, "five uploads and one after reconnecting, each equal to the MCAP");
+    assert_eq!(
+        f["uploads"], 6,
+        "five uploads and one after reconnecting, each equal to the MCAP"
+    );
     // Every plant cycle of the DAQ window came, at the plant's own pace.
     let samples = f["daq_samples"].as_u64().unwrap();
     let span = f["daq_last_cycle"].as_u64().unwrap() - f["daq_first_cycle"].as_u64().unwrap() + 1;
-    assert!(samples as f64 >= 0.99 * span as f64, "{samples} DAQ samples over {span} plant cycles");
+    assert!(
+        samples as f64 >= 0.99 * span as f64,
+        "{samples} DAQ samples over {span} plant cycles"
+    );
     assert!(samples > 500, "{samples} DAQ samples in 2 s");
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -131,7 +221,18 @@ fn a_master_measures_tunes_and_samples_a_realtime_run() {
 #[test]
 fn a_master_measures_tunes_and_samples_a_lockstep_run() {
     // Paced at twice real time, so that the master's session fits in the run.
-    let (out, f) = run_with_master("lockstep", &["--mode", "lockstep", "--duration-s", "16", "--set", "run.lockstep_speed_max=2"], "1");
+    let (out, f) = run_with_master(
+        "lockstep",
+        &[
+            "--mode",
+            "lockstep",
+            "--duration-s",
+            "16",
+            "--set",
+            "run.lockstep_speed_max=2",
+        ],
+        "1",
+    );
     check_calibration(&out, &f);
     assert!(f["daq_samples"].as_u64().unwrap() > 1000, "{f}");
     let _ = std::fs::remove_dir_all(&out);
@@ -139,10 +240,17 @@ fn a_master_measures_tunes_and_samples_a_lockstep_run() {
 
 /// a2ltool (PyPI `a2ltool`): on the PATH, or beside the python3 that installed it.
 fn a2ltool() -> PathBuf {
-    if Command::new("a2ltool").arg("--version").output().is_ok_and(|o| o.status.success()) {
+    if Command::new("a2ltool")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+    {
         return "a2ltool".into();
     }
-    let prefix = Command::new("python3").args(["-c", "import sys; print(sys.prefix)"]).output().expect("python3 runs");
+    let prefix = Command::new("python3")
+        .args(["-c", "import sys; print(sys.prefix)"])
+        .output()
+        .expect("python3 runs");
     Path::new(String::from_utf8_lossy(&prefix.stdout).trim()).join("bin/a2ltool")
 }
 
@@ -151,18 +259,47 @@ fn the_a2l_passes_a2ltool_and_marks_what_the_law_cannot_take() {
     let dir = common::scratch_dir("xcp", "a2l");
     for (law, writable) in [("nnpid", 13), ("constant", 1)] {
         let a2l = dir.join(format!("{law}.a2l"));
-        ok(&skyloop(&["a2l", schedule().to_str().unwrap(), "--out", a2l.to_str().unwrap(), "--listen", "127.0.0.1:5555"])
-            .args(if law == "constant" { vec!["--set", "controller.law=constant", "--set", "controller.currents_a=[0.5, 0.5, 0.5, 0.5]"] } else { vec![] })
+        ok(&skyloop(&[
+            "a2l",
+            schedule().to_str().unwrap(),
+            "--out",
+            a2l.to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:5555",
+        ])
+        .args(if law == "constant" {
+            vec![
+                "--set",
+                "controller.law=constant",
+                "--set",
+                "controller.currents_a=[0.5, 0.5, 0.5, 0.5]",
+            ]
+        } else {
+            vec![]
+        })
+        .output()
+        .unwrap());
+        let check = Command::new(a2ltool())
+            .arg(&a2l)
+            .arg("--strict")
+            .arg("--check")
             .output()
-            .unwrap());
-        let check = Command::new(a2ltool()).arg(&a2l).arg("--strict").arg("--check").output().expect("a2ltool runs (pip install a2ltool)");
+            .expect("a2ltool runs (pip install a2ltool)");
         let said = ok(&check) + &String::from_utf8_lossy(&check.stderr);
         assert!(said.contains("No problems found"), "{said}");
         let text = std::fs::read_to_string(&a2l).unwrap();
         assert_eq!(text.matches("/begin MEASUREMENT").count(), 70);
         let characteristics = text.matches("/begin CHARACTERISTIC").count();
-        assert_eq!(characteristics - text.matches("READ_ONLY").count(), writable, "{law}");
-        assert!(text.contains("XCP_ON_UDP_IP") && text.contains("\"plant_cycle\"") && text.contains("\"controller_period\""));
+        assert_eq!(
+            characteristics - text.matches("READ_ONLY").count(),
+            writable,
+            "{law}"
+        );
+        assert!(
+            text.contains("XCP_ON_UDP_IP")
+                && text.contains("\"plant_cycle\"")
+                && text.contains("\"controller_period\"")
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -174,17 +311,63 @@ fn a_paced_lockstep_run_takes_its_time_and_rides_the_same() {
     let ride = |name: &str, extra: &[&str]| {
         let out = dir.join(name);
         let started = std::time::Instant::now();
-        ok(&skyloop(&[&["run", schedule().to_str().unwrap(), "--mode", "lockstep", "--duration-s", "1", "--record", "off", "--out", out.to_str().unwrap()], extra].concat()).output().unwrap());
-        (json(&out.join("summary.json"))["ride"].clone(), json(&out.join("summary.json"))["phases"]["loop_s"].as_f64().unwrap(), started.elapsed())
+        ok(&skyloop(
+            &[
+                &[
+                    "run",
+                    schedule().to_str().unwrap(),
+                    "--mode",
+                    "lockstep",
+                    "--duration-s",
+                    "1",
+                    "--record",
+                    "off",
+                    "--out",
+                    out.to_str().unwrap(),
+                ],
+                extra,
+            ]
+            .concat(),
+        )
+        .output()
+        .unwrap());
+        (
+            json(&out.join("summary.json"))["ride"].clone(),
+            json(&out.join("summary.json"))["phases"]["loop_s"]
+                .as_f64()
+                .unwrap(),
+            started.elapsed(),
+        )
     };
     let (fast, _, _) = ride("fast", &[]);
     let (paced, loop_s, _) = ride("paced", &["--set", "run.lockstep_speed_max=1"]);
-    assert_eq!(fast, paced, "pacing delays cycles, it changes nothing they compute");
+    assert_eq!(
+        fast, paced,
+        "pacing delays cycles, it changes nothing they compute"
+    );
     // 1000 cycles at 1 ms of the wall each at least: the last starts 0.999 s after the first.
-    assert!(loop_s >= 0.999, "a lockstep run paced at real time took {loop_s} s for 1 s");
-    let bad = skyloop(&["run", schedule().to_str().unwrap(), "--mode", "lockstep", "--set", "run.lockstep_speed_max=0", "--out", dir.join("bad").to_str().unwrap()]).output().unwrap();
+    assert!(
+        loop_s >= 0.999,
+        "a lockstep run paced at real time took {loop_s} s for 1 s"
+    );
+    let bad = skyloop(&[
+        "run",
+        schedule().to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--set",
+        "run.lockstep_speed_max=0",
+        "--out",
+        dir.join("bad").to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
     assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("run.lockstep_speed_max"), "{}", String::from_utf8_lossy(&bad.stderr));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("run.lockstep_speed_max"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -192,11 +375,35 @@ fn a_paced_lockstep_run_takes_its_time_and_rides_the_same() {
 fn a_bad_slave_address_or_a_slave_without_recording_is_refused_before_the_run() {
     let dir = common::scratch_dir("xcp", "refused");
     for (args, says) in [
-        (vec!["--xcp", "localhost"], "key `xcp.listen`: `localhost`: write HOST:PORT"),
-        (vec!["--xcp", "127.0.0.1:5555", "--record", "off"], "key `xcp.listen`: the XCP slave is fed from the recorder's queue"),
-        (vec!["--xcp", "127.0.0.1:5555", "--record", "preview"], "record.every_cycles is 10"),
+        (
+            vec!["--xcp", "localhost"],
+            "key `xcp.listen`: `localhost`: write HOST:PORT",
+        ),
+        (
+            vec!["--xcp", "127.0.0.1:5555", "--record", "off"],
+            "key `xcp.listen`: the XCP slave is fed from the recorder's queue",
+        ),
+        (
+            vec!["--xcp", "127.0.0.1:5555", "--record", "preview"],
+            "record.every_cycles is 10",
+        ),
     ] {
-        let o = skyloop(&[&["run", schedule().to_str().unwrap(), "--mode", "lockstep", "--out", dir.join("r").to_str().unwrap()], &args[..]].concat()).output().unwrap();
+        let o = skyloop(
+            &[
+                &[
+                    "run",
+                    schedule().to_str().unwrap(),
+                    "--mode",
+                    "lockstep",
+                    "--out",
+                    dir.join("r").to_str().unwrap(),
+                ],
+                &args[..],
+            ]
+            .concat(),
+        )
+        .output()
+        .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert!(err.contains(says), "{args:?}: {err}");
@@ -204,7 +411,20 @@ fn a_bad_slave_address_or_a_slave_without_recording_is_refused_before_the_run() 
     // A port another process holds: the run stops before its loop, naming the address.
     let held = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let at = held.local_addr().unwrap().to_string();
-    let o = skyloop(&["run", schedule().to_str().unwrap(), "--mode", "lockstep", "--duration-s", "1", "--xcp", &at, "--out", dir.join("held").to_str().unwrap()]).output().unwrap();
+    let o = skyloop(&[
+        "run",
+        schedule().to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration-s",
+        "1",
+        "--xcp",
+        &at,
+        "--out",
+        dir.join("held").to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains(&format!("XCP on {at}")), "{err}");

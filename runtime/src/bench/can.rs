@@ -2,9 +2,9 @@
 //! frames of the same sizes, on a SocketCAN interface.
 
 use super::{fail, Result};
-use skyloop_io::can::socket::CanPort;
 use crate::node::bus::{ControllerCan, FromBus, PlantCan};
 use crate::schedule::Schedule;
+use skyloop_io::can::socket::CanPort;
 
 use super::trips::{round_trips, sensor, serve, spawn_echo, Answer, Echo, Pinger};
 use super::{EchoKind, Pair, Setup};
@@ -19,7 +19,10 @@ impl Pinger for SkyloopCan {
     fn poll(&mut self) -> Option<Answer> {
         match self.0.poll()? {
             FromBus::Command(c) => Some(Answer::Trip(c.cycle)),
-            FromBus::Bad => Some(Answer::Other(format!("a frame refused by its checks (receiver counted {:?})", self.0.counters))),
+            FromBus::Bad => Some(Answer::Other(format!(
+                "a frame refused by its checks (receiver counted {:?})",
+                self.0.counters
+            ))),
         }
     }
 }
@@ -36,14 +39,18 @@ impl Pinger for RawCan {
         let mut data = [0u8; 64];
         data[..8].copy_from_slice(&k.to_le_bytes());
         for f in 0..self.frames {
-            self.port.send(0x300 + f as u16, &data[..self.bytes], self.fd).map_err(|e| fail!("CAN_RAW send: {e}"))?;
+            self.port
+                .send(0x300 + f as u16, &data[..self.bytes], self.fd)
+                .map_err(|e| fail!("CAN_RAW send: {e}"))?;
         }
         Ok(())
     }
     fn poll(&mut self) -> Option<Answer> {
         let r = self.port.recv()?;
         if r.id == 0x380 {
-            Some(Answer::Trip(u64::from_le_bytes(r.data[..8].try_into().unwrap_or_default())))
+            Some(Answer::Trip(u64::from_le_bytes(
+                r.data[..8].try_into().unwrap_or_default(),
+            )))
         } else {
             Some(Answer::Other(format!("frame 0x{:x}", r.id)))
         }
@@ -77,7 +84,12 @@ pub fn round_trips_can(setup: &Setup, n: u64) -> Result<Pair> {
     let mut echo = spawn_echo(EchoKind::Can, "can", setup)?;
     let o = round_trips("skyloop CAN frames", &mut ours, &mut echo, n, 100)?.stats_us();
     drop(ours);
-    let mut raw = RawCan { port: CanPort::open(&setup.can_iface)?, frames, bytes, fd };
+    let mut raw = RawCan {
+        port: CanPort::open(&setup.can_iface)?,
+        frames,
+        bytes,
+        fd,
+    };
     let mut echo = spawn_echo(EchoKind::CanRaw, "can", setup)?;
     let r = round_trips("raw CAN_RAW", &mut raw, &mut echo, n, 100)?.stats_us();
     Ok(Pair { ours: o, raw: r })
@@ -107,7 +119,9 @@ pub(super) struct RawCanEcho {
 
 impl Echo for RawCanEcho {
     fn answer(&mut self) -> Result<bool> {
-        let Some(r) = self.port.recv() else { return Ok(false) };
+        let Some(r) = self.port.recv() else {
+            return Ok(false);
+        };
         if !(0x300..0x305).contains(&r.id) {
             return Ok(false);
         }
@@ -118,7 +132,9 @@ impl Echo for RawCanEcho {
         self.seen = 0;
         let mut reply = [0u8; 64];
         reply[..8].copy_from_slice(&r.data[..8]);
-        self.port.send(0x380, &reply[..self.bytes], self.fd).map_err(|e| fail!("CAN_RAW send: {e}"))?;
+        self.port
+            .send(0x380, &reply[..self.bytes], self.fd)
+            .map_err(|e| fail!("CAN_RAW send: {e}"))?;
         Ok(true)
     }
 }
@@ -126,11 +142,20 @@ impl Echo for RawCanEcho {
 /// The echo of skyloop's frames.
 pub(super) fn echo_skyloop(setup: &Setup) -> Result<()> {
     let schedule = Schedule::load(&setup.schedule)?;
-    serve(&mut SkyloopCanEcho(ControllerCan::open(&setup.can_iface, &schedule)?))
+    serve(&mut SkyloopCanEcho(ControllerCan::open(
+        &setup.can_iface,
+        &schedule,
+    )?))
 }
 
 /// The echo of raw CAN_RAW frames, laid out as the schedule's frames are.
 pub(super) fn echo_raw(setup: &Setup) -> Result<()> {
     let CanShape { frames, bytes, fd } = can_shape(&Schedule::load(&setup.schedule)?);
-    serve(&mut RawCanEcho { port: CanPort::open(&setup.can_iface)?, frames, bytes, fd, seen: 0 })
+    serve(&mut RawCanEcho {
+        port: CanPort::open(&setup.can_iface)?,
+        frames,
+        bytes,
+        fd,
+        seen: 0,
+    })
 }

@@ -49,17 +49,34 @@ pub fn live_pairs(setup: &Setup, pairs: u64, duration_s: f64) -> Result<Vec<Live
 
 /// `pairs` alternating pairs of `duration_s` realtime runs: none against a
 /// live viewer, and an XCP master with DAQ on every 1 ms event where `xcp`.
-pub fn watched_pairs(setup: &Setup, pairs: u64, duration_s: f64, xcp: bool) -> Result<Vec<LivePair>> {
+pub fn watched_pairs(
+    setup: &Setup,
+    pairs: u64,
+    duration_s: f64,
+    xcp: bool,
+) -> Result<Vec<LivePair>> {
     let out = std::env::temp_dir().join(format!("skyloop-bench-live-{}", std::process::id()));
     let mut all = Vec::new();
     for _ in 0..pairs {
         let none = run(setup, duration_s, None, None, &out)?;
-        let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map_err(|e| fail!("no free port: {e}"))?.port();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map_err(|e| fail!("no free port: {e}"))?
+            .port();
         let xcp_port = match xcp {
-            true => Some(std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map_err(|e| fail!("no free port: {e}"))?.port()),
+            true => Some(
+                std::net::UdpSocket::bind("127.0.0.1:0")
+                    .and_then(|s| s.local_addr())
+                    .map_err(|e| fail!("no free port: {e}"))?
+                    .port(),
+            ),
             false => None,
         };
-        let (stop, received, dtos) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+        let (stop, received, dtos) = (
+            Arc::new(AtomicBool::new(false)),
+            Arc::new(AtomicU64::new(0)),
+            Arc::new(AtomicU64::new(0)),
+        );
         let viewer = {
             let (stop, received) = (stop.clone(), received.clone());
             std::thread::spawn(move || view(port, &stop, &received))
@@ -70,31 +87,72 @@ pub fn watched_pairs(setup: &Setup, pairs: u64, duration_s: f64, xcp: bool) -> R
         });
         let viewed = run(setup, duration_s, Some(port), xcp_port, &out);
         stop.store(true, Ordering::Release);
-        let seen = viewer.join().map_err(|_| fail!("the viewer's thread panicked"))?;
-        let sampled = master.map(|m| m.join().map_err(|_| fail!("the XCP master's thread panicked"))).transpose()?;
+        let seen = viewer
+            .join()
+            .map_err(|_| fail!("the viewer's thread panicked"))?;
+        let sampled = master
+            .map(|m| {
+                m.join()
+                    .map_err(|_| fail!("the XCP master's thread panicked"))
+            })
+            .transpose()?;
         let viewed = viewed?;
         seen?;
         sampled.transpose()?;
-        all.push(LivePair { none, viewed, received: received.load(Ordering::Acquire), dtos: dtos.load(Ordering::Acquire) });
+        all.push(LivePair {
+            none,
+            viewed,
+            received: received.load(Ordering::Acquire),
+            dtos: dtos.load(Ordering::Acquire),
+        });
     }
     let _ = std::fs::remove_dir_all(&out);
     Ok(all)
 }
 
-fn run(setup: &Setup, duration_s: f64, live_port: Option<u16>, xcp_port: Option<u16>, out: &std::path::Path) -> Result<LoopFigures> {
-    let mut cmd = Command::new(std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?);
-    cmd.arg("run").arg(&setup.schedule).args(["--mode", "realtime", "--duration-s", &duration_s.to_string(), "--set", "realtime.floor_s=0", "--record", "full", "--out"]).arg(out);
+fn run(
+    setup: &Setup,
+    duration_s: f64,
+    live_port: Option<u16>,
+    xcp_port: Option<u16>,
+    out: &std::path::Path,
+) -> Result<LoopFigures> {
+    let mut cmd = Command::new(
+        std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?,
+    );
+    cmd.arg("run")
+        .arg(&setup.schedule)
+        .args([
+            "--mode",
+            "realtime",
+            "--duration-s",
+            &duration_s.to_string(),
+            "--set",
+            "realtime.floor_s=0",
+            "--record",
+            "full",
+            "--out",
+        ])
+        .arg(out);
     if let Some(p) = live_port {
         cmd.args(["--live", &format!("127.0.0.1:{p}")]);
     }
     if let Some(p) = xcp_port {
         cmd.args(["--xcp", &format!("127.0.0.1:{p}")]);
     }
-    let o = cmd.output().map_err(|e| fail!("cannot start skyloop run: {e}"))?;
+    let o = cmd
+        .output()
+        .map_err(|e| fail!("cannot start skyloop run: {e}"))?;
     if !o.status.success() {
-        return Err(fail!("a live-bench run failed: {}", String::from_utf8_lossy(&o.stderr)));
+        return Err(fail!(
+            "a live-bench run failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        ));
     }
-    let (s, p) = (super::run_json(out, "summary.json")?, super::run_json(out, "plant.json")?);
+    let (s, p) = (
+        super::run_json(out, "summary.json")?,
+        super::run_json(out, "plant.json")?,
+    );
     let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     Ok(LoopFigures {
         wake_p50_us: num(&s["timing"]["wake_latency_us"]["p50"]),
@@ -108,12 +166,27 @@ fn run(setup: &Setup, duration_s: f64, live_port: Option<u16>, xcp_port: Option<
 fn view(port: u16, stop: &AtomicBool, received: &AtomicU64) -> Result<()> {
     let started = Instant::now();
     let mut ws = loop {
-        let mut req = format!("ws://127.0.0.1:{port}").into_client_request().map_err(|e| fail!("viewer: {e}"))?;
-        req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().map_err(|_| fail!("viewer: a header"))?);
+        let mut req = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .map_err(|e| fail!("viewer: {e}"))?;
+        req.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            "foxglove.sdk.v1"
+                .parse()
+                .map_err(|_| fail!("viewer: a header"))?,
+        );
         match tungstenite::connect(req) {
             Ok((ws, _)) => break ws,
-            Err(_) if !stop.load(Ordering::Acquire) && started.elapsed() < Duration::from_secs(30) => std::thread::sleep(Duration::from_millis(20)),
-            Err(e) => return Err(fail!("viewer: cannot connect to the live view on port {port}: {e}")),
+            Err(_)
+                if !stop.load(Ordering::Acquire) && started.elapsed() < Duration::from_secs(30) =>
+            {
+                std::thread::sleep(Duration::from_millis(20))
+            }
+            Err(e) => {
+                return Err(fail!(
+                    "viewer: cannot connect to the live view on port {port}: {e}"
+                ))
+            }
         }
     };
     if let MaybeTlsStream::Plain(s) = ws.get_mut() {
@@ -134,14 +207,21 @@ fn view(port: u16, stop: &AtomicBool, received: &AtomicU64) -> Result<()> {
                             serde_json::json!({"id": next_sub, "channelId": c["id"]})
                         })
                         .collect();
-                    ws.send(Message::text(serde_json::json!({"op": "subscribe", "subscriptions": subs}).to_string())).map_err(|e| fail!("viewer: {e}"))?;
+                    ws.send(Message::text(
+                        serde_json::json!({"op": "subscribe", "subscriptions": subs}).to_string(),
+                    ))
+                    .map_err(|e| fail!("viewer: {e}"))?;
                 }
             }
             Ok(Message::Binary(_)) => {
                 received.fetch_add(1, Ordering::Relaxed);
             }
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
             // The run ended and took the server with it.
             Err(_) => break,
         }

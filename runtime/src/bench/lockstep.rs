@@ -7,7 +7,6 @@ use std::time::Instant;
 use super::{fail, Result};
 use crate::schedule::Schedule;
 
-
 /// One lockstep run's figures, read from its summary.
 pub struct LockstepRun {
     /// The loop, first cycle to last (s).
@@ -23,19 +22,39 @@ pub struct LockstepRun {
 }
 
 /// A lockstep run of `schedule` with recording `variant` (`--set` overrides), as users run it.
-pub fn lockstep_run(schedule: &std::path::Path, out: &std::path::Path, variant: &[&str]) -> Result<LockstepRun> {
-    let mut cmd = Command::new(std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?);
-    cmd.arg("run").arg(schedule).args(["--mode", "lockstep", "--out"]).arg(out);
+pub fn lockstep_run(
+    schedule: &std::path::Path,
+    out: &std::path::Path,
+    variant: &[&str],
+) -> Result<LockstepRun> {
+    let mut cmd = Command::new(
+        std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?,
+    );
+    cmd.arg("run")
+        .arg(schedule)
+        .args(["--mode", "lockstep", "--out"])
+        .arg(out);
     for v in variant {
         cmd.args(["--set", v]);
     }
-    let o = cmd.output().map_err(|e| fail!("cannot start skyloop run: {e}"))?;
+    let o = cmd
+        .output()
+        .map_err(|e| fail!("cannot start skyloop run: {e}"))?;
     if !o.status.success() {
-        return Err(fail!("the lockstep run failed: {}", String::from_utf8_lossy(&o.stderr)));
+        return Err(fail!(
+            "the lockstep run failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        ));
     }
     let s = super::run_json(out, "summary.json")?;
     let f = |k: &str| s["phases"][k].as_f64().unwrap_or(f64::NAN);
-    Ok(LockstepRun { loop_s: f("loop_s"), wall_s: f("wall_s"), startup_ms: f("startup_ms"), shutdown_ms: f("shutdown_ms"), bytes: s["recording"]["bytes"].as_f64().unwrap_or(0.0) })
+    Ok(LockstepRun {
+        loop_s: f("loop_s"),
+        wall_s: f("wall_s"),
+        startup_ms: f("startup_ms"),
+        shutdown_ms: f("shutdown_ms"),
+        bytes: s["recording"]["bytes"].as_f64().unwrap_or(0.0),
+    })
 }
 
 /// Simulated seconds per wall second of the one-process loop (`simulate`) on `schedule`.

@@ -8,9 +8,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use super::{fail, Result};
-use skyloop_io::messages::{CommandMsg, SensorMsg};
 use crate::rt::now_ns;
 use crate::timing::Hist;
+use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use super::{EchoKind, Setup};
 
@@ -36,7 +36,11 @@ pub(super) const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(30);
 pub(super) const TRIP_TIMEOUT_NS: u64 = 1_000_000_000;
 
 /// Waits for the answer to trip `k` until `deadline_ns`; the last other thing seen if none came.
-pub(super) fn await_trip(p: &mut impl Pinger, k: u64, deadline_ns: u64) -> Result<(), Option<String>> {
+pub(super) fn await_trip(
+    p: &mut impl Pinger,
+    k: u64,
+    deadline_ns: u64,
+) -> Result<(), Option<String>> {
     let mut other = None;
     loop {
         match p.poll() {
@@ -53,7 +57,13 @@ pub(super) fn await_trip(p: &mut impl Pinger, k: u64, deadline_ns: u64) -> Resul
 }
 
 /// `n` timed round trips after the handshake and `warmup` untimed ones.
-pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: u64, warmup: u64) -> Result<Hist> {
+pub(super) fn round_trips(
+    name: &str,
+    p: &mut impl Pinger,
+    echo: &mut Child,
+    n: u64,
+    warmup: u64,
+) -> Result<Hist> {
     let result = (|| {
         let give_up = Instant::now() + HANDSHAKE_TIMEOUT;
         let mut k = 0;
@@ -63,10 +73,14 @@ pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: 
                 break;
             }
             if let Ok(Some(status)) = echo.try_wait() {
-                return Err(fail!("{name}: the echo process ended before answering: {status}"));
+                return Err(fail!(
+                    "{name}: the echo process ended before answering: {status}"
+                ));
             }
             if Instant::now() > give_up {
-                return Err(fail!("{name}: the echo process did not answer within {HANDSHAKE_TIMEOUT:?}"));
+                return Err(fail!(
+                    "{name}: the echo process did not answer within {HANDSHAKE_TIMEOUT:?}"
+                ));
             }
             k += 1;
         }
@@ -77,7 +91,9 @@ pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: 
             p.send(trip)?;
             if let Err(other) = await_trip(p, trip, t0 + TRIP_TIMEOUT_NS) {
                 let what = other.unwrap_or_else(|| "nothing".into());
-                return Err(fail!("{name}: no answer to trip {trip} within 1 s; {what} came back instead"));
+                return Err(fail!(
+                    "{name}: no answer to trip {trip} within 1 s; {what} came back instead"
+                ));
             }
             if i > warmup {
                 h.record_ns((now_ns() - t0) as i64);
@@ -94,7 +110,15 @@ pub(super) fn round_trips(name: &str, p: &mut impl Pinger, echo: &mut Child, n: 
 pub(super) fn spawn_echo(kind: EchoKind, run_id: &str, setup: &Setup) -> Result<Child> {
     let exe = std::env::current_exe().map_err(|e| fail!("cannot find skyloop itself: {e}"))?;
     Command::new(exe)
-        .args(["bench-echo", "--kind", kind.name(), "--run-id", run_id, "--can-iface", &setup.can_iface])
+        .args([
+            "bench-echo",
+            "--kind",
+            kind.name(),
+            "--run-id",
+            run_id,
+            "--can-iface",
+            &setup.can_iface,
+        ])
         .arg("--schedule")
         .arg(&setup.schedule)
         .stdin(Stdio::null())
@@ -106,7 +130,15 @@ pub(super) const SENSOR_BYTES: usize = std::mem::size_of::<SensorMsg>();
 pub(super) const COMMAND_BYTES: usize = std::mem::size_of::<CommandMsg>();
 
 pub(super) fn sensor(k: u64) -> SensorMsg {
-    SensorMsg { cycle: k, published_ns: 0, time_s: 0.0, values: [0.0; 14], valid: (1 << 14) - 1, alive_counter: k as u8, reserved: [0; 3] }
+    SensorMsg {
+        cycle: k,
+        published_ns: 0,
+        time_s: 0.0,
+        values: [0.0; 14],
+        valid: (1 << 14) - 1,
+        alive_counter: k as u8,
+        reserved: [0; 3],
+    }
 }
 
 pub(super) fn command(cycle: u64) -> CommandMsg {
@@ -134,7 +166,9 @@ pub(super) fn serve(e: &mut impl Echo) -> Result<()> {
         spins = spins.wrapping_add(1);
         if spins % 65_536 == 0 {
             let idle = last.elapsed();
-            if std::os::unix::process::parent_id() != parent || idle > Duration::from_secs(if answered_any { 5 } else { 60 }) {
+            if std::os::unix::process::parent_id() != parent
+                || idle > Duration::from_secs(if answered_any { 5 } else { 60 })
+            {
                 return Ok(());
             }
         }

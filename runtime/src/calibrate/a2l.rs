@@ -9,8 +9,9 @@
 //! text through GET_ID type 4.
 
 use a2lfile::{
-    AddrType, ByteOrder, ByteOrderEnum, Characteristic, CharacteristicType, CompuMethod, CompuTabRef, CompuVtab, ConversionType, DataType, EcuAddress,
-    FncValues, IndexMode, Measurement, PhysUnit, ReadOnly, RecordLayout, ValuePairsStruct,
+    AddrType, ByteOrder, ByteOrderEnum, Characteristic, CharacteristicType, CompuMethod,
+    CompuTabRef, CompuVtab, ConversionType, DataType, EcuAddress, FncValues, IndexMode,
+    Measurement, PhysUnit, ReadOnly, RecordLayout, ValuePairsStruct,
 };
 use skyloop_io::xcp::map::{self, Kind, Param};
 
@@ -88,7 +89,16 @@ const XCP_A2ML: &str = r#"
 
 /// A name A2L takes as an identifier: letters, digits, `_` and `.`.
 fn ident(s: &str) -> String {
-    let mut out: String = s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '.' { c } else { '_' }).collect();
+    let mut out: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
     if !out.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
         out.insert(0, '_');
     }
@@ -103,10 +113,15 @@ fn text(s: &str) -> String {
 /// The skeleton: PROJECT, MODULE, the A2ML, MOD_COMMON and IF_DATA XCP, which
 /// `a2lfile` parses against the A2ML it carries.
 fn skeleton(module: &str, host: &str, port: u16, controller_period_ms: u8) -> String {
-    let events = [("plant_cycle", "plant", 0, 1u8), ("controller_period", "ctrl", 1, controller_period_ms)]
-        .iter()
-        .map(|(name, short, n, cycle)| format!("        /begin EVENT \"{name}\" \"{short}\" {n} DAQ 0xFF {cycle} 6 0 /end EVENT\n"))
-        .collect::<String>();
+    let events = [
+        ("plant_cycle", "plant", 0, 1u8),
+        ("controller_period", "ctrl", 1, controller_period_ms),
+    ]
+    .iter()
+    .map(|(name, short, n, cycle)| {
+        format!("        /begin EVENT \"{name}\" \"{short}\" {n} DAQ 0xFF {cycle} 6 0 /end EVENT\n")
+    })
+    .collect::<String>();
     format!(
         r#"ASAP2_VERSION 1 71
 /begin PROJECT {module} "skyloop run {module}"
@@ -152,43 +167,105 @@ fn unit_method(unit: &str) -> String {
     if unit.is_empty() {
         "CM_number".into()
     } else {
-        format!("CM_{}", ident(&unit.replace('/', "_per_").replace(' ', "_").replace(['(', ')'], "")))
+        format!(
+            "CM_{}",
+            ident(
+                &unit
+                    .replace('/', "_per_")
+                    .replace(' ', "_")
+                    .replace(['(', ')'], "")
+            )
+        )
     }
 }
 
 /// The A2L of `params` and every recorded field, for a slave on `listen` whose
 /// controller runs every `controller_period_ms`.
-pub fn write(module: &str, listen: &str, params: &[Param], controller_period_ms: u64) -> Result<String, String> {
-    let (host, port) = listen.rsplit_once(':').ok_or_else(|| format!("`{listen}`: write HOST:PORT"))?;
-    let port: u16 = port.parse().map_err(|_| format!("`{port}` is not a port"))?;
+pub fn write(
+    module: &str,
+    listen: &str,
+    params: &[Param],
+    controller_period_ms: u64,
+) -> Result<String, String> {
+    let (host, port) = listen
+        .rsplit_once(':')
+        .ok_or_else(|| format!("`{listen}`: write HOST:PORT"))?;
+    let port: u16 = port
+        .parse()
+        .map_err(|_| format!("`{port}` is not a port"))?;
     let module = ident(module);
-    let (mut a2l, log) = a2lfile::load_from_string(&skeleton(&module, host, port, controller_period_ms.clamp(1, 255) as u8), None, true)
-        .map_err(|e| format!("the A2L skeleton does not parse: {e}"))?;
+    let (mut a2l, log) = a2lfile::load_from_string(
+        &skeleton(
+            &module,
+            host,
+            port,
+            controller_period_ms.clamp(1, 255) as u8,
+        ),
+        None,
+        true,
+    )
+    .map_err(|e| format!("the A2L skeleton does not parse: {e}"))?;
     if let Some(w) = log.first() {
         return Err(format!("the A2L skeleton: {w}"));
     }
     let m = &mut a2l.project.module[0];
     let signals = map::signals();
-    let mut units: Vec<&str> = signals.iter().map(|s| s.unit).chain(params.iter().filter(|p| !p.switch).map(|p| p.unit.as_str())).collect();
+    let mut units: Vec<&str> = signals
+        .iter()
+        .map(|s| s.unit)
+        .chain(params.iter().filter(|p| !p.switch).map(|p| p.unit.as_str()))
+        .collect();
     units.sort();
     units.dedup();
     for u in units {
-        m.compu_method.push(CompuMethod::new(unit_method(u), format!("identical, in {}", if u.is_empty() { "no unit" } else { u }), ConversionType::Identical, "%.6".into(), u.into()));
+        m.compu_method.push(CompuMethod::new(
+            unit_method(u),
+            format!("identical, in {}", if u.is_empty() { "no unit" } else { u }),
+            ConversionType::Identical,
+            "%.6".into(),
+            u.into(),
+        ));
     }
-    let mut switch = CompuMethod::new("CM_switch".into(), "0 off, 1 on".into(), ConversionType::TabVerb, "%.0".into(), String::new());
+    let mut switch = CompuMethod::new(
+        "CM_switch".into(),
+        "0 off, 1 on".into(),
+        ConversionType::TabVerb,
+        "%.0".into(),
+        String::new(),
+    );
     switch.compu_tab_ref = Some(CompuTabRef::new("VT_switch".into()));
     m.compu_method.push(switch);
-    let mut vt = CompuVtab::new("VT_switch".into(), "a switch".into(), ConversionType::TabVerb, 2);
-    vt.value_pairs = vec![ValuePairsStruct::new(0.0, "off".into()), ValuePairsStruct::new(1.0, "on".into())];
+    let mut vt = CompuVtab::new(
+        "VT_switch".into(),
+        "a switch".into(),
+        ConversionType::TabVerb,
+        2,
+    );
+    vt.value_pairs = vec![
+        ValuePairsStruct::new(0.0, "off".into()),
+        ValuePairsStruct::new(1.0, "on".into()),
+    ];
     m.compu_vtab.push(vt);
-    for (name, t) in [("RL_float64", DataType::Float64Ieee), ("RL_ubyte", DataType::Ubyte)] {
+    for (name, t) in [
+        ("RL_float64", DataType::Float64Ieee),
+        ("RL_ubyte", DataType::Ubyte),
+    ] {
         let mut rl = RecordLayout::new(name.into());
         rl.fnc_values = Some(FncValues::new(1, t, IndexMode::ColumnDir, AddrType::Direct));
         m.record_layout.push(rl);
     }
     for s in &signals {
         let (t, lo, hi) = datatype(s.kind);
-        let mut x = Measurement::new(ident(&s.name), text(&format!("{} ({} {})", s.doc, s.topic, s.field)), t, unit_method(s.unit), 0, 0.0, lo, hi);
+        let mut x = Measurement::new(
+            ident(&s.name),
+            text(&format!("{} ({} {})", s.doc, s.topic, s.field)),
+            t,
+            unit_method(s.unit),
+            0,
+            0.0,
+            lo,
+            hi,
+        );
         x.ecu_address = Some(EcuAddress::new(s.address));
         if !s.unit.is_empty() {
             x.phys_unit = Some(PhysUnit::new(s.unit.into()));
@@ -197,9 +274,30 @@ pub fn write(module: &str, listen: &str, params: &[Param], controller_period_ms:
         m.measurement.push(x);
     }
     for (i, p) in params.iter().enumerate() {
-        let (layout, method) = if p.switch { ("RL_ubyte", "CM_switch".to_string()) } else { ("RL_float64", unit_method(&p.unit)) };
-        let doc = if p.writable { p.doc.clone() } else { format!("{} (read only: this run's law has no such parameter)", p.doc) };
-        let mut c = Characteristic::new(ident(&p.name), text(&doc), CharacteristicType::Value, Param::address(i), layout.into(), 0.0, method, p.min, p.max);
+        let (layout, method) = if p.switch {
+            ("RL_ubyte", "CM_switch".to_string())
+        } else {
+            ("RL_float64", unit_method(&p.unit))
+        };
+        let doc = if p.writable {
+            p.doc.clone()
+        } else {
+            format!(
+                "{} (read only: this run's law has no such parameter)",
+                p.doc
+            )
+        };
+        let mut c = Characteristic::new(
+            ident(&p.name),
+            text(&doc),
+            CharacteristicType::Value,
+            Param::address(i),
+            layout.into(),
+            0.0,
+            method,
+            p.min,
+            p.max,
+        );
         if !p.unit.is_empty() && !p.switch {
             c.phys_unit = Some(PhysUnit::new(p.unit.clone()));
         }

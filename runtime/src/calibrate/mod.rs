@@ -36,7 +36,9 @@ pub fn writable(schedule: &Schedule, i: usize) -> bool {
     }
     match schedule.controller {
         ControllerKind::Skyhook | ControllerKind::NnPid => true,
-        ControllerKind::Constant | ControllerKind::Fmu => tune::TABLE[i].name == "failsafe.passive_current_a",
+        ControllerKind::Constant | ControllerKind::Fmu => {
+            tune::TABLE[i].name == "failsafe.passive_current_a"
+        }
         ControllerKind::Passive => false,
     }
 }
@@ -110,7 +112,13 @@ pub struct Tuner<'a> {
 impl<'a> Tuner<'a> {
     /// A tuner of `schedule`'s controller reading `sub` (none: nothing ever changes).
     pub fn new(schedule: &Schedule, sub: Option<&'a Sub<CalibrationMsg>>) -> Self {
-        Tuner { sub, values: tune::values(&schedule.controller_params), seq: 0, kept: Vec::with_capacity(KEPT), overflow: 0 }
+        Tuner {
+            sub,
+            values: tune::values(&schedule.controller_params),
+            seq: 0,
+            kept: Vec::with_capacity(KEPT),
+            overflow: 0,
+        }
     }
 
     /// The number of the last change applied (what a command carries).
@@ -132,7 +140,14 @@ impl<'a> Tuner<'a> {
         for i in 0..TUNABLES.min(msg.count as usize) {
             let new = msg.values[i];
             if new.to_bits() != self.values[i].to_bits() && task.tune(i, new) {
-                let k = Kept { seq: msg.seq, task_cycle, frame_cycle, param: i, old: self.values[i], new };
+                let k = Kept {
+                    seq: msg.seq,
+                    task_cycle,
+                    frame_cycle,
+                    param: i,
+                    old: self.values[i],
+                    new,
+                };
                 if self.kept.len() < KEPT {
                     self.kept.push(k);
                 } else {
@@ -148,7 +163,14 @@ impl<'a> Tuner<'a> {
     pub fn applied(&self) -> Vec<Applied> {
         self.kept
             .iter()
-            .map(|k| Applied { seq: k.seq, task_cycle: k.task_cycle, frame_cycle: k.frame_cycle, parameter: tune::TABLE[k.param].name.into(), old: k.old, new: k.new })
+            .map(|k| Applied {
+                seq: k.seq,
+                task_cycle: k.task_cycle,
+                frame_cycle: k.frame_cycle,
+                parameter: tune::TABLE[k.param].name.into(),
+                old: k.old,
+                new: k.new,
+            })
             .collect()
     }
 }
@@ -164,7 +186,11 @@ pub fn apply_at(task: &mut impl Tunable, applied: &[Applied], task_cycle: u64) {
 
 /// A calibration set as it travels: `values` in `tune::TABLE` order.
 pub fn message(seq: u32, values: &[f64]) -> CalibrationMsg {
-    let mut m = CalibrationMsg { seq, count: values.len().min(skyloop_io::messages::MAX_TUNABLES) as u32, values: [0.0; skyloop_io::messages::MAX_TUNABLES] };
+    let mut m = CalibrationMsg {
+        seq,
+        count: values.len().min(skyloop_io::messages::MAX_TUNABLES) as u32,
+        values: [0.0; skyloop_io::messages::MAX_TUNABLES],
+    };
     m.values[..m.count as usize].copy_from_slice(&values[..m.count as usize]);
     m
 }
@@ -205,7 +231,16 @@ impl XcpSummary {
             commands: s.commands,
             dtos: s.dtos,
             dtos_dropped: s.dtos_dropped,
-            changes: s.changes.iter().map(|c| Change { seq: c.seq, parameter: s.params.get(c.param).cloned().unwrap_or_default(), old: c.old, new: c.new }).collect(),
+            changes: s
+                .changes
+                .iter()
+                .map(|c| Change {
+                    seq: c.seq,
+                    parameter: s.params.get(c.param).cloned().unwrap_or_default(),
+                    old: c.old,
+                    new: c.new,
+                })
+                .collect(),
         }
     }
 }
@@ -213,25 +248,42 @@ impl XcpSummary {
 /// Starts the XCP slave of a plant node, if its schedule asks for one: the
 /// A2L served by GET_ID is the one `skyloop a2l` writes, and new calibrations
 /// go to the controller on the run's `calibration` service.
-pub fn start_slave(schedule: &Schedule, run_id: &str) -> crate::error::Result<Option<skyloop_io::xcp::Xcp>> {
+pub fn start_slave(
+    schedule: &Schedule,
+    run_id: &str,
+) -> crate::error::Result<Option<skyloop_io::xcp::Xcp>> {
     use skyloop_io::xcp::slave::Identity;
-    let Some(o) = &schedule.xcp else { return Ok(None) };
+    let Some(o) = &schedule.xcp else {
+        return Ok(None);
+    };
     let failed = |why: String| crate::error::RunError::Xcp(format!("XCP on {}: {why}", o.listen));
     let params = params(schedule);
     // The slave binds first, so that port 0's choice is the A2L's port.
     let socket = std::net::UdpSocket::bind(&o.listen).map_err(|e| failed(e.to_string()))?;
-    let listen = socket.local_addr().map(|a| a.to_string()).map_err(|e| failed(e.to_string()))?;
+    let listen = socket
+        .local_addr()
+        .map(|a| a.to_string())
+        .map_err(|e| failed(e.to_string()))?;
     let a2l = a2l::of_schedule(schedule, &listen).map_err(failed)?;
-    let identity = Identity { text: format!("skyloop {} {}", env!("CARGO_PKG_VERSION"), schedule.name), a2l_name: crate::names::from_text(&schedule.name), a2l: a2l.into_bytes(), events: Vec::new() };
+    let identity = Identity {
+        text: format!("skyloop {} {}", env!("CARGO_PKG_VERSION"), schedule.name),
+        a2l_name: crate::names::from_text(&schedule.name),
+        a2l: a2l.into_bytes(),
+        events: Vec::new(),
+    };
     let run_id = run_id.to_string();
     let publish: skyloop_io::xcp::MakePublish = Box::new(move || {
         let link = skyloop_io::shm::Link::open(&run_id, "plant_xcp").map_err(|e| e.to_string())?;
-        let publisher = link.publisher::<CalibrationMsg>(SERVICE).map_err(|e| e.to_string())?;
+        let publisher = link
+            .publisher::<CalibrationMsg>(SERVICE)
+            .map_err(|e| e.to_string())?;
         Ok(Box::new(move |seq: u32, values: &[f64]| {
             let _keep = &link;
             let _ = shm::send(&publisher, message(seq, values));
         }))
     });
     let ratio = schedule.realtime.ratio();
-    skyloop_io::xcp::Xcp::start_on(socket, identity, params, ratio, Some(publish)).map(Some).map_err(|e| failed(e.why))
+    skyloop_io::xcp::Xcp::start_on(socket, identity, params, ratio, Some(publish))
+        .map(Some)
+        .map_err(|e| failed(e.why))
 }

@@ -59,7 +59,9 @@ pub struct ManualClock {
 impl ManualClock {
     /// A clock that reads `start_ns`.
     pub fn new(start_ns: u64) -> Self {
-        ManualClock { now_ns: Cell::new(start_ns) }
+        ManualClock {
+            now_ns: Cell::new(start_ns),
+        }
     }
 
     /// Moves the clock on by `ns`.

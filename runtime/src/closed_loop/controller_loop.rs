@@ -82,7 +82,12 @@ pub(crate) struct Wake {
 /// The pacing of the controller's loop.
 pub(crate) trait ControllerPacing {
     /// Waits for the next activation and its frame (into `newest`); `None` ends the loop.
-    fn next<C: Clock, L: ControllerLink>(&mut self, node: &ControllerLoop<'_, C>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake>;
+    fn next<C: Clock, L: ControllerLink>(
+        &mut self,
+        node: &ControllerLoop<'_, C>,
+        link: &mut L,
+        newest: &mut Option<(SensorMsg, bool)>,
+    ) -> Option<Wake>;
     /// After the activation: periods skipped because it ran past them.
     fn finish<C: Clock>(&mut self, clock: &C) -> u64;
 }
@@ -99,33 +104,56 @@ impl ControllerPeriodic {
     /// Activation 0 at `start_ns` plus the task's phase, then every period;
     /// frames due every `ratio`-th cycle.
     pub(crate) fn new(start_ns: u64, task: Task, ratio: u64) -> Self {
-        ControllerPeriodic { planned_ns: start_ns + task.phase_ns, task, ratio }
+        ControllerPeriodic {
+            planned_ns: start_ns + task.phase_ns,
+            task,
+            ratio,
+        }
     }
 }
 
 impl ControllerPacing for ControllerPeriodic {
     #[inline]
-    fn next<C: Clock, L: ControllerLink>(&mut self, node: &ControllerLoop<'_, C>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
+    fn next<C: Clock, L: ControllerLink>(
+        &mut self,
+        node: &ControllerLoop<'_, C>,
+        link: &mut L,
+        newest: &mut Option<(SensorMsg, bool)>,
+    ) -> Option<Wake> {
         node.clock.sleep_until(self.planned_ns);
         let woke_ns = node.clock.now_ns();
         // Take the newest frame; if this period's has not come yet (the plant woke
         // late, or skipped a period and runs a frame behind), wait for it until the
         // period's deadline margin, then make do.
-        let until = woke_ns + self.task.period_ns.saturating_sub(self.task.phase_ns).saturating_sub(FRAME_WAIT_MARGIN_NS);
+        let until = woke_ns
+            + self
+                .task
+                .period_ns
+                .saturating_sub(self.task.phase_ns)
+                .saturating_sub(FRAME_WAIT_MARGIN_NS);
         loop {
             if let Some(m) = link.poll_sensor() {
                 *newest = Some(m);
             }
-            let fresh = newest.is_some_and(|m| Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0);
+            let fresh = newest
+                .is_some_and(|m| Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0);
             if fresh {
-                return Some(Wake { woke_ns, latency_ns: woke_ns as i64 - self.planned_ns as i64, made_do: false });
+                return Some(Wake {
+                    woke_ns,
+                    latency_ns: woke_ns as i64 - self.planned_ns as i64,
+                    made_do: false,
+                });
             }
             if node.clock.now_ns() >= until || rt::stop_requested() {
                 break;
             }
             std::hint::spin_loop();
         }
-        Some(Wake { woke_ns, latency_ns: woke_ns as i64 - self.planned_ns as i64, made_do: true })
+        Some(Wake {
+            woke_ns,
+            latency_ns: woke_ns as i64 - self.planned_ns as i64,
+            made_do: true,
+        })
     }
 
     #[inline]
@@ -157,13 +185,22 @@ const STOP_LOOK_SPINS: u32 = 4096;
 
 impl ControllerPacing for FrameTrigger {
     #[inline]
-    fn next<C: Clock, L: ControllerLink>(&mut self, node: &ControllerLoop<'_, C>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
+    fn next<C: Clock, L: ControllerLink>(
+        &mut self,
+        node: &ControllerLoop<'_, C>,
+        link: &mut L,
+        newest: &mut Option<(SensorMsg, bool)>,
+    ) -> Option<Wake> {
         loop {
             if let Some(m) = link.poll_sensor() {
                 *newest = Some(m);
                 if Some(m.0.cycle) != node.last_cycle && m.0.cycle % self.ratio == 0 {
                     let woke_ns = node.clock.now_ns();
-                    return Some(Wake { woke_ns, latency_ns: woke_ns as i64 - m.0.published_ns as i64, made_do: false });
+                    return Some(Wake {
+                        woke_ns,
+                        latency_ns: woke_ns as i64 - m.0.published_ns as i64,
+                        made_do: false,
+                    });
                 }
             }
             if rt::stop_requested() || node.supervisor_stopped() {
@@ -188,13 +225,22 @@ pub(crate) struct ControllerLockstep {
 
 impl ControllerPacing for ControllerLockstep {
     #[inline]
-    fn next<C: Clock, L: ControllerLink>(&mut self, node: &ControllerLoop<'_, C>, link: &mut L, newest: &mut Option<(SensorMsg, bool)>) -> Option<Wake> {
+    fn next<C: Clock, L: ControllerLink>(
+        &mut self,
+        node: &ControllerLoop<'_, C>,
+        link: &mut L,
+        newest: &mut Option<(SensorMsg, bool)>,
+    ) -> Option<Wake> {
         let mut spins = 0u32;
         let polls = std::cell::Cell::new(0);
         loop {
             if let Some(m) = link.poll_sensor() {
                 *newest = Some(m);
-                return Some(Wake { woke_ns: node.clock.now_ns(), latency_ns: 0, made_do: false });
+                return Some(Wake {
+                    woke_ns: node.clock.now_ns(),
+                    latency_ns: 0,
+                    made_do: false,
+                });
             }
             spins = spins.wrapping_add(1);
             if spins % STOP_LOOK_SPINS == 0 && (rt::stop_requested() || node.supervisor_stopped()) {
@@ -238,7 +284,14 @@ pub(crate) struct ControllerLoop<'a, C: Clock> {
 impl<'a, C: Clock> ControllerLoop<'a, C> {
     /// The loop of `task` under `schedule`, on `clock`, answering to
     /// `control`, its decisions to `decisions`, its calibrations from `tuner`.
-    pub(crate) fn new(schedule: &'a Schedule, clock: C, control: &'a dyn RunControl, task: ControllerTask, decisions: DecisionLog<ControllerDecision>, tuner: crate::calibrate::Tuner<'a>) -> Self {
+    pub(crate) fn new(
+        schedule: &'a Schedule,
+        clock: C,
+        control: &'a dyn RunControl,
+        task: ControllerTask,
+        decisions: DecisionLog<ControllerDecision>,
+        tuner: crate::calibrate::Tuner<'a>,
+    ) -> Self {
         ControllerLoop {
             schedule,
             clock,
@@ -265,7 +318,11 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
     }
 
     /// The loop: until the supervisor or a signal stops it.
-    pub(crate) fn run_loop<P: ControllerPacing, L: ControllerLink>(&mut self, pacing: &mut P, link: &mut L) {
+    pub(crate) fn run_loop<P: ControllerPacing, L: ControllerLink>(
+        &mut self,
+        pacing: &mut P,
+        link: &mut L,
+    ) {
         alloc_count::watch();
         self.control.reset();
         let mut newest: Option<(SensorMsg, bool)> = None;
@@ -273,7 +330,12 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             let Some(wake) = pacing.next(self, link, &mut newest) else {
                 break;
             };
-            if self.schedule.realtime.controller_kill_at.is_some_and(|k| self.task_cycle >= k) {
+            if self
+                .schedule
+                .realtime
+                .controller_kill_at
+                .is_some_and(|k| self.task_cycle >= k)
+            {
                 // `[[inject]] kind = "kill"`: die as a crashed ECU process does, without a word.
                 // SAFETY: raising a signal at the calling process is always sound.
                 unsafe { libc::raise(libc::SIGKILL) };
@@ -301,7 +363,13 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
     /// Ends the loop: its figures as the node's result, with what the node
     /// knows besides (policy, notes, allocations, the CAN counters); and the
     /// law's error, if it failed.
-    pub(crate) fn finish(self, sched_policy: rt::SchedPolicy, notes: Vec<String>, allocations: (u64, u64), can: Option<LinkCounters>) -> (ControllerResult, crate::error::Result<()>, Option<String>) {
+    pub(crate) fn finish(
+        self,
+        sched_policy: rt::SchedPolicy,
+        notes: Vec<String>,
+        allocations: (u64, u64),
+        can: Option<LinkCounters>,
+    ) -> (ControllerResult, crate::error::Result<()>, Option<String>) {
         self.heartbeat(HeartbeatMsg::DONE);
         let result = ControllerResult {
             cycles: self.activations,
@@ -327,7 +395,14 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
 
     /// Processes frame `m` and sends the command that answers it.
     #[inline]
-    fn answer<L: ControllerLink>(&mut self, m: &SensorMsg, link_ok: bool, fresh: bool, wake: &Wake, link: &mut L) {
+    fn answer<L: ControllerLink>(
+        &mut self,
+        m: &SensorMsg,
+        link_ok: bool,
+        fresh: bool,
+        wake: &Wake,
+        link: &mut L,
+    ) {
         let input = controller_input(m.frame(), m.alive_counter, fresh, link_ok);
         // A calibration takes effect here, at the period's boundary, before the frame.
         self.tuner.poll(&mut self.task, self.task_cycle, m.cycle);
@@ -356,7 +431,13 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
         }
         let sent_ns = self.clock.now_ns();
         let exec_ns = sent_ns - wake.woke_ns;
-        let msg = CommandMsg { sent_ns, wake_latency_ns: wake.latency_ns, exec_ns, calibration: self.tuner.seq(), ..command_msg(&cmd, m, self.task_cycle) };
+        let msg = CommandMsg {
+            sent_ns,
+            wake_latency_ns: wake.latency_ns,
+            exec_ns,
+            calibration: self.tuner.seq(),
+            ..command_msg(&cmd, m, self.task_cycle)
+        };
         if link.send_command(&msg) {
             if self.sleep_on_events {
                 link.notify_command();
@@ -370,7 +451,8 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
 
     #[inline]
     fn heartbeat(&self, state: u32) {
-        self.control.heartbeat(state, self.activations, self.wake.p99_us(), 0);
+        self.control
+            .heartbeat(state, self.activations, self.wake.p99_us(), 0);
     }
 
     #[inline]

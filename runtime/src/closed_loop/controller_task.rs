@@ -16,8 +16,18 @@ use crate::schedule::{ControllerKind, Schedule};
 /// of the controller node, the in-process link and replay, which bit-for-bit
 /// replay depends on keeping equal.
 #[inline]
-pub fn controller_input(frame: SensorFrame, alive_counter: u8, fresh: bool, link_ok: bool) -> ControllerInput {
-    ControllerInput { frame, alive_counter, fresh, link_ok: link_ok || !fresh }
+pub fn controller_input(
+    frame: SensorFrame,
+    alive_counter: u8,
+    fresh: bool,
+    link_ok: bool,
+) -> ControllerInput {
+    ControllerInput {
+        frame,
+        alive_counter,
+        fresh,
+        link_ok: link_ok || !fresh,
+    }
 }
 
 /// A digest of everything a controller input holds.
@@ -26,7 +36,13 @@ pub fn input_hash(i: &ControllerInput) -> u64 {
     use skyloop_core::channel::CHANNELS;
     let mut all = [0.0; CHANNELS + 5];
     all[..CHANNELS].copy_from_slice(&i.frame.values);
-    all[CHANNELS..].copy_from_slice(&[i.frame.time_s, i.frame.valid as f64, i.alive_counter as f64, i.fresh as u8 as f64, i.link_ok as u8 as f64]);
+    all[CHANNELS..].copy_from_slice(&[
+        i.frame.time_s,
+        i.frame.valid as f64,
+        i.alive_counter as f64,
+        i.fresh as u8 as f64,
+        i.link_ok as u8 as f64,
+    ]);
     hash_f64(&all)
 }
 
@@ -40,7 +56,11 @@ pub fn command_msg(cmd: &Command, m: &SensorMsg, task_cycle: u64) -> CommandMsg 
         task_cycle,
         desired_force_n: cmd.desired_force_n,
         gains: cmd.gains,
-        ..CommandMsg::new(m.cycle, cmd.current_cmd_a, skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())))
+        ..CommandMsg::new(
+            m.cycle,
+            cmd.current_cmd_a,
+            skyloop_core::failsafe::wire_number(cmd.failsafe.map(|f| f.code())),
+        )
     }
 }
 
@@ -70,26 +90,43 @@ impl ControllerTask {
             ControllerKind::Passive => return Ok(None),
             ControllerKind::Constant => {
                 // A schedule of another law run as constant holds the fail-safe's current.
-                let current_a = schedule.constant_currents_a.unwrap_or([p.failsafe.passive_current_a; 4]);
-                return Ok(Some(ControllerTask { controller: Laws::Constant(Controller::with_law(p.failsafe, ConstantLaw { current_a })) }));
+                let current_a = schedule
+                    .constant_currents_a
+                    .unwrap_or([p.failsafe.passive_current_a; 4]);
+                return Ok(Some(ControllerTask {
+                    controller: Laws::Constant(Controller::with_law(
+                        p.failsafe,
+                        ConstantLaw { current_a },
+                    )),
+                }));
             }
             ControllerKind::Fmu => {
-                let spec = schedule.controller_fmu.as_ref().ok_or_else(|| FmuError::new(&schedule.path, "law = \"fmu\" names no FMU"))?;
+                let spec = schedule
+                    .controller_fmu
+                    .as_ref()
+                    .ok_or_else(|| FmuError::new(&schedule.path, "law = \"fmu\" names no FMU"))?;
                 let period_s = schedule.realtime.controller.period_ns as f64 * 1e-9;
                 let law = FmuLaw::open(spec, period_s, p.failsafe.passive_current_a)?;
-                return Ok(Some(ControllerTask { controller: Laws::Fmu(Controller::with_law(p.failsafe, law)) }));
+                return Ok(Some(ControllerTask {
+                    controller: Laws::Fmu(Controller::with_law(p.failsafe, law)),
+                }));
             }
             ControllerKind::Skyhook => skyloop_controller::Law::Skyhook,
             ControllerKind::NnPid => skyloop_controller::Law::NnPid,
         };
-        Ok(Some(ControllerTask { controller: Laws::Builtin(Controller::new(p, &schedule.calibration, schedule.weights)) }))
+        Ok(Some(ControllerTask {
+            controller: Laws::Builtin(Controller::new(p, &schedule.calibration, schedule.weights)),
+        }))
     }
 
     /// The built-in controller of `kind` (sky-hook or NN-PID) for a schedule,
     /// as training carries it between runs; none for other kinds.
     pub fn builtin(schedule: &Schedule, kind: ControllerKind) -> Option<Controller> {
         match kind {
-            ControllerKind::Skyhook | ControllerKind::NnPid => Self::new(schedule, kind).ok().flatten().and_then(Self::finish),
+            ControllerKind::Skyhook | ControllerKind::NnPid => Self::new(schedule, kind)
+                .ok()
+                .flatten()
+                .and_then(Self::finish),
             _ => None,
         }
     }
@@ -118,12 +155,14 @@ impl ControllerTask {
     pub fn process_ideal(&mut self, est: &Estimate) -> Command {
         match &mut self.controller {
             Laws::Builtin(c) => c.step_ideal(est),
-            Laws::Constant(c) => Command { current_cmd_a: c.law().current_a, ..Command::default() },
+            Laws::Constant(c) => Command {
+                current_cmd_a: c.law().current_a,
+                ..Command::default()
+            },
             // Refused by simulate before the run: a virtual ECU takes sensor frames.
             Laws::Fmu(_) => Command::default(),
         }
     }
-
 
     /// The built-in controller itself (training carries it between runs).
     pub fn controller_mut(&mut self) -> Option<&mut Controller> {

@@ -73,7 +73,14 @@ pub struct InProcess<'a> {
 impl<'a> InProcess<'a> {
     /// A link to `answerer`; `ideal` feeds it the true state (`sensors.ideal`).
     pub fn new(answerer: Answerer<'a>, ideal: bool) -> Self {
-        InProcess { answerer, ideal, truth: None, pending: None, task_cycle: 0, failed: None }
+        InProcess {
+            answerer,
+            ideal,
+            truth: None,
+            pending: None,
+            task_cycle: 0,
+            failed: None,
+        }
     }
 
     /// The frame and the error of a failed answer, if one failed.
@@ -166,4 +173,3 @@ pub trait ControllerLink {
     /// After each frame dealt with (lockstep over CAN: says so to the plant).
     fn done_with_frame(&mut self) {}
 }
-

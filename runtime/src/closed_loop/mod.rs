@@ -22,17 +22,17 @@ pub mod plant_loop;
 mod plant_task;
 mod take_up;
 
+pub use crate::ride::Trace;
 pub use controller_task::{command_msg, controller_input, input_hash, ControllerTask};
 pub use plant_task::{Keep, PlantOutcome, PlantTask};
 pub use take_up::{Applied, CommandSlot, SlotEvent, TakeUp};
-pub use crate::ride::Trace;
 
 use serde::{Deserialize, Serialize};
 use skyloop_controller::Controller;
 
 use crate::error::{Result, RunError};
-use link::Answerer;
 use crate::schedule::{ControllerKind, Schedule};
+use link::Answerer;
 
 /// A notable moment of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,7 +61,11 @@ pub fn sleeps_on_events(schedule: &Schedule) -> bool {
 /// between runs when given (training); otherwise the schedule's is built.
 /// Fails when an FMU cannot be loaded; an FMU that returns an error stops
 /// the run there, its trace kept and the error in `Trace::model_error`.
-pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&mut Controller>) -> Result<Trace> {
+pub fn simulate(
+    schedule: &Schedule,
+    kind: ControllerKind,
+    controller: Option<&mut Controller>,
+) -> Result<Trace> {
     if schedule.ideal_sensors && kind == ControllerKind::Fmu {
         return Err(RunError::Unsupported { path: schedule.path.clone(), why: "sensors.ideal feeds the true state to a built-in law; a virtual-ECU FMU takes sensor frames" });
     }
@@ -74,7 +78,9 @@ pub fn simulate(schedule: &Schedule, kind: ControllerKind, controller: Option<&m
     let r = ended.result;
     trace.failsafe_cycles = r.controller_failsafe_cycles;
     trace.non_finite = ended.non_finite;
-    trace.model_error = r.model_error.or_else(|| link.failure().map(|(k, e)| format!("cycle {k}: {e}")));
+    trace.model_error = r
+        .model_error
+        .or_else(|| link.failure().map(|(k, e)| format!("cycle {k}: {e}")));
     trace.ride = r.ride;
     Ok(trace)
 }
@@ -115,7 +121,9 @@ impl SimSummary {
             cycles: trace.time_s.len() as u64,
             failsafe_cycles: trace.failsafe_cycles,
             ride: trace.ride,
-            non_finite: trace.non_finite.map(|(k, field, v)| format!("cycle {k}: {field} = {v}")),
+            non_finite: trace
+                .non_finite
+                .map(|(k, field, v)| format!("cycle {k}: {field} = {v}")),
             model_error: trace.model_error.clone(),
         }
     }
@@ -130,13 +138,19 @@ mod tests {
 
     #[test]
     fn the_ride_summarised_as_the_run_goes_is_the_ride_of_its_trace() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/snaking_50kmh.toml");
-        let s = Schedule::resolve(&path, &["duration_s=3".parse::<Override>().unwrap()], None).unwrap().schedule;
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../schedules/snaking_50kmh.toml");
+        let s = Schedule::resolve(&path, &["duration_s=3".parse::<Override>().unwrap()], None)
+            .unwrap()
+            .schedule;
         let trace = simulate(&s, ControllerKind::NnPid, None).unwrap();
         assert_eq!(trace.time_s.len(), 3000);
         // Bit for bit: the meter and a fresh pass over the kept signals see the same samples.
         assert_eq!(trace.ride, Ride::of(&trace, PLANT_STEP_S));
         let summary = SimSummary::of(&s, ControllerKind::NnPid, &trace);
-        assert_eq!((summary.cycles, summary.non_finite.as_deref()), (3000, None));
+        assert_eq!(
+            (summary.cycles, summary.non_finite.as_deref()),
+            (3000, None)
+        );
     }
 }

@@ -49,7 +49,10 @@ impl StopReason {
             StopReason::NonFinite(k) => format!("the plant's state went non-finite at cycle {k}"),
             StopReason::ModelFailed(k) => format!("the plant's FMU failed at cycle {k}"),
             StopReason::ControllerFailed(k) => format!("the controller's FMU failed at cycle {k}"),
-            StopReason::ControllerSilent(ms) => format!("the controller gave no answer for {:.1} s in lockstep (run.lockstep_silence_s)", ms as f64 / 1e3),
+            StopReason::ControllerSilent(ms) => format!(
+                "the controller gave no answer for {:.1} s in lockstep (run.lockstep_silence_s)",
+                ms as f64 / 1e3
+            ),
         }
     }
 }
@@ -109,7 +112,15 @@ pub struct Periodic<C: Clock> {
 impl<C: Clock> Periodic<C> {
     /// Cycle 0 at `start_ns`, then every `period_ns`, on `clock`.
     pub fn new(clock: C, start_ns: u64, period_ns: u64, policy: Overrun) -> Self {
-        Periodic { clock, planned_ns: start_ns, period_ns, policy, overruns: 0, in_a_row: 0, skipped_last: 0 }
+        Periodic {
+            clock,
+            planned_ns: start_ns,
+            period_ns,
+            policy,
+            overruns: 0,
+            in_a_row: 0,
+            skipped_last: 0,
+        }
     }
 }
 
@@ -201,20 +212,39 @@ impl<C: Clock> Lockstep<C> {
     /// Pacing for a plant that shares its CPU with the controller (the nodes
     /// pin both to one in lockstep) or not; `clock` only paces and times it.
     pub fn new(clock: C, shared_cpu: bool, silence_ns: u64) -> Self {
-        Lockstep { clock, polls: Default::default(), spin_polls: spin_polls(shared_cpu), silence_ns, in_process: false, pace: None, cycle: 0 }
+        Lockstep {
+            clock,
+            polls: Default::default(),
+            spin_polls: spin_polls(shared_cpu),
+            silence_ns,
+            in_process: false,
+            pace: None,
+            cycle: 0,
+        }
     }
 
     /// The same, starting no cycle before `period_ns` of the wall clock per
     /// cycle has passed: a lockstep run a person can follow, or tune live.
     /// The clock only delays a cycle; it decides nothing of what the cycle computes.
     pub fn paced(self, period_ns: Option<u64>) -> Self {
-        Lockstep { pace: period_ns.map(|p| (p, None)), ..self }
+        Lockstep {
+            pace: period_ns.map(|p| (p, None)),
+            ..self
+        }
     }
 
     /// Lockstep in one process, the controller called by the link
     /// ([`super::link::InProcess`]): no wall clock decides anything.
     pub fn in_process(clock: C) -> Self {
-        Lockstep { clock, polls: Default::default(), spin_polls: LOCKSTEP_SPIN_POLLS, silence_ns: u64::MAX, in_process: true, pace: None, cycle: 0 }
+        Lockstep {
+            clock,
+            polls: Default::default(),
+            spin_polls: LOCKSTEP_SPIN_POLLS,
+            silence_ns: u64::MAX,
+            in_process: true,
+            pace: None,
+            cycle: 0,
+        }
     }
 }
 

@@ -199,22 +199,54 @@ pub(crate) struct Ended {
 /// The same loop in one process (`skyloop simulate`): no clock, no
 /// recording, the controller `answerer` called as each frame goes out. What
 /// it ends with, and the link (its failure, and the controller task).
-pub(crate) fn in_process<'a>(schedule: &Schedule, kind: ControllerKind, answerer: Answerer<'a>) -> Result<(Ended, InProcess<'a>)> {
+pub(crate) fn in_process<'a>(
+    schedule: &Schedule,
+    kind: ControllerKind,
+    answerer: Answerer<'a>,
+) -> Result<(Ended, InProcess<'a>)> {
     let mut link = InProcess::new(answerer, schedule.ideal_sensors);
     let decisions = DecisionLog::none(std::path::Path::new(""));
     let clock = Monotonic;
-    let mut plant = PlantLoop::new(schedule, clock, &Unsupervised, kind, Keep::Trace, Recorder::off(), decisions)?;
+    let mut plant = PlantLoop::new(
+        schedule,
+        clock,
+        &Unsupervised,
+        kind,
+        Keep::Trace,
+        Recorder::off(),
+        decisions,
+    )?;
     let started = clock.now_ns();
-    let end = plant.run_loop(&mut Lockstep::in_process(clock), &mut link, schedule.cycles());
+    let end = plant.run_loop(
+        &mut Lockstep::in_process(clock),
+        &mut link,
+        schedule.cycles(),
+    );
     alloc_count::unwatch();
-    let facts = LoopFacts { sched_policy: rt::SchedPolicy::default(), notes: Vec::new(), allocations: (0, 0), loop_started_ns: started, loop_ended_ns: clock.now_ns(), cpu_s: 0.0, can: None };
+    let facts = LoopFacts {
+        sched_policy: rt::SchedPolicy::default(),
+        notes: Vec::new(),
+        allocations: (0, 0),
+        loop_started_ns: started,
+        loop_ended_ns: clock.now_ns(),
+        cpu_s: 0.0,
+        can: None,
+    };
     Ok((plant.finish(end, facts), link))
 }
 
 impl<'a, C: Clock> PlantLoop<'a, C> {
     /// The loop of `schedule`'s plant under controller `kind`, on `clock`,
     /// answering to `control`, recording to `recorder` and `decisions`.
-    pub(crate) fn new(schedule: &'a Schedule, clock: C, control: &'a dyn RunControl, kind: ControllerKind, keep: Keep, recorder: Recorder, decisions: DecisionLog<PlantDecision>) -> Result<Self> {
+    pub(crate) fn new(
+        schedule: &'a Schedule,
+        clock: C,
+        control: &'a dyn RunControl,
+        kind: ControllerKind,
+        keep: Keep,
+        recorder: Recorder,
+        decisions: DecisionLog<PlantDecision>,
+    ) -> Result<Self> {
         let rt = &schedule.realtime;
         let task = PlantTask::new(schedule, kind, keep)?;
         let slot = CommandSlot::new(
@@ -244,14 +276,23 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
     }
 
     /// The loop: cycles until `cycles`, a stop, or the overrun policy ends it.
-    pub(crate) fn run_loop<P: PlantPacing, L: PlantLink>(&mut self, pacing: &mut P, link: &mut L, cycles: u64) -> LoopEnd {
+    pub(crate) fn run_loop<P: PlantPacing, L: PlantLink>(
+        &mut self,
+        pacing: &mut P,
+        link: &mut L,
+        cycles: u64,
+    ) -> LoopEnd {
         alloc_count::watch();
         self.control.reset();
         let mut k = 0;
         let mut stopped = None;
         while k < cycles {
             if rt::stop_requested() {
-                stopped = Some(if rt::parent_gone() { StopReason::SupervisorDied } else { StopReason::Signal });
+                stopped = Some(if rt::parent_gone() {
+                    StopReason::SupervisorDied
+                } else {
+                    StopReason::Signal
+                });
                 break;
             }
             if self.recorder.failed() {
@@ -339,7 +380,11 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 break;
             }
         }
-        LoopEnd { cycles: k, stopped, overruns: pacing.overruns() }
+        LoopEnd {
+            cycles: k,
+            stopped,
+            overruns: pacing.overruns(),
+        }
     }
 
     /// Chooses the command acting in step k and counts what the choice found.
@@ -353,7 +398,15 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             self.bad_decided = bad_frames;
             d.flags |= PlantDecision::BAD_FRAMES;
         }
-        d.flags |= if a.deadline_miss { PlantDecision::DEADLINE_MISS } else { 0 } | if a.plant_failsafe { PlantDecision::PLANT_FAILSAFE } else { 0 };
+        d.flags |= if a.deadline_miss {
+            PlantDecision::DEADLINE_MISS
+        } else {
+            0
+        } | if a.plant_failsafe {
+            PlantDecision::PLANT_FAILSAFE
+        } else {
+            0
+        };
         let f = &mut self.figures;
         if a.deadline_miss {
             f.misses += 1;
@@ -376,7 +429,14 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
 
     /// Publishes frame k (after any injected delay); returns the cycle's execution time.
     #[inline]
-    fn publish<P: PlantPacing, L: PlantLink>(&mut self, k: u64, frame: &SensorFrame, pacing: &P, link: &mut L, woke: u64) -> u64 {
+    fn publish<P: PlantPacing, L: PlantLink>(
+        &mut self,
+        k: u64,
+        frame: &SensorFrame,
+        pacing: &P,
+        link: &mut L,
+        woke: u64,
+    ) -> u64 {
         let extra = Delay::at(&self.schedule.realtime.plant_delays, k);
         if extra > 0 && pacing.injects_delays() {
             self.clock.spin_until(self.clock.now_ns() + extra);
@@ -401,7 +461,13 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
     /// the link expects for it is in (however long that takes, looking at run
     /// control and saying it is alive meanwhile). A reason when the run must stop.
     #[inline]
-    fn watch<P: PlantPacing, L: PlantLink>(&mut self, k: u64, pacing: &mut P, link: &mut L, rec: &mut CycleRecord) -> Option<StopReason> {
+    fn watch<P: PlantPacing, L: PlantLink>(
+        &mut self,
+        k: u64,
+        pacing: &mut P,
+        link: &mut L,
+        rec: &mut CycleRecord,
+    ) -> Option<StopReason> {
         let all = pacing.waits_for_all();
         let started = self.clock.now_ns();
         let deadline = pacing.watch_deadline(started);
@@ -411,7 +477,11 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 self.take_up(c, self.clock.now_ns(), rec);
             }
             let answered = self.slot.latched().is_some_and(|l| l.cycle >= k);
-            let done = if all { link.lockstep_done(answered) } else { answered };
+            let done = if all {
+                link.lockstep_done(answered)
+            } else {
+                answered
+            };
             if done {
                 return None;
             }
@@ -479,10 +549,21 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
         let s = self.task.state();
         let o = &s.out;
         let p = &mut r.state;
-        (p.heave_m, p.heave_rate_mps, p.pitch_rad, p.pitch_rate_radps) = (s.heave_m, s.heave_rate_mps, s.pitch_rad, s.pitch_rate_radps);
-        (p.roll_rad, p.roll_rate_radps, p.yaw_rate_radps) = (s.roll_rad, s.roll_rate_radps, s.yaw_rate_radps);
-        (p.heave_accel_mps2, p.pitch_accel_radps2, p.roll_accel_radps2, p.lateral_accel_mps2) =
-            (o.heave_accel_mps2, o.pitch_accel_radps2, o.roll_accel_radps2, o.lateral_accel_mps2);
+        (p.heave_m, p.heave_rate_mps, p.pitch_rad, p.pitch_rate_radps) =
+            (s.heave_m, s.heave_rate_mps, s.pitch_rad, s.pitch_rate_radps);
+        (p.roll_rad, p.roll_rate_radps, p.yaw_rate_radps) =
+            (s.roll_rad, s.roll_rate_radps, s.yaw_rate_radps);
+        (
+            p.heave_accel_mps2,
+            p.pitch_accel_radps2,
+            p.roll_accel_radps2,
+            p.lateral_accel_mps2,
+        ) = (
+            o.heave_accel_mps2,
+            o.pitch_accel_radps2,
+            o.roll_accel_radps2,
+            o.lateral_accel_mps2,
+        );
         p.wheel_m = s.wheel_m;
         p.deflection_m = o.deflection_m;
         p.damper_force_n = o.damper_force_n;
@@ -505,13 +586,30 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
     /// Says the loop's state to its run control.
     #[inline]
     pub(crate) fn heartbeat(&self, state: u32, cycle: u64) {
-        self.control.heartbeat(state, cycle, self.figures.wake.p99_us(), self.figures.misses);
+        self.control.heartbeat(
+            state,
+            cycle,
+            self.figures.wake.p99_us(),
+            self.figures.misses,
+        );
     }
 
     /// Ends the loop: the recording closed, the figures and events as its result.
     pub(crate) fn finish(self, end: LoopEnd, facts: LoopFacts) -> Ended {
-        let LoopEnd { cycles, stopped, overruns } = end;
-        let LoopFacts { sched_policy, mut notes, allocations, loop_started_ns, loop_ended_ns, cpu_s, can } = facts;
+        let LoopEnd {
+            cycles,
+            stopped,
+            overruns,
+        } = end;
+        let LoopFacts {
+            sched_policy,
+            mut notes,
+            allocations,
+            loop_started_ns,
+            loop_ended_ns,
+            cpu_s,
+            can,
+        } = facts;
         let (stats, record_error, xcp) = self.recorder.finish_all();
         let decisions = (self.decisions.count(), self.decisions.overflow());
         if let Err(e) = self.decisions.finish() {
@@ -521,18 +619,34 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             notes.push(format!("recording failed: {e}"));
         }
         let passive_a = self.task.passive_current_a();
-        let mut events: Vec<Event> = self.events.iter().map(|&(cycle, time_s, h)| Event { cycle, time_s, what: describe_slot_event(h, passive_a) }).collect();
+        let mut events: Vec<Event> = self
+            .events
+            .iter()
+            .map(|&(cycle, time_s, h)| Event {
+                cycle,
+                time_s,
+                what: describe_slot_event(h, passive_a),
+            })
+            .collect();
         let last_time_s = self.task.state().time_s;
         if let Some(why) = stopped {
-            events.push(Event { cycle: cycles, time_s: last_time_s, what: why.describe() });
+            events.push(Event {
+                cycle: cycles,
+                time_s: last_time_s,
+                what: why.describe(),
+            });
         }
         let non_finite_at = match stopped {
-            Some(StopReason::NonFinite(k)) => self.task.non_finite_field().map(|(field, v)| (k, field, v)),
+            Some(StopReason::NonFinite(k)) => {
+                self.task.non_finite_field().map(|(field, v)| (k, field, v))
+            }
             _ => None,
         };
         let non_finite = non_finite_at.map(|(k, field, v)| format!("cycle {k}: {field} = {v}"));
         let model_error = match stopped {
-            Some(StopReason::ModelFailed(k)) => self.task.fault().map(|e| format!("cycle {k}: {e}")),
+            Some(StopReason::ModelFailed(k)) => {
+                self.task.fault().map(|e| format!("cycle {k}: {e}"))
+            }
             _ => None,
         };
         let f = self.figures;
@@ -580,16 +694,25 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             decisions,
             xcp: xcp.as_ref().map(crate::calibrate::XcpSummary::of),
         };
-        Ended { result, record_error, trace: outcome.trace, non_finite: non_finite_at }
+        Ended {
+            result,
+            record_error,
+            trace: outcome.trace,
+            non_finite: non_finite_at,
+        }
     }
 }
 
 /// A slot event as the run's events say it (worded after the loop, which only notes it).
 fn describe_slot_event(e: SlotEvent, passive_a: f64) -> String {
     match e {
-        SlotEvent::Silent(n) => format!("no command for {n} cycles: controller silent, passive current {passive_a} A"),
+        SlotEvent::Silent(n) => {
+            format!("no command for {n} cycles: controller silent, passive current {passive_a} A")
+        }
         SlotEvent::Resumed => "commands again: control resumed".to_string(),
-        SlotEvent::LinkFault => format!("a command frame failed its E2E check: passive current {passive_a} A"),
+        SlotEvent::LinkFault => {
+            format!("a command frame failed its E2E check: passive current {passive_a} A")
+        }
         SlotEvent::LinkClean => "command frames clean again".to_string(),
     }
 }
@@ -604,8 +727,11 @@ mod tests {
     use crate::schedule::Overrun;
 
     fn schedule(delays: &[Delay]) -> Schedule {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml");
-        let mut s = Schedule::resolve(&path, &["duration_s=0.5".parse().unwrap()], None).unwrap().schedule;
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../schedules/ride_grade_b_80kmh.toml");
+        let mut s = Schedule::resolve(&path, &["duration_s=0.5".parse().unwrap()], None)
+            .unwrap()
+            .schedule;
         s.realtime.plant_delays = delays.to_vec();
         s.realtime.overrun = Overrun::Skip;
         s
@@ -614,29 +740,67 @@ mod tests {
     /// The realtime loop, wall clock and processes left out: periodic wake-ups
     /// on a hand-moved clock, the controller answering on the same thread.
     fn run_on(clock: &ManualClock, s: &Schedule) -> PlantResult {
-        let task = ControllerTask::new(s, ControllerKind::NnPid).unwrap().unwrap();
+        let task = ControllerTask::new(s, ControllerKind::NnPid)
+            .unwrap()
+            .unwrap();
         let mut link = InProcess::new(Answerer::Task(task), false);
-        let mut plant = PlantLoop::new(s, clock, &Unsupervised, ControllerKind::NnPid, Keep::Figures, Recorder::off(), DecisionLog::none(std::path::Path::new(""))).unwrap();
+        let mut plant = PlantLoop::new(
+            s,
+            clock,
+            &Unsupervised,
+            ControllerKind::NnPid,
+            Keep::Figures,
+            Recorder::off(),
+            DecisionLog::none(std::path::Path::new("")),
+        )
+        .unwrap();
         let start_ns = clock.now_ns();
-        let end = plant.run_loop(&mut Periodic::new(clock, start_ns, PLANT_PERIOD_NS, s.realtime.overrun), &mut link, s.cycles());
+        let end = plant.run_loop(
+            &mut Periodic::new(clock, start_ns, PLANT_PERIOD_NS, s.realtime.overrun),
+            &mut link,
+            s.cycles(),
+        );
         alloc_count::unwatch();
-        let facts = LoopFacts { sched_policy: rt::SchedPolicy::default(), notes: Vec::new(), allocations: (0, 0), loop_started_ns: start_ns, loop_ended_ns: clock.now_ns(), cpu_s: 0.0, can: None };
+        let facts = LoopFacts {
+            sched_policy: rt::SchedPolicy::default(),
+            notes: Vec::new(),
+            allocations: (0, 0),
+            loop_started_ns: start_ns,
+            loop_ended_ns: clock.now_ns(),
+            cpu_s: 0.0,
+            can: None,
+        };
         plant.finish(end, facts).result
     }
 
     #[test]
     fn on_a_clock_that_only_moves_when_waited_on_the_loop_sees_exactly_the_injected_delay() {
         let clock = ManualClock::new(1_000_000_000);
-        let delay = Delay { extra_ns: 500_000, from_cycle: 100, to_cycle: 199 };
+        let delay = Delay {
+            extra_ns: 500_000,
+            from_cycle: 100,
+            to_cycle: 199,
+        };
         let r = run_on(&clock, &schedule(&[delay]));
         assert_eq!(r.cycles, 500);
         // Every wake-up on time, every answer in the same period: no miss, no overrun.
-        assert_eq!((r.wake_latency_us.max, r.overruns, r.deadline_misses), (0.0, 0, 0));
+        assert_eq!(
+            (r.wake_latency_us.max, r.overruns, r.deadline_misses),
+            (0.0, 0, 0)
+        );
         // A hundred cycles of 500 us of work, the other four hundred none (to
         // the histogram's three significant digits).
-        assert!((r.exec_plant_us.max - 500.0).abs() <= 0.5, "{:?}", r.exec_plant_us);
+        assert!(
+            (r.exec_plant_us.max - 500.0).abs() <= 0.5,
+            "{:?}",
+            r.exec_plant_us
+        );
         assert_eq!(r.exec_plant_us.p50, 0.0);
-        assert!((r.exec_plant_us.mean - 100.0).abs() <= 0.1, "{:?}", r.exec_plant_us);
+        assert!(
+            (r.exec_plant_us.mean - 100.0).abs() <= 0.1,
+            "{:?}",
+            r.exec_plant_us
+        );
         // The loop ended on the clock's last planned wake-up.
         assert_eq!(clock.now_ns(), 1_000_000_000 + 499 * PLANT_PERIOD_NS);
     }
@@ -646,7 +810,11 @@ mod tests {
         let clock = ManualClock::new(0);
         // 2.5 ms of work in cycle 200: it ends 1.5 ms past wake-up 201, so
         // wake-ups 201 and 202 are skipped and cycle 201 runs at 203 ms.
-        let delay = Delay { extra_ns: 2_500_000, from_cycle: 200, to_cycle: 200 };
+        let delay = Delay {
+            extra_ns: 2_500_000,
+            from_cycle: 200,
+            to_cycle: 200,
+        };
         let r = run_on(&clock, &schedule(&[delay]));
         assert_eq!((r.cycles, r.overruns), (500, 1));
         assert_eq!(clock.now_ns(), 501 * PLANT_PERIOD_NS);

@@ -73,11 +73,23 @@ impl PlantTask {
             }
             None => {
                 let plant = match kind {
-                    ControllerKind::Passive => Plant::passive(schedule.vehicle, IntegrationParams::default()),
-                    _ => Plant::new(schedule.vehicle, [Damper::Mr(schedule.mr_damper); 4], IntegrationParams::default()),
+                    ControllerKind::Passive => {
+                        Plant::passive(schedule.vehicle, IntegrationParams::default())
+                    }
+                    _ => Plant::new(
+                        schedule.vehicle,
+                        [Damper::Mr(schedule.mr_damper); 4],
+                        IntegrationParams::default(),
+                    ),
                 };
                 let state = plant.static_equilibrium(passive_current_a);
-                (Body::Builtin { plant, scenario: schedule.scenario.clone() }, state)
+                (
+                    Body::Builtin {
+                        plant,
+                        scenario: schedule.scenario.clone(),
+                    },
+                    state,
+                )
             }
         };
         Ok(PlantTask {
@@ -112,7 +124,8 @@ impl PlantTask {
                 let input = scenario.input(self.state.time_s, self.dt_s, &self.state, current_a);
                 plant.step(&mut self.state, &input);
                 self.steer_speed = (input.steer_angle_rad, input.speed_mps);
-                self.sensors.sample(&self.state, input.steer_angle_rad, input.speed_mps)
+                self.sensors
+                    .sample(&self.state, input.steer_angle_rad, input.speed_mps)
             }
             Body::Fmu(fmu) => {
                 if self.fault.is_none() {
@@ -124,7 +137,11 @@ impl PlantTask {
                 let v = fmu.values();
                 let mut truth = [0.0; CHANNELS];
                 truth.copy_from_slice(&v[..CHANNELS]);
-                self.sensors.sample_truth(self.state.time_s, &truth, (fmu.present() & ((1 << CHANNELS) - 1)) as u32)
+                self.sensors.sample_truth(
+                    self.state.time_s,
+                    &truth,
+                    (fmu.present() & ((1 << CHANNELS) - 1)) as u32,
+                )
             }
         };
         self.meter.push(&RideSample::of(&self.state));
@@ -141,7 +158,11 @@ impl PlantTask {
             return fmu.values().iter().all(|v| v.is_finite());
         }
         let s = &self.state;
-        s.heave_m.is_finite() && s.pitch_rad.is_finite() && s.roll_rad.is_finite() && s.out.heave_accel_mps2.is_finite() && s.wheel_m.iter().all(|w| w.is_finite())
+        s.heave_m.is_finite()
+            && s.pitch_rad.is_finite()
+            && s.roll_rad.is_finite()
+            && s.out.heave_accel_mps2.is_finite()
+            && s.wheel_m.iter().all(|w| w.is_finite())
     }
 
     /// A digest of the state after the last step (every integrated quantity),
@@ -157,22 +178,65 @@ impl PlantTask {
         let v = &s.wheel_rate_mps;
         let slip = &s.tyre_slip_rad;
         crate::decisions::hash_f64(&[
-            s.heave_m, s.heave_rate_mps, s.pitch_rad, s.pitch_rate_radps, s.roll_rad, s.roll_rate_radps,
-            s.lateral_velocity_mps, s.yaw_rate_radps, s.yaw_rad, s.position_x_m, s.position_y_m,
-            w[0], w[1], w[2], w[3], v[0], v[1], v[2], v[3], slip[0], slip[1], slip[2], slip[3],
-            d[0].y_m, d[1].y_m, d[2].y_m, d[3].y_m, d[0].z_m, d[1].z_m, d[2].z_m, d[3].z_m,
-            d[0].current_eff_a, d[1].current_eff_a, d[2].current_eff_a, d[3].current_eff_a,
+            s.heave_m,
+            s.heave_rate_mps,
+            s.pitch_rad,
+            s.pitch_rate_radps,
+            s.roll_rad,
+            s.roll_rate_radps,
+            s.lateral_velocity_mps,
+            s.yaw_rate_radps,
+            s.yaw_rad,
+            s.position_x_m,
+            s.position_y_m,
+            w[0],
+            w[1],
+            w[2],
+            w[3],
+            v[0],
+            v[1],
+            v[2],
+            v[3],
+            slip[0],
+            slip[1],
+            slip[2],
+            slip[3],
+            d[0].y_m,
+            d[1].y_m,
+            d[2].y_m,
+            d[3].y_m,
+            d[0].z_m,
+            d[1].z_m,
+            d[2].z_m,
+            d[3].z_m,
+            d[0].current_eff_a,
+            d[1].current_eff_a,
+            d[2].current_eff_a,
+            d[3].current_eff_a,
         ])
     }
 
     /// The state after the last step, named for a person: the first non-finite field.
     pub fn non_finite_field(&self) -> Option<(&'static str, f64)> {
         if let Body::Fmu(fmu) = &self.body {
-            return fmu.values().iter().enumerate().find(|(_, v)| !v.is_finite()).map(|(i, v)| (skyloop_fmu::SIGNALS[i].0, *v));
+            return fmu
+                .values()
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !v.is_finite())
+                .map(|(i, v)| (skyloop_fmu::SIGNALS[i].0, *v));
         }
         let s = &self.state;
-        let fields = [("heave_m", s.heave_m), ("pitch_rad", s.pitch_rad), ("roll_rad", s.roll_rad), ("heave_accel_mps2", s.out.heave_accel_mps2)];
-        fields.into_iter().chain(s.wheel_m.iter().map(|w| ("wheel_m", *w))).find(|(_, v)| !v.is_finite())
+        let fields = [
+            ("heave_m", s.heave_m),
+            ("pitch_rad", s.pitch_rad),
+            ("roll_rad", s.roll_rad),
+            ("heave_accel_mps2", s.out.heave_accel_mps2),
+        ];
+        fields
+            .into_iter()
+            .chain(s.wheel_m.iter().map(|w| ("wheel_m", *w)))
+            .find(|(_, v)| !v.is_finite())
     }
 
     /// The true value of every sensor channel after the last step, before
@@ -183,7 +247,8 @@ impl PlantTask {
             truth.copy_from_slice(&fmu.values()[..CHANNELS]);
             return truth;
         }
-        self.sensors.truth(&self.state, self.steer_speed.0, self.steer_speed.1)
+        self.sensors
+            .truth(&self.state, self.steer_speed.0, self.steer_speed.1)
     }
 
     /// The plant step (s).
@@ -199,7 +264,9 @@ impl PlantTask {
     /// The true state as the controller's estimate, for `sensors.ideal`.
     /// (`sensors.ideal` is refused with a plant FMU: it has no vehicle here.)
     pub fn ideal_estimate(&self) -> Estimate {
-        let Body::Builtin { plant, .. } = &self.body else { return Estimate::default() };
+        let Body::Builtin { plant, .. } = &self.body else {
+            return Estimate::default();
+        };
         let (v, s) = (&plant.vehicle, &self.state);
         let mut e = Estimate {
             heave_accel_mps2: s.out.heave_accel_mps2,
@@ -212,7 +279,8 @@ impl PlantTask {
             ..Estimate::default()
         };
         for i in 0..4 {
-            e.body_corner_velocity_mps[i] = s.heave_rate_mps + v.corner_y_m(i) * s.roll_rate_radps * s.roll_rad.cos()
+            e.body_corner_velocity_mps[i] = s.heave_rate_mps
+                + v.corner_y_m(i) * s.roll_rate_radps * s.roll_rad.cos()
                 - v.corner_x_m(i) * s.pitch_rate_radps * s.pitch_rad.cos();
             e.wheel_velocity_mps[i] = s.wheel_rate_mps[i];
         }
@@ -225,7 +293,10 @@ impl PlantTask {
         if let Body::Fmu(fmu) = &self.body {
             absent(&mut ride, fmu.present());
         }
-        PlantOutcome { ride, trace: self.trace }
+        PlantOutcome {
+            ride,
+            trace: self.trace,
+        }
     }
 }
 
@@ -239,7 +310,12 @@ fn fill(s: &mut State, v: &[f64; SIGNAL_COUNT], time_s: f64) {
     o.deflection_m = corners(7);
     o.lateral_accel_mps2 = v[11];
     (s.heave_m, s.heave_rate_mps, o.heave_accel_mps2) = (v[14], v[15], v[16]);
-    (s.pitch_rad, o.pitch_accel_radps2, s.roll_rad, o.roll_accel_radps2) = (v[17], v[18], v[19], v[20]);
+    (
+        s.pitch_rad,
+        o.pitch_accel_radps2,
+        s.roll_rad,
+        o.roll_accel_radps2,
+    ) = (v[17], v[18], v[19], v[20]);
     o.tyre_force_n = corners(21);
     o.damper_force_n = corners(25);
     s.wheel_m = corners(29);
@@ -249,9 +325,23 @@ fn fill(s: &mut State, v: &[f64; SIGNAL_COUNT], time_s: f64) {
 /// The ride figures a plant FMU cannot give (it lacks a signal they are
 /// made of) made NaN: absent from the summary, never a zero that passes.
 fn absent(ride: &mut Ride, present: u64) {
-    let has = |names: &[&str]| names.iter().all(|n| skyloop_fmu::signal(n).is_some_and(|i| present & (1 << i) != 0));
-    const TYRES: [&str; 4] = ["tyre_force_fl_n", "tyre_force_fr_n", "tyre_force_rl_n", "tyre_force_rr_n"];
-    const DEFLECTIONS: [&str; 4] = ["deflection_fl_m", "deflection_fr_m", "deflection_rl_m", "deflection_rr_m"];
+    let has = |names: &[&str]| {
+        names
+            .iter()
+            .all(|n| skyloop_fmu::signal(n).is_some_and(|i| present & (1 << i) != 0))
+    };
+    const TYRES: [&str; 4] = [
+        "tyre_force_fl_n",
+        "tyre_force_fr_n",
+        "tyre_force_rl_n",
+        "tyre_force_rr_n",
+    ];
+    const DEFLECTIONS: [&str; 4] = [
+        "deflection_fl_m",
+        "deflection_fr_m",
+        "deflection_rl_m",
+        "deflection_rr_m",
+    ];
     let figures: [(&mut f64, &[&str]); 8] = [
         (&mut ride.body_accel_wk_rms_mps2, &["heave_accel_mps2"]),
         (&mut ride.body_accel_rms_mps2, &["heave_accel_mps2"]),

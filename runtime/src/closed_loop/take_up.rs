@@ -72,7 +72,12 @@ pub struct CommandSlot {
 impl CommandSlot {
     /// A slot for a controller answering every `ratio`-th frame, silent after
     /// `timeout_cycles` of its periods, link-clean after `recover_cycles` fresh commands.
-    pub fn new(ratio: u64, timeout_cycles: u64, recover_cycles: u64, passive_current_a: f64) -> Self {
+    pub fn new(
+        ratio: u64,
+        timeout_cycles: u64,
+        recover_cycles: u64,
+        passive_current_a: f64,
+    ) -> Self {
         CommandSlot {
             latched: None,
             fresh: false,
@@ -93,7 +98,10 @@ impl CommandSlot {
         if last_sent.is_none_or(|k| c.cycle > k) {
             return TakeUp::Unmatched;
         }
-        if self.latched.is_some_and(|l| l.cycle == c.cycle && command_tag(&l) == command_tag(&c)) {
+        if self
+            .latched
+            .is_some_and(|l| l.cycle == c.cycle && command_tag(&l) == command_tag(&c))
+        {
             return TakeUp::Repeated;
         }
         self.latch(c);
@@ -116,7 +124,10 @@ impl CommandSlot {
 
     /// The passive current everywhere, for the steps before any choice (step 0).
     pub fn passive(&self) -> Applied {
-        Applied { current_a: [self.passive_current_a; 4], ..Applied::default() }
+        Applied {
+            current_a: [self.passive_current_a; 4],
+            ..Applied::default()
+        }
     }
 
     /// Chooses what acts in step `k >= 1`; `bad_frames` is the link's count of
@@ -173,7 +184,10 @@ mod tests {
     use super::*;
 
     fn cmd(cycle: u64, current_a: f64) -> CommandMsg {
-        CommandMsg { task_cycle: cycle, ..CommandMsg::new(cycle, [current_a; 4], 0) }
+        CommandMsg {
+            task_cycle: cycle,
+            ..CommandMsg::new(cycle, [current_a; 4], 0)
+        }
     }
 
     #[test]
@@ -244,7 +258,10 @@ mod tests {
             let a = s.select(k + 1, 1);
             if !a.plant_failsafe {
                 released = Some(k + 1);
-                assert_eq!(a.events, [Some(SlotEvent::LinkClean), Some(SlotEvent::Resumed)]);
+                assert_eq!(
+                    a.events,
+                    [Some(SlotEvent::LinkClean), Some(SlotEvent::Resumed)]
+                );
                 break;
             }
         }
@@ -254,9 +271,21 @@ mod tests {
     #[test]
     fn commands_answering_unsent_frames_are_refused_and_repeats_are_not_fresh() {
         let mut s = CommandSlot::new(1, 20, 20, 0.3);
-        assert_eq!(s.take_up(cmd(0, 1.0), None), TakeUp::Unmatched, "nothing sent yet");
-        assert_eq!(s.take_up(cmd(6, 1.0), Some(5)), TakeUp::Unmatched, "ahead of the plant");
-        assert_eq!(s.take_up(cmd(u64::MAX - 3, 2.0), Some(5)), TakeUp::Unmatched, "forged");
+        assert_eq!(
+            s.take_up(cmd(0, 1.0), None),
+            TakeUp::Unmatched,
+            "nothing sent yet"
+        );
+        assert_eq!(
+            s.take_up(cmd(6, 1.0), Some(5)),
+            TakeUp::Unmatched,
+            "ahead of the plant"
+        );
+        assert_eq!(
+            s.take_up(cmd(u64::MAX - 3, 2.0), Some(5)),
+            TakeUp::Unmatched,
+            "forged"
+        );
         assert!(s.latched().is_none());
         assert_eq!(s.take_up(cmd(5, 1.0), Some(5)), TakeUp::Taken);
         assert_eq!(s.take_up(cmd(5, 1.0), Some(5)), TakeUp::Repeated);

@@ -6,7 +6,9 @@
 use crate::can_wire::{load_of, CanWire, Faulted};
 use crate::error::Result;
 use skyloop_io::can::e2e::{LinkCounters, Sequence};
-use skyloop_io::can::protocol::{answered_cycle, AnswerGuard, SensorAssembly, SensorFromBus, ANSWER_WINDOW};
+use skyloop_io::can::protocol::{
+    answered_cycle, AnswerGuard, SensorAssembly, SensorFromBus, ANSWER_WINDOW,
+};
 use skyloop_io::can::socket::{realtime_ns, CanPort};
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
@@ -18,7 +20,14 @@ const BUS_LOAD_WARN: f64 = 0.7;
 
 /// Sends one message as its fault says, the fault already applied to its
 /// payload; returns the copies that went out.
-fn send_faulted(port: &CanPort, id: u16, data: &[u8], fd: bool, faulted: Faulted, counters: &mut LinkCounters) -> u32 {
+fn send_faulted(
+    port: &CanPort,
+    id: u16,
+    data: &[u8],
+    fd: bool,
+    faulted: Faulted,
+    counters: &mut LinkCounters,
+) -> u32 {
     if faulted.delay_ns > 0 {
         spin_until(now_ns() + faulted.delay_ns);
     }
@@ -83,7 +92,11 @@ impl PlantCan {
             last_sent: None,
             // Staleness is a wall-clock notion: in lockstep a command is judged by
             // its counters and the cycle it answers alone.
-            stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep { u64::MAX } else { schedule.can.stale_after_ns },
+            stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep {
+                u64::MAX
+            } else {
+                schedule.can.stale_after_ns
+            },
             guard: AnswerGuard::new(schedule.can.layout.answer_bits()),
             frames_in: 0,
             delivered: 0,
@@ -94,12 +107,21 @@ impl PlantCan {
     #[inline]
     pub fn send_sensor(&mut self, cycle: u64, m: &SensorMsg) {
         let fd = self.wire.sensor.layout().is_fd();
-        let messages = self.wire.sensor_messages(cycle, &m.values, m.valid, &mut self.counters);
+        let messages = self
+            .wire
+            .sensor_messages(cycle, &m.values, m.valid, &mut self.counters);
         self.sent_ns[(cycle % ANSWER_WINDOW) as usize] = now_ns();
         self.last_sent = Some(cycle);
         let mut whole = !messages.is_empty();
         for (data, id, len) in messages.iter() {
-            whole &= send_faulted(&self.port, id, &data[..len], fd, messages.faulted, &mut self.counters) > 0;
+            whole &= send_faulted(
+                &self.port,
+                id,
+                &data[..len],
+                fd,
+                messages.faulted,
+                &mut self.counters,
+            ) > 0;
         }
         self.delivered += whole as u64;
     }
@@ -127,13 +149,26 @@ impl PlantCan {
     pub fn poll(&mut self) -> Option<FromBus> {
         loop {
             let r = self.port.recv()?;
-            let Some(c) = self.wire.command.take(&r, &mut self.seq, &mut self.counters) else {
+            let Some(c) = self
+                .wire
+                .command
+                .take(&r, &mut self.seq, &mut self.counters)
+            else {
                 continue;
             };
             self.frames_in += 1;
-            let named = if c.link_ok { answered_cycle(self.last_sent, c.answers, self.wire.sensor.layout().answer_bits()) } else { None };
+            let named = if c.link_ok {
+                answered_cycle(
+                    self.last_sent,
+                    c.answers,
+                    self.wire.sensor.layout().answer_bits(),
+                )
+            } else {
+                None
+            };
             // Staleness is judged in real time only (see `open`).
-            let in_doubt = self.stale_after_ns != u64::MAX && self.guard.in_doubt(self.last_sent.unwrap_or(0), named);
+            let in_doubt = self.stale_after_ns != u64::MAX
+                && self.guard.in_doubt(self.last_sent.unwrap_or(0), named);
             if !c.link_ok {
                 return Some(FromBus::Bad);
             }
@@ -166,13 +201,25 @@ fn announce_load(schedule: &Schedule, iface: &str) -> Result<()> {
     let load = load_of(schedule)?;
     let fd = schedule.can.layout.is_fd();
     let rates = if fd {
-        format!("{:.0} kbit/s nominal, {:.0} kbit/s data", schedule.can.bitrate / 1e3, schedule.can.data_bitrate / 1e3)
+        format!(
+            "{:.0} kbit/s nominal, {:.0} kbit/s data",
+            schedule.can.bitrate / 1e3,
+            schedule.can.data_bitrate / 1e3
+        )
     } else {
         format!("{:.0} kbit/s", schedule.can.bitrate / 1e3)
     };
-    eprintln!("can: {iface}, {} frames, {rates}: bus load {:.1} %", if fd { "CAN FD" } else { "classic CAN" }, load * 100.0);
+    eprintln!(
+        "can: {iface}, {} frames, {rates}: bus load {:.1} %",
+        if fd { "CAN FD" } else { "classic CAN" },
+        load * 100.0
+    );
     if load > BUS_LOAD_WARN {
-        eprintln!("can: WARNING: bus load {:.1} % is above {:.0} %; frames will queue and arrive late", load * 100.0, BUS_LOAD_WARN * 100.0);
+        eprintln!(
+            "can: WARNING: bus load {:.1} % is above {:.0} %; frames will queue and arrive late",
+            load * 100.0,
+            BUS_LOAD_WARN * 100.0
+        );
     }
     Ok(())
 }
@@ -197,7 +244,16 @@ impl ControllerCan {
     pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
         let port = CanPort::open(iface)?;
         let wire = CanWire::new(schedule)?;
-        Ok(ControllerCan { port, wire, asm: SensorAssembly::default(), counters: LinkCounters::default(), counter: 0, out: [0; 64], arrivals: 0, messages_sent: 0 })
+        Ok(ControllerCan {
+            port,
+            wire,
+            asm: SensorAssembly::default(),
+            counters: LinkCounters::default(),
+            counter: 0,
+            out: [0; 64],
+            arrivals: 0,
+            messages_sent: 0,
+        })
     }
 
     /// The newest whole sensor frame waiting, if any.
@@ -226,10 +282,24 @@ impl ControllerCan {
     pub fn send(&mut self, cycle: u64, current_cmd_a: &[f64; 4], failsafe: u8) {
         self.counter = self.counter.wrapping_add(1) & 0x0F;
         let faulted = self.wire.command_fault(cycle);
-        if let Some((id, len)) = self.wire.command.encode(current_cmd_a, failsafe, cycle, self.counter, &mut self.counters, &mut self.out) {
+        if let Some((id, len)) = self.wire.command.encode(
+            current_cmd_a,
+            failsafe,
+            cycle,
+            self.counter,
+            &mut self.counters,
+            &mut self.out,
+        ) {
             let mut data = self.out;
             faulted.apply(&mut data[..len]);
-            self.messages_sent += send_faulted(&self.port, id, &data[..len], self.wire.command.message().size > 8, faulted, &mut self.counters) as u64;
+            self.messages_sent += send_faulted(
+                &self.port,
+                id,
+                &data[..len],
+                self.wire.command.message().size > 8,
+                faulted,
+                &mut self.counters,
+            ) as u64;
         }
     }
 }

@@ -11,7 +11,9 @@ use super::watch::NodeControl;
 use super::{write_result, NodeArgs, Role, Shell};
 use crate::alloc_count;
 use crate::closed_loop::clock::{Clock, Monotonic};
-use crate::closed_loop::controller_loop::{ControllerLockstep, ControllerLoop, ControllerPeriodic, FrameTrigger};
+use crate::closed_loop::controller_loop::{
+    ControllerLockstep, ControllerLoop, ControllerPeriodic, FrameTrigger,
+};
 use crate::closed_loop::pacing::spin_polls;
 use crate::closed_loop::ControllerTask;
 use crate::error::{Result, RunError};
@@ -21,10 +23,18 @@ pub use crate::closed_loop::controller_loop::ControllerResult;
 
 /// Runs the controller node.
 pub fn run(args: &NodeArgs) -> Result<()> {
-    let (mut shell, task) = Shell::open(args, Role::Controller, |schedule| match ControllerTask::new(schedule, schedule.controller)? {
-        Some(task) => Ok(task),
-        None => Err(RunError::Unsupported { path: schedule.path.clone(), why: "the passive car has no controller to run" }),
-    })?;
+    let (mut shell, task) =
+        Shell::open(
+            args,
+            Role::Controller,
+            |schedule| match ControllerTask::new(schedule, schedule.controller)? {
+                Some(task) => Ok(task),
+                None => Err(RunError::Unsupported {
+                    path: schedule.path.clone(),
+                    why: "the passive car has no controller to run",
+                }),
+            },
+        )?;
     let shared_cpu = shell.pin_lockstep();
     let ports = shell.link.controller_ports()?;
     let schedule = &shell.schedule;
@@ -45,27 +55,54 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         Mode::Realtime => 2 * schedule.cycles() / schedule.realtime.ratio() + 1024,
     };
     let decisions = shell.decision_log(&args.out, crate::decisions::CONTROLLER_FILE, capacity);
-    let Shell { schedule, notes, policy, .. } = shell;
-    let control = NodeControl::new(&ports.control, &ports.heartbeat, HeartbeatMsg::CONTROLLER, args.standalone);
-    let tuner = crate::calibrate::Tuner::new(&schedule, schedule.xcp.is_some().then_some(&ports.calibration));
+    let Shell {
+        schedule,
+        notes,
+        policy,
+        ..
+    } = shell;
+    let control = NodeControl::new(
+        &ports.control,
+        &ports.heartbeat,
+        HeartbeatMsg::CONTROLLER,
+        args.standalone,
+    );
+    let tuner = crate::calibrate::Tuner::new(
+        &schedule,
+        schedule.xcp.is_some().then_some(&ports.calibration),
+    );
     let clock = Monotonic;
     let mut controller = ControllerLoop::new(&schedule, clock, &control, task, decisions, tuner);
     let ratio = schedule.realtime.ratio();
     let mut periodic = ControllerPeriodic::new(start_ns, schedule.realtime.controller, ratio);
-    let mut lockstep = ControllerLockstep { spin_polls: spin_polls(shared_cpu) };
+    let mut lockstep = ControllerLockstep {
+        spin_polls: spin_polls(shared_cpu),
+    };
     clock.sleep_until(start_ns);
     match (schedule.run.mode, bus.as_mut()) {
-        (Mode::Realtime, None) if controller.sleeps_on_events() => controller.run_loop(&mut FrameTrigger { ratio }, &mut ShmController(&ports)),
+        (Mode::Realtime, None) if controller.sleeps_on_events() => {
+            controller.run_loop(&mut FrameTrigger { ratio }, &mut ShmController(&ports))
+        }
         (Mode::Realtime, None) => controller.run_loop(&mut periodic, &mut ShmController(&ports)),
         (Mode::Realtime, Some(b)) => controller.run_loop(&mut periodic, b),
         (Mode::Lockstep, None) => controller.run_loop(&mut lockstep, &mut ShmController(&ports)),
-        (Mode::Lockstep, Some(b)) => controller.run_loop(&mut lockstep, &mut LockstepCanController { bus: b, progress: &ports.lockstep }),
+        (Mode::Lockstep, Some(b)) => controller.run_loop(
+            &mut lockstep,
+            &mut LockstepCanController {
+                bus: b,
+                progress: &ports.lockstep,
+            },
+        ),
     }
     let allocations = alloc_count::unwatch();
-    let (result, flushed, model_error) = controller.finish(policy, notes, allocations, bus.as_ref().map(|b| b.counters));
+    let (result, flushed, model_error) =
+        controller.finish(policy, notes, allocations, bus.as_ref().map(|b| b.counters));
     write_result(&args.out.join("controller.json"), &result)?;
     if let Some(why) = model_error {
-        return Err(RunError::ModelFailed { role: "controller", why });
+        return Err(RunError::ModelFailed {
+            role: "controller",
+            why,
+        });
     }
     flushed
 }

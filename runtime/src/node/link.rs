@@ -102,7 +102,8 @@ impl PlantLink for LockstepCan<'_> {
         if let Some(p) = in_transport(|| latest(self.progress)) {
             self.seen = p;
         }
-        self.seen.arrivals >= self.bus.delivered() && self.bus.frames_in() >= self.seen.messages_sent
+        self.seen.arrivals >= self.bus.delivered()
+            && self.bus.frames_in() >= self.seen.messages_sent
     }
 }
 
@@ -134,7 +135,15 @@ impl ControllerLink for ShmController<'_> {
 impl ControllerLink for ControllerCan {
     #[inline]
     fn poll_sensor(&mut self) -> Option<(SensorMsg, bool)> {
-        in_transport(|| self.poll()).map(|f| (SensorMsg { alive_counter: f.counter, ..SensorMsg::of(f.cycle, &sensor_frame(&f)) }, f.link_ok))
+        in_transport(|| self.poll()).map(|f| {
+            (
+                SensorMsg {
+                    alive_counter: f.counter,
+                    ..SensorMsg::of(f.cycle, &sensor_frame(&f))
+                },
+                f.link_ok,
+            )
+        })
     }
 
     #[inline]
@@ -182,7 +191,10 @@ impl ControllerLink for LockstepCanController<'_> {
 
     #[inline]
     fn done_with_frame(&mut self) {
-        let msg = LockstepMsg { arrivals: self.bus.arrivals, messages_sent: self.bus.messages_sent };
+        let msg = LockstepMsg {
+            arrivals: self.bus.arrivals,
+            messages_sent: self.bus.messages_sent,
+        };
         let _ = in_transport(|| send(self.progress, msg));
     }
 }

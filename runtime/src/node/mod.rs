@@ -84,7 +84,11 @@ impl Shell {
     /// before anything is set up. The lockstep CPU ([`pin_lockstep`]) comes
     /// later, once the node's own threads (the recorder) are started, so
     /// they keep the others.
-    pub fn open<T>(args: &NodeArgs, role: Role, prepare: impl FnOnce(&Schedule) -> Result<T>) -> Result<(Shell, T)> {
+    pub fn open<T>(
+        args: &NodeArgs,
+        role: Role,
+        prepare: impl FnOnce(&Schedule) -> Result<T>,
+    ) -> Result<(Shell, T)> {
         let schedule = Schedule::load(&args.schedule)?;
         let prepared = prepare(&schedule)?;
         std::fs::create_dir_all(&args.out).map_err(RunError::io(&args.out, "create"))?;
@@ -97,13 +101,24 @@ impl Shell {
             Role::Plant => schedule.realtime.plant,
             Role::Controller => schedule.realtime.controller,
         };
-        let setup = (schedule.run.mode == crate::schedule::Mode::Realtime).then(|| crate::rt::make_realtime(task.priority, task.cpu));
+        let setup = (schedule.run.mode == crate::schedule::Mode::Realtime)
+            .then(|| crate::rt::make_realtime(task.priority, task.cpu));
         let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
         for n in &notes {
             eprintln!("{}: {n}", role.name());
         }
         let policy = crate::rt::SchedPolicy::of(setup.as_ref());
-        Ok((Shell { role, schedule, link, notes, policy, standalone: args.standalone }, prepared))
+        Ok((
+            Shell {
+                role,
+                schedule,
+                link,
+                notes,
+                policy,
+                standalone: args.standalone,
+            },
+            prepared,
+        ))
     }
 
     /// In lockstep, pins this thread to the CPU the two nodes share; see [`pin_lockstep`].
@@ -113,7 +128,12 @@ impl Shell {
 
     /// The loop's start on the monotonic clock: the supervisor's, or `lead_ns`
     /// from now when standalone; `None` when the supervisor stopped the run first.
-    pub fn start_ns(&self, control: &skyloop_io::shm::Sub<skyloop_io::messages::ControlMsg>, beat: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>, lead_ns: u64) -> Result<Option<u64>> {
+    pub fn start_ns(
+        &self,
+        control: &skyloop_io::shm::Sub<skyloop_io::messages::ControlMsg>,
+        beat: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>,
+        lead_ns: u64,
+    ) -> Result<Option<u64>> {
         if self.standalone {
             return Ok(Some(crate::rt::now_ns() + lead_ns));
         }
@@ -121,7 +141,12 @@ impl Shell {
     }
 
     /// The node's decision file, `file` in `out`, with room for `capacity` records.
-    pub fn decision_log<R: crate::decisions::Record>(&mut self, out: &Path, file: &str, capacity: u64) -> crate::decisions::DecisionLog<R> {
+    pub fn decision_log<R: crate::decisions::Record>(
+        &mut self,
+        out: &Path,
+        file: &str,
+        capacity: u64,
+    ) -> crate::decisions::DecisionLog<R> {
         decision_log(&out.join(file), capacity, &mut self.notes)
     }
 }
@@ -132,11 +157,19 @@ impl Shell {
 /// On a full disk it gives up the folder's [`RESERVE_FILE`] and tries once more,
 /// so that a run the recording filled still leaves its results.
 pub fn write_result(path: &Path, value: &impl Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json { path: path.to_path_buf(), source })? + "\n";
+    let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json {
+        path: path.to_path_buf(),
+        source,
+    })? + "\n";
     let tmp = path.with_extension("json.tmp");
     let write = || std::fs::write(&tmp, &text).and_then(|_| std::fs::rename(&tmp, path));
     match write() {
-        Err(e) if e.raw_os_error() == Some(libc::ENOSPC) && path.parent().is_some_and(give_up_reserve) => write(),
+        Err(e)
+            if e.raw_os_error() == Some(libc::ENOSPC)
+                && path.parent().is_some_and(give_up_reserve) =>
+        {
+            write()
+        }
         other => other,
     }
     .map_err(|e| {
@@ -166,7 +199,11 @@ pub fn give_up_reserve(folder: &Path) -> bool {
 
 /// A node's decision file with room for `capacity` records; where it cannot
 /// be made (a full disk), a note says so and the run goes on without it.
-pub fn decision_log<R: crate::decisions::Record>(path: &Path, capacity: u64, notes: &mut Vec<String>) -> crate::decisions::DecisionLog<R> {
+pub fn decision_log<R: crate::decisions::Record>(
+    path: &Path,
+    capacity: u64,
+    notes: &mut Vec<String>,
+) -> crate::decisions::DecisionLog<R> {
     match crate::decisions::DecisionLog::create(path, capacity) {
         Ok(log) => log,
         Err(e) => {
@@ -180,7 +217,14 @@ pub fn decision_log<R: crate::decisions::Record>(path: &Path, capacity: u64, not
 
 /// Sends a heartbeat of `node` (`HeartbeatMsg::PLANT` or `CONTROLLER`).
 #[inline]
-pub fn heartbeat(port: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>, node: u32, state: u32, cycle: u64, p99_us: f64, misses: u64) {
+pub fn heartbeat(
+    port: &skyloop_io::shm::Pub<skyloop_io::messages::HeartbeatMsg>,
+    node: u32,
+    state: u32,
+    cycle: u64,
+    p99_us: f64,
+    misses: u64,
+) {
     use skyloop_io::messages::HeartbeatMsg;
     let msg = HeartbeatMsg {
         node,
@@ -206,7 +250,14 @@ pub fn pin_lockstep(schedule: &Schedule, role: &str, notes: &mut Vec<String>) ->
     if schedule.run.mode != crate::schedule::Mode::Lockstep {
         return false;
     }
-    let Some(cpu) = schedule.run.lockstep_cpu.or(schedule.realtime.plant.cpu).or_else(crate::rt::last_allowed_cpu) else { return false };
+    let Some(cpu) = schedule
+        .run
+        .lockstep_cpu
+        .or(schedule.realtime.plant.cpu)
+        .or_else(crate::rt::last_allowed_cpu)
+    else {
+        return false;
+    };
     match crate::rt::pin_thread(cpu) {
         Ok(()) => true,
         Err(e) => {

@@ -57,26 +57,59 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         _ => {
             // The live view's server starts before the loop, in its own threads, fed by the recorder's.
             let live = match &schedule.live {
-                Some(o) => Some(skyloop_io::live::Live::start(o, &schedule.name).map_err(|e| RunError::Live(e.to_string()))?),
+                Some(o) => Some(
+                    skyloop_io::live::Live::start(o, &schedule.name)
+                        .map_err(|e| RunError::Live(e.to_string()))?,
+                ),
                 None => None,
             };
             // So does the XCP slave's.
             let xcp = crate::calibrate::start_slave(schedule, &args.run_id)?;
-            let queue = (cycles as usize + 64).min(if run.mode == Mode::Lockstep { LOCKSTEP_RECORD_QUEUE } else { RECORD_QUEUE });
+            let queue = (cycles as usize + 64).min(if run.mode == Mode::Lockstep {
+                LOCKSTEP_RECORD_QUEUE
+            } else {
+                RECORD_QUEUE
+            });
             let taps = skyloop_io::record::Taps { live, xcp };
-            Recorder::start_with_taps(&args.out.join("run.mcap"), queue, &schedule.name, schedule.realtime.logger_period_ns, schedule.record.options, taps)?
+            Recorder::start_with_taps(
+                &args.out.join("run.mcap"),
+                queue,
+                &schedule.name,
+                schedule.realtime.logger_period_ns,
+                schedule.record.options,
+                taps,
+            )?
         }
     };
     let decisions = shell.decision_log(&args.out, crate::decisions::PLANT_FILE, cycles);
     // After the recorder's thread started, so that it keeps the other CPUs.
     let shared_cpu = shell.pin_lockstep();
-    let Some(start_ns) = shell.start_ns(&ports.control, &ports.heartbeat, STANDALONE_LEAD_NS)? else {
+    let Some(start_ns) = shell.start_ns(&ports.control, &ports.heartbeat, STANDALONE_LEAD_NS)?
+    else {
         return Err(RunError::StoppedBeforeStart);
     };
-    let Shell { schedule, mut notes, policy, .. } = shell;
-    let control = NodeControl::new(&ports.control, &ports.heartbeat, HeartbeatMsg::PLANT, args.standalone);
+    let Shell {
+        schedule,
+        mut notes,
+        policy,
+        ..
+    } = shell;
+    let control = NodeControl::new(
+        &ports.control,
+        &ports.heartbeat,
+        HeartbeatMsg::PLANT,
+        args.standalone,
+    );
     let clock = Monotonic;
-    let mut plant = PlantLoop::new(&schedule, clock, &control, kind, Keep::Figures, recorder, decisions)?;
+    let mut plant = PlantLoop::new(
+        &schedule,
+        clock,
+        &control,
+        kind,
+        Keep::Figures,
+        recorder,
+        decisions,
+    )?;
     clock.sleep_until(start_ns);
     let loop_started_ns = clock.now_ns();
     let run = &schedule.run;
@@ -88,16 +121,39 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         (Mode::Realtime, None) => plant.run_loop(&mut periodic(), &mut ShmPlant(&ports), cycles),
         (Mode::Realtime, Some(b)) => plant.run_loop(&mut periodic(), b, cycles),
         (Mode::Lockstep, None) => plant.run_loop(&mut lockstep(), &mut ShmPlant(&ports), cycles),
-        (Mode::Lockstep, Some(b)) => plant.run_loop(&mut lockstep(), &mut LockstepCan { bus: b, progress: &ports.lockstep, seen: Default::default() }, cycles),
+        (Mode::Lockstep, Some(b)) => plant.run_loop(
+            &mut lockstep(),
+            &mut LockstepCan {
+                bus: b,
+                progress: &ports.lockstep,
+                seen: Default::default(),
+            },
+            cycles,
+        ),
     };
     let allocations = alloc_count::unwatch();
     let loop_ended_ns = clock.now_ns();
     plant.heartbeat(HeartbeatMsg::DONE, end.cycles);
     if allocations.0 > 0 {
-        notes.push(format!("{} allocations in the real-time loop", allocations.0));
+        notes.push(format!(
+            "{} allocations in the real-time loop",
+            allocations.0
+        ));
     }
-    let facts = LoopFacts { sched_policy: policy, notes, allocations, loop_started_ns, loop_ended_ns, cpu_s: rt::cpu_time_s(), can: bus.as_ref().map(|b| b.counters) };
-    let Ended { result, record_error, .. } = plant.finish(end, facts);
+    let facts = LoopFacts {
+        sched_policy: policy,
+        notes,
+        allocations,
+        loop_started_ns,
+        loop_ended_ns,
+        cpu_s: rt::cpu_time_s(),
+        can: bus.as_ref().map(|b| b.counters),
+    };
+    let Ended {
+        result,
+        record_error,
+        ..
+    } = plant.finish(end, facts);
     write_result(&args.out.join("plant.json"), &result)?;
     match record_error {
         Some(e) => Err(e.into()),

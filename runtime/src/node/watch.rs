@@ -26,7 +26,11 @@ pub struct SupervisorWatch<'a> {
 impl<'a> SupervisorWatch<'a> {
     /// A watch from now on; a standalone node has no supervisor to watch.
     pub fn new(control: &'a Sub<ControlMsg>, standalone: bool) -> Self {
-        SupervisorWatch { control, last_alive_ns: Cell::new(now_ns()), standalone }
+        SupervisorWatch {
+            control,
+            last_alive_ns: Cell::new(now_ns()),
+            standalone,
+        }
     }
 
     /// Starts the silence count again (at the loop's start).
@@ -43,7 +47,8 @@ impl<'a> SupervisorWatch<'a> {
             Some(_) => self.last_alive_ns.set(now),
             None => {}
         }
-        (!self.standalone && now.saturating_sub(self.last_alive_ns.get()) > SUPERVISOR_SILENCE_NS).then_some(StopReason::SupervisorDied)
+        (!self.standalone && now.saturating_sub(self.last_alive_ns.get()) > SUPERVISOR_SILENCE_NS)
+            .then_some(StopReason::SupervisorDied)
     }
 }
 
@@ -57,8 +62,17 @@ pub struct NodeControl<'a> {
 impl<'a> NodeControl<'a> {
     /// Node `node` (`HeartbeatMsg::PLANT` or `CONTROLLER`) hearing `control`
     /// and beating on `beat`; a standalone node has no supervisor to lose.
-    pub fn new(control: &'a Sub<ControlMsg>, beat: &'a Pub<HeartbeatMsg>, node: u32, standalone: bool) -> Self {
-        NodeControl { watch: SupervisorWatch::new(control, standalone), beat, node }
+    pub fn new(
+        control: &'a Sub<ControlMsg>,
+        beat: &'a Pub<HeartbeatMsg>,
+        node: u32,
+        standalone: bool,
+    ) -> Self {
+        NodeControl {
+            watch: SupervisorWatch::new(control, standalone),
+            beat,
+            node,
+        }
     }
 }
 

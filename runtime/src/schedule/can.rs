@@ -40,7 +40,10 @@ impl CanFault {
     /// The fault acting on `message` on `cycle`.
     #[inline]
     pub fn at(faults: &[CanFault], message: Message, cycle: u64) -> Option<CanFaultKind> {
-        faults.iter().find(|f| f.message == message && (f.from_cycle..=f.to_cycle).contains(&cycle)).map(|f| f.kind)
+        faults
+            .iter()
+            .find(|f| f.message == message && (f.from_cycle..=f.to_cycle).contains(&cycle))
+            .map(|f| f.kind)
     }
 }
 
@@ -89,43 +92,114 @@ pub enum Message {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 enum RawCanFault {
-    Drop { message: Message, from_cycle: u64, to_cycle: u64 },
-    Delay { message: Message, from_cycle: u64, to_cycle: u64, delay_us: u64 },
-    Corrupt { message: Message, from_cycle: u64, to_cycle: u64 },
-    Duplicate { message: Message, from_cycle: u64, to_cycle: u64 },
-    BusOff { message: Message, from_cycle: u64, to_cycle: u64 },
+    Drop {
+        message: Message,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    Delay {
+        message: Message,
+        from_cycle: u64,
+        to_cycle: u64,
+        delay_us: u64,
+    },
+    Corrupt {
+        message: Message,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    Duplicate {
+        message: Message,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    BusOff {
+        message: Message,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
 }
 
 impl RawCan {
     /// Checks the table.
     pub fn check(&self, c: &Checker<'_>) -> Result<CanSettings, ParamError> {
         let cc = c.table("can");
-        let bitrate = cc.within("bitrate", self.bitrate.unwrap_or(1_000_000.0), 10_000.0, 1_000_000.0)?;
-        let data_bitrate = cc.within("data_bitrate", self.data_bitrate.unwrap_or(5_000_000.0), bitrate, 8_000_000.0)?;
+        let bitrate = cc.within(
+            "bitrate",
+            self.bitrate.unwrap_or(1_000_000.0),
+            10_000.0,
+            1_000_000.0,
+        )?;
+        let data_bitrate = cc.within(
+            "data_bitrate",
+            self.data_bitrate.unwrap_or(5_000_000.0),
+            bitrate,
+            8_000_000.0,
+        )?;
         if self.fault.len() > MAX_ENTRIES {
-            return Err(cc.error("fault", format!("at most {MAX_ENTRIES} entries, got {}", self.fault.len())));
+            return Err(cc.error(
+                "fault",
+                format!("at most {MAX_ENTRIES} entries, got {}", self.fault.len()),
+            ));
         }
         let mut faults = Vec::with_capacity(self.fault.len());
         for (k, f) in self.fault.iter().enumerate() {
             let fc = cc.table(&format!("fault[{k}]"));
             let (message, from, to, kind) = match *f {
-                RawCanFault::Drop { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::Drop),
-                RawCanFault::Delay { message, from_cycle, to_cycle, delay_us } => {
+                RawCanFault::Drop {
+                    message,
+                    from_cycle,
+                    to_cycle,
+                } => (message, from_cycle, to_cycle, CanFaultKind::Drop),
+                RawCanFault::Delay {
+                    message,
+                    from_cycle,
+                    to_cycle,
+                    delay_us,
+                } => {
                     // Up to the longest staleness limit, so a delay can make a frame stale.
-                    (message, from_cycle, to_cycle, CanFaultKind::Delay(us_to_ns(&fc, "delay_us", delay_us, 1, STALE_MAX_US)?))
+                    (
+                        message,
+                        from_cycle,
+                        to_cycle,
+                        CanFaultKind::Delay(us_to_ns(&fc, "delay_us", delay_us, 1, STALE_MAX_US)?),
+                    )
                 }
-                RawCanFault::Corrupt { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::Corrupt),
-                RawCanFault::Duplicate { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::Duplicate),
-                RawCanFault::BusOff { message, from_cycle, to_cycle } => (message, from_cycle, to_cycle, CanFaultKind::BusOff),
+                RawCanFault::Corrupt {
+                    message,
+                    from_cycle,
+                    to_cycle,
+                } => (message, from_cycle, to_cycle, CanFaultKind::Corrupt),
+                RawCanFault::Duplicate {
+                    message,
+                    from_cycle,
+                    to_cycle,
+                } => (message, from_cycle, to_cycle, CanFaultKind::Duplicate),
+                RawCanFault::BusOff {
+                    message,
+                    from_cycle,
+                    to_cycle,
+                } => (message, from_cycle, to_cycle, CanFaultKind::BusOff),
             };
             let (from_cycle, to_cycle) = window(&fc, from, to)?;
-            faults.push(CanFault { message, kind, from_cycle, to_cycle });
+            faults.push(CanFault {
+                message,
+                kind,
+                from_cycle,
+                to_cycle,
+            });
         }
         Ok(CanSettings {
             layout: self.layout,
             bitrate,
             data_bitrate,
-            stale_after_ns: us_to_ns(&cc, "stale_after_us", self.stale_after_us.unwrap_or(50_000), 1, STALE_MAX_US)?,
+            stale_after_ns: us_to_ns(
+                &cc,
+                "stale_after_us",
+                self.stale_after_us.unwrap_or(50_000),
+                1,
+                STALE_MAX_US,
+            )?,
             faults,
         })
     }

@@ -33,7 +33,13 @@ pub enum ControllerKind {
 
 impl ControllerKind {
     /// Every kind, in the order `compare` shows them.
-    pub const ALL: [ControllerKind; 5] = [ControllerKind::Passive, ControllerKind::Skyhook, ControllerKind::NnPid, ControllerKind::Constant, ControllerKind::Fmu];
+    pub const ALL: [ControllerKind; 5] = [
+        ControllerKind::Passive,
+        ControllerKind::Skyhook,
+        ControllerKind::NnPid,
+        ControllerKind::Constant,
+        ControllerKind::Fmu,
+    ];
 
     /// The name used in schedules and summaries.
     pub fn name(self) -> &'static str {
@@ -50,7 +56,10 @@ impl ControllerKind {
 impl std::str::FromStr for ControllerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid, constant or fmu"))
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid, constant or fmu"))
     }
 }
 
@@ -188,35 +197,93 @@ impl RawController {
         let nc = c.table("nnpid");
         let n = &self.nnpid;
         let d = NnPidParams::default();
-        let gains = |key: &str, v: Option<[f64; 3]>, dflt: &[f64]| -> Result<[f64; 3], ParamError> {
-            let g = v.unwrap_or([dflt[0], dflt[1], dflt[2]]);
-            for (i, x) in g.iter().enumerate() {
-                nc.within(&format!("{key}[{i}]"), *x, 0.0, 1e7)?;
-            }
-            Ok(g)
-        };
+        let gains =
+            |key: &str, v: Option<[f64; 3]>, dflt: &[f64]| -> Result<[f64; 3], ParamError> {
+                let g = v.unwrap_or([dflt[0], dflt[1], dflt[2]]);
+                for (i, x) in g.iter().enumerate() {
+                    nc.within(&format!("{key}[{i}]"), *x, 0.0, 1e7)?;
+                }
+                Ok(g)
+            };
         let roll_g = gains("roll_gain_max", n.roll_gain_max, &d.gain_max[..3])?;
         let heave_g = gains("heave_gain_max", n.heave_gain_max, &d.gain_max[3..])?;
-        let hidden = nc.count("hidden", n.hidden.unwrap_or(d.hidden) as u64, 1, MAX_HIDDEN as u64)? as usize;
+        let hidden = nc.count(
+            "hidden",
+            n.hidden.unwrap_or(d.hidden) as u64,
+            1,
+            MAX_HIDDEN as u64,
+        )? as usize;
         let nnpid = NnPidParams {
             dt_s: PLANT_STEP_S,
             hidden,
             theta0: nc.within("theta0", n.theta0.unwrap_or(d.theta0), 1e-6, 100.0)?,
-            learning_rate: nc.within("learning_rate", n.learning_rate.unwrap_or(d.learning_rate), 0.0, 10.0)?,
+            learning_rate: nc.within(
+                "learning_rate",
+                n.learning_rate.unwrap_or(d.learning_rate),
+                0.0,
+                10.0,
+            )?,
             adapt: n.adapt.unwrap_or(d.adapt),
-            gain_max: [roll_g[0], roll_g[1], roll_g[2], heave_g[0], heave_g[1], heave_g[2]],
-            roll_error_scale_rad: nc.within("roll_error_scale_rad", n.roll_error_scale_rad.unwrap_or(d.roll_error_scale_rad), 1e-6, 1.0)?,
-            heave_error_scale_mps2: nc.within("heave_error_scale_mps2", n.heave_error_scale_mps2.unwrap_or(d.heave_error_scale_mps2), 1e-6, 100.0)?,
+            gain_max: [
+                roll_g[0], roll_g[1], roll_g[2], heave_g[0], heave_g[1], heave_g[2],
+            ],
+            roll_error_scale_rad: nc.within(
+                "roll_error_scale_rad",
+                n.roll_error_scale_rad.unwrap_or(d.roll_error_scale_rad),
+                1e-6,
+                1.0,
+            )?,
+            heave_error_scale_mps2: nc.within(
+                "heave_error_scale_mps2",
+                n.heave_error_scale_mps2.unwrap_or(d.heave_error_scale_mps2),
+                1e-6,
+                100.0,
+            )?,
             rate_scale_s: d.rate_scale_s,
-            roll_moment_max_nm: nc.within("roll_moment_max_nm", n.roll_moment_max_nm.unwrap_or(d.roll_moment_max_nm), 1e-3, 1e6)?,
-            heave_force_max_n: nc.within("heave_force_max_n", n.heave_force_max_n.unwrap_or(d.heave_force_max_n), 1e-3, 1e6)?,
-            roll_lowpass_hz: nc.within("roll_lowpass_hz", n.roll_lowpass_hz.unwrap_or(d.roll_lowpass_hz), 0.0, 100.0)?,
-            effort_weight: nc.within("effort_weight", n.effort_weight.unwrap_or(d.effort_weight), 0.0, 1e3)?,
-            weight_leak_per_s: nc.within("weight_leak_per_s", n.weight_leak_per_s.unwrap_or(d.weight_leak_per_s), 0.0, 100.0)?,
-            roll_front_share: nc.within("roll_front_share", n.roll_front_share.unwrap_or(d.roll_front_share), 0.0, 2.0)?,
+            roll_moment_max_nm: nc.within(
+                "roll_moment_max_nm",
+                n.roll_moment_max_nm.unwrap_or(d.roll_moment_max_nm),
+                1e-3,
+                1e6,
+            )?,
+            heave_force_max_n: nc.within(
+                "heave_force_max_n",
+                n.heave_force_max_n.unwrap_or(d.heave_force_max_n),
+                1e-3,
+                1e6,
+            )?,
+            roll_lowpass_hz: nc.within(
+                "roll_lowpass_hz",
+                n.roll_lowpass_hz.unwrap_or(d.roll_lowpass_hz),
+                0.0,
+                100.0,
+            )?,
+            effort_weight: nc.within(
+                "effort_weight",
+                n.effort_weight.unwrap_or(d.effort_weight),
+                0.0,
+                1e3,
+            )?,
+            weight_leak_per_s: nc.within(
+                "weight_leak_per_s",
+                n.weight_leak_per_s.unwrap_or(d.weight_leak_per_s),
+                0.0,
+                100.0,
+            )?,
+            roll_front_share: nc.within(
+                "roll_front_share",
+                n.roll_front_share.unwrap_or(d.roll_front_share),
+                0.0,
+                2.0,
+            )?,
             balanced_roll: n.balanced_roll.unwrap_or(d.balanced_roll),
             skyhook_roll_share: n.skyhook_roll_share.unwrap_or(d.skyhook_roll_share),
-            roll_rate_gate_radps: nc.within("roll_rate_gate_radps", n.roll_rate_gate_radps.unwrap_or(d.roll_rate_gate_radps), 0.0, 10.0)?,
+            roll_rate_gate_radps: nc.within(
+                "roll_rate_gate_radps",
+                n.roll_rate_gate_radps.unwrap_or(d.roll_rate_gate_radps),
+                0.0,
+                10.0,
+            )?,
             seed,
         };
         let fc = c.table("failsafe");
@@ -227,7 +294,12 @@ impl RawController {
             Ok(fc.count(key, v.unwrap_or(dflt) as u64, 1, COUNTER_MAX_CYCLES)? as u32)
         };
         let failsafe = FailsafeParams {
-            passive_current_a: fc.within("passive_current_a", f.passive_current_a.unwrap_or(fd.passive_current_a), 0.0, max_a)?,
+            passive_current_a: fc.within(
+                "passive_current_a",
+                f.passive_current_a.unwrap_or(fd.passive_current_a),
+                0.0,
+                max_a,
+            )?,
             timeout_cycles: cycles("timeout_cycles", f.timeout_cycles, fd.timeout_cycles)?,
             frozen_cycles: cycles("frozen_cycles", f.frozen_cycles, fd.frozen_cycles)?,
             recover_cycles: cycles("recover_cycles", f.recover_cycles, fd.recover_cycles)?,
@@ -238,7 +310,10 @@ impl RawController {
         };
         if let (Some(w), Some(h)) = (&weights, n.hidden) {
             if w.hidden() != h {
-                return Err(nc.error("hidden", format!("the weights file has {} hidden units", w.hidden())));
+                return Err(nc.error(
+                    "hidden",
+                    format!("the weights file has {} hidden units", w.hidden()),
+                ));
             }
         }
         let constant_a = match (self.law, self.currents_a) {
@@ -248,7 +323,12 @@ impl RawController {
                 }
                 Some(a)
             }
-            (ControllerKind::Constant, None) => return Err(c.error("currents_a", "law = \"constant\" needs the four currents, fl, fr, rl, rr (A)")),
+            (ControllerKind::Constant, None) => {
+                return Err(c.error(
+                    "currents_a",
+                    "law = \"constant\" needs the four currents, fl, fr, rl, rr (A)",
+                ))
+            }
             (_, Some(_)) => return Err(c.error("currents_a", "is for law = \"constant\" only")),
             (_, None) => None,
         };
@@ -269,7 +349,11 @@ impl RawController {
             fmu,
             kind: self.law,
             params: ControllerParams {
-                law: if self.law == ControllerKind::NnPid { Law::NnPid } else { Law::Skyhook },
+                law: if self.law == ControllerKind::NnPid {
+                    Law::NnPid
+                } else {
+                    Law::Skyhook
+                },
                 dt_s: PLANT_STEP_S,
                 skyhook,
                 nnpid,
@@ -288,15 +372,27 @@ impl RawController {
             SkyhookLawName::OnOff => SkyhookLaw::OnOff,
             SkyhookLawName::Continuous => SkyhookLaw::Continuous,
             SkyhookLawName::Groundhook => SkyhookLaw::Groundhook,
-            SkyhookLawName::Hybrid => SkyhookLaw::Hybrid { alpha: c.within("hybrid_alpha", s.hybrid_alpha.unwrap_or(0.7), 0.0, 1.0)? },
+            SkyhookLawName::Hybrid => SkyhookLaw::Hybrid {
+                alpha: c.within("hybrid_alpha", s.hybrid_alpha.unwrap_or(0.7), 0.0, 1.0)?,
+            },
         };
         if s.hybrid_alpha.is_some() && !matches!(law, SkyhookLaw::Hybrid { .. }) {
             return Err(c.error("hybrid_alpha", "is for law = \"hybrid\" only"));
         }
         Ok(Skyhook {
             law,
-            c_sky_ns_per_m: c.within("c_sky_ns_per_m", s.c_sky_ns_per_m.unwrap_or(DEFAULT_C_SKY_NS_PER_M), 0.0, 1e6)?,
-            c_ground_ns_per_m: c.within("c_ground_ns_per_m", s.c_ground_ns_per_m.unwrap_or(0.0), 0.0, 1e6)?,
+            c_sky_ns_per_m: c.within(
+                "c_sky_ns_per_m",
+                s.c_sky_ns_per_m.unwrap_or(DEFAULT_C_SKY_NS_PER_M),
+                0.0,
+                1e6,
+            )?,
+            c_ground_ns_per_m: c.within(
+                "c_ground_ns_per_m",
+                s.c_ground_ns_per_m.unwrap_or(0.0),
+                0.0,
+                1e6,
+            )?,
         })
     }
 }

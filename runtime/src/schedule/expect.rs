@@ -45,7 +45,17 @@ pub const SCALARS: [&str; 16] = [
 ];
 
 /// Each end's link counters (`can.plant.stale`, `can.controller.lost`, ...).
-pub const LINK_COUNTERS: [&str; 9] = ["ok", "corrupt", "repeated", "lost", "stale", "unmatched", "timeouts", "refused", "send_errors"];
+pub const LINK_COUNTERS: [&str; 9] = [
+    "ok",
+    "corrupt",
+    "repeated",
+    "lost",
+    "stale",
+    "unmatched",
+    "timeouts",
+    "refused",
+    "send_errors",
+];
 
 /// Every metric path some run's summary holds (`simulate` has ride figures and
 /// fail-safe cycles only; `can.*` needs `transport = "can"`; `floor.*` a realtime run).
@@ -65,11 +75,16 @@ pub fn metric_paths() -> Vec<String> {
 /// relative to the floor), if it cannot: such an expectation would always fail.
 pub fn unavailable(e: &Expectation, simulate: bool, realtime: bool, can: bool) -> Option<String> {
     let m = e.metric.as_str();
-    if simulate && !(m.starts_with("ride.") || ["duration_s", "cycles", "failsafe_cycles"].contains(&m)) {
+    if simulate
+        && !(m.starts_with("ride.") || ["duration_s", "cycles", "failsafe_cycles"].contains(&m))
+    {
         return Some(format!("`{m}`: a simulate case gives ride figures, duration_s, cycles and failsafe_cycles only"));
     }
     if (m.starts_with("floor.") || e.max_vs_floor.is_some()) && !realtime {
-        return Some(format!("`{}`: the floor is measured by realtime runs only", e.name));
+        return Some(format!(
+            "`{}`: the floor is measured by realtime runs only",
+            e.name
+        ));
     }
     if m.starts_with("can.") && !can {
         return Some(format!("`{m}`: needs transport = \"can\""));
@@ -119,11 +134,27 @@ impl RawExpect {
     fn check(&self, c: &Checker<'_>) -> Result<Expectation, ParamError> {
         let paths = metric_paths();
         if !paths.contains(&self.metric) {
-            let near = paths.iter().filter(|p| p.split('.').next() == self.metric.split('.').next()).take(6).cloned().collect::<Vec<_>>();
-            let hint = if near.is_empty() { "see `skyloop test --metrics`".to_string() } else { format!("for example {}", near.join(", ")) };
-            return Err(c.error("metric", format!("`{}` is no figure of a run's summary; {hint}", echo(&self.metric))));
+            let near = paths
+                .iter()
+                .filter(|p| p.split('.').next() == self.metric.split('.').next())
+                .take(6)
+                .cloned()
+                .collect::<Vec<_>>();
+            let hint = if near.is_empty() {
+                "see `skyloop test --metrics`".to_string()
+            } else {
+                format!("for example {}", near.join(", "))
+            };
+            return Err(c.error(
+                "metric",
+                format!(
+                    "`{}` is no figure of a run's summary; {hint}",
+                    echo(&self.metric)
+                ),
+            ));
         }
-        let bound = |key: &str, v: Option<f64>, lo: f64| v.map(|x| c.within(key, x, lo, 1e15)).transpose();
+        let bound =
+            |key: &str, v: Option<f64>, lo: f64| v.map(|x| c.within(key, x, lo, 1e15)).transpose();
         let e = Expectation {
             name: self.name.clone().unwrap_or_else(|| self.metric.clone()),
             metric: self.metric.clone(),
@@ -133,10 +164,20 @@ impl RawExpect {
             max_vs_floor: bound("max_vs_floor", self.max_vs_floor, 0.0)?,
             why: self.why.clone(),
         };
-        if e.max.is_none() && e.min.is_none() && e.max_vs_baseline.is_none() && e.max_vs_floor.is_none() {
-            return Err(c.error("metric", "needs a bound: max, min, max_vs_baseline or max_vs_floor"));
+        if e.max.is_none()
+            && e.min.is_none()
+            && e.max_vs_baseline.is_none()
+            && e.max_vs_floor.is_none()
+        {
+            return Err(c.error(
+                "metric",
+                "needs a bound: max, min, max_vs_baseline or max_vs_floor",
+            ));
         }
-        if e.max_vs_floor.is_some() && !(e.metric.starts_with("timing.wake_latency_us.") || e.metric.starts_with("timing.controller_wake_latency_us.")) {
+        if e.max_vs_floor.is_some()
+            && !(e.metric.starts_with("timing.wake_latency_us.")
+                || e.metric.starts_with("timing.controller_wake_latency_us."))
+        {
             return Err(c.error("max_vs_floor", "compares a wake-up latency with the floor: use it on timing.wake_latency_us.* or timing.controller_wake_latency_us.*"));
         }
         Ok(e)
@@ -144,11 +185,21 @@ impl RawExpect {
 }
 
 /// Checks the `[[expect]]` entries under `table` (`expect`, or `case[2].expect` in a suite).
-pub(crate) fn check_all(c: &Checker<'_>, table: &str, raw: &[RawExpect]) -> Result<Vec<Expectation>, ParamError> {
+pub(crate) fn check_all(
+    c: &Checker<'_>,
+    table: &str,
+    raw: &[RawExpect],
+) -> Result<Vec<Expectation>, ParamError> {
     if raw.len() > MAX_ENTRIES {
-        return Err(c.error(table, format!("at most {MAX_ENTRIES} entries, got {}", raw.len())));
+        return Err(c.error(
+            table,
+            format!("at most {MAX_ENTRIES} entries, got {}", raw.len()),
+        ));
     }
-    raw.iter().enumerate().map(|(k, e)| e.check(&c.table(&format!("{table}[{k}]")))).collect()
+    raw.iter()
+        .enumerate()
+        .map(|(k, e)| e.check(&c.table(&format!("{table}[{k}]"))))
+        .collect()
 }
 
 #[cfg(test)]

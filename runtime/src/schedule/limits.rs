@@ -51,6 +51,9 @@ mod tests {
     fn the_plant_period_is_one_value_in_three_units() {
         assert_eq!(super::PLANT_PERIOD_US * 1000, super::PLANT_PERIOD_NS);
         assert!((super::PLANT_STEP_S * 1e9 - super::PLANT_PERIOD_NS as f64).abs() < 1e-6);
-        assert_eq!(super::CYCLES_MAX as f64, super::DURATION_MAX_S / super::PLANT_STEP_S);
+        assert_eq!(
+            super::CYCLES_MAX as f64,
+            super::DURATION_MAX_S / super::PLANT_STEP_S
+        );
     }
 }

@@ -28,21 +28,45 @@ pub(crate) struct RawLive {
 
 impl RawLive {
     /// The live view asked for, if one is: `recording` says whether the recorder runs.
-    pub fn check(&self, c: &Checker<'_>, recording: bool) -> Result<Option<LiveOptions>, ParamError> {
-        let rate_hz = c.within("rate_hz", self.rate_hz.unwrap_or(DEFAULT_RATE_HZ), 0.1, 1000.0)?;
+    pub fn check(
+        &self,
+        c: &Checker<'_>,
+        recording: bool,
+    ) -> Result<Option<LiveOptions>, ParamError> {
+        let rate_hz = c.within(
+            "rate_hz",
+            self.rate_hz.unwrap_or(DEFAULT_RATE_HZ),
+            0.1,
+            1000.0,
+        )?;
         let Some(listen) = &self.listen else {
             return match self.rate_hz {
-                Some(_) => Err(c.error("rate_hz", "is for a live view: give listen = \"HOST:PORT\" too")),
+                Some(_) => Err(c.error(
+                    "rate_hz",
+                    "is for a live view: give listen = \"HOST:PORT\" too",
+                )),
                 None => Ok(None),
             };
         };
-        let port = listen.rsplit_once(':').and_then(|(host, port)| (!host.is_empty()).then_some(port)).and_then(|p| p.parse::<u16>().ok());
+        let port = listen
+            .rsplit_once(':')
+            .and_then(|(host, port)| (!host.is_empty()).then_some(port))
+            .and_then(|p| p.parse::<u16>().ok());
         if port.is_none() {
-            return Err(c.error("listen", format!("`{}`: write HOST:PORT, such as 127.0.0.1:8765", skyloop_core::params::echo(listen))));
+            return Err(c.error(
+                "listen",
+                format!(
+                    "`{}`: write HOST:PORT, such as 127.0.0.1:8765",
+                    skyloop_core::params::echo(listen)
+                ),
+            ));
         }
         if !recording {
             return Err(c.error("listen", "the live view is fed from the recorder's queue: record.mode must be full or preview"));
         }
-        Ok(Some(LiveOptions { listen: listen.clone(), rate_hz }))
+        Ok(Some(LiveOptions {
+            listen: listen.clone(),
+            rate_hz,
+        }))
     }
 }

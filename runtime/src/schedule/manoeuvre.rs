@@ -50,22 +50,42 @@ impl RawManoeuvre {
     pub fn check(&self, c: &Checker<'_>) -> Result<Manoeuvre, ParamError> {
         Ok(match *self {
             RawManoeuvre::Straight => Manoeuvre::Straight,
-            RawManoeuvre::SineSteer { amplitude_rad, frequency_hz, start_s, cycles } => Manoeuvre::SineSteer {
+            RawManoeuvre::SineSteer {
+                amplitude_rad,
+                frequency_hz,
+                start_s,
+                cycles,
+            } => Manoeuvre::SineSteer {
                 // Half a radian at the road wheel is beyond full lock.
                 amplitude_rad: c.within("amplitude_rad", amplitude_rad, -0.5, 0.5)?,
                 frequency_hz: c.within("frequency_hz", frequency_hz, 1e-3, 20.0)?,
                 start_s: c.within("start_s", start_s.unwrap_or(0.0), 0.0, DURATION_MAX_S)?,
                 cycles: c.within("cycles", cycles.unwrap_or(1.0), 1e-3, 1e5)?,
             },
-            RawManoeuvre::StepSteer { amplitude_rad, start_s, ramp_s } => Manoeuvre::StepSteer {
+            RawManoeuvre::StepSteer {
+                amplitude_rad,
+                start_s,
+                ramp_s,
+            } => Manoeuvre::StepSteer {
                 amplitude_rad: c.within("amplitude_rad", amplitude_rad, -0.5, 0.5)?,
                 start_s: c.within("start_s", start_s.unwrap_or(1.0), 0.0, DURATION_MAX_S)?,
                 // ISO 7401: the ramp takes at most 0.15 s; 0.1 s by default.
                 ramp_s: c.within("ramp_s", ramp_s.unwrap_or(0.1), 0.0, DURATION_MAX_S)?,
             },
-            RawManoeuvre::Snaking { spacing_m, stakes, amplitude_m, first_stake_m, preview_s } => {
-                let Manoeuvre::Snaking { spacing_m: s0, stakes: n0, amplitude_m: a0, first_stake_m: f0, preview_s: p0 } =
-                    Manoeuvre::paper_snaking()
+            RawManoeuvre::Snaking {
+                spacing_m,
+                stakes,
+                amplitude_m,
+                first_stake_m,
+                preview_s,
+            } => {
+                let Manoeuvre::Snaking {
+                    spacing_m: s0,
+                    stakes: n0,
+                    amplitude_m: a0,
+                    first_stake_m: f0,
+                    preview_s: p0,
+                } = Manoeuvre::paper_snaking()
                 else {
                     unreachable!("the paper's snaking test is a snaking manoeuvre")
                 };
@@ -73,7 +93,12 @@ impl RawManoeuvre {
                     spacing_m: c.within("spacing_m", spacing_m.unwrap_or(s0), 1.0, 1000.0)?,
                     stakes: c.count("stakes", stakes.unwrap_or(n0) as u64, 1, 1000)? as u32,
                     amplitude_m: c.within("amplitude_m", amplitude_m.unwrap_or(a0), 0.01, 20.0)?,
-                    first_stake_m: c.within("first_stake_m", first_stake_m.unwrap_or(f0), 0.0, ROAD_MAX_M)?,
+                    first_stake_m: c.within(
+                        "first_stake_m",
+                        first_stake_m.unwrap_or(f0),
+                        0.0,
+                        ROAD_MAX_M,
+                    )?,
                     preview_s: c.within("preview_s", preview_s.unwrap_or(p0), 0.05, 5.0)?,
                 }
             }

@@ -18,12 +18,12 @@ pub mod controller;
 pub mod expect;
 pub mod limits;
 pub mod live;
-pub mod xcp;
 pub mod manoeuvre;
 pub mod realtime;
 pub mod record;
 pub mod road;
 pub mod run;
+pub mod xcp;
 
 use std::path::{Path, PathBuf};
 
@@ -42,8 +42,8 @@ pub use can::{CanFault, CanFaultKind, CanSettings};
 pub use controller::{ControllerKind, DEFAULT_C_SKY_NS_PER_M};
 pub use expect::Expectation;
 pub use realtime::{Delay, Overrun, Realtime, Task, Trigger};
-pub use road::RandomRoad;
 pub use record::{RecordMode, Recording};
+pub use road::RandomRoad;
 pub use run::{Mode, RunOptions, Transport};
 
 /// The name of the resolved schedule in a run folder.
@@ -171,17 +171,25 @@ pub struct Override {
 impl std::str::FromStr for Override {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let (key, text) = s.split_once('=').ok_or_else(|| format!("`{}`: write KEY=VALUE", echo(s)))?;
+        let (key, text) = s
+            .split_once('=')
+            .ok_or_else(|| format!("`{}`: write KEY=VALUE", echo(s)))?;
         let key = key.trim();
         if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
-            return Err(format!("`{}`: the key must be dotted words, like controller.law", echo(key)));
+            return Err(format!(
+                "`{}`: the key must be dotted words, like controller.law",
+                echo(key)
+            ));
         }
         let text = text.trim();
         let value = toml::from_str::<toml::Table>(&format!("v = {text}"))
             .ok()
             .and_then(|mut t| t.remove("v"))
             .unwrap_or_else(|| toml::Value::String(text.to_string()));
-        Ok(Override { key: key.to_string(), value })
+        Ok(Override {
+            key: key.to_string(),
+            value,
+        })
     }
 }
 
@@ -190,8 +198,12 @@ fn apply(table: &mut toml::Table, o: &Override) -> Result<(), String> {
     let last = parts.pop().unwrap_or_default();
     let mut t = table;
     for p in parts {
-        let entry = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        t = entry.as_table_mut().ok_or_else(|| format!("`{p}` in `{}` is not a table", o.key))?;
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("`{p}` in `{}` is not a table", o.key))?;
     }
     t.insert(last.to_string(), o.value.clone());
     Ok(())
@@ -232,7 +244,12 @@ impl Resolved {
     pub fn write(&self, dir: &Path) -> Result<PathBuf, ParamError> {
         let path = dir.join(RESOLVED_FILE);
         let tmp = dir.join(format!(".{RESOLVED_FILE}.tmp"));
-        let fail = |e: std::io::Error| ParamError { file: path.clone(), line: None, key: String::new(), problem: format!("cannot write: {e}") };
+        let fail = |e: std::io::Error| ParamError {
+            file: path.clone(),
+            line: None,
+            key: String::new(),
+            problem: format!("cannot write: {e}"),
+        };
         std::fs::write(&tmp, &self.text).map_err(fail)?;
         std::fs::rename(&tmp, &path).map_err(fail)?;
         Ok(path)
@@ -248,25 +265,49 @@ impl Schedule {
     /// Loads a schedule with `overrides` applied and `run` options (replacing the
     /// file's `[run]` table where given), and the self-contained document of the
     /// result: every path absolute, every override in place.
-    pub fn resolve(path: &Path, overrides: &[Override], run: Option<RunOptions>) -> Result<Resolved, ParamError> {
+    pub fn resolve(
+        path: &Path,
+        overrides: &[Override],
+        run: Option<RunOptions>,
+    ) -> Result<Resolved, ParamError> {
         Self::resolve_text(path, &read_file(path)?, overrides, run)
     }
 
     /// [`Schedule::resolve`] of a schedule's text, as if read from `path` (its
     /// folder anchors the files it names; errors name it).
-    pub fn resolve_text(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>) -> Result<Resolved, ParamError> {
+    pub fn resolve_text(
+        path: &Path,
+        text: &str,
+        overrides: &[Override],
+        run: Option<RunOptions>,
+    ) -> Result<Resolved, ParamError> {
         Self::resolve_as(path, text, overrides, run, Bulk::Build)
     }
 
     /// Checks what [`Schedule::resolve_text`] checks, without building a road
     /// profile or writing the document: a suite checks each of its cases this
     /// way at load, in memory that does not grow with the run's length.
-    pub fn check_text(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>) -> Result<Checked, ParamError> {
+    pub fn check_text(
+        path: &Path,
+        text: &str,
+        overrides: &[Override],
+        run: Option<RunOptions>,
+    ) -> Result<Checked, ParamError> {
         let s = Self::resolve_as(path, text, overrides, run, Bulk::Skip)?.schedule;
-        Ok(Checked { name: s.name, run: s.run, expectations: s.expectations })
+        Ok(Checked {
+            name: s.name,
+            run: s.run,
+            expectations: s.expectations,
+        })
     }
 
-    fn resolve_as(path: &Path, text: &str, overrides: &[Override], run: Option<RunOptions>, bulk: Bulk) -> Result<Resolved, ParamError> {
+    fn resolve_as(
+        path: &Path,
+        text: &str,
+        overrides: &[Override],
+        run: Option<RunOptions>,
+        bulk: Bulk,
+    ) -> Result<Resolved, ParamError> {
         let text = text.to_string();
         let mut raw: RawSchedule = parse_toml(path, &text)?;
         if !overrides.is_empty() {
@@ -275,8 +316,20 @@ impl Schedule {
                 apply(&mut table, o).map_err(|problem| override_error(path, o, problem))?;
             }
             raw = table.try_into().map_err(|e: toml::de::Error| {
-                let key = overrides.iter().map(|o| o.key.as_str()).collect::<Vec<_>>().join(", ");
-                ParamError { file: path.to_path_buf(), line: None, key, problem: format!("after the overrides: {}", skyloop_core::params::one_line(e.message())) }
+                let key = overrides
+                    .iter()
+                    .map(|o| o.key.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                ParamError {
+                    file: path.to_path_buf(),
+                    line: None,
+                    key,
+                    problem: format!(
+                        "after the overrides: {}",
+                        skyloop_core::params::one_line(e.message())
+                    ),
+                }
             })?;
         }
         if let Some(r) = run {
@@ -287,10 +340,21 @@ impl Schedule {
         raw.anchor(&dir);
         let schedule = raw.check(path, &text, bulk)?;
         if bulk == Bulk::Skip {
-            return Ok(Resolved { schedule, text: String::new() });
+            return Ok(Resolved {
+                schedule,
+                text: String::new(),
+            });
         }
-        let text = toml::to_string(&raw).map_err(|e| ParamError { file: path.to_path_buf(), line: None, key: String::new(), problem: format!("cannot write the resolved schedule: {e}") })?;
-        Ok(Resolved { schedule, text: format!("# Resolved from {} by skyloop.\n{text}", path.display()) })
+        let text = toml::to_string(&raw).map_err(|e| ParamError {
+            file: path.to_path_buf(),
+            line: None,
+            key: String::new(),
+            problem: format!("cannot write the resolved schedule: {e}"),
+        })?;
+        Ok(Resolved {
+            schedule,
+            text: format!("# Resolved from {} by skyloop.\n{text}", path.display()),
+        })
     }
 
     /// The same schedule on another ISO 8608 road of its class, drawn from `seed`;
@@ -299,7 +363,8 @@ impl Schedule {
         let mut s = self.clone();
         if let Some(r) = self.random_road {
             let r = RandomRoad { seed, ..r };
-            s.scenario.road.surface = Surface::Random(r.profile(&s.vehicle, s.scenario.speed_mps, s.duration_s));
+            s.scenario.road.surface =
+                Surface::Random(r.profile(&s.vehicle, s.scenario.speed_mps, s.duration_s));
             s.random_road = Some(r);
         }
         s
@@ -318,7 +383,12 @@ pub(crate) fn absolute(dir: &Path, path: &Path) -> PathBuf {
 }
 
 fn override_error(path: &Path, o: &Override, problem: String) -> ParamError {
-    ParamError { file: path.to_path_buf(), line: None, key: o.key.clone(), problem }
+    ParamError {
+        file: path.to_path_buf(),
+        line: None,
+        key: o.key.clone(),
+        problem,
+    }
 }
 
 impl RawSchedule {
@@ -342,23 +412,44 @@ impl RawSchedule {
                 crate::names::check(n).map_err(|why| c.error("name", why))?;
                 n.clone()
             }
-            None => crate::names::from_text(&path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+            None => crate::names::from_text(
+                &path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            ),
         };
-        let duration_s = c.within("duration_s", self.duration_s, limits::DURATION_MIN_S, limits::DURATION_MAX_S)?;
+        let duration_s = c.within(
+            "duration_s",
+            self.duration_s,
+            limits::DURATION_MIN_S,
+            limits::DURATION_MAX_S,
+        )?;
         let vehicle = VehicleParams::load(&self.vehicle.params)?;
         let mr_damper = MrParams::load(&self.vehicle.mr_damper)?;
-        let road = self.road.check(&c.table("road"), &vehicle, self.seed, duration_s, bulk == Bulk::Build)?;
+        let road = self.road.check(
+            &c.table("road"),
+            &vehicle,
+            self.seed,
+            duration_s,
+            bulk == Bulk::Build,
+        )?;
         let manoeuvre = self.manoeuvre.check(&c.table("manoeuvre"))?;
         let sensors = self.sensors(&c.table("sensors"))?;
         let ctl = self.controller.check(&c.table("controller"), self.seed)?;
         if let Some(x) = self.run.lockstep_speed_max {
-            c.table("run").within("lockstep_speed_max", x, 0.01, 1000.0)?;
+            c.table("run")
+                .within("lockstep_speed_max", x, 0.01, 1000.0)?;
         }
         if let Some(s) = self.run.lockstep_silence_s {
-            c.table("run").within("lockstep_silence_s", s, 0.1, 86_400.0)?;
+            c.table("run")
+                .within("lockstep_silence_s", s, 0.1, 86_400.0)?;
         }
         let run_duration_s = match self.run.duration_s {
-            Some(d) => c.table("run").within("duration_s", d, limits::DURATION_MIN_S, duration_s)?,
+            Some(d) => {
+                c.table("run")
+                    .within("duration_s", d, limits::DURATION_MIN_S, duration_s)?
+            }
             None => duration_s,
         };
         Ok(Schedule {
@@ -368,7 +459,11 @@ impl RawSchedule {
             seed: self.seed,
             vehicle,
             mr_damper,
-            scenario: Scenario { road: road.road, speed_mps: road.speed_mps, manoeuvre },
+            scenario: Scenario {
+                road: road.road,
+                speed_mps: road.speed_mps,
+                manoeuvre,
+            },
             sensors,
             ideal_sensors: self.sensors.ideal,
             controller: ctl.kind,
@@ -383,10 +478,17 @@ impl RawSchedule {
             can: self.can.check(&c)?,
             run: self.run.clone(),
             record: self.record.check(&c)?,
-            live: self.live.check(&c.table("live"), self.record.check(&c)?.mode != RecordMode::Off)?,
+            live: self.live.check(
+                &c.table("live"),
+                self.record.check(&c)?.mode != RecordMode::Off,
+            )?,
             xcp: {
                 let r = self.record.check(&c)?;
-                self.xcp.check(&c.table("xcp"), r.mode != RecordMode::Off, r.options.every_cycles)?
+                self.xcp.check(
+                    &c.table("xcp"),
+                    r.mode != RecordMode::Off,
+                    r.options.every_cycles,
+                )?
             },
             expectations: expect::check_all(&c, "expect", &self.expect)?,
         })
@@ -394,7 +496,9 @@ impl RawSchedule {
 
     /// `[vehicle] fmu`, its model description read and bound (its code loads in the plant).
     fn vehicle_fmu(&self, c: &Checker<'_>) -> Result<Option<skyloop_fmu::Spec>, ParamError> {
-        let Some(spec) = &self.vehicle.fmu else { return Ok(None) };
+        let Some(spec) = &self.vehicle.fmu else {
+            return Ok(None);
+        };
         let vc = c.table("vehicle");
         if self.sensors.ideal {
             return Err(vc.error("fmu", "sensors.ideal feeds the built-in car's true state to the controller; a plant FMU gives sensor channels"));
@@ -406,7 +510,8 @@ impl RawSchedule {
 
     fn realtime_checked(&self, c: &Checker<'_>) -> Result<Realtime, ParamError> {
         let rt = self.realtime.check(c, &self.inject)?;
-        if rt.controller_trigger == realtime::Trigger::Frame && self.run.transport == Transport::Can {
+        if rt.controller_trigger == realtime::Trigger::Frame && self.run.transport == Transport::Can
+        {
             return Err(c.table("realtime").error("task", "a controller with trigger = \"frame\" is woken by shared-memory events: it needs transport = \"shm\""));
         }
         Ok(rt)
@@ -418,7 +523,13 @@ impl RawSchedule {
             None => SensorParams::default(),
         };
         if self.sensors.fault.len() > MAX_FAULTS {
-            return Err(c.error("fault", format!("at most {MAX_FAULTS} faults, got {}", self.sensors.fault.len())));
+            return Err(c.error(
+                "fault",
+                format!(
+                    "at most {MAX_FAULTS} faults, got {}",
+                    self.sensors.fault.len()
+                ),
+            ));
         }
         for (k, f) in self.sensors.fault.iter().enumerate() {
             let fc = c.table(&format!("fault[{k}]"));

@@ -57,7 +57,11 @@ impl Delay {
     /// The extra time on `cycle` (ns).
     #[inline]
     pub fn at(delays: &[Delay], cycle: u64) -> u64 {
-        delays.iter().filter(|d| (d.from_cycle..=d.to_cycle).contains(&cycle)).map(|d| d.extra_ns).sum()
+        delays
+            .iter()
+            .filter(|d| (d.from_cycle..=d.to_cycle).contains(&cycle))
+            .map(|d| d.extra_ns)
+            .sum()
     }
 }
 
@@ -158,41 +162,86 @@ pub(crate) enum TaskName {
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub(crate) enum RawInject {
     /// Extra execution time in a task.
-    Delay { task: TaskName, extra_us: u64, from_cycle: u64, to_cycle: u64 },
+    Delay {
+        task: TaskName,
+        extra_us: u64,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
     /// The controller process kills itself (SIGKILL) at its period `at_cycle`.
     Kill { task: TaskName, at_cycle: u64 },
 }
 
 /// Microseconds to nanoseconds after a range check, so the product cannot overflow.
 pub fn us_to_ns(c: &Checker<'_>, key: &str, v: u64, lo: u64, hi: u64) -> Result<u64, ParamError> {
-    c.count(key, v, lo, hi)?.checked_mul(1000).ok_or_else(|| c.error(key, "is too large"))
+    c.count(key, v, lo, hi)?
+        .checked_mul(1000)
+        .ok_or_else(|| c.error(key, "is too large"))
 }
 
 /// A cycle window `from..=to` within the longest run.
 pub fn window(c: &Checker<'_>, from: u64, to: u64) -> Result<(u64, u64), ParamError> {
     c.count("from_cycle", from, 0, CYCLES_MAX)?;
-    c.count("to_cycle", to, from, CYCLES_MAX).map_err(|_| c.error("to_cycle", format!("must lie in [from_cycle, {CYCLES_MAX}], got {to}")))?;
+    c.count("to_cycle", to, from, CYCLES_MAX).map_err(|_| {
+        c.error(
+            "to_cycle",
+            format!("must lie in [from_cycle, {CYCLES_MAX}], got {to}"),
+        )
+    })?;
     Ok((from, to))
 }
 
 fn online_cpus() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
-fn task(c: &Checker<'_>, period_us: u64, phase_us: u64, priority: Option<u8>, cpu: Option<usize>, default_priority: u8) -> Result<Task, ParamError> {
-    let period_ns = us_to_ns(c, "period_us", period_us, PLANT_PERIOD_US, TASK_PERIOD_MAX_US)?;
+fn task(
+    c: &Checker<'_>,
+    period_us: u64,
+    phase_us: u64,
+    priority: Option<u8>,
+    cpu: Option<usize>,
+    default_priority: u8,
+) -> Result<Task, ParamError> {
+    let period_ns = us_to_ns(
+        c,
+        "period_us",
+        period_us,
+        PLANT_PERIOD_US,
+        TASK_PERIOD_MAX_US,
+    )?;
     if period_us % PLANT_PERIOD_US != 0 {
-        return Err(c.error("period_us", format!("must be a whole multiple of the plant's {PLANT_PERIOD_US} us, got {period_us}")));
+        return Err(c.error(
+            "period_us",
+            format!(
+                "must be a whole multiple of the plant's {PLANT_PERIOD_US} us, got {period_us}"
+            ),
+        ));
     }
     let phase_ns = us_to_ns(c, "phase_us", phase_us, 0, period_us - 1)?;
-    let priority = c.count("priority", priority.unwrap_or(default_priority) as u64, PRIORITY_MIN as u64, PRIORITY_MAX as u64)? as u8;
+    let priority = c.count(
+        "priority",
+        priority.unwrap_or(default_priority) as u64,
+        PRIORITY_MIN as u64,
+        PRIORITY_MAX as u64,
+    )? as u8;
     let cpus = online_cpus();
     if let Some(k) = cpu {
         if k >= cpus {
-            return Err(c.error("cpu", format!("this machine has CPUs 0 to {}, got {k}", cpus - 1)));
+            return Err(c.error(
+                "cpu",
+                format!("this machine has CPUs 0 to {}, got {k}", cpus - 1),
+            ));
         }
     }
-    Ok(Task { period_ns, phase_ns, priority, cpu })
+    Ok(Task {
+        period_ns,
+        phase_ns,
+        priority,
+        cpu,
+    })
 }
 
 impl RawRealtime {
@@ -201,46 +250,87 @@ impl RawRealtime {
         let rc = c.table("realtime");
         // The two tasks on the two cores of a small bench PC, plant first.
         let last_cpu = online_cpus().saturating_sub(1);
-        let mut plant = Task { period_ns: PLANT_PERIOD_NS, phase_ns: 0, priority: 80, cpu: Some(1.min(last_cpu)) };
-        let mut controller = Task { period_ns: PLANT_PERIOD_NS, phase_ns: 200_000, priority: 79, cpu: Some(0) };
+        let mut plant = Task {
+            period_ns: PLANT_PERIOD_NS,
+            phase_ns: 0,
+            priority: 80,
+            cpu: Some(1.min(last_cpu)),
+        };
+        let mut controller = Task {
+            period_ns: PLANT_PERIOD_NS,
+            phase_ns: 200_000,
+            priority: 79,
+            cpu: Some(0),
+        };
         // The recorder drains its queue every 10 ms unless told otherwise.
         let mut logger_period_ns = 10_000_000;
         let mut controller_trigger = Trigger::Time;
         for (k, t) in self.task.iter().enumerate() {
             let tc = rc.table(&format!("task[{k}]"));
             match *t {
-                RawTask::Plant { period_us, phase_us, priority, cpu } => {
+                RawTask::Plant {
+                    period_us,
+                    phase_us,
+                    priority,
+                    cpu,
+                } => {
                     if period_us != PLANT_PERIOD_US {
                         return Err(tc.error("period_us", format!("the plant steps at 1 kHz: its period is {PLANT_PERIOD_US} us, got {period_us}")));
                     }
                     plant = task(&tc, period_us, phase_us, priority, cpu, 80)?;
                 }
-                RawTask::Controller { period_us, phase_us, priority, cpu, trigger } => {
+                RawTask::Controller {
+                    period_us,
+                    phase_us,
+                    priority,
+                    cpu,
+                    trigger,
+                } => {
                     controller = task(&tc, period_us, phase_us, priority, cpu, 79)?;
                     controller_trigger = trigger.unwrap_or_default();
                 }
-                RawTask::Logger { period_us } => logger_period_ns = us_to_ns(&tc, "period_us", period_us, 1000, LOGGER_PERIOD_MAX_US)?,
+                RawTask::Logger { period_us } => {
+                    logger_period_ns =
+                        us_to_ns(&tc, "period_us", period_us, 1000, LOGGER_PERIOD_MAX_US)?
+                }
             }
         }
         let overrun = match self.overrun.unwrap_or(OverrunName::Skip) {
             OverrunName::Skip => Overrun::Skip,
             OverrunName::CatchUp => Overrun::CatchUp,
-            OverrunName::Stop => Overrun::Stop(rc.count("stop_after_misses", self.stop_after_misses.unwrap_or(10) as u64, 1, COUNTER_MAX_CYCLES)? as u32),
+            OverrunName::Stop => Overrun::Stop(rc.count(
+                "stop_after_misses",
+                self.stop_after_misses.unwrap_or(10) as u64,
+                1,
+                COUNTER_MAX_CYCLES,
+            )? as u32),
         };
         if self.stop_after_misses.is_some() && !matches!(overrun, Overrun::Stop(_)) {
             return Err(rc.error("stop_after_misses", "is for overrun = \"stop\" only"));
         }
         if inject.len() > MAX_ENTRIES {
-            return Err(c.error("inject", format!("at most {MAX_ENTRIES} entries, got {}", inject.len())));
+            return Err(c.error(
+                "inject",
+                format!("at most {MAX_ENTRIES} entries, got {}", inject.len()),
+            ));
         }
         let (mut plant_delays, mut controller_delays) = (Vec::new(), Vec::new());
         let mut controller_kill_at = None;
         for (k, i) in inject.iter().enumerate() {
             let ic = c.table(&format!("inject[{k}]"));
             match *i {
-                RawInject::Delay { task, extra_us, from_cycle, to_cycle } => {
+                RawInject::Delay {
+                    task,
+                    extra_us,
+                    from_cycle,
+                    to_cycle,
+                } => {
                     let (from_cycle, to_cycle) = window(&ic, from_cycle, to_cycle)?;
-                    let d = Delay { extra_ns: us_to_ns(&ic, "extra_us", extra_us, 1, DELAY_MAX_US)?, from_cycle, to_cycle };
+                    let d = Delay {
+                        extra_ns: us_to_ns(&ic, "extra_us", extra_us, 1, DELAY_MAX_US)?,
+                        from_cycle,
+                        to_cycle,
+                    };
                     match task {
                         TaskName::Plant => plant_delays.push(d),
                         TaskName::Controller => controller_delays.push(d),
@@ -248,7 +338,10 @@ impl RawRealtime {
                 }
                 RawInject::Kill { task, at_cycle } => {
                     if task != TaskName::Controller {
-                        return Err(ic.error("task", "only the controller can be killed: the plant's death ends the run"));
+                        return Err(ic.error(
+                            "task",
+                            "only the controller can be killed: the plant's death ends the run",
+                        ));
                     }
                     if controller_kill_at.is_some() {
                         return Err(ic.error("kind", "the controller can be killed once"));
@@ -263,7 +356,12 @@ impl RawRealtime {
             controller_trigger,
             logger_period_ns,
             overrun,
-            command_timeout_cycles: rc.count("command_timeout_cycles", self.command_timeout_cycles.unwrap_or(20) as u64, 1, COUNTER_MAX_CYCLES)? as u32,
+            command_timeout_cycles: rc.count(
+                "command_timeout_cycles",
+                self.command_timeout_cycles.unwrap_or(20) as u64,
+                1,
+                COUNTER_MAX_CYCLES,
+            )? as u32,
             plant_delays,
             controller_delays,
             controller_kill_at,

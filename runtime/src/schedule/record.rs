@@ -44,7 +44,10 @@ impl RecordMode {
 impl std::str::FromStr for RecordMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        [RecordMode::Full, RecordMode::Preview, RecordMode::Off].into_iter().find(|m| m.name() == s).ok_or_else(|| format!("`{s}`: use full, preview or off"))
+        [RecordMode::Full, RecordMode::Preview, RecordMode::Off]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("`{s}`: use full, preview or off"))
     }
 }
 
@@ -76,7 +79,12 @@ pub(crate) struct RawRecord {
 
 impl Default for RawRecord {
     fn default() -> Self {
-        RawRecord { mode: RecordMode::Full, encoding: RawEncoding::Protobuf, topics: None, preview_hz: default_preview_hz() }
+        RawRecord {
+            mode: RecordMode::Full,
+            encoding: RawEncoding::Protobuf,
+            topics: None,
+            preview_hz: default_preview_hz(),
+        }
     }
 }
 
@@ -95,7 +103,12 @@ impl Recording {
         if self.mode == RecordMode::Off {
             return Vec::new();
         }
-        TOPICS.iter().enumerate().filter(|(i, _)| self.options.topics & (1 << i) != 0).map(|(_, t)| *t).collect()
+        TOPICS
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.options.topics & (1 << i) != 0)
+            .map(|(_, t)| *t)
+            .collect()
     }
 }
 
@@ -111,12 +124,18 @@ impl RawRecord {
         };
         if let Some(topics) = &self.topics {
             if topics.is_empty() {
-                return Err(c.error("topics", "names no topic: use mode = \"off\" to record nothing"));
+                return Err(c.error(
+                    "topics",
+                    "names no topic: use mode = \"off\" to record nothing",
+                ));
             }
             options.topics = 0;
             for t in topics {
                 let Some(i) = TOPICS.iter().position(|k| k == t) else {
-                    return Err(c.error("topics", format!("`{t}` is no topic: use {}", TOPICS.join(", "))));
+                    return Err(c.error(
+                        "topics",
+                        format!("`{t}` is no topic: use {}", TOPICS.join(", ")),
+                    ));
                 };
                 options.topics |= 1 << i;
             }
@@ -126,10 +145,16 @@ impl RawRecord {
             let hz = c.within("preview_hz", self.preview_hz, 1.0, loop_hz)?;
             let every = loop_hz / hz;
             if (every - every.round()).abs() > 1e-9 {
-                return Err(c.error("preview_hz", format!("must divide the loop's {loop_hz} Hz, got {hz}")));
+                return Err(c.error(
+                    "preview_hz",
+                    format!("must divide the loop's {loop_hz} Hz, got {hz}"),
+                ));
             }
             options.every_cycles = every.round() as u32;
         }
-        Ok(Recording { mode: self.mode, options })
+        Ok(Recording {
+            mode: self.mode,
+            options,
+        })
     }
 }

@@ -43,7 +43,11 @@ pub(crate) enum RawRoad {
         tracks: Tracks,
     },
     /// A sine road.
-    Sine { speed_kmh: f64, amplitude_m: f64, wavelength_m: f64 },
+    Sine {
+        speed_kmh: f64,
+        amplitude_m: f64,
+        wavelength_m: f64,
+    },
 }
 
 /// Class, seed and coherence decay of an ISO 8608 road, to draw others of its kind.
@@ -61,7 +65,14 @@ impl RandomRoad {
     /// The profile under a run of `duration_s` at `speed_mps`: from one wheelbase
     /// behind the start to beyond the end.
     pub fn profile(&self, v: &VehicleParams, speed_mps: f64, duration_s: f64) -> Profile {
-        Profile::iso8608(self.class, self.seed, -v.wheelbase_m(), speed_mps * duration_s + v.wheelbase_m() + 10.0, v.front.track_m, self.coherence_decay)
+        Profile::iso8608(
+            self.class,
+            self.seed,
+            -v.wheelbase_m(),
+            speed_mps * duration_s + v.wheelbase_m() + 10.0,
+            v.front.track_m,
+            self.coherence_decay,
+        )
     }
 }
 
@@ -89,17 +100,34 @@ impl RawRoad {
     /// Checks the table; `seed` is the schedule's, the default of a random road's.
     /// Without `profile`, a random road is checked but its profile not drawn
     /// (the surface is then flat): for checking only, never for running.
-    pub fn check(&self, c: &Checker<'_>, vehicle: &VehicleParams, seed: u64, duration_s: f64, profile: bool) -> Result<CheckedRoad, ParamError> {
+    pub fn check(
+        &self,
+        c: &Checker<'_>,
+        vehicle: &VehicleParams,
+        seed: u64,
+        duration_s: f64,
+        profile: bool,
+    ) -> Result<CheckedRoad, ParamError> {
         let speed_mps = c.within("speed_kmh", self.speed_kmh(), 0.0, SPEED_MAX_KMH)? / 3.6;
         let at = |v: f64| c.within("at_m", v, 0.0, ROAD_MAX_M);
         let mut random = None;
         let surface = match *self {
             RawRoad::Flat { .. } => Surface::Flat,
-            RawRoad::Iso8608 { class, seed: road_seed, coherence_decay, .. } => {
+            RawRoad::Iso8608 {
+                class,
+                seed: road_seed,
+                coherence_decay,
+                ..
+            } => {
                 let r = RandomRoad {
                     class,
                     seed: road_seed.unwrap_or(seed),
-                    coherence_decay: c.within("coherence_decay", coherence_decay.unwrap_or(1.0), 0.0, 100.0)?,
+                    coherence_decay: c.within(
+                        "coherence_decay",
+                        coherence_decay.unwrap_or(1.0),
+                        0.0,
+                        100.0,
+                    )?,
                 };
                 random = Some(r);
                 if profile {
@@ -108,24 +136,53 @@ impl RawRoad {
                     Surface::Flat
                 }
             }
-            RawRoad::Bump { at_m, length_m, height_m, tracks, .. } => Surface::Bump {
+            RawRoad::Bump {
+                at_m,
+                length_m,
+                height_m,
+                tracks,
+                ..
+            } => Surface::Bump {
                 at_m: at(at_m)?,
                 length_m: c.within("length_m", length_m, 0.01, 1000.0)?,
                 height_m: c.within("height_m", height_m, -ROAD_EVENT_MAX_M, ROAD_EVENT_MAX_M)?,
                 tracks,
             },
-            RawRoad::Pothole { at_m, length_m, depth_m, edge_m, tracks, .. } => Surface::Pothole {
+            RawRoad::Pothole {
+                at_m,
+                length_m,
+                depth_m,
+                edge_m,
+                tracks,
+                ..
+            } => Surface::Pothole {
                 at_m: at(at_m)?,
                 length_m: c.within("length_m", length_m, 0.01, 1000.0)?,
                 depth_m: c.within("depth_m", depth_m, 1e-4, ROAD_EVENT_MAX_M)?,
                 edge_m: c.within("edge_m", edge_m.unwrap_or(0.05), 1e-3, 10.0)?,
                 tracks,
             },
-            RawRoad::Sine { amplitude_m, wavelength_m, .. } => Surface::Sine {
-                amplitude_m: c.within("amplitude_m", amplitude_m, -ROAD_EVENT_MAX_M, ROAD_EVENT_MAX_M)?,
+            RawRoad::Sine {
+                amplitude_m,
+                wavelength_m,
+                ..
+            } => Surface::Sine {
+                amplitude_m: c.within(
+                    "amplitude_m",
+                    amplitude_m,
+                    -ROAD_EVENT_MAX_M,
+                    ROAD_EVENT_MAX_M,
+                )?,
                 wavelength_m: c.within("wavelength_m", wavelength_m, 0.1, 10_000.0)?,
             },
         };
-        Ok(CheckedRoad { road: Road { surface, wheelbase_m: vehicle.wheelbase_m() }, speed_mps, random })
+        Ok(CheckedRoad {
+            road: Road {
+                surface,
+                wheelbase_m: vehicle.wheelbase_m(),
+            },
+            speed_mps,
+            random,
+        })
     }
 }

@@ -113,7 +113,8 @@ pub const LOCKSTEP_SILENCE_S: f64 = 60.0;
 impl RunOptions {
     /// The lockstep plant's least wall time per cycle of `step_ns`, from `lockstep_speed_max`.
     pub fn lockstep_period_ns(&self, step_ns: u64) -> Option<u64> {
-        self.lockstep_speed_max.map(|x| (step_ns as f64 / x).round() as u64)
+        self.lockstep_speed_max
+            .map(|x| (step_ns as f64 / x).round() as u64)
     }
 
     /// `lockstep_silence_s` in ns.
@@ -124,6 +125,14 @@ impl RunOptions {
 
 impl Default for RunOptions {
     fn default() -> Self {
-        RunOptions { mode: Mode::default(), transport: Transport::default(), can_iface: default_iface(), duration_s: None, lockstep_cpu: None, lockstep_silence_s: None, lockstep_speed_max: None }
+        RunOptions {
+            mode: Mode::default(),
+            transport: Transport::default(),
+            can_iface: default_iface(),
+            duration_s: None,
+            lockstep_cpu: None,
+            lockstep_silence_s: None,
+            lockstep_speed_max: None,
+        }
     }
 }

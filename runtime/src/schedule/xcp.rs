@@ -24,13 +24,26 @@ pub(crate) struct RawXcp {
 impl RawXcp {
     /// The slave asked for, if one is: `recording` says whether the recorder
     /// runs, `every_cycles` how many cycles it keeps one of.
-    pub fn check(&self, c: &Checker<'_>, recording: bool, every_cycles: u32) -> Result<Option<XcpOptions>, ParamError> {
+    pub fn check(
+        &self,
+        c: &Checker<'_>,
+        recording: bool,
+        every_cycles: u32,
+    ) -> Result<Option<XcpOptions>, ParamError> {
         let Some(listen) = &self.listen else {
             return Ok(None);
         };
-        let ok = listen.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok());
+        let ok = listen
+            .rsplit_once(':')
+            .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok());
         if !ok {
-            return Err(c.error("listen", format!("`{}`: write HOST:PORT, such as 127.0.0.1:5555", skyloop_core::params::echo(listen))));
+            return Err(c.error(
+                "listen",
+                format!(
+                    "`{}`: write HOST:PORT, such as 127.0.0.1:5555",
+                    skyloop_core::params::echo(listen)
+                ),
+            ));
         }
         if !recording {
             return Err(c.error("listen", "the XCP slave is fed from the recorder's queue: record.mode must be full or preview"));
@@ -38,6 +51,8 @@ impl RawXcp {
         if every_cycles != 1 {
             return Err(c.error("listen", format!("the XCP slave measures every cycle: record.every_cycles is {every_cycles}, it must be 1")));
         }
-        Ok(Some(XcpOptions { listen: listen.clone() }))
+        Ok(Some(XcpOptions {
+            listen: listen.clone(),
+        }))
     }
 }

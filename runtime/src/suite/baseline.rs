@@ -44,7 +44,10 @@ pub enum Found {
 }
 
 fn schedule_id(path: &Path) -> String {
-    std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf()).display().to_string()
+    std::fs::canonicalize(path)
+        .unwrap_or_else(|_| path.to_path_buf())
+        .display()
+        .to_string()
 }
 
 fn file(suite: &str, case: &str) -> PathBuf {
@@ -53,25 +56,49 @@ fn file(suite: &str, case: &str) -> PathBuf {
 
 /// The baseline of `case` of `suite` in `dir`, if a folder was given.
 pub fn find(dir: Option<&Path>, suite: &str, case: &Case) -> Found {
-    let Some(dir) = dir else { return Found::NotGiven };
+    let Some(dir) = dir else {
+        return Found::NotGiven;
+    };
     let path = dir.join(file(suite, &case.name));
-    let read = skyloop_core::params::read_bounded(&path, MAX_RESULT_BYTES, "a baseline")
-        .and_then(|text| super::outcome::from_json::<Baseline>(&text).map_err(|e| format!("not a baseline saved by --save-baseline: {e}")));
+    let read = skyloop_core::params::read_bounded(&path, MAX_RESULT_BYTES, "a baseline").and_then(
+        |text| {
+            super::outcome::from_json::<Baseline>(&text)
+                .map_err(|e| format!("not a baseline saved by --save-baseline: {e}"))
+        },
+    );
     let b = match read {
         Ok(b) => b,
         Err(why) => return Found::Unusable(format!("{}: {why}", path.display())),
     };
     if b.version != BASELINE_VERSION {
-        return Found::Unusable(format!("{}: baseline version {}, this skyloop reads {BASELINE_VERSION}", path.display(), b.version));
+        return Found::Unusable(format!(
+            "{}: baseline version {}, this skyloop reads {BASELINE_VERSION}",
+            path.display(),
+            b.version
+        ));
     }
     let mut differs = Vec::new();
     if b.schedule != schedule_id(&case.schedule) {
-        differs.push(format!("the schedule {} (this case runs {})", b.schedule, schedule_id(&case.schedule)));
+        differs.push(format!(
+            "the schedule {} (this case runs {})",
+            b.schedule,
+            schedule_id(&case.schedule)
+        ));
     }
     if b.mode != case.mode {
-        differs.push(format!("{} mode (this case runs {})", b.mode.name(), case.mode.name()));
+        differs.push(format!(
+            "{} mode (this case runs {})",
+            b.mode.name(),
+            case.mode.name()
+        ));
     }
-    let note = (!differs.is_empty()).then(|| format!("the baseline {} was saved from {}", path.display(), differs.join(" and ")));
+    let note = (!differs.is_empty()).then(|| {
+        format!(
+            "the baseline {} was saved from {}",
+            path.display(),
+            differs.join(" and ")
+        )
+    });
     Found::Summary(b.summary, note)
 }
 
@@ -81,7 +108,14 @@ pub fn save(dir: &Path, outcomes: &[Outcome]) -> crate::error::Result<usize> {
     let mut saved = 0;
     for o in outcomes {
         let Some(summary) = &o.summary else { continue };
-        let b = Baseline { version: BASELINE_VERSION, suite: o.suite.clone(), case: o.name.clone(), schedule: schedule_id(&o.schedule), mode: o.mode, summary: summary.clone() };
+        let b = Baseline {
+            version: BASELINE_VERSION,
+            suite: o.suite.clone(),
+            case: o.name.clone(),
+            schedule: schedule_id(&o.schedule),
+            mode: o.mode,
+            summary: summary.clone(),
+        };
         root.write_json(&file(&o.suite, &o.name), &b)?;
         saved += 1;
     }

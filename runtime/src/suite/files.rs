@@ -21,7 +21,14 @@ fn plain(rel: &Path) -> bool {
 }
 
 fn not_under(root: &Path, rel: &Path) -> RunError {
-    RunError::Io { path: root.join(rel), what: "write", source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "the path is not a plain relative one under its output folder") }
+    RunError::Io {
+        path: root.join(rel),
+        what: "write",
+        source: std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "the path is not a plain relative one under its output folder",
+        ),
+    }
 }
 
 /// Makes `path` a real folder: a link or file in its place is removed first.
@@ -35,7 +42,12 @@ fn real_dir(path: &Path) -> Result<()> {
         std::fs::remove_file(path).map_err(RunError::io(path, "replace"))?;
     }
     match std::fs::create_dir(path) {
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) => Ok(()),
+        Err(e)
+            if e.kind() == std::io::ErrorKind::AlreadyExists
+                && std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) =>
+        {
+            Ok(())
+        }
         other => other.map_err(RunError::io(path, "create")),
     }
 }
@@ -45,7 +57,9 @@ impl OutRoot {
     /// given as the root is followed, as any path on the command line is.
     pub fn new(root: &Path) -> Result<OutRoot> {
         std::fs::create_dir_all(root).map_err(RunError::io(root, "create"))?;
-        Ok(OutRoot { root: root.to_path_buf() })
+        Ok(OutRoot {
+            root: root.to_path_buf(),
+        })
     }
 
     /// The root's path.
@@ -77,7 +91,9 @@ impl OutRoot {
         };
         let path = base.join(rel.file_name().ok_or_else(|| not_under(&self.root, rel))?);
         match std::fs::symlink_metadata(&path) {
-            Ok(m) if m.is_dir() => std::fs::remove_dir_all(&path).map_err(RunError::io(&path, "empty"))?,
+            Ok(m) if m.is_dir() => {
+                std::fs::remove_dir_all(&path).map_err(RunError::io(&path, "empty"))?
+            }
             Ok(_) => std::fs::remove_file(&path).map_err(RunError::io(&path, "replace"))?,
             Err(_) => {}
         }
@@ -113,7 +129,8 @@ impl OutRoot {
     /// Writes `value` as pretty JSON, as [`OutRoot::write`].
     pub fn write_json(&self, rel: &Path, value: &impl Serialize) -> Result<PathBuf> {
         let path = self.root.join(rel);
-        let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json { path, source })?;
+        let text = serde_json::to_string_pretty(value)
+            .map_err(|source| RunError::Json { path, source })?;
         self.write(rel, (text + "\n").as_bytes())
     }
 }
@@ -121,10 +138,17 @@ impl OutRoot {
 /// Writes `bytes` to `path` through `path`'s temporary sibling, renamed over
 /// it: a link at `path` is replaced, and a reader never sees half a file.
 pub fn write_replacing(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
     let _ = std::fs::remove_file(&tmp);
-    let written = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp).and_then(|mut f| std::io::Write::write_all(&mut f, bytes));
+    let written = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, bytes));
     written.map_err(RunError::io(&tmp, "write"))?;
     std::fs::rename(&tmp, path).map_err(RunError::io(path, "write"))
 }
@@ -135,7 +159,10 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(RunError::io(dir, "create"))?;
     }
-    let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json { path: path.to_path_buf(), source })?;
+    let text = serde_json::to_string_pretty(value).map_err(|source| RunError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
     write_replacing(path, (text + "\n").as_bytes())
 }
 
@@ -163,10 +190,19 @@ mod tests {
         out.write(Path::new("index.html"), b"report").unwrap();
         let case = out.fresh_dir(Path::new("suite/case")).unwrap();
         std::fs::write(case.join("x"), "run").unwrap();
-        assert_eq!(std::fs::read_to_string(victim.join("keep")).unwrap(), "mine");
+        assert_eq!(
+            std::fs::read_to_string(victim.join("keep")).unwrap(),
+            "mine"
+        );
         assert_eq!(std::fs::read_dir(&victim).unwrap().count(), 1);
-        assert!(!std::fs::symlink_metadata(root.join("suite")).unwrap().file_type().is_symlink());
-        assert_eq!(std::fs::read_to_string(root.join("index.html")).unwrap(), "report");
+        assert!(!std::fs::symlink_metadata(root.join("suite"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(
+            std::fs::read_to_string(root.join("index.html")).unwrap(),
+            "report"
+        );
         let _ = std::fs::remove_dir_all(&d);
     }
 
@@ -177,10 +213,12 @@ mod tests {
         for round in 0..20 {
             let suite = format!("s{round}");
             std::thread::scope(|s| {
-                let handles: Vec<_> = (0..8).map(|k| {
-                    let (out, suite) = (&out, &suite);
-                    s.spawn(move || out.fresh_dir(&Path::new(suite).join(format!("c{k}"))))
-                }).collect();
+                let handles: Vec<_> = (0..8)
+                    .map(|k| {
+                        let (out, suite) = (&out, &suite);
+                        s.spawn(move || out.fresh_dir(&Path::new(suite).join(format!("c{k}"))))
+                    })
+                    .collect();
                 for h in handles {
                     h.join().unwrap().unwrap();
                 }

@@ -94,8 +94,15 @@ struct RawCase {
 
 fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<Override>) {
     for (k, v) in t {
-        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-        out.push(Override { key, value: v.clone() });
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        out.push(Override {
+            key,
+            value: v.clone(),
+        });
     }
 }
 
@@ -120,7 +127,12 @@ impl Suite {
         for p in paths {
             if p.is_dir() {
                 let mut files: Vec<PathBuf> = std::fs::read_dir(p)
-                    .map_err(|e| ParamError { file: p.clone(), line: None, key: String::new(), problem: format!("cannot read the folder: {e}") })?
+                    .map_err(|e| ParamError {
+                        file: p.clone(),
+                        line: None,
+                        key: String::new(),
+                        problem: format!("cannot read the folder: {e}"),
+                    })?
                     .filter_map(|e| e.ok().map(|e| e.path()))
                     .filter(|f| f.extension().is_some_and(|x| x == "toml"))
                     .collect();
@@ -135,8 +147,17 @@ impl Suite {
         // Each suite's cases go to a folder of its name: two of one name would share it.
         for (k, s) in suites.iter().enumerate() {
             if let Some(first) = suites[..k].iter().find(|o| o.name == s.name) {
-                let why = if first.path == s.path { "is given twice".to_string() } else { format!("has the name `{}` of {} too", s.name, first.path.display()) };
-                return Err(ParamError { file: s.path.clone(), line: None, key: "name".into(), problem: format!("the suite {why}; each suite needs a name of its own") });
+                let why = if first.path == s.path {
+                    "is given twice".to_string()
+                } else {
+                    format!("has the name `{}` of {} too", s.name, first.path.display())
+                };
+                return Err(ParamError {
+                    file: s.path.clone(),
+                    line: None,
+                    key: "name".into(),
+                    problem: format!("the suite {why}; each suite needs a name of its own"),
+                });
             }
         }
         Ok(suites)
@@ -146,7 +167,12 @@ impl Suite {
     pub fn load(path: &Path) -> Result<Suite, ParamError> {
         let text = read_file(path)?;
         let table: toml::Table = parse_toml(path, &text)?;
-        let stem = crate::names::from_text(&path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
+        let stem = crate::names::from_text(
+            &path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        );
         if !table.contains_key("case") {
             let checked = Schedule::check_text(path, &text, &[], None)?;
             let case = Case {
@@ -159,12 +185,19 @@ impl Suite {
                 base: checked.name,
                 sweep: Vec::new(),
             };
-            return Ok(Suite { name: stem, path: path.to_path_buf(), cases: vec![case] });
+            return Ok(Suite {
+                name: stem,
+                path: path.to_path_buf(),
+                cases: vec![case],
+            });
         }
         let raw: RawSuite = parse_toml(path, &text)?;
         let c = Checker::with_text(path, &text);
         if raw.case.len() > MAX_CASES {
-            return Err(c.error("case", format!("at most {MAX_CASES} cases, got {}", raw.case.len())));
+            return Err(c.error(
+                "case",
+                format!("at most {MAX_CASES} cases, got {}", raw.case.len()),
+            ));
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut cases: Vec<Case> = Vec::new();
@@ -182,43 +215,88 @@ impl Suite {
             flatten("", &rc.set, &mut overrides);
             let mode = rc.mode.unwrap_or(CaseMode::Lockstep);
             let run = RunOptions {
-                mode: if mode == CaseMode::Realtime { Mode::Realtime } else { Mode::Lockstep },
+                mode: if mode == CaseMode::Realtime {
+                    Mode::Realtime
+                } else {
+                    Mode::Lockstep
+                },
                 transport: rc.transport.unwrap_or_default(),
-                can_iface: rc.can_iface.clone().unwrap_or_else(|| RunOptions::default().can_iface),
+                can_iface: rc
+                    .can_iface
+                    .clone()
+                    .unwrap_or_else(|| RunOptions::default().can_iface),
                 duration_s: rc.duration_s,
                 lockstep_cpu: None,
                 lockstep_silence_s: None,
                 lockstep_speed_max: None,
             };
             if mode == CaseMode::Simulate && run.transport == Transport::Can {
-                return Err(cc.error("transport", "a simulate case has no link: use mode = \"lockstep\" for CAN"));
+                return Err(cc.error(
+                    "transport",
+                    "a simulate case has no link: use mode = \"lockstep\" for CAN",
+                ));
             }
             let own = check_all(&cc, "expect", &rc.expect)?;
             for (suffix, values) in combinations(&cc, &rc.sweep)? {
                 let mut overrides = overrides.clone();
-                overrides.extend(values.iter().map(|(key, value)| Override { key: key.clone(), value: value.clone() }));
-                let mut expectations = Schedule::check_text(&schedule, &schedule_text, &overrides, Some(run.clone()))?.expectations;
+                overrides.extend(values.iter().map(|(key, value)| Override {
+                    key: key.clone(),
+                    value: value.clone(),
+                }));
+                let mut expectations =
+                    Schedule::check_text(&schedule, &schedule_text, &overrides, Some(run.clone()))?
+                        .expectations;
                 expectations.extend(own.iter().cloned());
-                let (simulate, realtime, can) = (mode == CaseMode::Simulate, mode == CaseMode::Realtime, run.transport == Transport::Can);
-                if let Some(why) = expectations.iter().find_map(|e| crate::schedule::expect::unavailable(e, simulate, realtime, can)) {
+                let (simulate, realtime, can) = (
+                    mode == CaseMode::Simulate,
+                    mode == CaseMode::Realtime,
+                    run.transport == Transport::Can,
+                );
+                if let Some(why) = expectations
+                    .iter()
+                    .find_map(|e| crate::schedule::expect::unavailable(e, simulate, realtime, can))
+                {
                     return Err(cc.error("expect", format!("case `{}` cannot give {why}", rc.name)));
                 }
-                let sweep = values.iter().map(|(k, v)| (k.clone(), name_part(v))).collect();
+                let sweep = values
+                    .iter()
+                    .map(|(k, v)| (k.clone(), name_part(v)))
+                    .collect();
                 let name = format!("{}{suffix}", rc.name);
-                crate::names::check(&name).map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;
+                crate::names::check(&name)
+                    .map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;
                 if !names.insert(name.clone()) {
-                    return Err(cc.error("sweep", format!("gives two cases named `{name}`: a value is repeated")));
+                    return Err(cc.error(
+                        "sweep",
+                        format!("gives two cases named `{name}`: a value is repeated"),
+                    ));
                 }
                 if cases.len() >= MAX_CASES {
-                    return Err(c.error("case", format!("the sweeps give more than {MAX_CASES} cases")));
+                    return Err(c.error(
+                        "case",
+                        format!("the sweeps give more than {MAX_CASES} cases"),
+                    ));
                 }
-                cases.push(Case { name, schedule: schedule.clone(), overrides, mode, run: run.clone(), expectations, base: rc.name.clone(), sweep });
+                cases.push(Case {
+                    name,
+                    schedule: schedule.clone(),
+                    overrides,
+                    mode,
+                    run: run.clone(),
+                    expectations,
+                    base: rc.name.clone(),
+                    sweep,
+                });
             }
         }
         if let Some(n) = &raw.name {
             crate::names::check(n).map_err(|why| c.error("name", why))?;
         }
-        Ok(Suite { name: raw.name.unwrap_or(stem), path: path.to_path_buf(), cases })
+        Ok(Suite {
+            name: raw.name.unwrap_or(stem),
+            path: path.to_path_buf(),
+            cases,
+        })
     }
 }
 
@@ -227,11 +305,19 @@ mod tests {
     use super::*;
 
     fn load(text: &str) -> Result<Suite, ParamError> {
-        let dir = std::env::temp_dir().join(format!("skyloop-suite-{}-{:?}", std::process::id(), std::thread::current().id()));
+        let dir = std::env::temp_dir().join(format!(
+            "skyloop-suite-{}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        ));
         std::fs::create_dir_all(&dir).unwrap();
         let schedules = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
         let path = dir.join("suite.toml");
-        std::fs::write(&path, text.replace("SCHEDULES", &schedules.display().to_string())).unwrap();
+        std::fs::write(
+            &path,
+            text.replace("SCHEDULES", &schedules.display().to_string()),
+        )
+        .unwrap();
         let s = Suite::load(&path);
         let _ = std::fs::remove_dir_all(&dir);
         s
@@ -251,14 +337,27 @@ mode = "simulate"
     fn a_sweep_is_the_product_of_its_values_last_key_fastest() {
         let s = load(SWEEP).unwrap();
         let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
-        assert_eq!(names, [
-            "ride.law=passive.seed=3", "ride.law=passive.seed=4", "ride.law=passive.seed=5",
-            "ride.law=nnpid.seed=3", "ride.law=nnpid.seed=4", "ride.law=nnpid.seed=5",
-        ]);
+        assert_eq!(
+            names,
+            [
+                "ride.law=passive.seed=3",
+                "ride.law=passive.seed=4",
+                "ride.law=passive.seed=5",
+                "ride.law=nnpid.seed=3",
+                "ride.law=nnpid.seed=4",
+                "ride.law=nnpid.seed=5",
+            ]
+        );
         // Each case's schedule really has its values.
         let c = &s.cases[4];
         assert_eq!(c.resolve().unwrap().schedule.controller.name(), "nnpid");
-        assert_eq!(c.sweep, [("controller.law".to_string(), "nnpid".to_string()), ("road.seed".to_string(), "4".to_string())]);
+        assert_eq!(
+            c.sweep,
+            [
+                ("controller.law".to_string(), "nnpid".to_string()),
+                ("road.seed".to_string(), "4".to_string())
+            ]
+        );
         // The seed reaches the road: two seeds, two roads; one seed, one road under both laws.
         let road = |i: usize| format!("{:?}", s.cases[i].resolve().unwrap().schedule.scenario);
         assert_ne!(road(3), road(4));
@@ -267,8 +366,16 @@ mode = "simulate"
 
     #[test]
     fn bad_sweeps_are_refused_naming_the_key() {
-        let bad = |spec: &str| load(&SWEEP.replace(r#"{ range = [3, 5] }"#, spec)).unwrap_err().to_string();
-        assert!(bad("{ range = [5, 3] }").contains("sweep.road.seed"), "{}", bad("{ range = [5, 3] }"));
+        let bad = |spec: &str| {
+            load(&SWEEP.replace(r#"{ range = [3, 5] }"#, spec))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(
+            bad("{ range = [5, 3] }").contains("sweep.road.seed"),
+            "{}",
+            bad("{ range = [5, 3] }")
+        );
         assert!(bad("[]").contains("has no values"));
         assert!(bad("7").contains("must be an array"));
         assert!(bad("[1, 1]").contains("a value is repeated"));

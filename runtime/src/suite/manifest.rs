@@ -38,19 +38,35 @@ struct Manifest {
 /// Writes `OUT/manifest.json`: each task writes its own temporary file and
 /// renames it, so a reader never sees half.
 pub fn write_manifest(out: &Path, listed: &[Listed]) -> Result<()> {
-    write_json(&out.join(MANIFEST), &Manifest { cases: listed.to_vec() })
+    write_json(
+        &out.join(MANIFEST),
+        &Manifest {
+            cases: listed.to_vec(),
+        },
+    )
 }
 
 /// Reads a run's list back; its names become paths under `out`, so the rule
 /// for names holds here too.
 pub fn read_manifest(out: &Path) -> Result<Vec<Listed>> {
     let path = out.join(MANIFEST);
-    let bad = |why: String| RunError::Results { path: path.clone(), why };
-    let text = skyloop_core::params::read_bounded(&path, MAX_RESULT_BYTES, "a manifest").map_err(|e| bad(format!("{e} (is {} the --out of a skyloop test run?)", out.display())))?;
-    let m: Manifest = super::outcome::from_json(&text).map_err(|e| bad(format!("not a manifest: {e}")))?;
+    let bad = |why: String| RunError::Results {
+        path: path.clone(),
+        why,
+    };
+    let text =
+        skyloop_core::params::read_bounded(&path, MAX_RESULT_BYTES, "a manifest").map_err(|e| {
+            bad(format!(
+                "{e} (is {} the --out of a skyloop test run?)",
+                out.display()
+            ))
+        })?;
+    let m: Manifest =
+        super::outcome::from_json(&text).map_err(|e| bad(format!("not a manifest: {e}")))?;
     for (k, l) in m.cases.iter().enumerate() {
         for (key, name) in [("suite", &l.suite), ("name", &l.name)] {
-            crate::names::check(name).map_err(|why| bad(format!("key `cases[{k}].{key}`: {why}")))?;
+            crate::names::check(name)
+                .map_err(|why| bad(format!("key `cases[{k}].{key}`: {why}")))?;
         }
     }
     Ok(m.cases)
@@ -64,10 +80,23 @@ pub fn outcome_from_folder(out: &Path, l: &Listed) -> Outcome {
     let path = folder.join(RECORD_FILE);
     let summary = read_value(&folder.join("summary.json")).ok();
     let record = if !path.exists() {
-        Err(format!("case {} ({}/{}) left no verdicts in {}: it did not run, or crashed", l.index, l.suite, l.name, folder.display()))
+        Err(format!(
+            "case {} ({}/{}) left no verdicts in {}: it did not run, or crashed",
+            l.index,
+            l.suite,
+            l.name,
+            folder.display()
+        ))
     } else {
         match Outcome::read(&path) {
-            Ok(r) if r.suite != l.suite || r.name != l.name => Err(format!("{}: is the record of {}/{}, not of {}/{}", path.display(), r.suite, r.name, l.suite, l.name)),
+            Ok(r) if r.suite != l.suite || r.name != l.name => Err(format!(
+                "{}: is the record of {}/{}, not of {}/{}",
+                path.display(),
+                r.suite,
+                r.name,
+                l.suite,
+                l.name
+            )),
             Ok(r) => Ok(r),
             Err(why) => Err(format!("{}: {why}", path.display())),
         }

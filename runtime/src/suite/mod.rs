@@ -46,7 +46,6 @@
 //! ([`outcome_from_folder`]), and the [`groups`] of a sweep's seeds. Output goes
 //! under an [`OutRoot`], which nothing escapes.
 
-
 mod baseline;
 mod files;
 mod load;

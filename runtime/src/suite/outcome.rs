@@ -78,7 +78,10 @@ impl Outcome {
         let text = skyloop_core::params::read_bounded(path, MAX_RESULT_BYTES, "a case record")?;
         let mut o: Outcome = from_json(&text).map_err(|e| format!("not a case record: {e}"))?;
         if !(o.wall_s.is_finite() && (0.0..=MAX_WALL_S).contains(&o.wall_s)) {
-            return Err(format!("field `wall_s`: {} is not a wall time in seconds", o.wall_s));
+            return Err(format!(
+                "field `wall_s`: {} is not a wall time in seconds",
+                o.wall_s
+            ));
         }
         o.baseline = o.baseline.filter(|b| !b.is_null());
         Ok(o)
@@ -130,12 +133,22 @@ mod tests {
         let d = std::env::temp_dir().join(format!("skyloop-outcome-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let path = d.join(RECORD_FILE);
-        let o = Outcome { folder: d.clone(), ..record() };
+        let o = Outcome {
+            folder: d.clone(),
+            ..record()
+        };
         o.write().unwrap();
         let back = Outcome::read(&path).unwrap();
-        assert_eq!((back.index, back.name.as_str(), back.mode, back.wall_s), (3, "c", CaseMode::Lockstep, 1.5));
+        assert_eq!(
+            (back.index, back.name.as_str(), back.mode, back.wall_s),
+            (3, "c", CaseMode::Lockstep, 1.5)
+        );
         let text = std::fs::read_to_string(&path).unwrap();
-        for (from, to, field) in [("\"verdicts\": []", "\"verdicts\": \"none\"", "verdicts"), ("\"wall_s\": 1.5", "\"wall_s\": -1", "wall_s"), ("\"index\": 3", "\"index\": \"3\"", "index")] {
+        for (from, to, field) in [
+            ("\"verdicts\": []", "\"verdicts\": \"none\"", "verdicts"),
+            ("\"wall_s\": 1.5", "\"wall_s\": -1", "wall_s"),
+            ("\"index\": 3", "\"index\": \"3\"", "index"),
+        ] {
             std::fs::write(&path, text.replace(from, to)).unwrap();
             let why = Outcome::read(&path).unwrap_err();
             assert!(why.contains(field), "{field}: {why}");

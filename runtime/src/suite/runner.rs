@@ -75,7 +75,10 @@ pub fn run_cases(cases: &[Listing], r: &Runner<'_>) -> Vec<Outcome> {
     for (i, (index, suite, case)) in cases.iter().enumerate().filter(|(_, c)| alone(&c.2)) {
         put(i, run_case(*index, suite, case, r));
     }
-    slots.into_iter().filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect()
+    slots
+        .into_iter()
+        .filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
+        .collect()
 }
 
 /// Runs one case in a fresh folder, judges it and writes its record. A case
@@ -86,15 +89,25 @@ pub fn run_case(index: usize, suite: &str, case: &Case, r: &Runner<'_>) -> Outco
     let folder = r.out.path().join(&rel);
     // The folder is emptied first, whatever follows: nothing of an earlier run
     // may pass for this one's.
-    let ran = r.out.fresh_dir(&rel).map_err(|e| e.to_string()).and_then(|f| {
-        if crate::rt::stop_requested() {
-            return Err("interrupted: a signal stopped the suite before this case ran".to_string());
-        }
-        execute(case, &f).map_err(|e| e.to_string())
-    });
+    let ran = r
+        .out
+        .fresh_dir(&rel)
+        .map_err(|e| e.to_string())
+        .and_then(|f| {
+            if crate::rt::stop_requested() {
+                return Err(
+                    "interrupted: a signal stopped the suite before this case ran".to_string(),
+                );
+            }
+            execute(case, &f).map_err(|e| e.to_string())
+        });
     let (summary, error, trace) = match ran {
         // A run a signal cut short is judged, and fails as interrupted.
-        Ok((s, t)) if s["interrupted"] == true => (Some(s), Some("interrupted: a signal stopped the run before its end".to_string()), t),
+        Ok((s, t)) if s["interrupted"] == true => (
+            Some(s),
+            Some("interrupted: a signal stopped the run before its end".to_string()),
+            t,
+        ),
         Ok((s, t)) => (Some(s), None, t),
         // A failed run may still have left its summary.
         Err(e) => (read_value(&folder.join("summary.json")).ok(), Some(e), None),
@@ -105,7 +118,10 @@ pub fn run_case(index: usize, suite: &str, case: &Case, r: &Runner<'_>) -> Outco
         Found::Summary(b, note) => (Against::Baseline(b), Some(b.clone()), note.clone()),
         Found::Unusable(why) => (Against::Unusable(why), None, Some(why.clone())),
     };
-    let verdicts = summary.as_ref().map(|s| judge(&case.expectations, s, against)).unwrap_or_default();
+    let verdicts = summary
+        .as_ref()
+        .map(|s| judge(&case.expectations, s, against))
+        .unwrap_or_default();
     let mut o = Outcome {
         index,
         suite: suite.into(),
@@ -125,7 +141,11 @@ pub fn run_case(index: usize, suite: &str, case: &Case, r: &Runner<'_>) -> Outco
     };
     // A record that cannot be written is a case that cannot be judged later: it fails.
     if let Err(e) = r.out.dir(&rel).and_then(|_| o.write()) {
-        o.error = Some(o.error.take().map_or_else(|| e.to_string(), |first| format!("{first}; {e}")));
+        o.error = Some(
+            o.error
+                .take()
+                .map_or_else(|| e.to_string(), |first| format!("{first}; {e}")),
+        );
     }
     o
 }
@@ -142,18 +162,36 @@ fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
             let path = folder.join("summary.json");
             write_json(&path, &summary)?;
             if let Some(why) = &summary.model_error {
-                return Err(RunError::Results { path: case.schedule.clone(), why: format!("{why}; the run stopped there") });
+                return Err(RunError::Results {
+                    path: case.schedule.clone(),
+                    why: format!("{why}; the run stopped there"),
+                });
             }
             if let Some(why) = &summary.non_finite {
-                return Err(RunError::NonFinite { path: case.schedule.clone(), why: why.clone() });
+                return Err(RunError::NonFinite {
+                    path: case.schedule.clone(),
+                    why: why.clone(),
+                });
             }
-            Ok((serde_json::to_value(&summary).map_err(|source| RunError::Json { path, source })?, Some(trace)))
+            Ok((
+                serde_json::to_value(&summary).map_err(|source| RunError::Json { path, source })?,
+                Some(trace),
+            ))
         }
         CaseMode::Lockstep | CaseMode::Realtime => {
-            let req = RunRequest { schedule: case.schedule.clone(), overrides: case.overrides.clone(), run: Some(case.run.clone()), out: Some(folder.to_path_buf()), live: false };
+            let req = RunRequest {
+                schedule: case.schedule.clone(),
+                overrides: case.overrides.clone(),
+                run: Some(case.run.clone()),
+                out: Some(folder.to_path_buf()),
+                live: false,
+            };
             let (summary, _) = supervisor::run(&req)?;
             let path = folder.join("summary.json");
-            Ok((serde_json::to_value(&summary).map_err(|source| RunError::Json { path, source })?, None))
+            Ok((
+                serde_json::to_value(&summary).map_err(|source| RunError::Json { path, source })?,
+                None,
+            ))
         }
     }
 }

@@ -7,11 +7,11 @@
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
 use super::outcome::Outcome;
 use crate::ride::FIGURES;
 use crate::stats::{estimate, Estimate};
 use crate::verdict::figure;
+use serde::Serialize;
 
 /// One figure of a group.
 #[derive(Debug, Clone, Serialize)]
@@ -47,8 +47,23 @@ fn is_seed(key: &str) -> bool {
 
 /// The sweep's other values of a case, and its seed.
 fn split(o: &Outcome) -> Option<(Vec<(String, String)>, String)> {
-    let seed = o.sweep.iter().filter(|(k, _)| is_seed(k)).map(|(_, v)| v.clone()).collect::<Vec<_>>().join(",");
-    (!seed.is_empty()).then(|| (o.sweep.iter().filter(|(k, _)| !is_seed(k)).cloned().collect(), seed))
+    let seed = o
+        .sweep
+        .iter()
+        .filter(|(k, _)| is_seed(k))
+        .map(|(_, v)| v.clone())
+        .collect::<Vec<_>>()
+        .join(",");
+    (!seed.is_empty()).then(|| {
+        (
+            o.sweep
+                .iter()
+                .filter(|(k, _)| !is_seed(k))
+                .cloned()
+                .collect(),
+            seed,
+        )
+    })
 }
 
 /// A group's key: suite, `[[case]]`, and the swept values other than the seed.
@@ -60,7 +75,9 @@ pub fn groups(outcomes: &[Outcome]) -> Vec<Group> {
     let mut order: Vec<GroupKey> = Vec::new();
     let mut by: BTreeMap<GroupKey, BTreeMap<String, &serde_json::Value>> = BTreeMap::new();
     for o in outcomes {
-        let (Some((others, seed)), Some(s)) = (split(o), o.summary.as_ref()) else { continue };
+        let (Some((others, seed)), Some(s)) = (split(o), o.summary.as_ref()) else {
+            continue;
+        };
         let key = (o.suite.clone(), o.base.clone(), others);
         if !by.contains_key(&key) {
             order.push(key.clone());
@@ -99,12 +116,27 @@ pub fn groups(outcomes: &[Outcome]) -> Vec<Group> {
                         .collect();
                     estimate(&changes)
                 });
-                Some(Figure { metric: m.clone(), value, change_vs_passive, values })
+                Some(Figure {
+                    metric: m.clone(),
+                    value,
+                    change_vs_passive,
+                    values,
+                })
             })
             .collect();
-        let label = key.2.iter().map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k))).collect::<Vec<_>>().join(" ");
-        out.push(Group { suite: key.0.clone(), base: key.1.clone(), label, seeds: runs.len(), figures });
+        let label = key
+            .2
+            .iter()
+            .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+            .collect::<Vec<_>>()
+            .join(" ");
+        out.push(Group {
+            suite: key.0.clone(),
+            base: key.1.clone(),
+            label,
+            seeds: runs.len(),
+            figures,
+        });
     }
     out
 }
-

@@ -7,7 +7,11 @@ use skyloop_core::params::{Checker, ParamError};
 pub const MAX_CASES: usize = 10_000;
 
 /// The values of one swept key: an array, or `{ range = [first, last] }` of integers.
-fn sweep_values(c: &Checker, key: &str, spec: &toml::Value) -> Result<Vec<toml::Value>, ParamError> {
+fn sweep_values(
+    c: &Checker,
+    key: &str,
+    spec: &toml::Value,
+) -> Result<Vec<toml::Value>, ParamError> {
     let field = format!("sweep.{key}");
     let values = match spec {
         toml::Value::Array(a) => a.clone(),
@@ -29,7 +33,15 @@ pub(super) fn name_part(v: &toml::Value) -> String {
         toml::Value::String(s) => s.clone(),
         other => other.to_string(),
     };
-    text.chars().map(|ch| if ch.is_ascii_alphanumeric() || "_.+-".contains(ch) { ch } else { '_' }).collect()
+    text.chars()
+        .map(|ch| {
+            if ch.is_ascii_alphanumeric() || "_.+-".contains(ch) {
+                ch
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 /// One combination: the case name's suffix and each swept key's value.
@@ -37,7 +49,10 @@ pub(super) type Combination = (String, Vec<(String, toml::Value)>);
 
 /// Every combination of a case's swept values, the last key fastest, each with
 /// its name suffix. Outside a sweep, one empty combination.
-pub(super) fn combinations(c: &Checker, sweep: &toml::Table) -> Result<Vec<Combination>, ParamError> {
+pub(super) fn combinations(
+    c: &Checker,
+    sweep: &toml::Table,
+) -> Result<Vec<Combination>, ParamError> {
     let mut keys: Vec<(&String, Vec<toml::Value>)> = Vec::new();
     let mut count = 1usize;
     for (k, spec) in sweep {
@@ -50,7 +65,16 @@ pub(super) fn combinations(c: &Checker, sweep: &toml::Table) -> Result<Vec<Combi
     }
     // Each key is named by its last part, unless two keys share it.
     let last = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();
-    let short: Vec<String> = keys.iter().map(|(k, _)| if keys.iter().filter(|(o, _)| last(o) == last(k)).count() > 1 { k.to_string() } else { last(k) }).collect();
+    let short: Vec<String> = keys
+        .iter()
+        .map(|(k, _)| {
+            if keys.iter().filter(|(o, _)| last(o) == last(k)).count() > 1 {
+                k.to_string()
+            } else {
+                last(k)
+            }
+        })
+        .collect();
     let mut out = Vec::with_capacity(count);
     for n in 0..count {
         let (mut rest, mut suffix, mut values) = (n, String::new(), Vec::new());
@@ -68,4 +92,3 @@ pub(super) fn combinations(c: &Checker, sweep: &toml::Table) -> Result<Vec<Combi
     }
     Ok(out)
 }
-

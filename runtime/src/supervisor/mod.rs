@@ -17,11 +17,13 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use skyloop_io::messages::ControlMsg;
 use skyloop_io::shm::{send, Link};
 
-pub use summary::{CanSummary, ExecTimes, Floor, Phases, ProcessEnd, Processes, Recording, RunSummary, Timing};
+pub use summary::{
+    CanSummary, ExecTimes, Floor, Phases, ProcessEnd, Processes, Recording, RunSummary, Timing,
+};
 
-use crate::error::{Result, RunError};
 use crate::closed_loop::controller_loop::ControllerResult;
 use crate::closed_loop::plant_loop::PlantResult;
+use crate::error::{Result, RunError};
 use crate::rt::now_ns;
 use crate::schedule::{ControllerKind, Mode, Override, RunOptions, Schedule};
 
@@ -58,7 +60,10 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let called_ns = now_ns();
     let resolved = Schedule::resolve(&req.schedule, &req.overrides, req.run.clone())?;
     let schedule = &resolved.schedule;
-    let out = req.out.clone().unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
+    let out = req
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/run").join(&schedule.name));
     std::fs::create_dir_all(&out).map_err(RunError::io(&out, "create"))?;
     let _lock = lock_out(&out)?;
     for stale in ["plant.json", "controller.json", "summary.json", "run.mcap"] {
@@ -71,47 +76,93 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     let run_id = new_run_id();
     let link = Link::open(&run_id, "skyloop-supervisor")?;
     if link.cleaned_dead_nodes > 0 {
-        eprintln!("run: removed the resources of {} dead node(s) of earlier runs", link.cleaned_dead_nodes);
+        eprintln!(
+            "run: removed the resources of {} dead node(s) of earlier runs",
+            link.cleaned_dead_nodes
+        );
     }
     let ports = link.supervisor_ports()?;
     // Ctrl-C stops the nodes through run control, and the summary is still written.
     crate::rt::handle_stop_signals();
     let mut plant = nodes::spawn("plant-node", &resolved_path, &run_id, &out)?;
-    let mut controller = if schedule.controller != ControllerKind::Passive { Some(nodes::spawn("controller-node", &resolved_path, &run_id, &out)?) } else { None };
-    crate::node::write_result(&out.join("pids.json"), &serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}))?;
+    let mut controller = if schedule.controller != ControllerKind::Passive {
+        Some(nodes::spawn(
+            "controller-node",
+            &resolved_path,
+            &run_id,
+            &out,
+        )?)
+    } else {
+        None
+    };
+    crate::node::write_result(
+        &out.join("pids.json"),
+        &serde_json::json!({"plant": plant.id(), "controller": controller.as_ref().map(|c| c.id())}),
+    )?;
     nodes::wait_ready(&ports, &mut plant, &mut controller)?;
     // Real-time loops start together on a common time base, far enough ahead
     // for every node to have seen it; lockstep loops pace each other and need
     // only the message's way there.
-    let lead_ns = if schedule.run.mode == Mode::Realtime { REALTIME_LEAD_NS } else { LOCKSTEP_LEAD_NS };
+    let lead_ns = if schedule.run.mode == Mode::Realtime {
+        REALTIME_LEAD_NS
+    } else {
+        LOCKSTEP_LEAD_NS
+    };
     let start_ns = now_ns() + lead_ns;
-    let _ = send(&ports.control, ControlMsg { command: ControlMsg::START, reserved: 0, start_ns });
+    let _ = send(
+        &ports.control,
+        ControlMsg {
+            command: ControlMsg::START,
+            reserved: 0,
+            start_ns,
+        },
+    );
     let live = req.live && std::io::stderr().is_terminal();
-    let watched = watch::watch(&ports, &mut plant, &mut controller, schedule, start_ns, live);
+    let watched = watch::watch(
+        &ports,
+        &mut plant,
+        &mut controller,
+        schedule,
+        start_ns,
+        live,
+    );
 
     let mut degraded_reasons = Vec::new();
     let plant_result = read_result::<PlantResult>(&out.join("plant.json")).unwrap_or_else(|why| {
         degraded_reasons.push(why);
         None
     });
-    let controller_result = read_result::<ControllerResult>(&out.join("controller.json")).unwrap_or_else(|why| {
-        degraded_reasons.push(why);
-        None
-    });
+    let controller_result = read_result::<ControllerResult>(&out.join("controller.json"))
+        .unwrap_or_else(|why| {
+            degraded_reasons.push(why);
+            None
+        });
     let missing = plant_result.is_none();
-    let plant_end = watched.processes.plant.clone().unwrap_or(ProcessEnd { pid: plant.id(), status: "unknown".into(), success: false });
+    let plant_end = watched.processes.plant.clone().unwrap_or(ProcessEnd {
+        pid: plant.id(),
+        status: "unknown".into(),
+        success: false,
+    });
     // A plant that died wrote nothing: the summary still says what is known.
     let p = plant_result.unwrap_or_else(|| PlantResult {
         cycles: watched.last_plant_cycle,
         cycles_planned: schedule.cycles(),
         controller: schedule.controller.name().into(),
-        stopped_early: Some(format!("the plant process ended ({}) without results", plant_end.status)),
+        stopped_early: Some(format!(
+            "the plant process ended ({}) without results",
+            plant_end.status
+        )),
         ..PlantResult::default()
     });
     if missing {
         degraded_reasons.push(format!("plant process ended: {}; recording readable up to its last chunk (skyloop mcap-recover)", plant_end.status));
     }
-    let model_error = match (&p.model_error, controller_result.as_ref().and_then(|c| c.model_error.clone())) {
+    let model_error = match (
+        &p.model_error,
+        controller_result
+            .as_ref()
+            .and_then(|c| c.model_error.clone()),
+    ) {
         (Some(why), _) => Some(("plant", why.clone())),
         (None, Some(why)) => Some(("controller", why)),
         (None, None) => None,
@@ -140,7 +191,9 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         controller: controller_result,
         processes: watched.processes,
         floor,
-        recording_bytes: std::fs::metadata(out.join("run.mcap")).map(|m| m.len()).unwrap_or(0),
+        recording_bytes: std::fs::metadata(out.join("run.mcap"))
+            .map(|m| m.len())
+            .unwrap_or(0),
         phases,
         interrupted: crate::rt::stop_requested(),
         degraded_reasons,
@@ -153,10 +206,15 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         return Err(RunError::LockstepAborted { why });
     }
     if missing {
-        return Err(RunError::NoPlantResult { status: plant_end.status, path: out.join("plant.json") });
+        return Err(RunError::NoPlantResult {
+            status: plant_end.status,
+            path: out.join("plant.json"),
+        });
     }
     if !plant_end.success {
-        return Err(RunError::PlantFailed { status: plant_end.status });
+        return Err(RunError::PlantFailed {
+            status: plant_end.status,
+        });
     }
     Ok((summary, out))
 }
@@ -167,7 +225,13 @@ fn measure_floor(schedule: &Schedule) -> Option<Floor> {
     let rt = &schedule.realtime;
     (schedule.run.mode == Mode::Realtime && rt.floor_s > 0.0).then(|| Floor {
         duration_s: rt.floor_s,
-        wake_latency_us: crate::rt::wake_floor(rt.plant.period_ns, rt.plant.priority, rt.plant.cpu, rt.floor_s).stats_us(),
+        wake_latency_us: crate::rt::wake_floor(
+            rt.plant.period_ns,
+            rt.plant.priority,
+            rt.plant.cpu,
+            rt.floor_s,
+        )
+        .stats_us(),
     })
 }
 
@@ -187,25 +251,42 @@ fn lock_out(out: &Path) -> Result<std::fs::File> {
     use std::io::{Read, Seek, Write};
     use std::os::fd::AsRawFd;
     let path = out.join(".lock");
-    let mut f = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(RunError::io(&path, "create"))?;
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(RunError::io(&path, "create"))?;
     // SAFETY: flock on a file descriptor this function owns.
     if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let mut pid = String::new();
         let _ = f.read_to_string(&mut pid);
-        return Err(RunError::OutInUse { path: out.to_path_buf(), pid: pid.trim().to_string() });
+        return Err(RunError::OutInUse {
+            path: out.to_path_buf(),
+            pid: pid.trim().to_string(),
+        });
     }
-    f.set_len(0).and_then(|_| f.rewind()).and_then(|_| write!(f, "{}", std::process::id())).map_err(RunError::io(&path, "write"))?;
+    f.set_len(0)
+        .and_then(|_| f.rewind())
+        .and_then(|_| write!(f, "{}", std::process::id()))
+        .map_err(RunError::io(&path, "write"))?;
     Ok(f)
 }
 
 /// A node's result file: `None` when it wrote none (it died), the reason
 /// when it wrote one that does not read back.
-fn read_result<T: serde::de::DeserializeOwned>(path: &Path) -> std::result::Result<Option<T>, String> {
+fn read_result<T: serde::de::DeserializeOwned>(
+    path: &Path,
+) -> std::result::Result<Option<T>, String> {
     if !path.exists() {
         return Ok(None);
     }
-    let text = skyloop_core::params::read_bounded(path, MAX_RESULT_BYTES, "a node's result").map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: not a node's result: {e}", path.display()))
+    let text = skyloop_core::params::read_bounded(path, MAX_RESULT_BYTES, "a node's result")
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| format!("{}: not a node's result: {e}", path.display()))
 }
 
 /// A name for one run's shared-memory services, unique among the runs of this
@@ -215,7 +296,12 @@ fn read_result<T: serde::de::DeserializeOwned>(path: &Path) -> std::result::Resu
 fn new_run_id() -> String {
     static RUNS: AtomicU64 = AtomicU64::new(0);
     let n = RUNS.fetch_add(1, Ordering::Relaxed);
-    format!("{}-{}-{}", std::process::id(), n, now_ns() % 1_000_000_000_000)
+    format!(
+        "{}-{}-{}",
+        std::process::id(),
+        n,
+        now_ns() % 1_000_000_000_000
+    )
 }
 
 #[cfg(test)]

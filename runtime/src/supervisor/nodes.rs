@@ -11,7 +11,12 @@ use skyloop_io::shm::SupervisorPorts;
 use super::summary::ProcessEnd;
 use crate::error::{Result, RunError};
 
-pub(super) fn spawn(role: &'static str, resolved: &Path, run_id: &str, out: &Path) -> Result<Child> {
+pub(super) fn spawn(
+    role: &'static str,
+    resolved: &Path,
+    run_id: &str,
+    out: &Path,
+) -> Result<Child> {
     let exe = std::env::current_exe().map_err(|source| RunError::Spawn { role, source })?;
     Command::new(exe)
         .arg(role)
@@ -27,7 +32,11 @@ pub(super) fn spawn(role: &'static str, resolved: &Path, run_id: &str, out: &Pat
 
 pub(super) fn ended(child: &mut Child) -> Option<ProcessEnd> {
     match child.try_wait() {
-        Ok(Some(status)) => Some(ProcessEnd { pid: child.id(), status: status.to_string(), success: status.success() }),
+        Ok(Some(status)) => Some(ProcessEnd {
+            pid: child.id(),
+            status: status.to_string(),
+            success: status.success(),
+        }),
         _ => None,
     }
 }
@@ -41,14 +50,24 @@ pub(super) fn wait_end(child: &mut Child, within: Duration) -> ProcessEnd {
         std::thread::sleep(Duration::from_millis(10));
     }
     let _ = child.kill();
-    let status = child.wait().map(|s| s.to_string()).unwrap_or_else(|e| e.to_string());
-    ProcessEnd { pid: child.id(), status: format!("{status} (killed by the supervisor after {within:?})"), success: false }
+    let status = child
+        .wait()
+        .map(|s| s.to_string())
+        .unwrap_or_else(|e| e.to_string());
+    ProcessEnd {
+        pid: child.id(),
+        status: format!("{status} (killed by the supervisor after {within:?})"),
+        success: false,
+    }
 }
-
 
 /// Waits until the plant and the controller (if any) report ready; on a node
 /// that ends first or the start-up timeout, kills both and says which.
-pub(super) fn wait_ready(ports: &SupervisorPorts, plant: &mut Child, controller: &mut Option<Child>) -> Result<()> {
+pub(super) fn wait_ready(
+    ports: &SupervisorPorts,
+    plant: &mut Child,
+    controller: &mut Option<Child>,
+) -> Result<()> {
     let mut ready = [false, controller.is_none()];
     let give_up = Instant::now() + Duration::from_nanos(crate::schedule::limits::START_TIMEOUT_NS);
     let kill = |plant: &mut Child, controller: &mut Option<Child>| {
@@ -65,15 +84,24 @@ pub(super) fn wait_ready(ports: &SupervisorPorts, plant: &mut Child, controller:
         }
         if let Some(e) = ended(plant) {
             kill(plant, controller);
-            return Err(RunError::EndedBeforeStart { role: "plant", status: e.status });
+            return Err(RunError::EndedBeforeStart {
+                role: "plant",
+                status: e.status,
+            });
         }
         if let Some(e) = controller.as_mut().and_then(ended) {
             kill(plant, controller);
-            return Err(RunError::EndedBeforeStart { role: "controller", status: e.status });
+            return Err(RunError::EndedBeforeStart {
+                role: "controller",
+                status: e.status,
+            });
         }
         if Instant::now() > give_up {
             kill(plant, controller);
-            return Err(RunError::NotReady { plant: ready[0], controller: ready[1] });
+            return Err(RunError::NotReady {
+                plant: ready[0],
+                controller: ready[1],
+            });
         }
         std::thread::sleep(Duration::from_millis(2));
     }

@@ -233,7 +233,19 @@ pub(super) struct Collected<'a> {
 
 /// The summary of what was collected.
 pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
-    let Collected { schedule, source, run_id, plant: p, controller: c, processes, floor, recording_bytes, phases, interrupted, degraded_reasons } = k;
+    let Collected {
+        schedule,
+        source,
+        run_id,
+        plant: p,
+        controller: c,
+        processes,
+        floor,
+        recording_bytes,
+        phases,
+        interrupted,
+        degraded_reasons,
+    } = k;
     let mut reasons = Vec::new();
     if let Some(end) = &processes.controller {
         if !end.success {
@@ -241,22 +253,37 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         }
     }
     if p.plant_failsafe_cycles > 0 {
-        reasons.push(format!("plant fail-safe engaged for {} cycles", p.plant_failsafe_cycles));
+        reasons.push(format!(
+            "plant fail-safe engaged for {} cycles",
+            p.plant_failsafe_cycles
+        ));
     }
     if let Some(why) = &p.stopped_early {
         reasons.push(format!("stopped early: {why}"));
     }
     if let Some(e) = &p.record_error {
-        reasons.push(format!("recording failed: {e}; at least {} records kept in complete chunks", p.records_kept));
+        reasons.push(format!(
+            "recording failed: {e}; at least {} records kept in complete chunks",
+            p.records_kept
+        ));
     }
     if p.records_dropped > 0 {
-        reasons.push(format!("{} records dropped from the recording", p.records_dropped));
+        reasons.push(format!(
+            "{} records dropped from the recording",
+            p.records_dropped
+        ));
     }
     if p.take_ups_unrecorded > 0 {
-        reasons.push(format!("{} command take-ups missing from /plant/take_up", p.take_ups_unrecorded));
+        reasons.push(format!(
+            "{} command take-ups missing from /plant/take_up",
+            p.take_ups_unrecorded
+        ));
     }
     if p.unmatched_commands > 0 {
-        reasons.push(format!("{} commands refused: they answer no frame the plant sent", p.unmatched_commands));
+        reasons.push(format!(
+            "{} commands refused: they answer no frame the plant sent",
+            p.unmatched_commands
+        ));
     }
     reasons.extend(degraded_reasons);
     let run = &schedule.run;
@@ -273,9 +300,18 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         ride: p.ride,
         timing: Timing {
             wake_latency_us: p.wake_latency_us,
-            controller_wake_latency_us: c.as_ref().map(|c| c.wake_latency_us).unwrap_or(p.controller_wake_latency_us),
+            controller_wake_latency_us: c
+                .as_ref()
+                .map(|c| c.wake_latency_us)
+                .unwrap_or(p.controller_wake_latency_us),
             e2e_latency_us: p.e2e_latency_us,
-            exec_us: ExecTimes { plant: p.exec_plant_us, controller: c.as_ref().map(|c| c.exec_us).unwrap_or(p.exec_controller_us) },
+            exec_us: ExecTimes {
+                plant: p.exec_plant_us,
+                controller: c
+                    .as_ref()
+                    .map(|c| c.exec_us)
+                    .unwrap_or(p.exec_controller_us),
+            },
             command_age_cycles: p.command_age_cycles,
             cycles: p.cycles,
             overruns: p.overruns,
@@ -284,19 +320,35 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             unmatched_commands: p.unmatched_commands,
             sched_policy: p.sched_policy,
             controller_sched_policy: c.as_ref().map(|c| c.sched_policy),
-            rt_allocations: [p.rt_allocations, c.as_ref().map(|c| c.rt_allocations).unwrap_or(0)],
-            transport_allocations: [p.transport_allocations, c.as_ref().map(|c| c.transport_allocations).unwrap_or(0)],
+            rt_allocations: [
+                p.rt_allocations,
+                c.as_ref().map(|c| c.rt_allocations).unwrap_or(0),
+            ],
+            transport_allocations: [
+                p.transport_allocations,
+                c.as_ref().map(|c| c.transport_allocations).unwrap_or(0),
+            ],
         },
         phases,
         recording: Recording {
-            file: (schedule.record.mode != crate::schedule::RecordMode::Off).then(|| "run.mcap".into()),
+            file: (schedule.record.mode != crate::schedule::RecordMode::Off)
+                .then(|| "run.mcap".into()),
             mode: schedule.record.mode.name(),
             encoding: schedule.record.options.encoding.name(),
             topics: schedule.record.topics(),
             every_cycles: schedule.record.options.every_cycles,
             bytes: recording_bytes,
-            records: p.records_written, records_kept: p.records_kept, error: p.record_error.clone(), dropped: p.records_dropped, take_ups_unrecorded: p.take_ups_unrecorded,
-            live: schedule.live.as_ref().map(|l| LiveSummary { listen: l.listen.clone(), rate_hz: l.rate_hz, sent: p.live_sent }) },
+            records: p.records_written,
+            records_kept: p.records_kept,
+            error: p.record_error.clone(),
+            dropped: p.records_dropped,
+            take_ups_unrecorded: p.take_ups_unrecorded,
+            live: schedule.live.as_ref().map(|l| LiveSummary {
+                listen: l.listen.clone(),
+                rate_hz: l.rate_hz,
+                sent: p.live_sent,
+            }),
+        },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
         interrupted,
@@ -304,23 +356,36 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         events: {
             let mut e = p.events.clone();
             for a in c.iter().flat_map(|c| &c.calibrations) {
-                let what = format!("calibration {}: {} from {} to {} (controller task cycle {})", a.seq, a.parameter, a.old, a.new, a.task_cycle);
-                e.push(crate::closed_loop::Event { cycle: a.frame_cycle, time_s: a.frame_cycle as f64 * PLANT_STEP_S, what });
+                let what = format!(
+                    "calibration {}: {} from {} to {} (controller task cycle {})",
+                    a.seq, a.parameter, a.old, a.new, a.task_cycle
+                );
+                e.push(crate::closed_loop::Event {
+                    cycle: a.frame_cycle,
+                    time_s: a.frame_cycle as f64 * PLANT_STEP_S,
+                    what,
+                });
             }
             e.sort_by_key(|e| e.cycle);
             e
         },
         xcp: p.xcp.clone(),
-        calibrations: c.as_ref().map(|c| c.calibrations.clone()).unwrap_or_default(),
+        calibrations: c
+            .as_ref()
+            .map(|c| c.calibrations.clone())
+            .unwrap_or_default(),
         processes,
         transport: run.transport,
         can: (run.transport == Transport::Can).then(|| CanSummary {
             iface: run.can_iface.clone(),
             bus_load: crate::can_wire::load_of(schedule).unwrap_or(f64::NAN),
-            link_errors: [p.can, c.as_ref().and_then(|c| c.can)].iter().flatten().map(|k| k.errors()).sum(),
+            link_errors: [p.can, c.as_ref().and_then(|c| c.can)]
+                .iter()
+                .flatten()
+                .map(|k| k.errors())
+                .sum(),
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),
         }),
     }
 }
-

@@ -25,12 +25,26 @@ pub(super) struct Watched {
 }
 
 fn stop(ports: &SupervisorPorts) {
-    let _ = send(&ports.control, ControlMsg { command: ControlMsg::STOP, reserved: 0, start_ns: 0 });
+    let _ = send(
+        &ports.control,
+        ControlMsg {
+            command: ControlMsg::STOP,
+            reserved: 0,
+            start_ns: 0,
+        },
+    );
 }
 
 /// Watches the run started at `start_ns` until the plant ends, then stops the
 /// controller and waits for it.
-pub(super) fn watch(ports: &SupervisorPorts, plant: &mut Child, controller: &mut Option<Child>, schedule: &Schedule, start_ns: u64, live: bool) -> Watched {
+pub(super) fn watch(
+    ports: &SupervisorPorts,
+    plant: &mut Child,
+    controller: &mut Option<Child>,
+    schedule: &Schedule,
+    start_ns: u64,
+    live: bool,
+) -> Watched {
     let planned = schedule.cycles();
     let mut processes = Processes::default();
     let mut stop_sent = false;
@@ -47,7 +61,14 @@ pub(super) fn watch(ports: &SupervisorPorts, plant: &mut Child, controller: &mut
         if !stop_sent {
             // The nodes take a silent supervisor for dead.
             // With the time base, for a node that looks after START was overtaken.
-            let _ = send(&ports.control, ControlMsg { command: ControlMsg::ALIVE, reserved: 0, start_ns });
+            let _ = send(
+                &ports.control,
+                ControlMsg {
+                    command: ControlMsg::ALIVE,
+                    reserved: 0,
+                    start_ns,
+                },
+            );
         }
         let mut newest_plant = None;
         while let Ok(Some(h)) = ports.heartbeat.receive() {
@@ -59,17 +80,28 @@ pub(super) fn watch(ports: &SupervisorPorts, plant: &mut Child, controller: &mut
             last_plant_cycle = h.cycle;
             plant_heard_ns = now_ns();
             if live {
-                eprint!("\r  cycle {:>8}/{planned}  p99 wake {:>7.1} us  misses {:>5}", h.cycle, h.p99_wake_latency_ns as f64 / 1e3, h.deadline_misses);
+                eprint!(
+                    "\r  cycle {:>8}/{planned}  p99 wake {:>7.1} us  misses {:>5}",
+                    h.cycle,
+                    h.p99_wake_latency_ns as f64 / 1e3,
+                    h.deadline_misses
+                );
             }
         }
         if processes.controller.is_none() {
             if let Some(e) = controller.as_mut().and_then(ended) {
                 if !e.success {
-                    eprintln!("\nrun: the controller process (pid {}) ended: {}", e.pid, e.status);
+                    eprintln!(
+                        "\nrun: the controller process (pid {}) ended: {}",
+                        e.pid, e.status
+                    );
                 }
                 // One the supervisor stopped (a signal) ended as asked.
                 if lockstep && lockstep_abort.is_none() && !stop_sent {
-                    lockstep_abort = Some(format!("the controller process (pid {}) ended during the run: {}", e.pid, e.status));
+                    lockstep_abort = Some(format!(
+                        "the controller process (pid {}) ended during the run: {}",
+                        e.pid, e.status
+                    ));
                     stop_sent = true;
                     stop(ports);
                 }
@@ -79,9 +111,16 @@ pub(super) fn watch(ports: &SupervisorPorts, plant: &mut Child, controller: &mut
         if let Some(e) = ended(plant) {
             break e;
         }
-        if lockstep && lockstep_abort.is_none() && now_ns().saturating_sub(plant_heard_ns) > silence_ns {
+        if lockstep
+            && lockstep_abort.is_none()
+            && now_ns().saturating_sub(plant_heard_ns) > silence_ns
+        {
             // The plant says it is alive even while it waits: silence means it is stopped or stuck.
-            lockstep_abort = Some(format!("the plant process (pid {}) was silent for {:.1} s (run.lockstep_silence_s)", plant.id(), silence_ns as f64 * 1e-9));
+            lockstep_abort = Some(format!(
+                "the plant process (pid {}) was silent for {:.1} s (run.lockstep_silence_s)",
+                plant.id(),
+                silence_ns as f64 * 1e-9
+            ));
             stop(ports);
             break wait_end(plant, Duration::from_secs(5));
         }
@@ -97,5 +136,9 @@ pub(super) fn watch(ports: &SupervisorPorts, plant: &mut Child, controller: &mut
         }
     }
     processes.plant = Some(plant_end);
-    Watched { processes, last_plant_cycle, lockstep_abort }
+    Watched {
+        processes,
+        last_plant_cycle,
+        lockstep_abort,
+    }
 }

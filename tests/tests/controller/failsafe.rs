@@ -2,20 +2,28 @@
 //! counter and a timeout, commands the passive current meanwhile, and releases.
 
 use skyloop_controller::estimator::EstimatorParams;
-use skyloop_controller::failsafe::{ControllerInput, Fault, FailsafeParams};
+use skyloop_controller::failsafe::{ControllerInput, FailsafeParams, Fault};
 use skyloop_controller::nnpid::NnPidParams;
 use skyloop_controller::skyhook::{Skyhook, SkyhookLaw};
 use skyloop_controller::{Controller, ControllerParams, Law};
 use skyloop_plant::sensors::{Channel, SensorFrame, CHANNELS};
 
-
 fn controller() -> Controller {
     let p = ControllerParams {
         law: Law::NnPid,
         dt_s: 1e-3,
-        skyhook: Skyhook { law: SkyhookLaw::Continuous, c_sky_ns_per_m: 6000.0, c_ground_ns_per_m: 0.0 },
+        skyhook: Skyhook {
+            law: SkyhookLaw::Continuous,
+            c_sky_ns_per_m: 6000.0,
+            c_ground_ns_per_m: 0.0,
+        },
         nnpid: NnPidParams::default(),
-        failsafe: FailsafeParams { passive_current_a: 0.3, timeout_cycles: 5, frozen_cycles: 3, recover_cycles: 20 },
+        failsafe: FailsafeParams {
+            passive_current_a: 0.3,
+            timeout_cycles: 5,
+            frozen_cycles: 3,
+            recover_cycles: 20,
+        },
         estimator: EstimatorParams::default(),
         lag_compensation: false,
     };
@@ -27,7 +35,16 @@ fn good(k: u32) -> ControllerInput {
     values[Channel::AccelFl as usize] = 0.3 * (k as f64 * 0.05).sin();
     values[Channel::RollRate as usize] = 0.02 * (k as f64 * 0.01).cos();
     values[Channel::Speed as usize] = 20.0;
-    ControllerInput { frame: SensorFrame { time_s: k as f64 * 1e-3, values, valid: (1 << CHANNELS) - 1 }, alive_counter: k as u8, fresh: true, link_ok: true }
+    ControllerInput {
+        frame: SensorFrame {
+            time_s: k as f64 * 1e-3,
+            values,
+            valid: (1 << CHANNELS) - 1,
+        },
+        alive_counter: k as u8,
+        fresh: true,
+        link_ok: true,
+    }
 }
 
 /// Runs `bad` for cycles 100..150 and returns the fault seen, the first cycle
@@ -36,7 +53,11 @@ fn run(bad: impl Fn(u32, ControllerInput) -> ControllerInput) -> (Fault, u32, u3
     let mut c = controller();
     let (mut fault, mut on, mut off) = (None, None, None);
     for k in 0..300u32 {
-        let input = if (100..150).contains(&k) { bad(k, good(k)) } else { good(k) };
+        let input = if (100..150).contains(&k) {
+            bad(k, good(k))
+        } else {
+            good(k)
+        };
         let cmd = c.step(&input);
         match (cmd.failsafe, on, off) {
             (Some(f), None, _) => {
@@ -62,7 +83,11 @@ fn nan_engages_at_once_and_releases_after_recover_cycles() {
         i
     });
     assert_eq!(f, Fault::NotFinite(Channel::RollRate));
-    assert_eq!((on, off), (100, 169), "engaged at the first bad frame, released after 20 good ones");
+    assert_eq!(
+        (on, off),
+        (100, 169),
+        "engaged at the first bad frame, released after 20 good ones"
+    );
 }
 
 #[test]
@@ -112,7 +137,10 @@ struct Echoing {
 
 impl skyloop_controller::ControlLaw for Echoing {
     fn command(&mut self, frame: &SensorFrame) -> skyloop_controller::Command {
-        skyloop_controller::Command { current_cmd_a: [frame.values[Channel::Speed as usize] / 10.0; 4], ..Default::default() }
+        skyloop_controller::Command {
+            current_cmd_a: [frame.values[Channel::Speed as usize] / 10.0; 4],
+            ..Default::default()
+        }
     }
     fn held(&mut self, current_a: f64) {
         assert_eq!(current_a, 0.3);
@@ -125,7 +153,12 @@ impl skyloop_controller::ControlLaw for Echoing {
 
 #[test]
 fn any_law_runs_under_the_controllers_failsafe() {
-    let failsafe = FailsafeParams { passive_current_a: 0.3, timeout_cycles: 5, frozen_cycles: 3, recover_cycles: 20 };
+    let failsafe = FailsafeParams {
+        passive_current_a: 0.3,
+        timeout_cycles: 5,
+        frozen_cycles: 3,
+        recover_cycles: 20,
+    };
     let mut c = Controller::with_law(failsafe, Echoing::default());
     for k in 0..300u32 {
         let mut input = good(k);

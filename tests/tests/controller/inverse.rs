@@ -25,7 +25,10 @@ fn inverse_then_forward_returns_the_requested_force() {
                 let want = lo + frac * (hi - lo);
                 let i = inv.current_for_a(want, x, v);
                 let got = inv.predict_force_n(x, v, i);
-                assert!((got - want).abs() < 1e-3 * (hi - lo).abs().max(1.0), "want {want} got {got} at {i} A");
+                assert!(
+                    (got - want).abs() < 1e-3 * (hi - lo).abs().max(1.0),
+                    "want {want} got {got} at {i} A"
+                );
                 checked += 1;
             }
             // Beyond reach: the nearest end of the current range.
@@ -59,13 +62,22 @@ fn ecu_damper_map_follows_the_plant_damper_integrated_finer() {
                 f_plant = fine.advance(&mr, &mut plant, x, v, i_cmd) + mr.k1_n_per_m * mr.x0_m;
             }
             let t = (k + 1) as f64 * 1e-3;
-            let f_ecu = map.advance(&mut ecu, 1e-3, 0.02 * (8.17 * t).sin(), 0.02 * 8.17 * (8.17 * t).cos(), i_cmd);
+            let f_ecu = map.advance(
+                &mut ecu,
+                1e-3,
+                0.02 * (8.17 * t).sin(),
+                0.02 * 8.17 * (8.17 * t).cos(),
+                i_cmd,
+            );
             if k > 500 {
                 worst = worst.max((f_ecu - f_plant).abs());
                 peak = peak.max(f_plant.abs());
             }
         }
         eprintln!("ECU damper map vs plant at 0.1 ms: worst {worst:.1} N of {peak:.0} N peak");
-        assert!(worst < 0.08 * peak, "ECU model off the plant's by {worst} N of {peak} N peak");
+        assert!(
+            worst < 0.08 * peak,
+            "ECU model off the plant's by {worst} N of {peak} N peak"
+        );
     }
 }

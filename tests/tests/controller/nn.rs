@@ -26,7 +26,11 @@ fn gradient_matches_finite_differences() {
         let mut minus = net;
         *minus.weights_mut().nth(w).unwrap() -= h;
         let numeric = (loss(&plus, x, &c, &kmax) - loss(&minus, x, &c, &kmax)) / (2.0 * h);
-        assert!((numeric - analytic[w]).abs() < 1e-6 * (1.0 + numeric.abs()), "weight {w}: {numeric} vs {}", analytic[w]);
+        assert!(
+            (numeric - analytic[w]).abs() < 1e-6 * (1.0 + numeric.abs()),
+            "weight {w}: {numeric} vs {}",
+            analytic[w]
+        );
     }
 }
 
@@ -53,12 +57,18 @@ fn weights_file_round_trips_and_rejects_other_versions() {
     net.save(&path, vec!["test".into()], 2).unwrap();
     let back = Network::load(&path).unwrap();
     assert_eq!(net.weights(), back.weights());
-    let text = std::fs::read_to_string(&path).unwrap().replace("\"version\": 1", "\"version\": 9");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("\"version\": 1", "\"version\": 9");
     std::fs::write(&path, text).unwrap();
     let e = Network::load(&path).unwrap_err();
-    assert!(e.contains("key `version`: this skyloop reads version 1, got 9"), "{e}");
+    assert!(
+        e.contains("key `version`: this skyloop reads version 1, got 9"),
+        "{e}"
+    );
     // The shipped weights load.
-    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../controller/weights/nnpid_light_bus.json");
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../controller/weights/nnpid_light_bus.json");
     assert_eq!(Network::load(&shipped).unwrap().hidden(), 9);
     std::fs::remove_dir_all(&dir).ok();
 }

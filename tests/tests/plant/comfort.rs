@@ -31,7 +31,10 @@ fn wk_matches_the_published_weighting_factors() {
     for (f, factor) in ISO_2631_WK {
         let ours = wk_magnitude(f) * 1000.0;
         // The table rounds to three digits and uses nominal band centres: 2 %.
-        assert!((ours / factor - 1.0).abs() < 0.02, "{f} Hz: {ours:.1} vs {factor}");
+        assert!(
+            (ours / factor - 1.0).abs() < 0.02,
+            "{f} Hz: {ours:.1} vs {factor}"
+        );
     }
 }
 
@@ -39,7 +42,9 @@ fn wk_matches_the_published_weighting_factors() {
 fn weighted_rms_of_a_sine_is_its_rms_times_the_factor() {
     // 5 Hz, 1 m/s^2 amplitude, an integer number of cycles: rms 0.7071 * 1.039.
     let dt = 1e-3;
-    let x: Vec<f64> = (0..20000).map(|k| (2.0 * std::f64::consts::PI * 5.0 * k as f64 * dt).sin()).collect();
+    let x: Vec<f64> = (0..20000)
+        .map(|k| (2.0 * std::f64::consts::PI * 5.0 * k as f64 * dt).sin())
+        .collect();
     let rms = wk_weighted_rms(&x, dt);
     let expected = std::f64::consts::FRAC_1_SQRT_2 * wk_magnitude(5.0);
     assert!((rms - expected).abs() < 1e-9, "{rms} vs {expected}");
@@ -67,9 +72,17 @@ fn filter_gain(f_hz: f64) -> f64 {
 fn running_filter_matches_the_published_weighting_factors() {
     for (f, factor) in ISO_2631_WK {
         let ours = filter_gain(f) * 1000.0;
-        assert!((ours / factor - 1.0).abs() < 0.02, "{f} Hz: {ours:.1} vs {factor}");
+        assert!(
+            (ours / factor - 1.0).abs() < 0.02,
+            "{f} Hz: {ours:.1} vs {factor}"
+        );
         // And the exact analog magnitude, tighter: the digital sections' own error.
-        assert!((filter_gain(f) / wk_magnitude(f) - 1.0).abs() < 0.01, "{f} Hz: {} vs {}", filter_gain(f), wk_magnitude(f));
+        assert!(
+            (filter_gain(f) / wk_magnitude(f) - 1.0).abs() < 0.01,
+            "{f} Hz: {} vs {}",
+            filter_gain(f),
+            wk_magnitude(f)
+        );
     }
 }
 
@@ -83,7 +96,9 @@ fn running_rms_of_broadband_noise_matches_the_exact_frequency_weighting() {
     let mut level = 0.0;
     let x: Vec<f64> = (0..120_000)
         .map(|_| {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let u = (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
             level = 0.995 * level + u;
             level
@@ -94,5 +109,9 @@ fn running_rms_of_broadband_noise_matches_the_exact_frequency_weighting() {
     x.iter().for_each(|&a| {
         wk.push(a);
     });
-    assert!((wk.rms() / exact - 1.0).abs() < 0.01, "running {} vs exact {exact}", wk.rms());
+    assert!(
+        (wk.rms() / exact - 1.0).abs() < 0.01,
+        "running {} vs exact {exact}",
+        wk.rms()
+    );
 }

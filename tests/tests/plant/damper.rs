@@ -6,19 +6,34 @@ use skyloop_tests::{spencer, table1};
 
 /// Eq. 7 integrated by classic RK4 at `h_s`, with the sine motion evaluated exactly;
 /// written from the paper, not from the plant's code.
-fn reference(p: &MrParams, current_a: f64, amp: f64, f_hz: f64, t_end_s: f64, h_s: f64) -> Vec<(f64, f64)> {
+fn reference(
+    p: &MrParams,
+    current_a: f64,
+    amp: f64,
+    f_hz: f64,
+    t_end_s: f64,
+    h_s: f64,
+) -> Vec<(f64, f64)> {
     let w = 2.0 * std::f64::consts::PI * f_hz;
     let motion = |t: f64| (amp * (w * t).sin(), amp * w * (w * t).cos());
     let deriv = |t: f64, s: [f64; 3]| -> ([f64; 3], f64) {
         let (x, v) = motion(t);
         let [y, z, i] = s;
-        let (alpha, c0, c1) = (p.alpha_n_per_m.eval(i), p.c0_ns_per_m.eval(i), p.c1_ns_per_m.eval(i));
+        let (alpha, c0, c1) = (
+            p.alpha_n_per_m.eval(i),
+            p.c0_ns_per_m.eval(i),
+            p.c1_ns_per_m.eval(i),
+        );
         let y_dot = (alpha * z + c0 * v + p.k0_n_per_m * (x - y)) / (c0 + c1);
         let u = v - y_dot;
-        let z_dot = -p.gamma_per_m2 * u.abs() * z * z.abs().powf(p.n - 1.0) - p.beta_per_m2 * u * z.abs().powf(p.n)
+        let z_dot = -p.gamma_per_m2 * u.abs() * z * z.abs().powf(p.n - 1.0)
+            - p.beta_per_m2 * u * z.abs().powf(p.n)
             + p.a * u;
         let i_dot = -p.eta_per_s * (i - current_a);
-        ([y_dot, z_dot, i_dot], c1 * y_dot + p.k1_n_per_m * (x - p.x0_m))
+        (
+            [y_dot, z_dot, i_dot],
+            c1 * y_dot + p.k1_n_per_m * (x - p.x0_m),
+        )
     };
     let mut s = [0.0, 0.0, current_a];
     let steps_per_ms = (1e-3 / h_s).round() as usize;
@@ -26,7 +41,9 @@ fn reference(p: &MrParams, current_a: f64, amp: f64, f_hz: f64, t_end_s: f64, h_
     let mut t = 0.0;
     while t < t_end_s - 1e-12 {
         for _ in 0..steps_per_ms {
-            let add = |a: [f64; 3], k: [f64; 3], c: f64| [a[0] + c * k[0], a[1] + c * k[1], a[2] + c * k[2]];
+            let add = |a: [f64; 3], k: [f64; 3], c: f64| {
+                [a[0] + c * k[0], a[1] + c * k[1], a[2] + c * k[2]]
+            };
             let (k1, _) = deriv(t, s);
             let (k2, _) = deriv(t + 0.5 * h_s, add(s, k1, 0.5 * h_s));
             let (k3, _) = deriv(t + 0.5 * h_s, add(s, k2, 0.5 * h_s));
@@ -41,8 +58,21 @@ fn reference(p: &MrParams, current_a: f64, amp: f64, f_hz: f64, t_end_s: f64, h_
     out
 }
 
-fn bench(p: &MrParams, current_a: f64, amp: f64, f_hz: f64, cycles: f64, substeps: u32) -> Vec<BenchSample> {
-    let b = SineBench { amplitude_m: amp, frequency_hz: f_hz, cycles, sample_period_s: 1e-3, substeps };
+fn bench(
+    p: &MrParams,
+    current_a: f64,
+    amp: f64,
+    f_hz: f64,
+    cycles: f64,
+    substeps: u32,
+) -> Vec<BenchSample> {
+    let b = SineBench {
+        amplitude_m: amp,
+        frequency_hz: f_hz,
+        cycles,
+        sample_period_s: 1e-3,
+        substeps,
+    };
     let mut v = Vec::new();
     b.run(p, current_a, |s| v.push(s));
     v
@@ -57,8 +87,16 @@ fn worst_error(p: &MrParams, current_a: f64, amp: f64, f_hz: f64, cycles: f64) -
     let peak = refs.iter().map(|r| r.1.abs()).fold(0.0, f64::max);
     // Skip the first 5 ms: the yield builds up within a couple of milliseconds from
     // z = 0, and any 1 ms sampled model lags there by construction.
-    let e = ours.iter().zip(&refs).skip(5).map(|(a, r)| (a.force_n - r.1).abs() / peak).fold(0.0, f64::max);
-    eprintln!("damper vs RK4: {current_a} A, {amp} m, {f_hz} Hz: worst error {:.3} % of {peak:.0} N", e * 100.0);
+    let e = ours
+        .iter()
+        .zip(&refs)
+        .skip(5)
+        .map(|(a, r)| (a.force_n - r.1).abs() / peak)
+        .fold(0.0, f64::max);
+    eprintln!(
+        "damper vs RK4: {current_a} A, {amp} m, {f_hz} Hz: worst error {:.3} % of {peak:.0} N",
+        e * 100.0
+    );
     e
 }
 
@@ -67,7 +105,11 @@ fn paper_bench_matches_rk4_reference_within_half_a_percent() {
     for p in [table1(), spencer()] {
         for current_a in [0.0, 1.0, 2.0] {
             let e = worst_error(&p, current_a, 0.03, 0.3, 1.0);
-            assert!(e < 0.005, "current {current_a} A: worst error {:.3} % of peak force", e * 100.0);
+            assert!(
+                e < 0.005,
+                "current {current_a} A: worst error {:.3} % of peak force",
+                e * 100.0
+            );
         }
     }
 }
@@ -101,10 +143,16 @@ fn force_rises_with_current_at_every_velocity() {
             for k in 0..=20 {
                 let i = p.current_max_a * k as f64 / 20.0;
                 let f = stroke_force(&p, i, v);
-                assert!(f > last, "v = {v} m/s: force {f} N at {i} A is not above {last} N");
+                assert!(
+                    f > last,
+                    "v = {v} m/s: force {f} N at {i} A is not above {last} N"
+                );
                 last = f;
                 let g = stroke_force(&p, i, -v);
-                assert!(g < -0.0, "v = -{v} m/s: force {g} N at {i} A should resist extension");
+                assert!(
+                    g < -0.0,
+                    "v = -{v} m/s: force {g} N at {i} A should resist extension"
+                );
             }
         }
     }
@@ -117,22 +165,39 @@ fn force_displacement_loop_is_hysteretic() {
             // The accumulator term k1 (x - x0) is a spring, not hysteresis: take it out.
             let s: Vec<BenchSample> = bench(&p, current_a, 0.03, 0.3, 2.0, 10)
                 .into_iter()
-                .map(|s| BenchSample { force_n: s.force_n - p.k1_n_per_m * (s.x_m - p.x0_m), ..s })
+                .map(|s| BenchSample {
+                    force_n: s.force_n - p.k1_n_per_m * (s.x_m - p.x0_m),
+                    ..s
+                })
                 .collect();
             let last_cycle = &s[s.len() - 3334..];
             // Energy dissipated per cycle: the loop's area, positive for a damper.
-            let area: f64 = last_cycle.windows(2).map(|w| 0.5 * (w[0].force_n + w[1].force_n) * (w[1].x_m - w[0].x_m)).sum();
+            let area: f64 = last_cycle
+                .windows(2)
+                .map(|w| 0.5 * (w[0].force_n + w[1].force_n) * (w[1].x_m - w[0].x_m))
+                .sum();
             assert!(area > 0.0, "loop area {area} J at {current_a} A");
             // At the stroke ends the velocity is zero but the force is not: it keeps
             // the sign of the motion that just ended (the F-v loop's width).
-            let at_top = last_cycle.iter().max_by(|a, b| a.x_m.total_cmp(&b.x_m)).unwrap();
-            let at_bottom = last_cycle.iter().min_by(|a, b| a.x_m.total_cmp(&b.x_m)).unwrap();
-            assert!(at_top.force_n > 0.0 && at_bottom.force_n < 0.0, "{current_a} A: {at_top:?} {at_bottom:?}");
+            let at_top = last_cycle
+                .iter()
+                .max_by(|a, b| a.x_m.total_cmp(&b.x_m))
+                .unwrap();
+            let at_bottom = last_cycle
+                .iter()
+                .min_by(|a, b| a.x_m.total_cmp(&b.x_m))
+                .unwrap();
+            assert!(
+                at_top.force_n > 0.0 && at_bottom.force_n < 0.0,
+                "{current_a} A: {at_top:?} {at_bottom:?}"
+            );
         }
         // More current, more energy per cycle (paper Fig. 5).
         let area_at = |i: f64| {
             let s = bench(&p, i, 0.03, 0.3, 1.0, 10);
-            s.windows(2).map(|w| 0.5 * (w[0].force_n + w[1].force_n) * (w[1].x_m - w[0].x_m)).sum::<f64>()
+            s.windows(2)
+                .map(|w| 0.5 * (w[0].force_n + w[1].force_n) * (w[1].x_m - w[0].x_m))
+                .sum::<f64>()
         };
         assert!(area_at(p.current_max_a) > 3.0 * area_at(0.0));
     }
@@ -148,12 +213,18 @@ fn force_stays_finite_up_to_2_mps_at_every_current() {
             let i = p.current_max_a * k as f64 / 10.0;
             // A bound from Eq. 7: |F| <= alpha z_max + c0 |v| + k0 |x - y| + k1 |x - x0|, with |x - y| bounded
             // loosely by the stroke plus the damper's own y excursion.
-            let bound = p.alpha_n_per_m.eval(i) * z_max * 1.01 + p.c0_ns_per_m.eval(i) * 2.0 + p.k0_n_per_m * 1.0
+            let bound = p.alpha_n_per_m.eval(i) * z_max * 1.01
+                + p.c0_ns_per_m.eval(i) * 2.0
+                + p.k0_n_per_m * 1.0
                 + p.k1_n_per_m * (0.05 + p.x0_m.abs());
             for substeps in [1, 10] {
                 for s in bench(&p, i, 0.05, f_hz, 3.0, substeps) {
                     assert!(s.force_n.is_finite(), "{i} A, {substeps} substeps: {s:?}");
-                    assert!(s.force_n.abs() <= bound, "{i} A, {substeps} substeps: {} N above {bound} N", s.force_n);
+                    assert!(
+                        s.force_n.abs() <= bound,
+                        "{i} A, {substeps} substeps: {} N above {bound} N",
+                        s.force_n
+                    );
                 }
             }
         }
@@ -172,7 +243,11 @@ fn command_is_clamped_and_current_lags_with_eta() {
         stepper.advance(&p, &mut s, 0.0, 0.0, 5.0);
     }
     let expected = p.current_max_a * (1.0 - (-(steps as f64 * 1e-4) / tau_s).exp());
-    assert!((s.current_eff_a - expected).abs() < 1e-9, "{} vs {expected}", s.current_eff_a);
+    assert!(
+        (s.current_eff_a - expected).abs() < 1e-9,
+        "{} vs {expected}",
+        s.current_eff_a
+    );
     stepper.advance(&p, &mut s, 0.0, 0.0, f64::NAN);
     assert!(s.current_eff_a < expected, "NaN commands zero current");
     // A negative command is clamped to 0 A: over 40 time constants the current
@@ -181,7 +256,15 @@ fn command_is_clamped_and_current_lags_with_eta() {
     // reaches a subnormal fixed point, not 0.0 itself.)
     for _ in 0..40 * steps {
         stepper.advance(&p, &mut s, 0.0, 0.0, -3.0);
-        assert!(s.current_eff_a >= 0.0, "{} A under a -3 A command", s.current_eff_a);
+        assert!(
+            s.current_eff_a >= 0.0,
+            "{} A under a -3 A command",
+            s.current_eff_a
+        );
     }
-    assert!(s.current_eff_a < 1e-15, "the current settles at 0 A, got {}", s.current_eff_a);
+    assert!(
+        s.current_eff_a < 1e-15,
+        "the current settles at 0 A, got {}",
+        s.current_eff_a
+    );
 }

@@ -10,13 +10,27 @@ use skyloop_tests::{light_bus, param_path, table1};
 fn run_once() -> (State, Vec<u64>) {
     let v = light_bus();
     let plant = Plant::new(v, [Damper::Mr(table1()); 4], IntegrationParams::default());
-    let profile = Profile::iso8608(RoadClass::D, 99, -v.wheelbase_m(), 200.0, v.front.track_m, 1.0);
+    let profile = Profile::iso8608(
+        RoadClass::D,
+        99,
+        -v.wheelbase_m(),
+        200.0,
+        v.front.track_m,
+        1.0,
+    );
     let sc = Scenario {
-        road: Road { surface: Surface::Random(profile), wheelbase_m: v.wheelbase_m() },
+        road: Road {
+            surface: Surface::Random(profile),
+            wheelbase_m: v.wheelbase_m(),
+        },
         speed_mps: 15.0,
         manoeuvre: Manoeuvre::paper_snaking(),
     };
-    let mut sensors = Sensors::new(SensorParams::load(&param_path("sensors_bench.toml")).unwrap(), &v, 5);
+    let mut sensors = Sensors::new(
+        SensorParams::load(&param_path("sensors_bench.toml")).unwrap(),
+        &v,
+        5,
+    );
     let mut s = plant.static_equilibrium(0.5);
     let mut trace = Vec::new();
     for k in 0..3000 {

@@ -39,11 +39,23 @@ fn profiles_follow_their_iso_8608_class() {
         let p = Profile::iso8608(class, 42, 0.0, 4000.0, 1.7, 1.0);
         for (side, track) in [("left", p.left_m()), ("right", p.right_m())] {
             let (slope, gd) = fit(track, p.spacing_m());
-            eprintln!("class {name} {side}: slope {slope:.3}, Gd(n0) {:.1}e-6 m^3 (class mean {mean})", gd * 1e6);
-            assert!((slope + 2.0).abs() < 0.1, "class {name} {side}: slope {slope}");
-            assert!(gd > lo * 1e-6 && gd < hi * 1e-6, "class {name} {side}: Gd(n0) {gd}");
+            eprintln!(
+                "class {name} {side}: slope {slope:.3}, Gd(n0) {:.1}e-6 m^3 (class mean {mean})",
+                gd * 1e6
+            );
+            assert!(
+                (slope + 2.0).abs() < 0.1,
+                "class {name} {side}: slope {slope}"
+            );
+            assert!(
+                gd > lo * 1e-6 && gd < hi * 1e-6,
+                "class {name} {side}: Gd(n0) {gd}"
+            );
             // Tighter than the band: the generator aims at the class mean.
-            assert!((gd / (mean * 1e-6)).log2().abs() < 0.25, "class {name} {side}: Gd(n0) {gd}");
+            assert!(
+                (gd / (mean * 1e-6)).log2().abs() < 0.25,
+                "class {name} {side}: Gd(n0) {gd}"
+            );
         }
     }
 }
@@ -62,7 +74,9 @@ fn left_and_right_share_long_waves_not_short_ones() {
     let p = Profile::iso8608(RoadClass::C, 3, 0.0, 4000.0, 1.7, 1.0);
     // Correlation after a band split by moving averages: long (> 20 m) and short (< 1 m).
     let smooth = |x: &[f64], w: usize| -> Vec<f64> {
-        x.windows(w).map(|s| s.iter().sum::<f64>() / w as f64).collect()
+        x.windows(w)
+            .map(|s| s.iter().sum::<f64>() / w as f64)
+            .collect()
     };
     let corr = |a: &[f64], b: &[f64]| {
         let n = a.len().min(b.len());
@@ -78,7 +92,11 @@ fn left_and_right_share_long_waves_not_short_ones() {
     let long_r = smooth(p.right_m(), 1000);
     let high = |x: &[f64]| -> Vec<f64> {
         let s = smooth(x, 25);
-        x[12..12 + s.len()].iter().zip(&s).map(|(a, b)| a - b).collect()
+        x[12..12 + s.len()]
+            .iter()
+            .zip(&s)
+            .map(|(a, b)| a - b)
+            .collect()
     };
     let c_long = corr(&long_l, &long_r);
     let c_short = corr(&high(p.left_m()), &high(p.right_m()));
@@ -90,7 +108,10 @@ fn left_and_right_share_long_waves_not_short_ones() {
 #[test]
 fn rear_tracks_are_the_front_ones_one_wheelbase_later() {
     let p = Profile::iso8608(RoadClass::B, 5, -3.3, 300.0, 1.7, 1.0);
-    let road = Road { surface: Surface::Random(p), wheelbase_m: 3.3 };
+    let road = Road {
+        surface: Surface::Random(p),
+        wheelbase_m: 3.3,
+    };
     for k in 0..1000 {
         let x = 0.137 * k as f64;
         let now = road.heights_m(x);
@@ -102,18 +123,45 @@ fn rear_tracks_are_the_front_ones_one_wheelbase_later() {
 
 #[test]
 fn bump_pothole_and_sine_have_their_stated_shapes() {
-    let bump = Road { surface: Surface::Bump { at_m: 10.0, length_m: 0.5, height_m: 0.08, tracks: Tracks::Both }, wheelbase_m: 3.0 };
+    let bump = Road {
+        surface: Surface::Bump {
+            at_m: 10.0,
+            length_m: 0.5,
+            height_m: 0.08,
+            tracks: Tracks::Both,
+        },
+        wheelbase_m: 3.0,
+    };
     assert!((bump.track_height_m(10.25, false) - 0.08).abs() < 1e-12);
     assert_eq!(bump.track_height_m(9.99, true), 0.0);
     assert_eq!(bump.track_height_m(10.51, true), 0.0);
     let hole = Road {
-        surface: Surface::Pothole { at_m: 5.0, length_m: 0.6, depth_m: 0.05, edge_m: 0.05, tracks: Tracks::Left },
+        surface: Surface::Pothole {
+            at_m: 5.0,
+            length_m: 0.6,
+            depth_m: 0.05,
+            edge_m: 0.05,
+            tracks: Tracks::Left,
+        },
         wheelbase_m: 3.0,
     };
     assert!((hole.track_height_m(5.3, false) + 0.05).abs() < 1e-12);
-    assert_eq!(hole.track_height_m(5.3, true), 0.0, "right track misses a left-track hole");
-    assert!((hole.track_height_m(5.025, false) + 0.025).abs() < 1e-12, "half depth mid-edge");
-    let sine = Road { surface: Surface::Sine { amplitude_m: 0.01, wavelength_m: 4.0 }, wheelbase_m: 3.0 };
+    assert_eq!(
+        hole.track_height_m(5.3, true),
+        0.0,
+        "right track misses a left-track hole"
+    );
+    assert!(
+        (hole.track_height_m(5.025, false) + 0.025).abs() < 1e-12,
+        "half depth mid-edge"
+    );
+    let sine = Road {
+        surface: Surface::Sine {
+            amplitude_m: 0.01,
+            wavelength_m: 4.0,
+        },
+        wheelbase_m: 3.0,
+    };
     assert!((sine.track_height_m(1.0, false) - 0.01).abs() < 1e-12);
     assert!((sine.track_height_m(3.0, true) + 0.01).abs() < 1e-12);
 }

@@ -4,7 +4,9 @@
 
 use skyloop_plant::manoeuvre::{Manoeuvre, Scenario};
 use skyloop_plant::road::{Road, Surface, Tracks};
-use skyloop_plant::sensors::{Channel, ChannelSpec, Fault, FaultMode, SensorParams, Sensors, CHANNELS};
+use skyloop_plant::sensors::{
+    Channel, ChannelSpec, Fault, FaultMode, SensorParams, Sensors, CHANNELS,
+};
 use skyloop_plant::vehicle::{IntegrationParams, Plant};
 use skyloop_tests::{light_bus, param_path};
 
@@ -19,7 +21,15 @@ fn accelerometers_agree_with_the_derivative_of_corner_velocity() {
     let v = light_bus();
     let plant = Plant::passive(v, IntegrationParams::default());
     let sc = Scenario {
-        road: Road { surface: Surface::Bump { at_m: 5.0, length_m: 2.0, height_m: 0.03, tracks: Tracks::Left }, wheelbase_m: v.wheelbase_m() },
+        road: Road {
+            surface: Surface::Bump {
+                at_m: 5.0,
+                length_m: 2.0,
+                height_m: 0.03,
+                tracks: Tracks::Left,
+            },
+            wheelbase_m: v.wheelbase_m(),
+        },
         speed_mps: 10.0,
         manoeuvre: Manoeuvre::Straight,
     };
@@ -27,7 +37,8 @@ fn accelerometers_agree_with_the_derivative_of_corner_velocity() {
     let mut s = plant.static_equilibrium(0.0);
     let corner_rate = |s: &skyloop_plant::vehicle::State, i: usize| {
         let (x, y) = (v.corner_x_m(i), v.corner_y_m(i));
-        s.heave_rate_mps + y * s.roll_rate_radps * s.roll_rad.cos() - x * s.pitch_rate_radps * s.pitch_rad.cos()
+        s.heave_rate_mps + y * s.roll_rate_radps * s.roll_rad.cos()
+            - x * s.pitch_rate_radps * s.pitch_rad.cos()
     };
     let mut worst: f64 = 0.0;
     let mut peak: f64 = 0.0;
@@ -42,7 +53,9 @@ fn accelerometers_agree_with_the_derivative_of_corner_velocity() {
             peak = peak.max(truth[i].abs());
         }
     }
-    eprintln!("accelerometers: worst difference {worst:.4} m/s^2 against a peak of {peak:.3} m/s^2");
+    eprintln!(
+        "accelerometers: worst difference {worst:.4} m/s^2 against a peak of {peak:.3} m/s^2"
+    );
     assert!(peak > 1.0);
     assert!(worst < 0.05 * peak, "{worst} vs peak {peak}");
 }
@@ -65,7 +78,11 @@ fn frames(params: SensorParams, n: usize) -> Vec<skyloop_plant::sensors::SensorF
 #[test]
 fn noise_bias_and_quantisation_have_their_stated_values() {
     let mut p = SensorParams::default();
-    let spec = ChannelSpec { noise_std: 0.05, bias: 0.3, lsb: 0.01 };
+    let spec = ChannelSpec {
+        noise_std: 0.05,
+        bias: 0.3,
+        lsb: 0.01,
+    };
     p.channels[Channel::Speed as usize] = spec;
     let f = frames(p, 20000);
     let x: Vec<f64> = f.iter().map(|f| f.get(Channel::Speed)).collect();
@@ -77,29 +94,47 @@ fn noise_bias_and_quantisation_have_their_stated_values() {
     let expected = (0.05f64.powi(2) + 0.01f64.powi(2) / 12.0).sqrt();
     assert!((std / expected - 1.0).abs() < 0.03, "{std} vs {expected}");
     for v in &x {
-        assert!(((v / 0.01).round() * 0.01 - v).abs() < 1e-9, "{v} is not on the 0.01 grid");
+        assert!(
+            ((v / 0.01).round() * 0.01 - v).abs() < 1e-9,
+            "{v} is not on the 0.01 grid"
+        );
     }
     // Ideal channels read the truth.
-    assert!(f.iter().all(|f| f.get(Channel::SteerAngle) == 0.01 && f.valid == (1 << CHANNELS) - 1));
+    assert!(f
+        .iter()
+        .all(|f| f.get(Channel::SteerAngle) == 0.01 && f.valid == (1 << CHANNELS) - 1));
 }
 
 #[test]
 fn faults_act_in_their_window_and_release() {
     let mut p = SensorParams::default();
-    let window = |channel, mode| Fault { channel, mode, start_s: 0.1, end_s: 0.2 };
+    let window = |channel, mode| Fault {
+        channel,
+        mode,
+        start_s: 0.1,
+        end_s: 0.2,
+    };
     assert!(p.add_fault(window(Channel::RollRate, FaultMode::Stuck)));
     assert!(p.add_fault(window(Channel::Speed, FaultMode::Dropout)));
     assert!(p.add_fault(window(Channel::SteerAngle, FaultMode::Nan)));
     let f = frames(p, 300);
     let before = f[99].get(Channel::RollRate);
     for fr in &f[100..200] {
-        assert_eq!(fr.get(Channel::RollRate), before, "stuck holds the last good value");
+        assert_eq!(
+            fr.get(Channel::RollRate),
+            before,
+            "stuck holds the last good value"
+        );
         assert!(!fr.is_valid(Channel::Speed) && fr.get(Channel::Speed) == 0.0);
         assert!(fr.get(Channel::SteerAngle).is_nan() && fr.is_valid(Channel::SteerAngle));
         assert!(fr.is_valid(Channel::RollRate) && fr.is_valid(Channel::AccelFl));
     }
     for (k, fr) in f.iter().enumerate().skip(200) {
-        assert_eq!(fr.get(Channel::RollRate), 0.05 + 1e-4 * k as f64, "released");
+        assert_eq!(
+            fr.get(Channel::RollRate),
+            0.05 + 1e-4 * k as f64,
+            "released"
+        );
         assert!(fr.is_valid(Channel::Speed) && fr.get(Channel::SteerAngle) == 0.01);
     }
 }
@@ -109,11 +144,18 @@ fn bad_fault_entries_are_named() {
     let dir = std::env::temp_dir().join(format!("skyloop-sensors-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("s.toml");
-    std::fs::write(&file, "[[fault]]\nchannel = \"roll_rate_radps\"\nmode = \"melted\"\nstart_s = 1.0\nend_s = 2.0\n").unwrap();
+    std::fs::write(
+        &file,
+        "[[fault]]\nchannel = \"roll_rate_radps\"\nmode = \"melted\"\nstart_s = 1.0\nend_s = 2.0\n",
+    )
+    .unwrap();
     let e = SensorParams::load(&file).unwrap_err().to_string();
     assert!(e.ends_with("s.toml:3: key `fault[0].mode`: unknown variant `melted`, expected one of `stuck`, `dropout`, `nan`"), "{e}");
     std::fs::write(&file, "[channel.roll_rate]\nnoise_std = 0.1\n").unwrap();
     let e = SensorParams::load(&file).unwrap_err().to_string();
-    assert!(e.contains(":1: key `channel.roll_rate`: unknown channel"), "{e}");
+    assert!(
+        e.contains(":1: key `channel.roll_rate`: unknown channel"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -26,9 +26,14 @@ pub struct A2lArgs {
 /// Runs the command.
 pub fn run(args: &A2lArgs) -> Result<()> {
     let schedule = Schedule::resolve(&args.schedule, &args.set, None)?.schedule;
-    let listen = args.listen.clone().or_else(|| schedule.xcp.as_ref().map(|x| x.listen.clone())).unwrap_or_else(|| "127.0.0.1:5555".into());
+    let listen = args
+        .listen
+        .clone()
+        .or_else(|| schedule.xcp.as_ref().map(|x| x.listen.clone()))
+        .unwrap_or_else(|| "127.0.0.1:5555".into());
     let text = skyloop_runtime::a2l::of_schedule(&schedule, &listen).map_err(anyhow::Error::msg)?;
-    std::fs::write(&args.out, text).with_context(|| format!("{}: cannot write", args.out.display()))?;
+    std::fs::write(&args.out, text)
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
     eprintln!("a2l: wrote {} (XCP on UDP {listen})", args.out.display());
     Ok(())
 }

@@ -58,7 +58,8 @@ pub fn run(args: &DamperBenchArgs) -> Result<()> {
         sample_period_s: 1e-3,
         substeps: args.substeps.max(1),
     };
-    if !args.current_a.is_finite() || args.current_a < 0.0 || args.current_a > params.current_max_a {
+    if !args.current_a.is_finite() || args.current_a < 0.0 || args.current_a > params.current_max_a
+    {
         bail!(
             "--current-a: must lie in [0, {}] (current_max_a of {}), got {}",
             params.current_max_a,
@@ -71,10 +72,16 @@ pub fn run(args: &DamperBenchArgs) -> Result<()> {
         let mut result = writeln!(w, "t_s,x_m,v_mps,force_n");
         bench.run(&params, args.current_a, |s| {
             if result.is_ok() {
-                result = writeln!(w, "{:.3},{:.9},{:.9},{:.6}", s.t_s, s.x_m, s.v_mps, s.force_n);
+                result = writeln!(
+                    w,
+                    "{:.3},{:.9},{:.9},{:.6}",
+                    s.t_s, s.x_m, s.v_mps, s.force_n
+                );
             }
         });
-        result.and_then(|_| w.flush()).with_context(|| format!("{}: write failed", out.display()))?;
+        result
+            .and_then(|_| w.flush())
+            .with_context(|| format!("{}: write failed", out.display()))?;
         eprintln!("damper-bench: wrote {}", out.display());
     }
     if let Some(out) = &args.plot {
@@ -89,14 +96,26 @@ fn draw_loops(params: &MrParams, bench: &SineBench, out: &std::path::Path) -> Re
     let samples_per_cycle = (1.0 / bench.frequency_hz / bench.sample_period_s).round() as usize;
     let mut displacement = Vec::new();
     let mut velocity = Vec::new();
-    for &i in PAPER_CURRENTS_A.iter().filter(|&&i| i <= params.current_max_a + 1e-12) {
+    for &i in PAPER_CURRENTS_A
+        .iter()
+        .filter(|&&i| i <= params.current_max_a + 1e-12)
+    {
         let mut all: Vec<BenchSample> = Vec::new();
-        let at_least_two = SineBench { cycles: bench.cycles.max(2.0), ..*bench };
+        let at_least_two = SineBench {
+            cycles: bench.cycles.max(2.0),
+            ..*bench
+        };
         at_least_two.run(params, i, |s| all.push(s));
         let last = &all[all.len().saturating_sub(samples_per_cycle + 1)..];
         let label = format!("{i:.1} A");
-        displacement.push(Series { label: label.clone(), points: last.iter().map(|s| (s.x_m * 1e3, s.force_n)).collect() });
-        velocity.push(Series { label, points: last.iter().map(|s| (s.v_mps, s.force_n)).collect() });
+        displacement.push(Series {
+            label: label.clone(),
+            points: last.iter().map(|s| (s.x_m * 1e3, s.force_n)).collect(),
+        });
+        velocity.push(Series {
+            label,
+            points: last.iter().map(|s| (s.v_mps, s.force_n)).collect(),
+        });
     }
     let title = format!(
         "MR damper, {:.0} mm, {} Hz sine",
@@ -106,7 +125,19 @@ fn draw_loops(params: &MrParams, bench: &SineBench, out: &std::path::Path) -> Re
     plot::two_panels(
         out,
         &title,
-        plot::Panel { title: "force against displacement", x_label: "displacement (mm)", y_label: "force (N)", series: &displacement, ..Default::default() },
-        plot::Panel { title: "force against velocity", x_label: "velocity (m/s)", y_label: "force (N)", series: &velocity, ..Default::default() },
+        plot::Panel {
+            title: "force against displacement",
+            x_label: "displacement (mm)",
+            y_label: "force (N)",
+            series: &displacement,
+            ..Default::default()
+        },
+        plot::Panel {
+            title: "force against velocity",
+            x_label: "velocity (m/s)",
+            y_label: "force (N)",
+            series: &velocity,
+            ..Default::default()
+        },
     )
 }

@@ -26,7 +26,11 @@ fn library_beside_exe() -> Result<PathBuf> {
     let dir = exe.parent().unwrap_or(Path::new("."));
     let beside = dir.join(LIBRARY_FILE);
     let deps = dir.join("deps").join(LIBRARY_FILE);
-    Ok(if !beside.exists() && deps.exists() { deps } else { beside })
+    Ok(if !beside.exists() && deps.exists() {
+        deps
+    } else {
+        beside
+    })
 }
 
 /// Runs the command.
@@ -36,6 +40,9 @@ pub fn run(args: &ExportFmuArgs) -> Result<()> {
         None => library_beside_exe()?,
     };
     export(&args.schedule, &args.out, &library).map_err(anyhow::Error::msg)?;
-    eprintln!("export-fmu: wrote {} (FMI 3.0 co-simulation, model identifier skyloop_car)", args.out.display());
+    eprintln!(
+        "export-fmu: wrote {} (FMI 3.0 co-simulation, model identifier skyloop_car)",
+        args.out.display()
+    );
     Ok(())
 }

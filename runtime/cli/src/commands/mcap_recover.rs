@@ -26,13 +26,27 @@ pub struct RecoverArgs {
 /// Runs the command. A file that is not an MCAP recording is an error (exit 2);
 /// a damaged one gives back what stands before its first bad record.
 pub fn run(args: &RecoverArgs) -> Result<()> {
-    let bytes = skyloop_core::params::read_bounded_bytes(&args.file, skyloop_io::mcap_read::MAX_RECORDING_BYTES, "a recording").map_err(|why| anyhow::anyhow!("{}: {why}", args.file.display()))?;
+    let bytes = skyloop_core::params::read_bounded_bytes(
+        &args.file,
+        skyloop_io::mcap_read::MAX_RECORDING_BYTES,
+        "a recording",
+    )
+    .map_err(|why| anyhow::anyhow!("{}: {why}", args.file.display()))?;
     if !skyloop_io::mcap_read::is_mcap(&bytes) {
-        bail!("{}: not an MCAP file (no MCAP magic at its start)", args.file.display());
+        bail!(
+            "{}: not an MCAP file (no MCAP magic at its start)",
+            args.file.display()
+        );
     }
-    let out = args.out.clone().unwrap_or_else(|| args.file.with_extension("recovered.mcap"));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.file.with_extension("recovered.mcap"));
     if same_file(&out, &args.file) {
-        bail!("--out {}: write the recovered file beside the damaged one, not over it", out.display());
+        bail!(
+            "--out {}: write the recovered file beside the damaged one, not over it",
+            out.display()
+        );
     }
     // Written under a temporary name and renamed: a failure leaves no half file where --out points.
     let tmp = out.with_extension("mcap.part");
@@ -45,7 +59,10 @@ pub fn run(args: &RecoverArgs) -> Result<()> {
     })?;
     if let (0, Some(why)) = (messages, &cut) {
         let _ = std::fs::remove_file(&out);
-        bail!("{}: no message could be recovered ({why})", args.file.display());
+        bail!(
+            "{}: no message could be recovered ({why})",
+            args.file.display()
+        );
     }
     match cut {
         Some(why) => eprintln!("mcap-recover: {messages} messages on {channels} channels kept; the file was cut there ({why})"),
@@ -60,7 +77,10 @@ pub fn run(args: &RecoverArgs) -> Result<()> {
 fn same_file(out: &Path, file: &Path) -> bool {
     let canon = |p: &Path| {
         std::fs::canonicalize(p).ok().or_else(|| {
-            let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let dir = p
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
             Some(std::fs::canonicalize(dir).ok()?.join(p.file_name()?))
         })
     };
@@ -71,7 +91,8 @@ fn same_file(out: &Path, file: &Path) -> bool {
 }
 
 fn write_recovered(bytes: &[u8], tmp: &Path) -> Result<(u64, usize, Option<String>)> {
-    let file = std::fs::File::create(tmp).with_context(|| format!("{}: cannot create", tmp.display()))?;
+    let file =
+        std::fs::File::create(tmp).with_context(|| format!("{}: cannot create", tmp.display()))?;
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .profile("")
@@ -91,12 +112,22 @@ fn write_recovered(bytes: &[u8], tmp: &Path) -> Result<(u64, usize, Option<Strin
                         Some(s) => w.add_schema(&s.name, &s.encoding, &s.data)?,
                         None => 0,
                     };
-                    let id = w.add_channel(schema, &m.channel.topic, &m.channel.message_encoding, &m.channel.metadata)?;
+                    let id = w.add_channel(
+                        schema,
+                        &m.channel.topic,
+                        &m.channel.message_encoding,
+                        &m.channel.metadata,
+                    )?;
                     channels.insert(m.channel.id, id);
                     id
                 }
             };
-            let header = mcap::records::MessageHeader { channel_id: id, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time };
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            };
             w.write_to_known_channel(&header, &m.data)?;
             Ok(())
         })();
@@ -106,6 +137,7 @@ fn write_recovered(bytes: &[u8], tmp: &Path) -> Result<(u64, usize, Option<Strin
     if let Some(e) = failed {
         return Err(e.context(format!("{}: cannot write", tmp.display())));
     }
-    w.finish().with_context(|| format!("{}: cannot write", tmp.display()))?;
+    w.finish()
+        .with_context(|| format!("{}: cannot write", tmp.display()))?;
     Ok((messages, channels.len(), cut))
 }

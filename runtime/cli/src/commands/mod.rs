@@ -29,7 +29,10 @@ pub fn progress(n: u64, unit: &str) -> indicatif::ProgressBar {
     }
     let bar = indicatif::ProgressBar::new(n);
     let template = format!("{{bar:30}} {{pos}}/{{len}} {unit} {{elapsed}} {{msg}}");
-    bar.set_style(indicatif::ProgressStyle::with_template(&template).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&template)
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     bar
 }
 
@@ -51,7 +54,10 @@ pub fn check_writable(dir: &Path) -> Result<()> {
 /// A command-line number that must lie in `[lo, hi]`.
 pub fn within_arg(flag: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
     if !(v.is_finite() && (lo..=hi).contains(&v)) {
-        bail!("{flag}: must lie in [{lo}, {hi}], got {}", skyloop_core::numbers::exact(v));
+        bail!(
+            "{flag}: must lie in [{lo}, {hi}], got {}",
+            skyloop_core::numbers::exact(v)
+        );
     }
     Ok(v)
 }

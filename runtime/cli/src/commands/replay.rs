@@ -28,17 +28,27 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let summary = &r.summary;
     let (figures_path, figures) = replay::run_figures(&args.run)?;
     let out = args.out.clone().unwrap_or_else(|| args.run.join("replay"));
-    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
+    std::fs::create_dir_all(&out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
     skyloop_runtime::node::write_result(&out.join("summary.json"), summary)?;
     draw_timeline(&r, &out.join("timeline.png"))?;
     let differences = replay::compare(summary, &figures);
-    let what = format!("{} cycles, {} controller activations", summary.cycles, summary.activations);
+    let what = format!(
+        "{} cycles, {} controller activations",
+        summary.cycles, summary.activations
+    );
     if differences.is_empty() {
         println!("replay of {}: {what}: equals the run bit for bit (ride, fail-safe cycles, deadline misses of {})", args.run.display(), figures_path.display());
-        println!("wrote {} and timeline.png", out.join("summary.json").display());
+        println!(
+            "wrote {} and timeline.png",
+            out.join("summary.json").display()
+        );
         return Ok(ExitCode::SUCCESS);
     }
-    println!("replay of {}: {what}: DIFFERS from the run", args.run.display());
+    println!(
+        "replay of {}: {what}: DIFFERS from the run",
+        args.run.display()
+    );
     for d in differences.iter().take(12) {
         println!("  {d}");
     }
@@ -53,7 +63,17 @@ fn draw_timeline(r: &replay::Replay, out: &std::path::Path) -> Result<()> {
     const BIN: usize = 100;
     let per_bin = |flag: u32, label: &str| Series {
         label: label.into(),
-        points: r.decisions.chunks(BIN).enumerate().map(|(i, c)| ((i * BIN) as f64 * 1e-3, c.iter().filter(|d| d.has(flag)).count() as f64)).collect(),
+        points: r
+            .decisions
+            .chunks(BIN)
+            .enumerate()
+            .map(|(i, c)| {
+                (
+                    (i * BIN) as f64 * 1e-3,
+                    c.iter().filter(|d| d.has(flag)).count() as f64,
+                )
+            })
+            .collect(),
     };
     let timing = [
         per_bin(PlantDecision::DEADLINE_MISS, "deadline misses"),
@@ -62,16 +82,57 @@ fn draw_timeline(r: &replay::Replay, out: &std::path::Path) -> Result<()> {
     ];
     let t = &r.trace;
     let every = (t.time_s.len() / 4000).max(1);
-    let corner = |i: usize, label: &str| Series { label: label.into(), points: t.time_s.iter().zip(&t.current_a).step_by(every).map(|(s, c)| (*s, c[i])).collect() };
-    let currents = [corner(0, "front left"), corner(1, "front right"), corner(2, "rear left"), corner(3, "rear right")];
-    let roll = [Series { label: "roll".into(), points: t.time_s.iter().zip(&t.roll_rad).step_by(every).map(|(s, v)| (*s, *v)).collect() }];
+    let corner = |i: usize, label: &str| Series {
+        label: label.into(),
+        points: t
+            .time_s
+            .iter()
+            .zip(&t.current_a)
+            .step_by(every)
+            .map(|(s, c)| (*s, c[i]))
+            .collect(),
+    };
+    let currents = [
+        corner(0, "front left"),
+        corner(1, "front right"),
+        corner(2, "rear left"),
+        corner(3, "rear right"),
+    ];
+    let roll = [Series {
+        label: "roll".into(),
+        points: t
+            .time_s
+            .iter()
+            .zip(&t.roll_rad)
+            .step_by(every)
+            .map(|(s, v)| (*s, *v))
+            .collect(),
+    }];
     plot::grid(
         out,
         &format!("replay of {}", r.summary.run),
         &[
-            Panel { title: "what the clock decided (per 100 ms)", x_label: "time (s)", y_label: "cycles", series: &timing, ..Default::default() },
-            Panel { title: "damper currents applied", x_label: "time (s)", y_label: "current (A)", series: &currents, ..Default::default() },
-            Panel { title: "roll angle", x_label: "time (s)", y_label: "roll angle (rad)", series: &roll, ..Default::default() },
+            Panel {
+                title: "what the clock decided (per 100 ms)",
+                x_label: "time (s)",
+                y_label: "cycles",
+                series: &timing,
+                ..Default::default()
+            },
+            Panel {
+                title: "damper currents applied",
+                x_label: "time (s)",
+                y_label: "current (A)",
+                series: &currents,
+                ..Default::default()
+            },
+            Panel {
+                title: "roll angle",
+                x_label: "time (s)",
+                y_label: "roll angle (rad)",
+                series: &roll,
+                ..Default::default()
+            },
         ],
         1,
     )

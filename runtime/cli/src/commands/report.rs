@@ -31,8 +31,16 @@ pub struct ReportArgs {
 /// Runs the command.
 pub fn run(args: &ReportArgs) -> Result<ExitCode> {
     let listed = read_manifest(&args.dir)?;
-    let outcomes: Vec<_> = listed.iter().map(|l| outcome_from_folder(&args.dir, l)).collect();
+    let outcomes: Vec<_> = listed
+        .iter()
+        .map(|l| outcome_from_folder(&args.dir, l))
+        .collect();
     let elapsed = std::time::Duration::from_secs_f64(outcomes.iter().map(|o| o.wall_s).sum());
-    finish(&outcomes, args.junit.as_deref(), args.report.as_deref(), elapsed)?;
+    finish(
+        &outcomes,
+        args.junit.as_deref(),
+        args.report.as_deref(),
+        elapsed,
+    )?;
     Ok(verdict_line(&outcomes))
 }

@@ -44,7 +44,10 @@ pub fn run(args: &RoadArgs) -> Result<()> {
     let speed_mps = within_arg("--speed-kmh", args.speed_kmh, 0.1, 216.0)? / 3.6;
     let duration_s = within_arg("--duration-s", args.duration_s, 1e-3, 3600.0)?;
     if !args.coherence_decay.is_finite() || args.coherence_decay < 0.0 {
-        bail!("--coherence-decay: must be a finite number, zero or more, got {}", args.coherence_decay);
+        bail!(
+            "--coherence-decay: must be a finite number, zero or more, got {}",
+            args.coherence_decay
+        );
     }
     let vehicle = builtin::vehicle(args.vehicle.as_deref())?;
     let wheelbase_m = vehicle.wheelbase_m();
@@ -56,7 +59,10 @@ pub fn run(args: &RoadArgs) -> Result<()> {
         vehicle.front.track_m,
         args.coherence_decay,
     );
-    let road = Road { surface: Surface::Random(profile), wheelbase_m };
+    let road = Road {
+        surface: Surface::Random(profile),
+        wheelbase_m,
+    };
     let mut w = create_csv(&args.csv)?;
     let rows = (duration_s * 1e3 + 1e-9).floor() as u64;
     let mut write = || -> std::io::Result<()> {

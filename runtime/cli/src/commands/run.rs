@@ -58,16 +58,28 @@ pub struct RunArgs {
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut overrides = Vec::new();
     if let Some(c) = args.controller {
-        overrides.push(Override { key: "controller.law".into(), value: toml::Value::String(c.name().into()) });
+        overrides.push(Override {
+            key: "controller.law".into(),
+            value: toml::Value::String(c.name().into()),
+        });
     }
     if let Some(l) = &args.live {
-        overrides.push(Override { key: "live.listen".into(), value: toml::Value::String(l.clone()) });
+        overrides.push(Override {
+            key: "live.listen".into(),
+            value: toml::Value::String(l.clone()),
+        });
     }
     if let Some(x) = &args.xcp {
-        overrides.push(Override { key: "xcp.listen".into(), value: toml::Value::String(x.clone()) });
+        overrides.push(Override {
+            key: "xcp.listen".into(),
+            value: toml::Value::String(x.clone()),
+        });
     }
     if let Some(m) = args.record {
-        overrides.push(Override { key: "record.mode".into(), value: toml::Value::String(m.name().into()) });
+        overrides.push(Override {
+            key: "record.mode".into(),
+            value: toml::Value::String(m.name().into()),
+        });
     }
     // Each flag overrides the one `[run]` key it names; the rest of the table stands.
     let text = |v: &str| toml::Value::String(v.to_string());
@@ -77,7 +89,12 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         ("run.can_iface", args.can_iface.as_deref().map(text)),
         ("run.duration_s", args.duration_s.map(toml::Value::Float)),
     ];
-    overrides.extend(flags.into_iter().filter_map(|(key, v)| v.map(|value| Override { key: key.into(), value })));
+    overrides.extend(flags.into_iter().filter_map(|(key, v)| {
+        v.map(|value| Override {
+            key: key.into(),
+            value,
+        })
+    }));
     overrides.extend(args.set.iter().cloned());
     let req = RunRequest {
         schedule: args.schedule.clone(),
@@ -89,23 +106,43 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let (summary, out) = supervisor::run(&req)?;
     report(&summary, &out);
     if let Some(at) = &summary.non_finite {
-        eprintln!("skyloop: error: the plant's state went non-finite at {at}; the run stopped there");
+        eprintln!(
+            "skyloop: error: the plant's state went non-finite at {at}; the run stopped there"
+        );
         return Ok(ExitCode::from(1));
     }
-    Ok(if summary.interrupted { ExitCode::from(3) } else { ExitCode::SUCCESS })
+    Ok(if summary.interrupted {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn report(s: &RunSummary, out: &Path) {
     let t = &s.timing;
-    println!("{} {} with {}: {} cycles, policy {} / {}", s.schedule, s.mode, s.controller, s.cycles, t.sched_policy.name(), t.controller_sched_policy.map_or("-", |p| p.name()));
+    println!(
+        "{} {} with {}: {} cycles, policy {} / {}",
+        s.schedule,
+        s.mode,
+        s.controller,
+        s.cycles,
+        t.sched_policy.name(),
+        t.controller_sched_policy.map_or("-", |p| p.name())
+    );
     println!("{}", table_header());
     println!("{}", table_row("wake latency, plant", &t.wake_latency_us));
     if let Some(f) = &s.floor {
         println!("{}", table_row("  the machine's floor", &f.wake_latency_us));
     }
-    println!("{}", table_row("wake latency, controller", &t.controller_wake_latency_us));
+    println!(
+        "{}",
+        table_row("wake latency, controller", &t.controller_wake_latency_us)
+    );
     println!("{}", table_row("execution, plant", &t.exec_us.plant));
-    println!("{}", table_row("execution, controller", &t.exec_us.controller));
+    println!(
+        "{}",
+        table_row("execution, controller", &t.exec_us.controller)
+    );
     println!("{}", table_row("end-to-end latency", &t.e2e_latency_us));
     println!(
         "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops {:?} (iceoryx2: {:?})",
@@ -115,7 +152,13 @@ fn report(s: &RunSummary, out: &Path) {
         println!("{name:<26} {v:>12.5}");
     }
     if let Some(c) = &s.can {
-        println!("can {}: bus load {:.1} %; plant received {:?}; controller received {:?}", c.iface, c.bus_load * 100.0, c.plant, c.controller);
+        println!(
+            "can {}: bus load {:.1} %; plant received {:?}; controller received {:?}",
+            c.iface,
+            c.bus_load * 100.0,
+            c.plant,
+            c.controller
+        );
     }
     if s.degraded {
         println!("DEGRADED: {}", s.degraded_reasons.join("; "));

@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use skyloop_runtime::suite::write_json;
 
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
+use skyloop_runtime::schedule::{ControllerKind, Schedule};
 
 /// Arguments of `skyloop simulate`.
 #[derive(Debug, Args)]
@@ -33,7 +33,10 @@ pub fn run_one(schedule: &Schedule, kind: ControllerKind) -> Result<(SimSummary,
 pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     let schedule = Schedule::load(&args.schedule)?;
     let kind = args.controller.unwrap_or(schedule.controller);
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&schedule.name).join(kind.name()));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&schedule.name).join(kind.name()));
     // Before the work, not after it: an hour of simulation must not end in "cannot write".
     super::check_writable(&out)?;
     let started = std::time::Instant::now();
@@ -41,8 +44,13 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     let wall_s = started.elapsed().as_secs_f64();
     write_json(&out.join("summary.json"), &summary)?;
     let csv = out.join("trace.csv");
-    let mut w = std::io::BufWriter::new(std::fs::File::create(&csv).with_context(|| format!("{}: cannot create", csv.display()))?);
-    trace.write_csv(&mut w).and_then(|_| std::io::Write::flush(&mut w)).with_context(|| format!("{}: cannot write", csv.display()))?;
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(&csv).with_context(|| format!("{}: cannot create", csv.display()))?,
+    );
+    trace
+        .write_csv(&mut w)
+        .and_then(|_| std::io::Write::flush(&mut w))
+        .with_context(|| format!("{}: cannot write", csv.display()))?;
     eprintln!(
         "simulate: {} with {}, {} cycles in {:.2} s ({:.0}x real time)",
         schedule.name,
@@ -54,7 +62,11 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     for (name, v) in summary.ride.named() {
         println!("{name:<26} {v:>12.5}");
     }
-    eprintln!("simulate: wrote {} and {}", out.join("summary.json").display(), csv.display());
+    eprintln!(
+        "simulate: wrote {} and {}",
+        out.join("summary.json").display(),
+        csv.display()
+    );
     if let Some(e) = &trace.model_error {
         eprintln!("skyloop: error: {e}; the run stopped there");
         return Ok(std::process::ExitCode::from(2));

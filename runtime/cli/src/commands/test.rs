@@ -20,7 +20,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use skyloop_core::numbers::column;
-use skyloop_runtime::suite::{self, Case, Listed, Listing, Outcome, OutRoot, Runner, Suite};
+use skyloop_runtime::suite::{self, Case, Listed, Listing, OutRoot, Outcome, Runner, Suite};
 
 /// Arguments of `skyloop test`.
 #[derive(Debug, Args)]
@@ -63,14 +63,24 @@ pub const INDEX_VARIABLES: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_I
 /// The case `--index` names, checked against the number of cases.
 fn pick_index(given: &str, count: usize) -> Result<usize> {
     let (text, from) = if given == "env" {
-        let found = INDEX_VARIABLES.iter().find_map(|v| std::env::var(v).ok().map(|x| (x, *v)));
-        found.with_context(|| format!("--index env: none of {} is set", INDEX_VARIABLES.join(", ")))?
+        let found = INDEX_VARIABLES
+            .iter()
+            .find_map(|v| std::env::var(v).ok().map(|x| (x, *v)));
+        found.with_context(|| {
+            format!("--index env: none of {} is set", INDEX_VARIABLES.join(", "))
+        })?
     } else {
         (given.to_string(), "--index")
     };
-    let n: usize = text.trim().parse().map_err(|_| anyhow::anyhow!("{from}: `{text}` is not a case index (0, 1, 2, ...)"))?;
+    let n: usize = text
+        .trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("{from}: `{text}` is not a case index (0, 1, 2, ...)"))?;
     if n >= count {
-        anyhow::bail!("{from}: index {n} is past the last case: the suites have {count} cases, 0 to {}", count.saturating_sub(1));
+        anyhow::bail!(
+            "{from}: index {n} is past the last case: the suites have {count} cases, 0 to {}",
+            count.saturating_sub(1)
+        );
     }
     Ok(n)
 }
@@ -80,15 +90,30 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
     let suites = Suite::load_all(&args.paths)?;
     if suites.iter().all(|s| s.cases.is_empty()) {
         let named: Vec<String> = args.paths.iter().map(|p| p.display().to_string()).collect();
-        anyhow::bail!("{}: no suite or schedule with a case in it", named.join(", "));
+        anyhow::bail!(
+            "{}: no suite or schedule with a case in it",
+            named.join(", ")
+        );
     }
-    let all: Vec<Listing> = suites.iter().flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone()))).enumerate().map(|(i, (s, c))| (i, s, c)).collect();
+    let all: Vec<Listing> = suites
+        .iter()
+        .flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone())))
+        .enumerate()
+        .map(|(i, (s, c))| (i, s, c))
+        .collect();
     for k in &args.skip {
-        if !all.iter().any(|(_, s, c)| *k == c.name || *k == format!("{s}/{}", c.name)) {
+        if !all
+            .iter()
+            .any(|(_, s, c)| *k == c.name || *k == format!("{s}/{}", c.name))
+        {
             anyhow::bail!("--skip {k}: no case of that name");
         }
     }
-    let skipped = |s: &str, c: &Case| args.skip.iter().any(|k| *k == c.name || *k == format!("{s}/{}", c.name));
+    let skipped = |s: &str, c: &Case| {
+        args.skip
+            .iter()
+            .any(|k| *k == c.name || *k == format!("{s}/{}", c.name))
+    };
     let cases: Vec<Listing> = match &args.index {
         Some(given) => {
             let n = pick_index(given, all.len())?;
@@ -98,7 +123,11 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
             }
             vec![all[n].clone()]
         }
-        None => all.iter().filter(|(_, s, c)| !skipped(s, c)).cloned().collect(),
+        None => all
+            .iter()
+            .filter(|(_, s, c)| !skipped(s, c))
+            .cloned()
+            .collect(),
     };
     if args.list {
         for (i, suite, c) in &cases {
@@ -107,7 +136,16 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let out = OutRoot::new(&args.out)?;
-    let listed: Vec<Listed> = all.iter().filter(|(_, s, c)| !skipped(s, c)).map(|(i, s, c)| Listed { index: *i, suite: s.clone(), name: c.name.clone(), mode: c.mode }).collect();
+    let listed: Vec<Listed> = all
+        .iter()
+        .filter(|(_, s, c)| !skipped(s, c))
+        .map(|(i, s, c)| Listed {
+            index: *i,
+            suite: s.clone(),
+            name: c.name.clone(),
+            mode: c.mode,
+        })
+        .collect();
     suite::write_manifest(&args.out, &listed)?;
     // Ctrl-C or SIGTERM: no case starts after it, the running ones stop through
     // their run control, and what ran is still judged, reported and written.
@@ -118,10 +156,27 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
         bar.set_message(o.name.clone());
         bar.inc(1);
     };
-    let jobs = args.jobs.map(|j| j as usize).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let outcomes = suite::run_cases(&cases, &Runner { out, baseline: args.baseline.as_deref(), jobs, done: &done });
+    let jobs = args.jobs.map(|j| j as usize).unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let outcomes = suite::run_cases(
+        &cases,
+        &Runner {
+            out,
+            baseline: args.baseline.as_deref(),
+            jobs,
+            done: &done,
+        },
+    );
     bar.finish_and_clear();
-    finish(&outcomes, args.junit.as_deref(), args.report.as_deref(), started.elapsed())?;
+    finish(
+        &outcomes,
+        args.junit.as_deref(),
+        args.report.as_deref(),
+        started.elapsed(),
+    )?;
     if let Some(dir) = &args.save_baseline {
         let n = suite::save_baseline(dir, &outcomes)?;
         eprintln!("test: {n} baselines saved in {}", dir.display());
@@ -136,7 +191,12 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
 
 /// Prints the table and statistics, writes JUnit and the report: the same for
 /// `skyloop test` and `skyloop report`.
-pub fn finish(outcomes: &[Outcome], junit: Option<&Path>, report: Option<&Path>, elapsed: std::time::Duration) -> Result<()> {
+pub fn finish(
+    outcomes: &[Outcome],
+    junit: Option<&Path>,
+    report: Option<&Path>,
+    elapsed: std::time::Duration,
+) -> Result<()> {
     print_table(outcomes);
     let groups = suite::groups(outcomes);
     crate::sweep_stats::print(&groups);
@@ -154,7 +214,10 @@ pub fn finish(outcomes: &[Outcome], junit: Option<&Path>, report: Option<&Path>,
 /// Prints `verdicts: N passed, M failed` and gives the exit status.
 pub fn verdict_line(outcomes: &[Outcome]) -> ExitCode {
     let failed = outcomes.iter().filter(|o| !o.passed()).count();
-    println!("verdicts: {} passed, {failed} failed", outcomes.len() - failed);
+    println!(
+        "verdicts: {} passed, {failed} failed",
+        outcomes.len() - failed
+    );
     if failed == 0 {
         ExitCode::SUCCESS
     } else {
@@ -165,7 +228,14 @@ pub fn verdict_line(outcomes: &[Outcome]) -> ExitCode {
 fn print_table(outcomes: &[Outcome]) {
     for o in outcomes {
         let verdict = if o.passed() { "PASS" } else { "FAIL" };
-        println!("{verdict} {}/{} ({}, {:.1} s)  {}", o.suite, o.name, o.mode.name(), o.wall_s, o.folder.display());
+        println!(
+            "{verdict} {}/{} ({}, {:.1} s)  {}",
+            o.suite,
+            o.name,
+            o.mode.name(),
+            o.wall_s,
+            o.folder.display()
+        );
         if let Some(e) = &o.error {
             println!("    run failed: {e}");
         }

@@ -12,8 +12,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
 use skyloop_runtime::closed_loop::{simulate, ControllerTask};
+use skyloop_runtime::schedule::{ControllerKind, Schedule};
 
 /// Arguments of `skyloop train`.
 #[derive(Debug, Args)]
@@ -25,7 +25,11 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub epochs: u32,
     /// The weights file to write.
-    #[arg(long, value_name = "FILE", default_value = "controller/weights/nnpid_light_bus.json")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "controller/weights/nnpid_light_bus.json"
+    )]
     pub out: PathBuf,
     /// Start from random weights even when the first schedule names a weights file.
     #[arg(long)]
@@ -46,7 +50,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         }
         schedules.push(s);
     }
-    let mut controller = ControllerTask::builtin(&schedules[0], ControllerKind::NnPid).context("an NN-PID controller")?;
+    let mut controller = ControllerTask::builtin(&schedules[0], ControllerKind::NnPid)
+        .context("an NN-PID controller")?;
     for epoch in 0..args.epochs {
         for s in &schedules {
             let road_seed = s.random_road.map(|r| r.seed).unwrap_or(0);
@@ -61,15 +66,22 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 ride.body_accel_wk_rms_mps2,
                 ride.roll_angle_peak_rad
             );
-            let fresh = ControllerTask::builtin(&s, ControllerKind::NnPid).context("an NN-PID controller")?;
+            let fresh = ControllerTask::builtin(&s, ControllerKind::NnPid)
+                .context("an NN-PID controller")?;
             controller = fresh.with_network(*controller.network());
         }
     }
     if let Some(dir) = args.out.parent() {
         std::fs::create_dir_all(dir).ok();
     }
-    let names = schedules.iter().map(|s| s.path.display().to_string()).collect();
-    controller.network().save(&args.out, names, args.epochs).with_context(|| format!("{}: cannot write", args.out.display()))?;
+    let names = schedules
+        .iter()
+        .map(|s| s.path.display().to_string())
+        .collect();
+    controller
+        .network()
+        .save(&args.out, names, args.epochs)
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
     eprintln!("train: wrote {}", args.out.display());
     Ok(())
 }

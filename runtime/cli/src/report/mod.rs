@@ -18,7 +18,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use skyloop_core::numbers::column as shown;
-use skyloop_runtime::suite::{Group, Outcome, OutRoot, MAX_RESULT_BYTES};
+use skyloop_runtime::suite::{Group, OutRoot, Outcome, MAX_RESULT_BYTES};
 use skyloop_runtime::verdict::figure;
 
 /// Writes the report of `outcomes` into `dir`, with a statistics page for the
@@ -29,18 +29,32 @@ pub fn write(dir: &Path, outcomes: &[Outcome], groups: &[Group]) -> Result<()> {
     let mut rows = String::new();
     for o in outcomes {
         let id = format!("{}__{}", o.suite, o.name);
-        let images = if !o.sweep.is_empty() { Ok(Vec::new()) } else { plots::draw_case(&root, &id, o) };
+        let images = if !o.sweep.is_empty() {
+            Ok(Vec::new())
+        } else {
+            plots::draw_case(&root, &id, o)
+        };
         let images = images.unwrap_or_else(|e| {
             eprintln!("report: {id}: no plots: {e:#}");
             Vec::new()
         });
         // Copies read bounded: a case folder's file may be anything, a device or a FIFO.
         for file in ["summary.json", "verdicts.json", "schedule.resolved.toml"] {
-            if let Ok(text) = skyloop_core::params::read_bounded(&o.folder.join(file), MAX_RESULT_BYTES, "a result") {
-                root.write(&Path::new("data").join(format!("{id}.{file}")), text.as_bytes())?;
+            if let Ok(text) = skyloop_core::params::read_bounded(
+                &o.folder.join(file),
+                MAX_RESULT_BYTES,
+                "a result",
+            ) {
+                root.write(
+                    &Path::new("data").join(format!("{id}.{file}")),
+                    text.as_bytes(),
+                )?;
             }
         }
-        root.write(Path::new(&format!("{id}.html")), case_page(o, &id, &images).as_bytes())?;
+        root.write(
+            Path::new(&format!("{id}.html")),
+            case_page(o, &id, &images).as_bytes(),
+        )?;
         let s = o.summary.as_ref();
         let f = |p: &str| shown(s.and_then(|s| figure(s, p)));
         let _ = writeln!(
@@ -91,7 +105,10 @@ pub(crate) fn head(title: &str) -> String {
 }
 
 pub(crate) fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 fn case_page(o: &Outcome, id: &str, images: &[(String, &'static str)]) -> String {
@@ -129,10 +146,27 @@ fn case_page(o: &Outcome, id: &str, images: &[(String, &'static str)]) -> String
     h.push_str("</table>");
     if let (Some(b), Some(s)) = (&o.baseline, &o.summary) {
         h.push_str("<h2>Against the baseline</h2><table><tr><th>figure</th><th>baseline</th><th>now</th><th>change</th></tr>");
-        for path in ["ride.body_accel_wk_rms_mps2", "ride.roll_angle_peak_rad", "timing.wake_latency_us.p99", "timing.e2e_latency_us.p99", "timing.exec_us.plant.p99", "timing.deadline_misses", "recording.dropped"] {
+        for path in [
+            "ride.body_accel_wk_rms_mps2",
+            "ride.roll_angle_peak_rad",
+            "timing.wake_latency_us.p99",
+            "timing.e2e_latency_us.p99",
+            "timing.exec_us.plant.p99",
+            "timing.deadline_misses",
+            "recording.dropped",
+        ] {
             if let (Some(x), Some(y)) = (figure(b, path), figure(s, path)) {
-                let change = if x != 0.0 { format!("{:+.1} %", 100.0 * (y / x - 1.0)) } else { "-".into() };
-                let _ = write!(h, "<tr><td>{path}</td><td>{}</td><td>{}</td><td>{change}</td></tr>", shown(Some(x)), shown(Some(y)));
+                let change = if x != 0.0 {
+                    format!("{:+.1} %", 100.0 * (y / x - 1.0))
+                } else {
+                    "-".into()
+                };
+                let _ = write!(
+                    h,
+                    "<tr><td>{path}</td><td>{}</td><td>{}</td><td>{change}</td></tr>",
+                    shown(Some(x)),
+                    shown(Some(y))
+                );
             }
         }
         h.push_str("</table>");
@@ -149,4 +183,3 @@ fn case_page(o: &Outcome, id: &str, images: &[(String, &'static str)]) -> String
     );
     h
 }
-

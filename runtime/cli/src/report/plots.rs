@@ -5,9 +5,9 @@ use std::path::Path;
 
 use anyhow::Result;
 use serde_json::Value;
-use skyloop_runtime::suite::{Outcome, OutRoot};
 use skyloop_io::record::topic;
 use skyloop_runtime::schedule::limits::PLANT_STEP_S;
+use skyloop_runtime::suite::{OutRoot, Outcome};
 use skyloop_runtime::verdict::figure;
 
 use crate::figures::{self, Histories};
@@ -37,24 +37,38 @@ fn num(v: &Value, k: &str) -> f64 {
 }
 
 fn read_mcap(path: &Path) -> Result<Recorded> {
-    let bytes = skyloop_core::params::read_bounded_bytes(path, skyloop_io::mcap_read::MAX_RECORDING_BYTES, "a recording").map_err(|why| anyhow::anyhow!("{}: {why}", path.display()))?;
+    let bytes = skyloop_core::params::read_bounded_bytes(
+        path,
+        skyloop_io::mcap_read::MAX_RECORDING_BYTES,
+        "a recording",
+    )
+    .map_err(|why| anyhow::anyhow!("{}: {why}", path.display()))?;
     let mut r = Recorded::default();
     // A damaged recording gives the plots what stands before its first bad record.
-    skyloop_io::mcap_read::for_each_message(&bytes, |m| r.take(m)).map_err(|why| anyhow::anyhow!("{}: {why}", path.display()))?;
+    skyloop_io::mcap_read::for_each_message(&bytes, |m| r.take(m))
+        .map_err(|why| anyhow::anyhow!("{}: {why}", path.display()))?;
     Ok(r)
 }
 
 impl Recorded {
     fn take(&mut self, m: &mcap::Message<'_>) {
         let r = self;
-        let Some(v) = skyloop_io::proto::to_json(&m.channel.topic, &m.channel.message_encoding, &m.data, m.log_time) else { return };
+        let Some(v) = skyloop_io::proto::to_json(
+            &m.channel.topic,
+            &m.channel.message_encoding,
+            &m.data,
+            m.log_time,
+        ) else {
+            return;
+        };
         match m.channel.topic.as_str() {
             topic::TIMING => {
                 let t = num(&v, "time_s");
                 r.time_s.push(t);
                 r.wake_us.push(num(&v, "wake_latency_us"));
                 r.exec_us.push(num(&v, "exec_us"));
-                r.miss.push(v["deadline_miss"].as_bool().unwrap_or(false) as u8 as f64);
+                r.miss
+                    .push(v["deadline_miss"].as_bool().unwrap_or(false) as u8 as f64);
                 if let Some(e) = v["e2e_latency_us"].as_f64() {
                     r.e2e.push((t, e));
                 }
@@ -75,8 +89,10 @@ impl Recorded {
                 for (i, c) in r.current.iter_mut().enumerate() {
                     c.push(v["current_cmd_a"][i].as_f64().unwrap_or(f64::NAN));
                 }
-                r.plant_failsafe.push(v["plant_failsafe"].as_bool().unwrap_or(false) as u8 as f64);
-                r.controller_failsafe.push((v["controller_failsafe"].as_u64().unwrap_or(0) > 0) as u8 as f64);
+                r.plant_failsafe
+                    .push(v["plant_failsafe"].as_bool().unwrap_or(false) as u8 as f64);
+                r.controller_failsafe
+                    .push((v["controller_failsafe"].as_u64().unwrap_or(0) > 0) as u8 as f64);
             }
             _ => {}
         }
@@ -84,28 +100,62 @@ impl Recorded {
 }
 
 fn against_time(label: &str, t: &[f64], y: &[f64], every: usize) -> Series {
-    Series { label: label.into(), points: t.iter().zip(y).step_by(every.max(1)).map(|(a, b)| (*a, *b)).collect() }
+    Series {
+        label: label.into(),
+        points: t
+            .iter()
+            .zip(y)
+            .step_by(every.max(1))
+            .map(|(a, b)| (*a, *b))
+            .collect(),
+    }
 }
 
 /// A histogram of `v` in 1 us bins (counts), for a log-count axis.
 fn histogram(label: &str, v: &[f64]) -> Series {
-    let top = v.iter().copied().filter(|x| x.is_finite()).fold(0.0f64, f64::max).min(20_000.0);
+    let top = v
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, f64::max)
+        .min(20_000.0);
     let mut bins = vec![0u64; top as usize + 2];
     for x in v.iter().filter(|x| x.is_finite()) {
         let last = bins.len() - 1;
         bins[(x.max(0.0) as usize).min(last)] += 1;
     }
-    Series { label: label.into(), points: bins.iter().enumerate().filter(|(_, c)| **c > 0).map(|(b, c)| (b as f64 + 0.5, *c as f64)).collect() }
+    Series {
+        label: label.into(),
+        points: bins
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c > 0)
+            .map(|(b, c)| (b as f64 + 0.5, *c as f64))
+            .collect(),
+    }
 }
 
-pub(super) fn draw_case(root: &OutRoot, id: &str, o: &Outcome) -> Result<Vec<(String, &'static str)>> {
+pub(super) fn draw_case(
+    root: &OutRoot,
+    id: &str,
+    o: &Outcome,
+) -> Result<Vec<(String, &'static str)>> {
     let mut images = Vec::new();
     let name = format!("{} / {}", o.suite, o.name);
     if let Some(t) = &o.trace {
         let h = [Histories::of_trace(&o.name, t)];
-        figures::draw_psd(&h, PLANT_STEP_S, &root.file(Path::new(&format!("img/{id}_psd.png")))?, &name)?;
+        figures::draw_psd(
+            &h,
+            PLANT_STEP_S,
+            &root.file(Path::new(&format!("img/{id}_psd.png")))?,
+            &name,
+        )?;
         images.push((format!("{id}_psd.png"), "body acceleration PSD"));
-        figures::draw_roll_yaw(&h, &root.file(Path::new(&format!("img/{id}_roll_yaw.png")))?, &name)?;
+        figures::draw_roll_yaw(
+            &h,
+            &root.file(Path::new(&format!("img/{id}_roll_yaw.png")))?,
+            &name,
+        )?;
         images.push((format!("{id}_roll_yaw.png"), "roll angle and yaw rate"));
         return Ok(images);
     }
@@ -121,53 +171,145 @@ pub(super) fn draw_case(root: &OutRoot, id: &str, o: &Outcome) -> Result<Vec<(St
     if let Some(s) = &o.summary {
         for q in ["p50", "p99"] {
             if let Some(f) = figure(s, &format!("floor.wake_latency_us.{q}")) {
-                hist.push(Series { label: format!("floor {q}"), points: vec![(f.max(0.5), 1.0), (f.max(0.5), peak)] });
+                hist.push(Series {
+                    label: format!("floor {q}"),
+                    points: vec![(f.max(0.5), 1.0), (f.max(0.5), peak)],
+                });
             }
         }
     }
-    let latency = [against_time("plant wake-up", &r.time_s, &r.wake_us, every), Series { label: "end-to-end".into(), points: r.e2e.iter().step_by(every).copied().collect() }];
-    let exec = [against_time("plant", &r.time_s, &r.exec_us, every), Series { label: "controller".into(), points: r.controller_exec.iter().step_by(every).copied().collect() }];
+    let latency = [
+        against_time("plant wake-up", &r.time_s, &r.wake_us, every),
+        Series {
+            label: "end-to-end".into(),
+            points: r.e2e.iter().step_by(every).copied().collect(),
+        },
+    ];
+    let exec = [
+        against_time("plant", &r.time_s, &r.exec_us, every),
+        Series {
+            label: "controller".into(),
+            points: r.controller_exec.iter().step_by(every).copied().collect(),
+        },
+    ];
     let offset = |v: &[f64], k: f64| -> Vec<f64> { v.iter().map(|x| x + k).collect() };
     let can = o.summary.as_ref().is_some_and(|s| s["transport"] == "can");
     let events = [
         against_time("deadline miss", &r.time_s, &r.miss, 1),
-        against_time("plant fail-safe", &r.time_s, &offset(&r.plant_failsafe, 2.0), 1),
-        against_time(if can { "controller fail-safe (link on CAN)" } else { "controller fail-safe" }, &r.time_s, &offset(&r.controller_failsafe, 4.0), 1),
+        against_time(
+            "plant fail-safe",
+            &r.time_s,
+            &offset(&r.plant_failsafe, 2.0),
+            1,
+        ),
+        against_time(
+            if can {
+                "controller fail-safe (link on CAN)"
+            } else {
+                "controller fail-safe"
+            },
+            &r.time_s,
+            &offset(&r.controller_failsafe, 4.0),
+            1,
+        ),
     ];
-    plot::grid(&root.file(Path::new(&format!("img/{id}_timing.png")))?, &format!("{name}: timing"), &[
-        Panel { title: "wake-up latency histogram, with the machine's floor", x_label: "latency (us)", y_label: "cycles", series: &hist, log_y: true, ..Default::default() },
-        Panel { title: "latency against time", x_label: "time (s)", y_label: "latency (us)", series: &latency, ..Default::default() },
-        Panel { title: "execution time per task", x_label: "time (s)", y_label: "execution (us)", series: &exec, ..Default::default() },
-        Panel { title: "events: 1 above each baseline while it holds", x_label: "time (s)", y_label: "miss 0-1, plant 2-3, controller 4-5", series: &events, ..Default::default() },
-    ], 2)?;
+    plot::grid(
+        &root.file(Path::new(&format!("img/{id}_timing.png")))?,
+        &format!("{name}: timing"),
+        &[
+            Panel {
+                title: "wake-up latency histogram, with the machine's floor",
+                x_label: "latency (us)",
+                y_label: "cycles",
+                series: &hist,
+                log_y: true,
+                ..Default::default()
+            },
+            Panel {
+                title: "latency against time",
+                x_label: "time (s)",
+                y_label: "latency (us)",
+                series: &latency,
+                ..Default::default()
+            },
+            Panel {
+                title: "execution time per task",
+                x_label: "time (s)",
+                y_label: "execution (us)",
+                series: &exec,
+                ..Default::default()
+            },
+            Panel {
+                title: "events: 1 above each baseline while it holds",
+                x_label: "time (s)",
+                y_label: "miss 0-1, plant 2-3, controller 4-5",
+                series: &events,
+                ..Default::default()
+            },
+        ],
+        2,
+    )?;
     images.push((format!("{id}_timing.png"), "timing"));
-    let h = [Histories { label: o.name.clone(), time_s: &r.time_s, heave_accel_mps2: &r.heave, pitch_accel_radps2: &r.pitch, roll_accel_radps2: &r.roll_accel, roll_rad: &r.roll, yaw_rate_radps: &r.yaw }];
+    let h = [Histories {
+        label: o.name.clone(),
+        time_s: &r.time_s,
+        heave_accel_mps2: &r.heave,
+        pitch_accel_radps2: &r.pitch,
+        roll_accel_radps2: &r.roll_accel,
+        roll_rad: &r.roll,
+        yaw_rate_radps: &r.yaw,
+    }];
     if r.heave.len() == r.time_s.len() && r.heave.len() > 4096 {
-        figures::draw_psd(&h, PLANT_STEP_S, &root.file(Path::new(&format!("img/{id}_psd.png")))?, &name)?;
+        figures::draw_psd(
+            &h,
+            PLANT_STEP_S,
+            &root.file(Path::new(&format!("img/{id}_psd.png")))?,
+            &name,
+        )?;
         images.push((format!("{id}_psd.png"), "body acceleration PSD"));
     }
     if r.roll.len() == r.time_s.len() {
-        figures::draw_roll_yaw(&h, &root.file(Path::new(&format!("img/{id}_roll_yaw.png")))?, &name)?;
+        figures::draw_roll_yaw(
+            &h,
+            &root.file(Path::new(&format!("img/{id}_roll_yaw.png")))?,
+            &name,
+        )?;
         images.push((format!("{id}_roll_yaw.png"), "roll angle and yaw rate"));
     }
     if r.current[0].len() == r.time_s.len() {
         // One second from the middle of the run: the currents switch too fast to read over more.
         let end = r.time_s.last().copied().unwrap_or(0.0);
-        let (t0, t1) = if end > 1.0 { (end / 2.0 - 0.5, end / 2.0 + 0.5) } else { (0.0, end) };
+        let (t0, t1) = if end > 1.0 {
+            (end / 2.0 - 0.5, end / 2.0 + 0.5)
+        } else {
+            (0.0, end)
+        };
         let currents: Vec<Series> = ["fl", "fr", "rl", "rr"]
             .iter()
             .enumerate()
-            .map(|(i, c)| Series { label: (*c).into(), points: r.time_s.iter().zip(&r.current[i]).filter(|(t, _)| (t0..=t1).contains(*t)).map(|(t, v)| (*t, *v)).collect() })
+            .map(|(i, c)| Series {
+                label: (*c).into(),
+                points: r
+                    .time_s
+                    .iter()
+                    .zip(&r.current[i])
+                    .filter(|(t, _)| (t0..=t1).contains(*t))
+                    .map(|(t, v)| (*t, *v))
+                    .collect(),
+            })
             .collect();
-        plot::panels(&root.file(Path::new(&format!("img/{id}_currents.png")))?, &format!("{name}: damper currents applied"), &[Panel {
-            title: "current commands by corner, one second from the middle of the run",
-            x_label: "time (s)",
-            y_label: "current (A)",
-            series: &currents,
-            ..Default::default()
-        }])?;
+        plot::panels(
+            &root.file(Path::new(&format!("img/{id}_currents.png")))?,
+            &format!("{name}: damper currents applied"),
+            &[Panel {
+                title: "current commands by corner, one second from the middle of the run",
+                x_label: "time (s)",
+                y_label: "current (A)",
+                series: &currents,
+                ..Default::default()
+            }],
+        )?;
         images.push((format!("{id}_currents.png"), "damper currents"));
     }
     Ok(images)
 }
-

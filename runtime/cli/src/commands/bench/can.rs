@@ -10,8 +10,15 @@ use super::{ratio_row, setup, stats_line, BenchArgs};
 pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let shape = can_shape(&Schedule::load(&args.schedule)?);
     let n = args.round_trips;
-    let place = if std::env::var_os("SKYLOOP_IN_VM").is_some() { "in the qemu guest (software emulation)" } else { "on this host" };
-    println!("CAN round trip on {} {place}, {n} trips: {} x {} B out, 1 x {} B back", args.can_iface, shape.frames, shape.bytes, shape.bytes);
+    let place = if std::env::var_os("SKYLOOP_IN_VM").is_some() {
+        "in the qemu guest (software emulation)"
+    } else {
+        "on this host"
+    };
+    println!(
+        "CAN round trip on {} {place}, {n} trips: {} x {} B out, 1 x {} B back",
+        args.can_iface, shape.frames, shape.bytes, shape.bytes
+    );
     let p = round_trips_can(&setup(args), n)?;
     println!("  skyloop frames:   {}", stats_line(&p.ours));
     println!("  raw CAN_RAW echo: {}", stats_line(&p.raw));

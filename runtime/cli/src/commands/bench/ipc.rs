@@ -13,7 +13,10 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     println!("  skyloop services: {}", stats_line(&p.ours));
     println!("  raw iceoryx2:     {}", stats_line(&p.raw));
     ratio_row("  round trip, skyloop / raw", &p.ours, &p.raw);
-    println!("end to end, frame publication to command take-up, in 5 s realtime runs of {}", args.schedule.display());
+    println!(
+        "end to end, frame publication to command take-up, in 5 s realtime runs of {}",
+        args.schedule.display()
+    );
     let runs = trigger_runs(&setup(args))?;
     for r in &runs {
         println!(

@@ -9,7 +9,12 @@ use super::{setup, BenchArgs};
 /// The median of `v` and its range, as `m (lo..hi)`.
 fn spread(mut v: Vec<f64>) -> String {
     v.sort_by(f64::total_cmp);
-    format!("{:.2}x ({:.2}..{:.2})", v[v.len() / 2], v[0], v[v.len() - 1])
+    format!(
+        "{:.2}x ({:.2}..{:.2})",
+        v[v.len() / 2],
+        v[0],
+        v[v.len() - 1]
+    )
 }
 
 /// Alternating pairs of 4 s realtime runs, without and with a viewer.
@@ -47,9 +52,24 @@ fn watched(args: &BenchArgs, xcp: bool) -> Result<()> {
             p.dtos
         );
     }
-    let p50 = spread(pairs.iter().map(|p| p.viewed.wake_p50_us / p.none.wake_p50_us).collect());
-    let p99 = spread(pairs.iter().map(|p| p.viewed.wake_p99_us / p.none.wake_p99_us).collect());
-    let cpu = spread(pairs.iter().map(|p| p.viewed.plant_cpu_pct / p.none.plant_cpu_pct).collect());
+    let p50 = spread(
+        pairs
+            .iter()
+            .map(|p| p.viewed.wake_p50_us / p.none.wake_p50_us)
+            .collect(),
+    );
+    let p99 = spread(
+        pairs
+            .iter()
+            .map(|p| p.viewed.wake_p99_us / p.none.wake_p99_us)
+            .collect(),
+    );
+    let cpu = spread(
+        pairs
+            .iter()
+            .map(|p| p.viewed.plant_cpu_pct / p.none.plant_cpu_pct)
+            .collect(),
+    );
     println!("  viewed / none, median (range): wake p50 {p50}, wake p99 {p99}, plant CPU share {cpu}; goal within 1.10x at p50");
     Ok(())
 }

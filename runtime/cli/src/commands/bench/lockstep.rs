@@ -32,7 +32,10 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let _ = std::fs::remove_dir_all(&out);
-    println!("  {:<16} {:>12} {:>12} {:>12} {:>12} {:>14}   (medians of {ROUNDS} alternating rounds)", "recording", "loop x real", "wall x real", "start-up ms", "shutdown ms", "kB per sim s");
+    println!(
+        "  {:<16} {:>12} {:>12} {:>12} {:>12} {:>14}   (medians of {ROUNDS} alternating rounds)",
+        "recording", "loop x real", "wall x real", "start-up ms", "shutdown ms", "kB per sim s"
+    );
     for ((name, _), r) in variants.iter().zip(&runs) {
         let m = |f: fn(&LockstepRun) -> f64| median(r.iter().map(f).collect());
         println!(
@@ -50,8 +53,17 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let kbps = median(runs[0].iter().map(|x| x.bytes).collect()) / sim_s / 1e3;
     let verdict = |ok: bool| if ok { "met" } else { "missed" };
     println!("  goal: full recording at least 100x real time: loop {} ({full_loop:.0}x), wall {} ({full_wall:.0}x)", verdict(full_loop >= 100.0), verdict(full_wall >= 100.0));
-    println!("  goal: full recording at most 150 kB per simulated second: {} ({kbps:.0} kB)", verdict(kbps <= 150.0));
-    let (up, down) = (median(runs[0].iter().map(|x| x.startup_ms).collect()), median(runs[0].iter().map(|x| x.shutdown_ms).collect()));
-    println!("  goal: start-up and shutdown under 100 ms each: {} ({up:.0} ms, {down:.0} ms)", verdict(up < 100.0 && down < 100.0));
+    println!(
+        "  goal: full recording at most 150 kB per simulated second: {} ({kbps:.0} kB)",
+        verdict(kbps <= 150.0)
+    );
+    let (up, down) = (
+        median(runs[0].iter().map(|x| x.startup_ms).collect()),
+        median(runs[0].iter().map(|x| x.shutdown_ms).collect()),
+    );
+    println!(
+        "  goal: start-up and shutdown under 100 ms each: {} ({up:.0} ms, {down:.0} ms)",
+        verdict(up < 100.0 && down < 100.0)
+    );
     Ok(())
 }

@@ -101,7 +101,10 @@ pub struct EchoArgs {
 
 /// What the echo process and the runs are made from.
 fn setup(args: &BenchArgs) -> Setup {
-    Setup { schedule: args.schedule.clone(), can_iface: args.can_iface.clone() }
+    Setup {
+        schedule: args.schedule.clone(),
+        can_iface: args.can_iface.clone(),
+    }
 }
 
 /// The echo side of the round-trip comparisons.
@@ -114,19 +117,38 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
         EchoKind::CanRaw => K::CanRaw,
     };
     let schedule = args.schedule.clone().unwrap_or_default();
-    Ok(skyloop_runtime::bench::echo(kind, &args.run_id, &Setup { schedule, can_iface: args.can_iface.clone() })?)
+    Ok(skyloop_runtime::bench::echo(
+        kind,
+        &args.run_id,
+        &Setup {
+            schedule,
+            can_iface: args.can_iface.clone(),
+        },
+    )?)
 }
 
 /// A part's routine: measures, prints each figure beside its baseline.
 type Bench = fn(&BenchArgs) -> Result<()>;
 
 /// Every part, in the order they run, with its routine.
-const PARTS: [(Part, Bench); 6] =
-    [(Part::Wake, wake::bench), (Part::Ipc, ipc::bench), (Part::Lockstep, lockstep::bench), (Part::Can, can::bench), (Part::Live, live::bench), (Part::Xcp, live::bench_xcp)];
+const PARTS: [(Part, Bench); 6] = [
+    (Part::Wake, wake::bench),
+    (Part::Ipc, ipc::bench),
+    (Part::Lockstep, lockstep::bench),
+    (Part::Can, can::bench),
+    (Part::Live, live::bench),
+    (Part::Xcp, live::bench_xcp),
+];
 
 /// Runs the command: the parts `--only` names, or all but `can`.
 pub fn run(args: &BenchArgs) -> Result<()> {
-    let wanted = |p: Part| if args.only.is_empty() { p != Part::Can } else { args.only.contains(&p) };
+    let wanted = |p: Part| {
+        if args.only.is_empty() {
+            p != Part::Can
+        } else {
+            args.only.contains(&p)
+        }
+    };
     for (part, bench) in PARTS {
         if wanted(part) {
             bench(args)?;
@@ -148,5 +170,8 @@ pub(super) fn ratio_row(name: &str, ours: &Stats, base: &Stats) {
 }
 
 pub(super) fn stats_line(s: &Stats) -> String {
-    format!("p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us", s.p50, s.p99, s.p999, s.max)
+    format!(
+        "p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us",
+        s.p50, s.p99, s.p999, s.max
+    )
 }

@@ -12,7 +12,10 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let schedule = Schedule::load(&args.schedule)?;
     let plant = schedule.realtime.plant;
     let (n, pairs) = (args.wake_cycles, args.wake_pairs as usize);
-    let cpu = plant.cpu.map(|c| c.to_string()).unwrap_or_else(|| "any".into());
+    let cpu = plant
+        .cpu
+        .map(|c| c.to_string())
+        .unwrap_or_else(|| "any".into());
     println!(
         "wake-up latency of the plant node's own loop ({}, realtime, {n} cycles) against cyclictest -m -p {} -i {} -a {cpu}, {pairs} alternating pairs",
         schedule.name,
@@ -23,7 +26,11 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     let bar = super::super::progress(2 * pairs as u64, "runs");
     let mut rows = Vec::new();
     for _ in 0..pairs {
-        let ours = wake::plant_wake(&args.schedule, n as f64 * plant.period_ns as f64 * 1e-9, &out)?;
+        let ours = wake::plant_wake(
+            &args.schedule,
+            n as f64 * plant.period_ns as f64 * 1e-9,
+            &out,
+        )?;
         bar.inc(1);
         let base = wake::cyclictest(plant.period_ns, plant.priority, plant.cpu, n)?;
         bar.inc(1);
@@ -36,7 +43,11 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     }
     let spread = |f: fn(&Stats) -> f64| {
         let r: Vec<f64> = rows.iter().map(|(o, b)| f(o) / f(b).max(1e-9)).collect();
-        let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+        let (lo, hi) = r
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            });
         (median(r), lo, hi)
     };
     let (m50, lo50, hi50) = spread(|s| s.p50);
