@@ -1,7 +1,7 @@
 //! Numbers as people read them. Three forms, each for one place:
 //! [`exact`] in error messages (the value as given, round-trippable),
 //! [`significant`] where a value is compared with a bound (five significant
-//! digits), and [`column`] in tables (integers plain, fixed decimals else).
+//! digits), and [`column()`] in tables (integers plain, fixed decimals else).
 
 /// Every digit, in exponent form when very large or small: `0.1`, `1e-9`.
 pub fn exact(v: f64) -> String {

@@ -19,7 +19,7 @@
 //! 2 m/s for the Spencer set, far too stiff for an explicit step of 100 us. Each
 //! substep therefore takes `i_eff` exactly for a command held over the substep,
 //! then `z` by backward Euler (a scalar root, closed form for `n = 2`; see
-//! [`implicit_z`]) with `u = v - dy/dt` from the substep's start, then `y` by
+//! `implicit_z`) with `u = v - dy/dt` from the substep's start, then `y` by
 //! implicit Euler (it is linear in `y`).
 
 use std::path::Path;

@@ -20,7 +20,7 @@
 //!   and a change's way to the controller, the recording and replay;
 //!   [`calibrate::a2l`]: the slave's A2L.
 //! - [`suite`]: `skyloop test`'s runner, records, baselines and statistics;
-//!   [`replay`]: a run again from its decisions; [`bench`]: what `skyloop
+//!   [`replay`]: a run again from its decisions; [`mod@bench`]: what `skyloop
 //!   bench` measures.
 #![warn(missing_docs)]
 

@@ -1,5 +1,8 @@
 //! The `skyloop` command line: parses arguments and hands each subcommand to
 //! its module in `commands`, which calls into `skyloop_runtime`.
+// The arguments' doc comments are `--help` text, where `<schedule name>` is
+// meant as written, not as HTML.
+#![allow(rustdoc::invalid_html_tags)]
 
 use std::process::ExitCode;
 
@@ -26,46 +29,59 @@ mod sweep_stats;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-/// skyloop: a real-time hardware-in-the-loop runtime for a semi-active suspension.
+/// skyloop runs a vehicle plant and its controller (or a real ECU) in a closed
+/// loop at 1 kHz, in real time or in lockstep, measures every cycle's timing,
+/// records every signal to MCAP, and judges runs against expectations.
 #[derive(Debug, Parser)]
-#[command(name = "skyloop", version, about)]
+#[command(
+    name = "skyloop",
+    version,
+    about = "skyloop: a real-time hardware-in-the-loop runtime. Runs a vehicle plant and its \
+             controller (or an ECU on CAN) in a closed loop at 1 kHz, measures its timing beside \
+             the machine's own floor, records every signal to MCAP and judges runs against \
+             expectations.",
+    after_help = "Start with `skyloop run SCHEDULE` (schedules/ holds examples) or \
+                  `skyloop test schedules/regression`."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
 }
 
+// In the order a user needs them: running and judging first, the tools
+// after, the node processes (which `run` starts) last.
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run an MR damper on a sine test rig; write CSV and/or draw force loops.
-    DamperBench(damper_bench::DamperBenchArgs),
-    /// Generate the four wheel tracks of an ISO 8608 road at a speed.
-    Road(road::RoadArgs),
-    /// Run a schedule's closed loop in one process, as fast as possible.
-    Simulate(simulate::SimulateArgs),
-    /// Run passive, sky-hook and NN-PID on one schedule and compare them.
-    Compare(compare::CompareArgs),
+    /// Run a schedule in real time (or lockstep): plant and controller as processes over iceoryx2.
+    Run(run::RunArgs),
     /// Run suites of cases and judge them against their expectations (JUnit, HTML report).
     Test(test::TestArgs),
+    /// Run a schedule's closed loop in one process, as fast as possible.
+    Simulate(simulate::SimulateArgs),
+    /// Re-run a run offline from its decisions and check it is the same bit for bit.
+    Replay(replay::ReplayArgs),
+    /// Run passive, sky-hook and NN-PID on one schedule and compare them.
+    Compare(compare::CompareArgs),
     /// Merge the case folders of `skyloop test --index` runs into one verdict, JUnit and report.
     Report(commands::report::ReportArgs),
     /// Train the NN-PID's network offline over schedules.
     Train(train::TrainArgs),
-    /// Run a schedule in real time (or lockstep): plant and controller as processes over iceoryx2.
-    Run(run::RunArgs),
-    /// Re-run a run offline from its decisions and check it is the same bit for bit.
-    Replay(replay::ReplayArgs),
+    /// Benchmarks, each beside a baseline measured in the same call.
+    Bench(bench::BenchArgs),
+    /// Run an MR damper on a sine test rig; write CSV and/or draw force loops.
+    DamperBench(damper_bench::DamperBenchArgs),
+    /// Generate the four wheel tracks of an ISO 8608 road at a speed.
+    Road(road::RoadArgs),
     /// Write a schedule's car (vehicle, dampers, road, manoeuvre) as an FMI 3.0 co-simulation FMU.
     ExportFmu(export_fmu::ExportFmuArgs),
     /// Write the A2L of a schedule's XCP slave: measurements, tunables, IF_DATA XCP.
     A2l(a2l::A2lArgs),
+    /// Rewrite a killed run's MCAP recording, cut at its last chunk, as a whole indexed file.
+    McapRecover(mcap_recover::RecoverArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
     PlantNode(NodeCli),
     /// The controller process of a run (started by `run`, or alone on a bench with --standalone).
     ControllerNode(NodeCli),
-    /// Rewrite a killed run's MCAP recording, cut at its last chunk, as a whole indexed file.
-    McapRecover(mcap_recover::RecoverArgs),
-    /// Benchmarks, each beside a baseline measured in the same call.
-    Bench(bench::BenchArgs),
     /// The echo side of `bench` (internal).
     #[command(hide = true)]
     BenchEcho(bench::EchoArgs),

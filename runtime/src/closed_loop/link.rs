@@ -20,7 +20,7 @@ pub trait PlantLink {
     fn bad_frames(&self) -> u64;
     /// In lockstep: whether all the controller will send for the last frame
     /// is in, `answered` saying whether the answer to it was taken up. On
-    /// shared memory that answer is all; see [`LockstepCan`] for CAN.
+    /// shared memory that answer is all; see `crate::node::link::LockstepCan` for CAN.
     fn lockstep_done(&mut self, answered: bool) -> bool {
         answered
     }

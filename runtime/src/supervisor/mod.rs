@@ -38,7 +38,7 @@ pub struct RunRequest {
     /// table when given (a suite's case); `None` keeps the schedule's, with any
     /// `run.*` overrides (`skyloop run`'s flags).
     pub run: Option<RunOptions>,
-    /// The run folder (default out/run/<schedule name>).
+    /// The run folder (default `out/run/<schedule name>`).
     pub out: Option<PathBuf>,
     /// Show the live cycle count on a terminal (off when runs go in parallel).
     pub live: bool,

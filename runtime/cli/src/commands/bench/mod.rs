@@ -9,6 +9,11 @@
 //!    wall second, beside the one-process `simulate` loop on the same schedule.
 //! 4. `can`: round trip over skyloop's DBC frames with E2E against raw CAN_RAW
 //!    frames of the same sizes, on a SocketCAN interface.
+//! 5. `live`: realtime runs with the Foxglove live view and a viewer on every
+//!    topic against runs with none, in alternating pairs: the plant's wake-up
+//!    p50 and p99 and its CPU share, as median ratios with their spread.
+//! 6. `xcp`: the same pairs with an XCP master's DAQ of every measurement on
+//!    each 1 ms event added to the viewer.
 //!
 //! The measuring is `skyloop_runtime::bench`'s; this command picks the parts,
 //! shows progress and prints each figure beside its baseline.
