@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 use skyloop_io::can::codec::Database;
-use skyloop_io::can::e2e::{crc8, LinkCounters, Sequence, Verdict};
+use skyloop_io::can::e2e::{crc8, LinkCounters, Reception, Sequence};
 use skyloop_io::can::protocol::{CommandWire, Layout, SensorAssembly, SensorWire};
 use skyloop_io::can::socket::Received;
 
@@ -98,12 +98,12 @@ fn crc8_j1850_has_its_published_check_value_and_sequences_are_judged() {
     let with_id = crc8(u16::from_le_bytes([b'1', b'2']), b"3456789\x00", 7);
     assert_eq!(with_id, 0x4B);
     let mut seq = Sequence::default();
-    assert_eq!(seq.check(3), Verdict::First);
-    assert_eq!(seq.check(4), Verdict::Ok);
-    assert_eq!(seq.check(4), Verdict::Repeated);
-    assert_eq!(seq.check(7), Verdict::Lost(2));
-    assert_eq!(seq.check(8), Verdict::Ok);
-    assert_eq!(seq.check(0), Verdict::Lost(7));
+    assert_eq!(seq.check(3), Reception::First);
+    assert_eq!(seq.check(4), Reception::Ok);
+    assert_eq!(seq.check(4), Reception::Repeated);
+    assert_eq!(seq.check(7), Reception::Lost(2));
+    assert_eq!(seq.check(8), Reception::Ok);
+    assert_eq!(seq.check(0), Reception::Lost(7));
 }
 
 #[test]

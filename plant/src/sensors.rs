@@ -47,7 +47,7 @@ pub enum FaultMode {
 
 /// A fault on one channel from `start_s` until `end_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fault {
+pub struct SensorFault {
     /// The channel.
     pub channel: Channel,
     /// What it does.
@@ -58,7 +58,7 @@ pub struct Fault {
     pub end_s: f64,
 }
 
-impl Fault {
+impl SensorFault {
     /// Checks a fault entry (`channel`, `mode`, `start_s`, `end_s`) of a parameter file.
     pub fn check(
         t: &Checker<'_>,
@@ -84,7 +84,7 @@ impl Fault {
         if end_s <= start_s {
             return Err(t.error("end_s", "must be after start_s"));
         }
-        Ok(Fault {
+        Ok(SensorFault {
             channel,
             mode,
             start_s,
@@ -101,7 +101,7 @@ pub const MAX_FAULTS: usize = 16;
 pub struct SensorParams {
     /// One spec per channel, [`Channel::ALL`] order.
     pub channels: [ChannelSpec; CHANNELS],
-    faults: [Option<Fault>; MAX_FAULTS],
+    faults: [Option<SensorFault>; MAX_FAULTS],
 }
 
 impl Default for SensorParams {
@@ -135,7 +135,7 @@ struct RawChannel {
     lsb: f64,
 }
 
-/// A `[[fault]]` entry as written in a file, before [`Fault::check`].
+/// A `[[fault]]` entry as written in a file, before [`SensorFault::check`].
 #[derive(Debug, Clone, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawFault {
@@ -180,7 +180,7 @@ impl SensorParams {
             ));
         }
         for (k, f) in raw.fault.iter().enumerate() {
-            p.faults[k] = Some(Fault::check(
+            p.faults[k] = Some(SensorFault::check(
                 &c.table(&format!("fault[{k}]")),
                 &f.channel,
                 f.mode,
@@ -192,7 +192,7 @@ impl SensorParams {
     }
 
     /// Adds a fault; returns false when the table is full.
-    pub fn add_fault(&mut self, fault: Fault) -> bool {
+    pub fn add_fault(&mut self, fault: SensorFault) -> bool {
         match self.faults.iter_mut().find(|f| f.is_none()) {
             Some(slot) => {
                 *slot = Some(fault);

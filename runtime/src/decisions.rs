@@ -23,6 +23,15 @@ use memmap2::MmapMut;
 
 use crate::error::{Result, RunError};
 
+/// How many records a node wrote to its decision file, and how many did not fit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct DecisionCount {
+    /// Records written.
+    pub written: u64,
+    /// Records that did not fit: a run with any cannot be replayed.
+    pub overflow: u64,
+}
+
 /// The plant's decisions in a run folder.
 pub const PLANT_FILE: &str = "plant.decisions";
 /// The controller's decisions in a run folder.

@@ -93,16 +93,13 @@ pub fn replay(dir: &Path) -> Result<Replay> {
         _ => decisions::read::<ControllerDecision>(&dir.join(decisions::CONTROLLER_FILE))
             .map_err(failed)?,
     };
-    for (file, overflow) in [
-        ("plant.json", "decisions"),
-        ("controller.json", "decisions"),
-    ] {
+    for file in ["plant.json", "controller.json"] {
         if let Some(v) = read_value(&dir.join(file)) {
-            if v[overflow][1].as_u64().unwrap_or(0) > 0 {
+            let overflow = &v["decisions"]["overflow"];
+            if overflow.as_u64().unwrap_or(0) > 0 {
                 return Err(failed(format!(
-                    "{}: {} decisions did not fit the decision file; the run cannot be replayed",
+                    "{}: {overflow} decisions did not fit the decision file; the run cannot be replayed",
                     dir.join(file).display(),
-                    v[overflow][1]
                 )));
             }
         }
@@ -120,7 +117,7 @@ pub fn replay(dir: &Path) -> Result<Replay> {
             dir.join("controller.json").display()
         )));
     }
-    let calibrations: Vec<crate::calibrate::Applied> =
+    let calibrations: Vec<crate::calibrate::ControllerChange> =
         match controller_json.as_ref().and_then(|v| v.get("calibrations")) {
             Some(c) => serde_json::from_value(c.clone()).map_err(|e| {
                 failed(format!(
@@ -343,7 +340,7 @@ struct Replayer<'a> {
     cycles: u64,
     first_difference: Option<String>,
     /// Calibrations the run applied, by task cycle.
-    calibrations: Vec<crate::calibrate::Applied>,
+    calibrations: Vec<crate::calibrate::ControllerChange>,
 }
 
 /// Commands kept for matching against the plant's take-ups: the plant takes up

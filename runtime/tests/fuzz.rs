@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
 use skyloop_io::messages::CommandMsg;
-use skyloop_runtime::closed_loop::{simulate, CommandSlot, TakeUp};
+use skyloop_runtime::closed_loop::{simulate, CommandSlot, TakeUpOutcome};
 use skyloop_runtime::schedule::Schedule;
 
 fn shipped(name: &str) -> (PathBuf, String) {
@@ -251,7 +251,7 @@ fn check(slot: &mut CommandSlot, cycle: u64, last_sent: Option<u64>) -> Result<(
     };
     let r = slot.take_up(cmd, last_sent);
     if last_sent.is_none_or(|s| cycle > s) {
-        prop_assert_eq!(r, TakeUp::Unmatched);
+        prop_assert_eq!(r, TakeUpOutcome::Unmatched);
     }
     Ok(())
 }

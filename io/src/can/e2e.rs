@@ -17,7 +17,7 @@ pub fn crc8(id: u16, payload: &[u8], crc_byte: usize) -> u8 {
 
 /// The verdict on one received message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verdict {
+pub enum Reception {
     /// Good: the next counter value, CRC right.
     Ok,
     /// The first message seen.
@@ -39,16 +39,16 @@ pub struct Sequence {
 impl Sequence {
     /// Judges a message with a correct CRC and `counter` (4 bits).
     #[inline]
-    pub fn check(&mut self, counter: u8) -> Verdict {
+    pub fn check(&mut self, counter: u8) -> Reception {
         let v = match self.last {
-            None => Verdict::First,
+            None => Reception::First,
             Some(l) => match counter.wrapping_sub(l) & 0x0F {
-                0 => Verdict::Repeated,
-                1 => Verdict::Ok,
-                n => Verdict::Lost(n - 1),
+                0 => Reception::Repeated,
+                1 => Reception::Ok,
+                n => Reception::Lost(n - 1),
             },
         };
-        if v != Verdict::Repeated {
+        if v != Reception::Repeated {
             self.last = Some(counter);
         }
         v
@@ -96,21 +96,21 @@ impl LinkCounters {
 
     /// Counts a verdict; returns whether the message is usable.
     #[inline]
-    pub fn count(&mut self, v: Verdict) -> bool {
+    pub fn count(&mut self, v: Reception) -> bool {
         match v {
-            Verdict::Ok | Verdict::First => {
+            Reception::Ok | Reception::First => {
                 self.ok += 1;
                 true
             }
-            Verdict::Corrupt => {
+            Reception::Corrupt => {
                 self.corrupt += 1;
                 false
             }
-            Verdict::Repeated => {
+            Reception::Repeated => {
                 self.repeated += 1;
                 false
             }
-            Verdict::Lost(n) => {
+            Reception::Lost(n) => {
                 self.lost += n as u64;
                 self.ok += 1;
                 false
@@ -126,19 +126,19 @@ mod tests {
     #[test]
     fn the_counter_sequence_across_its_wrap() {
         let mut s = Sequence::default();
-        assert_eq!(s.check(14), Verdict::First);
-        assert_eq!(s.check(15), Verdict::Ok);
-        assert_eq!(s.check(0), Verdict::Ok, "15 -> 0 is the next value");
-        assert_eq!(s.check(0), Verdict::Repeated);
+        assert_eq!(s.check(14), Reception::First);
+        assert_eq!(s.check(15), Reception::Ok);
+        assert_eq!(s.check(0), Reception::Ok, "15 -> 0 is the next value");
+        assert_eq!(s.check(0), Reception::Repeated);
         assert_eq!(
             s.check(1),
-            Verdict::Ok,
+            Reception::Ok,
             "a repeat does not move the sequence"
         );
-        assert_eq!(s.check(4), Verdict::Lost(2));
+        assert_eq!(s.check(4), Reception::Lost(2));
         assert_eq!(
             s.check(3),
-            Verdict::Lost(14),
+            Reception::Lost(14),
             "a step back reads as a long gap"
         );
     }
@@ -146,12 +146,12 @@ mod tests {
     #[test]
     fn counters_count_each_verdict_once() {
         let mut c = LinkCounters::default();
-        assert!(c.count(Verdict::First));
-        assert!(c.count(Verdict::Ok));
-        assert!(!c.count(Verdict::Repeated));
-        assert!(!c.count(Verdict::Corrupt));
+        assert!(c.count(Reception::First));
+        assert!(c.count(Reception::Ok));
+        assert!(!c.count(Reception::Repeated));
+        assert!(!c.count(Reception::Corrupt));
         assert!(
-            !c.count(Verdict::Lost(3)),
+            !c.count(Reception::Lost(3)),
             "after a gap the message itself arrived, but the link is not clean"
         );
         assert_eq!((c.ok, c.repeated, c.corrupt, c.lost), (3, 1, 1, 3));

@@ -12,7 +12,7 @@
 use skyloop_core::channel::CHANNELS;
 
 use super::codec::{Database, DbcError, MessageCodec};
-use super::e2e::{crc8, LinkCounters, Sequence, Verdict};
+use super::e2e::{crc8, LinkCounters, Reception, Sequence};
 use super::socket::Received;
 
 /// Frame layout on the bus.
@@ -256,11 +256,11 @@ impl SensorWire {
         let verdict = if p.msg.signals[p.crc].get_raw(d) as u8
             != crc8(p.msg.id, &d[..p.msg.size], p.crc_byte)
         {
-            Verdict::Corrupt
+            Reception::Corrupt
         } else {
             asm.seq[k].check(counter)
         };
-        if verdict == Verdict::Repeated {
+        if verdict == Reception::Repeated {
             // A copy of what was already taken: counted, never used.
             counters.repeated += 1;
             asm.ok = false;
@@ -276,7 +276,7 @@ impl SensorWire {
             asm.rx = None;
         }
         asm.ok &= usable;
-        if verdict != Verdict::Corrupt {
+        if verdict != Reception::Corrupt {
             let bits = p.msg.signals[p.valid].get_raw(d);
             for (j, &(c, s)) in p.channels.iter().enumerate() {
                 asm.values[c] = p.msg.signals[s].decode(d);

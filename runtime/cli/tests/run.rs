@@ -189,7 +189,7 @@ fn every_realtime_run_replays_bit_for_bit_and_allocates_nothing() {
     let s = run(&schedule, "realtime", "1", &out);
     assert_eq!(
         s["timing"]["rt_allocations"],
-        serde_json::json!([0, 0]),
+        serde_json::json!({"plant": 0, "controller": 0}),
         "skyloop's loops allocate nothing"
     );
     assert!(s["timing"]["sched_policy"]
@@ -422,7 +422,7 @@ fn runs_stopped_by_a_signal_allocate_nothing_in_their_loops() {
         let s = summary(&out);
         assert_eq!(
             s["timing"]["rt_allocations"],
-            serde_json::json!([0, 0]),
+            serde_json::json!({"plant": 0, "controller": 0}),
             "{target}: the stop paths allocate nothing"
         );
         let cycles = s["cycles"].as_u64().unwrap();

@@ -67,7 +67,7 @@ pub fn params(schedule: &Schedule) -> Vec<Param> {
 
 /// One change a controller applied.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Applied {
+pub struct ControllerChange {
     /// The slave's number of the change, from 1.
     pub seq: u32,
     /// The controller's task cycle (period index) it took effect at.
@@ -160,10 +160,10 @@ impl<'a> Tuner<'a> {
     }
 
     /// The changes applied, in order.
-    pub fn applied(&self) -> Vec<Applied> {
+    pub fn applied(&self) -> Vec<ControllerChange> {
         self.kept
             .iter()
-            .map(|k| Applied {
+            .map(|k| ControllerChange {
                 seq: k.seq,
                 task_cycle: k.task_cycle,
                 frame_cycle: k.frame_cycle,
@@ -176,7 +176,7 @@ impl<'a> Tuner<'a> {
 }
 
 /// Applies to `task` the changes of `applied` made at activation `task_cycle` (replay).
-pub fn apply_at(task: &mut impl Tunable, applied: &[Applied], task_cycle: u64) {
+pub fn apply_at(task: &mut impl Tunable, applied: &[ControllerChange], task_cycle: u64) {
     for a in applied.iter().filter(|a| a.task_cycle == task_cycle) {
         if let Some(i) = tune::index(&a.parameter) {
             task.tune(i, a.new);
@@ -207,12 +207,12 @@ pub struct XcpSummary {
     /// DTOs the socket would not take at once: a master that did not keep up.
     pub dtos_dropped: u64,
     /// Every change the slave took, in order (what the controller applied is its `calibrations`).
-    pub changes: Vec<Change>,
+    pub changes: Vec<SlaveChange>,
 }
 
 /// One change the slave took.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Change {
+pub struct SlaveChange {
     /// Its number, from 1.
     pub seq: u32,
     /// The parameter.
@@ -234,7 +234,7 @@ impl XcpSummary {
             changes: s
                 .changes
                 .iter()
-                .map(|c| Change {
+                .map(|c| SlaveChange {
                     seq: c.seq,
                     parameter: s.params.get(c.param).cloned().unwrap_or_default(),
                     old: c.old,

@@ -55,13 +55,13 @@ pub struct ControllerResult {
     pub can: Option<LinkCounters>,
     /// Decisions written to `controller.decisions` (one a frame processed), and those that did not fit.
     #[serde(default)]
-    pub decisions: (u64, u64),
+    pub decisions: crate::decisions::DecisionCount,
     /// The error the law's FMU returned, with the frame's cycle: the node stopped there.
     #[serde(default)]
     pub model_error: Option<String>,
     /// Every calibration it applied through XCP, at its activation: what replay applies again.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub calibrations: Vec<crate::calibrate::Applied>,
+    pub calibrations: Vec<crate::calibrate::ControllerChange>,
     /// Calibrations applied beyond those kept.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub calibrations_unkept: u64,
@@ -384,7 +384,10 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             send_failures: self.send_failures,
             notes,
             can,
-            decisions: (self.decisions.count(), self.decisions.overflow()),
+            decisions: crate::decisions::DecisionCount {
+                written: self.decisions.count(),
+                overflow: self.decisions.overflow(),
+            },
             model_error: self.model_error.clone(),
             calibrations: self.tuner.applied(),
             calibrations_unkept: self.tuner.overflow,

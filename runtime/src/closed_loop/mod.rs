@@ -25,7 +25,7 @@ mod take_up;
 pub use crate::ride::Trace;
 pub use controller_task::{command_msg, controller_input, input_hash, ControllerTask};
 pub use plant_task::{Keep, PlantOutcome, PlantTask};
-pub use take_up::{Applied, CommandSlot, SlotEvent, TakeUp};
+pub use take_up::{Applied, CommandSlot, SlotEvent, TakeUpOutcome};
 
 use serde::{Deserialize, Serialize};
 use skyloop_controller::Controller;

@@ -259,8 +259,9 @@ pub fn spin_polls(shared_cpu: bool) -> u32 {
 }
 
 /// Polls a lockstep wait spins through before it yields the core: an answer
-/// usually comes within a few microseconds, and a `sched_yield` per poll cost
-/// a third of a lockstep run's time in system calls.
+/// usually comes within a few microseconds, and a `sched_yield` on every poll
+/// spent much of a lockstep run in system calls (see the book's performance
+/// history).
 pub const LOCKSTEP_SPIN_POLLS: u32 = 256;
 
 /// One pause of a lockstep wait: a spin at first, then a yield to whoever has work

@@ -21,7 +21,7 @@ use super::clock::{Clock, Monotonic};
 use super::control::{RunControl, Unsupervised, HEARTBEAT_EVERY};
 use super::link::{Answerer, InProcess, PlantLink};
 use super::pacing::{Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
-use super::{Applied, CommandSlot, Event, Keep, PlantTask, SlotEvent, TakeUp, Trace};
+use super::{Applied, CommandSlot, Event, Keep, PlantTask, SlotEvent, TakeUpOutcome, Trace};
 use crate::alloc_count;
 use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision};
 use crate::ride::Ride;
@@ -113,7 +113,7 @@ pub struct PlantResult {
     pub lockstep_abort: Option<String>,
     /// Decisions written to `plant.decisions` (one a cycle), and those that did not fit.
     #[serde(default)]
-    pub decisions: (u64, u64),
+    pub decisions: crate::decisions::DecisionCount,
     /// What the XCP slave did, where there was one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub xcp: Option<crate::calibrate::XcpSummary>,
@@ -513,12 +513,12 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
     #[inline]
     fn take_up(&mut self, c: CommandMsg, t_ns: u64, rec: &mut CycleRecord) {
         match self.slot.take_up(c, self.last_sent) {
-            TakeUp::Repeated => return,
-            TakeUp::Unmatched => {
+            TakeUpOutcome::Repeated => return,
+            TakeUpOutcome::Unmatched => {
                 self.figures.unmatched += 1;
                 return;
             }
-            TakeUp::Taken => self.taken = Some((command_tag(&c), c.cycle)),
+            TakeUpOutcome::Taken => self.taken = Some((command_tag(&c), c.cycle)),
         }
         let f = &mut self.figures;
         let lat = t_ns as i64 - c.sensor_published_ns as i64;
@@ -611,7 +611,10 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             can,
         } = facts;
         let (stats, record_error, xcp) = self.recorder.finish_all();
-        let decisions = (self.decisions.count(), self.decisions.overflow());
+        let decisions = crate::decisions::DecisionCount {
+            written: self.decisions.count(),
+            overflow: self.decisions.overflow(),
+        };
         if let Err(e) = self.decisions.finish() {
             notes.push(format!("decisions: {e}"));
         }

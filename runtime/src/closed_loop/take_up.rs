@@ -15,7 +15,7 @@ use crate::decisions::command_tag;
 
 /// What became of a command offered to the slot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TakeUp {
+pub enum TakeUpOutcome {
     /// Latched: it acts from the next step.
     Taken,
     /// The command already latched, seen again.
@@ -94,18 +94,18 @@ impl CommandSlot {
 
     /// Offers a command that arrived after the plant sent frame `last_sent`.
     #[inline]
-    pub fn take_up(&mut self, c: CommandMsg, last_sent: Option<u64>) -> TakeUp {
+    pub fn take_up(&mut self, c: CommandMsg, last_sent: Option<u64>) -> TakeUpOutcome {
         if last_sent.is_none_or(|k| c.cycle > k) {
-            return TakeUp::Unmatched;
+            return TakeUpOutcome::Unmatched;
         }
         if self
             .latched
             .is_some_and(|l| l.cycle == c.cycle && command_tag(&l) == command_tag(&c))
         {
-            return TakeUp::Repeated;
+            return TakeUpOutcome::Repeated;
         }
         self.latch(c);
-        TakeUp::Taken
+        TakeUpOutcome::Taken
     }
 
     /// Latches `c` as it is: what [`CommandSlot::take_up`] does with a command
@@ -194,7 +194,10 @@ mod tests {
     fn an_answer_in_time_acts_in_the_next_step() {
         let mut s = CommandSlot::new(1, 20, 20, 0.3);
         for k in 0..100u64 {
-            assert_eq!(s.take_up(cmd(k, 1.0 + k as f64), Some(k)), TakeUp::Taken);
+            assert_eq!(
+                s.take_up(cmd(k, 1.0 + k as f64), Some(k)),
+                TakeUpOutcome::Taken
+            );
             let a = s.select(k + 1, 0);
             assert_eq!(a.current_a, [1.0 + k as f64; 4]);
             assert!(!a.deadline_miss && !a.plant_failsafe);
@@ -273,24 +276,24 @@ mod tests {
         let mut s = CommandSlot::new(1, 20, 20, 0.3);
         assert_eq!(
             s.take_up(cmd(0, 1.0), None),
-            TakeUp::Unmatched,
+            TakeUpOutcome::Unmatched,
             "nothing sent yet"
         );
         assert_eq!(
             s.take_up(cmd(6, 1.0), Some(5)),
-            TakeUp::Unmatched,
+            TakeUpOutcome::Unmatched,
             "ahead of the plant"
         );
         assert_eq!(
             s.take_up(cmd(u64::MAX - 3, 2.0), Some(5)),
-            TakeUp::Unmatched,
+            TakeUpOutcome::Unmatched,
             "forged"
         );
         assert!(s.latched().is_none());
-        assert_eq!(s.take_up(cmd(5, 1.0), Some(5)), TakeUp::Taken);
-        assert_eq!(s.take_up(cmd(5, 1.0), Some(5)), TakeUp::Repeated);
+        assert_eq!(s.take_up(cmd(5, 1.0), Some(5)), TakeUpOutcome::Taken);
+        assert_eq!(s.take_up(cmd(5, 1.0), Some(5)), TakeUpOutcome::Repeated);
         s.select(6, 0);
-        assert_eq!(s.take_up(cmd(5, 1.0), Some(6)), TakeUp::Repeated);
+        assert_eq!(s.take_up(cmd(5, 1.0), Some(6)), TakeUpOutcome::Repeated);
         let a = s.select(7, 0);
         assert!(a.deadline_miss, "a repeat is no answer to frame 6");
     }

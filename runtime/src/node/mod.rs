@@ -243,8 +243,8 @@ pub fn heartbeat(
 /// use. The two alternate (one waits while the other steps), so one CPU holds
 /// both at no cost, and the recorder and the rest of the machine keep the
 /// others. Left to the scheduler on two cores, the recorder preempted one of
-/// the two waiting nodes and stalled the pair for a scheduler tick: half of a
-/// lockstep run went in such stalls (e2e p999 1.2 ms against p50 3.5 us).
+/// the two waiting nodes and stalled the pair for a scheduler tick (the book's
+/// performance history has the figures).
 /// Returns whether the CPU is shared; a failure to pin becomes a note.
 pub fn pin_lockstep(schedule: &Schedule, role: &str, notes: &mut Vec<String>) -> bool {
     if schedule.run.mode != crate::schedule::Mode::Lockstep {

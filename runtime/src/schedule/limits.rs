@@ -44,16 +44,3 @@ pub const START_TIMEOUT_NS: u64 = 30_000_000_000;
 
 /// Most cycles any fail-safe or timeout counter may be set to: 10 s at 1 kHz.
 pub const COUNTER_MAX_CYCLES: u64 = 10_000;
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn the_plant_period_is_one_value_in_three_units() {
-        assert_eq!(super::PLANT_PERIOD_US * 1000, super::PLANT_PERIOD_NS);
-        assert!((super::PLANT_STEP_S * 1e9 - super::PLANT_PERIOD_NS as f64).abs() < 1e-6);
-        assert_eq!(
-            super::CYCLES_MAX as f64,
-            super::DURATION_MAX_S / super::PLANT_STEP_S
-        );
-    }
-}

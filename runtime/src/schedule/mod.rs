@@ -35,7 +35,7 @@ use skyloop_core::params::{echo, parse_toml, read_file, Checker, ParamError};
 use skyloop_plant::damper::MrParams;
 use skyloop_plant::manoeuvre::Scenario;
 use skyloop_plant::road::Surface;
-use skyloop_plant::sensors::{Fault, RawFault, SensorParams, MAX_FAULTS};
+use skyloop_plant::sensors::{RawFault, SensorFault, SensorParams, MAX_FAULTS};
 use skyloop_plant::vehicle_params::VehicleParams;
 
 pub use can::{CanFault, CanFaultKind, CanSettings};
@@ -533,7 +533,9 @@ impl RawSchedule {
         }
         for (k, f) in self.sensors.fault.iter().enumerate() {
             let fc = c.table(&format!("fault[{k}]"));
-            if !sensors.add_fault(Fault::check(&fc, &f.channel, f.mode, f.start_s, f.end_s)?) {
+            if !sensors.add_fault(SensorFault::check(
+                &fc, &f.channel, f.mode, f.start_s, f.end_s,
+            )?) {
                 return Err(fc.error("channel", format!("too many faults: the sensor file and the schedule together may have {MAX_FAULTS}")));
             }
         }

@@ -18,7 +18,8 @@ use skyloop_io::messages::ControlMsg;
 use skyloop_io::shm::{send, Link};
 
 pub use summary::{
-    CanSummary, ExecTimes, Floor, Phases, ProcessEnd, Processes, Recording, RunSummary, Timing,
+    CanSummary, ExecTimes, Floor, Phases, ProcessEnd, Processes, RecordingSummary, RunSummary,
+    Timing,
 };
 
 use crate::closed_loop::controller_loop::ControllerResult;

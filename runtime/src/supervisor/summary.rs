@@ -40,7 +40,7 @@ pub struct RunSummary {
     /// Timing.
     pub timing: Timing,
     /// The recording.
-    pub recording: Recording,
+    pub recording: RecordingSummary,
     /// Start-up, loop and shutdown times (null when the loop never ran).
     pub phases: Option<Phases>,
     /// Whether the run degraded (a process died, the fail-safe engaged, it stopped early).
@@ -65,7 +65,7 @@ pub struct RunSummary {
     /// Every calibration the controller applied through XCP: its task cycle,
     /// the first frame processed with it, the parameter, old and new value.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub calibrations: Vec<crate::calibrate::Applied>,
+    pub calibrations: Vec<crate::calibrate::ControllerChange>,
 }
 
 /// The `floor` block: the machine's wake-up latency at the plant's period,
@@ -120,10 +120,19 @@ pub struct Timing {
     pub sched_policy: crate::rt::SchedPolicy,
     /// The controller's scheduling policy (none without a controller process).
     pub controller_sched_policy: Option<crate::rt::SchedPolicy>,
-    /// skyloop's own allocations in the real-time loops after start: plant, controller.
-    pub rt_allocations: [u64; 2],
-    /// Allocations inside iceoryx2 in those loops: plant, controller.
-    pub transport_allocations: [u64; 2],
+    /// skyloop's own allocations in the real-time loops after start.
+    pub rt_allocations: PerNode,
+    /// Allocations inside iceoryx2 in those loops.
+    pub transport_allocations: PerNode,
+}
+
+/// A count of each node.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct PerNode {
+    /// The plant node's.
+    pub plant: u64,
+    /// The controller node's (0 without a controller process).
+    pub controller: u64,
 }
 
 /// Execution times per task.
@@ -137,7 +146,7 @@ pub struct ExecTimes {
 
 /// The `recording` block.
 #[derive(Debug, Serialize)]
-pub struct Recording {
+pub struct RecordingSummary {
     /// The MCAP file (null when recording is off).
     pub file: Option<String>,
     /// full, preview or off.
@@ -320,17 +329,17 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             unmatched_commands: p.unmatched_commands,
             sched_policy: p.sched_policy,
             controller_sched_policy: c.as_ref().map(|c| c.sched_policy),
-            rt_allocations: [
-                p.rt_allocations,
-                c.as_ref().map(|c| c.rt_allocations).unwrap_or(0),
-            ],
-            transport_allocations: [
-                p.transport_allocations,
-                c.as_ref().map(|c| c.transport_allocations).unwrap_or(0),
-            ],
+            rt_allocations: PerNode {
+                plant: p.rt_allocations,
+                controller: c.as_ref().map(|c| c.rt_allocations).unwrap_or(0),
+            },
+            transport_allocations: PerNode {
+                plant: p.transport_allocations,
+                controller: c.as_ref().map(|c| c.transport_allocations).unwrap_or(0),
+            },
         },
         phases,
-        recording: Recording {
+        recording: RecordingSummary {
             file: (schedule.record.mode != crate::schedule::RecordMode::Off)
                 .then(|| "run.mcap".into()),
             mode: schedule.record.mode.name(),

@@ -1,4 +1,5 @@
-//! The step is deterministic: the same inputs and seed give bit-identical states.
+//! The step is deterministic: the same inputs and seed give bit-identical
+//! states, here and on any machine of the same target and libm.
 
 use skyloop_plant::damper::Damper;
 use skyloop_plant::manoeuvre::{Manoeuvre, Scenario};
@@ -43,11 +44,26 @@ fn run_once() -> (State, Vec<u64>) {
     (s, trace)
 }
 
-#[test]
-fn same_inputs_same_bits() {
-    let (a, ta) = run_once();
-    let (b, tb) = run_once();
-    assert_eq!(format!("{a:?}"), format!("{b:?}"));
-    assert!(a == b);
-    assert!(ta == tb);
+/// FNV-1a over 64-bit words: a digest with no dependency that could change it.
+fn digest(words: impl IntoIterator<Item = u64>) -> u64 {
+    words.into_iter().fold(0xcbf2_9ce4_8422_2325, |h, w| {
+        w.to_le_bytes()
+            .iter()
+            .fold(h, |h, b| (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3))
+    })
 }
+
+/// The same inputs give the same bits in any process on any machine: the
+/// digest of three seconds of states and sensor frames is a constant. It holds
+/// for x86_64-unknown-linux-gnu builds of this Cargo.lock on glibc's libm
+/// (Debian 12), as the golden digests of `skyloop run` do; a change to the
+/// physics, the road or the sensors changes it on purpose.
+#[test]
+fn same_inputs_same_bits_on_any_machine() {
+    let (s, trace) = run_once();
+    let state = format!("{s:?}");
+    let d = digest(trace.iter().copied().chain(state.bytes().map(u64::from)));
+    assert_eq!(d, GOLDEN, "digest {d:#018x}: the plant's steps changed");
+}
+
+const GOLDEN: u64 = 0xf5f9_ee5c_eaf2_026f;

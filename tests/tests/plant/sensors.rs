@@ -5,7 +5,7 @@
 use skyloop_plant::manoeuvre::{Manoeuvre, Scenario};
 use skyloop_plant::road::{Road, Surface, Tracks};
 use skyloop_plant::sensors::{
-    Channel, ChannelSpec, Fault, FaultMode, SensorParams, Sensors, CHANNELS,
+    Channel, ChannelSpec, FaultMode, SensorFault, SensorParams, Sensors, CHANNELS,
 };
 use skyloop_plant::vehicle::{IntegrationParams, Plant};
 use skyloop_tests::{light_bus, param_path};
@@ -108,7 +108,7 @@ fn noise_bias_and_quantisation_have_their_stated_values() {
 #[test]
 fn faults_act_in_their_window_and_release() {
     let mut p = SensorParams::default();
-    let window = |channel, mode| Fault {
+    let window = |channel, mode| SensorFault {
         channel,
         mode,
         start_s: 0.1,

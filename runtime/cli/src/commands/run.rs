@@ -145,8 +145,8 @@ fn report(s: &RunSummary, out: &Path) {
     );
     println!("{}", table_row("end-to-end latency", &t.e2e_latency_us));
     println!(
-        "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops {:?} (iceoryx2: {:?})",
-        t.overruns, t.deadline_misses, s.recording.records, s.recording.dropped, t.rt_allocations, t.transport_allocations
+        "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops plant {} controller {} (iceoryx2: {} and {})",
+        t.overruns, t.deadline_misses, s.recording.records, s.recording.dropped, t.rt_allocations.plant, t.rt_allocations.controller, t.transport_allocations.plant, t.transport_allocations.controller
     );
     for (name, v) in s.ride.named() {
         println!("{name:<26} {v:>12.5}");
