@@ -44,7 +44,7 @@ impl LawBinding {
             let var = spec.input(c.name());
             let renamed = spec.inputs.contains_key(c.name());
             if fmu.variable(var).is_some() || renamed {
-                let v = fmu.expect(
+                let v = fmu.require(
                     var,
                     &[Causality::Input],
                     &[Type::Float64],
@@ -57,7 +57,7 @@ impl LawBinding {
         let valid =
             match fmu.variable(valid_name).is_some() || spec.inputs.contains_key(VALID_INPUT) {
                 true => {
-                    let v = fmu.expect(
+                    let v = fmu.require(
                         valid_name,
                         &[Causality::Input],
                         &[Type::Boolean, Type::Float64],
@@ -70,7 +70,7 @@ impl LawBinding {
         let mut outputs = [0; 4];
         for (i, name) in CURRENT_OUTPUTS.iter().enumerate() {
             outputs[i] = fmu
-                .expect(
+                .require(
                     spec.output(name),
                     &[Causality::Output],
                     &[Type::Float64],
@@ -102,7 +102,7 @@ pub(crate) fn starts(fmu: &Fmu, spec: &Spec) -> Result<Vec<(u32, f64)>, FmuError
                     format!("start value of `{name}` is {value}"),
                 ));
             }
-            let v = fmu.expect(
+            let v = fmu.require(
                 name,
                 &[Causality::Parameter, Causality::Input],
                 &[Type::Float64],

@@ -195,7 +195,7 @@ impl Fmu {
 
     /// The variable `name`, which must have `causality` and `ty`; `role` says
     /// what skyloop wants it for, in the error.
-    pub fn expect(
+    pub fn require(
         &self,
         name: &str,
         causality: &[Causality],
@@ -234,94 +234,40 @@ impl Fmu {
     /// parameters set from `start` and initialised at time 0, to be stepped
     /// by `step_s`.
     pub fn instantiate(self, start: &[(u32, f64)], step_s: f64) -> Result<Instance, FmuError> {
+        use fmi::fmi3::Fmi3Model;
         let name = "skyloop";
-        let inner = match (&self.import, self.exchange) {
+        let load = |e| load_error(&self.path, e);
+        let mut inner = match (&self.import, self.exchange) {
             (Import::V3(i), false) => {
-                use fmi::fmi3::{Common, Fmi3Model, GetSet};
-                let mut cs = i
-                    .instantiate_cs(name, false, false, false, false, &[])
-                    .map_err(|e| load_error(&self.path, e))?;
-                for &(vr, v) in start {
-                    cs.set_float64(&[vr], &[v]).map_err(|e| {
-                        self.status(
-                            format!("fmi3SetFloat64 of start value {v} (value reference {vr})"),
-                            e,
-                        )
-                    })?;
-                }
-                cs.enter_initialization_mode(None, 0.0, None)
-                    .map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
-                cs.exit_initialization_mode()
-                    .map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
-                Inner::V3(cs)
+                Inner::V3(i.instantiate_cs(name, false, false, false, false, &[]).map_err(load)?)
             }
-            (Import::V2(i), false) => {
-                use fmi::fmi2::instance::Common;
-                let mut cs = i
-                    .instantiate_cs(name, false, false)
-                    .map_err(|e| load_error(&self.path, e))?;
-                cs.setup_experiment(None, 0.0, None)
-                    .map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
-                for &(vr, v) in start {
-                    cs.set_real(&[vr], &[v]).map_err(|e| {
-                        self.status(
-                            format!("fmi2SetReal of start value {v} (value reference {vr})"),
-                            e,
-                        )
-                    })?;
-                }
-                cs.enter_initialization_mode()
-                    .map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
-                cs.exit_initialization_mode()
-                    .map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
-                Inner::V2(cs)
-            }
+            (Import::V2(i), false) => Inner::V2(i.instantiate_cs(name, false, false).map_err(load)?),
             (Import::V3(i), true) => {
-                use fmi::fmi3::{Common, Fmi3Model, GetSet, ModelExchange};
-                let mut me = i
-                    .instantiate_me(name, false, false)
-                    .map_err(|e| load_error(&self.path, e))?;
-                for &(vr, v) in start {
-                    me.set_float64(&[vr], &[v]).map_err(|e| {
-                        self.status(
-                            format!("fmi3SetFloat64 of start value {v} (value reference {vr})"),
-                            e,
-                        )
-                    })?;
-                }
-                me.enter_initialization_mode(None, 0.0, None)
-                    .map_err(|e| self.status("fmi3EnterInitializationMode".into(), e))?;
-                me.exit_initialization_mode()
-                    .map_err(|e| self.status("fmi3ExitInitializationMode".into(), e))?;
-                let next = me.events(true).map_err(|e| FmuError::new(&self.path, e))?;
-                let n = me
-                    .get_number_of_continuous_states()
-                    .map_err(|e| self.status("fmi3GetNumberOfContinuousStates".into(), e))?;
-                Inner::Me3(me, Solver::new(n, next))
+                Inner::Me3(i.instantiate_me(name, false, false).map_err(load)?, Solver::new(0, None))
             }
             (Import::V2(i), true) => {
-                use fmi::fmi2::instance::Common;
-                let mut me = i
-                    .instantiate_me(name, false, false)
-                    .map_err(|e| load_error(&self.path, e))?;
-                me.setup_experiment(None, 0.0, None)
-                    .map_err(|e| self.status("fmi2SetupExperiment".into(), e))?;
-                for &(vr, v) in start {
-                    me.set_real(&[vr], &[v]).map_err(|e| {
-                        self.status(
-                            format!("fmi2SetReal of start value {v} (value reference {vr})"),
-                            e,
-                        )
-                    })?;
-                }
-                me.enter_initialization_mode()
-                    .map_err(|e| self.status("fmi2EnterInitializationMode".into(), e))?;
-                me.exit_initialization_mode()
-                    .map_err(|e| self.status("fmi2ExitInitializationMode".into(), e))?;
-                let next = me.events(true).map_err(|e| FmuError::new(&self.path, e))?;
-                Inner::Me2(me, Solver::new(self.states, next))
+                Inner::Me2(i.instantiate_me(name, false, false).map_err(load)?, Solver::new(0, None))
             }
         };
+        inner
+            .calls()
+            .initialise(start)
+            .map_err(|(call, e)| self.status(call, e))?;
+        // Model exchange: the initial event iteration, then a solver for the states.
+        let events = |e| FmuError::new(&self.path, e);
+        match &mut inner {
+            Inner::Me3(me, solver) => {
+                let next = me.events(true).map_err(events)?;
+                let n = fmi::fmi3::ModelExchange::get_number_of_continuous_states(me)
+                    .map_err(|e| self.status("fmi3GetNumberOfContinuousStates".into(), e))?;
+                *solver = Solver::new(n, next);
+            }
+            Inner::Me2(me, solver) => {
+                let next = me.events(true).map_err(events)?;
+                *solver = Solver::new(self.states, next);
+            }
+            Inner::V3(_) | Inner::V2(_) => {}
+        }
         Ok(Instance {
             inner,
             steps: 0,
@@ -473,6 +419,115 @@ enum Inner {
     Me2(fmi::fmi2::instance::InstanceME, Solver),
 }
 
+impl Inner {
+    /// The instance, whatever its version and interface.
+    fn calls(&mut self) -> &mut dyn Calls {
+        match self {
+            Inner::V3(cs) => cs,
+            Inner::V2(cs) => cs,
+            Inner::Me3(me, _) => me,
+            Inner::Me2(me, _) => me,
+        }
+    }
+}
+
+/// The calls skyloop makes on an instance, written once per FMI version for
+/// both interfaces (co-simulation and model exchange). An error is the
+/// FMU's status as text.
+trait Calls {
+    /// The set-up (FMI 2.0's experiment), the start values, and
+    /// initialisation at time 0; a failure names its call.
+    fn initialise(&mut self, start: &[(u32, f64)]) -> Result<(), (String, String)>;
+    /// Sets Float64 (FMI 2.0: Real) variables.
+    fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), String>;
+    /// Sets one Boolean variable.
+    fn set_bool(&mut self, vr: u32, value: bool) -> Result<(), String>;
+    /// Reads Float64 (FMI 2.0: Real) variables.
+    fn get_f64(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String>;
+}
+
+impl<Tag> Calls for fmi::fmi3::instance::Instance<Tag>
+where
+    Self: fmi::fmi3::Common,
+{
+    fn initialise(&mut self, start: &[(u32, f64)]) -> Result<(), (String, String)> {
+        use fmi::fmi3::Common;
+        for &(vr, v) in start {
+            self.set_f64(&[vr], &[v]).map_err(|e| {
+                (format!("fmi3SetFloat64 of start value {v} (value reference {vr})"), e)
+            })?;
+        }
+        Common::enter_initialization_mode(self, None, 0.0, None)
+            .map_err(|e| ("fmi3EnterInitializationMode".into(), e.to_string()))?;
+        Common::exit_initialization_mode(self)
+            .map_err(|e| ("fmi3ExitInitializationMode".into(), e.to_string()))?;
+        Ok(())
+    }
+
+    #[inline]
+    fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), String> {
+        fmi::fmi3::GetSet::set_float64(self, vrs, values)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+
+    #[inline]
+    fn set_bool(&mut self, vr: u32, value: bool) -> Result<(), String> {
+        fmi::fmi3::GetSet::set_boolean(self, &[vr], &[value])
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+
+    #[inline]
+    fn get_f64(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
+        fmi::fmi3::GetSet::get_float64(self, vrs, out)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl<Tag> Calls for fmi::fmi2::instance::Instance<Tag>
+where
+    Self: fmi::fmi2::instance::Common,
+{
+    fn initialise(&mut self, start: &[(u32, f64)]) -> Result<(), (String, String)> {
+        use fmi::fmi2::instance::Common;
+        Common::setup_experiment(self, None, 0.0, None)
+            .map_err(|e| ("fmi2SetupExperiment".into(), e.to_string()))?;
+        for &(vr, v) in start {
+            self.set_f64(&[vr], &[v]).map_err(|e| {
+                (format!("fmi2SetReal of start value {v} (value reference {vr})"), e)
+            })?;
+        }
+        Common::enter_initialization_mode(self)
+            .map_err(|e| ("fmi2EnterInitializationMode".into(), e.to_string()))?;
+        Common::exit_initialization_mode(self)
+            .map_err(|e| ("fmi2ExitInitializationMode".into(), e.to_string()))?;
+        Ok(())
+    }
+
+    #[inline]
+    fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), String> {
+        fmi::fmi2::instance::Common::set_real(self, vrs, values)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+
+    #[inline]
+    fn set_bool(&mut self, vr: u32, value: bool) -> Result<(), String> {
+        fmi::fmi2::instance::Common::set_boolean(self, &[vr], &[value as i32])
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+
+    #[inline]
+    fn get_f64(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
+        fmi::fmi2::instance::Common::get_real(self, vrs, out)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+}
+
 /// One co-simulation instance, stepped from time 0 by a fixed communication step.
 /// Its calls allocate nothing on skyloop's side; what the FMU's own code does
 /// is the FMU's.
@@ -499,62 +554,21 @@ impl Instance {
     /// Sets Float64 inputs.
     #[inline]
     pub fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), FmuError> {
-        let r = match &mut self.inner {
-            Inner::V3(cs) => fmi::fmi3::GetSet::set_float64(cs, vrs, values)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::V2(cs) => fmi::fmi2::instance::Common::set_real(cs, vrs, values)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_float64(me, vrs, values)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::Me2(me, _) => fmi::fmi2::instance::Common::set_real(me, vrs, values)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-        };
+        let r = self.inner.calls().set_f64(vrs, values);
         r.map_err(|e| self.call_error("SetFloat64", "SetReal", vrs, e))
     }
 
     /// Sets one Boolean input.
     #[inline]
     pub fn set_bool(&mut self, vr: u32, value: bool) -> Result<(), FmuError> {
-        let r = match &mut self.inner {
-            Inner::V3(cs) => fmi::fmi3::GetSet::set_boolean(cs, &[vr], &[value])
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::V2(cs) => fmi::fmi2::instance::Common::set_boolean(cs, &[vr], &[value as i32])
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::Me3(me, _) => fmi::fmi3::GetSet::set_boolean(me, &[vr], &[value])
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::Me2(me, _) => {
-                fmi::fmi2::instance::Common::set_boolean(me, &[vr], &[value as i32])
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-            }
-        };
+        let r = self.inner.calls().set_bool(vr, value);
         r.map_err(|e| self.call_error("SetBoolean", "SetBoolean", &[vr], e))
     }
 
     /// Reads Float64 outputs into `out`.
     #[inline]
     pub fn get_f64(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), FmuError> {
-        let r = match &mut self.inner {
-            Inner::V3(cs) => fmi::fmi3::GetSet::get_float64(cs, vrs, out)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::V2(cs) => fmi::fmi2::instance::Common::get_real(cs, vrs, out)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::Me3(me, _) => fmi::fmi3::GetSet::get_float64(me, vrs, out)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            Inner::Me2(me, _) => fmi::fmi2::instance::Common::get_real(me, vrs, out)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-        };
+        let r = self.inner.calls().get_f64(vrs, out);
         r.map_err(|e| self.call_error("GetFloat64", "GetReal", vrs, e))
     }
 

@@ -136,7 +136,7 @@ impl PlantBinding {
         let mut inputs = [0; 4];
         for (i, name) in CURRENT_OUTPUTS.iter().enumerate() {
             inputs[i] = fmu
-                .expect(
+                .require(
                     spec.input(name),
                     &[Causality::Input],
                     &[Type::Float64],
@@ -150,7 +150,7 @@ impl PlantBinding {
             if fmu.variable(var).is_some() || spec.outputs.contains_key(*name) {
                 outputs.push((
                     i,
-                    fmu.expect(
+                    fmu.require(
                         var,
                         &[Causality::Output],
                         &[Type::Float64],
