@@ -22,7 +22,7 @@ fn tests_dir() -> PathBuf {
 }
 
 fn schedule() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules/ride_grade_b_80kmh.toml")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml")
 }
 
 fn scratch(name: &str) -> PathBuf {

@@ -27,7 +27,7 @@ fn scratch(name: &str) -> PathBuf {
 
 /// Six short simulate cases: two laws on three road seeds.
 fn suite(dir: &Path) -> PathBuf {
-    let schedules = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let schedules = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
     let path = dir.join("sweep.toml");
     std::fs::write(
         &path,

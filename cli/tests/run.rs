@@ -29,7 +29,7 @@ fn skyloop(args: &[&str]) -> Output {
 }
 
 fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
 }
 
 fn scratch(name: &str) -> PathBuf {

@@ -15,7 +15,7 @@ fn skyloop(args: &[&str]) -> Output {
 
 fn params(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../plant/params")
+        .join("../plant/params")
         .join(name)
         .display()
         .to_string()
@@ -344,7 +344,7 @@ fn bad_arguments_are_refused() {
 
 fn schedule(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../schedules")
+        .join("../schedules")
         .join(name)
         .display()
         .to_string()
@@ -419,7 +419,7 @@ fn compare_writes_a_table_and_plots() {
 /// A variant of a shipped schedule in a scratch folder, its parameter paths
 /// made absolute so they resolve from there.
 fn variant_text(text: &str, name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
     let path = scratch(name);
     std::fs::write(
         &path,

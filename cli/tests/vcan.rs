@@ -35,7 +35,7 @@ fn skyloop(args: &[&str]) -> Output {
 }
 
 fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
 }
 
 /// A variant of a shipped schedule in a writable folder; its parameter paths are
@@ -462,7 +462,7 @@ fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
     let _ = dump.kill();
     let _ = dump.wait();
     assert_eq!(s["degraded"], false);
-    let dbc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../io/dbc/skyloop.dbc");
+    let dbc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../io/dbc/skyloop.dbc");
     // cantools decodes the log; a CRC-8 SAE J1850 written here from the polynomial
     // checks each frame's E2E byte; both are compared with run.mcap.
     let report = python(

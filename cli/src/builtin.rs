@@ -6,7 +6,7 @@ use skyloop_plant::vehicle_params::VehicleParams;
 use skyloop_plant::ParamError;
 
 /// The light bus of `plant/params/light_bus.toml`.
-pub const LIGHT_BUS_TOML: &str = include_str!("../../../plant/params/light_bus.toml");
+pub const LIGHT_BUS_TOML: &str = include_str!("../../plant/params/light_bus.toml");
 
 /// Loads `path`, or the built-in light bus when `path` is `None`.
 pub fn vehicle(path: Option<&Path>) -> Result<VehicleParams, ParamError> {

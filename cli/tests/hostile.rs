@@ -21,7 +21,7 @@ fn scratch(name: &str) -> PathBuf {
 
 /// The shipped ride with its name replaced, written into `dir`.
 fn schedule_named(dir: &Path, name: &str) -> PathBuf {
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
     let text = std::fs::read_to_string(shipped.join("ride_grade_b_80kmh.toml"))
         .unwrap()
         .replace("\"../", &format!("\"{}/../", shipped.display()));
@@ -42,7 +42,7 @@ fn schedule_named(dir: &Path, name: &str) -> PathBuf {
 /// A `[[case]]` of the shipped ride: its name, mode and length, and `extra` lines.
 fn ride_case(name: &str, mode: &str, duration_s: f64, extra: &str) -> String {
     let ride =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules/ride_grade_b_80kmh.toml");
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml");
     format!("[[case]]\nname = \"{name}\"\nschedule = \"{}\"\nmode = \"{mode}\"\nduration_s = {duration_s:?}\n{extra}", ride.display())
 }
 

@@ -26,7 +26,7 @@ fn tests_dir() -> PathBuf {
 }
 
 fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../schedules")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
 }
 
 fn scratch(name: &str) -> PathBuf {
