@@ -41,8 +41,7 @@ fn schedule_named(dir: &Path, name: &str) -> PathBuf {
 
 /// A `[[case]]` of the shipped ride: its name, mode and length, and `extra` lines.
 fn ride_case(name: &str, mode: &str, duration_s: f64, extra: &str) -> String {
-    let ride =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml");
+    let ride = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml");
     format!("[[case]]\nname = \"{name}\"\nschedule = \"{}\"\nmode = \"{mode}\"\nduration_s = {duration_s:?}\n{extra}", ride.display())
 }
 

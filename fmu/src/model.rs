@@ -238,16 +238,21 @@ impl Fmu {
         let name = "skyloop";
         let load = |e| load_error(&self.path, e);
         let mut inner = match (&self.import, self.exchange) {
-            (Import::V3(i), false) => {
-                Inner::V3(i.instantiate_cs(name, false, false, false, false, &[]).map_err(load)?)
+            (Import::V3(i), false) => Inner::V3(
+                i.instantiate_cs(name, false, false, false, false, &[])
+                    .map_err(load)?,
+            ),
+            (Import::V2(i), false) => {
+                Inner::V2(i.instantiate_cs(name, false, false).map_err(load)?)
             }
-            (Import::V2(i), false) => Inner::V2(i.instantiate_cs(name, false, false).map_err(load)?),
-            (Import::V3(i), true) => {
-                Inner::Me3(i.instantiate_me(name, false, false).map_err(load)?, Solver::new(0, None))
-            }
-            (Import::V2(i), true) => {
-                Inner::Me2(i.instantiate_me(name, false, false).map_err(load)?, Solver::new(0, None))
-            }
+            (Import::V3(i), true) => Inner::Me3(
+                i.instantiate_me(name, false, false).map_err(load)?,
+                Solver::new(0, None),
+            ),
+            (Import::V2(i), true) => Inner::Me2(
+                i.instantiate_me(name, false, false).map_err(load)?,
+                Solver::new(0, None),
+            ),
         };
         inner
             .calls()
@@ -454,7 +459,10 @@ where
         use fmi::fmi3::Common;
         for &(vr, v) in start {
             self.set_f64(&[vr], &[v]).map_err(|e| {
-                (format!("fmi3SetFloat64 of start value {v} (value reference {vr})"), e)
+                (
+                    format!("fmi3SetFloat64 of start value {v} (value reference {vr})"),
+                    e,
+                )
             })?;
         }
         Common::enter_initialization_mode(self, None, 0.0, None)
@@ -496,7 +504,10 @@ where
             .map_err(|e| ("fmi2SetupExperiment".into(), e.to_string()))?;
         for &(vr, v) in start {
             self.set_f64(&[vr], &[v]).map_err(|e| {
-                (format!("fmi2SetReal of start value {v} (value reference {vr})"), e)
+                (
+                    format!("fmi2SetReal of start value {v} (value reference {vr})"),
+                    e,
+                )
             })?;
         }
         Common::enter_initialization_mode(self)
