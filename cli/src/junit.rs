@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
 
 use skyloop_core::numbers::column;
-use skyloop_runtime::suite::Outcome;
+use skyloop_suite::Outcome;
 
 /// Writes the report of `outcomes` to `path`.
 pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()> {
@@ -84,10 +84,7 @@ pub fn write(path: &Path, outcomes: &[Outcome], elapsed: Duration) -> Result<()>
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    Ok(skyloop_runtime::suite::write_replacing(
-        path,
-        text.as_bytes(),
-    )?)
+    Ok(skyloop_suite::write_replacing(path, text.as_bytes())?)
 }
 
 /// `s` without the characters XML 1.0 forbids (most control characters, the

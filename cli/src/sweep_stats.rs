@@ -1,7 +1,7 @@
 //! The statistics of a sweep's seed groups as the terminal shows them.
 
 use skyloop_core::numbers::significant;
-use skyloop_runtime::suite::Group;
+use skyloop_suite::Group;
 
 /// Prints every group's figures.
 pub fn print(groups: &[Group]) {

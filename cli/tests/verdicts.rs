@@ -122,7 +122,7 @@ fn the_regression_suite_fails_only_where_it_is_built_to_and_reports_it() {
         .filter(|p| !p.starts_with("can."))
     {
         assert!(
-            skyloop_runtime::verdict::figure(&s, path).is_some(),
+            skyloop_suite::verdict::figure(&s, path).is_some(),
             "{path} missing from a realtime summary"
         );
     }

@@ -1,6 +1,7 @@
 //! skyloop-runtime: the executor of a skyloop run. It owns time, tasks,
-//! processes and statistics; the `skyloop` command (crate `skyloop-cli`) is a
-//! thin layer on top.
+//! processes and statistics; the suite runner (crate `skyloop-suite`), the
+//! benches (crate `skyloop-bench`) and the `skyloop` command (crate
+//! `skyloop-cli`) are layers on top.
 //!
 //! - [`schedule`]: run files, loaded in two phases and resolved once per run.
 //! - [`closed_loop`]: the plant task and the controller task, the two loops
@@ -14,18 +15,14 @@
 //! - [`error`]: the executor's one error type, [`error::RunError`].
 //! - [`rt`]: clock, absolute sleeps and real-time set-up; [`timing`]:
 //!   histograms; [`alloc_count`]: proof that the loops allocate nothing;
-//!   [`ride`]: ride and handling figures; [`stats`]: means and confidence
-//!   intervals over a sweep's seeds.
+//!   [`ride`]: ride and handling figures.
 //! - [`calibrate`]: the controller's tunables as the XCP slave serves them,
 //!   and a change's way to the controller, the recording and replay;
 //!   [`calibrate::a2l`]: the slave's A2L.
-//! - [`suite`]: `skyloop test`'s runner, records, baselines and statistics;
-//!   [`replay`]: a run again from its decisions; [`mod@bench`]: what `skyloop
-//!   bench` measures.
+//! - [`replay`]: a run again from its decisions.
 #![warn(missing_docs)]
 
 pub mod alloc_count;
-pub mod bench;
 pub mod calibrate;
 pub use calibrate::a2l;
 pub mod can_wire;
@@ -38,8 +35,5 @@ pub mod replay;
 pub mod ride;
 pub mod rt;
 pub mod schedule;
-pub mod stats;
-pub mod suite;
 pub mod supervisor;
 pub mod timing;
-pub mod verdict;

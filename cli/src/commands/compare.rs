@@ -9,7 +9,7 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
-use skyloop_runtime::suite::write_json;
+use skyloop_suite::write_json;
 
 use skyloop_runtime::closed_loop::SimSummary;
 

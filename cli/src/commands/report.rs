@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 
-use skyloop_runtime::suite::{outcome_from_folder, read_manifest};
+use skyloop_suite::{outcome_from_folder, read_manifest};
 
 use super::test::{finish, verdict_line};
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use skyloop_runtime::suite::write_json;
+use skyloop_suite::write_json;
 
 use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
 use skyloop_runtime::schedule::{ControllerKind, Schedule};

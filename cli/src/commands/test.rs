@@ -20,7 +20,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use skyloop_core::numbers::column;
-use skyloop_runtime::suite::{self, Case, Listed, Listing, OutRoot, Outcome, Runner, Suite};
+use skyloop_suite::{self as suite, Case, Listed, Listing, OutRoot, Outcome, Runner, Suite};
 
 /// Arguments of `skyloop test`.
 #[derive(Debug, Args)]

@@ -18,8 +18,8 @@ use std::path::Path;
 
 use anyhow::Result;
 use skyloop_core::numbers::column as shown;
-use skyloop_runtime::suite::{Group, OutRoot, Outcome, MAX_RESULT_BYTES};
-use skyloop_runtime::verdict::figure;
+use skyloop_suite::verdict::figure;
+use skyloop_suite::{Group, OutRoot, Outcome, MAX_RESULT_BYTES};
 
 /// Writes the report of `outcomes` into `dir`, with a statistics page for the
 /// sweeps' seed groups. Cases of a sweep get no plots of their own: a sweep may

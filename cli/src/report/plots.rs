@@ -7,8 +7,8 @@ use anyhow::Result;
 use serde_json::Value;
 use skyloop_io::record::topic;
 use skyloop_runtime::schedule::limits::PLANT_STEP_S;
-use skyloop_runtime::suite::{OutRoot, Outcome};
-use skyloop_runtime::verdict::figure;
+use skyloop_suite::verdict::figure;
+use skyloop_suite::{OutRoot, Outcome};
 
 use crate::figures::{self, Histories};
 use crate::plot::{self, Panel, Series};

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use skyloop_core::numbers::significant;
-use skyloop_runtime::suite::{Group, OutRoot};
+use skyloop_suite::{Group, OutRoot};
 
 use super::{esc, head};
 use crate::plot::{self, Panel, Series};

@@ -114,7 +114,7 @@ pub struct Expectation {
 /// An `[[expect]]` entry as written.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(crate) struct RawExpect {
+pub struct RawExpect {
     metric: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     name: Option<String>,
@@ -185,7 +185,7 @@ impl RawExpect {
 }
 
 /// Checks the `[[expect]]` entries under `table` (`expect`, or `case[2].expect` in a suite).
-pub(crate) fn check_all(
+pub fn check_all(
     c: &Checker<'_>,
     table: &str,
     raw: &[RawExpect],

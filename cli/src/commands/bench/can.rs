@@ -1,7 +1,7 @@
 //! The `can` part, printed.
 
 use anyhow::Result;
-use skyloop_runtime::bench::can::{can_shape, round_trips_can};
+use skyloop_bench::can::{can_shape, round_trips_can};
 use skyloop_runtime::schedule::Schedule;
 
 use super::{ratio_row, setup, stats_line, BenchArgs};

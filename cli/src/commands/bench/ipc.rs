@@ -1,7 +1,7 @@
 //! The `ipc` part, printed.
 
 use anyhow::Result;
-use skyloop_runtime::bench::ipc::{round_trips_shm, trigger_runs, SHM_BYTES};
+use skyloop_bench::ipc::{round_trips_shm, trigger_runs, SHM_BYTES};
 
 use super::{ratio_row, setup, stats_line, BenchArgs};
 

@@ -2,7 +2,7 @@
 //! XCP master sampling every measurement each 1 ms) against none.
 
 use anyhow::Result;
-use skyloop_runtime::bench::live::watched_pairs;
+use skyloop_bench::live::watched_pairs;
 
 use super::{setup, BenchArgs};
 

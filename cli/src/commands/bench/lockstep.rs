@@ -2,8 +2,8 @@
 //! their medians, and the goals.
 
 use anyhow::Result;
-use skyloop_runtime::bench::lockstep::{lockstep_run, one_process_speed, LockstepRun};
-use skyloop_runtime::bench::median;
+use skyloop_bench::lockstep::{lockstep_run, one_process_speed, LockstepRun};
+use skyloop_bench::median;
 use skyloop_runtime::schedule::Schedule;
 
 use super::BenchArgs;

@@ -15,7 +15,7 @@
 //! 6. `xcp`: the same pairs with an XCP master's DAQ of every measurement on
 //!    each 1 ms event added to the viewer.
 //!
-//! The measuring is `skyloop_runtime::bench`'s; this command picks the parts,
+//! The measuring is `skyloop_bench`'s; this command picks the parts,
 //! shows progress and prints each figure beside its baseline.
 
 mod can;
@@ -28,7 +28,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
-use skyloop_runtime::bench::Setup;
+use skyloop_bench::Setup;
 use skyloop_runtime::timing::Stats;
 
 /// The parts of the bench.
@@ -114,7 +114,7 @@ fn setup(args: &BenchArgs) -> Setup {
 
 /// The echo side of the round-trip comparisons.
 pub fn echo(args: &EchoArgs) -> Result<()> {
-    use skyloop_runtime::bench::EchoKind as K;
+    use skyloop_bench::EchoKind as K;
     let kind = match args.kind {
         EchoKind::Skyloop => K::Skyloop,
         EchoKind::Raw => K::Raw,
@@ -122,7 +122,7 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
         EchoKind::CanRaw => K::CanRaw,
     };
     let schedule = args.schedule.clone().unwrap_or_default();
-    Ok(skyloop_runtime::bench::echo(
+    Ok(skyloop_bench::echo(
         kind,
         &args.run_id,
         &Setup {

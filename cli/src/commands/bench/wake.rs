@@ -2,7 +2,7 @@
 //! run and cyclictest, with the median of the pairs' ratios and their spread.
 
 use anyhow::Result;
-use skyloop_runtime::bench::{median, wake};
+use skyloop_bench::{median, wake};
 use skyloop_runtime::schedule::Schedule;
 use skyloop_runtime::timing::Stats;
 

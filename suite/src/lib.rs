@@ -1,5 +1,8 @@
-//! Suites: named cases, each a schedule with overrides, run options and extra
-//! expectations, for `skyloop test`.
+//! skyloop-suite: the suite runner behind `skyloop test`, above
+//! skyloop-runtime. Suites are named cases, each a schedule with overrides,
+//! run options and extra expectations; every case runs through the runtime's
+//! supervisor or its one-process loop, and is judged by its expectations
+//! ([`verdict`]).
 //!
 //! ```toml
 //! name = "regression"
@@ -43,8 +46,13 @@
 //! [`run_cases`] runs and judges them, [`Outcome`] is the one record of what
 //! became of a case (`verdicts.json`), [`save_baseline`] and the baseline each
 //! case finds, the [`write_manifest`] of a run and the merge of its folders
-//! ([`outcome_from_folder`]), and the [`groups`] of a sweep's seeds. Output goes
-//! under an [`OutRoot`], which nothing escapes.
+//! ([`outcome_from_folder`]), and the [`groups`] of a sweep's seeds, with
+//! their means and confidence intervals ([`estimate`]). Output goes under an
+//! [`OutRoot`], which nothing escapes.
+#![warn(missing_docs)]
+
+pub mod estimate;
+pub mod verdict;
 
 mod baseline;
 mod files;

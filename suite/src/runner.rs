@@ -4,7 +4,7 @@
 //! they measure the machine. Each case runs in a fresh folder under the output
 //! root, is judged, and leaves its record there.
 //!
-//! A signal (see [`crate::rt::handle_stop_signals`]) stops the suite: no case
+//! A signal (see [`skyloop_runtime::rt::handle_stop_signals`]) stops the suite: no case
 //! starts after it, the running ones stop through their run control, and each
 //! of them fails as interrupted.
 
@@ -19,11 +19,11 @@ use super::baseline::{self, Found};
 use super::files::{write_json, OutRoot};
 use super::load::{Case, CaseMode};
 use super::outcome::{read_value, Outcome};
-use crate::closed_loop::{simulate, SimSummary, Trace};
-use crate::error::{Result, RunError};
-use crate::schedule::Transport;
-use crate::supervisor::{self, RunRequest};
 use crate::verdict::{judge, Against};
+use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
+use skyloop_runtime::error::{Result, RunError};
+use skyloop_runtime::schedule::Transport;
+use skyloop_runtime::supervisor::{self, RunRequest};
 
 /// How a suite runs.
 pub struct Runner<'a> {
@@ -57,7 +57,7 @@ pub fn run_cases(cases: &[Listing], r: &Runner<'_>) -> Vec<Outcome> {
     let next = AtomicUsize::new(0);
     // Each worker's lockstep pairs get a CPU of their own, from the last down,
     // so that parallel cases do not stack on the CPU a lone run would take.
-    let cpus = crate::rt::allowed_cpus();
+    let cpus = skyloop_runtime::rt::allowed_cpus();
     std::thread::scope(|s| {
         for worker in 0..r.jobs.max(1).min(parallel.len()) {
             let cpu = (!cpus.is_empty()).then(|| cpus[cpus.len() - 1 - worker % cpus.len()]);
@@ -94,7 +94,7 @@ pub fn run_case(index: usize, suite: &str, case: &Case, r: &Runner<'_>) -> Outco
         .fresh_dir(&rel)
         .map_err(|e| e.to_string())
         .and_then(|f| {
-            if crate::rt::stop_requested() {
+            if skyloop_runtime::rt::stop_requested() {
                 return Err(
                     "interrupted: a signal stopped the suite before this case ran".to_string(),
                 );

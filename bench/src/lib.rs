@@ -1,5 +1,5 @@
-//! What `skyloop bench` measures, each figure beside a baseline measured in
-//! the same call; the command prints them.
+//! skyloop-bench: what `skyloop bench` measures, above skyloop-runtime, each
+//! figure beside a baseline measured in the same call; the command prints them.
 //!
 //! - [`wake`]: the plant node's own wake-up latency in a realtime run against
 //!   `cyclictest -m -p <prio> -i <period>` (rt-tests).
@@ -16,6 +16,7 @@
 //!
 //! Every round trip runs through one routine ([`trips`]) against an echo
 //! process (`skyloop bench-echo`, [`echo`]).
+#![warn(missing_docs)]
 
 pub mod can;
 pub mod ipc;
@@ -27,16 +28,16 @@ pub mod xcp_master;
 
 use std::path::PathBuf;
 
-use crate::timing::Stats;
+use skyloop_runtime::timing::Stats;
 
 pub use trips::echo;
 
 /// A bench's failure, said in one line.
-pub type Result<T, E = crate::error::RunError> = std::result::Result<T, E>;
+pub type Result<T, E = skyloop_runtime::error::RunError> = std::result::Result<T, E>;
 
 /// A bench failure from its text.
 macro_rules! fail {
-    ($($t:tt)*) => { crate::error::RunError::Bench(format!($($t)*)) };
+    ($($t:tt)*) => { skyloop_runtime::error::RunError::Bench(format!($($t)*)) };
 }
 pub(crate) use fail;
 

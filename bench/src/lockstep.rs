@@ -5,7 +5,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use super::{fail, Result};
-use crate::schedule::Schedule;
+use skyloop_runtime::schedule::Schedule;
 
 /// One lockstep run's figures, read from its summary.
 pub struct LockstepRun {
@@ -60,6 +60,6 @@ pub fn lockstep_run(
 /// Simulated seconds per wall second of the one-process loop (`simulate`) on `schedule`.
 pub fn one_process_speed(schedule: &Schedule) -> Result<f64> {
     let started = Instant::now();
-    let _ = crate::closed_loop::simulate(schedule, schedule.controller, None)?;
+    let _ = skyloop_runtime::closed_loop::simulate(schedule, schedule.controller, None)?;
     Ok(schedule.duration_s / started.elapsed().as_secs_f64())
 }

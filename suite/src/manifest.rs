@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::files::write_json;
 use super::load::CaseMode;
 use super::outcome::{read_value, Outcome, MAX_RESULT_BYTES, RECORD_FILE};
-use crate::error::{Result, RunError};
+use skyloop_runtime::error::{Result, RunError};
 
 /// The name of the list every run leaves in its output folder.
 pub const MANIFEST: &str = "manifest.json";
@@ -65,7 +65,7 @@ pub fn read_manifest(out: &Path) -> Result<Vec<Listed>> {
         super::outcome::from_json(&text).map_err(|e| bad(format!("not a manifest: {e}")))?;
     for (k, l) in m.cases.iter().enumerate() {
         for (key, name) in [("suite", &l.suite), ("name", &l.name)] {
-            crate::names::check(name)
+            skyloop_runtime::names::check(name)
                 .map_err(|why| bad(format!("key `cases[{k}].{key}`: {why}")))?;
         }
     }

@@ -7,13 +7,13 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::load::CaseMode;
-use crate::closed_loop::Trace;
 use crate::verdict::Verdict;
+use skyloop_runtime::closed_loop::Trace;
 
 /// The record's name in a case folder.
 pub const RECORD_FILE: &str = "verdicts.json";
 
-pub use crate::supervisor::MAX_RESULT_BYTES;
+pub use skyloop_runtime::supervisor::MAX_RESULT_BYTES;
 
 /// The longest wall time a record may claim (s): about 116 days.
 const MAX_WALL_S: f64 = 1e7;
@@ -68,7 +68,7 @@ impl Outcome {
     }
 
     /// Writes the record into its folder.
-    pub fn write(&self) -> crate::error::Result<()> {
+    pub fn write(&self) -> skyloop_runtime::error::Result<()> {
         super::files::write_json(&self.folder.join(RECORD_FILE), self)
     }
 

@@ -8,10 +8,10 @@
 use std::collections::BTreeMap;
 
 use super::outcome::Outcome;
-use crate::ride::FIGURES;
-use crate::stats::{estimate, Estimate};
+use crate::estimate::{estimate, Estimate};
 use crate::verdict::figure;
 use serde::Serialize;
+use skyloop_runtime::ride::FIGURES;
 
 /// One figure of a group.
 #[derive(Debug, Clone, Serialize)]

@@ -2,9 +2,9 @@
 //! frames of the same sizes, on a SocketCAN interface.
 
 use super::{fail, Result};
-use crate::node::bus::{ControllerCan, FromBus, PlantCan};
-use crate::schedule::Schedule;
 use skyloop_io::can::socket::CanPort;
+use skyloop_runtime::node::bus::{ControllerCan, FromBus, PlantCan};
+use skyloop_runtime::schedule::Schedule;
 
 use super::trips::{round_trips, sensor, serve, spawn_echo, Answer, Echo, Pinger};
 use super::{EchoKind, Pair, Setup};

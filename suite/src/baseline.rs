@@ -103,7 +103,7 @@ pub fn find(dir: Option<&Path>, suite: &str, case: &Case) -> Found {
 }
 
 /// Stores every outcome's summary under `dir`; returns how many.
-pub fn save(dir: &Path, outcomes: &[Outcome]) -> crate::error::Result<usize> {
+pub fn save(dir: &Path, outcomes: &[Outcome]) -> skyloop_runtime::error::Result<usize> {
     let root = OutRoot::new(dir)?;
     let mut saved = 0;
     for o in outcomes {

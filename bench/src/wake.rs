@@ -5,7 +5,7 @@
 use std::process::Command;
 
 use super::{fail, Result};
-use crate::timing::Stats;
+use skyloop_runtime::timing::Stats;
 
 /// cyclictest with the plant task's period, priority and CPU, for `cycles` cycles.
 pub fn cyclictest(period_ns: u64, priority: u8, cpu: Option<usize>, cycles: u64) -> Result<Stats> {

@@ -7,7 +7,7 @@ use std::path::{Component, Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::error::{Result, RunError};
+use skyloop_runtime::error::{Result, RunError};
 
 /// A folder that output goes under.
 #[derive(Debug, Clone)]

@@ -8,9 +8,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use super::{fail, Result};
-use crate::rt::now_ns;
-use crate::timing::Hist;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
+use skyloop_runtime::rt::now_ns;
+use skyloop_runtime::timing::Hist;
 
 use super::{EchoKind, Setup};
 
