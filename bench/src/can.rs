@@ -4,7 +4,7 @@
 use super::{fail, Result};
 use skyloop_io::can::socket::CanPort;
 use skyloop_runtime::node::bus::{ControllerCan, FromBus, PlantCan};
-use skyloop_runtime::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 use super::trips::{round_trips, sensor, serve, spawn_echo, Answer, Echo, Pinger};
 use super::{EchoKind, Pair, Setup};

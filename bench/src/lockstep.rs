@@ -5,7 +5,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use super::{fail, Result};
-use skyloop_runtime::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 /// One lockstep run's figures, read from its summary.
 pub struct LockstepRun {

@@ -11,7 +11,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use fmi_export::fmi3::Model;
-use skyloop_runtime::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 use crate::model::{SkyloopCar, SCHEDULE_FILE};
 use crate::signals::OUTPUTS;
@@ -160,7 +160,7 @@ pub fn model_description(s: &Schedule, seed: Option<u64>) -> Result<String, Stri
         esc(&s.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()),
         env!("CARGO_PKG_VERSION"),
     ));
-    x.push_str(&format!("  <CoSimulation modelIdentifier=\"{MODEL_IDENTIFIER}\" canHandleVariableCommunicationStepSize=\"true\" fixedInternalStepSize=\"{}\" canBeInstantiatedOnlyOncePerProcess=\"false\"/>\n", skyloop_runtime::schedule::limits::PLANT_STEP_S));
+    x.push_str(&format!("  <CoSimulation modelIdentifier=\"{MODEL_IDENTIFIER}\" canHandleVariableCommunicationStepSize=\"true\" fixedInternalStepSize=\"{}\" canBeInstantiatedOnlyOncePerProcess=\"false\"/>\n", skyloop_schedule::limits::PLANT_STEP_S));
     x.push_str("  <UnitDefinitions>\n");
     for (name, [kg, m, sec, a, rad]) in UNITS {
         let mut base = String::new();
@@ -184,7 +184,7 @@ pub fn model_description(s: &Schedule, seed: Option<u64>) -> Result<String, Stri
     x.push_str(&format!(
         "  <DefaultExperiment startTime=\"0\" stopTime=\"{}\" stepSize=\"{}\"/>\n",
         s.duration_s,
-        skyloop_runtime::schedule::limits::PLANT_STEP_S
+        skyloop_schedule::limits::PLANT_STEP_S
     ));
     x.push_str("  <ModelVariables>\n");
     x.push_str("    <Float64 name=\"time\" valueReference=\"");

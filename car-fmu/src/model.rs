@@ -7,7 +7,7 @@ use fmi::fmi3::{Fmi3Error, Fmi3Res, Fmi3Status};
 use fmi_export::fmi3::{CSDoStepResult, Context, DefaultLoggingCategory, UserModel};
 use fmi_export::FmuModel;
 use skyloop_runtime::closed_loop::{Keep, PlantTask};
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// The schedule's file in the FMU's resources.
 pub const SCHEDULE_FILE: &str = "schedule.toml";

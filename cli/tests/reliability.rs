@@ -234,14 +234,11 @@ fn an_interrupted_run_exits_3_with_its_summary() {
 fn a_state_that_goes_non_finite_stops_the_run_naming_cycle_and_field() {
     // Past the file checks (which now refuse such a car) the loop still guards itself.
     let path = schedule("ride_grade_b_80kmh.toml");
-    let mut s = skyloop_runtime::schedule::Schedule::load(&path).unwrap();
+    let mut s = skyloop_schedule::Schedule::load(&path).unwrap();
     s.vehicle.sprung_mass_kg = 1e-300;
-    let trace = skyloop_runtime::closed_loop::simulate(
-        &s,
-        skyloop_runtime::schedule::ControllerKind::Passive,
-        None,
-    )
-    .unwrap();
+    let trace =
+        skyloop_runtime::closed_loop::simulate(&s, skyloop_schedule::ControllerKind::Passive, None)
+            .unwrap();
     let (cycle, field, value) = trace
         .non_finite
         .expect("the run stopped on a non-finite state");

@@ -117,7 +117,7 @@ fn the_regression_suite_fails_only_where_it_is_built_to_and_reports_it() {
         "{}",
         s["floor"]
     );
-    for path in skyloop_runtime::schedule::expect::metric_paths()
+    for path in skyloop_schedule::expect::metric_paths()
         .iter()
         .filter(|p| !p.starts_with("can."))
     {

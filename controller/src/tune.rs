@@ -70,7 +70,7 @@ const fn switch(name: &'static str, doc: &'static str) -> Tunable {
 pub const TUNABLES: usize = 13;
 
 /// Every tunable, in a fixed order: an index into this table names one.
-/// The bounds are those `runtime/src/schedule/controller.rs` checks a schedule against.
+/// The bounds are those `schedule/src/controller.rs` checks a schedule against.
 pub const TABLE: [Tunable; TUNABLES] = [
     real(
         "skyhook.c_sky_ns_per_m",

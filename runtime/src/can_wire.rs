@@ -14,9 +14,9 @@ use skyloop_io::can::protocol::{
 use skyloop_io::can::SKYLOOP_DBC;
 
 use crate::error::Result;
-use crate::schedule::can::Message;
-use crate::schedule::limits::PLANT_STEP_S;
-use crate::schedule::{CanFault, CanFaultKind, Schedule};
+use skyloop_schedule::can::Message;
+use skyloop_schedule::limits::PLANT_STEP_S;
+use skyloop_schedule::{CanFault, CanFaultKind, Schedule};
 
 /// The sensor and command codecs of the schedule's layout, from skyloop's DBC.
 pub fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {

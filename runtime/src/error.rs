@@ -63,7 +63,7 @@ pub enum RunError {
         status: String,
     },
     /// The nodes did not report ready in time.
-    #[error("the nodes were not ready within {} s (plant ready: {plant}, controller ready: {controller})", crate::schedule::limits::START_TIMEOUT_NS / 1_000_000_000)]
+    #[error("the nodes were not ready within {} s (plant ready: {plant}, controller ready: {controller})", skyloop_schedule::limits::START_TIMEOUT_NS / 1_000_000_000)]
     NotReady {
         /// The plant reported ready.
         plant: bool,
@@ -71,7 +71,7 @@ pub enum RunError {
         controller: bool,
     },
     /// A node saw no start from the supervisor.
-    #[error("no start from the supervisor within {} s", crate::schedule::limits::START_TIMEOUT_NS / 1_000_000_000)]
+    #[error("no start from the supervisor within {} s", skyloop_schedule::limits::START_TIMEOUT_NS / 1_000_000_000)]
     NoStart,
     /// The supervisor stopped the run before it started.
     #[error("stopped by the supervisor before the start")]

@@ -1,9 +1,10 @@
 //! skyloop-runtime: the executor of a skyloop run. It owns time, tasks,
-//! processes and statistics; the suite runner (crate `skyloop-suite`), the
+//! processes and statistics. It runs what a schedule (crate
+//! `skyloop-schedule`, below it: run files, loaded in two phases and
+//! resolved once per run) says; the suite runner (crate `skyloop-suite`), the
 //! benches (crate `skyloop-bench`) and the `skyloop` command (crate
 //! `skyloop-cli`) are layers on top.
 //!
-//! - [`schedule`]: run files, loaded in two phases and resolved once per run.
 //! - [`closed_loop`]: the plant task and the controller task, the two loops
 //!   that step them, generic over a pacing (periodic or lockstep), a link
 //!   and a clock, and the one-process run ([`closed_loop::simulate`]).
@@ -29,11 +30,9 @@ pub mod can_wire;
 pub mod closed_loop;
 pub mod decisions;
 pub mod error;
-pub mod names;
 pub mod node;
 pub mod replay;
 pub mod ride;
 pub mod rt;
-pub mod schedule;
 pub mod supervisor;
 pub mod timing;

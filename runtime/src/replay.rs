@@ -30,7 +30,7 @@ use crate::closed_loop::{
 use crate::decisions::{self, hash_f64, ControllerDecision, PlantDecision, CAN_TAG, NONE};
 use crate::error::{Result, RunError};
 use crate::ride::Ride;
-use crate::schedule::{ControllerKind, Schedule, Transport, RESOLVED_FILE};
+use skyloop_schedule::{ControllerKind, Schedule, Transport, RESOLVED_FILE};
 
 /// What a replay gives: the run's figures computed again.
 #[derive(Debug, Clone, Serialize, Deserialize)]

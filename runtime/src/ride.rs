@@ -4,6 +4,7 @@
 use serde::Serialize;
 use skyloop_plant::comfort::WkFilter;
 use skyloop_plant::vehicle::State;
+use skyloop_schedule::expect::RIDE_FIGURES;
 
 /// The `ride` block of `summary.json`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
@@ -25,19 +26,6 @@ pub struct Ride {
     /// Largest suspension deflection from static, either way (m).
     pub suspension_travel_max_m: f64,
 }
-
-/// The ride figures' names, in [`Ride::named`]'s order: the fields of
-/// [`Ride`] as summaries write them under `ride.`.
-pub const FIGURES: [&str; 8] = [
-    "body_accel_wk_rms_mps2",
-    "body_accel_rms_mps2",
-    "pitch_accel_rms_radps2",
-    "roll_accel_rms_radps2",
-    "roll_angle_peak_rad",
-    "yaw_rate_peak_radps",
-    "tire_load_rms_n",
-    "suspension_travel_max_m",
-];
 
 /// The ride figures accumulated one cycle at a time, in constant memory: a run
 /// of an hour costs what a run of a second does. The RMS figures are plain
@@ -174,7 +162,7 @@ impl Ride {
             self.tire_load_rms_n,
             self.suspension_travel_max_m,
         ];
-        std::array::from_fn(|i| (FIGURES[i], values[i]))
+        std::array::from_fn(|i| (RIDE_FIGURES[i], values[i]))
     }
 }
 
@@ -348,7 +336,7 @@ mod tests {
     fn the_figure_names_are_the_summary_keys() {
         let v = serde_json::to_value(Ride::default()).unwrap();
         let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
-        let mut names = FIGURES.to_vec();
+        let mut names = RIDE_FIGURES.to_vec();
         keys.sort();
         names.sort();
         assert_eq!(keys, names);

@@ -8,7 +8,7 @@ use std::path::Path;
 use skyloop_controller::nn::OUTPUTS;
 use skyloop_runtime::closed_loop::{simulate, ControllerTask};
 use skyloop_runtime::ride::Ride;
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// The network's output sigmoids (each gain over its limit) with both errors
 /// at zero: where the gains rest inside their bounds.

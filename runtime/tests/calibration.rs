@@ -5,7 +5,7 @@ use std::path::Path;
 
 use skyloop_runtime::closed_loop::simulate;
 use skyloop_runtime::ride::Ride;
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 fn wk(s: &Schedule, kind: ControllerKind) -> f64 {
     Ride::of(&simulate(s, kind, None).unwrap(), 1e-3).body_accel_wk_rms_mps2

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use proptest::prelude::*;
 use skyloop_io::messages::CommandMsg;
 use skyloop_runtime::closed_loop::{simulate, CommandSlot, TakeUp};
-use skyloop_runtime::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 fn shipped(name: &str) -> (PathBuf, String) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -7,8 +7,8 @@ use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
 
 use super::sweep::{combinations, name_part, MAX_CASES};
 
-use skyloop_runtime::schedule::expect::{check_all, RawExpect};
-use skyloop_runtime::schedule::{Expectation, Mode, Override, RunOptions, Schedule, Transport};
+use skyloop_schedule::expect::{check_all, RawExpect};
+use skyloop_schedule::{Expectation, Mode, Override, RunOptions, Schedule, Transport};
 
 /// How a case runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -115,7 +115,7 @@ fn mode_of(m: Mode) -> CaseMode {
 
 impl Case {
     /// The schedule this case runs, with its overrides and run options.
-    pub fn resolve(&self) -> Result<skyloop_runtime::schedule::Resolved, ParamError> {
+    pub fn resolve(&self) -> Result<skyloop_schedule::Resolved, ParamError> {
         Schedule::resolve(&self.schedule, &self.overrides, Some(self.run.clone()))
     }
 }
@@ -167,7 +167,7 @@ impl Suite {
     pub fn load(path: &Path) -> Result<Suite, ParamError> {
         let text = read_file(path)?;
         let table: toml::Table = parse_toml(path, &text)?;
-        let stem = skyloop_runtime::names::from_text(
+        let stem = skyloop_schedule::names::from_text(
             &path
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -204,7 +204,7 @@ impl Suite {
         let mut names = std::collections::HashSet::new();
         for (k, rc) in raw.case.iter().enumerate() {
             let cc = c.table(&format!("case[{k}]"));
-            skyloop_runtime::names::check(&rc.name).map_err(|why| cc.error("name", why))?;
+            skyloop_schedule::names::check(&rc.name).map_err(|why| cc.error("name", why))?;
             if cases.iter().any(|o| o.base == rc.name) {
                 return Err(cc.error("name", format!("`{}` names two cases", rc.name)));
             }
@@ -252,9 +252,10 @@ impl Suite {
                     mode == CaseMode::Realtime,
                     run.transport == Transport::Can,
                 );
-                if let Some(why) = expectations.iter().find_map(|e| {
-                    skyloop_runtime::schedule::expect::unavailable(e, simulate, realtime, can)
-                }) {
+                if let Some(why) = expectations
+                    .iter()
+                    .find_map(|e| skyloop_schedule::expect::unavailable(e, simulate, realtime, can))
+                {
                     return Err(cc.error("expect", format!("case `{}` cannot give {why}", rc.name)));
                 }
                 let sweep = values
@@ -262,7 +263,7 @@ impl Suite {
                     .map(|(k, v)| (k.clone(), name_part(v)))
                     .collect();
                 let name = format!("{}{suffix}", rc.name);
-                skyloop_runtime::names::check(&name)
+                skyloop_schedule::names::check(&name)
                     .map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;
                 if !names.insert(name.clone()) {
                     return Err(cc.error(
@@ -289,7 +290,7 @@ impl Suite {
             }
         }
         if let Some(n) = &raw.name {
-            skyloop_runtime::names::check(n).map_err(|why| c.error("name", why))?;
+            skyloop_schedule::names::check(n).map_err(|why| c.error("name", why))?;
         }
         Ok(Suite {
             name: raw.name.unwrap_or(stem),

@@ -65,7 +65,7 @@ pub fn read_manifest(out: &Path) -> Result<Vec<Listed>> {
         super::outcome::from_json(&text).map_err(|e| bad(format!("not a manifest: {e}")))?;
     for (k, l) in m.cases.iter().enumerate() {
         for (key, name) in [("suite", &l.suite), ("name", &l.name)] {
-            skyloop_runtime::names::check(name)
+            skyloop_schedule::names::check(name)
                 .map_err(|why| bad(format!("key `cases[{k}].{key}`: {why}")))?;
         }
     }

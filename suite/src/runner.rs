@@ -22,8 +22,8 @@ use super::outcome::{read_value, Outcome};
 use crate::verdict::{judge, Against};
 use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
 use skyloop_runtime::error::{Result, RunError};
-use skyloop_runtime::schedule::Transport;
 use skyloop_runtime::supervisor::{self, RunRequest};
+use skyloop_schedule::Transport;
 
 /// How a suite runs.
 pub struct Runner<'a> {

@@ -11,7 +11,7 @@ use super::outcome::Outcome;
 use crate::estimate::{estimate, Estimate};
 use crate::verdict::figure;
 use serde::Serialize;
-use skyloop_runtime::ride::FIGURES;
+use skyloop_schedule::expect::RIDE_FIGURES;
 
 /// One figure of a group.
 #[derive(Debug, Clone, Serialize)]
@@ -84,7 +84,7 @@ pub fn groups(outcomes: &[Outcome]) -> Vec<Group> {
         }
         by.entry(key).or_default().insert(seed, s);
     }
-    let metrics: Vec<String> = FIGURES.iter().map(|n| format!("ride.{n}")).collect();
+    let metrics: Vec<String> = RIDE_FIGURES.iter().map(|n| format!("ride.{n}")).collect();
     let mut out = Vec::new();
     for key in order {
         let runs = &by[&key];

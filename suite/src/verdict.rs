@@ -3,7 +3,7 @@
 use serde::Serialize;
 use serde_json::Value;
 
-use skyloop_runtime::schedule::Expectation;
+use skyloop_schedule::Expectation;
 
 /// One expectation judged.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use skyloop_runtime::schedule::{Override, Schedule};
+use skyloop_schedule::{Override, Schedule};
 
 /// Arguments of `skyloop a2l`.
 #[derive(Debug, Args)]

@@ -18,7 +18,7 @@ use crate::figures::Histories;
 use skyloop_plant::manoeuvre::Manoeuvre;
 use skyloop_runtime::closed_loop::Trace;
 use skyloop_runtime::ride::StepResponse;
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// Arguments of `skyloop compare`.
 #[derive(Debug, Args)]

@@ -6,9 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
-use skyloop_runtime::schedule::{ControllerKind, Mode, Override, RecordMode, Transport};
 use skyloop_runtime::supervisor::{self, RunRequest, RunSummary};
 use skyloop_runtime::timing::{table_header, table_row};
+use skyloop_schedule::{ControllerKind, Mode, Override, RecordMode, Transport};
 
 /// Arguments of `skyloop run`.
 #[derive(Debug, Args)]

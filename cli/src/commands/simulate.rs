@@ -8,7 +8,7 @@ use clap::Args;
 use skyloop_suite::write_json;
 
 use skyloop_runtime::closed_loop::{simulate, SimSummary, Trace};
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// Arguments of `skyloop simulate`.
 #[derive(Debug, Args)]

@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use skyloop_runtime::closed_loop::{simulate, ControllerTask};
-use skyloop_runtime::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// Arguments of `skyloop train`.
 #[derive(Debug, Args)]

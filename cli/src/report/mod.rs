@@ -7,7 +7,7 @@
 //! Everything is written under the report folder through an [`OutRoot`]: a
 //! link planted there is replaced, never followed. Every value placed in a
 //! page is escaped; the file ids come from names that follow
-//! `skyloop_runtime::names`, so they are safe in a file name, a URL and an
+//! `skyloop_schedule::names`, so they are safe in a file name, a URL and an
 //! attribute.
 
 mod plots;

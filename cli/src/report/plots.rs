@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::Value;
 use skyloop_io::record::topic;
-use skyloop_runtime::schedule::limits::PLANT_STEP_S;
+use skyloop_schedule::limits::PLANT_STEP_S;
 use skyloop_suite::verdict::figure;
 use skyloop_suite::{OutRoot, Outcome};
 

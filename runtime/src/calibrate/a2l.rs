@@ -15,7 +15,7 @@ use a2lfile::{
 };
 use skyloop_io::xcp::map::{self, Kind, Param};
 
-use crate::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 /// The IF_DATA XCP grammar the file carries: the part of the standard's
 /// XCP A2ML that skyloop's slave uses, with the standard's names and order.

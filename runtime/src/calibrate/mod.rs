@@ -19,7 +19,7 @@ use skyloop_io::messages::CalibrationMsg;
 use skyloop_io::shm::{self, Sub};
 use skyloop_io::xcp::map::Param;
 
-use crate::schedule::{ControllerKind, Schedule, Transport};
+use skyloop_schedule::{ControllerKind, Schedule, Transport};
 
 /// The iceoryx2 service calibrations travel on.
 pub const SERVICE: &str = "calibration";
@@ -267,7 +267,7 @@ pub fn start_slave(
     let a2l = a2l::of_schedule(schedule, &listen).map_err(failed)?;
     let identity = Identity {
         text: format!("skyloop {} {}", env!("CARGO_PKG_VERSION"), schedule.name),
-        a2l_name: crate::names::from_text(&schedule.name),
+        a2l_name: skyloop_schedule::names::from_text(&schedule.name),
         a2l: a2l.into_bytes(),
         events: Vec::new(),
     };

@@ -19,8 +19,8 @@ use super::pacing::{lockstep_pause, periods_behind};
 use crate::alloc_count;
 use crate::decisions::{hash_f64, ControllerDecision, DecisionLog};
 use crate::rt;
-use crate::schedule::{Delay, Schedule, Task};
 use crate::timing::{Hist, Stats};
+use skyloop_schedule::{Delay, Schedule, Task};
 
 /// How long before the plant's next step the controller gives up waiting for a late frame (ns).
 const FRAME_WAIT_MARGIN_NS: u64 = 150_000;

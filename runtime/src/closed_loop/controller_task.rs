@@ -8,7 +8,7 @@ use skyloop_fmu::{FmuError, FmuLaw};
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use crate::decisions::hash_f64;
-use crate::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// The input the controller task processes: `frame` with its alive counter,
 /// `fresh` when it is a new frame, `link_ok` when the link passed it. A frame

@@ -31,8 +31,8 @@ use serde::{Deserialize, Serialize};
 use skyloop_controller::Controller;
 
 use crate::error::{Result, RunError};
-use crate::schedule::{ControllerKind, Schedule};
 use link::Answerer;
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// A notable moment of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,7 +48,7 @@ pub struct Event {
 /// Whether both loops' waits sleep on iceoryx2 events: a frame-triggered
 /// controller over shared memory in real time (lockstep spins, which is faster).
 pub fn sleeps_on_events(schedule: &Schedule) -> bool {
-    use crate::schedule::{Mode, Transport, Trigger};
+    use skyloop_schedule::{Mode, Transport, Trigger};
     schedule.run.mode == Mode::Realtime
         && schedule.run.transport == Transport::Shm
         && schedule.realtime.controller_trigger == Trigger::Frame
@@ -117,7 +117,7 @@ impl SimSummary {
             schedule: schedule.path.display().to_string(),
             mode: "simulate",
             controller: kind.name(),
-            duration_s: trace.time_s.len() as f64 * crate::schedule::limits::PLANT_STEP_S,
+            duration_s: trace.time_s.len() as f64 * skyloop_schedule::limits::PLANT_STEP_S,
             cycles: trace.time_s.len() as u64,
             failsafe_cycles: trace.failsafe_cycles,
             ride: trace.ride,
@@ -133,8 +133,8 @@ impl SimSummary {
 mod tests {
     use super::*;
     use crate::ride::Ride;
-    use crate::schedule::limits::PLANT_STEP_S;
-    use crate::schedule::Override;
+    use skyloop_schedule::limits::PLANT_STEP_S;
+    use skyloop_schedule::Override;
 
     #[test]
     fn the_ride_summarised_as_the_run_goes_is_the_ride_of_its_trace() {

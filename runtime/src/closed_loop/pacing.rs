@@ -5,7 +5,7 @@
 use skyloop_io::record::{CycleRecord, Recorder};
 
 use super::clock::Clock;
-use crate::schedule::Overrun;
+use skyloop_schedule::Overrun;
 
 /// Margin before the next wake-up at which the plant stops watching for a command (ns).
 const WATCH_GUARD_NS: u64 = 30_000;

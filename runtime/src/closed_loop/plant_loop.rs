@@ -26,8 +26,8 @@ use crate::alloc_count;
 use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision};
 use crate::ride::Ride;
 use crate::rt;
-use crate::schedule::{ControllerKind, Delay, Schedule};
 use crate::timing::{Hist, Stats};
+use skyloop_schedule::{ControllerKind, Delay, Schedule};
 
 /// What the plant node leaves in `plant.json`.
 #[derive(Debug, Serialize, Deserialize, Clone, Default)]
@@ -723,8 +723,8 @@ mod tests {
     use crate::closed_loop::clock::ManualClock;
     use crate::closed_loop::pacing::Periodic;
     use crate::closed_loop::ControllerTask;
-    use crate::schedule::limits::PLANT_PERIOD_NS;
-    use crate::schedule::Overrun;
+    use skyloop_schedule::limits::PLANT_PERIOD_NS;
+    use skyloop_schedule::Overrun;
 
     fn schedule(delays: &[Delay]) -> Schedule {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -13,7 +13,7 @@ use skyloop_plant::vehicle::{IntegrationParams, Plant, State};
 
 use super::Trace;
 use crate::ride::{Ride, RideMeter, RideSample};
-use crate::schedule::{ControllerKind, Schedule};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// The vehicle model. One per run, made before the loop: the size of the larger is no cost.
 #[allow(clippy::large_enum_variant)]

@@ -13,7 +13,7 @@ use skyloop_io::can::socket::{realtime_ns, CanPort};
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use crate::rt::{now_ns, spin_until};
-use crate::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 /// Above this share of the bus's capacity, frames queue: a warning at set-up.
 const BUS_LOAD_WARN: f64 = 0.7;
@@ -92,7 +92,7 @@ impl PlantCan {
             last_sent: None,
             // Staleness is a wall-clock notion: in lockstep a command is judged by
             // its counters and the cycle it answers alone.
-            stale_after_ns: if schedule.run.mode == crate::schedule::Mode::Lockstep {
+            stale_after_ns: if schedule.run.mode == skyloop_schedule::Mode::Lockstep {
                 u64::MAX
             } else {
                 schedule.can.stale_after_ns

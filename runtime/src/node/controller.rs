@@ -17,7 +17,7 @@ use crate::closed_loop::controller_loop::{
 use crate::closed_loop::pacing::spin_polls;
 use crate::closed_loop::ControllerTask;
 use crate::error::{Result, RunError};
-use crate::schedule::{Mode, Transport};
+use skyloop_schedule::{Mode, Transport};
 
 pub use crate::closed_loop::controller_loop::ControllerResult;
 

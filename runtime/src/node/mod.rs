@@ -14,9 +14,9 @@ pub mod watch;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Result, RunError};
-use crate::schedule::limits::START_TIMEOUT_NS;
-use crate::schedule::Schedule;
 use serde::Serialize;
+use skyloop_schedule::limits::START_TIMEOUT_NS;
+use skyloop_schedule::Schedule;
 
 /// What both nodes are started with. Everything else, pacing and transport
 /// included, is in the (resolved) schedule.
@@ -101,7 +101,7 @@ impl Shell {
             Role::Plant => schedule.realtime.plant,
             Role::Controller => schedule.realtime.controller,
         };
-        let setup = (schedule.run.mode == crate::schedule::Mode::Realtime)
+        let setup = (schedule.run.mode == skyloop_schedule::Mode::Realtime)
             .then(|| crate::rt::make_realtime(task.priority, task.cpu));
         let notes = setup.as_ref().map(|s| s.notes.clone()).unwrap_or_default();
         for n in &notes {
@@ -247,7 +247,7 @@ pub fn heartbeat(
 /// lockstep run went in such stalls (e2e p999 1.2 ms against p50 3.5 us).
 /// Returns whether the CPU is shared; a failure to pin becomes a note.
 pub fn pin_lockstep(schedule: &Schedule, role: &str, notes: &mut Vec<String>) -> bool {
-    if schedule.run.mode != crate::schedule::Mode::Lockstep {
+    if schedule.run.mode != skyloop_schedule::Mode::Lockstep {
         return false;
     }
     let Some(cpu) = schedule

@@ -17,7 +17,7 @@ use crate::closed_loop::plant_loop::{Ended, LoopFacts, PlantLoop};
 use crate::closed_loop::Keep;
 use crate::error::{Result, RunError};
 use crate::rt;
-use crate::schedule::{ControllerKind, Mode, RecordMode, Transport};
+use skyloop_schedule::{ControllerKind, Mode, RecordMode, Transport};
 
 pub use crate::closed_loop::plant_loop::PlantResult;
 

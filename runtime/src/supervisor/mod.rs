@@ -25,7 +25,7 @@ use crate::closed_loop::controller_loop::ControllerResult;
 use crate::closed_loop::plant_loop::PlantResult;
 use crate::error::{Result, RunError};
 use crate::rt::now_ns;
-use crate::schedule::{ControllerKind, Mode, Override, RunOptions, Schedule};
+use skyloop_schedule::{ControllerKind, Mode, Override, RunOptions, Schedule};
 
 /// What to run.
 #[derive(Debug, Clone)]

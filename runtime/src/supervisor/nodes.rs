@@ -69,7 +69,7 @@ pub(super) fn wait_ready(
     controller: &mut Option<Child>,
 ) -> Result<()> {
     let mut ready = [false, controller.is_none()];
-    let give_up = Instant::now() + Duration::from_nanos(crate::schedule::limits::START_TIMEOUT_NS);
+    let give_up = Instant::now() + Duration::from_nanos(skyloop_schedule::limits::START_TIMEOUT_NS);
     let kill = |plant: &mut Child, controller: &mut Option<Child>| {
         let _ = plant.kill();
         if let Some(c) = controller.as_mut() {

@@ -10,9 +10,9 @@ use crate::closed_loop::controller_loop::ControllerResult;
 use crate::closed_loop::plant_loop::PlantResult;
 use crate::closed_loop::Event;
 use crate::ride::Ride;
-use crate::schedule::limits::PLANT_STEP_S;
-use crate::schedule::{Schedule, Transport};
 use crate::timing::Stats;
+use skyloop_schedule::limits::PLANT_STEP_S;
+use skyloop_schedule::{Schedule, Transport};
 
 /// `summary.json` of a run.
 #[derive(Debug, Serialize)]
@@ -331,7 +331,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         },
         phases,
         recording: Recording {
-            file: (schedule.record.mode != crate::schedule::RecordMode::Off)
+            file: (schedule.record.mode != skyloop_schedule::RecordMode::Off)
                 .then(|| "run.mcap".into()),
             mode: schedule.record.mode.name(),
             encoding: schedule.record.options.encoding.name(),

@@ -12,7 +12,7 @@ use skyloop_io::shm::{send, SupervisorPorts};
 use super::nodes::{ended, wait_end};
 use super::summary::Processes;
 use crate::rt::now_ns;
-use crate::schedule::{Mode, Schedule};
+use skyloop_schedule::{Mode, Schedule};
 
 /// What watching a run found.
 pub(super) struct Watched {

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use skyloop_bench::can::{can_shape, round_trips_can};
-use skyloop_runtime::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 use super::{ratio_row, setup, stats_line, BenchArgs};
 

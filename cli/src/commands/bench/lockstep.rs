@@ -4,7 +4,7 @@
 use anyhow::Result;
 use skyloop_bench::lockstep::{lockstep_run, one_process_speed, LockstepRun};
 use skyloop_bench::median;
-use skyloop_runtime::schedule::Schedule;
+use skyloop_schedule::Schedule;
 
 use super::BenchArgs;
 

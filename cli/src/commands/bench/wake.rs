@@ -3,8 +3,8 @@
 
 use anyhow::Result;
 use skyloop_bench::{median, wake};
-use skyloop_runtime::schedule::Schedule;
 use skyloop_runtime::timing::Stats;
+use skyloop_schedule::Schedule;
 
 use super::{ratio_row, BenchArgs};
 

@@ -57,11 +57,25 @@ pub const LINK_COUNTERS: [&str; 9] = [
     "send_errors",
 ];
 
+/// The ride figures' names, as summaries write them under `ride.`: the
+/// fields of skyloop-runtime's `Ride`, in the order of its `named` (a test
+/// there checks that they agree). Expectations name them as `ride.NAME`.
+pub const RIDE_FIGURES: [&str; 8] = [
+    "body_accel_wk_rms_mps2",
+    "body_accel_rms_mps2",
+    "pitch_accel_rms_radps2",
+    "roll_accel_rms_radps2",
+    "roll_angle_peak_rad",
+    "yaw_rate_peak_radps",
+    "tire_load_rms_n",
+    "suspension_travel_max_m",
+];
+
 /// Every metric path some run's summary holds (`simulate` has ride figures and
 /// fail-safe cycles only; `can.*` needs `transport = "can"`; `floor.*` a realtime run).
 pub fn metric_paths() -> Vec<String> {
     let mut v: Vec<String> = SCALARS.iter().map(|s| s.to_string()).collect();
-    v.extend(crate::ride::FIGURES.iter().map(|r| format!("ride.{r}")));
+    v.extend(RIDE_FIGURES.iter().map(|r| format!("ride.{r}")));
     for side in ["plant", "controller"] {
         v.extend(LINK_COUNTERS.iter().map(|k| format!("can.{side}.{k}")));
     }

@@ -1,4 +1,5 @@
-//! Run files (`schedules/*.toml`): what one skyloop run is made of.
+//! skyloop-schedule: run files (`schedules/*.toml`), what one skyloop run is
+//! made of, below skyloop-runtime, which runs them.
 //!
 //! A schedule names the vehicle and damper parameter files (paths relative to the
 //! schedule), the road and speed, the manoeuvre, the duration, the sensors and
@@ -12,6 +13,9 @@
 //! overrides such as `controller.law=skyhook`, and the `[run]` options) and
 //! writes the result into the run folder ([`Resolved::write`]); the nodes load
 //! that file and nothing else. See `schedules/README.md` for every key.
+//!
+//! [`names`] is the one rule for the names that become file and folder names.
+#![warn(missing_docs)]
 
 pub mod can;
 pub mod controller;
@@ -19,6 +23,7 @@ pub mod expect;
 pub mod limits;
 pub mod live;
 pub mod manoeuvre;
+pub mod names;
 pub mod realtime;
 pub mod record;
 pub mod road;
