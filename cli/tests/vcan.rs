@@ -1,0 +1,604 @@
+//! The CAN link on a real SocketCAN interface (vcan0): the closed loop over
+//! classic CAN and CAN FD, every bus fault detected with the fail-safe engaged
+//! and released, lockstep deterministic whatever the controller or the bus
+//! does, realtime runs that replay bit for bit, errors that name the
+//! interface, and frames that candump records and cantools decodes with
+//! `io/dbc/skyloop.dbc` to the values `run.mcap` holds.
+//!
+//! Every test is named `vcan_*`. `scripts/test` runs them through
+//! `scripts/vcan-test` (directly where the kernel has vcan, in a micro-VM
+//! otherwise). Without vcan0 they fail under `CI=true` and say why elsewhere.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use serde_json::Value;
+
+fn vcan_ready() -> bool {
+    if Path::new("/sys/class/net/vcan0").exists() {
+        return true;
+    }
+    if std::env::var("CI").as_deref() == Ok("true") {
+        panic!("vcan0 does not exist and CI=true: vcan tests must run (use scripts/vcan-test)");
+    }
+    eprintln!("vcan0 does not exist: run these tests with scripts/vcan-test");
+    false
+}
+
+fn skyloop(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args(args)
+        .output()
+        .expect("skyloop runs")
+}
+
+fn schedules() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
+}
+
+/// A variant of a shipped schedule in a writable folder; its parameter paths are
+/// made absolute, since the source tree may be read-only here.
+fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
+    let dir = schedules();
+    let text = std::fs::read_to_string(dir.join(base))
+        .unwrap()
+        .replace("\"../", &format!("\"{}/../", dir.display()));
+    let path = scratch(name).join("schedule.toml");
+    std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
+    path
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = common::scratch_root("vcan").join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run_can(schedule: &Path, duration: &str, out: &Path) -> Value {
+    run_can_in(schedule, "lockstep", duration, out)
+}
+
+fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value {
+    let o = skyloop(&[
+        "run",
+        schedule.to_str().unwrap(),
+        "--transport",
+        "can",
+        "--can-iface",
+        "vcan0",
+        "--mode",
+        mode,
+        "--duration-s",
+        duration,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+/// `skyloop replay DIR`: it must say the replay equals the run.
+fn replays_bit_for_bit(dir: &Path) {
+    let o = skyloop(&["replay", dir.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("equals the run bit for bit"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Waits until the plant of the run in `out` has stepped `cycles` cycles (its
+/// decision file says so), then returns the controller's pid.
+fn controller_pid_once_running(out: &Path, cycles: usize) -> u64 {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while std::time::Instant::now() < until {
+        let running =
+            skyloop_runtime::decisions::read::<skyloop_runtime::decisions::PlantDecision>(
+                &out.join("plant.decisions"),
+            )
+            .map(|d| d.len() >= cycles)
+            .unwrap_or(false);
+        if running {
+            let p: Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("pids.json")).unwrap())
+                    .unwrap();
+            return p["controller"].as_u64().unwrap();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    panic!("the run in {} did not reach cycle {cycles}", out.display());
+}
+
+/// Runs a Python script with `args` and, last, the folder of `mcap_rows.py`.
+fn python(script: &str, args: &[&str]) -> String {
+    let o = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests"))
+        .output()
+        .expect("python3");
+    assert!(
+        o.status.success(),
+        "python: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// `/controller/command` rows of a recording: (cycle, controller fail-safe code, plant fail-safe).
+fn command_rows(mcap: &Path) -> Vec<(u64, u64, bool)> {
+    let out = python(
+        r#"
+import json, sys
+sys.path.insert(0, sys.argv[-1])
+from mcap_rows import rows
+for _, _, d in rows(sys.argv[1], ["/controller/command"]):
+    print(d["cycle"], d["controller_failsafe"], int(d["plant_failsafe"]))
+"#,
+        &[mcap.to_str().unwrap()],
+    );
+    out.lines()
+        .map(|l| {
+            let v: Vec<u64> = l.split(' ').map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1], v[2] == 1)
+        })
+        .collect()
+}
+
+#[test]
+fn vcan_closed_loop_over_classic_and_fd_is_clean() {
+    if !vcan_ready() {
+        return;
+    }
+    let shm_dir = scratch("shm");
+    let o = skyloop(&[
+        "run",
+        schedules()
+            .join("ride_grade_b_80kmh.toml")
+            .to_str()
+            .unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration-s",
+        "2",
+        "--out",
+        shm_dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let shm: Value =
+        serde_json::from_str(&std::fs::read_to_string(shm_dir.join("summary.json")).unwrap())
+            .unwrap();
+    for layout in ["classic", "fd"] {
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            layout,
+            &format!("[can]\nlayout = \"{layout}\"\n"),
+        );
+        let s = run_can(&schedule, "2", &scratch(&format!("loop_{layout}")));
+        assert_eq!(s["transport"], "can");
+        assert_eq!(s["degraded"], false, "{s}");
+        let can = &s["can"];
+        assert_eq!(can["plant"]["ok"], 2000, "{can}");
+        let per_frame = if layout == "fd" { 1 } else { 5 };
+        assert_eq!(can["controller"]["ok"], 2000 * per_frame, "{can}");
+        for side in ["plant", "controller"] {
+            for k in ["corrupt", "repeated", "lost", "stale", "refused"] {
+                assert_eq!(can[side][k], 0, "{side}.{k}: {can}");
+            }
+        }
+        // Quantised to the DBC's resolutions, the ride is the shared-memory ride within 2 %.
+        let (a, b) = (
+            s["ride"]["body_accel_wk_rms_mps2"].as_f64().unwrap(),
+            shm["ride"]["body_accel_wk_rms_mps2"].as_f64().unwrap(),
+        );
+        eprintln!(
+            "{layout}: Wk rms over CAN {a:.5}, over shared memory {b:.5}; bus load {:.1} %",
+            can["bus_load"].as_f64().unwrap() * 100.0
+        );
+        assert!((a / b - 1.0).abs() < 0.02, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
+    if !vcan_ready() {
+        return;
+    }
+    // One window per fault, 300 cycles apart (recovery takes 20 good cycles).
+    let faults = [
+        ("sensor", "drop", 300, 309, ""),
+        ("sensor", "corrupt", 600, 609, ""),
+        ("sensor", "duplicate", 900, 909, ""),
+        ("command", "corrupt", 1200, 1209, ""),
+        ("command", "duplicate", 1500, 1509, ""),
+        ("command", "bus_off", 2100, 2199, ""),
+        ("sensor", "bus_off", 2400, 2499, ""),
+    ];
+    let mut extra = String::from("[can]\nlayout = \"classic\"\nstale_after_us = 50000\n");
+    for (m, k, a, b, more) in faults {
+        extra += &format!("[[can.fault]]\nmessage = \"{m}\"\nkind = \"{k}\"\nfrom_cycle = {a}\nto_cycle = {b}\n{more}");
+    }
+    // A delay far beyond stale_after_us: staleness is a realtime notion, and
+    // lockstep waits for the late command and takes it.
+    extra += "[[can.fault]]\nmessage = \"command\"\nkind = \"delay\"\nfrom_cycle = 1800\nto_cycle = 1801\ndelay_us = 120000\n";
+    let schedule = variant("ride_grade_b_80kmh.toml", "faults", &extra);
+    let out = scratch("faults");
+    let s = run_can(&schedule, "2.8", &out);
+    let (p, c) = (&s["can"]["plant"], &s["can"]["controller"]);
+    eprintln!("plant received {p}\ncontroller received {c}");
+    // Detected where they happen.
+    assert!(
+        c["lost"].as_u64().unwrap() >= 10,
+        "dropped sensor frames: {c}"
+    );
+    assert!(
+        c["corrupt"].as_u64().unwrap() >= 10,
+        "corrupt sensor frames: {c}"
+    );
+    assert!(
+        c["repeated"].as_u64().unwrap() >= 10 * 5,
+        "duplicated sensor frames: {c}"
+    );
+    assert!(p["corrupt"].as_u64().unwrap() >= 5, "corrupt commands: {p}");
+    // Lockstep waits for both copies of a duplicated command: each is seen.
+    assert!(
+        p["repeated"].as_u64().unwrap() >= 10,
+        "duplicated commands: {p}"
+    );
+    assert_eq!(
+        p["stale"], 0,
+        "delayed commands are waited for in lockstep: {p}"
+    );
+    assert_eq!(s["degraded"], true);
+    // Each window engages a fail-safe shortly after it starts and releases it before the next.
+    let rows = command_rows(&out.join("run.mcap"));
+    assert_eq!(rows.len(), 2800);
+    for (m, k, a, _, _) in faults {
+        let engaged = rows[a as usize..a as usize + 150]
+            .iter()
+            .any(|r| r.1 != 0 || r.2);
+        assert!(engaged, "{m} {k} at {a}: no fail-safe engaged");
+        let released = rows[a as usize + 250..a as usize + 300]
+            .iter()
+            .all(|r| r.1 == 0 && !r.2);
+        assert!(released, "{m} {k} at {a}: fail-safe not released");
+    }
+    assert!(
+        rows[..290].iter().all(|r| r.1 == 0 && !r.2),
+        "clean before the first fault"
+    );
+    assert!(
+        rows[1790..2090].iter().all(|r| r.1 == 0 && !r.2),
+        "the delayed commands engaged no fail-safe"
+    );
+    // The faults act by cycle: the same run again gives the same figures, and the replay does too.
+    let again = run_can(&schedule, "2.8", &scratch("faults_again"));
+    for key in ["ride", "failsafe_cycles", "plant_failsafe_cycles", "events"] {
+        assert_eq!(again[key], s[key], "{key}");
+    }
+    assert_eq!(again["can"]["plant"], s["can"]["plant"]);
+    replays_bit_for_bit(&out);
+}
+
+#[test]
+fn vcan_lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_result() {
+    if !vcan_ready() {
+        return;
+    }
+    for layout in ["classic", "fd"] {
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            &format!("ls_{layout}"),
+            &format!("[can]\nlayout = \"{layout}\"\n"),
+        );
+        let plain = run_can(&schedule, "2", &scratch(&format!("ls_plain_{layout}")));
+        // 5 ms more controller work in each of its first 300 periods, and the
+        // controller stopped for 2 s once the loop runs.
+        let out = scratch(&format!("ls_stopped_{layout}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+            .args(["run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", "vcan0", "--mode", "lockstep", "--duration-s", "2"])
+            .args(["--set", r#"inject=[{task="controller",kind="delay",extra_us=5000,from_cycle=0,to_cycle=299}]"#, "--out", out.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        let pid = controller_pid_once_running(&out, 20).to_string();
+        assert!(Command::new("kill")
+            .args(["-STOP", &pid])
+            .status()
+            .unwrap()
+            .success());
+        std::thread::sleep(std::time::Duration::from_secs(2));
+        assert!(Command::new("kill")
+            .args(["-CONT", &pid])
+            .status()
+            .unwrap()
+            .success());
+        assert!(child.wait().unwrap().success());
+        let s: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        for key in [
+            "ride",
+            "cycles",
+            "failsafe_cycles",
+            "plant_failsafe_cycles",
+            "degraded",
+            "events",
+        ] {
+            assert_eq!(s[key], plain[key], "{layout}: {key}");
+        }
+        assert_eq!(s["can"]["plant"], plain["can"]["plant"], "{layout}");
+        assert_eq!(s["degraded"], false, "{layout}: {s}");
+        let loop_s = s["phases"]["loop_s"].as_f64().unwrap();
+        eprintln!(
+            "{layout}: lockstep loop {:.2} s undisturbed, {loop_s:.2} s slowed and stopped",
+            plain["phases"]["loop_s"].as_f64().unwrap()
+        );
+        assert!(
+            loop_s >= 3.5,
+            "{layout}: the delay and the stop were waited for: {loop_s} s"
+        );
+    }
+}
+
+#[test]
+fn vcan_a_realtime_run_with_misses_and_a_late_command_replays_bit_for_bit() {
+    if !vcan_ready() {
+        return;
+    }
+    for layout in ["classic", "fd"] {
+        // Misses made certain: 1.5 ms more controller work on its cycles 100
+        // to 149. Then each command for frames 500 to 599 30 ms late: a few, as
+        // the controller then skips to the newest frame. The plant judges each
+        // as its layout allows (on classic CAN one that ends a silence of 16
+        // frames is refused: its 4-bit answer cannot tell its frame), and what
+        // it took up must be what the replayed controller sent. Longer delays
+        // overflow the controller's socket, and the frames lost there cannot
+        // be replayed.
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            &format!("rt_{layout}"),
+            &format!(
+                "[can]\nlayout = \"{layout}\"\n[[can.fault]]\nmessage = \"command\"\nkind = \"delay\"\ndelay_us = 30000\nfrom_cycle = 500\nto_cycle = 600\n\
+                 [[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 100\nto_cycle = 149\n"
+            ),
+        );
+        let out = scratch(&format!("rt_replay_{layout}"));
+        let s = run_can_in(&schedule, "realtime", "1", &out);
+        let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
+        let p = &s["can"]["plant"];
+        eprintln!("{layout}: realtime over CAN with {misses} misses, {} overruns, link errors {}; the plant refused {} stale and {} unmatched", s["timing"]["overruns"], s["can"]["link_errors"], p["stale"], p["unmatched"]);
+        assert!(misses >= 1, "{layout}: the injected delay must show");
+        replays_bit_for_bit(&out);
+    }
+}
+
+#[test]
+fn vcan_errors_name_the_interface() {
+    if !vcan_ready() {
+        return;
+    }
+    let schedule = schedules().join("ride_grade_b_80kmh.toml");
+    let try_iface = |iface: &str| {
+        let o = skyloop(&[
+            "run",
+            schedule.to_str().unwrap(),
+            "--transport",
+            "can",
+            "--can-iface",
+            iface,
+            "--mode",
+            "lockstep",
+            "--duration-s",
+            "0.1",
+            "--out",
+            scratch("err").to_str().unwrap(),
+        ]);
+        assert!(!o.status.success());
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let e = try_iface("vcan9");
+    assert!(e.contains("CAN interface vcan9: no such interface"), "{e}");
+    // An interface that exists but is down.
+    let made = Command::new("ip")
+        .args(["link", "add", "dev", "vcan7", "type", "vcan"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if made {
+        let e = try_iface("vcan7");
+        let _ = Command::new("ip").args(["link", "del", "vcan7"]).status();
+        assert!(
+            e.contains("CAN interface vcan7: the interface is down"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
+    if !vcan_ready() {
+        return;
+    }
+    let out = scratch("interop");
+    let log = out.join("candump.log");
+    let mut dump = Command::new("candump")
+        .args(["-L", "vcan0,101:7FF,201:7FF,7FF:7FF"])
+        .stdout(std::fs::File::create(&log).unwrap())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("candump (can-utils) runs");
+    // candump is listening once it logs a probe frame (ID 0x7FF, no skyloop
+    // message): under emulation its start-up takes longer than any fixed wait.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("7FF#")
+    {
+        assert!(
+            std::time::Instant::now() < until,
+            "candump never logged a probe frame"
+        );
+        let _ = Command::new("cansend").args(["vcan0", "7FF#00"]).status();
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let schedule = variant(
+        "ride_grade_b_80kmh.toml",
+        "interop",
+        "[can]\nlayout = \"classic\"\n",
+    );
+    let s = run_can(&schedule, "1", &out);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let _ = dump.kill();
+    let _ = dump.wait();
+    assert_eq!(s["degraded"], false);
+    let dbc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../io/dbc/skyloop.dbc");
+    // cantools decodes the log; a CRC-8 SAE J1850 written here from the polynomial
+    // checks each frame's E2E byte; both are compared with run.mcap.
+    let report = python(
+        r##"
+import json, sys, cantools
+sys.path.insert(0, sys.argv[-1])
+from mcap_rows import rows
+db = cantools.database.load_file(sys.argv[1])
+def crc8(data):
+    c = 0xFF
+    for b in data:
+        c ^= b
+        for _ in range(8):
+            c = ((c << 1) ^ 0x1D) & 0xFF if c & 0x80 else (c << 1) & 0xFF
+    return c ^ 0xFF
+assert crc8(b"123456789") == 0x4B
+sensors, commands = [], []
+for line in open(sys.argv[2]):
+    frame = line.split()[2]
+    ident, data = frame.split("#")
+    ident, data = int(ident, 16), bytes.fromhex(data)
+    if ident == 0x7FF:
+        continue  # the probe that showed candump listening
+    assert crc8(ident.to_bytes(2, "little") + data[:7]) == data[7], line
+    msg = db.decode_message(ident, data)
+    (sensors if ident == 0x101 else commands).append(msg)
+state = {}
+for _, topic, d in rows(sys.argv[3], ["/plant/sensors", "/controller/command"]):
+    state.setdefault(topic, {})[d["cycle"]] = d
+worst_accel = max(abs(s["AccelFl"] - state["/plant/sensors"][k]["accel_fl_mps2"]) for k, s in enumerate(sensors))
+worst_current = max(max(abs(c["Current" + w] - state["/controller/command"][k + 1]["current_cmd_a"][i]) for i, w in enumerate(["Fl", "Fr", "Rl", "Rr"])) for k, c in enumerate(commands[:-1]))
+print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands), "worst_accel": worst_accel, "worst_current": worst_current}))
+"##,
+        &[
+            dbc.to_str().unwrap(),
+            log.to_str().unwrap(),
+            out.join("run.mcap").to_str().unwrap(),
+        ],
+    );
+    let r: Value = serde_json::from_str(report.trim()).unwrap();
+    eprintln!("candump + cantools: {r}");
+    assert_eq!(r["sensor_frames"], 1000);
+    assert_eq!(r["command_frames"], 1000);
+    // The accelerometer's DBC resolution is 0.002 m/s^2: half of it after
+    // rounding; the recording's 1 mm/s^2 holds the DBC's multiples exactly.
+    assert!(r["worst_accel"].as_f64().unwrap() <= 0.001 + 1e-6, "{r}");
+    // The plant applies exactly what the frame says (multiples of 1.2 mA), as
+    // the recording's 1 uA resolution keeps it.
+    assert!(r["worst_current"].as_f64().unwrap() < 1e-6, "{r}");
+}
+
+#[test]
+fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
+    use skyloop_io::can::codec::Database;
+    use skyloop_io::can::e2e::LinkCounters;
+    use skyloop_io::can::protocol::{CommandWire, Layout};
+    use skyloop_io::can::socket::CanPort;
+    if !vcan_ready() {
+        return;
+    }
+    // A plant on the bus with no controller: every command on the bus is foreign.
+    let schedule = variant(
+        "ride_grade_b_80kmh.toml",
+        "forged",
+        "[can]\nlayout = \"fd\"\n[run]\nmode = \"realtime\"\ntransport = \"can\"\ncan_iface = \"vcan0\"\nduration_s = 3.0\n",
+    );
+    let out = scratch("forged_out");
+    let mut plant = Command::new(env!("CARGO_BIN_EXE_skyloop"))
+        .args([
+            "plant-node",
+            schedule.to_str().unwrap(),
+            "--run-id",
+            &format!("forged{}", std::process::id()),
+            "--out",
+            out.to_str().unwrap(),
+            "--standalone",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Valid CRC, counters in sequence, currents in range: only the `answers` field,
+    // far ahead of any frame the plant can have sent, gives them away.
+    let db = Database::parse(Path::new("skyloop.dbc"), skyloop_io::can::SKYLOOP_DBC).unwrap();
+    let wire = CommandWire::new(&db, Layout::Fd).unwrap();
+    let port = CanPort::open("vcan0").unwrap();
+    let mut counters = LinkCounters::default();
+    let mut frame = [0u8; 64];
+    let mut sent = 0u64;
+    // Sent for as long as the plant runs, so that its start-up time (seconds
+    // under emulation) cannot decide how many reach it; bounded in case it hangs.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::time::Instant::now() < until && plant.try_wait().unwrap().is_none() {
+        let (id, len) = wire
+            .encode(
+                &[1.5; 4],
+                0,
+                0xFFFF_0000 + sent,
+                sent as u8,
+                &mut counters,
+                &mut frame,
+            )
+            .unwrap();
+        port.send(id, &frame[..len], true).unwrap();
+        sent += 1;
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let o = plant.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
+    let can = &p["can"];
+    eprintln!(
+        "{sent} forged commands sent; plant: {can}, fail-safe cycles {} of {}",
+        p["plant_failsafe_cycles"], p["cycles"]
+    );
+    // Those sent before the plant's socket opened never reach it; every one that
+    // did and passed E2E was refused as answering no frame it sent.
+    let (ok, unmatched) = (
+        can["ok"].as_u64().unwrap(),
+        can["unmatched"].as_u64().unwrap(),
+    );
+    assert!(ok >= 300 && unmatched + 2 >= ok, "{sent} sent: {p}");
+    assert_eq!(
+        p["unmatched_commands"], can["unmatched"],
+        "the result counts what the link refused"
+    );
+    let taken = python(
+        "import sys\nfrom mcap.reader import make_reader\nprint(sum(1 for _ in make_reader(open(sys.argv[1], 'rb')).iter_messages(topics=['/plant/take_up'])))",
+        &[out.join("run.mcap").to_str().unwrap()],
+    );
+    assert_eq!(taken.trim(), "0", "forged commands were taken up");
+    // With no good command the plant held its fail-safe throughout (after the first timeout).
+    let rows = command_rows(&out.join("run.mcap"));
+    assert!(
+        rows.iter().skip(100).all(|r| r.2),
+        "the plant left its fail-safe without a controller"
+    );
+}

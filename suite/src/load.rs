@@ -1,0 +1,386 @@
+//! Loading suites: their files, their cases and sweeps, each case checked.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use skyloop_core::params::{parse_toml, read_file, Checker, ParamError};
+
+use super::sweep::{combinations, name_part, MAX_CASES};
+
+use skyloop_schedule::expect::{check_all, RawExpect};
+use skyloop_schedule::{Expectation, Mode, Override, RunOptions, Schedule, Transport};
+
+/// How a case runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CaseMode {
+    /// One process, as fast as possible (`skyloop simulate`).
+    Simulate,
+    /// Two processes in lockstep.
+    Lockstep,
+    /// Two processes against the wall clock: runs alone, since it measures the machine.
+    Realtime,
+}
+
+impl CaseMode {
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            CaseMode::Simulate => "simulate",
+            CaseMode::Lockstep => "lockstep",
+            CaseMode::Realtime => "realtime",
+        }
+    }
+}
+
+/// One case, checked: what it runs, not yet the schedule it runs (a suite of
+/// ten thousand cases over a long road holds no road profile until a case runs).
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// Its name, unique in its suite.
+    pub name: String,
+    /// The schedule file.
+    pub schedule: PathBuf,
+    /// Overrides of schedule keys.
+    pub overrides: Vec<Override>,
+    /// How it runs.
+    pub mode: CaseMode,
+    /// Transport, interface and length.
+    pub run: RunOptions,
+    /// The schedule's expectations and the case's own.
+    pub expectations: Vec<Expectation>,
+    /// The `[[case]]` it came from, when it is one of a sweep.
+    pub base: String,
+    /// The swept keys and this case's values, as written (empty outside a sweep).
+    pub sweep: Vec<(String, String)>,
+}
+
+/// A loaded suite.
+#[derive(Debug, Clone)]
+pub struct Suite {
+    /// Its name.
+    pub name: String,
+    /// The file.
+    pub path: PathBuf,
+    /// Its cases, in file order.
+    pub cases: Vec<Case>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSuite {
+    name: Option<String>,
+    #[allow(dead_code)]
+    description: Option<String>,
+    case: Vec<RawCase>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    name: String,
+    schedule: PathBuf,
+    mode: Option<CaseMode>,
+    transport: Option<Transport>,
+    can_iface: Option<String>,
+    duration_s: Option<f64>,
+    #[serde(default)]
+    set: toml::Table,
+    #[serde(default)]
+    expect: Vec<RawExpect>,
+    #[serde(default)]
+    sweep: toml::Table,
+}
+
+fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<Override>) {
+    for (k, v) in t {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        out.push(Override {
+            key,
+            value: v.clone(),
+        });
+    }
+}
+
+fn mode_of(m: Mode) -> CaseMode {
+    match m {
+        Mode::Realtime => CaseMode::Realtime,
+        Mode::Lockstep => CaseMode::Lockstep,
+    }
+}
+
+impl Case {
+    /// The schedule this case runs, with its overrides and run options.
+    pub fn resolve(&self) -> Result<skyloop_schedule::Resolved, ParamError> {
+        Schedule::resolve(&self.schedule, &self.overrides, Some(self.run.clone()))
+    }
+}
+
+impl Suite {
+    /// Loads every suite named by `paths` (suites, schedules, or folders of them).
+    pub fn load_all(paths: &[PathBuf]) -> Result<Vec<Suite>, ParamError> {
+        let mut suites = Vec::new();
+        for p in paths {
+            if p.is_dir() {
+                let mut files: Vec<PathBuf> = std::fs::read_dir(p)
+                    .map_err(|e| ParamError {
+                        file: p.clone(),
+                        line: None,
+                        key: String::new(),
+                        problem: format!("cannot read the folder: {e}"),
+                    })?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|f| f.extension().is_some_and(|x| x == "toml"))
+                    .collect();
+                files.sort();
+                for f in files {
+                    suites.push(Suite::load(&f)?);
+                }
+            } else {
+                suites.push(Suite::load(p)?);
+            }
+        }
+        // Each suite's cases go to a folder of its name: two of one name would share it.
+        for (k, s) in suites.iter().enumerate() {
+            if let Some(first) = suites[..k].iter().find(|o| o.name == s.name) {
+                let why = if first.path == s.path {
+                    "is given twice".to_string()
+                } else {
+                    format!("has the name `{}` of {} too", s.name, first.path.display())
+                };
+                return Err(ParamError {
+                    file: s.path.clone(),
+                    line: None,
+                    key: "name".into(),
+                    problem: format!("the suite {why}; each suite needs a name of its own"),
+                });
+            }
+        }
+        Ok(suites)
+    }
+
+    /// Loads one suite file, or a schedule as a suite of one case.
+    pub fn load(path: &Path) -> Result<Suite, ParamError> {
+        let text = read_file(path)?;
+        let table: toml::Table = parse_toml(path, &text)?;
+        let stem = skyloop_schedule::names::from_text(
+            &path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        );
+        if !table.contains_key("case") {
+            let checked = Schedule::check_text(path, &text, &[], None)?;
+            let case = Case {
+                name: checked.name.clone(),
+                schedule: path.to_path_buf(),
+                overrides: Vec::new(),
+                mode: mode_of(checked.run.mode),
+                run: checked.run,
+                expectations: checked.expectations,
+                base: checked.name,
+                sweep: Vec::new(),
+            };
+            return Ok(Suite {
+                name: stem,
+                path: path.to_path_buf(),
+                cases: vec![case],
+            });
+        }
+        let raw: RawSuite = parse_toml(path, &text)?;
+        let c = Checker::with_text(path, &text);
+        if raw.case.len() > MAX_CASES {
+            return Err(c.error(
+                "case",
+                format!("at most {MAX_CASES} cases, got {}", raw.case.len()),
+            ));
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut cases: Vec<Case> = Vec::new();
+        let mut names = std::collections::HashSet::new();
+        for (k, rc) in raw.case.iter().enumerate() {
+            let cc = c.table(&format!("case[{k}]"));
+            skyloop_schedule::names::check(&rc.name).map_err(|why| cc.error("name", why))?;
+            if cases.iter().any(|o| o.base == rc.name) {
+                return Err(cc.error("name", format!("`{}` names two cases", rc.name)));
+            }
+            let schedule = dir.join(&rc.schedule);
+            // Read once for all of a sweep's cases.
+            let schedule_text = read_file(&schedule)?;
+            let mut overrides = Vec::new();
+            flatten("", &rc.set, &mut overrides);
+            let mode = rc.mode.unwrap_or(CaseMode::Lockstep);
+            let run = RunOptions {
+                mode: if mode == CaseMode::Realtime {
+                    Mode::Realtime
+                } else {
+                    Mode::Lockstep
+                },
+                transport: rc.transport.unwrap_or_default(),
+                can_iface: rc
+                    .can_iface
+                    .clone()
+                    .unwrap_or_else(|| RunOptions::default().can_iface),
+                duration_s: rc.duration_s,
+                lockstep_cpu: None,
+                lockstep_silence_s: None,
+                lockstep_speed_max: None,
+            };
+            if mode == CaseMode::Simulate && run.transport == Transport::Can {
+                return Err(cc.error(
+                    "transport",
+                    "a simulate case has no link: use mode = \"lockstep\" for CAN",
+                ));
+            }
+            let own = check_all(&cc, "expect", &rc.expect)?;
+            for (suffix, values) in combinations(&cc, &rc.sweep)? {
+                let mut overrides = overrides.clone();
+                overrides.extend(values.iter().map(|(key, value)| Override {
+                    key: key.clone(),
+                    value: value.clone(),
+                }));
+                let mut expectations =
+                    Schedule::check_text(&schedule, &schedule_text, &overrides, Some(run.clone()))?
+                        .expectations;
+                expectations.extend(own.iter().cloned());
+                let (simulate, realtime, can) = (
+                    mode == CaseMode::Simulate,
+                    mode == CaseMode::Realtime,
+                    run.transport == Transport::Can,
+                );
+                if let Some(why) = expectations
+                    .iter()
+                    .find_map(|e| skyloop_schedule::expect::unavailable(e, simulate, realtime, can))
+                {
+                    return Err(cc.error("expect", format!("case `{}` cannot give {why}", rc.name)));
+                }
+                let sweep = values
+                    .iter()
+                    .map(|(k, v)| (k.clone(), name_part(v)))
+                    .collect();
+                let name = format!("{}{suffix}", rc.name);
+                skyloop_schedule::names::check(&name)
+                    .map_err(|why| cc.error("sweep", format!("a case it gives: {why}")))?;
+                if !names.insert(name.clone()) {
+                    return Err(cc.error(
+                        "sweep",
+                        format!("gives two cases named `{name}`: a value is repeated"),
+                    ));
+                }
+                if cases.len() >= MAX_CASES {
+                    return Err(c.error(
+                        "case",
+                        format!("the sweeps give more than {MAX_CASES} cases"),
+                    ));
+                }
+                cases.push(Case {
+                    name,
+                    schedule: schedule.clone(),
+                    overrides,
+                    mode,
+                    run: run.clone(),
+                    expectations,
+                    base: rc.name.clone(),
+                    sweep,
+                });
+            }
+        }
+        if let Some(n) = &raw.name {
+            skyloop_schedule::names::check(n).map_err(|why| c.error("name", why))?;
+        }
+        Ok(Suite {
+            name: raw.name.unwrap_or(stem),
+            path: path.to_path_buf(),
+            cases,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<Suite, ParamError> {
+        let dir = std::env::temp_dir().join(format!(
+            "skyloop-suite-{}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let schedules = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
+        let path = dir.join("suite.toml");
+        std::fs::write(
+            &path,
+            text.replace("SCHEDULES", &schedules.display().to_string()),
+        )
+        .unwrap();
+        let s = Suite::load(&path);
+        let _ = std::fs::remove_dir_all(&dir);
+        s
+    }
+
+    const SWEEP: &str = r#"
+[[case]]
+name = "ride"
+schedule = "SCHEDULES/ride_grade_b_80kmh.toml"
+mode = "simulate"
+[case.sweep]
+"controller.law" = ["passive", "nnpid"]
+"road.seed" = { range = [3, 5] }
+"#;
+
+    #[test]
+    fn a_sweep_is_the_product_of_its_values_last_key_fastest() {
+        let s = load(SWEEP).unwrap();
+        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "ride.law=passive.seed=3",
+                "ride.law=passive.seed=4",
+                "ride.law=passive.seed=5",
+                "ride.law=nnpid.seed=3",
+                "ride.law=nnpid.seed=4",
+                "ride.law=nnpid.seed=5",
+            ]
+        );
+        // Each case's schedule really has its values.
+        let c = &s.cases[4];
+        assert_eq!(c.resolve().unwrap().schedule.controller.name(), "nnpid");
+        assert_eq!(
+            c.sweep,
+            [
+                ("controller.law".to_string(), "nnpid".to_string()),
+                ("road.seed".to_string(), "4".to_string())
+            ]
+        );
+        // The seed reaches the road: two seeds, two roads; one seed, one road under both laws.
+        let road = |i: usize| format!("{:?}", s.cases[i].resolve().unwrap().schedule.scenario);
+        assert_ne!(road(3), road(4));
+        assert_eq!(road(1), road(4));
+    }
+
+    #[test]
+    fn bad_sweeps_are_refused_naming_the_key() {
+        let bad = |spec: &str| {
+            load(&SWEEP.replace(r#"{ range = [3, 5] }"#, spec))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(
+            bad("{ range = [5, 3] }").contains("sweep.road.seed"),
+            "{}",
+            bad("{ range = [5, 3] }")
+        );
+        assert!(bad("[]").contains("has no values"));
+        assert!(bad("7").contains("must be an array"));
+        assert!(bad("[1, 1]").contains("a value is repeated"));
+        assert!(bad("{ range = [1, 20000] }").contains("at most"));
+        // A value the schedule refuses names the key like any override.
+        assert!(bad(r#"["x"]"#).contains("road.seed"), "{}", bad(r#"["x"]"#));
+    }
+}
