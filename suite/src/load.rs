@@ -62,6 +62,8 @@ pub struct Suite {
     pub name: String,
     /// The file.
     pub path: PathBuf,
+    /// What it tests, in its author's words (`description`), printed as it starts.
+    pub description: Option<String>,
     /// Its cases, in file order.
     pub cases: Vec<Case>,
 }
@@ -70,7 +72,6 @@ pub struct Suite {
 #[serde(deny_unknown_fields)]
 struct RawSuite {
     name: Option<String>,
-    #[allow(dead_code)]
     description: Option<String>,
     case: Vec<RawCase>,
 }
@@ -188,6 +189,7 @@ impl Suite {
             return Ok(Suite {
                 name: stem,
                 path: path.to_path_buf(),
+                description: None,
                 cases: vec![case],
             });
         }
@@ -295,6 +297,7 @@ impl Suite {
         Ok(Suite {
             name: raw.name.unwrap_or(stem),
             path: path.to_path_buf(),
+            description: raw.description,
             cases,
         })
     }

@@ -135,6 +135,12 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
+    for s in &suites {
+        let n = cases.iter().filter(|(_, name, _)| *name == s.name).count();
+        if let (Some(d), true) = (&s.description, n > 0) {
+            println!("suite {}: {d} ({n} cases)", s.name);
+        }
+    }
     let out = OutRoot::new(&args.out)?;
     let listed: Vec<Listed> = all
         .iter()
