@@ -81,19 +81,11 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             )?
         }
     };
-    let decisions = shell.decision_log(&args.out, crate::decisions::PLANT_FILE, cycles);
-    // After the recorder's thread started, so that it keeps the other CPUs.
-    let shared_cpu = shell.pin_lockstep();
-    let Some(start_ns) = shell.start_ns(&ports.control, &ports.heartbeat, STANDALONE_LEAD_NS)?
-    else {
-        return Err(RunError::StoppedBeforeStart);
-    };
-    let Shell {
-        schedule,
-        mut notes,
-        policy,
-        ..
-    } = shell;
+    let decisions = super::decision_log(
+        &args.out.join(crate::decisions::PLANT_FILE),
+        cycles,
+        &mut shell.notes,
+    );
     let control = NodeControl::new(
         &ports.control,
         &ports.heartbeat,
@@ -101,8 +93,10 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         args.standalone,
     );
     let clock = Monotonic;
+    // The plant task (its road, its FMU) is made before the node says it is
+    // ready, so that the start finds it built.
     let mut plant = PlantLoop::new(
-        &schedule,
+        schedule,
         clock,
         &control,
         kind,
@@ -110,6 +104,14 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         recorder,
         decisions,
     )?;
+    // After the recorder's thread started, so that it keeps the other CPUs.
+    let shared_cpu = super::pin_lockstep(schedule, Role::Plant.name(), &mut shell.notes);
+    let Some(start_ns) = shell.start_ns(&ports.control, &ports.heartbeat, STANDALONE_LEAD_NS)?
+    else {
+        return Err(RunError::StoppedBeforeStart);
+    };
+    let policy = shell.policy;
+    let mut notes = std::mem::take(&mut shell.notes);
     clock.sleep_until(start_ns);
     let loop_started_ns = clock.now_ns();
     let run = &schedule.run;
