@@ -27,14 +27,14 @@ impl Pinger for SkyloopCan {
     }
 }
 
-pub(super) struct RawCan {
+pub(super) struct CanRawPinger {
     port: CanPort,
     frames: usize,
     bytes: usize,
     fd: bool,
 }
 
-impl Pinger for RawCan {
+impl Pinger for CanRawPinger {
     fn send(&mut self, k: u64) -> Result<()> {
         let mut data = [0u8; 64];
         data[..8].copy_from_slice(&k.to_le_bytes());
@@ -84,7 +84,7 @@ pub fn round_trips_can(setup: &Setup, n: u64) -> Result<Pair> {
     let mut echo = spawn_echo(EchoKind::Can, "can", setup)?;
     let o = round_trips("skyloop CAN frames", &mut ours, &mut echo, n, 100)?.stats_us();
     drop(ours);
-    let mut raw = RawCan {
+    let mut raw = CanRawPinger {
         port: CanPort::open(&setup.can_iface)?,
         frames,
         bytes,

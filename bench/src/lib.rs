@@ -91,6 +91,23 @@ impl EchoKind {
     }
 }
 
+impl std::str::FromStr for EchoKind {
+    type Err = String;
+
+    /// The kind of [`EchoKind::name`] `s`.
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        [
+            EchoKind::Skyloop,
+            EchoKind::Raw,
+            EchoKind::Can,
+            EchoKind::CanRaw,
+        ]
+        .into_iter()
+        .find(|k| k.name() == s)
+        .ok_or_else(|| format!("`{s}`: not one of skyloop, raw, can, can-raw"))
+    }
+}
+
 /// The median of `v` (the upper one of an even count).
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);

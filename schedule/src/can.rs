@@ -65,7 +65,7 @@ pub struct CanSettings {
 /// The `[can]` table.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(crate) struct RawCan {
+pub(crate) struct CanTable {
     #[serde(default)]
     layout: Layout,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -120,7 +120,7 @@ enum RawCanFault {
     },
 }
 
-impl RawCan {
+impl CanTable {
     /// Checks the table.
     pub fn check(&self, c: &Checker<'_>) -> Result<CanSettings, ParamError> {
         let cc = c.table("can");

@@ -130,7 +130,7 @@ struct RawSchedule {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     inject: Vec<realtime::RawInject>,
     #[serde(default)]
-    can: can::RawCan,
+    can: can::CanTable,
     #[serde(default)]
     run: RunOptions,
     #[serde(default)]

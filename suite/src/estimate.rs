@@ -7,7 +7,7 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// A figure over `n` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Estimate {
+pub struct MeanInterval {
     /// Runs.
     pub n: usize,
     /// Their mean.
@@ -28,7 +28,7 @@ pub fn t_975(dof: usize) -> f64 {
 }
 
 /// The estimate of `x`'s mean; None for fewer than two finite values (no spread to say).
-pub fn estimate(x: &[f64]) -> Option<Estimate> {
+pub fn estimate(x: &[f64]) -> Option<MeanInterval> {
     let v: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
     let n = v.len();
     if n < 2 {
@@ -37,7 +37,7 @@ pub fn estimate(x: &[f64]) -> Option<Estimate> {
     let mean = v.iter().sum::<f64>() / n as f64;
     let sd = (v.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
     let half = t_975(n - 1) * sd / (n as f64).sqrt();
-    Some(Estimate {
+    Some(MeanInterval {
         n,
         mean,
         sd,

@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 
 use super::outcome::Outcome;
-use crate::estimate::{estimate, Estimate};
+use crate::estimate::{estimate, MeanInterval};
 use crate::verdict::figure;
 use serde::Serialize;
 use skyloop_schedule::expect::RIDE_FIGURES;
@@ -19,9 +19,9 @@ pub struct Figure {
     /// Its dotted path in the summary.
     pub metric: String,
     /// Over the group's seeds.
-    pub value: Estimate,
+    pub value: MeanInterval,
     /// Relative change against passive on the same seeds (-0.17 is 17 % lower).
-    pub change_vs_passive: Option<Estimate>,
+    pub change_vs_passive: Option<MeanInterval>,
     /// The value of each seed, in seed order, for the histograms.
     pub values: Vec<f64>,
 }

@@ -74,25 +74,12 @@ pub struct BenchArgs {
     pub live_pairs: u64,
 }
 
-/// Which transport the echo process serves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum EchoKind {
-    /// skyloop's services and messages.
-    Skyloop,
-    /// Plain iceoryx2 byte arrays.
-    Raw,
-    /// skyloop's CAN frames (DBC, E2E).
-    Can,
-    /// Plain CAN_RAW frames of the same sizes.
-    CanRaw,
-}
-
 /// Arguments of the hidden echo process.
 #[derive(Debug, Args)]
 pub struct EchoArgs {
-    /// Transport.
-    #[arg(long, value_enum)]
-    pub kind: EchoKind,
+    /// Transport: skyloop, raw, can or can-raw.
+    #[arg(long)]
+    pub kind: skyloop_bench::EchoKind,
     /// Run id scoping the services.
     #[arg(long)]
     pub run_id: String,
@@ -114,13 +101,7 @@ fn setup(args: &BenchArgs) -> Setup {
 
 /// The echo side of the round-trip comparisons.
 pub fn echo(args: &EchoArgs) -> Result<()> {
-    use skyloop_bench::EchoKind as K;
-    let kind = match args.kind {
-        EchoKind::Skyloop => K::Skyloop,
-        EchoKind::Raw => K::Raw,
-        EchoKind::Can => K::Can,
-        EchoKind::CanRaw => K::CanRaw,
-    };
+    let kind = args.kind;
     let schedule = args.schedule.clone().unwrap_or_default();
     Ok(skyloop_bench::echo(
         kind,
