@@ -3,15 +3,10 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{scratch_path, skyloop};
 
-fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(args)
-        .output()
-        .expect("skyloop runs")
-}
+use std::path::{Path, PathBuf};
+use std::process::Output;
 
 fn params(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -21,19 +16,13 @@ fn params(name: &str) -> String {
         .to_string()
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = common::scratch_root("cli");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[test]
 fn damper_bench_writes_one_row_per_ms() {
-    let csv = scratch("bench.csv");
+    let csv = scratch_path("bench.csv");
     let o = skyloop(&[
         "damper-bench",
         "--params",
@@ -77,7 +66,7 @@ fn damper_bench_writes_one_row_per_ms() {
 #[test]
 fn damper_bench_draws_png_and_svg() {
     for ext in ["png", "svg"] {
-        let out = scratch(&format!("loops.{ext}"));
+        let out = scratch_path(&format!("loops.{ext}"));
         let o = skyloop(&[
             "damper-bench",
             "--params",
@@ -98,7 +87,7 @@ fn damper_bench_draws_png_and_svg() {
 
 #[test]
 fn road_writes_four_tracks() {
-    let csv = scratch("road.csv");
+    let csv = scratch_path("road.csv");
     let o = skyloop(&[
         "road",
         "--class",
@@ -132,7 +121,7 @@ fn road_writes_four_tracks() {
         rows[k][1]
     );
     // Same seed, same road.
-    let again = scratch("road2.csv");
+    let again = scratch_path("road2.csv");
     skyloop(&[
         "road",
         "--class",
@@ -151,14 +140,14 @@ fn road_writes_four_tracks() {
 
 #[test]
 fn bad_parameter_file_names_file_and_key() {
-    let bad = scratch("bad_damper.toml");
+    let bad = scratch_path("bad_damper.toml");
     let text = std::fs::read_to_string(params("mr_damper_paper_table1.toml")).unwrap();
     std::fs::write(
         &bad,
         text.replace("current_max_a = 2.0", "current_max_a = -1.0"),
     )
     .unwrap();
-    let csv = scratch("never.csv");
+    let csv = scratch_path("never.csv");
     let o = skyloop(&[
         "damper-bench",
         "--params",
@@ -178,7 +167,7 @@ fn bad_parameter_file_names_file_and_key() {
 
 #[test]
 fn bad_arguments_are_refused() {
-    let csv = scratch("x.csv");
+    let csv = scratch_path("x.csv");
     let csv = csv.to_str().unwrap();
     let table1 = params("mr_damper_paper_table1.toml");
     let ride = schedule("ride_grade_b_80kmh.toml");
@@ -354,7 +343,7 @@ fn schedule(name: &str) -> String {
 fn simulate_writes_a_summary_and_repeats_bit_for_bit() {
     let mut texts = Vec::new();
     for run in 0..2 {
-        let out = scratch(&format!("sim{run}"));
+        let out = scratch_path(&format!("sim{run}"));
         let o = skyloop(&[
             "simulate",
             &schedule("snaking_50kmh.toml"),
@@ -389,7 +378,7 @@ fn simulate_writes_a_summary_and_repeats_bit_for_bit() {
 
 #[test]
 fn compare_writes_a_table_and_plots() {
-    let out = scratch("cmp");
+    let out = scratch_path("cmp");
     let o = skyloop(&[
         "compare",
         &schedule("snaking_50kmh.toml"),
@@ -420,7 +409,7 @@ fn compare_writes_a_table_and_plots() {
 /// made absolute so they resolve from there.
 fn variant_text(text: &str, name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
-    let path = scratch(name);
+    let path = scratch_path(name);
     std::fs::write(
         &path,
         text.replace("\"../", &format!("\"{}/../", dir.display())),
@@ -454,7 +443,7 @@ fn bad_schedule_names_file_line_and_key() {
             "simulate",
             path.to_str().unwrap(),
             "--out",
-            scratch("never").to_str().unwrap(),
+            scratch_path("never").to_str().unwrap(),
         ]);
         assert_eq!(o.status.code(), Some(2), "case {k}");
         let e = stderr(&o);
@@ -479,7 +468,7 @@ fn bad_schedule_names_file_line_and_key() {
 
 #[test]
 fn overrides_and_run_options_reach_the_nodes_through_the_resolved_schedule() {
-    let out = scratch("resolved");
+    let out = scratch_path("resolved");
     let o = skyloop(&[
         "run",
         &schedule("snaking_50kmh.toml"),

@@ -12,6 +12,8 @@
 
 mod common;
 
+use common::{schedules, scratch, summary};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::{Mutex, OnceLock};
@@ -23,14 +25,6 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn tests_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
-}
-
-fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("fmu", name)
 }
 
 /// The shared library of the `python3` on the path (pythonfmu FMUs need it loaded).
@@ -102,11 +96,6 @@ fn ecu_schedule(name: &str, fmu_table: &str, extra: &str) -> PathBuf {
     )
     .unwrap();
     path
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json"))
-        .unwrap()
 }
 
 fn ok(o: &Output) {

@@ -5,19 +5,10 @@
 
 mod common;
 
+use common::{scratch, skyloop};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(args)
-        .output()
-        .expect("skyloop runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("hostile", name)
-}
 
 /// The shipped ride with its name replaced, written into `dir`.
 fn schedule_named(dir: &Path, name: &str) -> PathBuf {

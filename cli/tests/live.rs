@@ -8,6 +8,8 @@
 
 mod common;
 
+use common::{scratch, skyloop_command, summary};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Mutex;
@@ -23,16 +25,6 @@ fn tests_dir() -> PathBuf {
 
 fn schedule() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("live", name)
-}
-
-fn skyloop(args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_skyloop"));
-    c.args(args);
-    c
 }
 
 fn ok(o: &Output) {
@@ -53,16 +45,11 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json"))
-        .unwrap()
-}
-
 /// A run (`skyloop run SCHEDULE` with `args`) with a live view on `port` and
 /// a viewer on it for `seconds`; the viewer's record.
 fn run_with_viewer(args: &[&str], port: u16, seconds: &str, stall: bool, out: &Path) -> Value {
     let listen = format!("127.0.0.1:{port}");
-    let mut run = skyloop(
+    let mut run = skyloop_command(
         &[
             &[
                 "run",
@@ -203,7 +190,7 @@ fn viewers_that_stall_or_leave_change_nothing_in_the_loop() {
     // Five minutes of lockstep: seconds of wall time here, long enough for a viewer to join.
     let long = ["--mode", "lockstep", "--set", "duration_s=300"];
     let plain = scratch("plain");
-    ok(&skyloop(
+    ok(&skyloop_command(
         &[
             &[
                 "run",
@@ -242,7 +229,7 @@ fn a_live_view_without_a_recording_or_with_a_bad_address_is_refused() {
         (vec!["--set", "live.rate_hz=5000", "--live", "127.0.0.1:8765"], "key `live.rate_hz`: must lie in [0.1, 1000]"),
     ] {
         let out = scratch("refused");
-        let o = skyloop(&[&["run", s.to_str().unwrap(), "--mode", "lockstep", "--out", out.to_str().unwrap()], args.as_slice()].concat()).output().unwrap();
+        let o = skyloop_command(&[&["run", s.to_str().unwrap(), "--mode", "lockstep", "--out", out.to_str().unwrap()], args.as_slice()].concat()).output().unwrap();
         let e = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.code() == Some(2) && e.contains(want), "{args:?}: {e}");
     }

@@ -8,6 +8,8 @@
 
 mod common;
 
+use common::scratch;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::Mutex;
@@ -22,10 +24,6 @@ fn schedule(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../schedules")
         .join(name)
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("reliability", name)
 }
 
 fn start(mode: &str, duration_s: &str, out: &Path) -> (Child, Value) {

@@ -10,8 +10,10 @@
 
 mod common;
 
+use common::{schedules, scratch, skyloop, summary};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -20,21 +22,6 @@ use skyloop_runtime::decisions::{ControllerDecision, PlantDecision};
 
 /// Real-time runs share two cores: one at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(args)
-        .output()
-        .expect("skyloop runs")
-}
-
-fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("run", name)
-}
 
 /// A variant of a shipped schedule in a scratch folder, its parameter paths
 /// made absolute so they resolve from there.
@@ -78,11 +65,6 @@ fn decisions(dir: &Path) -> (Vec<PlantDecision>, Vec<ControllerDecision>) {
         skyloop_runtime::decisions::read(&dir.join(skyloop_runtime::decisions::CONTROLLER_FILE))
             .unwrap(),
     )
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json"))
-        .unwrap()
 }
 
 fn run(schedule: &Path, mode: &str, duration_s: &str, out: &Path) -> Value {

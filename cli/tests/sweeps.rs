@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::scratch;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -19,10 +21,6 @@ fn skyloop(args: &[&str], env: &[(&str, &str)]) -> Output {
         c.env(k, v);
     }
     c.output().expect("skyloop runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("sweeps", name)
 }
 
 /// Six short simulate cases: two laws on three road seeds.

@@ -11,8 +11,10 @@
 
 mod common;
 
+use common::{schedules, scratch, skyloop};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 
 use serde_json::Value;
 
@@ -27,17 +29,6 @@ fn vcan_ready() -> bool {
     false
 }
 
-fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(args)
-        .output()
-        .expect("skyloop runs")
-}
-
-fn schedules() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
-}
-
 /// A variant of a shipped schedule in a writable folder; its parameter paths are
 /// made absolute, since the source tree may be read-only here.
 fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
@@ -48,12 +39,6 @@ fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
     let path = scratch(name).join("schedule.toml");
     std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
     path
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = common::scratch_root("vcan").join(name);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn run_can(schedule: &Path, duration: &str, out: &Path) -> Value {

@@ -5,8 +5,10 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{repo, scratch, skyloop};
+
+use std::path::PathBuf;
+use std::process::Command;
 use std::sync::Mutex;
 
 use serde_json::Value;
@@ -14,21 +16,6 @@ use serde_json::Value;
 /// The regression suite has realtime cases, which measure the machine: no
 /// other test's runs beside them.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn skyloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .args(args)
-        .output()
-        .expect("skyloop runs")
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    common::scratch_dir("verdicts", name)
-}
 
 /// Every `src="..."` and `href="..."` of an HTML page.
 fn links(html: &str) -> Vec<String> {
@@ -48,7 +35,7 @@ fn the_regression_suite_fails_only_where_it_is_built_to_and_reports_it() {
     let (junit, report, out) = (dir.join("junit.xml"), dir.join("report"), dir.join("runs"));
     let o = skyloop(&[
         "test",
-        root().join("schedules/regression").to_str().unwrap(),
+        repo().join("schedules/regression").to_str().unwrap(),
         "--junit",
         junit.to_str().unwrap(),
         "--report",
@@ -198,7 +185,7 @@ fn baselines_are_saved_and_compared() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("baseline");
     let suite = dir.join("suite.toml");
-    let schedules = root().join("schedules");
+    let schedules = repo().join("schedules");
     std::fs::write(
         &suite,
         format!(

@@ -11,6 +11,8 @@
 
 mod common;
 
+use common::skyloop_command;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Mutex;
@@ -26,12 +28,6 @@ fn tests_dir() -> PathBuf {
 
 fn schedule() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml")
-}
-
-fn skyloop(args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_skyloop"));
-    c.args(args);
-    c
 }
 
 fn ok(o: &Output) -> String {
@@ -73,10 +69,10 @@ fn python(args: &[&str]) -> Output {
 /// with a DAQ list of `daq_s`; the check's figures.
 fn run_with_master(name: &str, args: &[&str], daq_s: &str) -> (PathBuf, Value) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let out = common::scratch_dir("xcp", name);
+    let out = common::scratch(name);
     let port = free_port().to_string();
     let listen = format!("127.0.0.1:{port}");
-    let mut run = skyloop(
+    let mut run = skyloop_command(
         &[
             &[
                 "run",
@@ -159,7 +155,7 @@ fn check_calibration(out: &Path, figures: &Value) -> u64 {
             .as_str()
             .unwrap()
             .starts_with("calibration 1: skyhook.c_sky_ns_per_m")));
-    let same = skyloop(&["replay", out.to_str().unwrap()])
+    let same = skyloop_command(&["replay", out.to_str().unwrap()])
         .output()
         .unwrap();
     assert!(ok(&same).contains("equals the run bit for bit"));
@@ -177,7 +173,7 @@ fn check_calibration(out: &Path, figures: &Value) -> u64 {
     let mut c = json(&untuned.join("controller.json"));
     c.as_object_mut().unwrap().remove("calibrations");
     std::fs::write(untuned.join("controller.json"), c.to_string()).unwrap();
-    let differs = skyloop(&["replay", untuned.to_str().unwrap()])
+    let differs = skyloop_command(&["replay", untuned.to_str().unwrap()])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&differs.stdout);
@@ -256,10 +252,10 @@ fn a2ltool() -> PathBuf {
 
 #[test]
 fn the_a2l_passes_a2ltool_and_marks_what_the_law_cannot_take() {
-    let dir = common::scratch_dir("xcp", "a2l");
+    let dir = common::scratch("a2l");
     for (law, writable) in [("nnpid", 13), ("constant", 1)] {
         let a2l = dir.join(format!("{law}.a2l"));
-        ok(&skyloop(&[
+        ok(&skyloop_command(&[
             "a2l",
             schedule().to_str().unwrap(),
             "--out",
@@ -307,11 +303,11 @@ fn the_a2l_passes_a2ltool_and_marks_what_the_law_cannot_take() {
 #[test]
 fn a_paced_lockstep_run_takes_its_time_and_rides_the_same() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = common::scratch_dir("xcp", "paced");
+    let dir = common::scratch("paced");
     let ride = |name: &str, extra: &[&str]| {
         let out = dir.join(name);
         let started = std::time::Instant::now();
-        ok(&skyloop(
+        ok(&skyloop_command(
             &[
                 &[
                     "run",
@@ -350,7 +346,7 @@ fn a_paced_lockstep_run_takes_its_time_and_rides_the_same() {
         loop_s >= 0.999,
         "a lockstep run paced at real time took {loop_s} s for 1 s"
     );
-    let bad = skyloop(&[
+    let bad = skyloop_command(&[
         "run",
         schedule().to_str().unwrap(),
         "--mode",
@@ -373,7 +369,7 @@ fn a_paced_lockstep_run_takes_its_time_and_rides_the_same() {
 
 #[test]
 fn a_bad_slave_address_or_a_slave_without_recording_is_refused_before_the_run() {
-    let dir = common::scratch_dir("xcp", "refused");
+    let dir = common::scratch("refused");
     for (args, says) in [
         (
             vec!["--xcp", "localhost"],
@@ -388,7 +384,7 @@ fn a_bad_slave_address_or_a_slave_without_recording_is_refused_before_the_run() 
             "record.every_cycles is 10",
         ),
     ] {
-        let o = skyloop(
+        let o = skyloop_command(
             &[
                 &[
                     "run",
@@ -411,7 +407,7 @@ fn a_bad_slave_address_or_a_slave_without_recording_is_refused_before_the_run() 
     // A port another process holds: the run stops before its loop, naming the address.
     let held = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let at = held.local_addr().unwrap().to_string();
-    let o = skyloop(&[
+    let o = skyloop_command(&[
         "run",
         schedule().to_str().unwrap(),
         "--mode",
