@@ -57,6 +57,20 @@ fn replays_bit_for_bit(dir: &Path) {
     );
 }
 
+/// The cycles the plant of the run in `dir` has run, once at least `n` or
+/// when `limit` has passed: its decision file counts them as they go.
+fn cycles_run_by(dir: &Path, n: usize, limit: Duration) -> usize {
+    let file = dir.join(skyloop_runtime::decisions::PLANT_FILE);
+    let until = Instant::now() + limit;
+    loop {
+        let seen = skyloop_runtime::decisions::read::<PlantDecision>(&file).map_or(0, |d| d.len());
+        if seen >= n || Instant::now() > until {
+            return seen;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// The decisions a run's nodes wrote.
 fn decisions(dir: &Path) -> (Vec<PlantDecision>, Vec<ControllerDecision>) {
     (
@@ -389,7 +403,10 @@ fn runs_stopped_by_a_signal_allocate_nothing_in_their_loops() {
     ] {
         let out = scratch(&format!("stop_{target}"));
         let (child, pids) = start_run(&schedule, "10", &out);
-        std::thread::sleep(Duration::from_millis(1500));
+        // The signal comes once the loop has run 500 cycles, as its decision
+        // file counts them, whatever the machine's pace.
+        let seen = cycles_run_by(&out, 500, Duration::from_secs(60));
+        assert!(seen >= 500, "{target}: the loop ran {seen} cycles in 60 s");
         let pid = if target == "supervisor" {
             child.id() as u64
         } else {
@@ -409,8 +426,8 @@ fn runs_stopped_by_a_signal_allocate_nothing_in_their_loops() {
         );
         let cycles = s["cycles"].as_u64().unwrap();
         assert!(
-            cycles > 500 && cycles < 10_000,
-            "{target}: stopped after {cycles} cycles"
+            cycles >= seen as u64 && cycles < 10_000,
+            "{target}: stopped after {cycles} cycles, signalled after {seen} of 10000"
         );
         assert_eq!(s["degraded"], true);
         let events = s["events"].as_array().unwrap();
