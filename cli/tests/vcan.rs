@@ -11,7 +11,7 @@
 
 mod common;
 
-use common::{schedules, scratch, skyloop};
+use common::{schedules, scratch_kept, skyloop};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -36,7 +36,7 @@ fn variant(base: &str, name: &str, extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(dir.join(base))
         .unwrap()
         .replace("\"../", &format!("\"{}/../", dir.display()));
-    let path = scratch(name).join("schedule.toml");
+    let path = scratch_kept(name).join("schedule.toml");
     std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
     path
 }
@@ -145,7 +145,7 @@ fn vcan_closed_loop_over_classic_and_fd_is_clean() {
     if !vcan_ready() {
         return;
     }
-    let shm_dir = scratch("shm");
+    let shm_dir = scratch_kept("shm");
     let o = skyloop(&[
         "run",
         schedules()
@@ -169,7 +169,7 @@ fn vcan_closed_loop_over_classic_and_fd_is_clean() {
             layout,
             &format!("[can]\nlayout = \"{layout}\"\n"),
         );
-        let s = run_can(&schedule, "2", &scratch(&format!("loop_{layout}")));
+        let s = run_can(&schedule, "2", &scratch_kept(&format!("loop_{layout}")));
         assert_eq!(s["transport"], "can");
         assert_eq!(s["degraded"], false, "{s}");
         let can = &s["can"];
@@ -217,7 +217,7 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
     // lockstep waits for the late command and takes it.
     extra += "[[can.fault]]\nmessage = \"command\"\nkind = \"delay\"\nfrom_cycle = 1800\nto_cycle = 1801\ndelay_us = 120000\n";
     let schedule = variant("ride_grade_b_80kmh.toml", "faults", &extra);
-    let out = scratch("faults");
+    let out = scratch_kept("faults");
     let s = run_can(&schedule, "2.8", &out);
     let (p, c) = (&s["can"]["plant"], &s["can"]["controller"]);
     eprintln!("plant received {p}\ncontroller received {c}");
@@ -267,7 +267,7 @@ fn vcan_every_bus_fault_is_detected_and_the_failsafe_engages_and_releases() {
         "the delayed commands engaged no fail-safe"
     );
     // The faults act by cycle: the same run again gives the same figures, and the replay does too.
-    let again = run_can(&schedule, "2.8", &scratch("faults_again"));
+    let again = run_can(&schedule, "2.8", &scratch_kept("faults_again"));
     for key in ["ride", "failsafe_cycles", "plant_failsafe_cycles", "events"] {
         assert_eq!(again[key], s[key], "{key}");
     }
@@ -286,10 +286,10 @@ fn vcan_lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_res
             &format!("ls_{layout}"),
             &format!("[can]\nlayout = \"{layout}\"\n"),
         );
-        let plain = run_can(&schedule, "2", &scratch(&format!("ls_plain_{layout}")));
+        let plain = run_can(&schedule, "2", &scratch_kept(&format!("ls_plain_{layout}")));
         // 5 ms more controller work in each of its first 300 periods, and the
         // controller stopped for 2 s once the loop runs.
-        let out = scratch(&format!("ls_stopped_{layout}"));
+        let out = scratch_kept(&format!("ls_stopped_{layout}"));
         let mut child = Command::new(env!("CARGO_BIN_EXE_skyloop"))
             .args(["run", schedule.to_str().unwrap(), "--transport", "can", "--can-iface", "vcan0", "--mode", "lockstep", "--duration-s", "2"])
             .args(["--set", r#"inject=[{task="controller",kind="delay",extra_us=5000,from_cycle=0,to_cycle=299}]"#, "--out", out.to_str().unwrap()])
@@ -358,7 +358,7 @@ fn vcan_a_realtime_run_with_misses_and_a_late_command_replays_bit_for_bit() {
                  [[inject]]\ntask = \"controller\"\nkind = \"delay\"\nextra_us = 1500\nfrom_cycle = 100\nto_cycle = 149\n"
             ),
         );
-        let out = scratch(&format!("rt_replay_{layout}"));
+        let out = scratch_kept(&format!("rt_replay_{layout}"));
         let s = run_can_in(&schedule, "realtime", "1", &out);
         let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
         let p = &s["can"]["plant"];
@@ -387,7 +387,7 @@ fn vcan_errors_name_the_interface() {
             "--duration-s",
             "0.1",
             "--out",
-            scratch("err").to_str().unwrap(),
+            scratch_kept("err").to_str().unwrap(),
         ]);
         assert!(!o.status.success());
         String::from_utf8_lossy(&o.stderr).into_owned()
@@ -415,7 +415,7 @@ fn vcan_candump_log_decodes_with_cantools_to_the_recorded_values() {
     if !vcan_ready() {
         return;
     }
-    let out = scratch("interop");
+    let out = scratch_kept("interop");
     let log = out.join("candump.log");
     let mut dump = Command::new("candump")
         .args(["-L", "vcan0,101:7FF,201:7FF,7FF:7FF"])
@@ -514,7 +514,7 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
         "forged",
         "[can]\nlayout = \"fd\"\n[run]\nmode = \"realtime\"\ntransport = \"can\"\ncan_iface = \"vcan0\"\nduration_s = 3.0\n",
     );
-    let out = scratch("forged_out");
+    let out = scratch_kept("forged_out");
     let mut plant = Command::new(env!("CARGO_BIN_EXE_skyloop"))
         .args([
             "plant-node",

@@ -49,6 +49,14 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// A folder `name` under this process's root, made if missing and otherwise
+/// kept as it is: for a test that fills one folder in several steps.
+pub fn scratch_kept(name: &str) -> PathBuf {
+    let dir = scratch_root().join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
 /// A path `name` under this process's root that does not exist yet.
 pub fn scratch_path(name: &str) -> PathBuf {
     let path = scratch_root().join(name);
