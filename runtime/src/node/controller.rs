@@ -35,7 +35,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
                 }),
             },
         )?;
-    let shared_cpu = shell.pin_lockstep();
+    let shared_cpu =
+        super::pin_lockstep(&shell.schedule, Role::Controller.name(), &mut shell.notes);
     let ports = shell.link.controller_ports()?;
     let schedule = &shell.schedule;
     let run = &schedule.run;
@@ -54,7 +55,11 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         Mode::Lockstep => schedule.cycles() + 16,
         Mode::Realtime => 2 * schedule.cycles() / schedule.realtime.ratio() + 1024,
     };
-    let decisions = shell.decision_log(&args.out, crate::decisions::CONTROLLER_FILE, capacity);
+    let decisions = super::decision_log(
+        &args.out.join(crate::decisions::CONTROLLER_FILE),
+        capacity,
+        &mut shell.notes,
+    );
     let Shell {
         schedule,
         notes,

@@ -121,11 +121,6 @@ impl Shell {
         ))
     }
 
-    /// In lockstep, pins this thread to the CPU the two nodes share; see [`pin_lockstep`].
-    pub fn pin_lockstep(&mut self) -> bool {
-        pin_lockstep(&self.schedule, self.role.name(), &mut self.notes)
-    }
-
     /// The loop's start on the monotonic clock: the supervisor's, or `lead_ns`
     /// from now when standalone; `None` when the supervisor stopped the run first.
     pub fn start_ns(
@@ -138,16 +133,6 @@ impl Shell {
             return Ok(Some(crate::rt::now_ns() + lead_ns));
         }
         wait_for_start(control, beat, self.role.heartbeat_node())
-    }
-
-    /// The node's decision file, `file` in `out`, with room for `capacity` records.
-    pub fn decision_log<R: crate::decisions::Record>(
-        &mut self,
-        out: &Path,
-        file: &str,
-        capacity: u64,
-    ) -> crate::decisions::DecisionLog<R> {
-        decision_log(&out.join(file), capacity, &mut self.notes)
     }
 }
 
