@@ -94,7 +94,8 @@ pub struct SensorFromBus {
     pub valid: u32,
     /// Alive counter (4 bits).
     pub counter: u8,
-    /// Plant cycle (modulo 65536 on classic CAN).
+    /// Plant cycle, whole: classic CAN carries its low 16 bits and CAN FD
+    /// its low 32, which the assembly extends past each wrap.
     pub cycle: u64,
     /// All its messages passed E2E in sequence.
     pub link_ok: bool,
@@ -113,6 +114,26 @@ pub struct SensorAssembly {
     cycle: u64,
     rx: Option<u64>,
     seq: [Sequence; MAX_SENSOR_MESSAGES],
+    last_cycle: Option<u64>,
+}
+
+/// The whole cycle of a frame whose field holds the low `bits` bits of it
+/// (`wire`), given the last whole cycle assembled: the one nearest to it.
+/// Frames come in order, a few may be lost or repeated, so the nearest is
+/// right while less than half the field's span passes between two frames.
+#[inline]
+pub fn whole_cycle(last: Option<u64>, wire: u64, bits: u32) -> u64 {
+    let Some(last) = last else { return wire };
+    let span = 1u64 << bits;
+    let mask = span - 1;
+    let candidate = (last & !mask) | (wire & mask);
+    if candidate + span / 2 < last {
+        candidate + span
+    } else if candidate > last + span / 2 && candidate >= span {
+        candidate - span
+    } else {
+        candidate
+    }
 }
 
 impl Default for SensorAssembly {
@@ -126,6 +147,7 @@ impl Default for SensorAssembly {
             cycle: 0,
             rx: None,
             seq: [Sequence::default(); MAX_SENSOR_MESSAGES],
+            last_cycle: None,
         }
     }
 }
@@ -293,11 +315,14 @@ impl SensorWire {
         if asm.got.count_ones() as usize == self.parts.len() {
             asm.got = 0;
             asm.counter = None;
+            let bits = if self.layout == Layout::Fd { 32 } else { 16 };
+            let cycle = whole_cycle(asm.last_cycle, asm.cycle, bits);
+            asm.last_cycle = Some(cycle);
             return Some(SensorFromBus {
                 values: asm.values,
                 valid: asm.valid,
                 counter,
-                cycle: asm.cycle,
+                cycle,
                 link_ok: asm.ok,
                 kernel_rx_ns: asm.rx,
             });
@@ -635,6 +660,59 @@ mod tests {
                 assert_eq!(answered_cycle(Some(k), a, 4), want, "k {k} answers {a}");
             }
         }
+    }
+
+    #[test]
+    fn frames_past_the_16_bit_wrap_keep_their_whole_cycle_and_the_due_ones_are_picked() {
+        // A controller with a 3 ms period takes every third frame: `cycle % 3`
+        // on the wrapped 16-bit value picks the wrong ones after 65.536 s.
+        let db =
+            Database::parse(std::path::Path::new("skyloop.dbc"), crate::can::SKYLOOP_DBC).unwrap();
+        let wire = SensorWire::new(&db, Layout::Classic).unwrap();
+        let (mut asm, mut counters) = (SensorAssembly::default(), LinkCounters::default());
+        let mut out = [([0u8; 64], 0u16, 0usize); MAX_SENSOR_MESSAGES];
+        let mut due = Vec::new();
+        for k in 0..65_600u64 {
+            // A frame lost now and then does not lose the count.
+            if k % 997 == 5 {
+                continue;
+            }
+            let n = wire.encode(&[0.0; CHANNELS], 0, k, &mut counters, &mut out);
+            for (data, id, len) in out.iter().take(n) {
+                let r = Received {
+                    id: *id,
+                    data: *data,
+                    len: *len,
+                    kernel_rx_ns: None,
+                };
+                if let Some(f) = wire.take(&r, &mut asm, &mut counters) {
+                    assert_eq!(f.cycle, k, "frame {k}");
+                    if k >= 65_500 && f.cycle % 3 == 0 {
+                        due.push(f.cycle);
+                    }
+                }
+            }
+        }
+        let want: Vec<u64> = (65_500..65_600).filter(|c| c % 3 == 0).collect();
+        assert_eq!(due, want);
+    }
+
+    #[test]
+    fn the_whole_cycle_is_the_nearest_to_the_last() {
+        assert_eq!(whole_cycle(None, 7, 16), 7);
+        assert_eq!(whole_cycle(Some(65_535), 0, 16), 65_536);
+        assert_eq!(
+            whole_cycle(Some(65_536), 65_535, 16),
+            65_535,
+            "a late repeat"
+        );
+        assert_eq!(whole_cycle(Some(3 * 65_536 + 10), 20, 16), 3 * 65_536 + 20);
+        assert_eq!(
+            whole_cycle(Some(10), 65_530, 16),
+            65_530,
+            "never below zero"
+        );
+        assert_eq!(whole_cycle(Some((1 << 32) - 1), 0, 32), 1 << 32);
     }
 
     #[test]
