@@ -1,8 +1,12 @@
 //! `[can]`: the frame layout, bitrates, staleness and injected bus faults of
 //! `transport = "can"`.
 
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 use skyloop_core::params::{Checker, ParamError};
+use skyloop_io::can::plan::{BusConfig, BusPlan, E2eConfig, DEFAULT_TIMEOUT_PERIODS};
 use skyloop_io::can::protocol::Layout;
 
 use super::limits::{MAX_ENTRIES, STALE_MAX_US};
@@ -60,6 +64,9 @@ pub struct CanSettings {
     pub stale_after_ns: u64,
     /// Injected bus faults.
     pub faults: Vec<CanFault>,
+    /// The device under test's own bus (`[can] dbc`), resolved; none for
+    /// skyloop's own link (`io/dbc/skyloop.dbc`).
+    pub bus: Option<BusPlan>,
 }
 
 /// The `[can]` table.
@@ -76,6 +83,36 @@ pub(crate) struct CanTable {
     stale_after_us: Option<u64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     fault: Vec<RawCanFault>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    dbc: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ecu: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    answers: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    timeout_periods: Option<f64>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    map: BTreeMap<String, String>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    signals: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    period_ms: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    e2e: BTreeMap<String, E2eConfig>,
+}
+
+/// The line of a `[can]` key that [`skyloop_core::params::key_line`] cannot
+/// find: one quoted with a dot inside, `map."BodyAcc.AccZ_FL"`.
+fn quoted_key_line(text: &str, key: &str) -> Option<usize> {
+    let quoted = key.split('"').nth(1)?;
+    let want = format!("\"{quoted}\"");
+    text.lines()
+        .position(|l| {
+            l.trim_start()
+                .strip_prefix(&want)
+                .is_some_and(|r| r.trim_start().starts_with('='))
+        })
+        .map(|i| i + 1)
 }
 
 /// The two messages of the link, each with its own sender.
@@ -121,9 +158,68 @@ enum RawCanFault {
 }
 
 impl CanTable {
+    /// Makes the DBC's path absolute from `dir`, the schedule's folder.
+    pub(crate) fn anchor(&mut self, dir: &Path) {
+        if let Some(p) = &mut self.dbc {
+            *p = super::absolute(dir, p);
+        }
+    }
+
+    /// The device under test's bus, when `[can] dbc` names one.
+    fn bus(&self, cc: &Checker<'_>, text: &str) -> Result<Option<BusPlan>, ParamError> {
+        let Some(dbc) = &self.dbc else {
+            for (key, set) in [
+                ("ecu", self.ecu.is_some()),
+                ("answers", self.answers.is_some()),
+                ("timeout_periods", self.timeout_periods.is_some()),
+                ("map", !self.map.is_empty()),
+                ("signals", !self.signals.is_empty()),
+                ("period_ms", !self.period_ms.is_empty()),
+                ("e2e", !self.e2e.is_empty()),
+            ] {
+                if set {
+                    return Err(cc.error(
+                        key,
+                        "is for a device under test's own DBC: name it with [can] dbc = \"PATH\"",
+                    ));
+                }
+            }
+            return Ok(None);
+        };
+        let ecu = self.ecu.clone().ok_or_else(|| {
+            cc.error(
+                "ecu",
+                "[can] dbc needs the DBC node that is the device under test: ecu = \"NODE\"",
+            )
+        })?;
+        let config = BusConfig {
+            dbc: dbc.clone(),
+            ecu,
+            map: self.map.clone(),
+            signals: self.signals.clone(),
+            period_ms: self.period_ms.clone(),
+            e2e: self.e2e.clone(),
+            answers: self.answers.clone(),
+            timeout_periods: cc.within(
+                "timeout_periods",
+                self.timeout_periods.unwrap_or(DEFAULT_TIMEOUT_PERIODS),
+                1.0,
+                100.0,
+            )?,
+        };
+        BusPlan::resolve(&config).map(Some).map_err(|e| {
+            let mut pe = cc.error(&e.key, e.problem);
+            if pe.line.is_none() {
+                pe.line = quoted_key_line(text, &e.key);
+            }
+            pe
+        })
+    }
+
     /// Checks the table.
-    pub fn check(&self, c: &Checker<'_>) -> Result<CanSettings, ParamError> {
+    pub fn check(&self, c: &Checker<'_>, text: &str) -> Result<CanSettings, ParamError> {
         let cc = c.table("can");
+        let bus = self.bus(&cc, text)?;
         let bitrate = cc.within(
             "bitrate",
             self.bitrate.unwrap_or(1_000_000.0),
@@ -201,6 +297,7 @@ impl CanTable {
                 STALE_MAX_US,
             )?,
             faults,
+            bus,
         })
     }
 }

@@ -29,16 +29,20 @@ pub enum ControllerKind {
     Constant,
     /// MR dampers under a virtual-ECU FMU (`[controller] fmu`).
     Fmu,
+    /// MR dampers under an ECU on the CAN bus, the device under test: its
+    /// messages are the schedule's `[can] dbc`, and no controller process runs.
+    External,
 }
 
 impl ControllerKind {
     /// Every kind, in the order `compare` shows them.
-    pub const ALL: [ControllerKind; 5] = [
+    pub const ALL: [ControllerKind; 6] = [
         ControllerKind::Passive,
         ControllerKind::Skyhook,
         ControllerKind::NnPid,
         ControllerKind::Constant,
         ControllerKind::Fmu,
+        ControllerKind::External,
     ];
 
     /// The name used in schedules and summaries.
@@ -49,7 +53,14 @@ impl ControllerKind {
             ControllerKind::NnPid => "nnpid",
             ControllerKind::Constant => "constant",
             ControllerKind::Fmu => "fmu",
+            ControllerKind::External => "external",
         }
+    }
+
+    /// Whether skyloop runs this controller itself (in a process of its own,
+    /// or in one with the plant); not the passive car, not an ECU on the bus.
+    pub fn runs_in_skyloop(self) -> bool {
+        !matches!(self, ControllerKind::Passive | ControllerKind::External)
     }
 }
 
@@ -59,7 +70,7 @@ impl std::str::FromStr for ControllerKind {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid, constant or fmu"))
+            .ok_or_else(|| format!("`{s}`: use passive, skyhook, nnpid, constant, fmu or external"))
     }
 }
 

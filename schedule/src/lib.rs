@@ -408,6 +408,7 @@ impl RawSchedule {
             *p = absolute(dir, p);
         }
         self.controller.anchor(dir);
+        self.can.anchor(dir);
     }
 
     fn check(&self, path: &Path, text: &str, bulk: Bulk) -> Result<Schedule, ParamError> {
@@ -480,7 +481,7 @@ impl RawSchedule {
             weights: ctl.weights,
             random_road: road.random,
             realtime: self.realtime_checked(&c)?,
-            can: self.can.check(&c)?,
+            can: self.can.check(&c, text)?,
             run: self.run.clone(),
             record: self.record.check(&c)?,
             live: self.live.check(

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use can_dbc::{ByteOrder, Dbc, MessageId, NumericValue, ValueType};
+use can_dbc::{AttributeValue, ByteOrder, Dbc, MessageId, NumericValue, ValueType};
 
 /// One signal, resolved for packing.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,6 +24,14 @@ pub struct SignalCodec {
     pub min: f64,
     /// Largest physical value accepted.
     pub max: f64,
+    /// Its unit, as the DBC writes it.
+    pub unit: String,
+    /// The nodes that receive it.
+    pub receivers: Vec<String>,
+    /// `GenSigStartValue` (raw), the signal's own or the DBC's default.
+    pub start_raw: Option<f64>,
+    /// Its line in the DBC file (1-based), where it could be found.
+    pub line: Option<usize>,
 }
 
 /// One message, resolved for packing.
@@ -37,6 +45,12 @@ pub struct MessageCodec {
     pub size: usize,
     /// Its signals in DBC order.
     pub signals: Vec<SignalCodec>,
+    /// The node that sends it (none for `Vector__XXX`).
+    pub transmitter: Option<String>,
+    /// `GenMsgCycleTime` (ms), the message's own or the DBC's default (0: none).
+    pub cycle_time_ms: Option<f64>,
+    /// Its line in the DBC file (1-based), where it could be found.
+    pub line: Option<usize>,
 }
 
 /// A signal value the DBC does not allow.
@@ -108,6 +122,76 @@ fn number(v: &NumericValue) -> f64 {
     }
 }
 
+fn attribute_number(v: &AttributeValue) -> Option<f64> {
+    match *v {
+        AttributeValue::Uint(u) => Some(u as f64),
+        AttributeValue::Int(i) => Some(i as f64),
+        AttributeValue::Double(d) => Some(d),
+        AttributeValue::String(ref s) => s.trim().parse().ok(),
+    }
+}
+
+/// The two attributes a bus needs: each message's period and each signal's start value.
+struct Attributes<'a> {
+    dbc: &'a Dbc,
+}
+
+impl<'a> Attributes<'a> {
+    fn of(dbc: &'a Dbc) -> Self {
+        Attributes { dbc }
+    }
+
+    fn default(&self, name: &str) -> Option<f64> {
+        self.dbc
+            .attribute_defaults
+            .iter()
+            .find(|d| d.name == name)
+            .and_then(|d| attribute_number(&d.value))
+    }
+
+    fn cycle_time(&self, id: MessageId) -> Option<f64> {
+        self.dbc
+            .attribute_values_message
+            .iter()
+            .find(|a| a.name == "GenMsgCycleTime" && a.message_id == id)
+            .and_then(|a| attribute_number(&a.value))
+            .or_else(|| self.default("GenMsgCycleTime"))
+    }
+
+    fn start_value(&self, id: MessageId, signal: &str) -> Option<f64> {
+        self.dbc
+            .attribute_values_signal
+            .iter()
+            .find(|a| a.name == "GenSigStartValue" && a.message_id == id && a.signal_name == signal)
+            .and_then(|a| attribute_number(&a.value))
+            .or_else(|| self.default("GenSigStartValue"))
+    }
+}
+
+/// The line (1-based) of `BO_ <id> <message>:`.
+fn message_line(text: &str, message: &str) -> Option<usize> {
+    text.lines()
+        .position(|l| {
+            let mut w = l.split_whitespace();
+            w.next() == Some("BO_") && w.nth(1).is_some_and(|n| n.trim_end_matches(':') == message)
+        })
+        .map(|i| i + 1)
+}
+
+/// The line (1-based) of signal `signal` in message `message`.
+fn signal_line(text: &str, message: &str, signal: &str) -> Option<usize> {
+    let start = message_line(text, message)?;
+    text.lines()
+        .enumerate()
+        .skip(start)
+        .take_while(|(_, l)| !l.trim_start().starts_with("BO_"))
+        .find(|(_, l)| {
+            let mut w = l.split_whitespace();
+            w.next() == Some("SG_") && w.next() == Some(signal)
+        })
+        .map(|(i, _)| i + 1)
+}
+
 /// Every message of a DBC file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Database {
@@ -122,6 +206,7 @@ impl Database {
             path: path.to_path_buf(),
             detail: format!("{e:?}"),
         })?;
+        let attrs = Attributes::of(&dbc);
         let mut messages = Vec::new();
         for m in &dbc.messages {
             let MessageId::Standard(id) = m.id else {
@@ -143,6 +228,10 @@ impl Database {
                     offset: s.offset,
                     min: number(&s.min),
                     max: number(&s.max),
+                    unit: s.unit.clone(),
+                    receivers: s.receivers.clone(),
+                    start_raw: attrs.start_value(m.id, &s.name),
+                    line: signal_line(text, &m.name, &s.name),
                 };
                 if sig.size == 0
                     || sig.size > 64
@@ -163,6 +252,9 @@ impl Database {
                 id,
                 size,
                 signals,
+                transmitter: m.transmitter.clone(),
+                cycle_time_ms: attrs.cycle_time(m.id),
+                line: message_line(text, &m.name),
             });
         }
         Ok(Database { messages })
@@ -187,6 +279,11 @@ impl Database {
 }
 
 impl SignalCodec {
+    /// The payload bits it occupies (bit b is bit b % 8 of byte b / 8).
+    pub fn bit_positions(&self) -> Vec<u32> {
+        self.bits()
+    }
+
     /// The payload bit positions of the signal, least significant bit first
     /// (bit b of the payload is bit b % 8 of byte b / 8).
     fn bits(&self) -> Vec<u32> {

@@ -4,13 +4,18 @@
 //! - [`codec`]: signal packing from a DBC file parsed by can-dbc.
 //! - [`e2e`]: alive counter and CRC-8 SAE J1850, and the receiver's counters.
 //! - [`protocol`]: skyloop's sensor and command messages, classic and CAN FD.
+//! - [`plan`]: a device under test's own DBC resolved against the schedule's
+//!   mapping: the residual bus, the command, periods and protection.
+//! - [`units`]: DBC units and their SI factors.
 //! - [`socket`]: a CAN_RAW socket with kernel receive timestamps and errors that
 //!   name the interface.
 
 pub mod codec;
 pub mod e2e;
+pub mod plan;
 pub mod protocol;
 pub mod socket;
+pub mod units;
 
 /// The DBC file shipped with skyloop.
 pub const SKYLOOP_DBC: &str = include_str!("../../dbc/skyloop.dbc");

@@ -39,7 +39,7 @@ pub fn writable(schedule: &Schedule, i: usize) -> bool {
         ControllerKind::Constant | ControllerKind::Fmu => {
             tune::TABLE[i].name == "failsafe.passive_current_a"
         }
-        ControllerKind::Passive => false,
+        ControllerKind::Passive | ControllerKind::External => false,
     }
 }
 

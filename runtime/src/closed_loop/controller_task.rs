@@ -87,7 +87,8 @@ impl ControllerTask {
     pub fn new(schedule: &Schedule, kind: ControllerKind) -> Result<Option<Self>, FmuError> {
         let mut p = schedule.controller_params;
         p.law = match kind {
-            ControllerKind::Passive => return Ok(None),
+            // The ECU on the bus is no task of skyloop's.
+            ControllerKind::Passive | ControllerKind::External => return Ok(None),
             ControllerKind::Constant => {
                 // A schedule of another law run as constant holds the fail-safe's current.
                 let current_a = schedule

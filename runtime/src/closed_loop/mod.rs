@@ -66,6 +66,9 @@ pub fn simulate(
     kind: ControllerKind,
     controller: Option<&mut Controller>,
 ) -> Result<Trace> {
+    if kind == ControllerKind::External {
+        return Err(RunError::Unsupported { path: schedule.path.clone(), why: "law = \"external\" is an ECU on the CAN bus, which no one-process run has: use `skyloop run` (transport = \"can\")" });
+    }
     if schedule.ideal_sensors && kind == ControllerKind::Fmu {
         return Err(RunError::Unsupported { path: schedule.path.clone(), why: "sensors.ideal feeds the true state to a built-in law; a virtual-ECU FMU takes sensor frames" });
     }

@@ -1,0 +1,998 @@
+//! The bus plan: a device under test's own DBC, resolved against the
+//! schedule's `[can]` mapping into what the bench does with each message.
+//!
+//! Every message the DBC says the ECU receives, the bench sends (the residual
+//! bus), on its own period: each signal from a plant quantity where the
+//! schedule maps one, else from `[can.signals]`, else from the DBC's
+//! `GenSigStartValue`; its E2E counter and CRC computed for each frame. Every
+//! message the ECU sends, the bench receives, checks and records; the one
+//! whose signals are mapped to the four damper currents is the command.
+//!
+//! Everything that can be wrong is found here, before a run starts, and named
+//! by the schedule key and, where it can be, the DBC line.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use skyloop_core::channel::Channel;
+
+use super::codec::{Database, MessageCodec, SignalCodec};
+use super::protocol::frame_bits;
+use super::units::{dbc_unit, quantity_dimension, Dimension};
+
+/// The damper currents' quantities, fl, fr, rl, rr.
+pub const CURRENTS: [&str; 4] = [
+    "current_fl_a",
+    "current_fr_a",
+    "current_rl_a",
+    "current_rr_a",
+];
+
+/// The ECU's fail-safe code (0: control active), a quantity of the command.
+pub const FAILSAFE: &str = "failsafe";
+
+/// How many periods a received message may be missing before it is late.
+pub const DEFAULT_TIMEOUT_PERIODS: f64 = 2.5;
+
+/// The plant step the bench sends on (ns): every period is a whole number of them.
+const STEP_NS: u64 = 1_000_000;
+
+/// Data-ID use of AUTOSAR E2E Profile 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DataIdMode {
+    /// Both bytes of the data ID, low byte first, in every CRC.
+    #[default]
+    Both,
+    /// The low byte when the counter is even, the high byte when it is odd.
+    Alternating,
+}
+
+/// `[can.e2e.MESSAGE]`: how a message is protected, by its `profile`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "profile", rename_all = "snake_case", deny_unknown_fields)]
+pub enum E2eConfig {
+    /// Unprotected.
+    None,
+    /// skyloop's own scheme (`io/dbc/skyloop.dbc`).
+    Skyloop {
+        /// The counter signal.
+        counter: String,
+        /// The CRC signal.
+        crc: String,
+    },
+    /// AUTOSAR E2E Profile 1.
+    Profile1 {
+        /// The counter signal.
+        counter: String,
+        /// The CRC signal.
+        crc: String,
+        /// The data ID.
+        data_id: u16,
+        /// How the data ID enters the CRC.
+        #[serde(default)]
+        data_id_mode: DataIdMode,
+    },
+    /// AUTOSAR E2E Profile 2.
+    Profile2 {
+        /// The counter signal.
+        counter: String,
+        /// The CRC signal.
+        crc: String,
+        /// The data ID of each counter value, 16 of them.
+        data_ids: Vec<u8>,
+    },
+    /// A supplier's own counter and CRC-8.
+    Custom {
+        /// The counter signal.
+        counter: String,
+        /// The CRC signal.
+        crc: String,
+        /// The CRC's polynomial.
+        poly: u8,
+        /// Its start value.
+        #[serde(default)]
+        init: u8,
+        /// Its final XOR.
+        #[serde(default)]
+        xorout: u8,
+        /// Input and output reflected.
+        #[serde(default)]
+        reflect: bool,
+        /// The CAN id (low byte, high byte) goes into the CRC first.
+        #[serde(default)]
+        over_id: bool,
+    },
+}
+
+impl E2eConfig {
+    /// Its name, as printed.
+    pub fn name(&self) -> &'static str {
+        match self {
+            E2eConfig::None => "none",
+            E2eConfig::Skyloop { .. } => "skyloop",
+            E2eConfig::Profile1 { .. } => "profile1",
+            E2eConfig::Profile2 { .. } => "profile2",
+            E2eConfig::Custom { .. } => "custom",
+        }
+    }
+
+    /// The counter and CRC signals it names.
+    pub fn signals(&self) -> Option<(&str, &str)> {
+        match self {
+            E2eConfig::None => None,
+            E2eConfig::Skyloop { counter, crc }
+            | E2eConfig::Profile1 { counter, crc, .. }
+            | E2eConfig::Profile2 { counter, crc, .. }
+            | E2eConfig::Custom { counter, crc, .. } => Some((counter, crc)),
+        }
+    }
+}
+
+/// The bus part of `[can]`, as the schedule gives it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BusConfig {
+    /// The DBC file (absolute).
+    pub dbc: PathBuf,
+    /// The DBC node that is the device under test.
+    pub ecu: String,
+    /// `"Message.Signal"` to a plant quantity or a command quantity.
+    pub map: BTreeMap<String, String>,
+    /// `"Message.Signal"` to a constant, in the signal's own unit.
+    pub signals: BTreeMap<String, f64>,
+    /// Message to its period (ms), over the DBC's.
+    pub period_ms: BTreeMap<String, f64>,
+    /// Message to its protection.
+    pub e2e: BTreeMap<String, E2eConfig>,
+    /// The message the ECU's command answers (frame-triggered ECUs).
+    pub answers: Option<String>,
+    /// Periods a received message may be missing before it is late.
+    pub timeout_periods: f64,
+}
+
+/// Who puts a message on the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sender {
+    /// skyloop: the residual bus, every message the ECU receives.
+    Bench,
+    /// The device under test.
+    Ecu,
+}
+
+/// Where a signal's value comes from, or what is done with it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Source {
+    /// A sensor channel of the plant, `Channel::ALL` index; the bus value is
+    /// the SI value divided by `si_per_unit`.
+    Plant {
+        /// The channel.
+        channel: usize,
+        /// SI units in one of the signal's units.
+        si_per_unit: f64,
+    },
+    /// Set by the schedule (`[can.signals]`), in the signal's unit.
+    Set(f64),
+    /// The DBC's start value (physical).
+    Start(f64),
+    /// The E2E counter.
+    Counter,
+    /// The E2E CRC.
+    Crc,
+    /// A damper current of the command, fl, fr, rl, rr.
+    Current {
+        /// The corner.
+        corner: usize,
+        /// Amperes in one of the signal's units.
+        si_per_unit: f64,
+    },
+    /// The ECU's fail-safe code.
+    Failsafe,
+    /// Received and recorded; nothing acts on it.
+    Observed,
+}
+
+/// One message of the plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedMessage {
+    /// Its codec.
+    pub codec: MessageCodec,
+    /// Who sends it.
+    pub sender: Sender,
+    /// Its period (ns).
+    pub period_ns: u64,
+    /// Where the period comes from.
+    pub period_from: &'static str,
+    /// Its protection.
+    pub e2e: E2eConfig,
+    /// Each signal's source, in the codec's order.
+    pub sources: Vec<Source>,
+}
+
+/// The resolved bus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BusPlan {
+    /// The DBC file.
+    pub dbc: PathBuf,
+    /// The ECU's node.
+    pub ecu: String,
+    /// Messages the bench sends, then those it receives, each in DBC order.
+    pub messages: Vec<PlannedMessage>,
+    /// Index of the command message.
+    pub command: usize,
+    /// Index of the message the command answers, when the ECU is frame-triggered.
+    pub answers: Option<usize>,
+    /// Periods a received message may be missing before it is late.
+    pub timeout_periods: f64,
+    /// Signals the ECU receives that nothing maps or sets.
+    pub warnings: Vec<String>,
+}
+
+/// What is wrong with the bus, under a schedule key (relative to `[can]`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PlanError {
+    /// The key: `dbc`, `ecu`, `map."Msg.Signal"`, `period_ms.Msg`, ...
+    pub key: String,
+    /// What is wrong, with the DBC file and line where it can.
+    pub problem: String,
+}
+
+fn err(key: impl Into<String>, problem: impl Into<String>) -> PlanError {
+    PlanError {
+        key: key.into(),
+        problem: problem.into(),
+    }
+}
+
+/// `file:line` of a place in the DBC.
+fn at(dbc: &Path, line: Option<usize>) -> String {
+    match line {
+        Some(l) => format!("{}:{l}", dbc.display()),
+        None => dbc.display().to_string(),
+    }
+}
+
+/// The plant quantities a bench message can carry: the sensor channels.
+pub fn plant_quantity(name: &str) -> Option<usize> {
+    Channel::ALL.iter().position(|c| c.name() == name)
+}
+
+/// Splits `"Message.Signal"`.
+fn split_key(key: &str) -> Option<(&str, &str)> {
+    key.split_once('.')
+}
+
+impl BusPlan {
+    /// Reads the DBC and resolves the schedule's mapping against it.
+    pub fn resolve(config: &BusConfig) -> Result<BusPlan, PlanError> {
+        let db = Database::load(&config.dbc).map_err(|e| err("dbc", e.to_string()))?;
+        Self::resolve_in(&db, config)
+    }
+
+    /// Resolves the mapping against a parsed DBC.
+    pub fn resolve_in(db: &Database, config: &BusConfig) -> Result<BusPlan, PlanError> {
+        let dbc = &config.dbc;
+        let ecu = config.ecu.as_str();
+        let is_ecu_node = db.messages.iter().any(|m| {
+            m.transmitter.as_deref() == Some(ecu)
+                || m.signals
+                    .iter()
+                    .any(|s| s.receivers.iter().any(|r| r == ecu))
+        });
+        if !is_ecu_node {
+            return Err(err(
+                "ecu",
+                format!(
+                    "{}: no message is sent or received by node `{ecu}`",
+                    dbc.display()
+                ),
+            ));
+        }
+        // Every key names a message and a signal that exist.
+        let lookup = |table: &str, key: &str| -> Result<(usize, usize), PlanError> {
+            let full = format!("{table}.\"{key}\"");
+            let (m, s) =
+                split_key(key).ok_or_else(|| err(&full, "write the key as \"Message.Signal\""))?;
+            let mi = db
+                .messages
+                .iter()
+                .position(|x| x.name == m)
+                .ok_or_else(|| err(&full, format!("{}: no message `{m}`", dbc.display())))?;
+            let msg = &db.messages[mi];
+            let si = msg
+                .signals
+                .iter()
+                .position(|x| x.name == s)
+                .ok_or_else(|| {
+                    err(
+                        &full,
+                        format!("{}: message `{m}` has no signal `{s}`", at(dbc, msg.line)),
+                    )
+                })?;
+            Ok((mi, si))
+        };
+        for (name, table) in [("period_ms", &config.period_ms)] {
+            for m in table.keys() {
+                if !db.messages.iter().any(|x| &x.name == m) {
+                    return Err(err(
+                        format!("{name}.{m}"),
+                        format!("{}: no message `{m}`", dbc.display()),
+                    ));
+                }
+            }
+        }
+        for m in config.e2e.keys() {
+            if !db.messages.iter().any(|x| &x.name == m) {
+                return Err(err(
+                    format!("e2e.{m}"),
+                    format!("{}: no message `{m}`", dbc.display()),
+                ));
+            }
+        }
+        let mut mapped: BTreeMap<(usize, usize), (&str, &str)> = BTreeMap::new();
+        for (key, q) in &config.map {
+            let place = lookup("map", key)?;
+            mapped.insert(place, (key.as_str(), q.as_str()));
+        }
+        let mut set: BTreeMap<(usize, usize), f64> = BTreeMap::new();
+        for (key, &v) in &config.signals {
+            let place = lookup("signals", key)?;
+            if mapped.contains_key(&place) {
+                return Err(err(
+                    format!("signals.\"{key}\""),
+                    format!("`{key}` is mapped in [can.map] as well: one source per signal"),
+                ));
+            }
+            set.insert(place, v);
+        }
+        let mut messages = Vec::new();
+        let mut warnings = Vec::new();
+        let mut current_at: [Option<(String, String)>; 4] = Default::default();
+        let mut failsafe_at: Option<String> = None;
+        for pass in [Sender::Bench, Sender::Ecu] {
+            for (mi, m) in db.messages.iter().enumerate() {
+                let sent_by_ecu = m.transmitter.as_deref() == Some(ecu);
+                let received_by_ecu = !sent_by_ecu
+                    && m.signals
+                        .iter()
+                        .any(|s| s.receivers.iter().any(|r| r == ecu));
+                let sender = match (sent_by_ecu, received_by_ecu) {
+                    (true, _) => Sender::Ecu,
+                    (false, true) => Sender::Bench,
+                    (false, false) => {
+                        if pass == Sender::Bench
+                            && (mapped.keys().any(|&(x, _)| x == mi)
+                                || set.keys().any(|&(x, _)| x == mi))
+                        {
+                            return Err(err(
+                                "ecu",
+                                format!(
+                                    "{}: message `{}` is neither sent nor received by `{ecu}`, yet the schedule maps or sets its signals",
+                                    at(dbc, m.line),
+                                    m.name
+                                ),
+                            ));
+                        }
+                        continue;
+                    }
+                };
+                if sender != pass {
+                    continue;
+                }
+                let e2e = config.e2e.get(&m.name).cloned().unwrap_or(E2eConfig::None);
+                let (period_ns, period_from) = period_of(dbc, m, config)?;
+                let e2e_signals = match e2e.signals() {
+                    Some((c, r)) => {
+                        let find = |what: &str, n: &str| {
+                            m.signal(n).map_err(|_| {
+                                err(
+                                    format!("e2e.{}.{what}", m.name),
+                                    format!(
+                                        "{}: message `{}` has no signal `{n}`",
+                                        at(dbc, m.line),
+                                        m.name
+                                    ),
+                                )
+                            })
+                        };
+                        Some((find("counter", c)?, find("crc", r)?))
+                    }
+                    None => None,
+                };
+                let mut sources = Vec::with_capacity(m.signals.len());
+                for (si, s) in m.signals.iter().enumerate() {
+                    let place = (mi, si);
+                    if let Some((c, r)) = e2e_signals {
+                        if si == c || si == r {
+                            if let Some((key, _)) = mapped.get(&place) {
+                                return Err(err(
+                                    format!("map.\"{key}\""),
+                                    format!("`{key}` is the E2E {} of [can.e2e.{}]: the protection writes it", if si == c { "counter" } else { "CRC" }, m.name),
+                                ));
+                            }
+                            if set.contains_key(&place) {
+                                return Err(err(
+                                    format!("signals.\"{}.{}\"", m.name, s.name),
+                                    format!("`{}.{}` is the E2E {} of [can.e2e.{}]: the protection writes it", m.name, s.name, if si == c { "counter" } else { "CRC" }, m.name),
+                                ));
+                            }
+                            sources.push(if si == c {
+                                Source::Counter
+                            } else {
+                                Source::Crc
+                            });
+                            continue;
+                        }
+                    }
+                    let source = match (sender, mapped.get(&place)) {
+                        (Sender::Bench, Some(&(key, q))) => {
+                            let channel = plant_quantity(q).ok_or_else(|| {
+                                err(
+                                    format!("map.\"{key}\""),
+                                    format!("`{q}` is no plant quantity the bench sends; use a sensor channel: {}", Channel::ALL.map(|c| c.name()).join(", ")),
+                                )
+                            })?;
+                            Source::Plant {
+                                channel,
+                                si_per_unit: unit_factor(dbc, m, s, key, q)?,
+                            }
+                        }
+                        (Sender::Ecu, Some(&(key, q))) => {
+                            if let Some(corner) = CURRENTS.iter().position(|&c| c == q) {
+                                if let Some((other, _)) = &current_at[corner] {
+                                    return Err(err(
+                                        format!("map.\"{key}\""),
+                                        format!("`{q}` is mapped from `{other}` already: one signal per current"),
+                                    ));
+                                }
+                                current_at[corner] = Some((key.to_string(), m.name.clone()));
+                                Source::Current {
+                                    corner,
+                                    si_per_unit: unit_factor(dbc, m, s, key, q)?,
+                                }
+                            } else if q == FAILSAFE {
+                                if let Some(other) = &failsafe_at {
+                                    return Err(err(
+                                        format!("map.\"{key}\""),
+                                        format!("`{FAILSAFE}` is mapped from `{other}` already"),
+                                    ));
+                                }
+                                failsafe_at = Some(key.to_string());
+                                Source::Failsafe
+                            } else {
+                                return Err(err(
+                                    format!("map.\"{key}\""),
+                                    format!(
+                                        "`{}` is sent by the ECU: map it to {} or {FAILSAFE}",
+                                        m.name,
+                                        CURRENTS.join(", ")
+                                    ),
+                                ));
+                            }
+                        }
+                        (Sender::Bench, None) => match set.get(&place) {
+                            Some(&v) => {
+                                let key = format!("signals.\"{}.{}\"", m.name, s.name);
+                                if !(v >= s.min && v <= s.max) {
+                                    return Err(err(
+                                        key,
+                                        format!(
+                                            "{v} is outside the signal's range [{}, {}] {} ({})",
+                                            s.min,
+                                            s.max,
+                                            s.unit,
+                                            at(dbc, s.line)
+                                        ),
+                                    ));
+                                }
+                                Source::Set(v)
+                            }
+                            None => {
+                                let start = s.start_raw.unwrap_or(0.0) * s.factor + s.offset;
+                                warnings.push(format!(
+                                    "{}.{} is received by {ecu} but nothing maps or sets it: it stays at its start value {start} {} ({})",
+                                    m.name,
+                                    s.name,
+                                    s.unit,
+                                    at(dbc, s.line)
+                                ));
+                                Source::Start(start)
+                            }
+                        },
+                        (Sender::Ecu, None) => {
+                            if set.contains_key(&place) {
+                                return Err(err(
+                                    format!("signals.\"{}.{}\"", m.name, s.name),
+                                    format!(
+                                        "`{}` is sent by the ECU: the bench sets no signal of it",
+                                        m.name
+                                    ),
+                                ));
+                            }
+                            Source::Observed
+                        }
+                    };
+                    sources.push(source);
+                }
+                check_overlap(dbc, m)?;
+                messages.push(PlannedMessage {
+                    codec: m.clone(),
+                    sender,
+                    period_ns,
+                    period_from,
+                    e2e,
+                    sources,
+                });
+            }
+        }
+        let missing: Vec<&str> = (0..4)
+            .filter(|&c| current_at[c].is_none())
+            .map(|c| CURRENTS[c])
+            .collect();
+        if !missing.is_empty() {
+            return Err(err(
+                "map",
+                format!(
+                    "map the damper currents from the ECU's command signals: {} not mapped",
+                    missing.join(", ")
+                ),
+            ));
+        }
+        let command_name = current_at[0]
+            .as_ref()
+            .map(|(_, m)| m.clone())
+            .unwrap_or_default();
+        if let Some((key, other)) = current_at
+            .iter()
+            .flatten()
+            .find(|(_, m)| *m != command_name)
+        {
+            return Err(err(
+                format!("map.\"{key}\""),
+                format!("the four currents come in one command message: `{command_name}`, not `{other}` as well"),
+            ));
+        }
+        let command = messages
+            .iter()
+            .position(|m| m.codec.name == command_name)
+            .unwrap_or(0);
+        let answers = match &config.answers {
+            None => None,
+            Some(a) => {
+                let i = messages
+                    .iter()
+                    .position(|m| &m.codec.name == a)
+                    .ok_or_else(|| {
+                        err(
+                            "answers",
+                            format!(
+                                "{}: no message `{a}` that the bench sends to `{ecu}`",
+                                dbc.display()
+                            ),
+                        )
+                    })?;
+                if messages[i].sender != Sender::Bench {
+                    return Err(err(
+                        "answers",
+                        format!("`{a}` is sent by the ECU; name a message it receives"),
+                    ));
+                }
+                if messages[i].period_ns != messages[command].period_ns {
+                    return Err(err(
+                        "answers",
+                        format!(
+                            "`{a}` goes out every {} ms and the command `{command_name}` every {} ms: a command answering each `{a}` has its period",
+                            messages[i].period_ns as f64 / 1e6,
+                            messages[command].period_ns as f64 / 1e6
+                        ),
+                    ));
+                }
+                Some(i)
+            }
+        };
+        Ok(BusPlan {
+            dbc: config.dbc.clone(),
+            ecu: ecu.to_string(),
+            messages,
+            command,
+            answers,
+            timeout_periods: config.timeout_periods,
+            warnings,
+        })
+    }
+
+    /// The command's period (ns): the ECU's control period.
+    pub fn command_period_ns(&self) -> u64 {
+        self.messages[self.command].period_ns
+    }
+
+    /// The share of the bus's capacity each message takes, in plan order.
+    pub fn loads(&self, bitrate: f64, data_bitrate: f64) -> Vec<f64> {
+        self.messages
+            .iter()
+            .map(|m| {
+                let fd = m.codec.size > 8;
+                let (nominal, data) = frame_bits(m.codec.size, fd);
+                let t = nominal / bitrate + if fd { data / data_bitrate } else { 0.0 };
+                t / (m.period_ns as f64 * 1e-9)
+            })
+            .collect()
+    }
+
+    /// The plan as a person reads it: `skyloop bus`.
+    pub fn describe(&self, bitrate: f64, data_bitrate: f64) -> String {
+        use std::fmt::Write as _;
+        let loads = self.loads(bitrate, data_bitrate);
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "bus of {} (ECU node {}), {:.0} kbit/s: load {:.1} %",
+            self.dbc.display(),
+            self.ecu,
+            bitrate / 1e3,
+            loads.iter().sum::<f64>() * 100.0
+        );
+        let _ = writeln!(
+            out,
+            "  {:<20} {:>6} {:<7} {:>9} {:>6}  {:<9} signals",
+            "message", "id", "sender", "period", "load", "e2e"
+        );
+        for (k, m) in self.messages.iter().enumerate() {
+            let role = if k == self.command {
+                " (command)"
+            } else if Some(k) == self.answers {
+                " (answered)"
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                out,
+                "  {:<20} {:>#6x} {:<7} {:>6} ms {:>5.1}%  {:<9} {}{role}",
+                m.codec.name,
+                m.codec.id,
+                match m.sender {
+                    Sender::Bench => "bench",
+                    Sender::Ecu => "ECU",
+                },
+                trim(m.period_ns as f64 / 1e6),
+                loads[k] * 100.0,
+                m.e2e.name(),
+                m.sources.len(),
+            );
+            for (s, src) in m.codec.signals.iter().zip(&m.sources) {
+                let what = match *src {
+                    Source::Plant {
+                        channel,
+                        si_per_unit,
+                    } => format!(
+                        "<- {}{}",
+                        Channel::ALL[channel].name(),
+                        scale_note(si_per_unit, &s.unit)
+                    ),
+                    Source::Set(v) => format!("= {v} {} (schedule)", s.unit),
+                    Source::Start(v) => {
+                        format!("= {v} {} (DBC start value; nothing sets it)", s.unit)
+                    }
+                    Source::Counter => "E2E counter".into(),
+                    Source::Crc => "E2E CRC".into(),
+                    Source::Current {
+                        corner,
+                        si_per_unit,
+                    } => {
+                        format!(
+                            "-> {}{}",
+                            CURRENTS[corner],
+                            scale_note(si_per_unit, &s.unit)
+                        )
+                    }
+                    Source::Failsafe => format!("-> {FAILSAFE}"),
+                    Source::Observed => "recorded".into(),
+                };
+                let _ = writeln!(out, "      {:<24} {what}", s.name);
+            }
+        }
+        match self.answers {
+            Some(a) => {
+                let _ = writeln!(
+                    out,
+                    "the ECU answers {} with {}: lockstep waits for each answer",
+                    self.messages[a].codec.name, self.messages[self.command].codec.name
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    out,
+                    "the ECU is time-triggered (no `answers`): real time only"
+                );
+            }
+        }
+        for w in &self.warnings {
+            let _ = writeln!(out, "warning: {w}");
+        }
+        out
+    }
+}
+
+fn trim(v: f64) -> String {
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+fn scale_note(si_per_unit: f64, unit: &str) -> String {
+    if si_per_unit == 1.0 {
+        String::new()
+    } else {
+        format!(" (in {unit}, x{})", trim_g(1.0 / si_per_unit))
+    }
+}
+
+fn trim_g(v: f64) -> String {
+    let s = format!("{v:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// The message's period: the schedule's, else the DBC's `GenMsgCycleTime`.
+fn period_of(
+    dbc: &Path,
+    m: &MessageCodec,
+    config: &BusConfig,
+) -> Result<(u64, &'static str), PlanError> {
+    let (ms, from, key) = match config.period_ms.get(&m.name) {
+        Some(&ms) => (ms, "schedule", format!("period_ms.{}", m.name)),
+        None => match m.cycle_time_ms.filter(|&t| t > 0.0) {
+            Some(ms) => (ms, "DBC", format!("period_ms.{}", m.name)),
+            None => {
+                return Err(err(
+                    format!("period_ms.{}", m.name),
+                    format!(
+                        "{}: message `{}` has no period: give it a GenMsgCycleTime in the DBC or set [can.period_ms] {} = MS",
+                        at(dbc, m.line),
+                        m.name,
+                        m.name
+                    ),
+                ))
+            }
+        },
+    };
+    let ns = ms * 1e6;
+    if !(1.0..=10_000.0).contains(&ms) || (ns / STEP_NS as f64).fract() != 0.0 {
+        return Err(err(
+            key,
+            format!(
+                "{} ms ({from}) for `{}`: a period is a whole number of 1 ms plant steps, 1 to 10000",
+                ms, m.name
+            ),
+        ));
+    }
+    Ok((ns as u64, from))
+}
+
+/// SI units in one of the signal's units, or why the two cannot meet.
+fn unit_factor(
+    dbc: &Path,
+    m: &MessageCodec,
+    s: &SignalCodec,
+    key: &str,
+    quantity: &str,
+) -> Result<f64, PlanError> {
+    let want = if quantity == FAILSAFE {
+        Dimension::None
+    } else {
+        quantity_dimension(quantity)
+    };
+    let (dim, factor) = dbc_unit(&s.unit).ok_or_else(|| {
+        err(
+            format!("map.\"{key}\""),
+            format!(
+                "{}: signal `{}.{}` has the unit \"{}\", which skyloop does not know; it cannot be converted from `{quantity}` ({})",
+                at(dbc, s.line),
+                m.name,
+                s.name,
+                s.unit,
+                want.si()
+            ),
+        )
+    })?;
+    if dim != want {
+        return Err(err(
+            format!("map.\"{key}\""),
+            format!(
+                "{}: signal `{}.{}` is in \"{}\" and `{quantity}` in {}: they measure different things",
+                at(dbc, s.line),
+                m.name,
+                s.name,
+                s.unit,
+                want.si()
+            ),
+        ));
+    }
+    Ok(factor)
+}
+
+/// Signals of one message share no bit.
+fn check_overlap(dbc: &Path, m: &MessageCodec) -> Result<(), PlanError> {
+    let mut owner: [Option<usize>; 512] = [None; 512];
+    for (i, s) in m.signals.iter().enumerate() {
+        for b in s.bit_positions() {
+            let slot = &mut owner[b as usize];
+            if let Some(j) = *slot {
+                return Err(err(
+                    "dbc",
+                    format!(
+                        "{}: signals `{}` and `{}` of message `{}` share bit {b}",
+                        at(dbc, s.line),
+                        m.signals[j].name,
+                        s.name,
+                        m.name
+                    ),
+                ));
+            }
+            *slot = Some(i);
+        }
+    }
+    Ok(())
+}
+
+/// The sensor channel a signal's name and unit suggest.
+fn guess_channel(name: &str, dim: Dimension) -> Option<usize> {
+    let n = name.to_ascii_lowercase();
+    let corner = ["fl", "fr", "rl", "rr"].iter().position(|c| {
+        n.ends_with(c) || n.contains(&format!("{c}_")) || n.contains(&format!("_{c}"))
+    });
+    let named = |q: &str| plant_quantity(q);
+    let with_corner = |base: &str, unit: &str| {
+        corner.and_then(|c| named(&format!("{base}_{}_{unit}", ["fl", "fr", "rl", "rr"][c])))
+    };
+    match dim {
+        Dimension::Acceleration if n.contains("lat") => named("lateral_accel_mps2"),
+        Dimension::Acceleration => with_corner("accel", "mps2"),
+        Dimension::AngularRate if n.contains("roll") => named("roll_rate_radps"),
+        Dimension::AngularRate if n.contains("pitch") => named("pitch_rate_radps"),
+        Dimension::AngularRate if n.contains("yaw") => named("yaw_rate_radps"),
+        Dimension::Length => with_corner("deflection", "m"),
+        Dimension::Speed => named("speed_mps"),
+        Dimension::Angle if n.contains("steer") => named("steer_angle_rad"),
+        _ => None,
+    }
+}
+
+/// Whether a signal's name says it is an alive counter or a checksum.
+fn guess_e2e(name: &str) -> Option<&'static str> {
+    let n = name.to_ascii_lowercase();
+    if n.contains("crc") || n.contains("checksum") || n.contains("chks") {
+        Some("crc")
+    } else if n.contains("counter") || n.contains("alive") || n.ends_with("cnt") {
+        Some("counter")
+    } else {
+        None
+    }
+}
+
+/// The `[can]` part of a schedule for a new ECU, `skyloop bus --draft`: every
+/// signal it receives and sends, mapped where the signal's unit and name
+/// suggest a plant quantity, set to its start value otherwise, each line
+/// saying which.
+pub fn draft(db: &Database, dbc: &Path, ecu: &str) -> Result<String, PlanError> {
+    use std::fmt::Write as _;
+    let mut map = String::new();
+    let mut signals = String::new();
+    let mut e2e = String::new();
+    let mut periods = String::new();
+    let mut any = false;
+    for m in &db.messages {
+        let sent = m.transmitter.as_deref() == Some(ecu);
+        let received = !sent
+            && m.signals
+                .iter()
+                .any(|s| s.receivers.iter().any(|r| r == ecu));
+        if !sent && !received {
+            continue;
+        }
+        any = true;
+        if m.cycle_time_ms.filter(|&t| t > 0.0).is_none() {
+            let _ = writeln!(
+                periods,
+                "{} = 10 # TODO: the DBC gives no GenMsgCycleTime ({})",
+                m.name,
+                at(dbc, m.line)
+            );
+        }
+        let (mut counter, mut crc) = (None, None);
+        for s in &m.signals {
+            let key = format!("\"{}.{}\"", m.name, s.name);
+            match guess_e2e(&s.name) {
+                Some("crc") => {
+                    crc = Some(s.name.clone());
+                    continue;
+                }
+                Some(_) => {
+                    counter = Some(s.name.clone());
+                    continue;
+                }
+                None => {}
+            }
+            let unit = dbc_unit(&s.unit);
+            if sent {
+                let n = s.name.to_ascii_lowercase();
+                let corner = ["fl", "fr", "rl", "rr"]
+                    .iter()
+                    .position(|c| n.ends_with(c) || n.contains(&format!("_{c}")));
+                match (unit, corner) {
+                    (Some((Dimension::Current, _)), Some(c)) => {
+                        let _ = writeln!(
+                            map,
+                            "{key} = \"{}\" # guessed from the unit \"{}\" and the name",
+                            CURRENTS[c], s.unit
+                        );
+                    }
+                    _ if n.contains("fail") => {
+                        let _ = writeln!(map, "{key} = \"{FAILSAFE}\" # guessed from the name");
+                    }
+                    _ => {
+                        let _ = writeln!(map, "# {key}: sent by the ECU, received and recorded");
+                    }
+                }
+                continue;
+            }
+            match unit.and_then(|(d, _)| guess_channel(&s.name, d)) {
+                Some(c) => {
+                    let _ = writeln!(
+                        map,
+                        "{key} = \"{}\" # guessed from the unit \"{}\" and the name",
+                        Channel::ALL[c].name(),
+                        s.unit
+                    );
+                }
+                None => {
+                    let start = s.start_raw.unwrap_or(0.0) * s.factor + s.offset;
+                    let _ = writeln!(
+                        signals,
+                        "{key} = {start} # the DBC's start value; no plant quantity fits \"{}\" [{}, {}] {}",
+                        s.name, s.min, s.max, s.unit
+                    );
+                }
+            }
+        }
+        match (counter, crc) {
+            (Some(c), Some(r)) => {
+                let _ = writeln!(
+                    e2e,
+                    "[can.e2e.{}] # TODO: the profile and data ID from the ECU's specification\nprofile = \"profile1\"\ncounter = \"{c}\"\ncrc = \"{r}\"\ndata_id = {:#x}\n",
+                    m.name, m.id
+                );
+            }
+            (c, r) => {
+                if let Some(n) = c.or(r) {
+                    let _ = writeln!(
+                        e2e,
+                        "# {}: `{n}` looks like E2E, but a counter and a CRC were not both found\n",
+                        m.name
+                    );
+                }
+            }
+        }
+    }
+    if !any {
+        return Err(err(
+            "ecu",
+            format!(
+                "{}: no message is sent or received by node `{ecu}`",
+                dbc.display()
+            ),
+        ));
+    }
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# The bus of {ecu}, drafted from {}. Check every guess.\n[controller]\nlaw = \"external\"\n\n[can]\ndbc = \"{}\"\necu = \"{ecu}\"\n# answers = \"MESSAGE\" # for a frame-triggered ECU: the message its command answers (lockstep)\n",
+        dbc.display(),
+        dbc.display()
+    );
+    let _ = writeln!(out, "[can.map]\n{map}");
+    let _ = writeln!(out, "[can.signals]\n{signals}");
+    if !periods.is_empty() {
+        let _ = writeln!(out, "[can.period_ms]\n{periods}");
+    }
+    out.push_str(&e2e);
+    Ok(out)
+}
