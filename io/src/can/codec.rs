@@ -235,6 +235,21 @@ impl SignalCodec {
         Ok(())
     }
 
+    /// Its length (bits).
+    #[inline]
+    pub fn width(&self) -> u32 {
+        self.size
+    }
+
+    /// The payload byte the signal fills exactly, if it is 8 bits on a byte
+    /// boundary; its raw value is then that byte, in either byte order.
+    #[inline]
+    pub fn whole_byte(&self) -> Option<usize> {
+        // An Intel byte starts at its bit 0, a Motorola one at its bit 7 (the MSB).
+        let edge = if self.motorola { 7 } else { 0 };
+        (self.size == 8 && self.start_bit % 8 == edge).then_some((self.start_bit / 8) as usize)
+    }
+
     /// Writes a raw (unscaled) value.
     #[inline]
     pub fn put_raw(&self, data: &mut [u8], raw: u64) {
