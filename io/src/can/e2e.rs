@@ -53,6 +53,40 @@ impl Sequence {
         }
         v
     }
+
+    /// Judges a message with a correct CRC and `counter`, for a counter that
+    /// steps modulo `modulus`: 15 for AUTOSAR Profile 1 (0..=14), 16 for the
+    /// other 4-bit counters, up to 256 for 8 bits (what
+    /// [`Protection::counter_modulus`](super::protection::Protection::counter_modulus)
+    /// gives). A modulus of 1 or less means no counter: every message after the
+    /// first is Ok. A counter at or past the modulus is taken modulo it.
+    #[inline]
+    pub fn check_mod(&mut self, counter: u8, modulus: u16) -> Reception {
+        if modulus <= 1 {
+            let v = if self.last.is_none() {
+                Reception::First
+            } else {
+                Reception::Ok
+            };
+            self.last = Some(0);
+            return v;
+        }
+        // Past 256 a gap would not fit Lost's u8, and no 8-bit counter needs it.
+        let m = modulus.min(256);
+        let c = counter as u16 % m;
+        let v = match self.last {
+            None => Reception::First,
+            Some(l) => match (c + m - l as u16 % m) % m {
+                0 => Reception::Repeated,
+                1 => Reception::Ok,
+                n => Reception::Lost((n - 1) as u8),
+            },
+        };
+        if v != Reception::Repeated {
+            self.last = Some(c as u8);
+        }
+        v
+    }
 }
 
 /// What a receiver counted.
