@@ -3,12 +3,15 @@
 //!
 //! - [`codec`]: signal packing from a DBC file parsed by can-dbc.
 //! - [`e2e`]: alive counter and CRC-8 SAE J1850, and the receiver's counters.
+//! - [`protection`]: E2E protection chosen per message: skyloop's, AUTOSAR
+//!   Profiles 1 and 2, or a supplier's counter and CRC-8.
 //! - [`protocol`]: skyloop's sensor and command messages, classic and CAN FD.
 //! - [`socket`]: a CAN_RAW socket with kernel receive timestamps and errors that
 //!   name the interface.
 
 pub mod codec;
 pub mod e2e;
+pub mod protection;
 pub mod protocol;
 pub mod socket;
 
