@@ -3,6 +3,8 @@
 //!
 //! - [`codec`]: signal packing from a DBC file parsed by can-dbc.
 //! - [`e2e`]: alive counter and CRC-8 SAE J1850, and the receiver's counters.
+//! - [`protection`]: E2E protection chosen per message: skyloop's, AUTOSAR
+//!   Profiles 1 and 2, or a supplier's counter and CRC-8.
 //! - [`protocol`]: skyloop's sensor and command messages, classic and CAN FD.
 //! - [`plan`]: a device under test's own DBC resolved against the schedule's
 //!   mapping: the residual bus, the command, periods and protection.
@@ -13,6 +15,7 @@
 pub mod codec;
 pub mod e2e;
 pub mod plan;
+pub mod protection;
 pub mod protocol;
 pub mod socket;
 pub mod units;
