@@ -304,10 +304,20 @@ impl SignalCodec {
         out
     }
 
+    /// Whether `value` is within the signal's `[min|max]`; `[0|0]`, as many
+    /// DBC files write it, means no range beyond what the bits hold. NaN never.
+    #[inline]
+    pub fn admits(&self, value: f64) -> bool {
+        if self.min == 0.0 && self.max == 0.0 {
+            return value.is_finite();
+        }
+        value >= self.min && value <= self.max
+    }
+
     /// Writes `value` into `data`; refuses values outside `[min, max]` or NaN.
     #[inline]
     pub fn encode(&self, data: &mut [u8], value: f64) -> Result<(), f64> {
-        if !(value >= self.min && value <= self.max) {
+        if !self.admits(value) {
             return Err(value);
         }
         let raw = ((value - self.offset) / self.factor).round();

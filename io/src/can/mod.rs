@@ -1,6 +1,8 @@
 //! The CAN link: SocketCAN sockets, frames defined by `io/dbc/skyloop.dbc`,
 //! E2E protection, and bus-load figures.
 //!
+//! - [`bench`]: the bench's end of a device under test's bus: due messages
+//!   encoded from the plant, the ECU's decoded and judged.
 //! - [`codec`]: signal packing from a DBC file parsed by can-dbc.
 //! - [`e2e`]: alive counter and CRC-8 SAE J1850, and the receiver's counters.
 //! - [`protection`]: E2E protection chosen per message: skyloop's, AUTOSAR
@@ -12,6 +14,7 @@
 //! - [`socket`]: a CAN_RAW socket with kernel receive timestamps and errors that
 //!   name the interface.
 
+pub mod bench;
 pub mod codec;
 pub mod e2e;
 pub mod plan;

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use skyloop_core::channel::Channel;
 
 use super::codec::{Database, MessageCodec, SignalCodec};
+use super::protection::{self, CrcParams, Protection};
 use super::protocol::frame_bits;
 use super::units::{dbc_unit, quantity_dimension, Dimension};
 
@@ -45,6 +46,8 @@ pub enum DataIdMode {
     /// Both bytes of the data ID, low byte first, in every CRC.
     #[default]
     Both,
+    /// The low byte alone, for 8-bit data IDs.
+    Low,
     /// The low byte when the counter is even, the high byte when it is odd.
     Alternating,
 }
@@ -203,8 +206,10 @@ pub struct PlannedMessage {
     pub period_ns: u64,
     /// Where the period comes from.
     pub period_from: &'static str,
-    /// Its protection.
+    /// Its protection, as the schedule names it.
     pub e2e: E2eConfig,
+    /// Its protection, resolved against its signals.
+    pub protection: Protection,
     /// Each signal's source, in the codec's order.
     pub sources: Vec<Source>,
 }
@@ -473,7 +478,7 @@ impl BusPlan {
                         (Sender::Bench, None) => match set.get(&place) {
                             Some(&v) => {
                                 let key = format!("signals.\"{}.{}\"", m.name, s.name);
-                                if !(v >= s.min && v <= s.max) {
+                                if !s.admits(v) {
                                     return Err(err(
                                         key,
                                         format!(
@@ -515,12 +520,14 @@ impl BusPlan {
                     sources.push(source);
                 }
                 check_overlap(dbc, m)?;
+                let protection = protection_of(&e2e, e2e_signals, m)?;
                 messages.push(PlannedMessage {
                     codec: m.clone(),
                     sender,
                     period_ns,
                     period_from,
                     e2e,
+                    protection,
                     sources,
                 });
             }
@@ -767,6 +774,71 @@ fn period_of(
     Ok((ns as u64, from))
 }
 
+/// The protection `e2e` names, on the counter and CRC signals found, checked
+/// against the message's layout.
+fn protection_of(
+    e2e: &E2eConfig,
+    signals: Option<(usize, usize)>,
+    m: &MessageCodec,
+) -> Result<Protection, PlanError> {
+    let key = format!("e2e.{}", m.name);
+    let Some((counter, crc)) = signals else {
+        return Ok(Protection::None);
+    };
+    let p = match e2e {
+        E2eConfig::None => Protection::None,
+        E2eConfig::Skyloop { .. } => Protection::Skyloop { counter, crc },
+        E2eConfig::Profile1 {
+            data_id,
+            data_id_mode,
+            ..
+        } => Protection::Profile1 {
+            counter,
+            crc,
+            data_id: *data_id,
+            mode: match data_id_mode {
+                DataIdMode::Both => protection::DataIdMode::Both,
+                DataIdMode::Low => protection::DataIdMode::Low,
+                DataIdMode::Alternating => protection::DataIdMode::Alternating,
+            },
+        },
+        E2eConfig::Profile2 { data_ids, .. } => Protection::Profile2 {
+            counter,
+            crc,
+            data_ids: data_ids.as_slice().try_into().map_err(|_| {
+                err(
+                    format!("{key}.data_ids"),
+                    format!(
+                        "Profile 2 takes 16 data IDs, one per counter value; got {}",
+                        data_ids.len()
+                    ),
+                )
+            })?,
+        },
+        E2eConfig::Custom {
+            poly,
+            init,
+            xorout,
+            reflect,
+            over_id,
+            ..
+        } => Protection::Custom {
+            counter,
+            crc,
+            params: CrcParams {
+                poly: *poly,
+                init: *init,
+                refin: *reflect,
+                refout: *reflect,
+                xorout: *xorout,
+            },
+            over_id: *over_id,
+        },
+    };
+    p.validate(m).map_err(|e| err(key, e.to_string()))?;
+    Ok(p)
+}
+
 /// SI units in one of the signal's units, or why the two cannot meet.
 fn unit_factor(
     dbc: &Path,
@@ -995,4 +1067,155 @@ pub fn draft(db: &Database, dbc: &Path, ecu: &str) -> Result<String, PlanError> 
     }
     out.push_str(&e2e);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DBC: &str = r#"VERSION ""
+NS_ :
+BS_:
+BU_: BENCH DUT
+BO_ 288 Acc: 8 BENCH
+ SG_ AccFl : 0|12@1- (0.02,0) [-40.96|40.94] "m/s^2" DUT
+ SG_ Odd : 12|4@1+ (1,0) [0|15] "furlongs" DUT
+ SG_ Speed : 16|16@1+ (0.01,0) [0|655.35] "km/h" DUT
+BO_ 289 NoPeriod: 8 BENCH
+ SG_ Flag : 0|1@1+ (1,0) [0|1] "" DUT
+BO_ 512 Cmd: 8 DUT
+ SG_ IFl : 0|12@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IFr : 12|12@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IRl : 24|12@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IRr : 36|12@1+ (1,0) [0|2500] "mA" BENCH
+BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;
+BA_DEF_DEF_ "GenMsgCycleTime" 0;
+BA_ "GenMsgCycleTime" BO_ 288 10;
+BA_ "GenMsgCycleTime" BO_ 512 10;
+"#;
+
+    fn config(extra: &[(&str, &str)]) -> BusConfig {
+        let mut map: BTreeMap<String, String> = [
+            ("Cmd.IFl", "current_fl_a"),
+            ("Cmd.IFr", "current_fr_a"),
+            ("Cmd.IRl", "current_rl_a"),
+            ("Cmd.IRr", "current_rr_a"),
+        ]
+        .iter()
+        .map(|(a, b)| (a.to_string(), b.to_string()))
+        .collect();
+        for (a, b) in extra {
+            map.insert(a.to_string(), b.to_string());
+        }
+        BusConfig {
+            dbc: "ecu.dbc".into(),
+            ecu: "DUT".into(),
+            map,
+            period_ms: BTreeMap::from([("NoPeriod".to_string(), 100.0)]),
+            timeout_periods: 2.5,
+            ..BusConfig::default()
+        }
+    }
+
+    fn resolve(c: &BusConfig) -> Result<BusPlan, PlanError> {
+        let db = Database::parse(Path::new("ecu.dbc"), DBC).unwrap();
+        BusPlan::resolve_in(&db, c)
+    }
+
+    #[test]
+    fn a_good_mapping_resolves_with_units_periods_and_warnings() {
+        let p = resolve(&config(&[
+            ("Acc.Speed", "speed_mps"),
+            ("Acc.AccFl", "accel_fl_mps2"),
+        ]))
+        .unwrap();
+        let acc = &p.messages[0];
+        assert_eq!(acc.period_ns, 10_000_000);
+        assert_eq!(acc.period_from, "DBC");
+        assert!(
+            matches!(acc.sources[2], Source::Plant { channel: 12, si_per_unit } if (si_per_unit - 1.0 / 3.6).abs() < 1e-15)
+        );
+        assert_eq!(p.messages[p.command].codec.name, "Cmd");
+        assert_eq!(p.command_period_ns(), 10_000_000);
+        // Odd and Flag are received and set by nothing.
+        assert_eq!(p.warnings.len(), 2, "{:?}", p.warnings);
+        assert!(p.warnings[0].contains("Acc.Odd"), "{}", p.warnings[0]);
+        assert!(p
+            .describe(500_000.0, 2e6)
+            .contains("speed_mps (in km/h, x3.6)"));
+    }
+
+    #[test]
+    fn each_mistake_is_named_by_its_key_and_dbc_line() {
+        let e = resolve(&config(&[("Acc.Odd", "accel_fl_mps2")])).unwrap_err();
+        assert_eq!(e.key, "map.\"Acc.Odd\"");
+        assert!(
+            e.problem.contains("ecu.dbc:7") && e.problem.contains("furlongs"),
+            "{}",
+            e.problem
+        );
+        let e = resolve(&config(&[("Acc.Nothing", "accel_fl_mps2")])).unwrap_err();
+        assert_eq!(e.key, "map.\"Acc.Nothing\"");
+        assert!(
+            e.problem.contains("ecu.dbc:5") && e.problem.contains("no signal `Nothing`"),
+            "{}",
+            e.problem
+        );
+        let e = resolve(&config(&[("Acc.Speed", "accel_fl_mps2")])).unwrap_err();
+        assert!(
+            e.problem.contains("measure different things"),
+            "{}",
+            e.problem
+        );
+        let e = resolve(&config(&[("Acc.Speed", "current_fl_a")])).unwrap_err();
+        assert!(e.problem.contains("no plant quantity"), "{}", e.problem);
+        // Two signals onto one current.
+        let e = resolve(&config(&[("Cmd.IRr", "current_fl_a")])).unwrap_err();
+        assert!(e.problem.contains("already"), "{}", e.problem);
+        // A message without a period.
+        let mut c = config(&[]);
+        c.period_ms.clear();
+        let e = resolve(&c).unwrap_err();
+        assert_eq!(e.key, "period_ms.NoPeriod");
+        assert!(
+            e.problem.contains("ecu.dbc:9") && e.problem.contains("no period"),
+            "{}",
+            e.problem
+        );
+        // A signal both mapped and set.
+        let mut c = config(&[("Acc.Speed", "speed_mps")]);
+        c.signals.insert("Acc.Speed".into(), 50.0);
+        let e = resolve(&c).unwrap_err();
+        assert_eq!(e.key, "signals.\"Acc.Speed\"");
+        // A set value out of range.
+        let mut c = config(&[]);
+        c.signals.insert("NoPeriod.Flag".into(), 2.0);
+        let e = resolve(&c).unwrap_err();
+        assert!(
+            e.problem.contains("outside the signal's range"),
+            "{}",
+            e.problem
+        );
+        // A node that is not in the DBC.
+        let mut c = config(&[]);
+        c.ecu = "ABS".into();
+        assert_eq!(resolve(&c).unwrap_err().key, "ecu");
+        // The answered message must have the command's period.
+        let mut c = config(&[]);
+        c.answers = Some("NoPeriod".into());
+        assert!(resolve(&c).unwrap_err().problem.contains("every 100 ms"));
+    }
+
+    #[test]
+    fn a_draft_maps_what_the_units_and_names_suggest() {
+        let db = Database::parse(Path::new("ecu.dbc"), DBC).unwrap();
+        let d = draft(&db, Path::new("ecu.dbc"), "DUT").unwrap();
+        assert!(d.contains("\"Acc.AccFl\" = \"accel_fl_mps2\""), "{d}");
+        assert!(d.contains("\"Acc.Speed\" = \"speed_mps\""), "{d}");
+        assert!(d.contains("\"Cmd.IFl\" = \"current_fl_a\""), "{d}");
+        assert!(d.contains("\"NoPeriod.Flag\" = 0"), "{d}");
+        assert!(d.contains("NoPeriod = 10 # TODO"), "{d}");
+        // The draft is TOML.
+        let _: toml::Table = toml::from_str(&d).unwrap();
+    }
 }
