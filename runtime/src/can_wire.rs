@@ -28,8 +28,15 @@ pub fn wires(schedule: &Schedule) -> Result<(SensorWire, CommandWire)> {
     ))
 }
 
-/// The bus load of skyloop's traffic at 1 kHz with the schedule's controller period.
+/// The bus load: of an ECU's own bus, every message on its period; of
+/// skyloop's link, its traffic at 1 kHz with the schedule's controller period.
 pub fn load_of(schedule: &Schedule) -> Result<f64> {
+    if let Some(plan) = &schedule.can.bus {
+        return Ok(plan
+            .loads(schedule.can.bitrate, schedule.can.data_bitrate)
+            .iter()
+            .sum());
+    }
     let (s, c) = wires(schedule)?;
     let fd = schedule.can.layout.is_fd();
     let sensor: Vec<usize> = s.messages().map(|m| m.size).collect();

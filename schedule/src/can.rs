@@ -206,6 +206,7 @@ impl CanTable {
                 1.0,
                 100.0,
             )?,
+            ..BusConfig::default()
         };
         BusPlan::resolve(&config).map(Some).map_err(|e| {
             let mut pe = cc.error(&e.key, e.problem);

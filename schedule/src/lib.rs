@@ -458,6 +458,9 @@ impl RawSchedule {
             }
             None => duration_s,
         };
+        let can = self.can.check(&c, text)?;
+        let mut realtime = self.realtime_checked(&c)?;
+        self.external_ecu(&c, ctl.kind, &can, &mut realtime)?;
         Ok(Schedule {
             path: path.to_path_buf(),
             name,
@@ -480,8 +483,8 @@ impl RawSchedule {
             calibration: ctl.calibration,
             weights: ctl.weights,
             random_road: road.random,
-            realtime: self.realtime_checked(&c)?,
-            can: self.can.check(&c, text)?,
+            realtime,
+            can,
             run: self.run.clone(),
             record: self.record.check(&c)?,
             live: self.live.check(
@@ -512,6 +515,36 @@ impl RawSchedule {
         let fmu = skyloop_fmu::Fmu::open(&spec.path).map_err(|e| vc.error("fmu", e.to_string()))?;
         skyloop_fmu::PlantBinding::of(&fmu, spec).map_err(|e| vc.error("fmu", e.to_string()))?;
         Ok(Some(spec.clone()))
+    }
+
+    /// An ECU on the bus (`law = "external"`) and its own DBC come together,
+    /// over CAN; lockstep needs an ECU that answers a message; its control
+    /// period is its command message's.
+    fn external_ecu(
+        &self,
+        c: &Checker<'_>,
+        kind: ControllerKind,
+        can: &CanSettings,
+        realtime: &mut Realtime,
+    ) -> Result<(), ParamError> {
+        let external = kind == ControllerKind::External;
+        let Some(plan) = &can.bus else {
+            if external {
+                return Err(c.table("can").error("dbc", "law = \"external\" is an ECU on the bus: name its DBC, [can] dbc = \"PATH\", and its node, ecu = \"NODE\""));
+            }
+            return Ok(());
+        };
+        if !external {
+            return Err(c.table("controller").error("law", format!("[can] dbc names the bus of a device under test, which is the controller: law = \"external\", not \"{}\"", kind.name())));
+        }
+        if self.run.transport != Transport::Can {
+            return Err(c.table("run").error("transport", "law = \"external\" is an ECU on the CAN bus: transport = \"can\" (or --transport can)"));
+        }
+        if self.run.mode == Mode::Lockstep && plan.answers.is_none() {
+            return Err(c.table("can").error("answers", "lockstep needs an ECU that answers a message: name it, answers = \"MESSAGE\"; a time-triggered ECU runs in real time only (mode = \"realtime\"), since nothing tells the bench when it is done with a frame"));
+        }
+        realtime.controller.period_ns = plan.command_period_ns();
+        Ok(())
     }
 
     fn realtime_checked(&self, c: &Checker<'_>) -> Result<Realtime, ParamError> {

@@ -2,6 +2,7 @@
 
 pub mod a2l;
 pub mod bench;
+pub mod bus;
 pub mod compare;
 pub mod damper_bench;
 pub mod export_fmu;

@@ -152,6 +152,10 @@ pub struct BusConfig {
     pub answers: Option<String>,
     /// Periods a received message may be missing before it is late.
     pub timeout_periods: f64,
+    /// Signals skyloop's own link writes itself (see [`Source::Link`]).
+    pub link_fields: Vec<String>,
+    /// Messages of the DBC left off the bus.
+    pub skip: Vec<String>,
 }
 
 /// Who puts a message on the bus.
@@ -193,6 +197,9 @@ pub enum Source {
     Failsafe,
     /// Received and recorded; nothing acts on it.
     Observed,
+    /// A field of skyloop's own link (valid bits, the plant cycle, the frame
+    /// a command answers), which its codec writes.
+    Link,
 }
 
 /// One message of the plan.
@@ -356,6 +363,9 @@ impl BusPlan {
         let mut failsafe_at: Option<String> = None;
         for pass in [Sender::Bench, Sender::Ecu] {
             for (mi, m) in db.messages.iter().enumerate() {
+                if config.skip.contains(&m.name) {
+                    continue;
+                }
                 let sent_by_ecu = m.transmitter.as_deref() == Some(ecu);
                 let received_by_ecu = !sent_by_ecu
                     && m.signals
@@ -428,6 +438,14 @@ impl BusPlan {
                             });
                             continue;
                         }
+                    }
+                    if config
+                        .link_fields
+                        .iter()
+                        .any(|f| *f == format!("{}.{}", m.name, s.name))
+                    {
+                        sources.push(Source::Link);
+                        continue;
                     }
                     let source = match (sender, mapped.get(&place)) {
                         (Sender::Bench, Some(&(key, q))) => {
@@ -694,6 +712,7 @@ impl BusPlan {
                     }
                     Source::Failsafe => format!("-> {FAILSAFE}"),
                     Source::Observed => "recorded".into(),
+                    Source::Link => "skyloop's link field".into(),
                 };
                 let _ = writeln!(out, "      {:<24} {what}", s.name);
             }
@@ -704,6 +723,16 @@ impl BusPlan {
                     out,
                     "the ECU answers {} with {}: lockstep waits for each answer",
                     self.messages[a].codec.name, self.messages[self.command].codec.name
+                );
+            }
+            None if self
+                .messages
+                .iter()
+                .any(|m| m.sources.contains(&Source::Link)) =>
+            {
+                let _ = writeln!(
+                    out,
+                    "skyloop's own controller: each command names the frame it answers"
                 );
             }
             None => {
@@ -736,6 +765,96 @@ fn scale_note(si_per_unit: f64, unit: &str) -> String {
 fn trim_g(v: f64) -> String {
     let s = format!("{v:.6}");
     s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// skyloop's own link (`io/dbc/skyloop.dbc`, its node `ECU` the controller)
+/// as a bus plan, for `skyloop bus`: classic or CAN FD, the command every
+/// `command_period_ms`.
+pub fn skyloop_config(fd: bool, command_period_ms: f64) -> BusConfig {
+    let channel_signals = [
+        "AccelFl",
+        "AccelFr",
+        "AccelRl",
+        "AccelRr",
+        "RollRate",
+        "PitchRate",
+        "YawRate",
+        "DeflectionFl",
+        "DeflectionFr",
+        "DeflectionRl",
+        "DeflectionRr",
+        "LateralAccel",
+        "Speed",
+        "SteerAngle",
+    ];
+    let mut c = BusConfig {
+        dbc: "io/dbc/skyloop.dbc".into(),
+        ecu: "ECU".into(),
+        timeout_periods: DEFAULT_TIMEOUT_PERIODS,
+        ..BusConfig::default()
+    };
+    let skyloop = |counter: String, crc: String| E2eConfig::Skyloop { counter, crc };
+    let (command, p) = if fd {
+        ("SKY_DamperCmdFD", "Fd")
+    } else {
+        ("SKY_DamperCmd", "")
+    };
+    if fd {
+        for (k, name) in channel_signals.iter().enumerate() {
+            c.map.insert(
+                format!("SKY_SensorFD.Fd{name}"),
+                Channel::ALL[k].name().into(),
+            );
+        }
+        c.e2e.insert(
+            "SKY_SensorFD".into(),
+            skyloop("FdSensorCounter".into(), "FdSensorCrc".into()),
+        );
+        c.link_fields.extend([
+            "SKY_SensorFD.FdValid".to_string(),
+            "SKY_SensorFD.FdCycle".to_string(),
+        ]);
+        for f in ["Fl", "Fr", "Rl", "Rr"] {
+            c.link_fields.push(format!("{command}.FdForce{f}"));
+        }
+    } else {
+        for (k, name) in channel_signals.iter().enumerate() {
+            c.map.insert(
+                format!("SKY_Sensor{}.{name}", k / 3 + 1),
+                Channel::ALL[k].name().into(),
+            );
+        }
+        for n in 1..=5 {
+            let m = format!("SKY_Sensor{n}");
+            c.e2e.insert(
+                m.clone(),
+                skyloop(format!("Sensor{n}Counter"), format!("Sensor{n}Crc")),
+            );
+            c.link_fields.push(format!("{m}.Sensor{n}Valid"));
+        }
+        c.link_fields.push("SKY_Sensor5.Cycle".into());
+    }
+    for (k, corner) in ["Fl", "Fr", "Rl", "Rr"].iter().enumerate() {
+        c.map
+            .insert(format!("{command}.{p}Current{corner}"), CURRENTS[k].into());
+    }
+    c.map
+        .insert(format!("{command}.{p}CmdFailsafe"), FAILSAFE.into());
+    c.link_fields.push(format!("{command}.{p}CmdAnswers"));
+    c.e2e.insert(
+        command.into(),
+        skyloop(format!("{p}CmdCounter"), format!("{p}CmdCrc")),
+    );
+    c.period_ms.insert(command.into(), command_period_ms);
+    c.skip = if fd {
+        (1..=5)
+            .map(|n| format!("SKY_Sensor{n}"))
+            .chain(["SKY_DamperCmd".to_string()])
+            .collect()
+    } else {
+        vec!["SKY_SensorFD".into(), "SKY_DamperCmdFD".into()]
+    };
+    c
 }
 
 /// The message's period: the schedule's, else the DBC's `GenMsgCycleTime`.
@@ -1143,6 +1262,24 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
         assert!(p
             .describe(500_000.0, 2e6)
             .contains("speed_mps (in km/h, x3.6)"));
+    }
+
+    #[test]
+    fn skyloops_own_dbc_is_one_such_bus() {
+        let db = Database::parse(Path::new("skyloop.dbc"), crate::can::SKYLOOP_DBC).unwrap();
+        for fd in [false, true] {
+            let p = BusPlan::resolve_in(&db, &skyloop_config(fd, 2.0)).unwrap();
+            assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+            assert_eq!(p.messages.len(), if fd { 2 } else { 6 });
+            assert_eq!(p.command_period_ns(), 2_000_000);
+            let mapped = p
+                .messages
+                .iter()
+                .flat_map(|m| &m.sources)
+                .filter(|s| matches!(s, Source::Plant { .. }))
+                .count();
+            assert_eq!(mapped, 14, "every sensor channel");
+        }
     }
 
     #[test]

@@ -108,6 +108,10 @@ pub struct PlantResult {
     pub cpu_s: f64,
     /// The CAN link's receive counters, with `transport = "can"`.
     pub can: Option<LinkCounters>,
+    /// What each message of an ECU's own bus did (`[can] dbc`), by name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub can_messages:
+        Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
     /// Why a lockstep run had to stop: it could not go on without changing its result.
     #[serde(default)]
     pub lockstep_abort: Option<String>,
@@ -143,6 +147,8 @@ pub(crate) struct LoopFacts {
     /// The process's CPU time when the loop ended (s).
     pub cpu_s: f64,
     pub can: Option<LinkCounters>,
+    pub can_messages:
+        Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
 }
 
 /// The loop's figures.
@@ -231,6 +237,7 @@ pub(crate) fn in_process<'a>(
         loop_ended_ns: clock.now_ns(),
         cpu_s: 0.0,
         can: None,
+        can_messages: None,
     };
     Ok((plant.finish(end, facts), link))
 }
@@ -609,6 +616,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             loop_ended_ns,
             cpu_s,
             can,
+            can_messages,
         } = facts;
         let (stats, record_error, xcp) = self.recorder.finish_all();
         let decisions = crate::decisions::DecisionCount {
@@ -690,6 +698,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             loop_wall_s: loop_ended_ns.saturating_sub(loop_started_ns) as f64 * 1e-9,
             cpu_s,
             can,
+            can_messages,
             lockstep_abort: match stopped {
                 Some(why @ StopReason::ControllerSilent(_)) => Some(why.describe()),
                 _ => None,
@@ -772,6 +781,7 @@ mod tests {
             loop_ended_ns: clock.now_ns(),
             cpu_s: 0.0,
             can: None,
+            can_messages: None,
         };
         plant.finish(end, facts).result
     }

@@ -7,6 +7,7 @@
 
 pub mod bus;
 pub mod controller;
+pub mod ecu;
 pub mod link;
 pub mod plant;
 pub mod watch;

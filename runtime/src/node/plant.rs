@@ -7,6 +7,7 @@ use skyloop_io::messages::HeartbeatMsg;
 use skyloop_io::record::Recorder;
 
 use super::bus::PlantCan;
+use super::ecu::EcuBus;
 use super::link::{LockstepCan, ShmPlant};
 use super::watch::NodeControl;
 use super::{write_result, NodeArgs, Role, Shell};
@@ -47,7 +48,11 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let schedule = &shell.schedule;
     let kind = schedule.controller;
     let run = &schedule.run;
-    let mut bus = match (run.transport, kind != ControllerKind::Passive) {
+    let mut ecu = match kind {
+        ControllerKind::External => Some(EcuBus::open(&run.can_iface, schedule)?),
+        _ => None,
+    };
+    let mut bus = match (run.transport, kind.runs_in_skyloop()) {
         (Transport::Can, true) => Some(PlantCan::open(&run.can_iface, schedule)?),
         _ => None,
     };
@@ -119,11 +124,17 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     let pace = run.lockstep_period_ns(rt.plant.period_ns);
     let periodic = || Periodic::new(clock, start_ns, rt.plant.period_ns, rt.overrun);
     let lockstep = || Lockstep::new(clock, shared_cpu, run.lockstep_silence_ns()).paced(pace);
-    let end = match (run.mode, bus.as_mut()) {
-        (Mode::Realtime, None) => plant.run_loop(&mut periodic(), &mut ShmPlant(&ports), cycles),
-        (Mode::Realtime, Some(b)) => plant.run_loop(&mut periodic(), b, cycles),
-        (Mode::Lockstep, None) => plant.run_loop(&mut lockstep(), &mut ShmPlant(&ports), cycles),
-        (Mode::Lockstep, Some(b)) => plant.run_loop(
+    let end = match (run.mode, bus.as_mut(), ecu.as_mut()) {
+        (Mode::Realtime, _, Some(e)) => plant.run_loop(&mut periodic(), e, cycles),
+        (Mode::Lockstep, _, Some(e)) => plant.run_loop(&mut lockstep(), e, cycles),
+        (Mode::Realtime, None, None) => {
+            plant.run_loop(&mut periodic(), &mut ShmPlant(&ports), cycles)
+        }
+        (Mode::Realtime, Some(b), None) => plant.run_loop(&mut periodic(), b, cycles),
+        (Mode::Lockstep, None, None) => {
+            plant.run_loop(&mut lockstep(), &mut ShmPlant(&ports), cycles)
+        }
+        (Mode::Lockstep, Some(b), None) => plant.run_loop(
             &mut lockstep(),
             &mut LockstepCan {
                 bus: b,
@@ -149,7 +160,13 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         loop_started_ns,
         loop_ended_ns,
         cpu_s: rt::cpu_time_s(),
-        can: bus.as_ref().map(|b| b.counters),
+        can: bus
+            .as_ref()
+            .map(|b| b.counters)
+            .or_else(|| ecu.as_ref().map(|e| e.counters())),
+        can_messages: ecu
+            .as_ref()
+            .map(|e| e.message_counts().into_iter().collect()),
     };
     let Ended {
         result,

@@ -26,7 +26,7 @@ use crate::closed_loop::controller_loop::ControllerResult;
 use crate::closed_loop::plant_loop::PlantResult;
 use crate::error::{Result, RunError};
 use crate::rt::now_ns;
-use skyloop_schedule::{ControllerKind, Mode, Override, RunOptions, Schedule};
+use skyloop_schedule::{Mode, Override, RunOptions, Schedule};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -86,7 +86,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     // Ctrl-C stops the nodes through run control, and the summary is still written.
     crate::rt::handle_stop_signals();
     let mut plant = nodes::spawn("plant-node", &resolved_path, &run_id, &out)?;
-    let mut controller = if schedule.controller != ControllerKind::Passive {
+    let mut controller = if schedule.controller.runs_in_skyloop() {
         Some(nodes::spawn(
             "controller-node",
             &resolved_path,

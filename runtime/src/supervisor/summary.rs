@@ -91,6 +91,9 @@ pub struct CanSummary {
     pub plant: Option<skyloop_io::can::e2e::LinkCounters>,
     /// Counters of the controller's receiver (sensor frames) and sender.
     pub controller: Option<skyloop_io::can::e2e::LinkCounters>,
+    /// What each message of an ECU's own bus did (`[can] dbc`), by name.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub messages: Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
 }
 
 /// The `timing` block.
@@ -395,6 +398,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
                 .sum(),
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),
+            messages: p.can_messages.clone(),
         }),
     }
 }

@@ -1,0 +1,225 @@
+//! The plant's end of a device under test's own bus (`law = "external"`):
+//! the residual bus of [`BenchBus`] on a SocketCAN interface, each message on
+//! its own period, and the ECU's command taken up as any controller's.
+//!
+//! The ECU's control period is its command message's: the plant keeps
+//! stepping at 1 kHz and holds the last command between commands. A command
+//! answers the last frame of the message it answers (`[can] answers`), or for
+//! a time-triggered ECU the plant's last frame. In lockstep the plant waits,
+//! after each answered message, for the next command message, whatever it
+//! says: the E2E checks and the slot judge it.
+
+use skyloop_io::can::bench::{BenchBus, FromEcu, MessageCounts};
+use skyloop_io::can::e2e::LinkCounters;
+use skyloop_io::can::plan::Sender;
+use skyloop_io::can::socket::CanPort;
+use skyloop_io::messages::{CommandMsg, SensorMsg};
+use skyloop_schedule::limits::PLANT_STEP_S;
+use skyloop_schedule::{Mode, Schedule};
+
+use crate::alloc_count::in_transport;
+use crate::closed_loop::link::PlantLink;
+use crate::error::{Result, RunError};
+use crate::rt::now_ns;
+
+/// The plant's end of the ECU's bus.
+pub struct EcuBus {
+    port: CanPort,
+    bench: BenchBus,
+    out: [u8; 64],
+    lockstep: bool,
+    /// The cycle and send time of the last frame the command answers.
+    trigger: Option<(u64, u64)>,
+    /// Command messages received so far, refused ones included.
+    commands_in: u64,
+    /// `commands_in` when the answered message last went out.
+    commands_at_trigger: u64,
+    bad: u64,
+    send_errors: u64,
+    /// The cycle each ECU message last came in good, for its timeout.
+    last_good: Vec<Option<u64>>,
+    late: Vec<bool>,
+    timeout_cycles: Vec<u64>,
+    cycle: u64,
+}
+
+impl EcuBus {
+    /// Opens `iface` for the schedule's bus plan and prints the plan's load.
+    pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
+        let plan = schedule
+            .can
+            .bus
+            .clone()
+            .ok_or_else(|| RunError::Unsupported {
+                path: schedule.path.clone(),
+                why: "law = \"external\" needs the ECU's DBC: [can] dbc = \"PATH\"",
+            })?;
+        let port = CanPort::open(iface)?;
+        let loads = plan.loads(schedule.can.bitrate, schedule.can.data_bitrate);
+        eprintln!(
+            "can: {iface}, the bus of {} (ECU {}), {} messages: bus load {:.1} %",
+            plan.dbc.display(),
+            plan.ecu,
+            plan.messages.len(),
+            loads.iter().sum::<f64>() * 100.0
+        );
+        for w in &plan.warnings {
+            eprintln!("can: warning: {w}");
+        }
+        let step_ns = (PLANT_STEP_S * 1e9).round() as u64;
+        let n = plan.messages.len();
+        let timeout_cycles = plan
+            .messages
+            .iter()
+            .map(|m| ((m.period_ns as f64 * plan.timeout_periods) / step_ns as f64).ceil() as u64)
+            .collect();
+        Ok(EcuBus {
+            port,
+            bench: BenchBus::new(plan, step_ns),
+            out: [0; 64],
+            lockstep: schedule.run.mode == Mode::Lockstep,
+            trigger: None,
+            commands_in: 0,
+            commands_at_trigger: 0,
+            bad: 0,
+            send_errors: 0,
+            last_good: vec![None; n],
+            late: vec![false; n],
+            timeout_cycles,
+            cycle: 0,
+        })
+    }
+
+    /// What each message of the plan did, by name.
+    pub fn message_counts(&self) -> Vec<(String, MessageCounts)> {
+        self.bench
+            .plan()
+            .messages
+            .iter()
+            .zip(&self.bench.counts)
+            .map(|(m, c)| (m.codec.name.clone(), *c))
+            .collect()
+    }
+
+    /// The counters of the whole bus, in the terms of skyloop's own link.
+    pub fn counters(&self) -> LinkCounters {
+        let mut l = LinkCounters::default();
+        for c in &self.bench.counts {
+            l.corrupt += c.corrupt;
+            l.repeated += c.repeated;
+            l.lost += c.lost;
+            l.timeouts += c.timeouts;
+            l.refused += c.refused + c.out_of_range;
+            l.ok += c.received - c.corrupt - c.repeated;
+        }
+        l.send_errors = self.send_errors;
+        l
+    }
+
+    /// Each ECU message missing past its timeout is counted once each time it
+    /// stops coming. A wall-clock notion: in lockstep nothing is late.
+    #[inline]
+    fn judge_timeouts(&mut self) {
+        if self.lockstep {
+            return;
+        }
+        for i in 0..self.last_good.len() {
+            if self.bench.plan().messages[i].sender != Sender::Ecu {
+                continue;
+            }
+            let since = self.cycle - self.last_good[i].unwrap_or(0);
+            let late = since > self.timeout_cycles[i];
+            if late && !self.late[i] {
+                self.bench.counts[i].timeouts += 1;
+            }
+            self.late[i] = late;
+        }
+    }
+}
+
+impl PlantLink for EcuBus {
+    #[inline]
+    fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
+        self.cycle = cycle;
+        let mut k = 0;
+        // `due` borrows the bench; the indices are few and copied out first.
+        let mut due = [0usize; 64];
+        for i in self.bench.due(cycle) {
+            if k < due.len() {
+                due[k] = i;
+                k += 1;
+            }
+        }
+        for &i in &due[..k] {
+            let Some((id, len)) = self.bench.encode(i, &msg.values, msg.valid, &mut self.out)
+            else {
+                continue;
+            };
+            if self.bench.is_answered(i) {
+                self.commands_at_trigger = self.commands_in;
+                self.trigger = Some((cycle, now_ns()));
+            }
+            if in_transport(|| self.port.send(id, &self.out[..len], len > 8)).is_err() {
+                self.send_errors += 1;
+            }
+        }
+        if self.bench.plan().answers.is_none() {
+            self.trigger = Some((cycle, now_ns()));
+        }
+        self.judge_timeouts();
+    }
+
+    #[inline]
+    fn poll_command(&mut self) -> Option<CommandMsg> {
+        let mut newest = None;
+        while let Some(r) = in_transport(|| self.port.recv()) {
+            match self.bench.take(&r) {
+                Some(FromEcu::Command {
+                    current_a,
+                    failsafe,
+                    ok,
+                    counter,
+                }) => {
+                    self.commands_in += 1;
+                    let c = self.bench.plan().command;
+                    if !ok {
+                        self.bad += 1;
+                        continue;
+                    }
+                    self.last_good[c] = Some(self.cycle);
+                    let Some((cycle, sent_ns)) = self.trigger else {
+                        // Before the bench sent anything it can answer: not taken up.
+                        continue;
+                    };
+                    newest = Some(CommandMsg {
+                        sensor_published_ns: sent_ns,
+                        task_cycle: CommandMsg::NO_TASK_CYCLE,
+                        wire_counter: counter,
+                        wire_index: self.commands_in as u32,
+                        ..CommandMsg::new(cycle, current_a, failsafe)
+                    });
+                }
+                Some(FromEcu::Other { message, ok }) => {
+                    if ok {
+                        self.last_good[message] = Some(self.cycle);
+                    }
+                }
+                None => {}
+            }
+        }
+        newest
+    }
+
+    #[inline]
+    fn bad_frames(&self) -> u64 {
+        self.bad
+    }
+
+    #[inline]
+    fn lockstep_done(&mut self, answered: bool) -> bool {
+        match self.bench.plan().answers {
+            Some(_) => self.commands_in > self.commands_at_trigger,
+            None => answered,
+        }
+    }
+}
