@@ -587,3 +587,175 @@ fn vcan_a_forged_command_is_never_taken_up_by_a_standalone_plant() {
         "the plant left its fail-safe without a controller"
     );
 }
+
+/// The example DCU (`examples/damper-ecu/ecu.py`) on vcan0, stopped with
+/// SIGTERM when dropped, its report then read.
+struct Dcu {
+    child: std::process::Child,
+    report: PathBuf,
+}
+
+impl Dcu {
+    /// Starts it and waits until its socket is open: a frame sent before is lost.
+    fn start(report: &Path) -> Dcu {
+        use std::io::BufRead;
+        let dir = common::repo().join("examples/damper-ecu");
+        let mut child = Command::new("python3")
+            .env("PYTHONDONTWRITEBYTECODE", "1")
+            .arg(dir.join("ecu.py"))
+            .args(["--iface", "vcan0", "--dbc"])
+            .arg(dir.join("damper_ecu.dbc"))
+            .arg("--report")
+            .arg(report)
+            .args(["--max-s", "600"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python3 examples/damper-ecu/ecu.py");
+        let stderr = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stderr)
+                .lines()
+                .map_while(|l| l.ok())
+            {
+                let _ = tx.send(line.clone());
+                eprintln!("dcu: {line}");
+            }
+        });
+        // Python and cantools start slowly under emulation.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(180);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(l) if l.contains("listening") => break,
+                Ok(_) => continue,
+                Err(_) => {
+                    let _ = child.kill();
+                    panic!("the example DCU did not open vcan0 within 180 s");
+                }
+            }
+        }
+        Dcu {
+            child,
+            report: report.to_path_buf(),
+        }
+    }
+
+    /// Stops it and reads its report.
+    fn stop(mut self) -> Value {
+        self.terminate();
+        let text = std::fs::read_to_string(&self.report).expect("the DCU's report");
+        serde_json::from_str(&text).unwrap()
+    }
+
+    fn terminate(&mut self) {
+        // SAFETY: a signal to our own child, which has not been waited for.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Dcu {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            self.terminate();
+        }
+    }
+}
+
+/// The example DCU's schedule in a writable folder, its paths absolute, with `extra` appended.
+fn dcu_schedule(name: &str, extra: &str) -> PathBuf {
+    let dir = common::repo().join("examples/damper-ecu");
+    let text = std::fs::read_to_string(dir.join("damper_ecu.toml"))
+        .unwrap()
+        .replace("\"../../", &format!("\"{}/../../", dir.display()))
+        .replace(
+            "\"damper_ecu.dbc\"",
+            &format!("\"{}/damper_ecu.dbc\"", dir.display()),
+        );
+    let path = scratch_kept(name).join("schedule.toml");
+    std::fs::write(&path, format!("{text}\n{extra}\n")).unwrap();
+    path
+}
+
+#[test]
+fn vcan_a_foreign_ecu_closes_the_loop_over_its_own_dbc_in_lockstep_and_real_time() {
+    if !vcan_ready() {
+        return;
+    }
+    let dir = scratch_kept("vcan_dcu");
+    let schedule = dcu_schedule("vcan_dcu_schedule", "");
+    let commands = |s: &Value| s["can"]["messages"]["DamperCmd"].clone();
+    // Lockstep, twice: the same ride, decision for decision.
+    let mut rides = Vec::new();
+    for n in 0..2 {
+        let dcu = Dcu::start(&dir.join(format!("dcu{n}.json")));
+        let out = dir.join(format!("lockstep{n}"));
+        let s = run_can(&schedule, "2", &out);
+        let report = dcu.stop();
+        let c = commands(&s);
+        assert_eq!(c["received"], 200, "one command per 10 ms BodyAcc: {c}");
+        for k in ["corrupt", "repeated", "lost", "out_of_range"] {
+            assert_eq!(c[k], 0, "{k}: {c}");
+        }
+        assert_eq!(
+            s["can"]["messages"]["DcuStatus"]["received"], 20,
+            "{}",
+            s["can"]
+        );
+        assert_eq!(
+            s["failsafe_cycles"], 0,
+            "the DCU had ignition and speed throughout: {s}"
+        );
+        assert_eq!(s["plant_failsafe_cycles"], 0, "{s}");
+        // The DCU checked every CRC and counter of what the bench sent.
+        assert_eq!(report["e2e_errors_total"], 0, "{report}");
+        assert_eq!(report["frames"]["BodyAcc"], 200, "{report}");
+        assert_eq!(report["frames"]["VehicleSpeed"], 100, "{report}");
+        assert_eq!(report["frames"]["Ignition"], 20, "{report}");
+        assert_eq!(report["commands_sent"], 200, "{report}");
+        rides.push((
+            s["ride"].clone(),
+            std::fs::read(out.join("plant.decisions")).unwrap(),
+        ));
+    }
+    assert_eq!(
+        rides[0].0, rides[1].0,
+        "lockstep repeated gives the same ride"
+    );
+    assert!(
+        rides[0].1 == rides[1].1,
+        "and the same decisions, bit for bit"
+    );
+
+    // Vehicle speed stops for a second: the DCU goes to its own fail-safe
+    // (1 A on every corner, its code 1) within 50 ms and leaves it after.
+    let faulted = dcu_schedule(
+        "vcan_dcu_fault",
+        "[[can.fault]]\nkind = \"drop\"\nmessage = \"VehicleSpeed\"\nfrom_cycle = 500\nto_cycle = 1499\n",
+    );
+    let dcu = Dcu::start(&dir.join("dcu_fault.json"));
+    let s = run_can(&faulted, "2.5", &dir.join("fault"));
+    let report = dcu.stop();
+    assert_eq!(report["speed_timeouts"], 1, "{report}");
+    let fs = s["failsafe_cycles"].as_u64().unwrap();
+    // Speed last came at 480 ms; 4 BodyAcc ticks later the DCU gives up, and
+    // it is back with the first speed frame at 1500 ms.
+    assert!((900..=1030).contains(&fs), "{fs} fail-safe cycles: {s}");
+    assert_eq!(
+        s["can"]["messages"]["VehicleSpeed"]["sent"], 75,
+        "{}",
+        s["can"]
+    );
+
+    // Real time: the ECU keeps up with its 10 ms command over the bus.
+    let dcu = Dcu::start(&dir.join("dcu_rt.json"));
+    let s = run_can_in(&schedule, "realtime", "3", &dir.join("realtime"));
+    let report = dcu.stop();
+    let c = commands(&s);
+    assert!(c["received"].as_u64().unwrap() >= 200, "{c}");
+    assert_eq!(c["corrupt"], 0, "{c}");
+    assert_eq!(report["e2e_errors_total"], 0, "{report}");
+    // The plant replays: the ECU's commands as it took them, applied again.
+    replays_bit_for_bit(&dir.join("realtime"));
+}

@@ -294,9 +294,10 @@ class DcuLogic:
         """Dispatches one decoded, good frame; returns [(message, signals)] to send."""
         if name == "BodyAcc":
             cmd, status = self.on_body_acc(sig)
-            out = [("DamperCmd", cmd)]
-            if status is not None:
-                out.append(("DcuStatus", status))
+            # The status first: a lockstep bench waits for the command, and
+            # then has everything this step sent.
+            out = [] if status is None else [("DcuStatus", status)]
+            out.append(("DamperCmd", cmd))
             return out
         if name == "SuspDefl":
             self.on_susp_defl(sig)

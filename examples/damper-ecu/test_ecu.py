@@ -253,8 +253,9 @@ SPEED = {"VehSpeed": 50.0}
 
 def tick(logic, acc=ACC0):
     out = logic.feed("BodyAcc", dict(acc))
-    assert out[0][0] == "DamperCmd"
-    return out[0][1]
+    # The command goes last, after any status.
+    assert out[-1][0] == "DamperCmd"
+    return out[-1][1]
 
 
 def test_fail_safe_and_recovery():
@@ -296,7 +297,7 @@ def test_status_every_tenth():
     outs = [lg.feed("BodyAcc", dict(ACC0)) for _ in range(20)]
     with_status = [i + 1 for i, o in enumerate(outs) if len(o) == 2]
     assert with_status == [10, 20]
-    assert outs[9][1] == ("DcuStatus", {"DCU_State": 2, "DCU_E2eErrors": 3, "DCU_SpeedTimeouts": 0})
+    assert outs[9][0] == ("DcuStatus", {"DCU_State": 2, "DCU_E2eErrors": 3, "DCU_SpeedTimeouts": 0})
 
 
 def test_skyhook_sign():

@@ -6,6 +6,7 @@
 //! feeds the same messages straight to the receiving codec.
 
 use skyloop_core::channel::{SensorFrame, CHANNELS};
+use skyloop_io::can::bench::FrameFault;
 use skyloop_io::can::codec::Database;
 use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::can::protocol::{
@@ -75,7 +76,8 @@ impl Faulted {
             Some(CanFaultKind::Drop) | Some(CanFaultKind::BusOff) => (0, false),
             Some(CanFaultKind::Corrupt) => (1, true),
             Some(CanFaultKind::Duplicate) => (2, false),
-            Some(CanFaultKind::Delay(_)) | None => (1, false),
+            // The rest change a frame's content or period: see `frame_fault`.
+            _ => (1, false),
         };
         let delay_ns = if let Some(CanFaultKind::Delay(ns)) = fault {
             ns
@@ -95,6 +97,36 @@ impl Faulted {
         if self.corrupt {
             payload[0] ^= 0x01;
         }
+    }
+}
+
+/// What a fault makes of a frame's content, on an ECU's own bus.
+#[inline]
+pub fn frame_fault(fault: Option<CanFaultKind>) -> Option<FrameFault> {
+    match fault? {
+        CanFaultKind::Stuck(k) => Some(FrameFault::Stuck(k)),
+        CanFaultKind::OutOfRange(k) => Some(FrameFault::OutOfRange(k)),
+        CanFaultKind::CounterRepeat => Some(FrameFault::CounterRepeat),
+        CanFaultKind::CounterJump => Some(FrameFault::CounterJump),
+        CanFaultKind::WrongCrc => Some(FrameFault::WrongCrc),
+        _ => None,
+    }
+}
+
+/// Whether a bench message of `period_cycles` is due in `cycle`, under
+/// `fault` (a `period` fault sends it on its own period from its first cycle).
+#[inline]
+pub fn due(cycle: u64, period_cycles: u64, fault: Option<&CanFault>) -> bool {
+    match fault {
+        Some(CanFault {
+            kind: CanFaultKind::Period(ms),
+            from_cycle,
+            ..
+        }) => {
+            let p = (*ms * 1_000_000 / (PLANT_STEP_S * 1e9).round() as u64).max(1);
+            (cycle - from_cycle) % p == 0
+        }
+        _ => cycle % period_cycles == 0,
     }
 }
 

@@ -124,6 +124,45 @@ impl Record for PlantDecision {
     }
 }
 
+/// The name of the taken-command file in a run folder (`law = "external"`).
+pub const TAKEN_FILE: &str = "taken.decisions";
+
+/// A command of an ECU on the bus that the plant took up: what replay applies
+/// again, since the ECU itself cannot be replayed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TakenCommand {
+    /// Its [`command_tag`], as the plant's decision names it.
+    pub tag: u64,
+    /// The cycle of the frame it answers.
+    pub answers: u64,
+    /// Its currents (A), fl, fr, rl, rr.
+    pub current_a: [f64; 4],
+    /// The ECU's fail-safe code.
+    pub failsafe: u8,
+}
+
+impl Record for TakenCommand {
+    const KIND: u32 = 3;
+    const BYTES: usize = 56;
+    fn put(&self, o: &mut [u8]) {
+        o[0..8].copy_from_slice(&self.tag.to_le_bytes());
+        o[8..16].copy_from_slice(&self.answers.to_le_bytes());
+        for (k, c) in self.current_a.iter().enumerate() {
+            o[16 + 8 * k..24 + 8 * k].copy_from_slice(&c.to_bits().to_le_bytes());
+        }
+        o[48] = self.failsafe;
+        o[49..56].fill(0);
+    }
+    fn get(b: &[u8]) -> Self {
+        TakenCommand {
+            tag: u64_at(b, 0),
+            answers: u64_at(b, 8),
+            current_a: std::array::from_fn(|k| f64::from_bits(u64_at(b, 16 + 8 * k))),
+            failsafe: b[48],
+        }
+    }
+}
+
 /// The controller's record of one activation that processed a frame.
 /// Skipped periods show as gaps in `task_cycle`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -27,7 +27,9 @@ use crate::can_wire::{sensor_frame, CanWire};
 use crate::closed_loop::{
     command_msg, controller_input, input_hash, CommandSlot, ControllerTask, PlantTask, Trace,
 };
-use crate::decisions::{self, hash_f64, ControllerDecision, PlantDecision, CAN_TAG, NONE};
+use crate::decisions::{
+    self, hash_f64, ControllerDecision, PlantDecision, TakenCommand, CAN_TAG, NONE,
+};
 use crate::error::{Result, RunError};
 use crate::ride::Ride;
 use skyloop_schedule::{ControllerKind, Schedule, Transport, RESOLVED_FILE};
@@ -89,7 +91,7 @@ pub fn replay(dir: &Path) -> Result<Replay> {
     let plant_log =
         decisions::read::<PlantDecision>(&dir.join(decisions::PLANT_FILE)).map_err(failed)?;
     let controller_log = match kind {
-        ControllerKind::Passive => Vec::new(),
+        ControllerKind::Passive | ControllerKind::External => Vec::new(),
         _ => decisions::read::<ControllerDecision>(&dir.join(decisions::CONTROLLER_FILE))
             .map_err(failed)?,
     };
@@ -129,6 +131,12 @@ pub fn replay(dir: &Path) -> Result<Replay> {
         };
     let mut r = Replayer::new(&schedule, controller_log)?;
     r.calibrations = calibrations;
+    if kind == ControllerKind::External {
+        // The ECU cannot be replayed: the commands the plant took from it are.
+        r.taken = Some(
+            decisions::read::<TakenCommand>(&dir.join(decisions::TAKEN_FILE)).map_err(failed)?,
+        );
+    }
     for (k, d) in plant_log.iter().enumerate() {
         r.cycle(k as u64, d);
     }
@@ -341,6 +349,9 @@ struct Replayer<'a> {
     first_difference: Option<String>,
     /// Calibrations the run applied, by task cycle.
     calibrations: Vec<crate::calibrate::ControllerChange>,
+    /// An ECU on the bus: the commands the run took up from it, in order.
+    taken: Option<Vec<TakenCommand>>,
+    taken_next: usize,
 }
 
 /// Commands kept for matching against the plant's take-ups: the plant takes up
@@ -385,6 +396,8 @@ impl<'a> Replayer<'a> {
             cycles: 0,
             first_difference: None,
             calibrations: Vec::new(),
+            taken: None,
+            taken_next: 0,
         })
     }
 
@@ -396,7 +409,7 @@ impl<'a> Replayer<'a> {
 
     /// Plant cycle k, as decision `d` says the run went.
     fn cycle(&mut self, k: u64, d: &PlantDecision) {
-        if self.controller.is_some() && k > 0 {
+        if (self.controller.is_some() || self.taken.is_some()) && k > 0 {
             if d.taken_tag != NONE {
                 self.latch(k, d);
             }
@@ -446,6 +459,28 @@ impl<'a> Replayer<'a> {
 
     /// Latches the command decision `d` says the plant took before step k.
     fn latch(&mut self, k: u64, d: &PlantDecision) {
+        if let Some(taken) = &self.taken {
+            let found = taken[self.taken_next.min(taken.len())..]
+                .iter()
+                .position(|t| t.tag == d.taken_tag);
+            match found {
+                Some(n) => {
+                    let t = taken[self.taken_next + n];
+                    self.taken_next += n + 1;
+                    let (wire_counter, wire_index) = decisions::can_tag_parts(t.tag);
+                    self.slot.latch(CommandMsg {
+                        task_cycle: CommandMsg::NO_TASK_CYCLE,
+                        wire_counter,
+                        wire_index,
+                        ..CommandMsg::new(t.answers, t.current_a, t.failsafe)
+                    });
+                }
+                None => self.differs(|| {
+                    format!("cycle {k}: the run took up a command (tag {:#x}) that its taken-command file does not hold", d.taken_tag)
+                }),
+            }
+            return;
+        }
         let found = if d.taken_tag & CAN_TAG != 0 {
             let (counter, index) = decisions::can_tag_parts(d.taken_tag);
             let low = if self.schedule.can.layout.is_fd() {

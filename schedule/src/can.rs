@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use skyloop_core::params::{Checker, ParamError};
-use skyloop_io::can::plan::{BusConfig, BusPlan, E2eConfig, DEFAULT_TIMEOUT_PERIODS};
+use skyloop_io::can::plan::{
+    BusConfig, BusPlan, E2eConfig, Sender, Source, DEFAULT_TIMEOUT_PERIODS,
+};
+use skyloop_io::can::protection::Protection;
 use skyloop_io::can::protocol::Layout;
 
 use super::limits::{MAX_ENTRIES, STALE_MAX_US};
@@ -38,9 +41,29 @@ pub enum CanFaultKind {
     Duplicate,
     /// The sending node is bus-off: it sends nothing at all.
     BusOff,
+    /// The signal (its index in the message) keeps the value it had when the fault began.
+    Stuck(usize),
+    /// The signal goes out at a raw value beyond its range.
+    OutOfRange(usize),
+    /// The E2E counter does not advance.
+    CounterRepeat,
+    /// The E2E counter skips one value.
+    CounterJump,
+    /// The CRC goes out wrong, the payload right.
+    WrongCrc,
+    /// The message goes out every this many ms instead of its period.
+    Period(u64),
 }
 
 impl CanFault {
+    /// The entry acting on `message` on `cycle`.
+    #[inline]
+    pub fn entry_at(faults: &[CanFault], message: Message, cycle: u64) -> Option<&CanFault> {
+        faults
+            .iter()
+            .find(|f| f.message == message && (f.from_cycle..=f.to_cycle).contains(&cycle))
+    }
+
     /// The fault acting on `message` on `cycle`.
     #[inline]
     pub fn at(faults: &[CanFault], message: Message, cycle: u64) -> Option<CanFaultKind> {
@@ -115,14 +138,15 @@ fn quoted_key_line(text: &str, key: &str) -> Option<usize> {
         .map(|i| i + 1)
 }
 
-/// The two messages of the link, each with its own sender.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// The message a fault acts on, at its sender.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Message {
-    /// The sensor frame, sent by the plant.
+    /// skyloop's sensor frame, sent by the plant.
     Sensor,
-    /// The damper command, sent by the controller.
+    /// skyloop's damper command, sent by the controller.
     Command,
+    /// A message the bench sends on an ECU's own bus, its index in the plan.
+    Bus(usize),
 }
 
 /// A `[[can.fault]]` entry, by its `kind`.
@@ -130,31 +154,248 @@ pub enum Message {
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 enum RawCanFault {
     Drop {
-        message: Message,
+        message: String,
         from_cycle: u64,
         to_cycle: u64,
     },
     Delay {
-        message: Message,
+        message: String,
         from_cycle: u64,
         to_cycle: u64,
         delay_us: u64,
     },
     Corrupt {
-        message: Message,
+        message: String,
         from_cycle: u64,
         to_cycle: u64,
     },
     Duplicate {
-        message: Message,
+        message: String,
         from_cycle: u64,
         to_cycle: u64,
     },
     BusOff {
-        message: Message,
+        message: String,
         from_cycle: u64,
         to_cycle: u64,
     },
+    Stuck {
+        message: String,
+        signal: String,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    OutOfRange {
+        message: String,
+        signal: String,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    CounterRepeat {
+        message: String,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    CounterJump {
+        message: String,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    WrongCrc {
+        message: String,
+        from_cycle: u64,
+        to_cycle: u64,
+    },
+    Period {
+        message: String,
+        from_cycle: u64,
+        to_cycle: u64,
+        period_ms: u64,
+    },
+}
+
+impl RawCanFault {
+    fn message(&self) -> &str {
+        match self {
+            RawCanFault::Drop { message, .. }
+            | RawCanFault::Delay { message, .. }
+            | RawCanFault::Corrupt { message, .. }
+            | RawCanFault::Duplicate { message, .. }
+            | RawCanFault::BusOff { message, .. }
+            | RawCanFault::Stuck { message, .. }
+            | RawCanFault::OutOfRange { message, .. }
+            | RawCanFault::CounterRepeat { message, .. }
+            | RawCanFault::CounterJump { message, .. }
+            | RawCanFault::WrongCrc { message, .. }
+            | RawCanFault::Period { message, .. } => message,
+        }
+    }
+
+    fn window(&self) -> (u64, u64) {
+        match *self {
+            RawCanFault::Drop {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::Delay {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::Corrupt {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::Duplicate {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::BusOff {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::Stuck {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::OutOfRange {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::CounterRepeat {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::CounterJump {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::WrongCrc {
+                from_cycle,
+                to_cycle,
+                ..
+            }
+            | RawCanFault::Period {
+                from_cycle,
+                to_cycle,
+                ..
+            } => (from_cycle, to_cycle),
+        }
+    }
+
+    /// Checks the entry against the link: skyloop's (`sensor`, `command`) or an ECU's bus.
+    fn check(&self, fc: &Checker<'_>, bus: Option<&BusPlan>) -> Result<CanFault, ParamError> {
+        let name = self.message();
+        let message = match (name, bus) {
+            ("sensor", None) => Message::Sensor,
+            ("command", None) => Message::Command,
+            (_, None) => {
+                return Err(fc.error(
+                    "message",
+                    format!("`{name}`: skyloop's link has the messages `sensor` and `command`"),
+                ))
+            }
+            (_, Some(plan)) => {
+                let i = plan
+                    .messages
+                    .iter()
+                    .position(|m| m.codec.name == name && m.sender == Sender::Bench)
+                    .ok_or_else(|| {
+                        let sent: Vec<&str> = plan
+                            .messages
+                            .iter()
+                            .filter(|m| m.sender == Sender::Bench)
+                            .map(|m| m.codec.name.as_str())
+                            .collect();
+                        fc.error(
+                            "message",
+                            format!(
+                                "`{name}` is no message the bench sends to {}; it sends {}",
+                                plan.ecu,
+                                sent.join(", ")
+                            ),
+                        )
+                    })?;
+                Message::Bus(i)
+            }
+        };
+        let signal = |signal: &str| -> Result<usize, ParamError> {
+            let Message::Bus(i) = message else {
+                return Err(fc.error("kind", "signal faults are for an ECU's own bus ([can] dbc)"));
+            };
+            let m = &bus.expect("a bus message").messages[i];
+            let k = m
+                .codec
+                .signal(signal)
+                .map_err(|e| fc.error("signal", e.to_string()))?;
+            if !matches!(
+                m.sources[k],
+                Source::Plant { .. } | Source::Set(_) | Source::Start(_)
+            ) {
+                return Err(fc.error("signal", format!("`{signal}` is the protection's: use counter_repeat, counter_jump or wrong_crc")));
+            }
+            Ok(k)
+        };
+        let protected = |what: &str| -> Result<(), ParamError> {
+            match message {
+                Message::Bus(i)
+                    if bus.expect("a bus message").messages[i].protection != Protection::None =>
+                {
+                    Ok(())
+                }
+                _ => Err(fc.error(
+                    "kind",
+                    format!("{what} is for a message of an ECU's own bus that has E2E protection"),
+                )),
+            }
+        };
+        let kind = match self {
+            RawCanFault::Drop { .. } => CanFaultKind::Drop,
+            // Up to the longest staleness limit, so a delay can make a frame stale.
+            RawCanFault::Delay { delay_us, .. } => {
+                CanFaultKind::Delay(us_to_ns(fc, "delay_us", *delay_us, 1, STALE_MAX_US)?)
+            }
+            RawCanFault::Corrupt { .. } => CanFaultKind::Corrupt,
+            RawCanFault::Duplicate { .. } => CanFaultKind::Duplicate,
+            RawCanFault::BusOff { .. } => CanFaultKind::BusOff,
+            RawCanFault::Stuck { signal: s, .. } => CanFaultKind::Stuck(signal(s)?),
+            RawCanFault::OutOfRange { signal: s, .. } => CanFaultKind::OutOfRange(signal(s)?),
+            RawCanFault::CounterRepeat { .. } => {
+                protected("counter_repeat")?;
+                CanFaultKind::CounterRepeat
+            }
+            RawCanFault::CounterJump { .. } => {
+                protected("counter_jump")?;
+                CanFaultKind::CounterJump
+            }
+            RawCanFault::WrongCrc { .. } => {
+                protected("wrong_crc")?;
+                CanFaultKind::WrongCrc
+            }
+            RawCanFault::Period { period_ms, .. } => {
+                if !matches!(message, Message::Bus(_)) {
+                    return Err(fc.error("kind", "period is for a message of an ECU's own bus"));
+                }
+                CanFaultKind::Period(fc.count("period_ms", *period_ms, 1, 10_000)?)
+            }
+        };
+        let (from, to) = self.window();
+        let (from_cycle, to_cycle) = window(fc, from, to)?;
+        Ok(CanFault {
+            message,
+            kind,
+            from_cycle,
+            to_cycle,
+        })
+    }
 }
 
 impl CanTable {
@@ -239,53 +480,12 @@ impl CanTable {
                 format!("at most {MAX_ENTRIES} entries, got {}", self.fault.len()),
             ));
         }
-        let mut faults = Vec::with_capacity(self.fault.len());
-        for (k, f) in self.fault.iter().enumerate() {
-            let fc = cc.table(&format!("fault[{k}]"));
-            let (message, from, to, kind) = match *f {
-                RawCanFault::Drop {
-                    message,
-                    from_cycle,
-                    to_cycle,
-                } => (message, from_cycle, to_cycle, CanFaultKind::Drop),
-                RawCanFault::Delay {
-                    message,
-                    from_cycle,
-                    to_cycle,
-                    delay_us,
-                } => {
-                    // Up to the longest staleness limit, so a delay can make a frame stale.
-                    (
-                        message,
-                        from_cycle,
-                        to_cycle,
-                        CanFaultKind::Delay(us_to_ns(&fc, "delay_us", delay_us, 1, STALE_MAX_US)?),
-                    )
-                }
-                RawCanFault::Corrupt {
-                    message,
-                    from_cycle,
-                    to_cycle,
-                } => (message, from_cycle, to_cycle, CanFaultKind::Corrupt),
-                RawCanFault::Duplicate {
-                    message,
-                    from_cycle,
-                    to_cycle,
-                } => (message, from_cycle, to_cycle, CanFaultKind::Duplicate),
-                RawCanFault::BusOff {
-                    message,
-                    from_cycle,
-                    to_cycle,
-                } => (message, from_cycle, to_cycle, CanFaultKind::BusOff),
-            };
-            let (from_cycle, to_cycle) = window(&fc, from, to)?;
-            faults.push(CanFault {
-                message,
-                kind,
-                from_cycle,
-                to_cycle,
-            });
-        }
+        let faults = self
+            .fault
+            .iter()
+            .enumerate()
+            .map(|(k, f)| f.check(&cc.table(&format!("fault[{k}]")), bus.as_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(CanSettings {
             layout: self.layout,
             bitrate,

@@ -543,6 +543,19 @@ impl RawSchedule {
         if self.run.mode == Mode::Lockstep && plan.answers.is_none() {
             return Err(c.table("can").error("answers", "lockstep needs an ECU that answers a message: name it, answers = \"MESSAGE\"; a time-triggered ECU runs in real time only (mode = \"realtime\"), since nothing tells the bench when it is done with a frame"));
         }
+        if let (Mode::Lockstep, Some(a)) = (self.run.mode, plan.answers) {
+            // Whether the ECU answers these, or how often, only it knows: a
+            // lockstep run that waits for it could not be the same twice.
+            for (k, f) in can.faults.iter().enumerate() {
+                let unknowable = matches!(
+                    f.kind,
+                    CanFaultKind::Duplicate | CanFaultKind::OutOfRange(_) | CanFaultKind::Period(_)
+                );
+                if f.message == can::Message::Bus(a) && unknowable {
+                    return Err(c.table("can").table(&format!("fault[{k}]")).error("kind", format!("in lockstep the bench waits for the answer to each {}; whether the ECU answers a duplicated, out-of-range or re-timed one is its own choice, so this fault runs in real time only", plan.messages[a].codec.name)));
+                }
+            }
+        }
         realtime.controller.period_ns = plan.command_period_ns();
         Ok(())
     }

@@ -16,7 +16,7 @@ pub const MAX_SIGNALS: usize = 512;
 /// What one message did on the bus, for the summary.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct MessageCounts {
-    /// Frames put on the bus (the bench's messages).
+    /// Frames put on the bus (the bench's messages), copies of a duplicate each counted.
     pub sent: u64,
     /// Frames not sent because a value was out of its signal's range or invalid.
     pub refused: u64,
@@ -32,6 +32,21 @@ pub struct MessageCounts {
     pub out_of_range: u64,
     /// Times it stopped coming for longer than its timeout.
     pub timeouts: u64,
+}
+
+/// A fault in one frame's content, applied as the bench encodes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFault {
+    /// The signal (its index) keeps the value of the last frame sent.
+    Stuck(usize),
+    /// The signal goes out at a raw value beyond its range.
+    OutOfRange(usize),
+    /// The E2E counter of the last frame again.
+    CounterRepeat,
+    /// The E2E counter skips one value.
+    CounterJump,
+    /// The CRC byte inverted after the CRC was computed.
+    WrongCrc,
 }
 
 /// What a received frame was.
@@ -68,8 +83,11 @@ pub struct BenchBus {
     seq: Vec<Sequence>,
     /// The value of each set or start-valued signal, changeable while running.
     residual: Vec<Vec<f64>>,
-    /// The latest decoded values of each ECU message.
+    /// The latest decoded values of each ECU message, and the values of each
+    /// bench message last sent.
     latest: Vec<Vec<f64>>,
+    last_counter: Vec<u8>,
+    encoded: Vec<u64>,
     /// What each message did, in plan order.
     pub counts: Vec<MessageCounts>,
 }
@@ -107,6 +125,8 @@ impl BenchBus {
                 .map(|m| (m.period_ns / step_ns).max(1))
                 .collect(),
             counter: vec![0; n],
+            last_counter: vec![0; n],
+            encoded: vec![0; n],
             seq: vec![Sequence::default(); n],
             counts: vec![MessageCounts::default(); n],
             residual,
@@ -130,6 +150,16 @@ impl BenchBus {
             .filter(move |&i| cycle % self.period_cycles[i] == 0)
     }
 
+    /// The bench's messages in send order, the answered one last.
+    pub fn order(&self) -> &[usize] {
+        &self.order
+    }
+
+    /// Message `i`'s period, in plant cycles.
+    pub fn period_cycles(&self, i: usize) -> u64 {
+        self.period_cycles[i]
+    }
+
     /// Whether `message` is the one the ECU's command answers.
     #[inline]
     pub fn is_answered(&self, message: usize) -> bool {
@@ -146,12 +176,18 @@ impl BenchBus {
         i: usize,
         values: &[f64; CHANNELS],
         valid: u32,
+        fault: Option<FrameFault>,
         out: &mut [u8; 64],
     ) -> Option<(u16, usize)> {
         let m = &self.plan.messages[i];
         let data = &mut out[..m.codec.size];
         data.fill(0);
         for (k, (s, src)) in m.codec.signals.iter().zip(&m.sources).enumerate() {
+            if fault == Some(FrameFault::Stuck(k)) {
+                // The last value sent is in range: it encodes again.
+                let _ = s.encode(data, self.latest[i][k]);
+                continue;
+            }
             let v = match *src {
                 Source::Plant {
                     channel,
@@ -170,11 +206,35 @@ impl BenchBus {
                 self.counts[i].refused += 1;
                 return None;
             }
+            self.latest[i][k] = v;
         }
-        m.protection.protect(&m.codec, data, self.counter[i]);
-        self.counter[i] = m.protection.next_counter(&m.codec, self.counter[i]);
-        self.counts[i].sent += 1;
+        if let Some(FrameFault::OutOfRange(k)) = fault {
+            let s = &m.codec.signals[k];
+            if let Some(raw) = s.raw_beyond_range() {
+                s.put_raw(data, raw);
+            }
+        }
+        let counter = match fault {
+            Some(FrameFault::CounterRepeat) if self.encoded[i] > 0 => self.last_counter[i],
+            Some(FrameFault::CounterJump) => m.protection.next_counter(&m.codec, self.counter[i]),
+            _ => self.counter[i],
+        };
+        m.protection.protect(&m.codec, data, counter);
+        if fault == Some(FrameFault::WrongCrc) {
+            if let Some(b) = crc_byte(m) {
+                data[b] ^= 0xFF;
+            }
+        }
+        self.last_counter[i] = counter;
+        self.counter[i] = m.protection.next_counter(&m.codec, counter);
+        self.encoded[i] += 1;
         Some((m.codec.id, m.codec.size))
+    }
+
+    /// `copies` frames of message `i` went on the bus.
+    #[inline]
+    pub fn sent(&mut self, i: usize, copies: u64) {
+        self.counts[i].sent += copies;
     }
 
     /// Decodes a frame of the ECU's; none when its id is no message the ECU sends.
@@ -269,6 +329,12 @@ impl BenchBus {
     }
 }
 
+/// The payload byte of a message's CRC, if it has one.
+fn crc_byte(m: &super::plan::PlannedMessage) -> Option<usize> {
+    let k = m.sources.iter().position(|s| *s == Source::Crc)?;
+    m.codec.signals[k].whole_byte()
+}
+
 #[cfg(test)]
 mod tests {
     use std::collections::BTreeMap;
@@ -283,7 +349,7 @@ NS_ :
 BS_:
 BU_: BENCH DUT
 BO_ 288 Acc: 8 BENCH
- SG_ AccFl : 0|12@1- (0.02,0) [-40.96|40.94] "m/s^2" DUT
+ SG_ AccFl : 0|12@1- (0.02,0) [-30|30] "m/s^2" DUT
  SG_ Speed : 16|16@1+ (0.01,0) [0|655.35] "km/h" DUT
  SG_ Mode : 32|2@1+ (1,0) [0|3] "" DUT
  SG_ AccCounter : 48|4@1+ (1,0) [0|15] "" DUT
@@ -351,17 +417,64 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
         values[0] = 1.0; // accel_fl_mps2
         values[12] = 25.0; // speed_mps: 90 km/h
         let mut out = [0u8; 64];
-        b.encode(acc, &values, u32::MAX, &mut out).unwrap();
+        b.encode(acc, &values, u32::MAX, None, &mut out).unwrap();
         let m = &b.plan().messages[acc];
         let sig = |n: &str| m.codec.signals[m.codec.signal(n).unwrap()].decode(&out);
         assert!((sig("AccFl") - 1.0).abs() < 0.011);
         assert!((sig("Speed") - 90.0).abs() < 0.006, "{}", sig("Speed"));
         assert_eq!(sig("Mode"), 2.0, "the DBC's start value");
         assert!(m.protection.check(&m.codec, &out[..8]).crc_ok);
-        // 41 m/s^2 is beyond the signal's range: refused and counted, not sent.
+        // 41 m/s^2 is beyond the signal's range [-30, 30]: refused and counted, not sent.
         values[0] = 41.0;
-        assert!(b.encode(acc, &values, u32::MAX, &mut out).is_none());
+        assert!(b.encode(acc, &values, u32::MAX, None, &mut out).is_none());
         assert_eq!(b.counts[acc].refused, 1);
+    }
+
+    #[test]
+    fn each_frame_fault_is_what_a_receiver_sees() {
+        let mut b = bench();
+        let acc = b
+            .plan()
+            .messages
+            .iter()
+            .position(|m| m.codec.name == "Acc")
+            .unwrap();
+        let m = b.plan().messages[acc].clone();
+        let speed = m.codec.signal("Speed").unwrap();
+        let mut values = [0.0; CHANNELS];
+        let mut out = [0u8; 64];
+        let mut seq = crate::can::e2e::Sequence::default();
+        let mut send = |b: &mut BenchBus, v: f64, f: Option<FrameFault>| {
+            values[12] = v;
+            b.encode(acc, &values, u32::MAX, f, &mut out).unwrap();
+            let r = m.protection.receive(&m.codec, &out[..8], &mut seq);
+            (r, m.codec.signals[speed].decode(&out))
+        };
+        assert_eq!(send(&mut b, 10.0, None).0, Reception::First);
+        // Stuck: the speed of the last frame, whatever the plant says.
+        let (r, v) = send(&mut b, 20.0, Some(FrameFault::Stuck(speed)));
+        assert_eq!(r, Reception::Ok);
+        assert!((v - 36.0).abs() < 0.01, "{v}");
+        let (r, _) = send(&mut b, 20.0, Some(FrameFault::CounterRepeat));
+        assert_eq!(r, Reception::Repeated);
+        assert_eq!(send(&mut b, 20.0, None).0, Reception::Ok);
+        assert_eq!(
+            send(&mut b, 20.0, Some(FrameFault::CounterJump)).0,
+            Reception::Lost(1)
+        );
+        assert_eq!(
+            send(&mut b, 20.0, Some(FrameFault::WrongCrc)).0,
+            Reception::Corrupt
+        );
+        // Out of range: a raw value past 655.35 km/h cannot be; here the
+        // range covers every raw value, so the fault has nothing to send
+        // beyond it and the frame goes out as it is.
+        let (_, v) = send(&mut b, 20.0, Some(FrameFault::OutOfRange(speed)));
+        assert!((v - 72.0).abs() < 0.01);
+        let fl = m.codec.signal("AccFl").unwrap();
+        let (_, _) = send(&mut b, 20.0, Some(FrameFault::OutOfRange(fl)));
+        let a = m.codec.signals[fl].decode(&out);
+        assert!(!m.codec.signals[fl].admits(a), "{a} is in range");
     }
 
     #[test]

@@ -357,6 +357,35 @@ impl SignalCodec {
         (self.size == 8 && self.start_bit % 8 == edge).then_some((self.start_bit / 8) as usize)
     }
 
+    /// A raw value whose physical value is outside `[min|max]`, for a fault
+    /// that sends one: one step beyond the maximum, else below the minimum;
+    /// none where the range covers every raw value the bits hold.
+    pub fn raw_beyond_range(&self) -> Option<u64> {
+        let (lo, hi) = if self.signed {
+            (-(1i128 << (self.size - 1)), (1i128 << (self.size - 1)) - 1)
+        } else {
+            (0, (1i128 << self.size) - 1)
+        };
+        let (a, b) = (
+            ((self.min - self.offset) / self.factor).round() as i128,
+            ((self.max - self.offset) / self.factor).round() as i128,
+        );
+        let (raw_min, raw_max) = (a.min(b), a.max(b));
+        let raw = if raw_max < hi {
+            raw_max + 1
+        } else if raw_min > lo {
+            raw_min - 1
+        } else {
+            return None;
+        };
+        let mask = if self.size == 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.size) - 1
+        };
+        Some(raw as i64 as u64 & mask)
+    }
+
     /// Writes a raw (unscaled) value.
     #[inline]
     pub fn put_raw(&self, data: &mut [u8], raw: u64) {

@@ -23,7 +23,7 @@ use super::link::{Answerer, InProcess, PlantLink};
 use super::pacing::{Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
 use super::{Applied, CommandSlot, Event, Keep, PlantTask, SlotEvent, TakeUpOutcome, Trace};
 use crate::alloc_count;
-use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision};
+use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision, TakenCommand};
 use crate::ride::Ride;
 use crate::rt;
 use crate::timing::{Hist, Stats};
@@ -185,6 +185,8 @@ pub(crate) struct PlantLoop<'a, C: Clock> {
     events: Vec<(u64, f64, SlotEvent)>,
     sleep_on_events: bool,
     decisions: DecisionLog<PlantDecision>,
+    /// The commands taken up, for an ECU on the bus that replay cannot run.
+    taken_log: DecisionLog<TakenCommand>,
     /// The command latched since the last choice: its tag and the frame it answers.
     taken: Option<(u64, u64)>,
     bad_decided: u64,
@@ -277,9 +279,15 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             events: Vec::with_capacity(MAX_EVENTS),
             sleep_on_events: super::sleeps_on_events(schedule),
             decisions,
+            taken_log: DecisionLog::none(std::path::Path::new("")),
             taken: None,
             bad_decided: 0,
         })
+    }
+
+    /// Keeps every command taken up in `log` (an ECU on the bus).
+    pub(crate) fn keep_taken(&mut self, log: DecisionLog<TakenCommand>) {
+        self.taken_log = log;
     }
 
     /// The loop: cycles until `cycles`, a stop, or the overrun policy ends it.
@@ -525,7 +533,17 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 self.figures.unmatched += 1;
                 return;
             }
-            TakeUpOutcome::Taken => self.taken = Some((command_tag(&c), c.cycle)),
+            TakeUpOutcome::Taken => {
+                self.taken = Some((command_tag(&c), c.cycle));
+                if self.taken_log.keeps() {
+                    self.taken_log.push(&TakenCommand {
+                        tag: command_tag(&c),
+                        answers: c.cycle,
+                        current_a: c.current_cmd_a,
+                        failsafe: c.failsafe,
+                    });
+                }
+            }
         }
         let f = &mut self.figures;
         let lat = t_ns as i64 - c.sensor_published_ns as i64;
@@ -623,6 +641,15 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             written: self.decisions.count(),
             overflow: self.decisions.overflow(),
         };
+        if self.taken_log.overflow() > 0 {
+            notes.push(format!(
+                "decisions: {} commands taken up did not fit the taken-command file; this run cannot be replayed",
+                self.taken_log.overflow()
+            ));
+        }
+        if let Err(e) = self.taken_log.finish() {
+            notes.push(format!("decisions: {e}"));
+        }
         if let Err(e) = self.decisions.finish() {
             notes.push(format!("decisions: {e}"));
         }

@@ -18,9 +18,12 @@ use skyloop_schedule::limits::PLANT_STEP_S;
 use skyloop_schedule::{Mode, Schedule};
 
 use crate::alloc_count::in_transport;
+use crate::can_wire::{due, frame_fault, Faulted};
 use crate::closed_loop::link::PlantLink;
 use crate::error::{Result, RunError};
-use crate::rt::now_ns;
+use crate::rt::{now_ns, spin_until};
+use skyloop_schedule::can::Message;
+use skyloop_schedule::{CanFault, CanFaultKind};
 
 /// The plant's end of the ECU's bus.
 pub struct EcuBus {
@@ -34,6 +37,8 @@ pub struct EcuBus {
     commands_in: u64,
     /// `commands_in` when the answered message last went out.
     commands_at_trigger: u64,
+    /// An answer is due to the answered message last sent.
+    awaiting: bool,
     bad: u64,
     send_errors: u64,
     /// The cycle each ECU message last came in good, for its timeout.
@@ -41,6 +46,7 @@ pub struct EcuBus {
     late: Vec<bool>,
     timeout_cycles: Vec<u64>,
     cycle: u64,
+    faults: Vec<CanFault>,
 }
 
 impl EcuBus {
@@ -81,12 +87,14 @@ impl EcuBus {
             trigger: None,
             commands_in: 0,
             commands_at_trigger: 0,
+            awaiting: false,
             bad: 0,
             send_errors: 0,
             last_good: vec![None; n],
             late: vec![false; n],
             timeout_cycles,
             cycle: 0,
+            faults: schedule.can.faults.clone(),
         })
     }
 
@@ -141,26 +149,48 @@ impl PlantLink for EcuBus {
     #[inline]
     fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
         self.cycle = cycle;
-        let mut k = 0;
-        // `due` borrows the bench; the indices are few and copied out first.
-        let mut due = [0usize; 64];
-        for i in self.bench.due(cycle) {
-            if k < due.len() {
-                due[k] = i;
-                k += 1;
+        for n in 0..self.bench.order().len() {
+            let i = self.bench.order()[n];
+            let fault = CanFault::entry_at(&self.faults, Message::Bus(i), cycle);
+            if !due(cycle, self.bench.period_cycles(i), fault) {
+                continue;
             }
-        }
-        for &i in &due[..k] {
-            let Some((id, len)) = self.bench.encode(i, &msg.values, msg.valid, &mut self.out)
+            let kind = fault.map(|f| f.kind);
+            let Some((id, len)) =
+                self.bench
+                    .encode(i, &msg.values, msg.valid, frame_fault(kind), &mut self.out)
             else {
                 continue;
             };
-            if self.bench.is_answered(i) {
-                self.commands_at_trigger = self.commands_in;
-                self.trigger = Some((cycle, now_ns()));
+            let faulted = Faulted::of(kind);
+            faulted.apply(&mut self.out[..len]);
+            if faulted.delay_ns > 0 {
+                spin_until(now_ns() + faulted.delay_ns);
             }
-            if in_transport(|| self.port.send(id, &self.out[..len], len > 8)).is_err() {
-                self.send_errors += 1;
+            let mut sent = 0;
+            for _ in 0..faulted.copies {
+                if in_transport(|| self.port.send(id, &self.out[..len], len > 8)).is_err() {
+                    self.send_errors += 1;
+                } else {
+                    sent += 1;
+                }
+            }
+            self.bench.sent(i, sent);
+            if self.bench.is_answered(i) && sent > 0 {
+                self.trigger = Some((cycle, now_ns()));
+                // An ECU drops a frame that fails its E2E check, and answers
+                // nothing: lockstep waits only for the answer to a good one.
+                if !matches!(
+                    kind,
+                    Some(
+                        CanFaultKind::Corrupt
+                            | CanFaultKind::WrongCrc
+                            | CanFaultKind::CounterRepeat
+                    )
+                ) {
+                    self.commands_at_trigger = self.commands_in;
+                    self.awaiting = true;
+                }
             }
         }
         if self.bench.plan().answers.is_none() {
@@ -218,7 +248,12 @@ impl PlantLink for EcuBus {
     #[inline]
     fn lockstep_done(&mut self, answered: bool) -> bool {
         match self.bench.plan().answers {
-            Some(_) => self.commands_in > self.commands_at_trigger,
+            Some(_) => {
+                if self.awaiting && self.commands_in > self.commands_at_trigger {
+                    self.awaiting = false;
+                }
+                !self.awaiting
+            }
             None => answered,
         }
     }

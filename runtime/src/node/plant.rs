@@ -109,6 +109,14 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         recorder,
         decisions,
     )?;
+    if ecu.is_some() {
+        // Replay cannot run the ECU: it applies what the plant took up from it.
+        plant.keep_taken(super::decision_log(
+            &args.out.join(crate::decisions::TAKEN_FILE),
+            cycles + 64,
+            &mut shell.notes,
+        ));
+    }
     // After the recorder's thread started, so that it keeps the other CPUs.
     let shared_cpu = super::pin_lockstep(schedule, Role::Plant.name(), &mut shell.notes);
     let Some(start_ns) = shell.start_ns(&ports.control, &ports.heartbeat, STANDALONE_LEAD_NS)?
