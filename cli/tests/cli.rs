@@ -311,11 +311,11 @@ fn bad_arguments_are_refused() {
         // Flags that name a kind are parsed as that kind, before anything runs.
         (
             &["simulate", &ride, "--controller", "pid"],
-            "use passive, skyhook, nnpid, constant or fmu",
+            "use passive, skyhook, nnpid, constant, fmu or external",
         ),
         (
             &["run", &ride, "--controller", "sky"],
-            "use passive, skyhook, nnpid, constant or fmu",
+            "use passive, skyhook, nnpid, constant, fmu or external",
         ),
         (
             &["run", &ride, "--record", "all"],
@@ -511,4 +511,119 @@ fn overrides_and_run_options_reach_the_nodes_through_the_resolved_schedule() {
         "{}",
         stderr(&bad)
     );
+}
+
+/// The example DCU's schedule and DBC copied to a scratch folder, the DBC
+/// changed by `dbc` and the schedule by `schedule` (each a list of replacements).
+fn ecu_variant(name: &str, dbc: &[(&str, &str)], schedule: &[(&str, &str)]) -> PathBuf {
+    let src = common::repo().join("examples/damper-ecu");
+    let dir = common::scratch(name);
+    let mut d = std::fs::read_to_string(src.join("damper_ecu.dbc")).unwrap();
+    for (a, b) in dbc {
+        assert!(d.contains(a), "{a}");
+        d = d.replace(a, b);
+    }
+    std::fs::write(dir.join("damper_ecu.dbc"), d).unwrap();
+    let mut s = std::fs::read_to_string(src.join("damper_ecu.toml"))
+        .unwrap()
+        .replace("\"../../", &format!("\"{}/../../", src.display()));
+    for (a, b) in schedule {
+        assert!(s.contains(a), "{a}");
+        s = s.replace(a, b);
+    }
+    let path = dir.join("damper_ecu.toml");
+    std::fs::write(&path, s).unwrap();
+    path
+}
+
+#[test]
+fn skyloop_bus_prints_both_plans_and_names_each_mistake_by_file_line_and_key() {
+    let ecu = common::repo().join("examples/damper-ecu/damper_ecu.toml");
+    let o = skyloop(&["bus", ecu.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan = String::from_utf8_lossy(&o.stdout).into_owned();
+    for line in [
+        "BodyAcc               0x120 bench       10 ms",
+        "VehicleSpeed          0x130 bench       20 ms",
+        "DamperCmd             0x200 ECU         10 ms",
+        "VehSpeed                 <- speed_mps (in km/h, x3.6)",
+        "IgnitionOn               = 1  (schedule)",
+        "the ECU answers BodyAcc with DamperCmd",
+    ] {
+        assert!(plan.contains(line), "{line}\n{plan}");
+    }
+    let ride = common::schedules().join("ride_grade_b_80kmh.toml");
+    let o = skyloop(&["bus", ride.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let own = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        own.contains("SKY_Sensor1           0x101 bench        1 ms"),
+        "{own}"
+    );
+    assert!(
+        own.contains("CurrentFl                -> current_fl_a"),
+        "{own}"
+    );
+    // Each mistake: the schedule's file, line and key, and the DBC's line.
+    let cases: [(&str, &[(&str, &str)], &[(&str, &str)], &str); 4] = [
+        (
+            "unknown unit",
+            &[("\"deg/s\"", "\"furlong/s\"")],
+            &[],
+            ":46: key `can.map.\"BodyRates.RollRate\"`: ",
+        ),
+        (
+            "no such signal",
+            &[],
+            &[("\"BodyAcc.AccZ_RR\"", "\"BodyAcc.AccZ_XX\"")],
+            "key `can.map.\"BodyAcc.AccZ_XX\"`: ",
+        ),
+        (
+            "no period",
+            &[("BA_ \"GenMsgCycleTime\" BO_ 320 100;\n", "")],
+            &[],
+            "key `can.period_ms.Ignition`: ",
+        ),
+        (
+            "overlap",
+            &[],
+            &[(
+                "\"Ignition.IgnitionOn\" = 1",
+                "\"VehicleSpeed.VehSpeed\" = 50",
+            )],
+            "key `can.signals.\"VehicleSpeed.VehSpeed\"`: ",
+        ),
+    ];
+    for (what, dbc, schedule, key) in cases {
+        let path = ecu_variant(&format!("bus_{}", what.replace(' ', "_")), dbc, schedule);
+        let o = skyloop(&["bus", path.to_str().unwrap()]);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{what}: {e}");
+        assert!(
+            e.contains(&format!("{}", path.display())) && e.contains(key),
+            "{what}: {e}"
+        );
+        if what == "unknown unit" {
+            assert!(
+                e.contains("damper_ecu.dbc:26: signal `BodyRates.RollRate`"),
+                "{e}"
+            );
+        }
+        eprintln!("{what}: {e}");
+    }
+    // A draft from the DBC alone maps what units and names suggest.
+    let dbc = common::repo().join("examples/damper-ecu/damper_ecu.dbc");
+    let o = skyloop(&["bus", "--draft", dbc.to_str().unwrap(), "--ecu", "DCU"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let draft = String::from_utf8_lossy(&o.stdout).into_owned();
+    for line in [
+        "\"BodyAcc.AccZ_FL\" = \"accel_fl_mps2\"",
+        "\"SuspDefl.Defl_RR\" = \"deflection_rr_m\"",
+        "\"BodyRates.RollRate\" = \"roll_rate_radps\"",
+        "\"VehicleSpeed.VehSpeed\" = \"speed_mps\"",
+        "\"DamperCmd.I_FR\" = \"current_fr_a\"",
+        "\"Ignition.IgnitionOn\" = 0",
+    ] {
+        assert!(draft.contains(line), "{line}\n{draft}");
+    }
 }

@@ -748,6 +748,20 @@ fn vcan_a_foreign_ecu_closes_the_loop_over_its_own_dbc_in_lockstep_and_real_time
         s["can"]
     );
 
+    // The residual bus switches the ignition off for half a second: the DCU
+    // holds its fail-safe from the first Ignition frame that says so to the
+    // first that says on again.
+    let ignition = dcu_schedule(
+        "vcan_dcu_ignition",
+        "[[can.set]]\nsignal = \"Ignition.IgnitionOn\"\nvalue = 0\nfrom_cycle = 1000\nto_cycle = 1499\n",
+    );
+    let dcu = Dcu::start(&dir.join("dcu_ignition.json"));
+    let s = run_can(&ignition, "2", &dir.join("ignition"));
+    let report = dcu.stop();
+    let fs = s["failsafe_cycles"].as_u64().unwrap();
+    assert!((490..=515).contains(&fs), "{fs} fail-safe cycles: {s}");
+    assert_eq!(report["speed_timeouts"], 0, "{report}");
+
     // Real time: the ECU keeps up with its 10 ms command over the bus.
     let dcu = Dcu::start(&dir.join("dcu_rt.json"));
     let s = run_can_in(&schedule, "realtime", "3", &dir.join("realtime"));
@@ -758,4 +772,55 @@ fn vcan_a_foreign_ecu_closes_the_loop_over_its_own_dbc_in_lockstep_and_real_time
     assert_eq!(report["e2e_errors_total"], 0, "{report}");
     // The plant replays: the ECU's commands as it took them, applied again.
     replays_bit_for_bit(&dir.join("realtime"));
+}
+
+/// Deadline misses in each window of `window` cycles from `from`, read from
+/// the plant's decisions.
+fn misses_by_window(out: &Path, from: u64, window: u64) -> Vec<u64> {
+    use skyloop_runtime::decisions::{read, PlantDecision};
+    let log = read::<PlantDecision>(&out.join("plant.decisions")).unwrap();
+    let mut w = vec![0u64; (log.len() as u64).saturating_sub(from).div_ceil(window) as usize];
+    for (k, d) in log.iter().enumerate().skip(from as usize) {
+        if d.has(PlantDecision::DEADLINE_MISS) {
+            w[((k as u64 - from) / window) as usize] += 1;
+        }
+    }
+    w
+}
+
+#[test]
+fn vcan_a_3_ms_controller_over_classic_can_keeps_its_frames_past_the_16_bit_wrap() {
+    if !vcan_ready() {
+        return;
+    }
+    // Classic CAN carries the cycle's low 16 bits; 65536 is no multiple of 3.
+    // Before the fix, every due frame after 65.536 s was missed.
+    let base = std::fs::read_to_string(schedules().join("ride_grade_b_80kmh.toml"))
+        .unwrap()
+        .replace("\"../", &format!("\"{}/../", schedules().display()))
+        .replace("duration_s = 40.0", "duration_s = 76.0");
+    let path = scratch_kept("wrap_schedule").join("schedule.toml");
+    std::fs::write(
+        &path,
+        format!("{base}\n[[realtime.task]]\nname = \"controller\"\nperiod_us = 3000\n[record]\nmode = \"off\"\n"),
+    )
+    .unwrap();
+    let out = scratch_kept("wrap");
+    let s = run_can_in(&path, "realtime", "75.5", &out);
+    let due_per_window = 5000 / 3;
+    // 5 s windows from 10 s (after the start) to the wrap, and the two after it.
+    let before = misses_by_window(&out, 10_000, 5000);
+    let before = &before[..11];
+    let after = misses_by_window(&out, 65_536, 5000);
+    let after = &after[..2];
+    eprintln!(
+        "misses per 5 s window before the wrap {before:?}, after {after:?}; {}",
+        s["timing"]
+    );
+    let worst_before = *before.iter().max().unwrap();
+    let mean_after = after.iter().sum::<u64>() / 2;
+    assert!(
+        mean_after <= worst_before + due_per_window / 10 && mean_after < due_per_window / 2,
+        "after the wrap {after:?} misses of {due_per_window} due frames, before it at most {worst_before}"
+    );
 }

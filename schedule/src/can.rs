@@ -90,6 +90,33 @@ pub struct CanSettings {
     /// The device under test's own bus (`[can] dbc`), resolved; none for
     /// skyloop's own link (`io/dbc/skyloop.dbc`).
     pub bus: Option<BusPlan>,
+    /// Residual signals set to other values over cycle windows (`[[can.set]]`).
+    pub sets: Vec<SignalSet>,
+}
+
+/// A residual signal set to `value` (its own unit) on cycles `from..=to`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SignalSet {
+    /// The message, its index in the bus plan.
+    pub message: usize,
+    /// The signal, its index in the message.
+    pub signal: usize,
+    /// The value meanwhile.
+    pub value: f64,
+    /// First cycle.
+    pub from_cycle: u64,
+    /// Last cycle.
+    pub to_cycle: u64,
+}
+
+/// A `[[can.set]]` entry.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSignalSet {
+    signal: String,
+    value: f64,
+    from_cycle: u64,
+    to_cycle: u64,
 }
 
 /// The `[can]` table.
@@ -122,6 +149,8 @@ pub(crate) struct CanTable {
     period_ms: BTreeMap<String, f64>,
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     e2e: BTreeMap<String, E2eConfig>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    set: Vec<RawSignalSet>,
 }
 
 /// The line of a `[can]` key that [`skyloop_core::params::key_line`] cannot
@@ -458,6 +487,67 @@ impl CanTable {
         })
     }
 
+    /// `[[can.set]]`: residual signals of the bus, by cycle window.
+    fn sets(&self, cc: &Checker<'_>, bus: Option<&BusPlan>) -> Result<Vec<SignalSet>, ParamError> {
+        if self.set.len() > MAX_ENTRIES {
+            return Err(cc.error(
+                "set",
+                format!("at most {MAX_ENTRIES} entries, got {}", self.set.len()),
+            ));
+        }
+        let mut out = Vec::with_capacity(self.set.len());
+        for (k, e) in self.set.iter().enumerate() {
+            let sc = cc.table(&format!("set[{k}]"));
+            let Some(plan) = bus else {
+                return Err(sc.error(
+                    "signal",
+                    "sets a residual signal of an ECU's own bus ([can] dbc)",
+                ));
+            };
+            let (m, s) = e
+                .signal
+                .split_once('.')
+                .ok_or_else(|| sc.error("signal", "write it as \"Message.Signal\""))?;
+            let message = plan
+                .messages
+                .iter()
+                .position(|x| x.codec.name == m && x.sender == Sender::Bench)
+                .ok_or_else(|| {
+                    sc.error(
+                        "signal",
+                        format!("`{m}` is no message the bench sends to {}", plan.ecu),
+                    )
+                })?;
+            let pm = &plan.messages[message];
+            let signal = pm
+                .codec
+                .signal(s)
+                .map_err(|e| sc.error("signal", e.to_string()))?;
+            if !matches!(pm.sources[signal], Source::Set(_) | Source::Start(_)) {
+                return Err(sc.error("signal", format!("`{}` comes from the plant or the protection; a residual signal is one nothing maps", e.signal)));
+            }
+            let sig = &pm.codec.signals[signal];
+            if !sig.admits(e.value) {
+                return Err(sc.error(
+                    "value",
+                    format!(
+                        "{} is outside [{}, {}] {}",
+                        e.value, sig.min, sig.max, sig.unit
+                    ),
+                ));
+            }
+            let (from_cycle, to_cycle) = window(&sc, e.from_cycle, e.to_cycle)?;
+            out.push(SignalSet {
+                message,
+                signal,
+                value: e.value,
+                from_cycle,
+                to_cycle,
+            });
+        }
+        Ok(out)
+    }
+
     /// Checks the table.
     pub fn check(&self, c: &Checker<'_>, text: &str) -> Result<CanSettings, ParamError> {
         let cc = c.table("can");
@@ -497,6 +587,7 @@ impl CanTable {
                 1,
                 STALE_MAX_US,
             )?,
+            sets: self.sets(&cc, bus.as_ref())?,
             faults,
             bus,
         })

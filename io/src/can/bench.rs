@@ -307,6 +307,11 @@ impl BenchBus {
         &self.latest[i]
     }
 
+    /// The value a residual signal goes out with now.
+    pub fn residual(&self, message: usize, signal: usize) -> f64 {
+        self.residual[message][signal]
+    }
+
     /// Sets a residual signal (a bench message's signal that is not mapped
     /// to the plant nor the protection's) to `value`, in its own unit.
     pub fn set(&mut self, message: usize, signal: usize, value: f64) -> Result<(), String> {

@@ -1027,9 +1027,7 @@ fn check_overlap(dbc: &Path, m: &MessageCodec) -> Result<(), PlanError> {
 /// The sensor channel a signal's name and unit suggest.
 fn guess_channel(name: &str, dim: Dimension) -> Option<usize> {
     let n = name.to_ascii_lowercase();
-    let corner = ["fl", "fr", "rl", "rr"].iter().position(|c| {
-        n.ends_with(c) || n.contains(&format!("{c}_")) || n.contains(&format!("_{c}"))
-    });
+    let corner = corner_of(name);
     let named = |q: &str| plant_quantity(q);
     let with_corner = |base: &str, unit: &str| {
         corner.and_then(|c| named(&format!("{base}_{}_{unit}", ["fl", "fr", "rl", "rr"][c])))
@@ -1045,6 +1043,16 @@ fn guess_channel(name: &str, dim: Dimension) -> Option<usize> {
         Dimension::Angle if n.contains("steer") => named("steer_angle_rad"),
         _ => None,
     }
+}
+
+/// The corner a signal's name ends in or has as a word (`I_FL`, `AccelFr`,
+/// `rl_height`), fl, fr, rl, rr.
+fn corner_of(name: &str) -> Option<usize> {
+    const CORNERS: [&str; 4] = ["fl", "fr", "rl", "rr"];
+    let n = name.to_ascii_lowercase();
+    n.split(|c: char| !c.is_ascii_alphanumeric())
+        .find_map(|w| CORNERS.iter().position(|c| w == *c))
+        .or_else(|| CORNERS.iter().position(|c| n.ends_with(c)))
 }
 
 /// Whether a signal's name says it is an alive counter or a checksum.
@@ -1105,9 +1113,7 @@ pub fn draft(db: &Database, dbc: &Path, ecu: &str) -> Result<String, PlanError> 
             let unit = dbc_unit(&s.unit);
             if sent {
                 let n = s.name.to_ascii_lowercase();
-                let corner = ["fl", "fr", "rl", "rr"]
-                    .iter()
-                    .position(|c| n.ends_with(c) || n.contains(&format!("_{c}")));
+                let corner = corner_of(&s.name);
                 match (unit, corner) {
                     (Some((Dimension::Current, _)), Some(c)) => {
                         let _ = writeln!(
@@ -1138,8 +1144,11 @@ pub fn draft(db: &Database, dbc: &Path, ecu: &str) -> Result<String, PlanError> 
                     let start = s.start_raw.unwrap_or(0.0) * s.factor + s.offset;
                     let _ = writeln!(
                         signals,
-                        "{key} = {start} # the DBC's start value; no plant quantity fits \"{}\" [{}, {}] {}",
-                        s.name, s.min, s.max, s.unit
+                        "{key} = {start} # the DBC's start value; no plant quantity fits \"{}\" [{}, {}]{}",
+                        s.name,
+                        s.min,
+                        s.max,
+                        if s.unit.is_empty() { String::new() } else { format!(" {}", s.unit) }
                     );
                 }
             }
@@ -1341,6 +1350,15 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
         let mut c = config(&[]);
         c.answers = Some("NoPeriod".into());
         assert!(resolve(&c).unwrap_err().problem.contains("every 100 ms"));
+    }
+
+    #[test]
+    fn a_corner_is_a_word_or_the_end_of_a_name() {
+        assert_eq!(corner_of("Defl_FR"), Some(1));
+        assert_eq!(corner_of("AccelRl"), Some(2));
+        assert_eq!(corner_of("rr_height"), Some(3));
+        assert_eq!(corner_of("DeflFl"), Some(0));
+        assert_eq!(corner_of("Speed"), None);
     }
 
     #[test]

@@ -23,6 +23,7 @@ use crate::closed_loop::link::PlantLink;
 use crate::error::{Result, RunError};
 use crate::rt::{now_ns, spin_until};
 use skyloop_schedule::can::Message;
+use skyloop_schedule::can::SignalSet;
 use skyloop_schedule::{CanFault, CanFaultKind};
 
 /// The plant's end of the ECU's bus.
@@ -47,6 +48,9 @@ pub struct EcuBus {
     timeout_cycles: Vec<u64>,
     cycle: u64,
     faults: Vec<CanFault>,
+    sets: Vec<SignalSet>,
+    /// Each set signal's own value, restored after its window.
+    set_base: Vec<f64>,
 }
 
 impl EcuBus {
@@ -79,9 +83,9 @@ impl EcuBus {
             .iter()
             .map(|m| ((m.period_ns as f64 * plan.timeout_periods) / step_ns as f64).ceil() as u64)
             .collect();
+        let bench = BenchBus::new(plan, step_ns);
         Ok(EcuBus {
             port,
-            bench: BenchBus::new(plan, step_ns),
             out: [0; 64],
             lockstep: schedule.run.mode == Mode::Lockstep,
             trigger: None,
@@ -95,6 +99,14 @@ impl EcuBus {
             timeout_cycles,
             cycle: 0,
             faults: schedule.can.faults.clone(),
+            set_base: schedule
+                .can
+                .sets
+                .iter()
+                .map(|e| bench.residual(e.message, e.signal))
+                .collect(),
+            sets: schedule.can.sets.clone(),
+            bench,
         })
     }
 
@@ -149,6 +161,15 @@ impl PlantLink for EcuBus {
     #[inline]
     fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
         self.cycle = cycle;
+        // `[[can.set]]`: a residual signal's value over its window, its own after.
+        for (e, &base) in self.sets.iter().zip(&self.set_base) {
+            let v = if (e.from_cycle..=e.to_cycle).contains(&cycle) {
+                e.value
+            } else {
+                base
+            };
+            let _ = self.bench.set(e.message, e.signal, v);
+        }
         for n in 0..self.bench.order().len() {
             let i = self.bench.order()[n];
             let fault = CanFault::entry_at(&self.faults, Message::Bus(i), cycle);
