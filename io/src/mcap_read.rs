@@ -193,6 +193,30 @@ pub fn for_each_message(
     }
 }
 
+/// Whether the sound prefix of `bytes` has a channel on `topic`, messages or
+/// none (its Channel record, where the recorder wrote it: in the first chunk).
+pub fn has_topic(bytes: &[u8], topic: &str) -> bool {
+    let (sound, _) = sound_prefix(bytes);
+    if sound == 0 {
+        return false;
+    }
+    let prefix = &bytes[..sound];
+    catch_unwind(AssertUnwindSafe(|| {
+        let Ok(records) = mcap::read::ChunkFlattener::new(prefix) else {
+            return false;
+        };
+        for r in records {
+            match r {
+                Ok(mcap::records::Record::Channel(c)) if c.topic == topic => return true,
+                Ok(_) => {}
+                Err(_) => return false,
+            }
+        }
+        false
+    }))
+    .unwrap_or(false)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

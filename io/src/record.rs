@@ -16,10 +16,18 @@
 //! | `/controller/command` | [`AppliedCommand`]: the command applied this cycle and the frame it answered |
 //! | `/timing` | [`CycleTiming`]: wake-up latency, execution time, the last command taken up this cycle, command age, misses |
 //! | `/plant/take_up` | [`TakeUp`]: one message per command taken up: the frame it answers, the task cycle that sent it, latencies, currents |
+//! | `/calibration` | [`CalibrationEvent`]: a calibration change through XCP (JSON, with a slave only) |
+//! | `/can/frames` | [`CanFrameMsg`]: every CAN frame the plant sent or received, raw (JSON, with a [`FrameTap`] only) |
 //!
 //! A late command is taken up at the start of the next cycle and that cycle's own
 //! answer during its watch, so one cycle can take up two or more; `/timing` shows
 //! the last, `/plant/take_up` every one (up to [`MAX_TAKE_UPS`] a cycle, the rest counted).
+//!
+//! On CAN the plant's end of the bus also hands every frame it puts on the bus
+//! or takes off it to a second queue, a [`FrameTap`]; the writer drains it
+//! every period too and writes each frame on `/can/frames`, whatever the
+//! topics and the preview chosen. Their `log_time` is the plant cycle's
+//! (`cycle` ms), their `publish_time` the frame's wall time (`CLOCK_REALTIME`).
 //!
 //! Messages are stamped with simulated time (`log_time`) and the machine's
 //! monotonic clock (`publish_time`). Chunks are zstd-compressed and written out
@@ -39,8 +47,10 @@ use crossbeam::queue::ArrayQueue;
 use schemars::JsonSchema;
 
 pub use crate::topics::{
-    AppliedCommand, CalibrationEvent, CycleTiming, PlantState, SensorFrameMsg, TakeUp,
+    AppliedCommand, CalibrationEvent, CanFrameMsg, CycleTiming, PlantState, SensorFrameMsg, TakeUp,
 };
+
+use crate::can::socket::{realtime_ns, Received};
 
 /// Take-ups one cycle records; the loop counts any beyond.
 pub const MAX_TAKE_UPS: usize = 3;
@@ -150,15 +160,222 @@ pub mod topic {
     pub const PLANT_TAKE_UP: &str = "/plant/take_up";
     /// A calibration change through XCP (JSON, recorded with a slave only).
     pub const CALIBRATION: &str = "/calibration";
+    /// Every CAN frame the plant sent or received, raw (JSON, recorded with a
+    /// [`super::FrameTap`] only).
+    pub const CAN_FRAMES: &str = "/can/frames";
 }
 
-/// What the recorder's thread feeds besides the file: the live view and the XCP slave.
+/// What the recorder's thread feeds besides the file (the live view and the
+/// XCP slave), and what else it takes in (the CAN frames).
 #[derive(Default)]
 pub struct Taps {
     /// The Foxglove live view.
     pub live: Option<crate::live::Live>,
     /// The XCP slave.
     pub xcp: Option<crate::xcp::Xcp>,
+    /// The frames of the plant's CAN bus, for `/can/frames`.
+    pub can: Option<FrameTap>,
+}
+
+/// The plant's step (ns): a CAN frame's `log_time` is its cycle times this.
+const PLANT_STEP_NS: u64 = 1_000_000;
+
+/// Frames a [`FrameTap`] holds: at 1 kHz and a few frames a cycle, many
+/// seconds of a writer that stalls.
+pub const FRAME_QUEUE: usize = 1 << 16;
+
+/// One CAN frame the plant sent or received, as the real-time loop hands it
+/// over: fixed size, copied, never allocated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CanFrameRecord {
+    /// The plant cycle: the one it was sent in, or for a received frame the
+    /// last cycle the plant had sent when it read it.
+    pub cycle: u64,
+    /// `CLOCK_REALTIME` (ns): the kernel's receive time of a received frame
+    /// where it gave one, else the time it was sent (or read).
+    pub wall_ns: u64,
+    /// 11-bit identifier.
+    pub id: u16,
+    /// Payload length (bytes, at most 64).
+    pub len: u8,
+    /// Whether it is a CAN FD frame.
+    pub fd: bool,
+    /// Direction: false when the plant (the bench) sent it, true when it received it.
+    pub rx: bool,
+    /// The payload, its first `len` bytes.
+    pub data: [u8; 64],
+}
+
+impl Default for CanFrameRecord {
+    fn default() -> Self {
+        CanFrameRecord {
+            cycle: 0,
+            wall_ns: 0,
+            id: 0,
+            len: 0,
+            fd: false,
+            rx: false,
+            data: [0; 64],
+        }
+    }
+}
+
+impl CanFrameRecord {
+    /// The frame `id` carrying `payload` (its first 64 bytes).
+    #[inline]
+    pub fn new(cycle: u64, wall_ns: u64, id: u16, payload: &[u8], fd: bool, rx: bool) -> Self {
+        let len = payload.len().min(64);
+        let mut data = [0u8; 64];
+        data[..len].copy_from_slice(&payload[..len]);
+        CanFrameRecord {
+            cycle,
+            wall_ns,
+            id,
+            len: len as u8,
+            fd,
+            rx,
+            data,
+        }
+    }
+
+    /// The payload.
+    #[inline]
+    pub fn payload(&self) -> &[u8] {
+        &self.data[..(self.len as usize).min(64)]
+    }
+
+    /// Its `/can/frames` message.
+    pub fn to_msg(&self) -> CanFrameMsg {
+        const HEX: &[u8; 16] = b"0123456789abcdef";
+        let mut data = String::with_capacity(2 * self.len as usize);
+        for b in self.payload() {
+            data.push(HEX[(b >> 4) as usize] as char);
+            data.push(HEX[(b & 0x0f) as usize] as char);
+        }
+        CanFrameMsg {
+            cycle: self.cycle,
+            id: self.id,
+            fd: self.fd,
+            rx: self.rx,
+            len: self.len,
+            data,
+            wall_ns: self.wall_ns,
+        }
+    }
+
+    /// The frame a `/can/frames` message holds, or why it holds none: a
+    /// payload that is not hex, longer than 64 bytes, or of another length than `len`.
+    pub fn from_msg(m: &CanFrameMsg) -> Result<Self, String> {
+        let hex = m.data.as_bytes();
+        if hex.len() % 2 != 0 || hex.len() > 128 {
+            return Err(format!(
+                "data `{}` is not a payload of up to 64 bytes in hex",
+                m.data
+            ));
+        }
+        let nibble = |c: u8| (c as char).to_digit(16).map(|d| d as u8);
+        let mut data = [0u8; 64];
+        for (i, pair) in hex.chunks_exact(2).enumerate() {
+            let (Some(hi), Some(lo)) = (nibble(pair[0]), nibble(pair[1])) else {
+                return Err(format!("data `{}` is not hex", m.data));
+            };
+            data[i] = hi << 4 | lo;
+        }
+        if hex.len() / 2 != m.len as usize {
+            return Err(format!(
+                "len {} but data holds {} bytes",
+                m.len,
+                hex.len() / 2
+            ));
+        }
+        Ok(CanFrameRecord {
+            cycle: m.cycle,
+            wall_ns: m.wall_ns,
+            id: m.id,
+            len: m.len,
+            fd: m.fd,
+            rx: m.rx,
+            data,
+        })
+    }
+}
+
+/// The bounded lock-free queue from the plant's end of the CAN bus to the
+/// recorder's thread, with the count of frames it could not take: a full
+/// queue drops a frame and counts it, never silently. Clones share the queue.
+#[derive(Debug, Clone)]
+pub struct FrameTap {
+    queue: Arc<ArrayQueue<CanFrameRecord>>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Default for FrameTap {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl FrameTap {
+    /// A tap of [`FRAME_QUEUE`] frames (its memory is taken and touched here, not in the loop).
+    pub fn new() -> Self {
+        Self::with_capacity(FRAME_QUEUE)
+    }
+
+    /// A tap of `capacity` frames.
+    pub fn with_capacity(capacity: usize) -> Self {
+        FrameTap {
+            queue: Arc::new(ArrayQueue::new(capacity.max(1))),
+            dropped: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    /// Hands a frame over; never blocks, never allocates. A full queue drops and counts it.
+    #[inline]
+    pub fn push(&self, f: CanFrameRecord) {
+        if self.queue.push(f).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Hands over a frame the plant has just put on the bus in `cycle`,
+    /// stamped with the realtime clock now.
+    #[inline]
+    pub fn push_sent(&self, cycle: u64, id: u16, payload: &[u8], fd: bool) {
+        self.push(CanFrameRecord::new(
+            cycle,
+            realtime_ns(),
+            id,
+            payload,
+            fd,
+            false,
+        ));
+    }
+
+    /// Hands over a frame the plant has just read off the bus, the last cycle
+    /// it sent being `cycle`, stamped with the kernel's receive time (or the
+    /// realtime clock now where the kernel gave none).
+    #[inline]
+    pub fn push_received(&self, cycle: u64, r: &Received) {
+        let wall_ns = r.kernel_rx_ns.unwrap_or_else(realtime_ns);
+        self.push(CanFrameRecord::new(
+            cycle,
+            wall_ns,
+            r.id,
+            &r.data[..r.len.min(64)],
+            r.fd,
+            true,
+        ));
+    }
+
+    /// Frames dropped so far because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// The oldest frame waiting, if any.
+    fn pop(&self) -> Option<CanFrameRecord> {
+        self.queue.pop()
+    }
 }
 
 /// The recorded topics, in the order of the topic table above.
@@ -209,6 +426,9 @@ pub struct RecordStats {
     pub dropped: u64,
     /// Records sent to live viewers (`crate::live`), one per `1 / rate_hz`.
     pub live_sent: u64,
+    /// CAN frames written on `/can/frames` (those the [`FrameTap`] dropped
+    /// are counted by the tap, [`FrameTap::dropped`]).
+    pub can_frames: u64,
 }
 
 /// Why recording failed.
@@ -307,7 +527,11 @@ impl Recorder {
             run_name,
             drain_period_ns,
             options,
-            Taps { live, xcp: None },
+            Taps {
+                live,
+                xcp: None,
+                can: None,
+            },
         )
     }
 
@@ -338,8 +562,14 @@ impl Recorder {
             .library(format!("skyloop {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|e| write_error(path, e))?;
-        let channels = Channels::add(&mut writer, run_name, options, taps.xcp.is_some())
-            .map_err(|e| write_error(path, e))?;
+        let channels = Channels::add(
+            &mut writer,
+            run_name,
+            options,
+            taps.xcp.is_some(),
+            taps.can.is_some(),
+        )
+        .map_err(|e| write_error(path, e))?;
         let queue = Arc::new(ArrayQueue::new(capacity.max(1)));
         let stop = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
@@ -459,6 +689,7 @@ impl Recorder {
             kept: self.progress.kept.load(Ordering::Acquire),
             dropped: self.dropped(),
             live_sent: self.progress.live_sent.load(Ordering::Acquire),
+            can_frames: self.progress.can_frames.load(Ordering::Acquire),
         };
         let xcp = self.xcp.lock().ok().and_then(|mut x| x.take());
         (stats, error, xcp)
@@ -471,6 +702,8 @@ struct Channels {
     encoding: Encoding,
     /// `/calibration`, with an XCP slave.
     calibration: Option<u16>,
+    /// `/can/frames`, with a frame tap.
+    can_frames: Option<u16>,
 }
 
 impl Channels {
@@ -479,6 +712,7 @@ impl Channels {
         run: &str,
         o: RecordOptions,
         calibration: bool,
+        can_frames: bool,
     ) -> Result<Self, mcap::McapError> {
         let meta = std::collections::BTreeMap::from([("run".to_string(), run.to_string())]);
         // The protobuf schema of a channel is the whole descriptor set, named by the message it holds.
@@ -515,10 +749,23 @@ impl Channels {
             }
             false => None,
         };
+        // Likewise the raw frames of the bus: a third-party reader shows them without skyloop's schema.
+        let can_frames = match can_frames {
+            true => {
+                let schema = w.add_schema(
+                    "skyloop.CanFrame",
+                    "jsonschema",
+                    &schema_of::<CanFrameMsg>(),
+                )?;
+                Some(w.add_channel(schema, topic::CAN_FRAMES, "json", &meta)?)
+            }
+            false => None,
+        };
         Ok(Channels {
             ids,
             encoding: o.encoding,
             calibration,
+            can_frames,
         })
     }
 }
@@ -654,6 +901,60 @@ fn write_record<W: std::io::Write + std::io::Seek>(
     Ok(())
 }
 
+/// `/can/frames` as the writer's thread drains it.
+struct FrameSink {
+    tap: FrameTap,
+    channel: u16,
+    /// Frames written.
+    written: u64,
+    /// Some written since the last chunk was closed.
+    open: bool,
+}
+
+impl FrameSink {
+    /// Writes every frame waiting in the tap.
+    fn drain<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        w: &mut mcap::Writer<W>,
+        progress: &Progress,
+        buf: &mut Vec<u8>,
+    ) -> Result<(), mcap::McapError> {
+        let before = self.written;
+        while let Some(f) = self.tap.pop() {
+            write_frame(w, self.channel, &f, self.written as u32, buf)?;
+            self.written += 1;
+        }
+        if self.written > before {
+            self.open = true;
+            progress.can_frames.store(self.written, Ordering::Release);
+        }
+        Ok(())
+    }
+}
+
+/// Writes one frame on `/can/frames` (channel `id`), its `sequence` being `seq`.
+fn write_frame<W: std::io::Write + std::io::Seek>(
+    w: &mut mcap::Writer<W>,
+    id: u16,
+    f: &CanFrameRecord,
+    seq: u32,
+    buf: &mut Vec<u8>,
+) -> Result<(), mcap::McapError> {
+    buf.clear();
+    serde_json::to_writer(&mut *buf, &f.to_msg())
+        .map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))?;
+    w.write_to_known_channel(
+        &mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: seq,
+            // The plant cycle's time: the same in every run of the schedule.
+            log_time: f.cycle.saturating_mul(PLANT_STEP_NS),
+            publish_time: f.wall_ns,
+        },
+        buf,
+    )
+}
+
 /// Records per chunk: about 300 kB of JSON before compression, the size MCAP
 /// readers handle well, and at most a quarter of a simulated second lost to a kill.
 const RECORDS_PER_CHUNK: u64 = 250;
@@ -664,6 +965,7 @@ struct Progress {
     written: AtomicU64,
     kept: AtomicU64,
     live_sent: AtomicU64,
+    can_frames: AtomicU64,
 }
 
 // The writer thread's whole state, handed over once at its start.
@@ -678,8 +980,21 @@ fn drain(
     taps: Taps,
     xcp_stats: &std::sync::Mutex<Option<crate::xcp::XcpStats>>,
 ) -> Result<(), mcap::McapError> {
-    let Taps { mut live, mut xcp } = taps;
+    let Taps {
+        mut live,
+        mut xcp,
+        can,
+    } = taps;
     let mut calibration_seq = 0u32;
+    let mut frames = match (can, ch.can_frames) {
+        (Some(tap), Some(channel)) => Some(FrameSink {
+            tap,
+            channel,
+            written: 0,
+            open: false,
+        }),
+        _ => None,
+    };
     let (mut written, mut kept) = (0u64, 0u64);
     let (mut live_buf, mut live_scratch) = (Vec::with_capacity(4096), ProtoScratch::default());
     let mut take_up_seq = 0u32;
@@ -731,20 +1046,35 @@ fn drain(
             }
             written += 1;
             progress.written.store(written, Ordering::Release);
+            // Frames too, record by record: a loop that keeps this queue from
+            // emptying (lockstep, faster than the writer) must not starve theirs.
+            if let Some(f) = &mut frames {
+                f.drain(&mut w, progress, &mut buf)?;
+            }
             if written - kept >= RECORDS_PER_CHUNK {
                 w.flush()?;
                 kept = written;
+                if let Some(f) = &mut frames {
+                    f.open = false;
+                }
                 progress.kept.store(kept, Ordering::Release);
                 last_flush = Instant::now();
             }
         }
+        if let Some(f) = &mut frames {
+            f.drain(&mut w, progress, &mut buf)?;
+        }
         if stopping {
             break;
         }
-        if written > kept && last_flush.elapsed() >= Duration::from_secs(1) {
+        let frames_open = frames.as_ref().is_some_and(|f| f.open);
+        if (written > kept || frames_open) && last_flush.elapsed() >= Duration::from_secs(1) {
             // Close the open chunk so a killed run keeps everything up to here.
             w.flush()?;
             kept = written;
+            if let Some(f) = &mut frames {
+                f.open = false;
+            }
             progress.kept.store(kept, Ordering::Release);
             last_flush = Instant::now();
         }
@@ -758,4 +1088,174 @@ fn drain(
     w.finish()?;
     progress.kept.store(written, Ordering::Release);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A file of its own in a folder of its own under the system's temporary folder.
+    fn temp_mcap(tag: &str) -> (PathBuf, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("skyloop-record-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.mcap");
+        (dir, path)
+    }
+
+    fn frames() -> Vec<CanFrameRecord> {
+        let t0 = 1_700_000_000_000_000_000u64;
+        let fd_payload: Vec<u8> = (0..64).map(|i| (i * 7) as u8).collect();
+        vec![
+            CanFrameRecord::new(
+                0,
+                t0 + 11_000,
+                0x120,
+                &[0x00, 0x11, 0xaa, 0xbb, 1, 2, 3, 4],
+                false,
+                false,
+            ),
+            // Both copies of a duplicated frame.
+            CanFrameRecord::new(1, t0 + 1_012_000, 0x121, &[0x5a; 8], false, false),
+            CanFrameRecord::new(1, t0 + 1_013_000, 0x121, &[0x5a; 8], false, false),
+            CanFrameRecord::new(1, t0 + 1_400_000, 0x7ff, &fd_payload, true, true),
+            CanFrameRecord::new(2, t0 + 2_500_000, 0x010, &[], false, true),
+            CanFrameRecord::new(3, t0 + 3_100_000, 0x300, &[0xff; 12], true, false),
+        ]
+    }
+
+    #[test]
+    fn can_frames_through_a_tap_read_back_from_the_mcap_as_pushed() {
+        let (dir, path) = temp_mcap("frames");
+        let tap = FrameTap::with_capacity(64);
+        let taps = Taps {
+            can: Some(tap.clone()),
+            ..Taps::default()
+        };
+        let rec =
+            Recorder::start_with_taps(&path, 64, "test", 1_000_000, RecordOptions::default(), taps)
+                .unwrap();
+        let pushed = frames();
+        for k in 0..4 {
+            rec.push(CycleRecord::at(k, k * 1_000_000, 0));
+            for f in pushed.iter().filter(|f| f.cycle == k) {
+                tap.push(*f);
+            }
+        }
+        let (stats, error) = rec.finish();
+        assert!(error.is_none(), "{error:?}");
+        assert_eq!((stats.written, stats.can_frames), (4, pushed.len() as u64));
+        assert_eq!(tap.dropped(), 0);
+
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let channel = summary
+            .channels
+            .values()
+            .find(|c| c.topic == topic::CAN_FRAMES)
+            .expect("a /can/frames channel");
+        assert!(crate::mcap_read::has_topic(&bytes, topic::CAN_FRAMES));
+        assert_eq!(channel.message_encoding, "json");
+        let schema = channel.schema.as_ref().expect("a schema");
+        assert_eq!(
+            (schema.name.as_str(), schema.encoding.as_str()),
+            ("skyloop.CanFrame", "jsonschema")
+        );
+        let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        for key in ["cycle", "id", "fd", "rx", "len", "data", "wall_ns"] {
+            assert!(schema["properties"].get(key).is_some(), "{key} in {schema}");
+        }
+
+        let got: Vec<mcap::Message> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|m| m.channel.topic == topic::CAN_FRAMES)
+            .collect();
+        assert_eq!(got.len(), pushed.len());
+        for (m, f) in got.iter().zip(&pushed) {
+            let msg: CanFrameMsg = serde_json::from_slice(&m.data).unwrap();
+            assert_eq!(CanFrameRecord::from_msg(&msg).unwrap(), *f);
+            assert_eq!(
+                (m.log_time, m.publish_time),
+                (f.cycle * 1_000_000, f.wall_ns)
+            );
+        }
+        assert_eq!(
+            std::str::from_utf8(&got[0].data).unwrap(),
+            r#"{"cycle":0,"id":288,"fd":false,"rx":false,"len":8,"data":"0011aabb01020304","wall_ns":1700000000000011000}"#
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_lockstep_loop_that_keeps_the_record_queue_full_starves_no_frame() {
+        let (dir, path) = temp_mcap("lockstep-frames");
+        // Four records' room: the loop waits on the writer all along, and
+        // hands over a frame a cycle into a tap of 64.
+        let tap = FrameTap::with_capacity(64);
+        let taps = Taps {
+            can: Some(tap.clone()),
+            ..Taps::default()
+        };
+        let rec =
+            Recorder::start_with_taps(&path, 4, "test", 1_000_000, RecordOptions::default(), taps)
+                .unwrap();
+        let n = 2000u64;
+        for k in 0..n {
+            rec.push_waiting(CycleRecord::at(k, k, 0));
+            tap.push_sent(k, 0x101, &k.to_le_bytes(), false);
+        }
+        let (stats, error) = rec.finish();
+        assert!(error.is_none(), "{error:?}");
+        assert_eq!((stats.written, stats.can_frames, tap.dropped()), (n, n, 0));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_recording_without_a_tap_has_no_can_frames_channel() {
+        let (dir, path) = temp_mcap("no-frames");
+        let rec = Recorder::start(&path, 64, "test", 1_000_000, RecordOptions::default()).unwrap();
+        rec.push(CycleRecord::at(0, 0, 0));
+        let (stats, error) = rec.finish();
+        assert!(error.is_none(), "{error:?}");
+        assert_eq!(stats.can_frames, 0);
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert!(summary
+            .channels
+            .values()
+            .all(|c| c.topic != topic::CAN_FRAMES));
+        assert!(!crate::mcap_read::has_topic(&bytes, topic::CAN_FRAMES));
+        assert!(crate::mcap_read::has_topic(&bytes, topic::TIMING));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_full_tap_counts_every_frame_it_drops() {
+        let tap = FrameTap::with_capacity(2);
+        for f in frames() {
+            tap.push(f);
+        }
+        assert_eq!(tap.dropped(), frames().len() as u64 - 2);
+        assert_eq!(tap.pop(), Some(frames()[0]));
+    }
+
+    #[test]
+    fn a_frame_message_refuses_a_payload_that_is_not_its_length_in_hex() {
+        let good = frames()[0].to_msg();
+        assert_eq!(good.data, "0011aabb01020304");
+        for (data, len) in [("0011aabb0102030", 8), ("0011aabb010203zz", 8), ("0011", 3)] {
+            let m = CanFrameMsg {
+                data: data.into(),
+                len,
+                ..good.clone()
+            };
+            assert!(CanFrameRecord::from_msg(&m).is_err(), "{data} {len}");
+        }
+        let long = CanFrameMsg {
+            data: "00".repeat(65),
+            len: 65,
+            ..good
+        };
+        assert!(CanFrameRecord::from_msg(&long).is_err());
+    }
 }

@@ -4,7 +4,7 @@
 //! messages carry microseconds, and `None` (JSON null) where a cycle has no value.
 
 use schemars::JsonSchema;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use skyloop_core::channel::CHANNELS;
 
 /// `/plant/state`: the plant's true state after the cycle's step.
@@ -211,6 +211,29 @@ pub struct CalibrationEvent {
     pub old: f64,
     /// Its value after.
     pub new: f64,
+}
+
+/// `/can/frames`: one CAN frame the plant sent or received, raw, as JSON.
+///
+/// For example `{"cycle":12,"id":288,"fd":false,"rx":true,"len":8,
+/// "data":"0011aabbccddeeff","wall_ns":1700000000000012345}`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct CanFrameMsg {
+    /// The plant cycle it was sent in, or the last cycle the plant had sent when it came in.
+    pub cycle: u64,
+    /// 11-bit identifier.
+    pub id: u16,
+    /// Whether it is a CAN FD frame.
+    pub fd: bool,
+    /// Its direction: false when the plant (the bench) sent it, true when it received it.
+    pub rx: bool,
+    /// Payload length (bytes).
+    pub len: u8,
+    /// The payload, `len` bytes as lower-case hex, two digits a byte.
+    pub data: String,
+    /// `CLOCK_REALTIME` (ns since the Unix epoch): the kernel's receive time of a
+    /// received frame where it gave one, else the time it was sent or read.
+    pub wall_ns: u64,
 }
 
 /// Nanoseconds to microseconds.

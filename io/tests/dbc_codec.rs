@@ -128,6 +128,7 @@ fn skyloop_frames_round_trip_and_decode_in_cantools() {
                 id: *id,
                 data: *data,
                 len: *len,
+                fd: *len > 8,
                 kernel_rx_ns: None,
             };
             whole = wire.take(&r, &mut asm, &mut counters).or(whole);
@@ -146,6 +147,7 @@ fn skyloop_frames_round_trip_and_decode_in_cantools() {
                 id,
                 data,
                 len,
+                fd: len > 8,
                 kernel_rx_ns: None,
             },
             &mut asm,

@@ -253,6 +253,7 @@ impl Bus {
                 id,
                 data: *data,
                 len,
+                fd: len > 8,
                 kernel_rx_ns: None,
             };
             for _ in 0..messages.faulted.copies {
@@ -285,6 +286,7 @@ impl Bus {
             id,
             data: out,
             len,
+            fd: len > 8,
             kernel_rx_ns: None,
         };
         let c = self

@@ -497,6 +497,7 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
             id: m.id,
             data,
             len: 8,
+            fd: false,
             kernel_rx_ns: None,
         };
         let Some(FromEcu::Command { current_a, ok, .. }) = b.take(&r) else {

@@ -683,6 +683,7 @@ mod tests {
                     id: *id,
                     data: *data,
                     len: *len,
+                    fd: *len > 8,
                     kernel_rx_ns: None,
                 };
                 if let Some(f) = wire.take(&r, &mut asm, &mut counters) {
@@ -790,7 +791,7 @@ mod fuzz {
             let mut bytes = [0u8; 64];
             bytes[..32].copy_from_slice(&data);
             bytes[32..].copy_from_slice(&data);
-            let r = Received { id, data: bytes, len, kernel_rx_ns: None };
+            let r = Received { id, data: bytes, len, fd: len > 8, kernel_rx_ns: None };
             let (mut counters, mut seq, mut asm) = (LinkCounters::default(), Sequence::default(), SensorAssembly::default());
             let _ = command.take(&r, &mut seq, &mut counters);
             let _ = sensor.take(&r, &mut asm, &mut counters);
@@ -804,7 +805,7 @@ mod fuzz {
             let (id, size) = command.encode(&currents, 0, cycle, 1, &mut counters, &mut out).unwrap();
             let bit = bit % (size * 8);
             out[bit / 8] ^= 1 << (bit % 8);
-            let r = Received { id, data: out, len: size, kernel_rx_ns: None };
+            let r = Received { id, data: out, len: size, fd: size > 8, kernel_rx_ns: None };
             let mut seq = Sequence::default();
             // CRC-8/SAE-J1850 detects every single-bit error.
             let got = command.take(&r, &mut seq, &mut counters).unwrap();

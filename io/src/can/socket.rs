@@ -58,6 +58,8 @@ pub struct Received {
     pub data: [u8; 64],
     /// Payload length.
     pub len: usize,
+    /// Whether it came as a CAN FD frame.
+    pub fd: bool,
     /// Kernel receive time (ns since the Unix epoch), when the kernel gave one.
     pub kernel_rx_ns: Option<u64>,
 }
@@ -137,9 +139,9 @@ impl CanPort {
             .or(ts.socket)
             .and_then(|t| t.duration_since(SystemTime::UNIX_EPOCH).ok())
             .map(|d| d.as_nanos() as u64);
-        let (id, bytes): (u16, &[u8]) = match &frame {
-            CanAnyFrame::Normal(f) => (raw_id(f.id()), f.data()),
-            CanAnyFrame::Fd(f) => (raw_id(f.id()), f.data()),
+        let (id, bytes, fd): (u16, &[u8], bool) = match &frame {
+            CanAnyFrame::Normal(f) => (raw_id(f.id()), f.data(), false),
+            CanAnyFrame::Fd(f) => (raw_id(f.id()), f.data(), true),
             _ => return None,
         };
         let mut data = [0u8; 64];
@@ -149,6 +151,7 @@ impl CanPort {
             id,
             data,
             len,
+            fd,
             kernel_rx_ns,
         })
     }

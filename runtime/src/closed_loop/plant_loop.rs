@@ -112,6 +112,12 @@ pub struct PlantResult {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub can_messages:
         Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
+    /// CAN frames the plant sent and received that the recording holds on `/can/frames`.
+    #[serde(default)]
+    pub can_frames_recorded: u64,
+    /// CAN frames the plant sent and received that the recording could not take (its queue full).
+    #[serde(default)]
+    pub can_frames_dropped: u64,
     /// Why a lockstep run had to stop: it could not go on without changing its result.
     #[serde(default)]
     pub lockstep_abort: Option<String>,
@@ -149,6 +155,8 @@ pub(crate) struct LoopFacts {
     pub can: Option<LinkCounters>,
     pub can_messages:
         Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
+    /// CAN frames the frame tap dropped, its queue full.
+    pub can_frames_dropped: u64,
 }
 
 /// The loop's figures.
@@ -240,6 +248,7 @@ pub(crate) fn in_process<'a>(
         cpu_s: 0.0,
         can: None,
         can_messages: None,
+        can_frames_dropped: 0,
     };
     Ok((plant.finish(end, facts), link))
 }
@@ -635,6 +644,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             cpu_s,
             can,
             can_messages,
+            can_frames_dropped,
         } = facts;
         let (stats, record_error, xcp) = self.recorder.finish_all();
         let decisions = crate::decisions::DecisionCount {
@@ -726,6 +736,8 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             cpu_s,
             can,
             can_messages,
+            can_frames_recorded: stats.can_frames,
+            can_frames_dropped,
             lockstep_abort: match stopped {
                 Some(why @ StopReason::ControllerSilent(_)) => Some(why.describe()),
                 _ => None,
@@ -809,6 +821,7 @@ mod tests {
             cpu_s: 0.0,
             can: None,
             can_messages: None,
+            can_frames_dropped: 0,
         };
         plant.finish(end, facts).result
     }

@@ -11,6 +11,7 @@ use skyloop_io::can::protocol::{
 };
 use skyloop_io::can::socket::{realtime_ns, CanPort};
 use skyloop_io::messages::{CommandMsg, SensorMsg};
+use skyloop_io::record::FrameTap;
 
 use crate::rt::{now_ns, spin_until};
 use skyloop_schedule::Schedule;
@@ -19,7 +20,8 @@ use skyloop_schedule::Schedule;
 const BUS_LOAD_WARN: f64 = 0.7;
 
 /// Sends one message as its fault says, the fault already applied to its
-/// payload; returns the copies that went out.
+/// payload; returns the copies that went out. Each copy that went out is
+/// handed to `tap`, where there is one, as sent in its cycle.
 fn send_faulted(
     port: &CanPort,
     id: u16,
@@ -27,6 +29,7 @@ fn send_faulted(
     fd: bool,
     faulted: Faulted,
     counters: &mut LinkCounters,
+    tap: Option<(&FrameTap, u64)>,
 ) -> u32 {
     if faulted.delay_ns > 0 {
         spin_until(now_ns() + faulted.delay_ns);
@@ -37,6 +40,9 @@ fn send_faulted(
             counters.send_errors += 1;
         } else {
             sent += 1;
+            if let Some((t, cycle)) = tap {
+                t.push_sent(cycle, id, data, fd);
+            }
         }
     }
     sent
@@ -67,6 +73,8 @@ pub struct PlantCan {
     guard: AnswerGuard,
     frames_in: u64,
     delivered: u64,
+    /// Where every frame sent and received goes for `/can/frames`, when recorded.
+    frames: Option<FrameTap>,
 }
 
 /// What the plant got from the bus.
@@ -100,7 +108,14 @@ impl PlantCan {
             guard: AnswerGuard::new(schedule.can.layout.answer_bits()),
             frames_in: 0,
             delivered: 0,
+            frames: None,
         })
+    }
+
+    /// Hands every frame this end sends and receives to `tap` from now on, for
+    /// the recording's `/can/frames`: without allocating, a full tap counting a drop.
+    pub fn record_frames(&mut self, tap: FrameTap) {
+        self.frames = Some(tap);
     }
 
     /// Sends sensor frame `cycle`.
@@ -113,6 +128,7 @@ impl PlantCan {
         self.sent_ns[(cycle % ANSWER_WINDOW) as usize] = now_ns();
         self.last_sent = Some(cycle);
         let mut whole = !messages.is_empty();
+        let tap = self.frames.as_ref().map(|t| (t, cycle));
         for (data, id, len) in messages.iter() {
             whole &= send_faulted(
                 &self.port,
@@ -121,6 +137,7 @@ impl PlantCan {
                 fd,
                 messages.faulted,
                 &mut self.counters,
+                tap,
             ) > 0;
         }
         self.delivered += whole as u64;
@@ -149,6 +166,10 @@ impl PlantCan {
     pub fn poll(&mut self) -> Option<FromBus> {
         loop {
             let r = self.port.recv()?;
+            // Every frame on the bus, also those that are not the command.
+            if let Some(t) = &self.frames {
+                t.push_received(self.last_sent.unwrap_or(0), &r);
+            }
             let Some(c) = self
                 .wire
                 .command
@@ -299,6 +320,7 @@ impl ControllerCan {
                 self.wire.command.message().size > 8,
                 faulted,
                 &mut self.counters,
+                None,
             ) as u64;
         }
     }

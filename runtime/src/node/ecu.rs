@@ -14,6 +14,7 @@ use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::can::plan::Sender;
 use skyloop_io::can::socket::CanPort;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
+use skyloop_io::record::FrameTap;
 use skyloop_schedule::limits::PLANT_STEP_S;
 use skyloop_schedule::{Mode, Schedule};
 
@@ -47,6 +48,8 @@ pub struct EcuBus {
     timeout_cycles: Vec<u64>,
     cycle: u64,
     faults: Vec<CanFault>,
+    /// Where every frame sent and received goes for `/can/frames`, when recorded.
+    frames: Option<FrameTap>,
 }
 
 impl EcuBus {
@@ -95,7 +98,14 @@ impl EcuBus {
             timeout_cycles,
             cycle: 0,
             faults: schedule.can.faults.clone(),
+            frames: None,
         })
+    }
+
+    /// Hands every frame this end sends and receives to `tap` from now on, for
+    /// the recording's `/can/frames`: without allocating, a full tap counting a drop.
+    pub fn record_frames(&mut self, tap: FrameTap) {
+        self.frames = Some(tap);
     }
 
     /// What each message of the plan did, by name.
@@ -173,6 +183,9 @@ impl PlantLink for EcuBus {
                     self.send_errors += 1;
                 } else {
                     sent += 1;
+                    if let Some(t) = &self.frames {
+                        t.push_sent(cycle, id, &self.out[..len], len > 8);
+                    }
                 }
             }
             self.bench.sent(i, sent);
@@ -203,6 +216,10 @@ impl PlantLink for EcuBus {
     fn poll_command(&mut self) -> Option<CommandMsg> {
         let mut newest = None;
         while let Some(r) = in_transport(|| self.port.recv()) {
+            // Every frame on the bus, also those the plan does not decode.
+            if let Some(t) = &self.frames {
+                t.push_received(self.cycle, &r);
+            }
             match self.bench.take(&r) {
                 Some(FromEcu::Command {
                     current_a,
@@ -229,12 +246,10 @@ impl PlantLink for EcuBus {
                         ..CommandMsg::new(cycle, current_a, failsafe)
                     });
                 }
-                Some(FromEcu::Other { message, ok }) => {
-                    if ok {
-                        self.last_good[message] = Some(self.cycle);
-                    }
+                Some(FromEcu::Other { message, ok: true }) => {
+                    self.last_good[message] = Some(self.cycle);
                 }
-                None => {}
+                Some(FromEcu::Other { ok: false, .. }) | None => {}
             }
         }
         newest

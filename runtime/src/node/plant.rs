@@ -4,7 +4,7 @@
 //! on the monotonic clock, paced by it or in lockstep, and writes `plant.json`.
 
 use skyloop_io::messages::HeartbeatMsg;
-use skyloop_io::record::Recorder;
+use skyloop_io::record::{FrameTap, Recorder};
 
 use super::bus::PlantCan;
 use super::ecu::EcuBus;
@@ -57,6 +57,17 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         _ => None,
     };
     let cycles = schedule.cycles();
+    // Every frame the plant's end of the bus sends and receives, raw, for `/can/frames`.
+    let frames = (run.transport == Transport::Can && schedule.record.mode != RecordMode::Off)
+        .then(FrameTap::new);
+    if let Some(tap) = &frames {
+        if let Some(b) = bus.as_mut() {
+            b.record_frames(tap.clone());
+        }
+        if let Some(e) = ecu.as_mut() {
+            e.record_frames(tap.clone());
+        }
+    }
     let recorder = match schedule.record.mode {
         RecordMode::Off => Recorder::off(),
         _ => {
@@ -75,7 +86,11 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             } else {
                 RECORD_QUEUE
             });
-            let taps = skyloop_io::record::Taps { live, xcp };
+            let taps = skyloop_io::record::Taps {
+                live,
+                xcp,
+                can: frames.clone(),
+            };
             Recorder::start_with_taps(
                 &args.out.join("run.mcap"),
                 queue,
@@ -175,6 +190,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         can_messages: ecu
             .as_ref()
             .map(|e| e.message_counts().into_iter().collect()),
+        can_frames_dropped: frames.as_ref().map_or(0, FrameTap::dropped),
     };
     let Ended {
         result,

@@ -94,6 +94,11 @@ pub struct CanSummary {
     /// What each message of an ECU's own bus did (`[can] dbc`), by name.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub messages: Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
+    /// Frames the plant sent and received that `run.mcap` holds on `/can/frames`.
+    pub frames_recorded: u64,
+    /// Frames the plant sent and received that the recording could not take
+    /// (its queue full): `/can/frames` misses them.
+    pub frames_dropped: u64,
 }
 
 /// The `timing` block.
@@ -285,6 +290,12 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             p.records_dropped
         ));
     }
+    if p.can_frames_dropped > 0 {
+        reasons.push(format!(
+            "{} CAN frames dropped from /can/frames",
+            p.can_frames_dropped
+        ));
+    }
     if p.take_ups_unrecorded > 0 {
         reasons.push(format!(
             "{} command take-ups missing from /plant/take_up",
@@ -399,6 +410,8 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),
             messages: p.can_messages.clone(),
+            frames_recorded: p.can_frames_recorded,
+            frames_dropped: p.can_frames_dropped,
         }),
     }
 }
