@@ -11,8 +11,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use commands::{
-    a2l, bench, bus, compare, damper_bench, export_fmu, mcap_recover, replay, road, run, simulate,
-    test, train,
+    a2l, bench, bus, candump, compare, damper_bench, export_fmu, mcap_recover, replay, road, run,
+    simulate, test, train,
 };
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
@@ -79,6 +79,9 @@ enum Command {
     /// Print a schedule's bus plan (messages, senders, periods, load, E2E, mappings), or draft
     /// the `[can]` part of a schedule from an ECU's DBC.
     Bus(bus::BusArgs),
+    /// Write a run's CAN frames (`/can/frames` of its run.mcap, every frame the plant sent and
+    /// received) as a can-utils log (`candump -L` format) that `canplayer` replays.
+    Candump(candump::CandumpArgs),
     /// Rewrite a killed run's MCAP recording, cut at its last chunk, as a whole indexed file.
     McapRecover(mcap_recover::RecoverArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
@@ -163,6 +166,7 @@ fn main() -> ExitCode {
         Command::ExportFmu(a) => export_fmu::run(a),
         Command::A2l(a) => a2l::run(a),
         Command::Bus(a) => bus::run(a),
+        Command::Candump(a) => candump::run(a),
         Command::PlantNode(a) => node::plant::run(&a.node_args()).map_err(Into::into),
         Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),

@@ -3,7 +3,8 @@
 //! and released, lockstep deterministic whatever the controller or the bus
 //! does, realtime runs that replay bit for bit, errors that name the
 //! interface, and frames that candump records and cantools decodes with
-//! `io/dbc/skyloop.dbc` to the values `run.mcap` holds.
+//! `io/dbc/skyloop.dbc` to the values `run.mcap` holds, and which the
+//! recording's own `/can/frames` holds too.
 //!
 //! Every test is named `vcan_*`. `scripts/test` runs them through
 //! `scripts/vcan-test` (directly where the kernel has vcan, in a micro-VM
@@ -497,6 +498,55 @@ print(json.dumps({"sensor_frames": len(sensors), "command_frames": len(commands)
     // The plant applies exactly what the frame says (multiples of 1.2 mA), as
     // the recording's 1 uA resolution keeps it.
     assert!(r["worst_current"].as_f64().unwrap() < 1e-6, "{r}");
+
+    // The plant's own record of the bus, `/can/frames` as `skyloop candump`
+    // writes it, holds the frames candump saw, and canplayer takes it.
+    let ours = out.join("skyloop.log");
+    let o = skyloop(&[
+        "candump",
+        out.to_str().unwrap(),
+        "--out",
+        ours.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let by_id = |text: &str| {
+        let mut m = std::collections::BTreeMap::<String, Vec<String>>::new();
+        for line in text.lines() {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            assert_eq!(f.len(), 3, "{line}");
+            assert_eq!(f[1], "vcan0", "{line}");
+            let (id, data) = f[2].split_once('#').unwrap();
+            if id == "101" || id == "201" {
+                m.entry(id.to_string()).or_default().push(data.to_string());
+            }
+        }
+        m
+    };
+    let ours_text = std::fs::read_to_string(&ours).unwrap();
+    let (mine, theirs) = (
+        by_id(&ours_text),
+        by_id(&std::fs::read_to_string(&log).unwrap()),
+    );
+    assert_eq!(mine["101"], theirs["101"], "the sensor frames sent");
+    // The plant may stop before it reads the answer to its last frame.
+    let (a, b) = (&mine["201"], &theirs["201"]);
+    assert!(
+        b.starts_with(a) && b.len() - a.len() <= 1,
+        "{} commands read, {} on the bus",
+        a.len(),
+        b.len()
+    );
+    assert_eq!(s["can"]["frames_recorded"], ours_text.lines().count());
+    assert_eq!(s["can"]["frames_dropped"], 0);
+    let played = Command::new("canplayer")
+        .args(["-t", "-g", "0", "-I", ours.to_str().unwrap()])
+        .output()
+        .expect("canplayer (can-utils) runs");
+    assert!(
+        played.status.success(),
+        "canplayer refused the log: {}",
+        String::from_utf8_lossy(&played.stderr)
+    );
 }
 
 #[test]

@@ -3,6 +3,7 @@
 pub mod a2l;
 pub mod bench;
 pub mod bus;
+pub mod candump;
 pub mod compare;
 pub mod damper_bench;
 pub mod export_fmu;

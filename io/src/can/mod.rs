@@ -1,8 +1,9 @@
 //! The CAN link: SocketCAN sockets, frames defined by `io/dbc/skyloop.dbc`,
 //! E2E protection, and bus-load figures.
 //!
-//! - [`bench`]: the bench's end of a device under test's bus: due messages
+//! - [`bench`](mod@bench): the bench's end of a device under test's bus: due messages
 //!   encoded from the plant, the ECU's decoded and judged.
+//! - [`candump`]: recorded frames as can-utils log lines (`candump -L`), for `canplayer`.
 //! - [`codec`]: signal packing from a DBC file parsed by can-dbc.
 //! - [`e2e`]: alive counter and CRC-8 SAE J1850, and the receiver's counters.
 //! - [`protection`]: E2E protection chosen per message: skyloop's, AUTOSAR
@@ -15,6 +16,7 @@
 //!   name the interface.
 
 pub mod bench;
+pub mod candump;
 pub mod codec;
 pub mod e2e;
 pub mod plan;
