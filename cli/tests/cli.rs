@@ -565,7 +565,8 @@ fn skyloop_bus_prints_both_plans_and_names_each_mistake_by_file_line_and_key() {
         "{own}"
     );
     // Each mistake: the schedule's file, line and key, and the DBC's line.
-    let cases: [(&str, &[(&str, &str)], &[(&str, &str)], &str); 4] = [
+    type Edits<'a> = &'a [(&'a str, &'a str)];
+    let cases: [(&str, Edits, Edits, &str); 4] = [
         (
             "unknown unit",
             &[("\"deg/s\"", "\"furlong/s\"")],
