@@ -410,12 +410,7 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
     #[test]
     fn a_mapped_value_goes_out_in_the_signals_unit_with_its_protection() {
         let mut b = bench();
-        let acc = b
-            .plan()
-            .messages
-            .iter()
-            .position(|m| m.codec.name == "Acc")
-            .unwrap();
+        let acc = b.plan().index("Acc").unwrap();
         assert_eq!(b.due(0).collect::<Vec<_>>(), vec![acc]);
         assert_eq!(b.due(10).count(), 0, "a 20 ms message is not due at 10 ms");
         let mut values = [0.0; CHANNELS];
@@ -438,12 +433,7 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
     #[test]
     fn each_frame_fault_is_what_a_receiver_sees() {
         let mut b = bench();
-        let acc = b
-            .plan()
-            .messages
-            .iter()
-            .position(|m| m.codec.name == "Acc")
-            .unwrap();
+        let acc = b.plan().index("Acc").unwrap();
         let m = b.plan().messages[acc].clone();
         let speed = m.codec.signal("Speed").unwrap();
         let mut values = [0.0; CHANNELS];

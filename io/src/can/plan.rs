@@ -626,6 +626,11 @@ impl BusPlan {
         })
     }
 
+    /// The index of message `name`, if the plan has it.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.messages.iter().position(|m| m.codec.name == name)
+    }
+
     /// The command's period (ns): the ECU's control period.
     pub fn command_period_ns(&self) -> u64 {
         self.messages[self.command].period_ns
@@ -679,7 +684,7 @@ impl BusPlan {
                     Sender::Bench => "bench",
                     Sender::Ecu => "ECU",
                 },
-                trim(m.period_ns as f64 / 1e6),
+                trim(m.period_ns as f64 / 1e6, 3),
                 loads[k] * 100.0,
                 m.e2e.name(),
                 m.sources.len(),
@@ -749,8 +754,9 @@ impl BusPlan {
     }
 }
 
-fn trim(v: f64) -> String {
-    let s = format!("{v:.3}");
+/// `v` with at most `decimals` decimals, no trailing zeros.
+fn trim(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
@@ -758,35 +764,15 @@ fn scale_note(si_per_unit: f64, unit: &str) -> String {
     if si_per_unit == 1.0 {
         String::new()
     } else {
-        format!(" (in {unit}, x{})", trim_g(1.0 / si_per_unit))
+        format!(" (in {unit}, x{})", trim(1.0 / si_per_unit, 6))
     }
-}
-
-fn trim_g(v: f64) -> String {
-    let s = format!("{v:.6}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
 /// skyloop's own link (`io/dbc/skyloop.dbc`, its node `ECU` the controller)
 /// as a bus plan, for `skyloop bus`: classic or CAN FD, the command every
 /// `command_period_ms`.
 pub fn skyloop_config(fd: bool, command_period_ms: f64) -> BusConfig {
-    let channel_signals = [
-        "AccelFl",
-        "AccelFr",
-        "AccelRl",
-        "AccelRr",
-        "RollRate",
-        "PitchRate",
-        "YawRate",
-        "DeflectionFl",
-        "DeflectionFr",
-        "DeflectionRl",
-        "DeflectionRr",
-        "LateralAccel",
-        "Speed",
-        "SteerAngle",
-    ];
+    let channel_signals = super::protocol::CHANNEL_SIGNALS;
     let mut c = BusConfig {
         dbc: "io/dbc/skyloop.dbc".into(),
         ecu: "ECU".into(),

@@ -33,8 +33,8 @@ impl Layout {
     }
 }
 
-/// The DBC signal names of the channels, `Channel::ALL` order.
-const CHANNEL_SIGNALS: [&str; CHANNELS] = [
+/// The DBC signal names of the channels in `io/dbc/skyloop.dbc`, `Channel::ALL` order.
+pub const CHANNEL_SIGNALS: [&str; CHANNELS] = [
     "AccelFl",
     "AccelFr",
     "AccelRl",
