@@ -25,7 +25,7 @@ pub const HISTOGRAMS: [&str; 7] = [
 ];
 
 /// Plain figures of a summary.
-pub const SCALARS: [&str; 16] = [
+pub const SCALARS: [&str; 18] = [
     "duration_s",
     "cycles",
     "failsafe_cycles",
@@ -41,6 +41,8 @@ pub const SCALARS: [&str; 16] = [
     "recording.take_ups_unrecorded",
     "can.link_errors",
     "can.bus_load",
+    "can.frames_recorded",
+    "can.frames_dropped",
     "floor.duration_s",
 ];
 
