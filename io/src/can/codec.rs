@@ -104,6 +104,9 @@ pub enum DbcError {
     /// A message skyloop needs is missing.
     #[error("the DBC has no message {0}")]
     NoMessage(String),
+    /// skyloop's link does not resolve as a bus plan of the DBC.
+    #[error("skyloop's link in the DBC: {0}")]
+    Plan(String),
     /// A signal skyloop needs is missing.
     #[error("message {message} has no signal {signal}")]
     NoSignal {

@@ -152,8 +152,8 @@ pub struct BusConfig {
     pub answers: Option<String>,
     /// Periods a received message may be missing before it is late.
     pub timeout_periods: f64,
-    /// Signals skyloop's own link writes itself (see [`Source::Link`]).
-    pub link_fields: Vec<String>,
+    /// Signals skyloop's own link writes itself (see [`Source::Link`]), by `"Message.Signal"`.
+    pub link_fields: Vec<(String, LinkField)>,
     /// Messages of the DBC left off the bus.
     pub skip: Vec<String>,
 }
@@ -197,9 +197,21 @@ pub enum Source {
     Failsafe,
     /// Received and recorded; nothing acts on it.
     Observed,
-    /// A field of skyloop's own link (valid bits, the plant cycle, the frame
-    /// a command answers), which its codec writes.
-    Link,
+    /// A field of skyloop's own link, which its codec writes.
+    Link(LinkField),
+}
+
+/// The fields of skyloop's own link beyond signals and protection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkField {
+    /// The valid bits of the message's channels.
+    Valid,
+    /// The plant cycle (its low 16 or 32 bits).
+    Cycle,
+    /// The sensor frame a command answers.
+    Answers,
+    /// Carried by the DBC, written as 0.
+    Unused,
 }
 
 /// One message of the plan.
@@ -439,12 +451,12 @@ impl BusPlan {
                             continue;
                         }
                     }
-                    if config
+                    if let Some((_, f)) = config
                         .link_fields
                         .iter()
-                        .any(|f| *f == format!("{}.{}", m.name, s.name))
+                        .find(|(n, _)| *n == format!("{}.{}", m.name, s.name))
                     {
-                        sources.push(Source::Link);
+                        sources.push(Source::Link(*f));
                         continue;
                     }
                     let source = match (sender, mapped.get(&place)) {
@@ -717,7 +729,7 @@ impl BusPlan {
                     }
                     Source::Failsafe => format!("-> {FAILSAFE}"),
                     Source::Observed => "recorded".into(),
-                    Source::Link => "skyloop's link field".into(),
+                    Source::Link(f) => format!("skyloop's link: {f:?}").to_lowercase(),
                 };
                 let _ = writeln!(out, "      {:<24} {what}", s.name);
             }
@@ -733,7 +745,7 @@ impl BusPlan {
             None if self
                 .messages
                 .iter()
-                .any(|m| m.sources.contains(&Source::Link)) =>
+                .any(|m| m.sources.iter().any(|s| matches!(s, Source::Link(_)))) =>
             {
                 let _ = writeln!(
                     out,
@@ -797,11 +809,12 @@ pub fn skyloop_config(fd: bool, command_period_ms: f64) -> BusConfig {
             skyloop("FdSensorCounter".into(), "FdSensorCrc".into()),
         );
         c.link_fields.extend([
-            "SKY_SensorFD.FdValid".to_string(),
-            "SKY_SensorFD.FdCycle".to_string(),
+            ("SKY_SensorFD.FdValid".to_string(), LinkField::Valid),
+            ("SKY_SensorFD.FdCycle".to_string(), LinkField::Cycle),
         ]);
         for f in ["Fl", "Fr", "Rl", "Rr"] {
-            c.link_fields.push(format!("{command}.FdForce{f}"));
+            c.link_fields
+                .push((format!("{command}.FdForce{f}"), LinkField::Unused));
         }
     } else {
         for (k, name) in channel_signals.iter().enumerate() {
@@ -816,9 +829,11 @@ pub fn skyloop_config(fd: bool, command_period_ms: f64) -> BusConfig {
                 m.clone(),
                 skyloop(format!("Sensor{n}Counter"), format!("Sensor{n}Crc")),
             );
-            c.link_fields.push(format!("{m}.Sensor{n}Valid"));
+            c.link_fields
+                .push((format!("{m}.Sensor{n}Valid"), LinkField::Valid));
         }
-        c.link_fields.push("SKY_Sensor5.Cycle".into());
+        c.link_fields
+            .push(("SKY_Sensor5.Cycle".into(), LinkField::Cycle));
     }
     for (k, corner) in ["Fl", "Fr", "Rl", "Rr"].iter().enumerate() {
         c.map
@@ -826,7 +841,8 @@ pub fn skyloop_config(fd: bool, command_period_ms: f64) -> BusConfig {
     }
     c.map
         .insert(format!("{command}.{p}CmdFailsafe"), FAILSAFE.into());
-    c.link_fields.push(format!("{command}.{p}CmdAnswers"));
+    c.link_fields
+        .push((format!("{command}.{p}CmdAnswers"), LinkField::Answers));
     c.e2e.insert(
         command.into(),
         skyloop(format!("{p}CmdCounter"), format!("{p}CmdCrc")),

@@ -12,7 +12,9 @@
 use skyloop_core::channel::CHANNELS;
 
 use super::codec::{Database, DbcError, MessageCodec};
-use super::e2e::{crc8, LinkCounters, Reception, Sequence};
+use super::e2e::{LinkCounters, Reception, Sequence};
+use super::plan::{skyloop_config, BusPlan, LinkField, PlannedMessage, Sender, Source};
+use super::protection::Protection;
 use super::socket::Received;
 
 /// Frame layout on the bus.
@@ -60,22 +62,23 @@ struct Part {
     channels: Vec<(usize, usize)>,
     valid: usize,
     counter: usize,
-    crc: usize,
-    crc_byte: usize,
     cycle: Option<usize>,
+    protection: Protection,
 }
 
-fn crc_byte_of(m: &MessageCodec, crc: usize) -> usize {
-    // The CRC signal fills one whole byte.
-    let data_probe = {
-        let mut d = [0u8; 64];
-        m.signals[crc].put_raw(&mut d, 0xFF);
-        d
-    };
-    data_probe
+/// skyloop's link in `db` as a bus plan: the one description of its messages
+/// that both codecs below are built from, as any ECU's bus is.
+fn skyloop_plan(db: &Database, layout: Layout) -> Result<BusPlan, DbcError> {
+    BusPlan::resolve_in(db, &skyloop_config(layout == Layout::Fd, 1.0))
+        .map_err(|e| DbcError::Plan(format!("{}: {}", e.key, e.problem)))
+}
+
+/// The signal of `m` whose source is `want`.
+fn signal_of(m: &PlannedMessage, want: Source) -> Result<usize, DbcError> {
+    m.sources
         .iter()
-        .position(|&b| b == 0xFF)
-        .unwrap_or(m.size - 1)
+        .position(|s| *s == want)
+        .ok_or_else(|| DbcError::Plan(format!("message {} has no {want:?} signal", m.codec.name)))
 }
 
 /// Encoder and decoder of the sensor frame.
@@ -153,54 +156,27 @@ impl Default for SensorAssembly {
 }
 
 impl SensorWire {
-    /// Resolves the sensor messages of `layout` in `db`.
+    /// Resolves the sensor messages of `layout` in `db`, from skyloop's bus plan.
     pub fn new(db: &Database, layout: Layout) -> Result<Self, DbcError> {
+        let plan = skyloop_plan(db, layout)?;
         let mut parts = Vec::new();
-        let names: Vec<(String, Vec<usize>, String)> = match layout {
-            Layout::Classic => (0..5)
-                .map(|k| {
-                    (
-                        format!("SKY_Sensor{}", k + 1),
-                        (3 * k..(3 * k + 3).min(CHANNELS)).collect(),
-                        format!("Sensor{}", k + 1),
-                    )
-                })
-                .collect(),
-            Layout::Fd => vec![(
-                "SKY_SensorFD".into(),
-                (0..CHANNELS).collect(),
-                "FdSensor".into(),
-            )],
-        };
-        for (msg_name, channels, prefix) in names {
-            let msg = db.message(&msg_name)?.clone();
-            let fd = layout == Layout::Fd;
-            let sig = |n: &str| msg.signal(&if fd { format!("Fd{n}") } else { n.to_string() });
-            let chans = channels
+        for m in plan.messages.iter().filter(|m| m.sender == Sender::Bench) {
+            let channels = m
+                .sources
                 .iter()
-                .map(|&c| Ok((c, sig(CHANNEL_SIGNALS[c])?)))
-                .collect::<Result<Vec<_>, DbcError>>()?;
-            let valid = if fd {
-                msg.signal("FdValid")?
-            } else {
-                msg.signal(&format!("{prefix}Valid"))?
-            };
-            let counter = msg.signal(&format!("{prefix}Counter"))?;
-            let crc = msg.signal(&format!("{prefix}Crc"))?;
-            let cycle = if fd {
-                Some(msg.signal("FdCycle")?)
-            } else {
-                msg.signal("Cycle").ok()
-            };
-            let crc_byte = crc_byte_of(&msg, crc);
+                .enumerate()
+                .filter_map(|(k, s)| match *s {
+                    Source::Plant { channel, .. } => Some((channel, k)),
+                    _ => None,
+                })
+                .collect();
             parts.push(Part {
-                msg,
-                channels: chans,
-                valid,
-                counter,
-                crc,
-                crc_byte,
-                cycle,
+                msg: m.codec.clone(),
+                channels,
+                valid: signal_of(m, Source::Link(LinkField::Valid))?,
+                counter: signal_of(m, Source::Counter)?,
+                cycle: signal_of(m, Source::Link(LinkField::Cycle)).ok(),
+                protection: m.protection.clone(),
             });
         }
         Ok(SensorWire { layout, parts })
@@ -249,9 +225,7 @@ impl SensorWire {
                 };
                 p.msg.signals[cs].put_raw(d, cycle & width);
             }
-            p.msg.signals[p.counter].put_raw(d, counter as u64);
-            let crc = crc8(p.msg.id, &d[..p.msg.size], p.crc_byte);
-            p.msg.signals[p.crc].put_raw(d, crc as u64);
+            p.protection.protect(&p.msg, &mut d[..p.msg.size], counter);
             out[k].1 = p.msg.id;
             out[k].2 = p.msg.size;
         }
@@ -275,9 +249,7 @@ impl SensorWire {
             return None;
         }
         let counter = p.msg.signals[p.counter].get_raw(d) as u8;
-        let verdict = if p.msg.signals[p.crc].get_raw(d) as u8
-            != crc8(p.msg.id, &d[..p.msg.size], p.crc_byte)
-        {
+        let verdict = if !p.protection.check(&p.msg, &d[..p.msg.size]).crc_ok {
             Reception::Corrupt
         } else {
             asm.seq[k].check(counter)
@@ -448,45 +420,28 @@ pub struct CommandWire {
     failsafe: usize,
     answers: usize,
     counter: usize,
-    crc: usize,
-    crc_byte: usize,
+    protection: Protection,
 }
 
 impl CommandWire {
-    /// Resolves the command message of `layout` in `db`.
+    /// Resolves the command message of `layout` in `db`, from skyloop's bus plan.
     pub fn new(db: &Database, layout: Layout) -> Result<Self, DbcError> {
-        let fd = layout == Layout::Fd;
-        let msg = db
-            .message(if fd {
-                "SKY_DamperCmdFD"
-            } else {
-                "SKY_DamperCmd"
-            })?
-            .clone();
-        let p = if fd { "Fd" } else { "" };
-        let s = |n: &str| msg.signal(&format!("{p}{n}"));
-        let currents = [
-            s("CurrentFl")?,
-            s("CurrentFr")?,
-            s("CurrentRl")?,
-            s("CurrentRr")?,
-        ];
-        let (failsafe, answers, counter, crc) = (
-            s("CmdFailsafe")?,
-            s("CmdAnswers")?,
-            s("CmdCounter")?,
-            s("CmdCrc")?,
-        );
-        let crc_byte = crc_byte_of(&msg, crc);
+        let plan = skyloop_plan(db, layout)?;
+        let m = &plan.messages[plan.command];
+        let current = |corner| {
+            m.sources
+                .iter()
+                .position(|s| matches!(*s, Source::Current { corner: c, .. } if c == corner))
+                .ok_or_else(|| DbcError::Plan(format!("{} has no current {corner}", m.codec.name)))
+        };
         Ok(CommandWire {
             layout,
-            msg,
-            currents,
-            failsafe,
-            answers,
-            counter,
-            crc,
-            crc_byte,
+            msg: m.codec.clone(),
+            currents: [current(0)?, current(1)?, current(2)?, current(3)?],
+            failsafe: signal_of(m, Source::Failsafe)?,
+            answers: signal_of(m, Source::Link(LinkField::Answers))?,
+            counter: signal_of(m, Source::Counter)?,
+            protection: m.protection.clone(),
         })
     }
 
@@ -524,9 +479,8 @@ impl CommandWire {
             cycle & 0x0F
         };
         self.msg.signals[self.answers].put_raw(out, answers);
-        self.msg.signals[self.counter].put_raw(out, (counter & 0x0F) as u64);
-        let crc = crc8(self.msg.id, &out[..self.msg.size], self.crc_byte);
-        self.msg.signals[self.crc].put_raw(out, crc as u64);
+        self.protection
+            .protect(&self.msg, &mut out[..self.msg.size], counter & 0x0F);
         Some((self.msg.id, self.msg.size))
     }
 
@@ -542,10 +496,7 @@ impl CommandWire {
             return None;
         }
         let d = &r.data[..r.len.min(64)];
-        if r.len < self.msg.size
-            || self.msg.signals[self.crc].get_raw(d) as u8
-                != crc8(self.msg.id, &d[..self.msg.size], self.crc_byte)
-        {
+        if r.len < self.msg.size || !self.protection.check(&self.msg, &d[..self.msg.size]).crc_ok {
             counters.corrupt += 1;
             return Some(CommandOnBus {
                 current_cmd_a: [0.0; 4],
