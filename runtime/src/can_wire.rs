@@ -113,10 +113,11 @@ pub fn frame_fault(fault: Option<CanFaultKind>) -> Option<FrameFault> {
     }
 }
 
-/// Whether a bench message of `period_cycles` is due in `cycle`, under
-/// `fault` (a `period` fault sends it on its own period from its first cycle).
+/// Whether a bench message is due in `cycle` under `fault`: a `period` fault
+/// sends it on the fault's period from its first cycle; otherwise it is due
+/// when it is on its own period (`on_period`, [`BenchBus::is_due`](skyloop_io::can::bench::BenchBus::is_due)).
 #[inline]
-pub fn due(cycle: u64, period_cycles: u64, fault: Option<&CanFault>) -> bool {
+pub fn due(cycle: u64, on_period: bool, fault: Option<&CanFault>) -> bool {
     match fault {
         Some(CanFault {
             kind: CanFaultKind::Period(ms),
@@ -126,7 +127,7 @@ pub fn due(cycle: u64, period_cycles: u64, fault: Option<&CanFault>) -> bool {
             let p = (*ms * 1_000_000 / (PLANT_STEP_S * 1e9).round() as u64).max(1);
             (cycle - from_cycle) % p == 0
         }
-        _ => cycle % period_cycles == 0,
+        _ => on_period,
     }
 }
 

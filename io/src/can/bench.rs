@@ -147,17 +147,18 @@ impl BenchBus {
         self.order
             .iter()
             .copied()
-            .filter(move |&i| cycle % self.period_cycles[i] == 0)
+            .filter(move |&i| self.is_due(i, cycle))
+    }
+
+    /// Whether message `i` is due in `cycle` on its own period.
+    #[inline]
+    pub fn is_due(&self, i: usize, cycle: u64) -> bool {
+        cycle % self.period_cycles[i] == 0
     }
 
     /// The bench's messages in send order, the answered one last.
     pub fn order(&self) -> &[usize] {
         &self.order
-    }
-
-    /// Message `i`'s period, in plant cycles.
-    pub fn period_cycles(&self, i: usize) -> u64 {
-        self.period_cycles[i]
     }
 
     /// Whether `message` is the one the ECU's command answers.

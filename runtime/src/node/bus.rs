@@ -22,13 +22,13 @@ const BUS_LOAD_WARN: f64 = 0.7;
 /// Sends one message as its fault says, the fault already applied to its
 /// payload; returns the copies that went out. Each copy that went out is
 /// handed to `tap`, where there is one, as sent in its cycle.
-fn send_faulted(
+pub(super) fn send_faulted(
     port: &CanPort,
     id: u16,
     data: &[u8],
     fd: bool,
     faulted: Faulted,
-    counters: &mut LinkCounters,
+    send_errors: &mut u64,
     tap: Option<(&FrameTap, u64)>,
 ) -> u32 {
     if faulted.delay_ns > 0 {
@@ -37,7 +37,7 @@ fn send_faulted(
     let mut sent = 0;
     for _ in 0..faulted.copies {
         if port.send(id, data, fd).is_err() {
-            counters.send_errors += 1;
+            *send_errors += 1;
         } else {
             sent += 1;
             if let Some((t, cycle)) = tap {
@@ -136,7 +136,7 @@ impl PlantCan {
                 &data[..len],
                 fd,
                 messages.faulted,
-                &mut self.counters,
+                &mut self.counters.send_errors,
                 tap,
             ) > 0;
         }
@@ -319,7 +319,7 @@ impl ControllerCan {
                 &data[..len],
                 self.wire.command.message().size > 8,
                 faulted,
-                &mut self.counters,
+                &mut self.counters.send_errors,
                 None,
             ) as u64;
         }

@@ -18,11 +18,12 @@ use skyloop_io::record::FrameTap;
 use skyloop_schedule::limits::PLANT_STEP_S;
 use skyloop_schedule::{Mode, Schedule};
 
+use super::bus::send_faulted;
 use crate::alloc_count::in_transport;
 use crate::can_wire::{due, frame_fault, Faulted};
 use crate::closed_loop::link::PlantLink;
 use crate::error::{Result, RunError};
-use crate::rt::{now_ns, spin_until};
+use crate::rt::now_ns;
 use skyloop_schedule::can::Message;
 use skyloop_schedule::can::SignalSet;
 use skyloop_schedule::{CanFault, CanFaultKind};
@@ -183,7 +184,7 @@ impl PlantLink for EcuBus {
         for n in 0..self.bench.order().len() {
             let i = self.bench.order()[n];
             let fault = CanFault::entry_at(&self.faults, Message::Bus(i), cycle);
-            if !due(cycle, self.bench.period_cycles(i), fault) {
+            if !due(cycle, self.bench.is_due(i, cycle), fault) {
                 continue;
             }
             let kind = fault.map(|f| f.kind);
@@ -195,21 +196,19 @@ impl PlantLink for EcuBus {
             };
             let faulted = Faulted::of(kind);
             faulted.apply(&mut self.out[..len]);
-            if faulted.delay_ns > 0 {
-                spin_until(now_ns() + faulted.delay_ns);
-            }
-            let mut sent = 0;
-            for _ in 0..faulted.copies {
-                if in_transport(|| self.port.send(id, &self.out[..len], len > 8)).is_err() {
-                    self.send_errors += 1;
-                } else {
-                    sent += 1;
-                    if let Some(t) = &self.frames {
-                        t.push_sent(cycle, id, &self.out[..len], len > 8);
-                    }
-                }
-            }
-            self.bench.sent(i, sent);
+            let tap = self.frames.as_ref().map(|t| (t, cycle));
+            let sent = in_transport(|| {
+                send_faulted(
+                    &self.port,
+                    id,
+                    &self.out[..len],
+                    len > 8,
+                    faulted,
+                    &mut self.send_errors,
+                    tap,
+                )
+            });
+            self.bench.sent(i, sent as u64);
             if self.bench.is_answered(i) && sent > 0 {
                 self.trigger = Some((cycle, now_ns()));
                 // An ECU drops a frame that fails its E2E check, and answers
