@@ -186,11 +186,20 @@ pub struct ControllerDecision {
     pub made_do: bool,
     /// The command message's 4-bit E2E counter, on CAN.
     pub wire_counter: u8,
+    /// When the activation was due on the monotonic clock (ns): its planned
+    /// wake-up, or the frame's publication for a frame-triggered one.
+    pub planned_ns: u64,
+    /// When it woke (ns).
+    pub woke_ns: u64,
+    /// When it had its frame, or gave up waiting for it (ns).
+    pub frame_ns: u64,
+    /// When its command went out (ns); [`NONE`] before that.
+    pub sent_ns: u64,
 }
 
 impl Record for ControllerDecision {
     const KIND: u32 = 2;
-    const BYTES: usize = 40;
+    const BYTES: usize = 72;
     fn put(&self, o: &mut [u8]) {
         o[0..8].copy_from_slice(&self.task_cycle.to_le_bytes());
         o[8..16].copy_from_slice(&self.frame_cycle.to_le_bytes());
@@ -201,6 +210,10 @@ impl Record for ControllerDecision {
         o[37] = self.link_ok as u8;
         o[38] = self.made_do as u8;
         o[39] = self.wire_counter;
+        o[40..48].copy_from_slice(&self.planned_ns.to_le_bytes());
+        o[48..56].copy_from_slice(&self.woke_ns.to_le_bytes());
+        o[56..64].copy_from_slice(&self.frame_ns.to_le_bytes());
+        o[64..72].copy_from_slice(&self.sent_ns.to_le_bytes());
     }
     fn get(b: &[u8]) -> Self {
         ControllerDecision {
@@ -213,6 +226,118 @@ impl Record for ControllerDecision {
             link_ok: b[37] != 0,
             made_do: b[38] != 0,
             wire_counter: b[39],
+            planned_ns: u64_at(b, 40),
+            woke_ns: u64_at(b, 48),
+            frame_ns: u64_at(b, 56),
+            sent_ns: u64_at(b, 64),
+        }
+    }
+}
+
+/// The plant's timing file in a run folder (`plant.timing`): one
+/// [`PlantTiming`] a cycle, what [`crate::misses`] gives each deadline miss
+/// its cause from.
+pub const TIMING_FILE: &str = "plant.timing";
+
+/// When the parts of plant cycle k happened, on the monotonic clock.
+/// Offsets are from `planned_ns`, in ns, saturated to an `i32` (±2.1 s).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlantTiming {
+    /// The cycle's planned start (ns; the wake-up itself in lockstep).
+    pub planned_ns: u64,
+    /// It woke.
+    pub woke: i32,
+    /// Its frame was ready to publish: the step done (an injected delay included).
+    pub ready: i32,
+    /// Its frame was published.
+    pub published: i32,
+    /// Commands taken up in the cycle (at most [`PlantTiming::TAKE_UPS`] kept).
+    pub take_ups: u8,
+    /// The first two of them.
+    pub taken: [TimedTakeUp; 2],
+}
+
+/// One command taken up, timed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TimedTakeUp {
+    /// The frame it answers.
+    pub answers: u64,
+    /// It was taken up.
+    pub taken: i32,
+    /// The plant's look at the link before the one that found it: the
+    /// command was not there yet, or still on its way.
+    pub looked: i32,
+    /// The controller sent it, as its message says ([`PlantTiming::UNKNOWN`] on CAN).
+    pub sent: i32,
+}
+
+impl PlantTiming {
+    /// Take-ups a record keeps.
+    pub const TAKE_UPS: usize = 2;
+    /// An offset that is not known.
+    pub const UNKNOWN: i32 = i32::MIN;
+
+    /// The offset of `t_ns` from the planned start, saturated; [`Self::UNKNOWN`] for 0.
+    #[inline]
+    pub fn offset(&self, t_ns: u64) -> i32 {
+        if t_ns == 0 {
+            return Self::UNKNOWN;
+        }
+        (t_ns as i64 - self.planned_ns as i64).clamp(i32::MIN as i64 + 1, i32::MAX as i64) as i32
+    }
+
+    /// Notes a take-up; past [`Self::TAKE_UPS`] it is only counted.
+    #[inline]
+    pub fn take_up(&mut self, answers: u64, taken_ns: u64, looked_ns: u64, sent_ns: u64) {
+        let n = self.take_ups as usize;
+        if n < Self::TAKE_UPS {
+            self.taken[n] = TimedTakeUp {
+                answers,
+                taken: self.offset(taken_ns),
+                looked: self.offset(looked_ns),
+                sent: self.offset(sent_ns),
+            };
+        }
+        self.take_ups = self.take_ups.saturating_add(1);
+    }
+}
+
+impl Record for PlantTiming {
+    const KIND: u32 = 4;
+    const BYTES: usize = 72;
+    fn put(&self, o: &mut [u8]) {
+        o[0..8].copy_from_slice(&self.planned_ns.to_le_bytes());
+        o[8..12].copy_from_slice(&self.woke.to_le_bytes());
+        o[12..16].copy_from_slice(&self.ready.to_le_bytes());
+        o[16..20].copy_from_slice(&self.published.to_le_bytes());
+        o[20] = self.take_ups;
+        o[21..24].fill(0);
+        for (i, t) in self.taken.iter().enumerate() {
+            let at = 24 + 24 * i;
+            o[at..at + 8].copy_from_slice(&t.answers.to_le_bytes());
+            o[at + 8..at + 12].copy_from_slice(&t.taken.to_le_bytes());
+            o[at + 12..at + 16].copy_from_slice(&t.looked.to_le_bytes());
+            o[at + 16..at + 20].copy_from_slice(&t.sent.to_le_bytes());
+            o[at + 20..at + 24].fill(0);
+        }
+    }
+    fn get(b: &[u8]) -> Self {
+        let i32_at = |at: usize| u32_at(b, at) as i32;
+        PlantTiming {
+            planned_ns: u64_at(b, 0),
+            woke: i32_at(8),
+            ready: i32_at(12),
+            published: i32_at(16),
+            take_ups: b[20],
+            taken: std::array::from_fn(|i| {
+                let at = 24 + 24 * i;
+                TimedTakeUp {
+                    answers: u64_at(b, at),
+                    taken: i32_at(at + 8),
+                    looked: i32_at(at + 12),
+                    sent: i32_at(at + 16),
+                }
+            }),
         }
     }
 }

@@ -140,6 +140,9 @@ pub enum RunError {
     /// The XCP slave could not start: where, and why.
     #[error("{0}")]
     Xcp(String),
+    /// `SKYLOOP_TEST_REGRESSION` names no planted regression.
+    #[error("{0}")]
+    Planted(String),
     /// A benchmark could not measure: what failed.
     #[error("bench: {0}")]
     Bench(String),

@@ -20,7 +20,9 @@
 //! - [`calibrate`]: the controller's tunables as the XCP slave serves them,
 //!   and a change's way to the controller, the recording and replay;
 //!   [`calibrate::a2l`]: the slave's A2L.
-//! - [`replay`]: a run again from its decisions.
+//! - [`replay`]: a run again from its decisions; [`misses`]: each deadline
+//!   miss given its cause from what the nodes timed; [`planted`]: regressions
+//!   planted on purpose, for the tests of the realtime verdicts.
 #![warn(missing_docs)]
 
 pub mod alloc_count;
@@ -30,7 +32,9 @@ pub mod can_wire;
 pub mod closed_loop;
 pub mod decisions;
 pub mod error;
+pub mod misses;
 pub mod node;
+pub mod planted;
 pub mod replay;
 pub mod ride;
 pub mod rt;

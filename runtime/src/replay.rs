@@ -49,6 +49,10 @@ pub struct ReplaySummary {
     pub plant_failsafe_cycles: u64,
     /// Deadline misses, as the command slot judged them again.
     pub deadline_misses: u64,
+    /// Those misses by cause, attributed again from the run's timing (null
+    /// for a run folder without `plant.timing`).
+    #[serde(default)]
+    pub misses_by_cause: Option<crate::misses::MissCauses>,
     /// Ride figures.
     pub ride: Ride,
     /// The first place where the replay left the run's decisions, if it did.
@@ -140,7 +144,14 @@ pub fn replay(dir: &Path) -> Result<Replay> {
     for (k, d) in plant_log.iter().enumerate() {
         r.cycle(k as u64, d);
     }
-    let (summary, trace) = r.finish(dir);
+    let (mut summary, trace) = r.finish(dir);
+    if schedule.run.mode == skyloop_schedule::Mode::Realtime {
+        summary.misses_by_cause = Some(
+            crate::misses::of_dir(dir, &schedule)
+                .map_err(failed)?
+                .causes,
+        );
+    }
     Ok(Replay {
         summary,
         trace,
@@ -202,6 +213,16 @@ pub fn compare(replay: &ReplaySummary, run: &serde_json::Value) -> Vec<String> {
         if a != b {
             out.push(format!("{name}: replay {a}, run {b}"));
         }
+    }
+    let run_causes = &run["timing"]["misses_by_cause"];
+    if !ours["misses_by_cause"].is_null()
+        && !run_causes.is_null()
+        && &ours["misses_by_cause"] != run_causes
+    {
+        out.push(format!(
+            "misses_by_cause: replay {}, run {run_causes}",
+            ours["misses_by_cause"]
+        ));
     }
     // serde_json writes the shortest text that reads back as the same f64: equal values, equal bits.
     if let (Some(a), Some(b)) = (ours["ride"].as_object(), run["ride"].as_object()) {
@@ -594,6 +615,7 @@ impl<'a> Replayer<'a> {
             failsafe_cycles: self.controller_failsafe_cycles,
             plant_failsafe_cycles: self.plant_failsafe_cycles,
             deadline_misses: self.misses,
+            misses_by_cause: None,
             ride: outcome.ride,
             first_difference,
         };

@@ -144,10 +144,18 @@ fn report(s: &RunSummary, out: &Path) {
         table_row("execution, controller", &t.exec_us.controller)
     );
     println!("{}", table_row("end-to-end latency", &t.e2e_latency_us));
+    println!("{}", table_row("frame latency", &t.frame_latency_us));
+    println!("{}", table_row("unexplained", &t.unexplained_us));
     println!(
         "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops plant {} controller {} (iceoryx2: {} and {})",
         t.overruns, t.deadline_misses, s.recording.records, s.recording.dropped, t.rt_allocations.plant, t.rt_allocations.controller, t.transport_allocations.plant, t.transport_allocations.controller
     );
+    if let Some(m) = &t.misses_by_cause {
+        println!(
+            "deadline misses by cause: plant wake {}, controller wake {}, controller execution {}, link {}, peer stopped {}, injected {}, unexplained {}",
+            m.plant_wake, m.controller_wake, m.controller_exec, m.link, m.peer_stopped, m.injected, m.unexplained
+        );
+    }
     for (name, v) in s.ride.named() {
         println!("{name:<26} {v:>12.5}");
     }

@@ -144,6 +144,24 @@ fn case_page(o: &Outcome, id: &str, images: &[(String, &'static str)]) -> String
         );
     }
     h.push_str("</table>");
+    if let Some(causes) = o
+        .summary
+        .as_ref()
+        .and_then(|s| s["timing"]["misses_by_cause"].as_object())
+    {
+        h.push_str(
+            "<h2>Deadline misses by cause</h2><table><tr><th>cause</th><th>misses</th></tr>",
+        );
+        for (cause, n) in causes {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td></tr>",
+                esc(cause),
+                esc(&n.to_string())
+            );
+        }
+        h.push_str("</table>");
+    }
     if let (Some(b), Some(s)) = (&o.baseline, &o.summary) {
         h.push_str("<h2>Against the baseline</h2><table><tr><th>figure</th><th>baseline</th><th>now</th><th>change</th></tr>");
         for path in [

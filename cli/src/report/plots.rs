@@ -135,6 +135,45 @@ fn histogram(label: &str, v: &[f64]) -> Series {
     }
 }
 
+/// One 0-1 line per cause of the run's misses (`misses.json`), each cycle of
+/// `time_s`; none when the run left no such file or it cannot be read.
+fn miss_by_cause(folder: &Path, time_s: &[f64]) -> Option<Vec<Series>> {
+    let text = skyloop_core::params::read_bounded(
+        &folder.join(skyloop_runtime::misses::MISSES_FILE),
+        64 << 20,
+        "a result",
+    )
+    .ok()?;
+    let v: Value = serde_json::from_str(&text).ok()?;
+    let mut by_cause: std::collections::BTreeMap<String, Vec<usize>> = Default::default();
+    for m in v["misses"].as_array()? {
+        let (Some(cycle), Some(cause)) = (m["cycle"].as_u64(), m["cause"].as_str()) else {
+            continue;
+        };
+        by_cause
+            .entry(cause.to_string())
+            .or_default()
+            .push(cycle as usize);
+    }
+    if by_cause.is_empty() {
+        return None;
+    }
+    Some(
+        by_cause
+            .into_iter()
+            .map(|(cause, cycles)| {
+                let mut y = vec![0.0; time_s.len()];
+                for c in &cycles {
+                    if let Some(v) = y.get_mut(*c) {
+                        *v = 1.0;
+                    }
+                }
+                against_time(&format!("miss: {cause} ({})", cycles.len()), time_s, &y, 1)
+            })
+            .collect(),
+    )
+}
+
 pub(super) fn draw_case(
     root: &OutRoot,
     id: &str,
@@ -194,8 +233,10 @@ pub(super) fn draw_case(
     ];
     let offset = |v: &[f64], k: f64| -> Vec<f64> { v.iter().map(|x| x + k).collect() };
     let can = o.summary.as_ref().is_some_and(|s| s["transport"] == "can");
-    let events = [
-        against_time("deadline miss", &r.time_s, &r.miss, 1),
+    // Misses coloured by cause where the run attributed them (misses.json), else one line.
+    let mut events = miss_by_cause(&o.folder, &r.time_s)
+        .unwrap_or_else(|| vec![against_time("deadline miss", &r.time_s, &r.miss, 1)]);
+    events.extend([
         against_time(
             "plant fail-safe",
             &r.time_s,
@@ -212,7 +253,7 @@ pub(super) fn draw_case(
             &offset(&r.controller_failsafe, 4.0),
             1,
         ),
-    ];
+    ]);
     plot::grid(
         &root.file(Path::new(&format!("img/{id}_timing.png")))?,
         &format!("{name}: timing"),

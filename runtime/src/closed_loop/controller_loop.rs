@@ -17,7 +17,7 @@ use super::controller_task::{command_msg, controller_input, input_hash, Controll
 use super::link::ControllerLink;
 use super::pacing::{lockstep_pause, periods_behind};
 use crate::alloc_count;
-use crate::decisions::{hash_f64, ControllerDecision, DecisionLog};
+use crate::decisions::{hash_f64, ControllerDecision, DecisionLog, NONE};
 use crate::rt;
 use crate::timing::{Hist, Stats};
 use skyloop_schedule::{Delay, Schedule, Task};
@@ -75,6 +75,8 @@ fn is_zero(n: &u64) -> bool {
 pub(crate) struct Wake {
     woke_ns: u64,
     latency_ns: i64,
+    /// When it had its frame, or gave up waiting for it.
+    frame_ns: u64,
     /// The due frame had not come by the period's margin: it made do with what it had.
     made_do: bool,
 }
@@ -141,6 +143,7 @@ impl ControllerPacing for ControllerPeriodic {
                 return Some(Wake {
                     woke_ns,
                     latency_ns: woke_ns as i64 - self.planned_ns as i64,
+                    frame_ns: node.clock.now_ns(),
                     made_do: false,
                 });
             }
@@ -152,6 +155,7 @@ impl ControllerPacing for ControllerPeriodic {
         Some(Wake {
             woke_ns,
             latency_ns: woke_ns as i64 - self.planned_ns as i64,
+            frame_ns: node.clock.now_ns(),
             made_do: true,
         })
     }
@@ -199,6 +203,7 @@ impl ControllerPacing for FrameTrigger {
                     return Some(Wake {
                         woke_ns,
                         latency_ns: woke_ns as i64 - m.0.published_ns as i64,
+                        frame_ns: woke_ns,
                         made_do: false,
                     });
                 }
@@ -236,9 +241,11 @@ impl ControllerPacing for ControllerLockstep {
         loop {
             if let Some(m) = link.poll_sensor() {
                 *newest = Some(m);
+                let woke_ns = node.clock.now_ns();
                 return Some(Wake {
-                    woke_ns: node.clock.now_ns(),
+                    woke_ns,
                     latency_ns: 0,
+                    frame_ns: woke_ns,
                     made_do: false,
                 });
             }
@@ -279,6 +286,8 @@ pub(crate) struct ControllerLoop<'a, C: Clock> {
     model_error: Option<String>,
     /// New calibrations from the XCP slave, applied before a frame is processed.
     tuner: crate::calibrate::Tuner<'a>,
+    /// Regressions planted for the tests of the realtime verdicts.
+    pub(crate) planted: crate::planted::Planted,
 }
 
 impl<'a, C: Clock> ControllerLoop<'a, C> {
@@ -309,6 +318,7 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             decisions,
             model_error: None,
             tuner,
+            planted: crate::planted::Planted::default(),
         }
     }
 
@@ -427,12 +437,22 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             made_do: wake.made_do,
             wire_counter: link.next_wire_counter(),
             arrival: link.arrivals().min(u32::MAX as u64) as u32,
+            planned_ns: (wake.woke_ns as i64 - wake.latency_ns) as u64,
+            woke_ns: wake.woke_ns,
+            frame_ns: wake.frame_ns,
+            sent_ns: NONE,
         });
         let extra = Delay::at(&self.schedule.realtime.controller_delays, self.task_cycle);
         if extra > 0 {
             self.clock.spin_until(self.clock.now_ns() + extra);
         }
         let sent_ns = self.clock.now_ns();
+        self.decisions.amend_last(|d| d.sent_ns = sent_ns);
+        if self.planted.controller_sleep && self.task_cycle % 10 == 0 {
+            // A planted regression: time no measured figure covers.
+            self.clock
+                .spin_until(sent_ns + crate::planted::CONTROLLER_SLEEP_NS);
+        }
         let exec_ns = sent_ns - wake.woke_ns;
         let msg = CommandMsg {
             sent_ns,

@@ -23,7 +23,9 @@ use super::link::{Answerer, InProcess, PlantLink};
 use super::pacing::{Lockstep, PlantPacing, StopReason, LONG_WAIT_LOOK_NS};
 use super::{Applied, CommandSlot, Event, Keep, PlantTask, SlotEvent, TakeUpOutcome, Trace};
 use crate::alloc_count;
-use crate::decisions::{command_tag, hash_f64, DecisionLog, PlantDecision, TakenCommand};
+use crate::decisions::{
+    command_tag, hash_f64, DecisionLog, PlantDecision, PlantTiming, TakenCommand,
+};
 use crate::ride::Ride;
 use crate::rt;
 use crate::timing::{Hist, Stats};
@@ -44,8 +46,11 @@ pub struct PlantResult {
     pub wake_latency_us: Stats,
     /// End-to-end latency.
     pub e2e_latency_us: Stats,
-    /// Plant execution time.
+    /// Plant execution time: from its wake-up to its frame ready to publish.
     pub exec_plant_us: Stats,
+    /// From the cycle's planned start to its frame's publication.
+    #[serde(default)]
+    pub frame_latency_us: Stats,
     /// Controller execution time, as reported with its commands.
     pub exec_controller_us: Stats,
     /// Controller wake-up latency, as reported with its commands.
@@ -163,6 +168,7 @@ pub(crate) struct LoopFacts {
 #[derive(Default)]
 struct Figures {
     wake: Hist,
+    frame_latency: Hist,
     e2e: Hist,
     exec: Hist,
     controller_exec: Hist,
@@ -198,6 +204,13 @@ pub(crate) struct PlantLoop<'a, C: Clock> {
     /// The command latched since the last choice: its tag and the frame it answers.
     taken: Option<(u64, u64)>,
     bad_decided: u64,
+    /// When each cycle's parts happened (`plant.timing`), and this cycle's.
+    timing_log: DecisionLog<PlantTiming>,
+    timing: PlantTiming,
+    /// The last look at the link for a command (ns).
+    last_look_ns: u64,
+    /// Regressions planted for the tests of the realtime verdicts.
+    pub(crate) planted: crate::planted::Planted,
 }
 
 /// What the loop leaves when it ends.
@@ -291,12 +304,21 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             taken_log: DecisionLog::none(std::path::Path::new("")),
             taken: None,
             bad_decided: 0,
+            timing_log: DecisionLog::none(std::path::Path::new("")),
+            timing: PlantTiming::default(),
+            last_look_ns: 0,
+            planted: crate::planted::Planted::default(),
         })
     }
 
     /// Keeps every command taken up in `log` (an ECU on the bus).
     pub(crate) fn keep_taken(&mut self, log: DecisionLog<TakenCommand>) {
         self.taken_log = log;
+    }
+
+    /// Keeps each cycle's timing in `log` (`plant.timing`).
+    pub(crate) fn keep_timing(&mut self, log: DecisionLog<PlantTiming>) {
+        self.timing_log = log;
     }
 
     /// The loop: cycles until `cycles`, a stop, or the overrun policy ends it.
@@ -324,6 +346,14 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 break;
             }
             let (woke, wake_ns) = pacing.start();
+            if k > 0 {
+                self.timing_log.push(&self.timing);
+            }
+            self.timing = PlantTiming {
+                planned_ns: (woke as i64 - wake_ns) as u64,
+                ..PlantTiming::default()
+            };
+            self.timing.woke = self.timing.offset(woke);
             let mut rec = CycleRecord::at(k, woke, wake_ns);
             let mut decision = PlantDecision::empty();
             if self.with_controller {
@@ -331,6 +361,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 if let Some(c) = link.poll_command() {
                     self.take_up(c, woke, &mut rec);
                 }
+                self.last_look_ns = woke;
                 if k > 0 {
                     self.choose(k, link.bad_frames(), &mut rec, &mut decision);
                 }
@@ -404,6 +435,9 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 break;
             }
         }
+        if k > 0 {
+            self.timing_log.push(&self.timing);
+        }
         LoopEnd {
             cycles: k,
             stopped,
@@ -468,6 +502,12 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
         if link.wants_truth() {
             link.take_truth(self.task.ideal_estimate());
         }
+        let ready = self.clock.now_ns();
+        if self.planted.late_publish && pacing.injects_delays() {
+            // A planted regression: time no measured figure covers.
+            self.clock
+                .spin_until(ready + crate::planted::LATE_PUBLISH_NS);
+        }
         let mut msg = SensorMsg::of(k, frame);
         msg.published_ns = self.clock.now_ns();
         link.send_sensor(k, &msg);
@@ -475,7 +515,12 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             link.notify_frame();
         }
         self.last_sent = Some(k);
-        let exec_ns = self.clock.now_ns() - woke;
+        let t = &mut self.timing;
+        (t.ready, t.published) = (t.offset(ready), t.offset(msg.published_ns));
+        self.figures
+            .frame_latency
+            .record_ns(msg.published_ns as i64 - t.planned_ns as i64);
+        let exec_ns = ready - woke;
         self.figures.exec.record_ns(exec_ns as i64);
         exec_ns
     }
@@ -497,9 +542,11 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
         let deadline = pacing.watch_deadline(started);
         let mut next_look = started + LONG_WAIT_LOOK_NS;
         loop {
+            let look = self.clock.now_ns();
             if let Some(c) = link.poll_command() {
                 self.take_up(c, self.clock.now_ns(), rec);
             }
+            self.last_look_ns = look;
             let answered = self.slot.latched().is_some_and(|l| l.cycle >= k);
             let done = if all {
                 link.lockstep_done(answered)
@@ -536,6 +583,10 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
     /// Latches a command and records its timing.
     #[inline]
     fn take_up(&mut self, c: CommandMsg, t_ns: u64, rec: &mut CycleRecord) {
+        if self.planted.drop_command && c.cycle % 20 == 19 {
+            // A planted regression: a slot that loses a good command.
+            return;
+        }
         match self.slot.take_up(c, self.last_sent) {
             TakeUpOutcome::Repeated => return,
             TakeUpOutcome::Unmatched => {
@@ -554,6 +605,8 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 }
             }
         }
+        self.timing
+            .take_up(c.cycle, t_ns, self.last_look_ns, c.sent_ns);
         let f = &mut self.figures;
         let lat = t_ns as i64 - c.sensor_published_ns as i64;
         // A CAN command carries neither its task cycle nor the controller's timing.
@@ -663,6 +716,9 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
         if let Err(e) = self.decisions.finish() {
             notes.push(format!("decisions: {e}"));
         }
+        if let Err(e) = self.timing_log.finish() {
+            notes.push(format!("timing: {e}"));
+        }
         if let Some(e) = &record_error {
             notes.push(format!("recording failed: {e}"));
         }
@@ -707,6 +763,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             wake_latency_us: f.wake.stats_us(),
             e2e_latency_us: f.e2e.stats_us(),
             exec_plant_us: f.exec.stats_us(),
+            frame_latency_us: f.frame_latency.stats_us(),
             exec_controller_us: f.controller_exec.stats_us(),
             controller_wake_latency_us: f.controller_wake.stats_us(),
             command_age_cycles: f.age.stats_scaled(1.0),

@@ -78,6 +78,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     );
     let clock = Monotonic;
     let mut controller = ControllerLoop::new(&schedule, clock, &control, task, decisions, tuner);
+    controller.planted = crate::planted::Planted::from_env().map_err(RunError::Planted)?;
     let ratio = schedule.realtime.ratio();
     let mut periodic = ControllerPeriodic::new(start_ns, schedule.realtime.controller, ratio);
     let mut lockstep = ControllerLockstep {

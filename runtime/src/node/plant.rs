@@ -124,6 +124,12 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         recorder,
         decisions,
     )?;
+    plant.keep_timing(super::decision_log(
+        &args.out.join(crate::decisions::TIMING_FILE),
+        cycles,
+        &mut shell.notes,
+    ));
+    plant.planted = crate::planted::Planted::from_env().map_err(RunError::Planted)?;
     if ecu.is_some() {
         // Replay cannot run the ECU: it applies what the plant took up from it.
         plant.keep_taken(super::decision_log(

@@ -175,6 +175,13 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
     if let Some(why) = &lockstep_abort {
         degraded_reasons.push(format!("lockstep stopped: {why}"));
     }
+    // Every miss given its cause, from what the nodes timed; listed beside the summary.
+    let misses = crate::misses::of_dir(&out, schedule);
+    if let Ok(m) = &misses {
+        if let Err(e) = crate::misses::write(&out.join(crate::misses::MISSES_FILE), m) {
+            degraded_reasons.push(e.to_string());
+        }
+    }
     let done_ns = now_ns();
     let ms = |ns: u64| ns as f64 / 1e6;
     let phases = (p.cycles > 0 && p.loop_started_ns > 0).then(|| Phases {
@@ -198,6 +205,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         phases,
         interrupted: crate::rt::stop_requested(),
         degraded_reasons,
+        misses,
     });
     crate::node::write_result(&out.join("summary.json"), &summary)?;
     if let Some((role, why)) = model_error {

@@ -110,6 +110,18 @@ pub struct Timing {
     pub controller_wake_latency_us: Stats,
     /// Sensor frame published to command taken up by the plant.
     pub e2e_latency_us: Stats,
+    /// A plant cycle's planned start to its frame's publication.
+    pub frame_latency_us: Stats,
+    /// Each cycle's time where no wake-up and no execution is measured: its
+    /// frame's publication, and its command's delivery beyond the plant's
+    /// own absence from the link ([`crate::misses`]).
+    pub unexplained_us: Stats,
+    /// The plant's period (us).
+    pub plant_period_us: f64,
+    /// The controller's period (us).
+    pub controller_period_us: f64,
+    /// The controller's phase after the plant's period start (us).
+    pub controller_phase_us: f64,
     /// Execution time per task.
     pub exec_us: ExecTimes,
     /// Age of the applied command (cycles).
@@ -120,6 +132,9 @@ pub struct Timing {
     pub overruns: u64,
     /// Commands that missed their deadline.
     pub deadline_misses: u64,
+    /// Those misses by cause ([`crate::misses`]); null when the run's timing
+    /// could not be read.
+    pub misses_by_cause: Option<crate::misses::MissCauses>,
     /// Controller wake-ups skipped because its previous cycle ran past them.
     pub controller_skipped_periods: u64,
     /// Commands refused because they answer no frame the plant sent.
@@ -246,6 +261,8 @@ pub(super) struct Collected<'a> {
     pub interrupted: bool,
     /// Degradations the supervisor saw itself (a plant without results, a lockstep abort).
     pub degraded_reasons: Vec<String>,
+    /// The misses' causes, or why they could not be read.
+    pub misses: Result<crate::misses::Attribution, String>,
 }
 
 /// The summary of what was collected.
@@ -262,6 +279,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         phases,
         interrupted,
         degraded_reasons,
+        misses,
     } = k;
     let mut reasons = Vec::new();
     if let Some(end) = &processes.controller {
@@ -309,6 +327,10 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         ));
     }
     reasons.extend(degraded_reasons);
+    if let Err(e) = &misses {
+        reasons.push(format!("deadline misses not attributed: {e}"));
+    }
+    let misses = misses.ok();
     let run = &schedule.run;
     RunSummary {
         schedule: source.display().to_string(),
@@ -328,6 +350,14 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
                 .map(|c| c.wake_latency_us)
                 .unwrap_or(p.controller_wake_latency_us),
             e2e_latency_us: p.e2e_latency_us,
+            frame_latency_us: p.frame_latency_us,
+            unexplained_us: misses
+                .as_ref()
+                .map(|m| m.unexplained_us)
+                .unwrap_or_default(),
+            plant_period_us: schedule.realtime.plant.period_ns as f64 * 1e-3,
+            controller_period_us: schedule.realtime.controller.period_ns as f64 * 1e-3,
+            controller_phase_us: schedule.realtime.controller.phase_ns as f64 * 1e-3,
             exec_us: ExecTimes {
                 plant: p.exec_plant_us,
                 controller: c
@@ -339,6 +369,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             cycles: p.cycles,
             overruns: p.overruns,
             deadline_misses: p.deadline_misses,
+            misses_by_cause: misses.as_ref().map(|m| m.causes),
             controller_skipped_periods: c.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
             unmatched_commands: p.unmatched_commands,
             sched_policy: p.sched_policy,
