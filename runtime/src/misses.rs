@@ -247,10 +247,16 @@ pub fn attribute(
     }
     let abs = |k: usize, off: i32| known(off).map(|o| timing[k].planned_ns as i64 + o);
     let delivery = |j: usize| -> Option<(i64, i64)> {
-        // (explained, unexplained) delivery of frame j's answer.
+        // (explained, unexplained) delivery of frame j's answer; its send time
+        // from the command, or (on CAN, whose frames carry none) from the activation.
         let (k, i) = taken[j]?;
         let u = &timing[k].taken[i];
-        let (taken_at, sent, looked) = (abs(k, u.taken)?, abs(k, u.sent)?, abs(k, u.looked));
+        let sent = abs(k, u.sent).or_else(|| {
+            activation(j)
+                .filter(|a| a.sent_ns != NONE)
+                .map(|a| a.sent_ns as i64)
+        })?;
+        let (taken_at, looked) = (abs(k, u.taken)?, abs(k, u.looked));
         let blind = looked.map_or(0, |l| (l - sent).max(0));
         Some(((taken_at - sent - blind).max(0), blind))
     };
