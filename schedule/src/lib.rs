@@ -17,6 +17,7 @@
 //! [`names`] is the one rule for the names that become file and folder names.
 #![warn(missing_docs)]
 
+pub mod bound_expr;
 pub mod can;
 pub mod controller;
 pub mod expect;

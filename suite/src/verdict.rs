@@ -3,6 +3,7 @@
 use serde::Serialize;
 use serde_json::Value;
 
+use skyloop_schedule::bound_expr::Expr;
 use skyloop_schedule::Expectation;
 
 /// One expectation judged.
@@ -14,7 +15,8 @@ pub struct Verdict {
     pub metric: String,
     /// The figure measured, if the run has it.
     pub measured: Option<f64>,
-    /// The bound, as people read it (`<= 25`, `<= 1.3 x floor 21.0 = 27.3`).
+    /// The bound, as people read it (`<= 25`, `<= 1.3 x floor 21.0 = 27.3`,
+    /// `<= timing.controller_phase_us 200.00 + 2 x floor.wake_latency_us.p99 31.200 = 262.40`).
     pub bound: String,
     /// It holds.
     pub pass: bool,
@@ -74,6 +76,40 @@ impl Judged {
         self.bounds.push(bound);
         self.failures.push(why.to_string());
     }
+
+    /// `max` or `min` (`cmp` is `<=` or `>=`): a number prints as itself, an
+    /// expression with each figure's value and its sum. A figure the bound needs
+    /// and the summary lacks fails it, naming the figure: a bound that cannot be
+    /// worked out never holds.
+    fn bound(&mut self, measured: f64, bound: &Expr, cmp: &str, summary: &Value) {
+        let (value, text) = match bound {
+            Expr::Number(x) => (*x, format!("{cmp} {x}")),
+            _ => match bound.evaluate(&|p| figure(summary, p)) {
+                Ok(b) => (
+                    b.value,
+                    format!("{cmp} {} = {}", b.shown, shown(Some(b.value))),
+                ),
+                Err(missing) => {
+                    let (noun, verb) = if missing.len() == 1 {
+                        ("figure", "is")
+                    } else {
+                        ("figures", "are")
+                    };
+                    let why = format!(
+                        "the bound's {noun} {} {verb} not in this run's summary",
+                        missing.join(", ")
+                    );
+                    return self.cannot(format!("{cmp} {bound}"), &why);
+                }
+            },
+        };
+        let ok = if cmp == "<=" {
+            measured <= value
+        } else {
+            measured >= value
+        };
+        self.check(measured, ok, text);
+    }
 }
 
 fn judge_one(e: &Expectation, summary: &Value, baseline: Against<'_>) -> Verdict {
@@ -81,11 +117,11 @@ fn judge_one(e: &Expectation, summary: &Value, baseline: Against<'_>) -> Verdict
     let mut j = Judged::default();
     match measured {
         Some(m) => {
-            if let Some(max) = e.max {
-                j.check(m, m <= max, format!("<= {max}"));
+            if let Some(max) = &e.max {
+                j.bound(m, max, "<=", summary);
             }
-            if let Some(min) = e.min {
-                j.check(m, m >= min, format!(">= {min}"));
+            if let Some(min) = &e.min {
+                j.bound(m, min, ">=", summary);
             }
             if let Some(r) = e.max_vs_baseline {
                 let bound = format!("<= {r} x baseline");
@@ -166,7 +202,7 @@ mod tests {
         let s: Value = serde_json::json!({"timing": {"wake_latency_us": {"p99": 30.0}, "deadline_misses": 0}, "floor": {"wake_latency_us": {"p99": 25.0}}, "degraded": true});
         let v = judge(
             &[Expectation {
-                max: Some(0.0),
+                max: Some(Expr::Number(0.0)),
                 ..expect("timing.deadline_misses")
             }],
             &s,
@@ -196,7 +232,7 @@ mod tests {
         );
         let v = judge(
             &[Expectation {
-                min: Some(1.0),
+                min: Some(Expr::Number(1.0)),
                 ..expect("degraded")
             }],
             &s,
@@ -205,7 +241,7 @@ mod tests {
         assert!(v[0].pass);
         let v = judge(
             &[Expectation {
-                max: Some(1.0),
+                max: Some(Expr::Number(1.0)),
                 ..expect("ride.body_accel_wk_rms_mps2")
             }],
             &s,
@@ -254,6 +290,83 @@ mod tests {
                     .unwrap()
                     .contains("b/x.json: not JSON"),
             "{v:?}"
+        );
+    }
+
+    fn bound(text: &str) -> Expr {
+        let paths = skyloop_schedule::expect::metric_paths();
+        skyloop_schedule::bound_expr::parse(text, &paths).unwrap()
+    }
+
+    const REALTIME: &str = r#"{"timing": {"controller_phase_us": 200, "e2e_latency_us": {"p99": 280.0},
+        "exec_us": {"controller": {"p99": 28.4}}}, "floor": {"wake_latency_us": {"p99": 31.2}}}"#;
+
+    #[test]
+    fn an_expression_bound_shows_each_figure_and_holds_or_fails() {
+        let s: Value = serde_json::from_str(REALTIME).unwrap();
+        let e2e = |max: &str| Expectation {
+            max: Some(bound(max)),
+            ..expect("timing.e2e_latency_us.p99")
+        };
+        let v = judge(
+            &[e2e("timing.controller_phase_us + 2 * floor.wake_latency_us.p99 + timing.exec_us.controller.p99")],
+            &s,
+            Against::Nothing,
+        );
+        assert!(v[0].pass, "{v:?}");
+        assert_eq!(
+            v[0].bound,
+            "<= timing.controller_phase_us 200.00 + 2 x floor.wake_latency_us.p99 31.200 \
+             + timing.exec_us.controller.p99 28.400 = 290.80"
+        );
+        let v = judge(
+            &[e2e(
+                "(timing.controller_phase_us + timing.exec_us.controller.p99) * 1.2",
+            )],
+            &s,
+            Against::Nothing,
+        );
+        assert!(!v[0].pass, "280 > 1.2 x 228.4 = 274.08: {v:?}");
+        assert_eq!(
+            v[0].failure.as_deref(),
+            Some(
+                "280.00 is not <= (timing.controller_phase_us 200.00 + \
+                 timing.exec_us.controller.p99 28.400) x 1.2 = 274.08"
+            )
+        );
+        let v = judge(
+            &[Expectation {
+                min: Some(bound("timing.controller_phase_us - 10")),
+                ..expect("timing.e2e_latency_us.p99")
+            }],
+            &s,
+            Against::Nothing,
+        );
+        assert!(
+            v[0].pass
+                && v[0]
+                    .bound
+                    .starts_with(">= timing.controller_phase_us 200.00 - 10 = 190.00"),
+            "{v:?}"
+        );
+    }
+
+    #[test]
+    fn a_bound_whose_figure_is_missing_fails_naming_it() {
+        let s: Value = serde_json::from_str(REALTIME).unwrap();
+        let v = judge(
+            &[Expectation {
+                max: Some(bound("timing.controller_period_us + 1000")),
+                ..expect("timing.e2e_latency_us.p99")
+            }],
+            &s,
+            Against::Nothing,
+        );
+        assert!(!v[0].pass, "{v:?}");
+        assert_eq!(v[0].bound, "<= timing.controller_period_us + 1000");
+        assert_eq!(
+            v[0].failure.as_deref(),
+            Some("the bound's figure timing.controller_period_us is not in this run's summary")
         );
     }
 }
