@@ -367,8 +367,17 @@ fn cause_of(f: &Frame<'_>, schedule: &Schedule, normal: &Normal) -> Cause {
         .timing
         .get(j + 1)
         .map_or(0, |t| t.planned_ns as i64 + known(t.woke).unwrap_or(0));
-    // Never taken up: without end.
-    let late = f.taken.map_or(i64::MAX, |t| (t - step_ns).max(1));
+    // Never taken up: as late as its send made it (a newer command took its
+    // place), or without end when it was sent in time and lost.
+    let sent_late = f
+        .activation
+        .filter(|a| a.sent_ns != NONE)
+        .map(|a| a.sent_ns as i64 + normal.delivery_ns - step_ns)
+        .filter(|&l| l > 0);
+    let late = match f.taken {
+        Some(t) => (t - step_ns).max(1),
+        None => sent_late.unwrap_or(i64::MAX),
+    };
     let injected_plant = Delay::at(&rt.plant_delays, j as u64) as i64;
     let injected_controller = f
         .activation
@@ -556,6 +565,10 @@ mod tests {
         // The controller sent on time for frame 140, the plant never took it up (a slot lost it).
         t[140].take_ups = 0;
         p[141].flags |= PlantDecision::DEADLINE_MISS;
+        // Its work took 2.5 ms for frame 170, and a newer command took the answer's place.
+        c[170].sent_ns += 2_500_000;
+        t[170].take_ups = 0;
+        p[171].flags |= PlantDecision::DEADLINE_MISS;
         let a = attribute(&s, &p, &t, &c);
         let causes: Vec<(u64, &str)> = a.misses.iter().map(|m| (m.cycle, m.cause.name())).collect();
         assert_eq!(
@@ -564,10 +577,11 @@ mod tests {
                 (51, "plant_wake"),
                 (81, "controller_wake"),
                 (111, "controller_exec"),
-                (141, "unexplained")
+                (141, "unexplained"),
+                (171, "controller_exec")
             ]
         );
-        assert_eq!(a.causes.total(), 4);
+        assert_eq!(a.causes.total(), 5);
     }
 
     #[test]
