@@ -264,14 +264,22 @@ pub fn attribute(
         let t = &timing[j];
         Some(known(t.ready)? - Delay::at(&rt.plant_delays, j as u64) as i64)
     };
+    // How late an activation started on its frame: its wake-up latency, and
+    // the time it was kept from running while its frame was already there.
+    let started_late = |d: &ControllerDecision| -> i64 {
+        let woke_late = d.woke_ns as i64 - d.planned_ns as i64;
+        let published = (!wraps && !d.made_do)
+            .then(|| timing.get(d.frame_cycle as usize))
+            .flatten()
+            .and_then(|t| known(t.published).map(|o| t.planned_ns as i64 + o));
+        let away = published.map_or(0, |p| {
+            (d.frame_ns as i64 - (d.woke_ns as i64).max(p)).max(0)
+        });
+        woke_late + away
+    };
     let normal = Normal {
         plant_ns: median((0..n).filter_map(plant_ns).collect()),
-        controller_wake_ns: median(
-            controller
-                .iter()
-                .map(|d| d.woke_ns as i64 - d.planned_ns as i64)
-                .collect(),
-        ),
+        controller_wake_ns: median(controller.iter().map(started_late).collect()),
         controller_work_ns: median(
             controller
                 .iter()
@@ -299,6 +307,15 @@ pub fn attribute(
         ..Attribution::default()
     };
     let last_activation_ns = controller.iter().map(|d| d.planned_ns).max();
+    // The activation planned for frame j's period, whatever frame it took.
+    let half_period = rt.controller.period_ns / 2;
+    let due = |j: usize| -> Option<&ControllerDecision> {
+        let at = timing[j].planned_ns + rt.controller.phase_ns;
+        let i = controller.partition_point(|d| d.planned_ns + half_period < at);
+        controller
+            .get(i)
+            .filter(|d| d.planned_ns <= at + half_period)
+    };
     for k in 1..n {
         if !plant[k].has(PlantDecision::DEADLINE_MISS) {
             continue;
@@ -315,10 +332,11 @@ pub fn attribute(
                     .iter()
                     .any(|d| d.has(PlantDecision::BAD_FRAMES)),
                 last_activation_ns,
-                previous: controller
-                    .iter()
-                    .rev()
-                    .find(|d| d.planned_ns < timing[j].planned_ns + rt.controller.phase_ns),
+                due: due(j),
+                started_late: &started_late,
+                previous: controller.iter().rev().find(|d| {
+                    d.planned_ns + half_period < timing[j].planned_ns + rt.controller.phase_ns
+                }),
                 plant_ns: plant_ns(j),
             },
             schedule,
@@ -354,6 +372,10 @@ struct Frame<'a> {
     refused: bool,
     /// The controller's last activation (its planned time).
     last_activation_ns: Option<u64>,
+    /// The controller's activation planned for the frame's period.
+    due: Option<&'a ControllerDecision>,
+    /// How late an activation started on its frame (ns).
+    started_late: &'a dyn Fn(&ControllerDecision) -> i64,
     /// The controller's last activation before the frame's period.
     previous: Option<&'a ControllerDecision>,
     /// The plant's time up to the frame ready, an injected delay taken out.
@@ -398,14 +420,35 @@ fn cause_of(f: &Frame<'_>, schedule: &Schedule, normal: &Normal) -> Cause {
         {
             return Cause::PeerStopped;
         }
-        if let Some(p) = f.previous {
+        if let Some(d) = f.due {
+            // It woke for the frame's period, but too late to answer it in time: it took a newer frame.
+            if d.woke_ns as i64 > step_ns - normal.controller_work_ns - normal.delivery_ns {
+                return Cause::ControllerWake;
+            }
+            if d.made_do && injected_plant > 0 {
+                return Cause::Injected;
+            }
+            if d.made_do && plant_excess > 0 {
+                // The frame came after the controller stopped waiting for it.
+                return Cause::PlantWake;
+            }
+        } else if let Some(p) = f.previous {
             // It skipped the frame's period: whichever of its wake-up and work ran into it.
-            let woke_late = p.woke_ns as i64 - p.planned_ns as i64;
-            if p.sent_ns != NONE && work_ns(p, rt) > woke_late {
+            let late_start = (f.started_late)(p) - normal.controller_wake_ns;
+            let work = if p.sent_ns == NONE {
+                0
+            } else {
+                work_ns(p, rt) - normal.controller_work_ns
+            };
+            let injected = Delay::at(&rt.controller_delays, p.task_cycle) as i64;
+            if late_start > 0 && late_start >= work && late_start >= injected {
+                return Cause::ControllerWake;
+            }
+            if work > 0 && work >= injected {
                 return Cause::ControllerExec;
             }
-            if woke_late > normal.controller_wake_ns {
-                return Cause::ControllerWake;
+            if injected > 0 {
+                return Cause::Injected;
             }
         }
         if schedule.realtime.controller_trigger == Trigger::Time && plant_excess > 0 {
@@ -417,7 +460,7 @@ fn cause_of(f: &Frame<'_>, schedule: &Schedule, normal: &Normal) -> Cause {
         }
         return Cause::Unexplained;
     };
-    let wake_excess = a.woke_ns as i64 - a.planned_ns as i64 - normal.controller_wake_ns;
+    let wake_excess = (f.started_late)(a) - normal.controller_wake_ns;
     if wake_excess >= late {
         return Cause::ControllerWake;
     }

@@ -72,6 +72,8 @@ pub struct Replay {
     pub trace: Trace,
     /// The plant's decisions, one a cycle.
     pub decisions: Vec<PlantDecision>,
+    /// Each miss with its cause, attributed again (realtime runs).
+    pub misses: Option<crate::misses::Attribution>,
 }
 
 /// Replays the run in `dir`.
@@ -145,14 +147,15 @@ pub fn replay(dir: &Path) -> Result<Replay> {
         r.cycle(k as u64, d);
     }
     let (mut summary, trace) = r.finish(dir);
-    if schedule.run.mode == skyloop_schedule::Mode::Realtime {
-        summary.misses_by_cause = Some(
-            crate::misses::of_dir(dir, &schedule)
-                .map_err(failed)?
-                .causes,
-        );
-    }
+    let misses = if schedule.run.mode == skyloop_schedule::Mode::Realtime {
+        let m = crate::misses::of_dir(dir, &schedule).map_err(failed)?;
+        summary.misses_by_cause = Some(m.causes);
+        Some(m)
+    } else {
+        None
+    };
     Ok(Replay {
+        misses,
         summary,
         trace,
         decisions: plant_log,

@@ -32,6 +32,9 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
     skyloop_runtime::node::write_result(&out.join("summary.json"), summary)?;
     draw_timeline(&r, &out.join("timeline.png"))?;
+    if let Some(m) = &r.misses {
+        skyloop_runtime::misses::write(&out.join(skyloop_runtime::misses::MISSES_FILE), m)?;
+    }
     let differences = replay::compare(summary, &figures);
     let what = format!(
         "{} cycles, {} controller activations",
