@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{repo, scratch, skyloop};
+use common::{repo, scratch, skyloop, skyloop_command};
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -26,6 +26,68 @@ fn links(html: &str) -> Vec<String> {
         }
     }
     out
+}
+
+/// Each regression planted behind `SKYLOOP_TEST_REGRESSION` (what a bug in
+/// skyloop's own pacing, link or slot would do) fails the realtime cases,
+/// each by the expectation built to catch it; without it they pass (the
+/// test below). This machine may be loaded: the bounds are made for that.
+#[test]
+fn each_planted_regression_fails_the_realtime_cases_by_the_expectation_built_for_it() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("planted");
+    let mut args = vec![
+        "test".to_string(),
+        repo().join("schedules/regression").display().to_string(),
+    ];
+    for case in [
+        "ride_passive",
+        "ride_skyhook",
+        "ride_nnpid",
+        "snaking_passive",
+        "snaking_nnpid",
+        "bump_skyhook",
+        "pothole_nnpid",
+        "stuck_accelerometer",
+        "dropped_accelerometer",
+        "built_to_fail",
+    ] {
+        args.extend(["--skip".to_string(), case.to_string()]);
+    }
+    for (planted, caught) in [
+        ("controller_sleep", "timing.unexplained_us.p99"),
+        ("late_publish", "timing.unexplained_us.p99"),
+        ("drop_command", "timing.misses_by_cause.unexplained"),
+    ] {
+        let out = dir.join(planted);
+        let mut a: Vec<&str> = args.iter().map(String::as_str).collect();
+        a.extend(["--out", out.to_str().unwrap()]);
+        let o = skyloop_command(&a)
+            .env("SKYLOOP_TEST_REGRESSION", planted)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(1), "{planted}: {stdout}");
+        for case in ["controller_delay", "controller_killed", "realtime_nnpid"] {
+            let v: Value = serde_json::from_str(
+                &std::fs::read_to_string(out.join(format!("regression/{case}/verdicts.json")))
+                    .unwrap(),
+            )
+            .unwrap();
+            let failed: Vec<&str> = v
+                .as_array()
+                .or_else(|| v["verdicts"].as_array())
+                .unwrap()
+                .iter()
+                .filter(|x| x["pass"] == false)
+                .filter_map(|x| x["metric"].as_str())
+                .collect();
+            assert!(
+                failed.contains(&caught),
+                "{planted}: {case} should fail {caught}, failed {failed:?}\n{stdout}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -248,6 +248,16 @@ fn print_table(outcomes: &[Outcome]) {
         if let Some(note) = &o.baseline_note {
             println!("    warning: {note}");
         }
+        // What went wrong in the run, under its case (a killed controller, a drop).
+        if let Some(reasons) = o
+            .summary
+            .as_ref()
+            .and_then(|s| s["degraded_reasons"].as_array())
+        {
+            for r in reasons.iter().filter_map(|r| r.as_str()) {
+                println!("    degraded: {r}");
+            }
+        }
         for v in &o.verdicts {
             println!(
                 "    {:<4} {:<38} {:>12}  {:<34} {}",

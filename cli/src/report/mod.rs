@@ -56,7 +56,13 @@ pub fn write(dir: &Path, outcomes: &[Outcome], groups: &[Group]) -> Result<()> {
             case_page(o, &id, &images).as_bytes(),
         )?;
         let s = o.summary.as_ref();
-        let f = |p: &str| shown(s.and_then(|s| figure(s, p)));
+        // Each column in one format; timing only where a clock timed the run.
+        let timed = o.mode == skyloop_suite::CaseMode::Realtime;
+        let fixed = |p: &str, digits: usize, timing: bool| {
+            s.and_then(|s| figure(s, p))
+                .filter(|_| timed || !timing)
+                .map_or("-".to_string(), |x| format!("{x:.digits$}"))
+        };
         let _ = writeln!(
             rows,
             "<tr class=\"{cls}\"><td><a href=\"{id}.html\">{name}</a></td><td>{suite}</td><td>{mode}</td><td class=\"verdict\">{verdict}</td><td>{passed}/{total}</td><td>{wk}</td><td>{wake}</td><td>{e2e}</td><td>{misses}</td><td>{wall:.1}</td></tr>",
@@ -67,10 +73,10 @@ pub fn write(dir: &Path, outcomes: &[Outcome], groups: &[Group]) -> Result<()> {
             verdict = if o.passed() { "PASS" } else { "FAIL" },
             passed = o.verdicts.iter().filter(|v| v.pass).count(),
             total = o.verdicts.len(),
-            wk = f("ride.body_accel_wk_rms_mps2"),
-            wake = f("timing.wake_latency_us.p99"),
-            e2e = f("timing.e2e_latency_us.p99"),
-            misses = f("timing.deadline_misses"),
+            wk = fixed("ride.body_accel_wk_rms_mps2", 4, false),
+            wake = fixed("timing.wake_latency_us.p99", 1, true),
+            e2e = fixed("timing.e2e_latency_us.p99", 1, true),
+            misses = fixed("timing.deadline_misses", 0, true),
             wall = o.wall_s,
         );
     }

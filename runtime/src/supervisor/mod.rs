@@ -126,6 +126,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         schedule,
         start_ns,
         live,
+        req.live,
     );
 
     let mut degraded_reasons = Vec::new();

@@ -44,6 +44,7 @@ pub(super) fn watch(
     schedule: &Schedule,
     start_ns: u64,
     live: bool,
+    announce: bool,
 ) -> Watched {
     let planned = schedule.cycles();
     let mut processes = Processes::default();
@@ -90,7 +91,8 @@ pub(super) fn watch(
         }
         if processes.controller.is_none() {
             if let Some(e) = controller.as_mut().and_then(ended) {
-                if !e.success {
+                // Under a suite the case's degraded reasons say it, beside its case.
+                if !e.success && announce {
                     eprintln!(
                         "\nrun: the controller process (pid {}) ended: {}",
                         e.pid, e.status
