@@ -12,6 +12,8 @@
 //! the same run, an injected delay taken out. The cause is the first of these
 //! that holds:
 //!
+//! 0. `injected`, first of all where the schedule faulted the frame's own CAN
+//!    messages (dropped, delayed, garbled, bus-off) by at least the lateness;
 //! 1. `plant_wake`: the plant's excess alone is the lateness;
 //! 2. `controller_wake`: the controller's wake-up excess is (or it woke so late
 //!    that it skipped the frame's period);
@@ -404,11 +406,26 @@ fn cause_of(f: &Frame<'_>, schedule: &Schedule, normal: &Normal) -> Cause {
     let injected_controller = f
         .activation
         .map_or(0, |a| Delay::at(&rt.controller_delays, a.task_cycle) as i64);
-    let can_fault = schedule
+    // A CAN fault on the frame's messages: its delay, or without end for a
+    // frame lost or garbled.
+    let on_frame =
+        |x: &&skyloop_schedule::CanFault| (x.from_cycle..=x.to_cycle + 1).contains(&(j as u64));
+    let can_fault = schedule.can.faults.iter().any(|x| on_frame(&x));
+    let injected_can = schedule
         .can
         .faults
         .iter()
-        .any(|x| (x.from_cycle..=x.to_cycle + 1).contains(&(j as u64)));
+        .filter(on_frame)
+        .map(|x| match x.kind {
+            skyloop_schedule::CanFaultKind::Delay(ns) => ns as i64,
+            _ => i64::MAX / 4,
+        })
+        .max()
+        .unwrap_or(0);
+    if injected_can >= late {
+        // The schedule faulted this very frame's messages: that comes first.
+        return Cause::Injected;
+    }
     let plant_excess = f.plant_ns.map_or(0, |p| p - normal.plant_ns);
     if plant_excess >= late {
         return Cause::PlantWake;
@@ -472,11 +489,13 @@ fn cause_of(f: &Frame<'_>, schedule: &Schedule, normal: &Normal) -> Cause {
     if work_excess >= late {
         return Cause::ControllerExec;
     }
-    let delivery_excess = f.delivery.map_or(0, |d| d.0 - normal.delivery_ns);
+    let delivery_excess = f
+        .delivery
+        .map_or(0, |d| d.0 - normal.delivery_ns - injected_can.min(d.0));
     if delivery_excess >= late || (f.taken.is_none() && f.refused) {
         return Cause::Link;
     }
-    let injected = injected_plant + injected_controller;
+    let injected = injected_plant + injected_controller + injected_can;
     if injected >= late || (f.taken.is_none() && can_fault) {
         return Cause::Injected;
     }
