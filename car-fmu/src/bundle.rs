@@ -60,16 +60,18 @@ pub fn export(schedule: &Path, out: &Path, library: &Path) -> Result<(), String>
         ));
     }
     let xml = model_description(s, seed)?;
-    let lib = std::fs::read(library).map_err(|e| {
-        format!(
-            "{}: {e} (build it with `cargo build --release -p skyloop-car-fmu`)",
-            library.display()
-        )
-    })?;
-    let tmp = out.with_extension("fmu.tmp");
-    let file = std::fs::File::create(&tmp)
-        .map_err(|e| format!("{}: cannot create: {e}", tmp.display()))?;
-    let mut zip = zip::ZipWriter::new(file);
+    let lib =
+        skyloop_core::params::read_bounded_bytes(library, MAX_LIBRARY_BYTES, "the car library")
+            .map_err(|e| {
+                format!(
+                    "{}: {e} (build it with `cargo build --release -p skyloop-car-fmu`)",
+                    library.display()
+                )
+            })?;
+    // Whole or not at all, never through a link, never over a device.
+    let mut target = skyloop_core::files::NewFile::create(out)?;
+    let tmp = target.path().to_path_buf();
+    let mut zip = zip::ZipWriter::new(target.file());
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);
     let mut add = |name: &str, bytes: &[u8]| -> Result<(), String> {
@@ -89,8 +91,11 @@ pub fn export(schedule: &Path, out: &Path, library: &Path) -> Result<(), String>
     }
     zip.finish()
         .map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, out).map_err(|e| format!("{}: cannot write: {e}", out.display()))
+    target.finish().map(|_| ())
 }
+
+/// The largest car library `export-fmu` packs (the release build is about 20 MB).
+const MAX_LIBRARY_BYTES: u64 = 512 << 20;
 
 /// The FMU's own schedule from a resolved one: each file it names renamed
 /// into the resources folder (returned with its source), the controller made

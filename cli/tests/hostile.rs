@@ -685,3 +685,79 @@ fn a_sweep_of_ten_thousand_cases_lists_and_runs_one_in_memory_independent_of_its
     assert!(list_kb < 200 * 1024, "--list took {list_kb} kB");
     assert!(index_kb < 100 * 1024, "--index took {index_kb} kB");
 }
+
+/// The writers of `replay`, `export-fmu` and `a2l`: never into the run being
+/// read, never through a planted link, never over a device; each refusal is
+/// one line and exit 2.
+#[test]
+fn replay_export_and_a2l_never_write_where_they_should_not() {
+    let dir = scratch("writers");
+    let v = dir.join("victim");
+    std::fs::write(&v, "mine").unwrap();
+    let ride = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml");
+    let run = dir.join("run");
+    let o = skyloop(&[
+        "run",
+        ride.to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration-s",
+        "0.5",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let before = std::fs::read(run.join("summary.json")).unwrap();
+    // Onto the run itself: refused, the run's summary untouched.
+    let o = skyloop(&[
+        "replay",
+        run.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--out is the run folder itself"), "{err}");
+    assert_eq!(std::fs::read(run.join("summary.json")).unwrap(), before);
+    // A link planted at the default folder is replaced, not written through.
+    std::os::unix::fs::symlink(&dir, run.join("replay")).unwrap();
+    let o = skyloop(&["replay", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(run.join("replay/summary.json").is_file());
+    assert!(
+        !dir.join("summary.json").exists(),
+        "written through the link"
+    );
+    // A device as the FMU: refused, the device still a device.
+    let o = skyloop(&["export-fmu", ride.to_str().unwrap(), "--out", "/dev/null"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/dev/null: is a device"), "{err}");
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata("/dev/null")
+        .unwrap()
+        .file_type()
+        .is_char_device());
+    // An A2L whose path is a link to the victim: the link is replaced.
+    let a2l = dir.join("x.a2l");
+    std::os::unix::fs::symlink(&v, &a2l).unwrap();
+    let o = skyloop(&[
+        "a2l",
+        ride.to_str().unwrap(),
+        "--out",
+        a2l.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&v).unwrap(), "mine");
+    assert!(std::fs::read_to_string(&a2l)
+        .unwrap()
+        .contains("ASAP2_VERSION"));
+    // Nothing half-written left beside them.
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

@@ -82,6 +82,19 @@ fn each_planted_regression_fails_the_realtime_cases_by_the_expectation_built_for
                 .filter(|x| x["pass"] == false)
                 .filter_map(|x| x["metric"].as_str())
                 .collect();
+            // Every miss has its cause, and the causes add up to the total.
+            let s: Value = serde_json::from_str(
+                &std::fs::read_to_string(out.join(format!("regression/{case}/summary.json")))
+                    .unwrap(),
+            )
+            .unwrap();
+            let causes = s["timing"]["misses_by_cause"].as_object().unwrap();
+            assert_eq!(causes.len(), 7, "{planted}: {case}: {causes:?}");
+            assert_eq!(
+                causes.values().map(|n| n.as_u64().unwrap()).sum::<u64>(),
+                s["timing"]["deadline_misses"].as_u64().unwrap(),
+                "{planted}: {case}: {causes:?}"
+            );
             assert!(
                 failed.contains(&caught),
                 "{planted}: {case} should fail {caught}, failed {failed:?}\n{stdout}"

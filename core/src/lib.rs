@@ -5,6 +5,7 @@
 //! - [`command`]: the [`command::DamperCommand`] the controller sends back.
 //! - [`corner`]: the four corners, always in the order fl, fr, rl, rr.
 //! - [`failsafe`]: the [`failsafe::FailsafeCode`] carried with every command.
+//! - [`files`]: writing one named file whole, never through a link or over a device.
 //! - [`numbers`]: numbers as error messages, bounds and tables show them.
 //! - [`params`]: loading TOML files in two phases, with errors naming file, line and key.
 //!
@@ -16,6 +17,7 @@ pub mod channel;
 pub mod command;
 pub mod corner;
 pub mod failsafe;
+pub mod files;
 pub mod numbers;
 pub mod params;
 

@@ -161,7 +161,7 @@ pub fn of_dir(dir: &Path, schedule: &Schedule) -> Result<Attribution, String> {
 }
 
 /// The most misses `misses.json` lists; the rest are counted.
-const MAX_LISTED: usize = 100_000;
+pub const MAX_LISTED: usize = 100_000;
 
 /// Writes `misses.json`: the causes, and each miss with its cause (the first
 /// [`MAX_LISTED`], the others counted as `unlisted`).

@@ -176,8 +176,16 @@ pub fn run_figures(dir: &Path) -> Result<(PathBuf, serde_json::Value)> {
     )))
 }
 
+/// A side file of the run as JSON, read bounded: a FIFO, a device or a
+/// file past the supervisor's own limit is none.
 fn read_value(path: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+    let text = skyloop_core::params::read_bounded(
+        path,
+        crate::supervisor::MAX_RESULT_BYTES,
+        "a run's result",
+    )
+    .ok()?;
+    serde_json::from_str(&text).ok()
 }
 
 /// The differences between a replay and its run's figures: empty when equal bit for bit.

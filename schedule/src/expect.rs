@@ -2,7 +2,7 @@
 //! its summary, by dotted path (`timing.wake_latency_us.p99`).
 //!
 //! `max` and `min` are numbers or expressions over figures of the same summary
-//! (see [`bound_expr`](super::bound_expr)).
+//! (see [`bound_expr`]).
 //!
 //! A path no run can produce is refused when the schedule loads, not at the end
 //! of a long run. The paths a run can produce are listed in [`metric_paths`]; a

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use skyloop_schedule::{Override, Schedule};
 
@@ -32,8 +32,7 @@ pub fn run(args: &A2lArgs) -> Result<()> {
         .or_else(|| schedule.xcp.as_ref().map(|x| x.listen.clone()))
         .unwrap_or_else(|| "127.0.0.1:5555".into());
     let text = skyloop_runtime::a2l::of_schedule(&schedule, &listen).map_err(anyhow::Error::msg)?;
-    std::fs::write(&args.out, text)
-        .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    skyloop_core::files::write_new(&args.out, text.as_bytes()).map_err(anyhow::Error::msg)?;
     eprintln!("a2l: wrote {} (XCP on UDP {listen})", args.out.display());
     Ok(())
 }

@@ -9,7 +9,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use skyloop_io::can::candump;
 use skyloop_io::mcap_read::{for_each_message, has_topic, is_mcap, MAX_RECORDING_BYTES};
@@ -116,11 +116,13 @@ pub fn run(args: &CandumpArgs) -> Result<()> {
         );
     }
     let iface = args.iface.clone().unwrap_or_else(|| run_iface(&args.run));
-    let mut sink: Box<dyn Write> = match &args.out {
-        Some(path) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(path)
-                .with_context(|| format!("{}: cannot create", path.display()))?,
-        )),
+    // A named file is written whole or not at all, never through a link.
+    let mut target = match &args.out {
+        Some(path) => Some(skyloop_core::files::NewFile::create(path).map_err(anyhow::Error::msg)?),
+        None => None,
+    };
+    let mut sink: Box<dyn Write + '_> = match target.as_mut() {
+        Some(t) => Box::new(std::io::BufWriter::new(t.file())),
         None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
     };
     let cannot_write = |e: std::io::Error| match &args.out {
@@ -132,10 +134,9 @@ pub fn run(args: &CandumpArgs) -> Result<()> {
         DumpError::Write(e) => cannot_write(e),
     })?;
     sink.flush().map_err(cannot_write)?;
+    drop(sink);
     if d.messages == 0 && !has_topic(&bytes, topic::CAN_FRAMES) {
-        if let Some(path) = &args.out {
-            let _ = std::fs::remove_file(path);
-        }
+        // The unfinished file goes with `target`: nothing is left behind.
         match &d.cut {
             Some(why) => bail!(
                 "{}: no {} channel in what can be read: the file stops short ({why})",
@@ -149,6 +150,9 @@ pub fn run(args: &CandumpArgs) -> Result<()> {
                 topic::CAN_FRAMES
             ),
         }
+    }
+    if let Some(t) = target {
+        t.finish().map_err(anyhow::Error::msg)?;
     }
     if d.not_standard > 0 {
         eprintln!(

@@ -2,7 +2,9 @@
 //! schedule and the decisions its nodes wrote, and says whether the result
 //! equals the run's bit for bit (`skyloop_runtime::replay`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use skyloop_suite::OutRoot;
 use std::process::ExitCode;
 
 use anyhow::Result;
@@ -27,13 +29,33 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let r = replay::replay(&args.run)?;
     let summary = &r.summary;
     let (figures_path, figures) = replay::run_figures(&args.run)?;
-    let out = args.out.clone().unwrap_or_else(|| args.run.join("replay"));
-    std::fs::create_dir_all(&out)
-        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
-    skyloop_runtime::node::write_result(&out.join("summary.json"), summary)?;
-    draw_timeline(&r, &out.join("timeline.png"))?;
+    // The replay's files go under their own folder, never into the run's own
+    // (its summary.json would be replaced, and a second replay compare with
+    // the first), and never through a link planted there.
+    let out = match &args.out {
+        Some(o) => o.clone(),
+        None => OutRoot::new(&args.run)?.dir(Path::new("replay"))?,
+    };
+    if same_folder(&out, &args.run) {
+        anyhow::bail!(
+            "{}: --out is the run folder itself, whose summary.json the replay would replace; give another folder (the default is {})",
+            out.display(),
+            args.run.join("replay").display()
+        );
+    }
+    let root = OutRoot::new(&out)?;
+    root.write_json(Path::new("summary.json"), summary)?;
+    draw_timeline(&r, &root.file(Path::new("timeline.png"))?)?;
     if let Some(m) = &r.misses {
-        skyloop_runtime::misses::write(&out.join(skyloop_runtime::misses::MISSES_FILE), m)?;
+        let listed = &m.misses[..m.misses.len().min(skyloop_runtime::misses::MAX_LISTED)];
+        root.write_json(
+            Path::new(skyloop_runtime::misses::MISSES_FILE),
+            &serde_json::json!({
+                "causes": m.causes,
+                "misses": listed,
+                "unlisted": m.misses.len() - listed.len(),
+            }),
+        )?;
     }
     let differences = replay::compare(summary, &figures);
     let what = format!(
@@ -57,6 +79,14 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     }
     println!("wrote {}", out.join("summary.json").display());
     Ok(ExitCode::from(1))
+}
+
+/// Whether `a` and `b` are one folder (both existing, or both named alike).
+fn same_folder(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
 }
 
 /// Where the clock got in the way, and what it did to the car: misses,

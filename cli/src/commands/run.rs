@@ -156,7 +156,7 @@ fn report(s: &RunSummary, out: &Path) {
             m.plant_wake, m.controller_wake, m.controller_exec, m.link, m.peer_stopped, m.injected, m.unexplained
         );
     }
-    for (name, v) in s.ride.named() {
+    for (name, v) in s.ride.iter().flat_map(|r| r.named()) {
         println!("{name:<26} {v:>12.5}");
     }
     if let Some(c) = &s.can {

@@ -19,6 +19,9 @@ pub const MAX_ENTRIES: usize = 0xFF;
 pub const MAX_ENTRY_BYTES: u8 = 0xFF;
 /// DAQ lists a master may allocate.
 pub const MAX_LISTS: u16 = 64;
+/// Entries over all lists: what one cycle's sampling may cost has a ceiling
+/// (an entry is a copy of at most [`MAX_ENTRY_BYTES`] bytes).
+pub const MAX_TOTAL_ENTRIES: usize = 1024;
 
 /// SET_DAQ_LIST_MODE's mode bits.
 const MODE_ALTERNATING: u8 = 0x01;
@@ -147,11 +150,25 @@ impl Daq {
         if !(Stage::Odts..=Stage::Entries).contains(&self.stage) {
             return err(XcpError::Sequence);
         }
-        let o = self
+        if self
             .lists
-            .get_mut(list as usize)
-            .and_then(|l| l.odts.get_mut(odt as usize))
-            .ok_or(XcpError::OutOfRange)?;
+            .get(list as usize)
+            .and_then(|l| l.odts.get(odt as usize))
+            .is_none()
+        {
+            return err(XcpError::OutOfRange);
+        }
+        let others = self
+            .lists
+            .iter()
+            .flat_map(|l| &l.odts)
+            .map(Vec::len)
+            .sum::<usize>()
+            - self.lists[list as usize].odts[odt as usize].len();
+        if others + count as usize > MAX_TOTAL_ENTRIES {
+            return err(XcpError::MemoryOverflow);
+        }
+        let o = &mut self.lists[list as usize].odts[odt as usize];
         *o = vec![Entry::default(); count as usize];
         self.stage = Stage::Entries;
         Ok(())
@@ -312,5 +329,35 @@ impl Daq {
                 self.sent += 1;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entries_over_all_lists_stop_at_their_ceiling() {
+        let mut d = Daq::new(1400);
+        d.alloc_lists(MAX_LISTS).unwrap();
+        for l in 0..MAX_LISTS {
+            d.alloc_odts(l, 3).unwrap();
+        }
+        // 64 lists of 3 ODTs: 1024 entries fit in 192 ODTs, one more does not.
+        let mut taken = 0;
+        let mut refused = None;
+        'all: for l in 0..MAX_LISTS {
+            for o in 0..3 {
+                match d.alloc_entries(l, o, 6) {
+                    Ok(()) => taken += 6,
+                    Err(e) => {
+                        refused = Some((taken, e));
+                        break 'all;
+                    }
+                }
+            }
+        }
+        assert_eq!(refused, Some((1020, XcpError::MemoryOverflow)));
+        assert!(taken <= MAX_TOTAL_ENTRIES);
     }
 }

@@ -455,9 +455,17 @@ pub struct Map {
     image: Vec<u8>,
     /// The parameters.
     pub params: Vec<Param>,
-    /// Every change taken, in order.
+    /// Every change taken, in order: at most [`MAX_CHANGES`].
     pub changes: Vec<Change>,
+    /// Writes refused because the run had taken [`MAX_CHANGES`] already.
+    pub changes_refused: u64,
 }
+
+/// The changes a run takes: as many as its controller keeps (each is
+/// recorded, applied at a period boundary and replayed). Past them a write is
+/// refused with ERR_RESOURCE_TEMPORARY_NOT_ACCESSIBLE and counted, so that no
+/// master, however fast, can grow the run's results without end.
+pub const MAX_CHANGES: usize = 4096;
 
 impl Map {
     /// A map of every recorded field and of `params`.
@@ -473,6 +481,7 @@ impl Map {
             signals,
             params,
             changes: Vec::new(),
+            changes_refused: 0,
         }
     }
 
@@ -484,23 +493,30 @@ impl Map {
         }
     }
 
-    fn param_bytes(&self, address: u32, len: usize) -> Option<Vec<u8>> {
-        let end = CALIBRATION_BASE + SLOT * self.params.len() as u32;
-        if address < CALIBRATION_BASE || address as u64 + len as u64 > end as u64 {
-            return None;
-        }
-        let mut all = Vec::with_capacity(self.params.len() * SLOT as usize);
-        for p in &self.params {
-            let mut slot = [0u8; SLOT as usize];
-            if p.switch {
-                slot[0] = p.value as u8;
+    /// Whether `len` bytes at `address` lie in the calibration segment.
+    fn in_params(&self, address: u32, len: usize) -> bool {
+        let end = CALIBRATION_BASE as u64 + SLOT as u64 * self.params.len() as u64;
+        address >= CALIBRATION_BASE && address as u64 + len as u64 <= end
+    }
+
+    /// Copies the calibration bytes at `address` into `out`, slot by slot:
+    /// no allocation, for DAQ sampling that runs every cycle.
+    fn param_bytes(&self, address: u32, out: &mut [u8]) {
+        let mut at = (address - CALIBRATION_BASE) as usize;
+        for b in out.iter_mut() {
+            let (i, offset) = (at / SLOT as usize, at % SLOT as usize);
+            let p = &self.params[i];
+            *b = if p.switch {
+                if offset == 0 {
+                    p.value as u8
+                } else {
+                    0
+                }
             } else {
-                slot = p.value.to_le_bytes();
-            }
-            all.extend_from_slice(&slot);
+                p.value.to_le_bytes()[offset]
+            };
+            at += 1;
         }
-        let at = (address - CALIBRATION_BASE) as usize;
-        Some(all[at..at + len].to_vec())
     }
 }
 
@@ -509,7 +525,7 @@ impl Memory for Map {
         let m = address
             .checked_sub(MEASUREMENT_BASE)
             .is_some_and(|at| at as usize + len <= self.image.len());
-        ext == 0 && (m || self.param_bytes(address, len).is_some())
+        ext == 0 && (m || self.in_params(address, len))
     }
 
     fn read(&self, ext: u8, address: u32, out: &mut [u8]) -> Result<(), XcpError> {
@@ -524,10 +540,10 @@ impl Memory for Map {
             out.copy_from_slice(&self.image[at..at + out.len()]);
             return Ok(());
         }
-        let bytes = self
-            .param_bytes(address, out.len())
-            .ok_or(XcpError::AccessDenied)?;
-        out.copy_from_slice(&bytes);
+        if !self.in_params(address, out.len()) {
+            return Err(XcpError::AccessDenied);
+        }
+        self.param_bytes(address, out);
         Ok(())
     }
 
@@ -557,6 +573,10 @@ impl Memory for Map {
             return Err(XcpError::OutOfRange);
         }
         if new.to_bits() != p.value.to_bits() {
+            if self.changes.len() >= MAX_CHANGES {
+                self.changes_refused += 1;
+                return Err(XcpError::ResourceTemporaryNotAccessible);
+            }
             let seq = self.changes.len() as u32 + 1;
             self.changes.push(Change {
                 seq,
@@ -636,6 +656,25 @@ mod tests {
             u64::from_le_bytes(read(&m, "command.answers_cycle")),
             u64::MAX
         );
+    }
+
+    #[test]
+    fn a_flood_of_changes_stops_at_the_bound_and_is_counted() {
+        let mut m = Map::new(params());
+        let a = Param::address(1);
+        for k in 0..MAX_CHANGES + 500 {
+            let other = 1 - m.params[1].value as u8;
+            let r = m.write(0, a, &[other]);
+            if k < MAX_CHANGES {
+                assert_eq!(r, Ok(()), "change {k}");
+            } else {
+                assert_eq!(r, Err(XcpError::ResourceTemporaryNotAccessible));
+            }
+        }
+        assert_eq!((m.changes.len(), m.changes_refused), (MAX_CHANGES, 500));
+        // Writing the value it has is no change, and is still taken.
+        let now = m.params[1].value as u8;
+        assert_eq!(m.write(0, a, &[now]), Ok(()));
     }
 
     #[test]

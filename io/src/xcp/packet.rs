@@ -66,6 +66,8 @@ pub enum XcpError {
     DaqConfig = 0x2A,
     /// Not enough room for the DAQ lists asked for.
     MemoryOverflow = 0x30,
+    /// A resource is used up for now: the run's calibrations, here.
+    ResourceTemporaryNotAccessible = 0x33,
 }
 
 /// The Ethernet header's size.

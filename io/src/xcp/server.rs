@@ -60,6 +60,8 @@ pub struct XcpStats {
     pub dtos_dropped: u64,
     /// Calibrations taken.
     pub changes: Vec<Change>,
+    /// Calibrations refused: the run had taken all it keeps.
+    pub changes_refused: u64,
     /// The parameters' names, by index.
     pub params: Vec<String>,
 }
@@ -276,6 +278,7 @@ impl Xcp {
             dtos: sh.slave.daq.sent,
             dtos_dropped: sh.dtos_dropped,
             changes: sh.map.changes.clone(),
+            changes_refused: sh.map.changes_refused,
             params: sh.map.params.iter().map(|p| p.name.clone()).collect(),
         }
     }

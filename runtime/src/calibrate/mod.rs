@@ -208,6 +208,10 @@ pub struct XcpSummary {
     pub dtos_dropped: u64,
     /// Every change the slave took, in order (what the controller applied is its `calibrations`).
     pub changes: Vec<SlaveChange>,
+    /// Writes the slave refused because the run had taken all the changes it
+    /// keeps (`skyloop_io::xcp::map::MAX_CHANGES`).
+    #[serde(default)]
+    pub changes_refused: u64,
 }
 
 /// One change the slave took.
@@ -241,6 +245,7 @@ impl XcpSummary {
                     new: c.new,
                 })
                 .collect(),
+            changes_refused: s.changes_refused,
         }
     }
 }

@@ -207,6 +207,7 @@ pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {
         interrupted: crate::rt::stop_requested(),
         degraded_reasons,
         misses,
+        plant_reported: !missing,
     });
     crate::node::write_result(&out.join("summary.json"), &summary)?;
     if let Some((role, why)) = model_error {

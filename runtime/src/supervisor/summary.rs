@@ -35,8 +35,9 @@ pub struct RunSummary {
     pub plant_failsafe_cycles: u64,
     /// The machine's own wake-up latency, measured just before a realtime run.
     pub floor: Option<Floor>,
-    /// Ride figures.
-    pub ride: Ride,
+    /// Ride figures; null when the plant left no result to take them from
+    /// (unknown, never 0).
+    pub ride: Option<Ride>,
     /// Timing.
     pub timing: Timing,
     /// The recording.
@@ -263,6 +264,8 @@ pub(super) struct Collected<'a> {
     pub degraded_reasons: Vec<String>,
     /// The misses' causes, or why they could not be read.
     pub misses: Result<crate::misses::Attribution, String>,
+    /// The plant's result was read (its figures are known).
+    pub plant_reported: bool,
 }
 
 /// The summary of what was collected.
@@ -280,6 +283,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         interrupted,
         degraded_reasons,
         misses,
+        plant_reported,
     } = k;
     let mut reasons = Vec::new();
     if let Some(end) = &processes.controller {
@@ -342,7 +346,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         failsafe_cycles: p.controller_failsafe_cycles,
         plant_failsafe_cycles: p.plant_failsafe_cycles,
         floor,
-        ride: p.ride,
+        ride: plant_reported.then_some(p.ride),
         timing: Timing {
             wake_latency_us: p.wake_latency_us,
             controller_wake_latency_us: c
