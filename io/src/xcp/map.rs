@@ -502,8 +502,8 @@ impl Map {
     /// Copies the calibration bytes at `address` into `out`, slot by slot:
     /// no allocation, for DAQ sampling that runs every cycle.
     fn param_bytes(&self, address: u32, out: &mut [u8]) {
-        let mut at = (address - CALIBRATION_BASE) as usize;
-        for b in out.iter_mut() {
+        let first = (address - CALIBRATION_BASE) as usize;
+        for (at, b) in (first..).zip(out.iter_mut()) {
             let (i, offset) = (at / SLOT as usize, at % SLOT as usize);
             let p = &self.params[i];
             *b = if p.switch {
@@ -515,7 +515,6 @@ impl Map {
             } else {
                 p.value.to_le_bytes()[offset]
             };
-            at += 1;
         }
     }
 }
