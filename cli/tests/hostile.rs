@@ -752,6 +752,19 @@ fn replay_export_and_a2l_never_write_where_they_should_not() {
     assert!(std::fs::read_to_string(&a2l)
         .unwrap()
         .contains("ASAP2_VERSION"));
+    // An A2L's listen address is an IP and a port, nothing more.
+    let o = skyloop(&[
+        "a2l",
+        ride.to_str().unwrap(),
+        "--listen",
+        "1.2.3.4:5555\"\n/begin XCP_ON_UDP_IP",
+        "--out",
+        dir.join("y.a2l").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is not an IP address and port"), "{err}");
+    assert!(!dir.join("y.a2l").exists());
     // Nothing half-written left beside them.
     let left: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()

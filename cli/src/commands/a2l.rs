@@ -31,6 +31,13 @@ pub fn run(args: &A2lArgs) -> Result<()> {
         .clone()
         .or_else(|| schedule.xcp.as_ref().map(|x| x.listen.clone()))
         .unwrap_or_else(|| "127.0.0.1:5555".into());
+    // The A2L's XCP_ON_UDP_IP block takes an address and a port, nothing else.
+    if listen.parse::<std::net::SocketAddr>().is_err() {
+        anyhow::bail!(
+            "--listen: `{}` is not an IP address and port (HOST:PORT, e.g. 127.0.0.1:5555)",
+            listen.escape_debug()
+        );
+    }
     let text = skyloop_runtime::a2l::of_schedule(&schedule, &listen).map_err(anyhow::Error::msg)?;
     skyloop_core::files::write_new(&args.out, text.as_bytes()).map_err(anyhow::Error::msg)?;
     eprintln!("a2l: wrote {} (XCP on UDP {listen})", args.out.display());

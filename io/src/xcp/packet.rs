@@ -46,6 +46,8 @@ pub const ERR: u8 = 0xFE;
 pub enum XcpError {
     /// The answer to SYNCH.
     CmdSynch = 0x00,
+    /// Another master holds the session.
+    CmdBusy = 0x10,
     /// The DAQ lists run: the command is refused until they stop.
     DaqActive = 0x11,
     /// A command the slave does not know.

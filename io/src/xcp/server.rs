@@ -15,7 +15,7 @@ use std::time::Duration;
 use socket2::{SockAddr, SockRef};
 
 use super::map::{Change, Map, Param};
-use super::packet::{frame, unframe};
+use super::packet::{frame, unframe, XcpError};
 use super::slave::{EventChannel, Identity, Slave};
 use crate::record::CycleRecord;
 
@@ -62,6 +62,8 @@ pub struct XcpStats {
     pub changes: Vec<Change>,
     /// Calibrations refused: the run had taken all it keeps.
     pub changes_refused: u64,
+    /// Times the DAQ lists were stopped because the master fell silent ([`SILENCE`]).
+    pub daq_silent_stops: u64,
     /// The parameters' names, by index.
     pub params: Vec<String>,
 }
@@ -74,7 +76,15 @@ struct Shared {
     dtos_dropped: u64,
     /// Changes handed to the controller.
     published: usize,
+    /// When the master last sent a command.
+    heard: std::time::Instant,
+    /// DAQ stopped because the master fell silent.
+    silent_stops: u64,
 }
+
+/// A master silent this long while its DAQ lists run has gone: they stop, so
+/// that no cycle samples for nobody.
+pub const SILENCE: Duration = Duration::from_secs(5);
 
 /// A running slave; the recorder's thread holds it and calls [`Xcp::offer`].
 pub struct Xcp {
@@ -122,6 +132,11 @@ impl Xcp {
         ratio: u64,
         publish: Option<MakePublish>,
     ) -> Result<Xcp, ServeError> {
+        if let Ok(a) = socket.local_addr() {
+            if !a.ip().is_loopback() {
+                eprintln!("xcp: the slave listens on {a}, not on loopback: XCP has no protection, and anyone who can reach it can read the run and tune the controller");
+            }
+        }
         let at = socket
             .local_addr()
             .map(|a| a.to_string())
@@ -153,6 +168,8 @@ impl Xcp {
             ctr: 0,
             dtos_dropped: 0,
             published: 0,
+            heard: std::time::Instant::now(),
+            silent_stops: 0,
         }));
         let stop = Arc::new(AtomicBool::new(false));
         let commands = Arc::new(AtomicU64::new(0));
@@ -279,6 +296,7 @@ impl Xcp {
             dtos_dropped: sh.dtos_dropped,
             changes: sh.map.changes.clone(),
             changes_refused: sh.map.changes_refused,
+            daq_silent_stops: sh.silent_stops,
             params: sh.map.params.iter().map(|p| p.name.clone()).collect(),
         }
     }
@@ -304,6 +322,13 @@ fn serve(
     let mut buf = vec![0u8; 65536];
     let (mut res, mut out) = (Vec::with_capacity(256), Vec::with_capacity(2048));
     while !stop.load(Ordering::Acquire) {
+        {
+            let mut sh = lock(shared);
+            if sh.slave.daq.running() && sh.heard.elapsed() >= SILENCE {
+                let _ = sh.slave.daq.start_stop_synch(0);
+                sh.silent_stops += 1;
+            }
+        }
         let Ok((n, from)) = sock.recv_from(&mut buf) else {
             continue;
         };
@@ -313,15 +338,23 @@ fn serve(
         out.clear();
         let mut guard = lock(shared);
         let sh = &mut *guard;
+        // The session is the master's that connected: another sender is told so.
+        let other = sh.slave.connected() && sh.master.is_some_and(|m| m != from);
         for (_, packet) in packets {
+            if other {
+                frame(&mut out, sh.ctr, &[0xFE, XcpError::CmdBusy as u8]);
+                sh.ctr = sh.ctr.wrapping_add(1);
+                continue;
+            }
+            sh.heard = std::time::Instant::now();
             if sh.slave.handle(packet, &mut sh.map, &mut res) {
                 commands.fetch_add(1, Ordering::Relaxed);
                 frame(&mut out, sh.ctr, &res);
                 sh.ctr = sh.ctr.wrapping_add(1);
             }
         }
-        if sh.slave.connected() {
-            sh.master = Some(from);
+        if !other {
+            sh.master = sh.slave.connected().then_some(from);
         }
         if sh.published < sh.map.changes.len() {
             sh.published = sh.map.changes.len();
@@ -334,5 +367,43 @@ fn serve(
         if !out.is_empty() {
             let _ = sock.send_to(&out, from);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sends one framed command from `sock` to the slave at `to`; its answer.
+    fn ask(sock: &UdpSocket, to: SocketAddr, packet: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        frame(&mut out, 0, packet);
+        sock.send_to(&out, to).unwrap();
+        let mut buf = [0u8; 512];
+        let (n, _) = sock.recv_from(&mut buf).unwrap();
+        buf[4..n].to_vec()
+    }
+
+    #[test]
+    fn the_session_stays_with_the_master_that_connected() {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let xcp = Xcp::start_on(socket, Identity::default(), Vec::new(), 1, None).unwrap();
+        let at: SocketAddr = xcp.listen().parse().unwrap();
+        let (a, b) = (
+            UdpSocket::bind("127.0.0.1:0").unwrap(),
+            UdpSocket::bind("127.0.0.1:0").unwrap(),
+        );
+        for s in [&a, &b] {
+            s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        }
+        // CONNECT from the first master: a positive answer.
+        assert_eq!(ask(&a, at, &[0xFF, 0x00])[0], 0xFF);
+        // A second sender, even its DISCONNECT, is told the slave is busy.
+        assert_eq!(ask(&b, at, &[0xFE]), [0xFE, XcpError::CmdBusy as u8]);
+        assert_eq!(ask(&b, at, &[0xFF, 0x00]), [0xFE, XcpError::CmdBusy as u8]);
+        // The first still holds its session; once it disconnects, another may connect.
+        assert_eq!(ask(&a, at, &[0xFE]), [0xFF]);
+        assert_eq!(ask(&b, at, &[0xFF, 0x00])[0], 0xFF);
+        drop(xcp);
     }
 }

@@ -212,6 +212,9 @@ pub struct XcpSummary {
     /// keeps (`skyloop_io::xcp::map::MAX_CHANGES`).
     #[serde(default)]
     pub changes_refused: u64,
+    /// Times the slave stopped the DAQ lists of a master that fell silent.
+    #[serde(default)]
+    pub daq_silent_stops: u64,
 }
 
 /// One change the slave took.
@@ -246,6 +249,7 @@ impl XcpSummary {
                 })
                 .collect(),
             changes_refused: s.changes_refused,
+            daq_silent_stops: s.daq_silent_stops,
         }
     }
 }
