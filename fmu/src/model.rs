@@ -102,8 +102,15 @@ impl std::fmt::Debug for Fmu {
 
 impl Fmu {
     /// Opens the FMU at `path`: unpacks it and reads its model description.
-    /// Loads no code.
+    /// Loads no code. A panic of the fmi crates (an fmiVersion they do not
+    /// know) is an error naming the FMU, never the end of the process.
     pub fn open(path: &Path) -> Result<Fmu, FmuError> {
+        contained(path, "reading its model description", || {
+            Fmu::open_inner(path)
+        })
+    }
+
+    fn open_inner(path: &Path) -> Result<Fmu, FmuError> {
         let fail = |what: String| FmuError::new(path, what);
         let peek = fmi::import::peek_descr_path(path)
             .map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
@@ -233,7 +240,16 @@ impl Fmu {
     /// Loads the FMU's code and makes one co-simulation instance, its
     /// parameters set from `start` and initialised at time 0, to be stepped
     /// by `step_s`.
+    /// A panic of the fmi bindings (a library without a function the standard
+    /// requires) is an error naming the FMU.
     pub fn instantiate(self, start: &[(u32, f64)], step_s: f64) -> Result<Instance, FmuError> {
+        let path = self.path.clone();
+        contained(&path, "loading its library", move || {
+            self.instantiate_inner(start, step_s)
+        })
+    }
+
+    fn instantiate_inner(self, start: &[(u32, f64)], step_s: f64) -> Result<Instance, FmuError> {
         use fmi::fmi3::Fmi3Model;
         let name = "skyloop";
         let load = |e| load_error(&self.path, e);
@@ -283,6 +299,46 @@ impl Fmu {
 
     fn status(&self, call: String, e: impl std::fmt::Display) -> FmuError {
         FmuError::new(&self.path, format!("{call} returned {e}"))
+    }
+}
+
+thread_local! {
+    /// A panic on this thread is being made an error by [`contained`].
+    static CONTAINING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, a panic in it made an error naming the FMU at `path` and what was being done.
+fn contained<T>(
+    path: &Path,
+    doing: &str,
+    f: impl FnOnce() -> Result<T, FmuError>,
+) -> Result<T, FmuError> {
+    // The panic is this error's, not the process's: its message is not printed.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| {
+        let print = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !CONTAINING.with(std::cell::Cell::get) {
+                print(info);
+            }
+        }));
+    });
+    CONTAINING.with(|c| c.set(true));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    CONTAINING.with(|c| c.set(false));
+    match r {
+        Ok(r) => r,
+        Err(p) => {
+            let why = p
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| p.downcast_ref::<&str>().copied())
+                .unwrap_or("a panic");
+            Err(FmuError::new(
+                path,
+                format!("the fmi crates failed {doing}: {why}"),
+            ))
+        }
     }
 }
 
@@ -651,5 +707,31 @@ impl Instance {
             &self.fmu.path,
             format!("{call} of {} returned {e}", names.join(", ")),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    #[test]
+    fn an_fmi_version_the_crates_do_not_know_is_an_error_naming_the_fmu() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("future.fmu");
+        let mut zip = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+        zip.start_file(
+            "modelDescription.xml",
+            zip::write::SimpleFileOptions::default(),
+        )
+        .unwrap();
+        zip.write_all(
+            br#"<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="99.1" modelName="m" instantiationToken="x"><CoSimulation modelIdentifier="m"/><ModelVariables/><ModelStructure/></fmiModelDescription>"#,
+        )
+        .unwrap();
+        zip.finish().unwrap();
+        let e = Fmu::open(&path).unwrap_err().to_string();
+        assert!(e.contains("future.fmu"), "{e}");
     }
 }
