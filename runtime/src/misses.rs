@@ -268,8 +268,19 @@ pub fn attribute(
     };
     // How late an activation started on its frame: its wake-up latency, and
     // the time it was kept from running while its frame was already there.
+    // A time-triggered activation waits for its frame until the period's
+    // margin; one that gave up later than that was kept from running.
+    let wait_ns = rt
+        .controller
+        .period_ns
+        .saturating_sub(rt.controller.phase_ns)
+        .saturating_sub(crate::closed_loop::controller_loop::FRAME_WAIT_MARGIN_NS)
+        as i64;
     let started_late = |d: &ControllerDecision| -> i64 {
         let woke_late = d.woke_ns as i64 - d.planned_ns as i64;
+        if d.made_do {
+            return woke_late + (d.frame_ns as i64 - d.woke_ns as i64 - wait_ns).max(0);
+        }
         let published = (!wraps && !d.made_do)
             .then(|| timing.get(d.frame_cycle as usize))
             .flatten()

@@ -23,7 +23,7 @@ use crate::timing::{Hist, Stats};
 use skyloop_schedule::{Delay, Schedule, Task};
 
 /// How long before the plant's next step the controller gives up waiting for a late frame (ns).
-const FRAME_WAIT_MARGIN_NS: u64 = 150_000;
+pub(crate) const FRAME_WAIT_MARGIN_NS: u64 = 150_000;
 
 /// What the controller node leaves in `controller.json`.
 #[derive(Debug, Serialize, Deserialize, Clone)]
