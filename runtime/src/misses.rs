@@ -253,11 +253,15 @@ pub fn attribute(
         // from the command, or (on CAN, whose frames carry none) from the activation.
         let (k, i) = taken[j]?;
         let u = &timing[k].taken[i];
-        let sent = abs(k, u.sent).or_else(|| {
-            activation(j)
-                .filter(|a| a.sent_ns != NONE)
-                .map(|a| a.sent_ns as i64)
-        })?;
+        // The first send of an answer to j counts: a later activation may
+        // have answered it again, and the plant have taken that one.
+        let first = activation(j)
+            .filter(|a| a.sent_ns != NONE)
+            .map(|a| a.sent_ns as i64);
+        let sent = match (abs(k, u.sent), first) {
+            (Some(s), Some(f)) => s.min(f),
+            (s, f) => s.or(f)?,
+        };
         let (taken_at, looked) = (abs(k, u.taken)?, abs(k, u.looked));
         let blind = looked.map_or(0, |l| (l - sent).max(0));
         Some(((taken_at - sent - blind).max(0), blind))
