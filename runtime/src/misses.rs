@@ -161,26 +161,32 @@ pub fn of_dir(dir: &Path, schedule: &Schedule) -> Result<Attribution, String> {
 }
 
 /// The most misses `misses.json` lists; the rest are counted.
-pub const MAX_LISTED: usize = 100_000;
+const MAX_LISTED: usize = 100_000;
 
 /// Writes `misses.json`: the causes, and each miss with its cause (the first
-/// [`MAX_LISTED`], the others counted as `unlisted`).
+/// 100 000, the others counted as `unlisted`).
 pub fn write(path: &Path, a: &Attribution) -> crate::error::Result<()> {
-    #[derive(Serialize)]
-    struct File<'a> {
-        causes: MissCauses,
-        misses: &'a [Miss],
-        unlisted: usize,
-    }
-    let listed = &a.misses[..a.misses.len().min(MAX_LISTED)];
-    crate::node::write_result(
-        path,
-        &File {
-            causes: a.causes,
+    crate::node::write_result(path, &a.file())
+}
+
+/// What `misses.json` holds.
+#[derive(Serialize)]
+pub struct MissesFile<'a> {
+    causes: MissCauses,
+    misses: &'a [Miss],
+    unlisted: usize,
+}
+
+impl Attribution {
+    /// The contents of `misses.json`, for whichever writer writes it.
+    pub fn file(&self) -> MissesFile<'_> {
+        let listed = &self.misses[..self.misses.len().min(MAX_LISTED)];
+        MissesFile {
+            causes: self.causes,
             misses: listed,
-            unlisted: a.misses.len() - listed.len(),
-        },
-    )
+            unlisted: self.misses.len() - listed.len(),
+        }
+    }
 }
 
 /// The median of `v` (0 for none).

@@ -47,15 +47,7 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     root.write_json(Path::new("summary.json"), summary)?;
     draw_timeline(&r, &root.file(Path::new("timeline.png"))?)?;
     if let Some(m) = &r.misses {
-        let listed = &m.misses[..m.misses.len().min(skyloop_runtime::misses::MAX_LISTED)];
-        root.write_json(
-            Path::new(skyloop_runtime::misses::MISSES_FILE),
-            &serde_json::json!({
-                "causes": m.causes,
-                "misses": listed,
-                "unlisted": m.misses.len() - listed.len(),
-            }),
-        )?;
+        root.write_json(Path::new(skyloop_runtime::misses::MISSES_FILE), &m.file())?;
     }
     let differences = replay::compare(summary, &figures);
     let what = format!(
