@@ -8,6 +8,7 @@
 //! - [`files`]: writing one named file whole, never through a link or over a device.
 //! - [`numbers`]: numbers as error messages, bounds and tables show them.
 //! - [`params`]: loading TOML files in two phases, with errors naming file, line and key.
+//! - [`signals`]: the plant's signals by name and unit, the sensor channels first.
 //!
 //! It knows no physics, transport or clock: `plant`, `controller` and `io` all
 //! stand on it, and none of them on each other.
@@ -20,5 +21,6 @@ pub mod failsafe;
 pub mod files;
 pub mod numbers;
 pub mod params;
+pub mod signals;
 
 pub use params::ParamError;

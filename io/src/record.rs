@@ -163,6 +163,10 @@ pub mod topic {
     /// Every CAN frame the plant sent or received, raw (JSON, recorded with a
     /// [`super::FrameTap`] only).
     pub const CAN_FRAMES: &str = "/can/frames";
+    /// The decoded signals of each message of a device under test's bus, one
+    /// topic per message: this prefix, then the message's DBC name (JSON,
+    /// recorded with a [`super::Taps::bus`] only).
+    pub const CAN_SIGNALS: &str = "/can/signals/";
 }
 
 /// What the recorder's thread feeds besides the file (the live view and the
@@ -175,6 +179,9 @@ pub struct Taps {
     pub xcp: Option<crate::xcp::Xcp>,
     /// The frames of the plant's CAN bus, for `/can/frames`.
     pub can: Option<FrameTap>,
+    /// A device under test's bus: each frame of one of its messages is also
+    /// decoded with the DBC onto `/can/signals/MESSAGE`, in this thread.
+    pub bus: Option<crate::can::plan::BusPlan>,
 }
 
 /// The plant's step (ns): a CAN frame's `log_time` is its cycle times this.
@@ -529,8 +536,7 @@ impl Recorder {
             options,
             Taps {
                 live,
-                xcp: None,
-                can: None,
+                ..Taps::default()
             },
         )
     }
@@ -568,6 +574,7 @@ impl Recorder {
             options,
             taps.xcp.is_some(),
             taps.can.is_some(),
+            taps.bus.as_ref().filter(|_| taps.can.is_some()),
         )
         .map_err(|e| write_error(path, e))?;
         let queue = Arc::new(ArrayQueue::new(capacity.max(1)));
@@ -704,6 +711,17 @@ struct Channels {
     calibration: Option<u16>,
     /// `/can/frames`, with a frame tap.
     can_frames: Option<u16>,
+    /// `/can/signals/MESSAGE` of each message of a device under test's bus.
+    can_signals: Vec<Decoded>,
+}
+
+/// One message of a device under test's bus, as its frames are decoded.
+struct Decoded {
+    codec: crate::can::codec::MessageCodec,
+    /// Its frames come in (the ECU sends it), or go out (the bench does).
+    rx: bool,
+    channel: u16,
+    written: u32,
 }
 
 impl Channels {
@@ -713,6 +731,7 @@ impl Channels {
         o: RecordOptions,
         calibration: bool,
         can_frames: bool,
+        bus: Option<&crate::can::plan::BusPlan>,
     ) -> Result<Self, mcap::McapError> {
         let meta = std::collections::BTreeMap::from([("run".to_string(), run.to_string())]);
         // The protobuf schema of a channel is the whole descriptor set, named by the message it holds.
@@ -761,11 +780,27 @@ impl Channels {
             }
             false => None,
         };
+        let mut can_signals = Vec::new();
+        for m in bus.map(|b| b.messages.as_slice()).unwrap_or_default() {
+            let schema = w.add_schema(
+                &format!("skyloop.can.{}", m.codec.name),
+                "jsonschema",
+                &signals_schema(&m.codec),
+            )?;
+            let topic = format!("{}{}", topic::CAN_SIGNALS, m.codec.name);
+            can_signals.push(Decoded {
+                channel: w.add_channel(schema, &topic, "json", &meta)?,
+                codec: m.codec.clone(),
+                rx: m.sender == crate::can::plan::Sender::Ecu,
+                written: 0,
+            });
+        }
         Ok(Channels {
             ids,
             encoding: o.encoding,
             calibration,
             can_frames,
+            can_signals,
         })
     }
 }
@@ -778,6 +813,47 @@ pub const PROTO_NAMES: [&str; 5] = [
     "skyloop.Timing",
     "skyloop.TakeUp",
 ];
+
+/// The JSON Schema of a message's `/can/signals/` topic: its plant cycle,
+/// then each signal's physical value, its DBC unit as the description.
+fn signals_schema(m: &crate::can::codec::MessageCodec) -> Vec<u8> {
+    let mut properties = serde_json::Map::new();
+    properties.insert(
+        "cycle".into(),
+        serde_json::json!({"type": "integer", "description": "the plant cycle it went out in, or the last one sent before it came in"}),
+    );
+    for s in &m.signals {
+        properties.insert(
+            s.name.clone(),
+            serde_json::json!({"type": "number", "description": s.unit}),
+        );
+    }
+    serde_json::to_vec(&serde_json::json!({
+        "title": m.name,
+        "type": "object",
+        "properties": properties,
+    }))
+    .unwrap_or_default()
+}
+
+/// A frame's signals decoded with its message's codec, as JSON; none when it
+/// is shorter than the message (the raw frame is on `/can/frames` all the same).
+fn decoded_json(m: &crate::can::codec::MessageCodec, f: &CanFrameRecord) -> Option<Vec<u8>> {
+    if (f.len as usize) < m.size {
+        return None;
+    }
+    let data = f.payload();
+    let mut o = serde_json::Map::new();
+    o.insert("cycle".into(), f.cycle.into());
+    for s in &m.signals {
+        let v = s.decode(data);
+        // A signal called `cycle` keeps the cycle's key; JSON has no NaN.
+        if s.name != "cycle" && v.is_finite() {
+            o.insert(s.name.clone(), v.into());
+        }
+    }
+    serde_json::to_vec(&o).ok()
+}
 
 fn schema_of<T: JsonSchema>() -> Vec<u8> {
     serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
@@ -905,6 +981,8 @@ fn write_record<W: std::io::Write + std::io::Seek>(
 struct FrameSink {
     tap: FrameTap,
     channel: u16,
+    /// The messages of a device under test's bus, decoded besides.
+    decoded: Vec<Decoded>,
     /// Frames written.
     written: u64,
     /// Some written since the last chunk was closed.
@@ -923,6 +1001,25 @@ impl FrameSink {
         while let Some(f) = self.tap.pop() {
             write_frame(w, self.channel, &f, self.written as u32, buf)?;
             self.written += 1;
+            let Some(d) = self
+                .decoded
+                .iter_mut()
+                .find(|d| d.codec.id == f.id && d.rx == f.rx)
+            else {
+                continue;
+            };
+            if let Some(body) = decoded_json(&d.codec, &f) {
+                w.write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id: d.channel,
+                        sequence: d.written,
+                        log_time: f.cycle.saturating_mul(PLANT_STEP_NS),
+                        publish_time: f.wall_ns,
+                    },
+                    &body,
+                )?;
+                d.written += 1;
+            }
         }
         if self.written > before {
             self.open = true;
@@ -984,12 +1081,16 @@ fn drain(
         mut live,
         mut xcp,
         can,
+        bus: _,
     } = taps;
     let mut calibration_seq = 0u32;
+    let mut ch = ch;
+    let decoded = std::mem::take(&mut ch.can_signals);
     let mut frames = match (can, ch.can_frames) {
         (Some(tap), Some(channel)) => Some(FrameSink {
             tap,
             channel,
+            decoded,
             written: 0,
             open: false,
         }),
@@ -1121,6 +1222,96 @@ mod tests {
             CanFrameRecord::new(2, t0 + 2_500_000, 0x010, &[], false, true),
             CanFrameRecord::new(3, t0 + 3_100_000, 0x300, &[0xff; 12], true, false),
         ]
+    }
+
+    #[test]
+    fn frames_of_a_device_under_tests_bus_are_decoded_onto_a_topic_per_message() {
+        const DBC: &str = r#"VERSION ""
+NS_ :
+BS_:
+BU_: BENCH DUT
+BO_ 288 Acc: 8 BENCH
+ SG_ AccFl : 0|12@1- (0.02,0) [-40|40] "m/s^2" DUT
+ SG_ Speed : 16|16@1+ (0.01,0) [0|655.35] "km/h" DUT
+BO_ 512 Cmd: 8 DUT
+ SG_ IFl : 0|16@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IFr : 16|16@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IRl : 32|16@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IRr : 48|16@1+ (1,0) [0|2500] "mA" BENCH
+BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;
+BA_ "GenMsgCycleTime" BO_ 288 20;
+BA_ "GenMsgCycleTime" BO_ 512 10;
+"#;
+        use crate::can::codec::Database;
+        use crate::can::plan::{BusConfig, BusPlan};
+        let db = Database::parse(Path::new("t.dbc"), DBC).unwrap();
+        let map = [
+            ("Cmd.IFl", "current_fl_a"),
+            ("Cmd.IFr", "current_fr_a"),
+            ("Cmd.IRl", "current_rl_a"),
+            ("Cmd.IRr", "current_rr_a"),
+        ];
+        let config = BusConfig {
+            dbc: "t.dbc".into(),
+            ecu: "DUT".into(),
+            map: map
+                .iter()
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .collect(),
+            timeout_periods: 2.5,
+            ..BusConfig::default()
+        };
+        let plan = BusPlan::resolve_in(&db, &config).unwrap();
+        let (dir, path) = temp_mcap("decoded");
+        let tap = FrameTap::with_capacity(64);
+        let taps = Taps {
+            can: Some(tap.clone()),
+            bus: Some(plan),
+            ..Taps::default()
+        };
+        let rec =
+            Recorder::start_with_taps(&path, 64, "test", 1_000_000, RecordOptions::default(), taps)
+                .unwrap();
+        rec.push(CycleRecord::at(0, 0, 0));
+        // AccFl raw -50 (0xFCE, 12-bit two's complement) is -1.0 m/s^2;
+        // Speed raw 9000 (0x2328) is 90.00 km/h.
+        tap.push(CanFrameRecord::new(0, 1, 288, &[0xce, 0x0f, 0x28, 0x23, 0, 0, 0, 0], false, false));
+        // The same id coming in is not the bench's message: raw only.
+        tap.push(CanFrameRecord::new(0, 2, 288, &[0; 8], false, true));
+        // IFl 1500 mA (0x05DC), IRr 2500 mA (0x09C4).
+        tap.push(CanFrameRecord::new(0, 3, 512, &[0xdc, 0x05, 0, 0, 0, 0, 0xc4, 0x09], false, true));
+        // Too short to decode.
+        tap.push(CanFrameRecord::new(0, 4, 512, &[1, 2], false, true));
+        let (_, error) = rec.finish();
+        assert!(error.is_none(), "{error:?}");
+        let bytes = std::fs::read(&path).unwrap();
+        let on = |topic: &str| -> Vec<serde_json::Value> {
+            mcap::MessageStream::new(&bytes)
+                .unwrap()
+                .map(Result::unwrap)
+                .filter(|m| m.channel.topic == topic)
+                .map(|m| serde_json::from_slice(&m.data).unwrap())
+                .collect()
+        };
+        let acc = on("/can/signals/Acc");
+        assert_eq!(acc.len(), 1, "{acc:?}");
+        assert!((acc[0]["AccFl"].as_f64().unwrap() + 1.0).abs() < 1e-12, "{acc:?}");
+        assert!((acc[0]["Speed"].as_f64().unwrap() - 90.0).abs() < 1e-9, "{acc:?}");
+        let cmd = on("/can/signals/Cmd");
+        assert_eq!(cmd.len(), 1, "{cmd:?}");
+        assert_eq!(cmd[0]["IFl"], 1500.0);
+        assert_eq!(cmd[0]["IRr"], 2500.0);
+        assert_eq!(on(topic::CAN_FRAMES).len(), 4, "every frame raw");
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let schema = summary
+            .channels
+            .values()
+            .find(|c| c.topic == "/can/signals/Cmd")
+            .and_then(|c| c.schema.clone())
+            .unwrap();
+        let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        assert_eq!(schema["properties"]["IFl"]["description"], "mA");
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]

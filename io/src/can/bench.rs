@@ -5,6 +5,7 @@
 //! node and replay add those. Nothing here allocates after [`BenchBus::new`].
 
 use skyloop_core::channel::CHANNELS;
+use skyloop_core::signals::SIGNAL_COUNT;
 
 use super::e2e::{Reception, Sequence};
 use super::plan::{BusPlan, Sender, Source};
@@ -70,6 +71,18 @@ pub enum FromEcu {
         /// It passed its checks.
         ok: bool,
     },
+}
+
+/// What the plant gives the bench's messages in one cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct PlantValues<'a> {
+    /// The sensor frame's values (SI), by channel: what a sensor message carries.
+    pub sensors: &'a [f64; CHANNELS],
+    /// The sensor frame's valid bits.
+    pub valid: u32,
+    /// Every plant signal (`skyloop_core::signals::SIGNALS`) after the
+    /// cycle's step; only those beyond the sensor channels are read here.
+    pub signals: &'a [f64; SIGNAL_COUNT],
 }
 
 /// The bench's end of the bus.
@@ -167,16 +180,15 @@ impl BenchBus {
         self.plan.answers == Some(message)
     }
 
-    /// Encodes bench message `i` from the sensor frame's `values` and `valid`
-    /// bits into `out`, with its next counter and CRC; its id and length, or
-    /// none when a value is invalid or outside its signal's range (counted:
-    /// the frame is not sent, never sent wrong).
+    /// Encodes bench message `i` from the plant's values into `out`, with
+    /// its next counter and CRC; its id and length, or none when a value is
+    /// invalid, not finite or outside its signal's range (counted: the frame
+    /// is not sent, never sent wrong).
     #[inline]
     pub fn encode(
         &mut self,
         i: usize,
-        values: &[f64; CHANNELS],
-        valid: u32,
+        plant: PlantValues<'_>,
         fault: Option<FrameFault>,
         out: &mut [u8; 64],
     ) -> Option<(u16, usize)> {
@@ -191,14 +203,19 @@ impl BenchBus {
             }
             let v = match *src {
                 Source::Plant {
-                    channel,
+                    quantity,
                     si_per_unit,
                 } => {
-                    if valid & (1 << channel) == 0 {
-                        self.counts[i].refused += 1;
-                        return None;
-                    }
-                    values[channel] / si_per_unit
+                    let v = if quantity < CHANNELS {
+                        if plant.valid & (1 << quantity) == 0 {
+                            self.counts[i].refused += 1;
+                            return None;
+                        }
+                        plant.sensors[quantity]
+                    } else {
+                        plant.signals[quantity]
+                    };
+                    v / si_per_unit
                 }
                 Source::Set(_) | Source::Start(_) => self.residual[i][k],
                 _ => continue,
@@ -358,6 +375,7 @@ BO_ 288 Acc: 8 BENCH
  SG_ AccFl : 0|12@1- (0.02,0) [-30|30] "m/s^2" DUT
  SG_ Speed : 16|16@1+ (0.01,0) [0|655.35] "km/h" DUT
  SG_ Mode : 32|2@1+ (1,0) [0|3] "" DUT
+ SG_ LoadFl : 36|8@1+ (0.1,0) [0|25.5] "kN" DUT
  SG_ AccCounter : 48|4@1+ (1,0) [0|15] "" DUT
  SG_ AccCrc : 56|8@1+ (1,0) [0|255] "" DUT
 BO_ 512 Cmd: 8 DUT
@@ -378,6 +396,7 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
         let map = [
             ("Acc.AccFl", "accel_fl_mps2"),
             ("Acc.Speed", "speed_mps"),
+            ("Acc.LoadFl", "tyre_force_fl_n"),
             ("Cmd.IFl", "current_fl_a"),
             ("Cmd.IFr", "current_fr_a"),
             ("Cmd.IRl", "current_rl_a"),
@@ -403,6 +422,15 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
         }
     }
 
+    /// Every sensor channel valid.
+    fn plant<'a>(values: &'a [f64; CHANNELS], state: &'a [f64; SIGNAL_COUNT]) -> PlantValues<'a> {
+        PlantValues {
+            sensors: values,
+            valid: u32::MAX,
+            signals: state,
+        }
+    }
+
     fn bench() -> BenchBus {
         let db = Database::parse(Path::new("test.dbc"), DBC).unwrap();
         BenchBus::new(BusPlan::resolve_in(&db, &config()).unwrap(), 1_000_000)
@@ -417,18 +445,28 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
         let mut values = [0.0; CHANNELS];
         values[0] = 1.0; // accel_fl_mps2
         values[12] = 25.0; // speed_mps: 90 km/h
+        let mut state = [0.0; SIGNAL_COUNT];
+        state[skyloop_core::signals::signal("tyre_force_fl_n").unwrap()] = 4_000.0;
+        // The plant state's speed is not what the sensor measured: the sensor's goes out.
+        state[12] = 99.0;
         let mut out = [0u8; 64];
-        b.encode(acc, &values, u32::MAX, None, &mut out).unwrap();
+        b.encode(acc, plant(&values, &state), None, &mut out).unwrap();
         let m = &b.plan().messages[acc];
         let sig = |n: &str| m.codec.signals[m.codec.signal(n).unwrap()].decode(&out);
         assert!((sig("AccFl") - 1.0).abs() < 0.011);
         assert!((sig("Speed") - 90.0).abs() < 0.006, "{}", sig("Speed"));
         assert_eq!(sig("Mode"), 2.0, "the DBC's start value");
+        assert!((sig("LoadFl") - 4.0).abs() < 1e-9, "4000 N in kN: {}", sig("LoadFl"));
         assert!(m.protection.check(&m.codec, &out[..8]).crc_ok);
         // 41 m/s^2 is beyond the signal's range [-30, 30]: refused and counted, not sent.
         values[0] = 41.0;
-        assert!(b.encode(acc, &values, u32::MAX, None, &mut out).is_none());
+        assert!(b.encode(acc, plant(&values, &state), None, &mut out).is_none());
         assert_eq!(b.counts[acc].refused, 1);
+        // A tyre force of 30 kN is beyond [0, 25.5] kN: refused too.
+        values[0] = 1.0;
+        state[skyloop_core::signals::signal("tyre_force_fl_n").unwrap()] = 30_000.0;
+        assert!(b.encode(acc, plant(&values, &state), None, &mut out).is_none());
+        assert_eq!(b.counts[acc].refused, 2);
     }
 
     #[test]
@@ -440,9 +478,10 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
         let mut values = [0.0; CHANNELS];
         let mut out = [0u8; 64];
         let mut seq = crate::can::e2e::Sequence::default();
+        let state = [0.0; SIGNAL_COUNT];
         let mut send = |b: &mut BenchBus, v: f64, f: Option<FrameFault>| {
             values[12] = v;
-            b.encode(acc, &values, u32::MAX, f, &mut out).unwrap();
+            b.encode(acc, plant(&values, &state), f, &mut out).unwrap();
             let r = m.protection.receive(&m.codec, &out[..8], &mut seq);
             (r, m.codec.signals[speed].decode(&out))
         };

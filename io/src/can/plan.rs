@@ -15,7 +15,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use skyloop_core::channel::Channel;
+use skyloop_core::channel::{Channel, CHANNELS};
+use skyloop_core::signals::{signal, SIGNALS};
 
 use super::codec::{Database, MessageCodec, SignalCodec};
 use super::protection::{self, CrcParams, Protection};
@@ -170,11 +171,12 @@ pub enum Sender {
 /// Where a signal's value comes from, or what is done with it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Source {
-    /// A sensor channel of the plant, `Channel::ALL` index; the bus value is
-    /// the SI value divided by `si_per_unit`.
+    /// A plant signal, its index in [`SIGNALS`]: a sensor channel (the first
+    /// [`CHANNELS`]) as the sensor frame measured it, any other as the plant's
+    /// state gives it. The bus value is the SI value divided by `si_per_unit`.
     Plant {
-        /// The channel.
-        channel: usize,
+        /// The signal.
+        quantity: usize,
         /// SI units in one of the signal's units.
         si_per_unit: f64,
     },
@@ -276,9 +278,19 @@ fn at(dbc: &Path, line: Option<usize>) -> String {
     }
 }
 
-/// The plant quantities a bench message can carry: the sensor channels.
+/// The plant quantity a bench message can carry, by name: any of the plant's
+/// signals ([`SIGNALS`]), its index there.
 pub fn plant_quantity(name: &str) -> Option<usize> {
-    Channel::ALL.iter().position(|c| c.name() == name)
+    signal(name)
+}
+
+/// Whether any bench message carries a plant signal beyond the sensor channels.
+pub fn needs_plant_state(plan: &BusPlan) -> bool {
+    plan.messages.iter().any(|m| {
+        m.sources
+            .iter()
+            .any(|s| matches!(*s, Source::Plant { quantity, .. } if quantity >= CHANNELS))
+    })
 }
 
 /// Splits `"Message.Signal"`.
@@ -461,14 +473,14 @@ impl BusPlan {
                     }
                     let source = match (sender, mapped.get(&place)) {
                         (Sender::Bench, Some(&(key, q))) => {
-                            let channel = plant_quantity(q).ok_or_else(|| {
+                            let quantity = plant_quantity(q).ok_or_else(|| {
                                 err(
                                     format!("map.\"{key}\""),
-                                    format!("`{q}` is no plant quantity the bench sends; use a sensor channel: {}", Channel::ALL.map(|c| c.name()).join(", ")),
+                                    format!("`{q}` is no plant quantity the bench sends; use one of the plant's signals: {}", SIGNALS.map(|s| s.0).join(", ")),
                                 )
                             })?;
                             Source::Plant {
-                                channel,
+                                quantity,
                                 si_per_unit: unit_factor(dbc, m, s, key, q)?,
                             }
                         }
@@ -704,11 +716,11 @@ impl BusPlan {
             for (s, src) in m.codec.signals.iter().zip(&m.sources) {
                 let what = match *src {
                     Source::Plant {
-                        channel,
+                        quantity,
                         si_per_unit,
                     } => format!(
                         "<- {}{}",
-                        Channel::ALL[channel].name(),
+                        SIGNALS[quantity].0,
                         scale_note(si_per_unit, &s.unit)
                     ),
                     Source::Set(v) => format!("= {v} {} (schedule)", s.unit),
@@ -1026,8 +1038,8 @@ fn check_overlap(dbc: &Path, m: &MessageCodec) -> Result<(), PlanError> {
     Ok(())
 }
 
-/// The sensor channel a signal's name and unit suggest.
-fn guess_channel(name: &str, dim: Dimension) -> Option<usize> {
+/// The plant signal a signal's name and unit suggest.
+fn guess_quantity(name: &str, dim: Dimension) -> Option<usize> {
     let n = name.to_ascii_lowercase();
     let corner = corner_of(name);
     let named = |q: &str| plant_quantity(q);
@@ -1043,6 +1055,14 @@ fn guess_channel(name: &str, dim: Dimension) -> Option<usize> {
         Dimension::Length => with_corner("deflection", "m"),
         Dimension::Speed => named("speed_mps"),
         Dimension::Angle if n.contains("steer") => named("steer_angle_rad"),
+        Dimension::Angle if n.contains("roll") => named("roll_rad"),
+        Dimension::Angle if n.contains("pitch") => named("pitch_rad"),
+        Dimension::AngularAcceleration if n.contains("roll") => named("roll_accel_radps2"),
+        Dimension::AngularAcceleration if n.contains("pitch") => named("pitch_accel_radps2"),
+        Dimension::Force if n.contains("damp") => with_corner("damper_force", "n"),
+        Dimension::Force if n.contains("tyre") || n.contains("tire") || n.contains("wheel") => {
+            with_corner("tyre_force", "n")
+        }
         _ => None,
     }
 }
@@ -1133,12 +1153,12 @@ pub fn draft(db: &Database, dbc: &Path, ecu: &str) -> Result<String, PlanError> 
                 }
                 continue;
             }
-            match unit.and_then(|(d, _)| guess_channel(&s.name, d)) {
+            match unit.and_then(|(d, _)| guess_quantity(&s.name, d)) {
                 Some(c) => {
                     let _ = writeln!(
                         map,
                         "{key} = \"{}\" # guessed from the unit \"{}\" and the name",
-                        Channel::ALL[c].name(),
+                        SIGNALS[c].0,
                         s.unit
                     );
                 }
@@ -1263,7 +1283,7 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
         assert_eq!(acc.period_ns, 10_000_000);
         assert_eq!(acc.period_from, "DBC");
         assert!(
-            matches!(acc.sources[2], Source::Plant { channel: 12, si_per_unit } if (si_per_unit - 1.0 / 3.6).abs() < 1e-15)
+            matches!(acc.sources[2], Source::Plant { quantity: 12, si_per_unit } if (si_per_unit - 1.0 / 3.6).abs() < 1e-15)
         );
         assert_eq!(p.messages[p.command].codec.name, "Cmd");
         assert_eq!(p.command_period_ns(), 10_000_000);

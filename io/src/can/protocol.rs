@@ -166,7 +166,7 @@ impl SensorWire {
                 .iter()
                 .enumerate()
                 .filter_map(|(k, s)| match *s {
-                    Source::Plant { channel, .. } => Some((channel, k)),
+                    Source::Plant { quantity, .. } => Some((quantity, k)),
                     _ => None,
                 })
                 .collect();

@@ -9,6 +9,8 @@ pub enum Dimension {
     Acceleration,
     /// Angular rate (rad/s).
     AngularRate,
+    /// Angular acceleration (rad/s^2).
+    AngularAcceleration,
     /// Angle (rad).
     Angle,
     /// Length (m).
@@ -17,6 +19,8 @@ pub enum Dimension {
     Speed,
     /// Electric current (A).
     Current,
+    /// Force (N).
+    Force,
     /// A plain number: a code, a flag, a count.
     None,
 }
@@ -27,10 +31,12 @@ impl Dimension {
         match self {
             Dimension::Acceleration => "m/s^2",
             Dimension::AngularRate => "rad/s",
+            Dimension::AngularAcceleration => "rad/s^2",
             Dimension::Angle => "rad",
             Dimension::Length => "m",
             Dimension::Speed => "m/s",
             Dimension::Current => "A",
+            Dimension::Force => "N",
             Dimension::None => "(no unit)",
         }
     }
@@ -48,6 +54,8 @@ pub fn dbc_unit(unit: &str) -> Option<(Dimension, f64)> {
         "g" | "G" => (Dimension::Acceleration, G_MPS2),
         "rad/s" | "radps" => (Dimension::AngularRate, 1.0),
         "deg/s" | "\u{b0}/s" | "dps" => (Dimension::AngularRate, deg),
+        "rad/s^2" | "rad/s2" | "rad/s\u{b2}" => (Dimension::AngularAcceleration, 1.0),
+        "deg/s^2" | "deg/s2" | "\u{b0}/s^2" | "\u{b0}/s\u{b2}" => (Dimension::AngularAcceleration, deg),
         "rad" => (Dimension::Angle, 1.0),
         "deg" | "\u{b0}" => (Dimension::Angle, deg),
         "m" => (Dimension::Length, 1.0),
@@ -57,21 +65,26 @@ pub fn dbc_unit(unit: &str) -> Option<(Dimension, f64)> {
         "km/h" | "kph" | "kmh" | "km/hr" => (Dimension::Speed, 1.0 / 3.6),
         "A" => (Dimension::Current, 1.0),
         "mA" => (Dimension::Current, 1e-3),
+        "N" => (Dimension::Force, 1.0),
+        "daN" => (Dimension::Force, 10.0),
+        "kN" => (Dimension::Force, 1e3),
         "" => (Dimension::None, 1.0),
         _ => return None,
     })
 }
 
 /// What a plant quantity measures, read from the unit at the end of its
-/// name (`_mps2`, `_radps`, `_rad`, `_mps`, `_m`, `_a`).
+/// name (`_mps2`, `_radps`, `_radps2`, `_rad`, `_mps`, `_m`, `_a`, `_n`).
 pub fn quantity_dimension(name: &str) -> Dimension {
     let suffixes = [
         ("_mps2", Dimension::Acceleration),
         ("_radps", Dimension::AngularRate),
+        ("_radps2", Dimension::AngularAcceleration),
         ("_rad", Dimension::Angle),
         ("_mps", Dimension::Speed),
         ("_m", Dimension::Length),
         ("_a", Dimension::Current),
+        ("_n", Dimension::Force),
     ];
     suffixes
         .iter()
@@ -95,6 +108,8 @@ mod tests {
         close("mA", 1e-3);
         close("deg/s", std::f64::consts::PI / 180.0);
         close("g", 9.806_65);
+        close("kN", 1e3);
+        close("deg/s^2", std::f64::consts::PI / 180.0);
         assert_eq!(dbc_unit("furlong"), None);
         assert_eq!(dbc_unit("").unwrap().0, Dimension::None);
     }
@@ -103,6 +118,11 @@ mod tests {
     fn plant_quantities_say_their_unit_in_their_name() {
         assert_eq!(quantity_dimension("accel_fl_mps2"), Dimension::Acceleration);
         assert_eq!(quantity_dimension("speed_mps"), Dimension::Speed);
+        assert_eq!(quantity_dimension("tyre_force_fl_n"), Dimension::Force);
+        assert_eq!(
+            quantity_dimension("roll_accel_radps2"),
+            Dimension::AngularAcceleration
+        );
         assert_eq!(quantity_dimension("deflection_rr_m"), Dimension::Length);
         assert_eq!(
             quantity_dimension("roll_rate_radps"),

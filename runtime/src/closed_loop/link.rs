@@ -38,6 +38,13 @@ pub trait PlantLink {
     }
     /// The plant's true state as the controller's estimate, before the frame goes out.
     fn take_truth(&mut self, _estimate: Estimate) {}
+    /// Whether the link carries plant signals beyond the sensor frame (a
+    /// device under test's bus that maps them).
+    fn wants_signals(&self) -> bool {
+        false
+    }
+    /// Every plant signal (`skyloop_fmu::SIGNALS`) after the cycle's step, before the frame goes out.
+    fn take_signals(&mut self, _signals: &[f64; skyloop_fmu::SIGNAL_COUNT]) {}
     /// Whether the controller can answer no more (its law failed), in one process.
     fn peer_failed(&self) -> bool {
         false

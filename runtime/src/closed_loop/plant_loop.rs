@@ -502,6 +502,9 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
         if link.wants_truth() {
             link.take_truth(self.task.ideal_estimate());
         }
+        if link.wants_signals() {
+            link.take_signals(&self.task.signals());
+        }
         let ready = self.clock.now_ns();
         if self.planted.late_publish && pacing.injects_delays() {
             // A planted regression: time no measured figure covers.

@@ -251,6 +251,40 @@ impl PlantTask {
             .truth(&self.state, self.steer_speed.0, self.steer_speed.1)
     }
 
+    /// Every plant signal (`skyloop_fmu::SIGNALS`) after the last step: the
+    /// sensor channels' true values, then the ride and state signals (what a
+    /// device under test's bus can carry). A signal a plant FMU does not
+    /// give is NaN: a bus refuses to send it, never sends a made-up 0.
+    #[inline]
+    pub fn signals(&self) -> [f64; SIGNAL_COUNT] {
+        if let Body::Fmu(fmu) = &self.body {
+            let mut v = [0.0; SIGNAL_COUNT];
+            v.copy_from_slice(fmu.values());
+            for (i, x) in v.iter_mut().enumerate() {
+                if fmu.present() & (1 << i) == 0 {
+                    *x = f64::NAN;
+                }
+            }
+            return v;
+        }
+        let mut v = [0.0; SIGNAL_COUNT];
+        v[..CHANNELS].copy_from_slice(&self.truth());
+        let s = &self.state;
+        let o = &s.out;
+        v[14..17].copy_from_slice(&[s.heave_m, s.heave_rate_mps, o.heave_accel_mps2]);
+        v[17..21].copy_from_slice(&[
+            s.pitch_rad,
+            o.pitch_accel_radps2,
+            s.roll_rad,
+            o.roll_accel_radps2,
+        ]);
+        v[21..25].copy_from_slice(&o.tyre_force_n);
+        v[25..29].copy_from_slice(&o.damper_force_n);
+        v[29..33].copy_from_slice(&s.wheel_m);
+        v[33..37].copy_from_slice(&o.current_eff_a);
+        v
+    }
+
     /// The plant step (s).
     pub fn step_s(&self) -> f64 {
         self.dt_s
@@ -356,5 +390,47 @@ fn absent(ride: &mut Ride, present: u64) {
         if !has(names) {
             *figure = f64::NAN;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use skyloop_fmu::signal;
+
+    #[test]
+    fn every_plant_signal_is_the_state_field_of_its_name() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../schedules/ride_grade_b_80kmh.toml");
+        let s = Schedule::resolve(&path, &["duration_s=0.5".parse().unwrap()], None)
+            .unwrap()
+            .schedule;
+        let mut task = PlantTask::new(&s, ControllerKind::Passive, Keep::Figures).unwrap();
+        for _ in 0..300 {
+            task.step([0.5, 1.0, 1.5, 2.0]);
+        }
+        let v = task.signals();
+        let (st, o) = (task.state(), &task.state().out);
+        let at = |name: &str| v[signal(name).unwrap()];
+        assert_eq!(v[..CHANNELS], task.truth());
+        assert_eq!(at("heave_m"), st.heave_m);
+        assert_eq!(at("heave_rate_mps"), st.heave_rate_mps);
+        assert_eq!(at("heave_accel_mps2"), o.heave_accel_mps2);
+        assert_eq!(at("pitch_rad"), st.pitch_rad);
+        assert_eq!(at("pitch_accel_radps2"), o.pitch_accel_radps2);
+        assert_eq!(at("roll_rad"), st.roll_rad);
+        assert_eq!(at("roll_accel_radps2"), o.roll_accel_radps2);
+        for (c, corner) in ["fl", "fr", "rl", "rr"].iter().enumerate() {
+            assert_eq!(at(&format!("tyre_force_{corner}_n")), o.tyre_force_n[c]);
+            assert_eq!(at(&format!("damper_force_{corner}_n")), o.damper_force_n[c]);
+            assert_eq!(at(&format!("wheel_{corner}_m")), st.wheel_m[c]);
+            assert_eq!(at(&format!("current_eff_{corner}_a")), o.current_eff_a[c]);
+        }
+        // A plant FMU's values read back into the same state.
+        let mut back = st.clone();
+        back.heave_m = f64::NAN;
+        fill(&mut back, &v, st.time_s);
+        assert_eq!(back.heave_m, st.heave_m);
+        assert_eq!(back.out.tyre_force_n, o.tyre_force_n);
     }
 }

@@ -9,9 +9,9 @@
 //! after each answered message, for the next command message, whatever it
 //! says: the E2E checks and the slot judge it.
 
-use skyloop_io::can::bench::{BenchBus, FromEcu, MessageCounts};
+use skyloop_io::can::bench::{BenchBus, FromEcu, MessageCounts, PlantValues};
 use skyloop_io::can::e2e::LinkCounters;
-use skyloop_io::can::plan::Sender;
+use skyloop_io::can::plan::{needs_plant_state, Sender};
 use skyloop_io::can::socket::CanPort;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 use skyloop_io::record::FrameTap;
@@ -55,6 +55,10 @@ pub struct EcuBus {
     set_base: Vec<f64>,
     /// Where every frame sent and received goes for `/can/frames`, when recorded.
     frames: Option<FrameTap>,
+    /// Whether a message carries plant signals beyond the sensor channels.
+    wants_signals: bool,
+    /// Every plant signal after the cycle's step, where `wants_signals`.
+    signals: [f64; skyloop_fmu::SIGNAL_COUNT],
 }
 
 impl EcuBus {
@@ -110,6 +114,8 @@ impl EcuBus {
                 .map(|e| bench.residual(e.message, e.signal))
                 .collect(),
             sets: schedule.can.sets.clone(),
+            wants_signals: needs_plant_state(bench.plan()),
+            signals: [0.0; skyloop_fmu::SIGNAL_COUNT],
             bench,
             frames: None,
         })
@@ -188,9 +194,14 @@ impl PlantLink for EcuBus {
                 continue;
             }
             let kind = fault.map(|f| f.kind);
-            let Some((id, len)) =
-                self.bench
-                    .encode(i, &msg.values, msg.valid, frame_fault(kind), &mut self.out)
+            let plant = PlantValues {
+                sensors: &msg.values,
+                valid: msg.valid,
+                signals: &self.signals,
+            };
+            let Some((id, len)) = self
+                .bench
+                .encode(i, plant, frame_fault(kind), &mut self.out)
             else {
                 continue;
             };
@@ -278,6 +289,16 @@ impl PlantLink for EcuBus {
     #[inline]
     fn bad_frames(&self) -> u64 {
         self.bad
+    }
+
+    #[inline]
+    fn wants_signals(&self) -> bool {
+        self.wants_signals
+    }
+
+    #[inline]
+    fn take_signals(&mut self, signals: &[f64; skyloop_fmu::SIGNAL_COUNT]) {
+        self.signals = *signals;
     }
 
     #[inline]

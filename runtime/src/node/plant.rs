@@ -90,6 +90,8 @@ pub fn run(args: &NodeArgs) -> Result<()> {
                 live,
                 xcp,
                 can: frames.clone(),
+                // A device under test's frames are decoded with its DBC besides.
+                bus: ecu.as_ref().and(schedule.can.bus.clone()),
             };
             Recorder::start_with_taps(
                 &args.out.join("run.mcap"),
