@@ -672,8 +672,8 @@ impl Dcu {
                 eprintln!("dcu: {line}");
             }
         });
-        // Python and cantools start slowly under emulation.
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(180);
+        // Python and cantools start slowly under emulation, the more on a loaded machine.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
         loop {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             match rx.recv_timeout(left) {
@@ -681,7 +681,7 @@ impl Dcu {
                 Ok(_) => continue,
                 Err(_) => {
                     let _ = child.kill();
-                    panic!("the example DCU did not open vcan0 within 180 s");
+                    panic!("the example DCU did not open vcan0 within 600 s");
                 }
             }
         }
@@ -876,4 +876,119 @@ fn vcan_a_3_ms_controller_over_classic_can_keeps_its_frames_past_the_16_bit_wrap
         mean_after <= worst_before + due_per_window / 10,
         "after the wrap {after:?} misses of {due_per_window} due frames, before it at most {worst_before}"
     );
+}
+
+/// Each message of `topic` in `run.mcap` (a JSON topic), in file order.
+fn json_topic(dir: &Path, topic: &str) -> Vec<Value> {
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect()
+}
+
+#[test]
+fn vcan_a_residual_signal_changed_over_xcp_reaches_the_ecu_and_its_status_is_recorded_decoded() {
+    if !vcan_ready() {
+        return;
+    }
+    let dir = scratch_kept("vcan_dcu_xcp");
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let schedule = dcu_schedule(
+        "vcan_dcu_xcp_schedule",
+        &format!("[xcp]\nlisten = \"127.0.0.1:{port}\"\n"),
+    );
+    let dcu = Dcu::start(&dir.join("dcu.json"));
+    let seen = dir.join("master.json");
+    let master = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(common::repo().join("cli/tests/xcp_client.py"))
+        .args([
+            "set",
+            "127.0.0.1",
+            &port.to_string(),
+            "Ignition.IgnitionOn",
+            "0",
+            "1000",
+        ])
+        .arg(&seen)
+        .spawn()
+        .expect("python3 cli/tests/xcp_client.py");
+    let out = dir.join("run");
+    let s = run_can(&schedule, "2", &out);
+    let master = master.wait_with_output().unwrap();
+    let report = dcu.stop();
+    assert!(master.status.success(), "the XCP master failed");
+    let got: Value = serde_json::from_str(&std::fs::read_to_string(&seen).unwrap()).unwrap();
+    assert_eq!(
+        got["characteristic"], true,
+        "Ignition.IgnitionOn in the A2L: {got}"
+    );
+    assert_eq!(
+        (got["old"].as_f64(), got["read_back"].as_f64()),
+        (Some(1.0), Some(0.0)),
+        "{got}"
+    );
+    assert_ne!(
+        got["out_of_range"], "accepted",
+        "1e9 is outside [0, 1]: {got}"
+    );
+
+    // The plant applied the change once, with the cycle whose frames first carried it.
+    let changes = &s["can"]["residual_changes"];
+    let applied = changes["applied"].as_array().unwrap();
+    assert_eq!(applied.len(), 1, "{changes}");
+    assert_eq!(applied[0]["signal"], "Ignition.IgnitionOn");
+    assert_eq!(
+        (applied[0]["old"].as_f64(), applied[0]["new"].as_f64()),
+        (Some(1.0), Some(0.0))
+    );
+    let at = applied[0]["cycle"].as_u64().unwrap();
+    assert!(at >= 1000 && at < 2000, "applied at {at}");
+    // The recording has it on /calibration, at that cycle.
+    let cal = json_topic(&out, "/calibration");
+    assert_eq!(cal.len(), 1, "{cal:?}");
+    assert_eq!(cal[0]["parameter"], "Ignition.IgnitionOn");
+    assert_eq!(cal[0]["cycle"], at);
+
+    // The Ignition frames say what XCP set, decoded from the recording.
+    let ignition = json_topic(&out, "/can/signals/Ignition");
+    assert_eq!(ignition.len(), 20, "a 100 ms message over 2 s");
+    for f in &ignition {
+        let on = f["IgnitionOn"].as_f64().unwrap();
+        let cycle = f["cycle"].as_u64().unwrap();
+        assert_eq!(on, if cycle < at { 1.0 } else { 0.0 }, "{f}");
+    }
+    // The DCU went to its fail-safe with the first Ignition frame that said
+    // off, and stayed there: its own status, decoded, says so, with no E2E error.
+    let first_off = ignition
+        .iter()
+        .map(|f| f["cycle"].as_u64().unwrap())
+        .find(|&c| c >= at)
+        .unwrap();
+    let status = json_topic(&out, "/can/signals/DcuStatus");
+    assert_eq!(status.len(), 20, "every 10th command: {}", status.len());
+    for f in &status {
+        let cycle = f["cycle"].as_u64().unwrap();
+        assert_eq!(f["DCU_E2eErrors"], 0.0, "{f}");
+        if cycle + 10 < first_off {
+            assert_ne!(f["DCU_State"], 2.0, "not in fail-safe before: {f}");
+        } else if cycle > first_off + 20 {
+            assert_eq!(f["DCU_State"], 2.0, "in fail-safe after: {f}");
+        }
+    }
+    let fs = s["failsafe_cycles"].as_u64().unwrap();
+    let expected = 2000 - first_off;
+    assert!(
+        fs + 30 >= expected && fs <= expected + 30,
+        "{fs} fail-safe cycles, {expected} expected from cycle {first_off}: {s}"
+    );
+    assert_eq!(report["e2e_errors_total"], 0, "{report}");
+    replays_bit_for_bit(&out);
 }

@@ -109,7 +109,7 @@ mod tests {
             assert_eq!(SIGNALS[i].0, c.name());
         }
         assert_eq!(signal("speed_mps"), Some(12));
-        assert!(SIGNAL_COUNT > CHANNELS);
+        const { assert!(SIGNAL_COUNT > CHANNELS) };
     }
 
     #[test]

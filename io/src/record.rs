@@ -72,6 +72,10 @@ pub struct CycleRecord {
     pub take_ups: [TakeUp; MAX_TAKE_UPS],
     /// How many of `take_ups` are filled.
     pub take_ups_len: u8,
+    /// The XCP slave's number of the last change the plant itself applied by
+    /// this cycle (a residual signal of an ECU's bus; 0: none). Not a topic:
+    /// it tells the recorder when to write the change on `/calibration`.
+    pub residual_seq: u32,
 }
 
 impl CycleRecord {
@@ -1275,11 +1279,25 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
         rec.push(CycleRecord::at(0, 0, 0));
         // AccFl raw -50 (0xFCE, 12-bit two's complement) is -1.0 m/s^2;
         // Speed raw 9000 (0x2328) is 90.00 km/h.
-        tap.push(CanFrameRecord::new(0, 1, 288, &[0xce, 0x0f, 0x28, 0x23, 0, 0, 0, 0], false, false));
+        tap.push(CanFrameRecord::new(
+            0,
+            1,
+            288,
+            &[0xce, 0x0f, 0x28, 0x23, 0, 0, 0, 0],
+            false,
+            false,
+        ));
         // The same id coming in is not the bench's message: raw only.
         tap.push(CanFrameRecord::new(0, 2, 288, &[0; 8], false, true));
         // IFl 1500 mA (0x05DC), IRr 2500 mA (0x09C4).
-        tap.push(CanFrameRecord::new(0, 3, 512, &[0xdc, 0x05, 0, 0, 0, 0, 0xc4, 0x09], false, true));
+        tap.push(CanFrameRecord::new(
+            0,
+            3,
+            512,
+            &[0xdc, 0x05, 0, 0, 0, 0, 0xc4, 0x09],
+            false,
+            true,
+        ));
         // Too short to decode.
         tap.push(CanFrameRecord::new(0, 4, 512, &[1, 2], false, true));
         let (_, error) = rec.finish();
@@ -1295,8 +1313,14 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
         };
         let acc = on("/can/signals/Acc");
         assert_eq!(acc.len(), 1, "{acc:?}");
-        assert!((acc[0]["AccFl"].as_f64().unwrap() + 1.0).abs() < 1e-12, "{acc:?}");
-        assert!((acc[0]["Speed"].as_f64().unwrap() - 90.0).abs() < 1e-9, "{acc:?}");
+        assert!(
+            (acc[0]["AccFl"].as_f64().unwrap() + 1.0).abs() < 1e-12,
+            "{acc:?}"
+        );
+        assert!(
+            (acc[0]["Speed"].as_f64().unwrap() - 90.0).abs() < 1e-9,
+            "{acc:?}"
+        );
         let cmd = on("/can/signals/Cmd");
         assert_eq!(cmd.len(), 1, "{cmd:?}");
         assert_eq!(cmd[0]["IFl"], 1500.0);

@@ -192,7 +192,9 @@ pub struct TakeUp {
 }
 
 /// `/calibration`: a change of a controller parameter through XCP, written
-/// when the plant takes up the first command computed with it.
+/// when the plant takes up the first command computed with it; or of a
+/// residual signal of an ECU's bus (`MESSAGE.SIGNAL`), written with the plant
+/// cycle whose frames first carried it (`task_cycle` null).
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct CalibrationEvent {
     /// The sensor cycle that command answers: the first frame the controller processed with the new value.

@@ -450,22 +450,31 @@ BA_ "GenSigStartValue" SG_ 288 Mode 2;
         // The plant state's speed is not what the sensor measured: the sensor's goes out.
         state[12] = 99.0;
         let mut out = [0u8; 64];
-        b.encode(acc, plant(&values, &state), None, &mut out).unwrap();
+        b.encode(acc, plant(&values, &state), None, &mut out)
+            .unwrap();
         let m = &b.plan().messages[acc];
         let sig = |n: &str| m.codec.signals[m.codec.signal(n).unwrap()].decode(&out);
         assert!((sig("AccFl") - 1.0).abs() < 0.011);
         assert!((sig("Speed") - 90.0).abs() < 0.006, "{}", sig("Speed"));
         assert_eq!(sig("Mode"), 2.0, "the DBC's start value");
-        assert!((sig("LoadFl") - 4.0).abs() < 1e-9, "4000 N in kN: {}", sig("LoadFl"));
+        assert!(
+            (sig("LoadFl") - 4.0).abs() < 1e-9,
+            "4000 N in kN: {}",
+            sig("LoadFl")
+        );
         assert!(m.protection.check(&m.codec, &out[..8]).crc_ok);
         // 41 m/s^2 is beyond the signal's range [-30, 30]: refused and counted, not sent.
         values[0] = 41.0;
-        assert!(b.encode(acc, plant(&values, &state), None, &mut out).is_none());
+        assert!(b
+            .encode(acc, plant(&values, &state), None, &mut out)
+            .is_none());
         assert_eq!(b.counts[acc].refused, 1);
         // A tyre force of 30 kN is beyond [0, 25.5] kN: refused too.
         values[0] = 1.0;
         state[skyloop_core::signals::signal("tyre_force_fl_n").unwrap()] = 30_000.0;
-        assert!(b.encode(acc, plant(&values, &state), None, &mut out).is_none());
+        assert!(b
+            .encode(acc, plant(&values, &state), None, &mut out)
+            .is_none());
         assert_eq!(b.counts[acc].refused, 2);
     }
 

@@ -317,6 +317,29 @@ impl SignalCodec {
         value >= self.min && value <= self.max
     }
 
+    /// The physical values it can go out with: its DBC range, within what its
+    /// bits hold (the bits' alone where the DBC gives `[0|0]`).
+    pub fn range(&self) -> (f64, f64) {
+        let (lo, hi) = if self.signed {
+            (
+                -(2f64.powi(self.size as i32 - 1)),
+                2f64.powi(self.size as i32 - 1) - 1.0,
+            )
+        } else {
+            (0.0, 2f64.powi(self.size as i32) - 1.0)
+        };
+        let (a, b) = (
+            lo * self.factor + self.offset,
+            hi * self.factor + self.offset,
+        );
+        let (bits_lo, bits_hi) = (a.min(b), a.max(b));
+        if self.min == 0.0 && self.max == 0.0 {
+            (bits_lo, bits_hi)
+        } else {
+            (self.min.max(bits_lo), self.max.min(bits_hi))
+        }
+    }
+
     /// Writes `value` into `data`; refuses values outside `[min, max]` or NaN.
     #[inline]
     pub fn encode(&self, data: &mut [u8], value: f64) -> Result<(), f64> {

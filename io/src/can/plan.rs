@@ -655,6 +655,24 @@ impl BusPlan {
         self.messages.iter().position(|m| m.codec.name == name)
     }
 
+    /// The residual signals, (message, signal) in plan order: the bench's
+    /// signals that no plant quantity gives and no protection writes, what
+    /// `[can.signals]`, `[[can.set]]` and XCP set.
+    pub fn residuals(&self) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        for (i, m) in self.messages.iter().enumerate() {
+            if m.sender != Sender::Bench {
+                continue;
+            }
+            for (k, s) in m.sources.iter().enumerate() {
+                if matches!(s, Source::Set(_) | Source::Start(_)) {
+                    out.push((i, k));
+                }
+            }
+        }
+        out
+    }
+
     /// The command's period (ns): the ECU's control period.
     pub fn command_period_ns(&self) -> u64 {
         self.messages[self.command].period_ns
@@ -1158,8 +1176,7 @@ pub fn draft(db: &Database, dbc: &Path, ecu: &str) -> Result<String, PlanError> 
                     let _ = writeln!(
                         map,
                         "{key} = \"{}\" # guessed from the unit \"{}\" and the name",
-                        SIGNALS[c].0,
-                        s.unit
+                        SIGNALS[c].0, s.unit
                     );
                 }
                 None => {
@@ -1372,6 +1389,31 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
         let mut c = config(&[]);
         c.answers = Some("NoPeriod".into());
         assert!(resolve(&c).unwrap_err().problem.contains("every 100 ms"));
+    }
+
+    #[test]
+    fn any_plant_signal_maps_in_its_unit_and_a_wrong_one_is_named() {
+        // A state quantity beyond the sensor channels, in km/h from m/s.
+        let p = resolve(&config(&[("Acc.Speed", "heave_rate_mps")])).unwrap();
+        let q = skyloop_core::signals::signal("heave_rate_mps").unwrap();
+        assert!(q >= CHANNELS);
+        assert!(
+            matches!(p.messages[0].sources[2], Source::Plant { quantity, si_per_unit } if quantity == q && (si_per_unit - 1.0 / 3.6).abs() < 1e-15)
+        );
+        assert!(needs_plant_state(&p));
+        assert!(p.describe(500_000.0, 2e6).contains("<- heave_rate_mps"));
+        // A force onto a speed signal: both named.
+        let e = resolve(&config(&[("Acc.Speed", "tyre_force_fl_n")])).unwrap_err();
+        assert!(
+            e.problem.contains("km/h")
+                && e.problem.contains("tyre_force_fl_n")
+                && e.problem.contains("N: they measure different things"),
+            "{}",
+            e.problem
+        );
+        // Only the sensor channels: the sensor frame is enough.
+        let p = resolve(&config(&[("Acc.Speed", "speed_mps")])).unwrap();
+        assert!(!needs_plant_state(&p));
     }
 
     #[test]

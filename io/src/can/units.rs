@@ -55,7 +55,9 @@ pub fn dbc_unit(unit: &str) -> Option<(Dimension, f64)> {
         "rad/s" | "radps" => (Dimension::AngularRate, 1.0),
         "deg/s" | "\u{b0}/s" | "dps" => (Dimension::AngularRate, deg),
         "rad/s^2" | "rad/s2" | "rad/s\u{b2}" => (Dimension::AngularAcceleration, 1.0),
-        "deg/s^2" | "deg/s2" | "\u{b0}/s^2" | "\u{b0}/s\u{b2}" => (Dimension::AngularAcceleration, deg),
+        "deg/s^2" | "deg/s2" | "\u{b0}/s^2" | "\u{b0}/s\u{b2}" => {
+            (Dimension::AngularAcceleration, deg)
+        }
         "rad" => (Dimension::Angle, 1.0),
         "deg" | "\u{b0}" => (Dimension::Angle, deg),
         "m" => (Dimension::Length, 1.0),

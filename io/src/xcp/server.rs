@@ -269,6 +269,11 @@ impl Xcp {
                 self.noted += 1;
             }
         }
+        // A change the plant applies itself (a residual signal) goes out with this cycle's frames.
+        while self.noted < r.residual_seq && (self.noted as usize) < sh.map.changes.len() {
+            taken.push((sh.map.changes[self.noted as usize], r.state.cycle, None));
+            self.noted += 1;
+        }
         taken
     }
 

@@ -12,6 +12,7 @@
 //! which applies each at the same activation.
 
 pub mod a2l;
+pub mod residual;
 
 use serde::{Deserialize, Serialize};
 use skyloop_controller::tune::{self, TunableKind, TUNABLES};
@@ -43,8 +44,24 @@ pub fn writable(schedule: &Schedule, i: usize) -> bool {
     }
 }
 
-/// The tunables of `schedule`'s controller, as the slave serves them.
+/// The tunables of `schedule`'s controller, as the slave serves them, then
+/// the residual signals of a device under test's bus ([`residual::params`]).
 pub fn params(schedule: &Schedule) -> Vec<Param> {
+    let mut all = tunables(schedule);
+    if let Some(plan) = residual_plan(schedule) {
+        all.extend(residual::params(plan));
+    }
+    all
+}
+
+/// The bus whose residual signals XCP sets: a device under test's.
+pub fn residual_plan(schedule: &Schedule) -> Option<&skyloop_io::can::plan::BusPlan> {
+    (schedule.controller == ControllerKind::External)
+        .then_some(schedule.can.bus.as_ref())
+        .flatten()
+}
+
+fn tunables(schedule: &Schedule) -> Vec<Param> {
     let values = tune::values(&schedule.controller_params);
     let current_max_a = schedule.calibration.damper.current_max_a;
     (0..TUNABLES)
@@ -255,11 +272,13 @@ impl XcpSummary {
 }
 
 /// Starts the XCP slave of a plant node, if its schedule asks for one: the
-/// A2L served by GET_ID is the one `skyloop a2l` writes, and new calibrations
-/// go to the controller on the run's `calibration` service.
+/// A2L served by GET_ID is the one `skyloop a2l` writes; new calibrations
+/// go to the controller on the run's `calibration` service, and new residual
+/// signal values into `residuals`, for the plant's end of the ECU's bus.
 pub fn start_slave(
     schedule: &Schedule,
     run_id: &str,
+    residuals: Option<std::sync::Arc<residual::Residuals>>,
 ) -> crate::error::Result<Option<skyloop_io::xcp::Xcp>> {
     use skyloop_io::xcp::slave::Identity;
     let Some(o) = &schedule.xcp else {
@@ -288,7 +307,11 @@ pub fn start_slave(
             .map_err(|e| e.to_string())?;
         Ok(Box::new(move |seq: u32, values: &[f64]| {
             let _keep = &link;
-            let _ = shm::send(&publisher, message(seq, values));
+            let (tunables, rest) = values.split_at(TUNABLES.min(values.len()));
+            let _ = shm::send(&publisher, message(seq, tunables));
+            if let Some(r) = &residuals {
+                r.store(seq, rest);
+            }
         }))
     });
     let ratio = schedule.realtime.ratio();

@@ -45,6 +45,11 @@ pub trait PlantLink {
     }
     /// Every plant signal (`skyloop_fmu::SIGNALS`) after the cycle's step, before the frame goes out.
     fn take_signals(&mut self, _signals: &[f64; skyloop_fmu::SIGNAL_COUNT]) {}
+    /// The XCP slave's number of the last change the link applied itself (a
+    /// residual signal of an ECU's bus), 0 for none.
+    fn residual_seq(&self) -> u32 {
+        0
+    }
     /// Whether the controller can answer no more (its law failed), in one process.
     fn peer_failed(&self) -> bool {
         false

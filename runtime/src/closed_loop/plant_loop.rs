@@ -117,6 +117,9 @@ pub struct PlantResult {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub can_messages:
         Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
+    /// What XCP did to the residual bus of an ECU's own bus.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_changes: Option<crate::calibrate::residual::ResidualChanges>,
     /// CAN frames the plant sent and received that the recording holds on `/can/frames`.
     #[serde(default)]
     pub can_frames_recorded: u64,
@@ -162,6 +165,7 @@ pub(crate) struct LoopFacts {
         Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
     /// CAN frames the frame tap dropped, its queue full.
     pub can_frames_dropped: u64,
+    pub residual_changes: Option<crate::calibrate::residual::ResidualChanges>,
 }
 
 /// The loop's figures.
@@ -262,6 +266,7 @@ pub(crate) fn in_process<'a>(
         can: None,
         can_messages: None,
         can_frames_dropped: 0,
+        residual_changes: None,
     };
     Ok((plant.finish(end, facts), link))
 }
@@ -392,6 +397,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
                 break;
             }
             let exec_ns = self.publish(k, &frame, pacing, link, woke);
+            rec.residual_seq = link.residual_seq();
             self.figures.wake.record_ns(wake_ns);
             self.decisions.push(&decision);
             if link.peer_failed() {
@@ -701,6 +707,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             can,
             can_messages,
             can_frames_dropped,
+            residual_changes,
         } = facts;
         let (stats, record_error, xcp) = self.recorder.finish_all();
         let decisions = crate::decisions::DecisionCount {
@@ -796,6 +803,7 @@ impl<'a, C: Clock> PlantLoop<'a, C> {
             cpu_s,
             can,
             can_messages,
+            residual_changes,
             can_frames_recorded: stats.can_frames,
             can_frames_dropped,
             lockstep_abort: match stopped {
@@ -882,6 +890,7 @@ mod tests {
             can: None,
             can_messages: None,
             can_frames_dropped: 0,
+            residual_changes: None,
         };
         plant.finish(end, facts).result
     }

@@ -427,7 +427,7 @@ mod tests {
             assert_eq!(at(&format!("current_eff_{corner}_a")), o.current_eff_a[c]);
         }
         // A plant FMU's values read back into the same state.
-        let mut back = st.clone();
+        let mut back = *st;
         back.heave_m = f64::NAN;
         fill(&mut back, &v, st.time_s);
         assert_eq!(back.heave_m, st.heave_m);

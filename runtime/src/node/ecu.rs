@@ -9,6 +9,8 @@
 //! after each answered message, for the next command message, whatever it
 //! says: the E2E checks and the slot judge it.
 
+use std::sync::Arc;
+
 use skyloop_io::can::bench::{BenchBus, FromEcu, MessageCounts, PlantValues};
 use skyloop_io::can::e2e::LinkCounters;
 use skyloop_io::can::plan::{needs_plant_state, Sender};
@@ -20,6 +22,7 @@ use skyloop_schedule::{Mode, Schedule};
 
 use super::bus::send_faulted;
 use crate::alloc_count::in_transport;
+use crate::calibrate::residual::{ResidualChange, ResidualChanges, Residuals};
 use crate::can_wire::{due, frame_fault, Faulted};
 use crate::closed_loop::link::PlantLink;
 use crate::error::{Result, RunError};
@@ -59,6 +62,31 @@ pub struct EcuBus {
     wants_signals: bool,
     /// Every plant signal after the cycle's step, where `wants_signals`.
     signals: [f64; skyloop_fmu::SIGNAL_COUNT],
+    /// The residual signals as XCP sets them, with a slave.
+    xcp: Option<Arc<Residuals>>,
+    /// The residual signals, (message, signal), in the table's order.
+    residual_keys: Vec<(usize, usize)>,
+    /// Each residual signal's value in the last XCP set applied.
+    xcp_values: Vec<f64>,
+    /// The number of the last XCP set applied.
+    xcp_seq: u32,
+    /// Each residual change XCP made, as applied; the first [`KEPT`].
+    changes: Vec<Kept>,
+    /// Changes applied beyond those kept, and changes the signal refused.
+    changes_overflow: u64,
+    changes_refused: u64,
+}
+
+/// Residual changes a run keeps, as the controller keeps its calibrations.
+const KEPT: usize = 4096;
+
+#[derive(Debug, Clone, Copy)]
+struct Kept {
+    seq: u32,
+    cycle: u64,
+    residual: usize,
+    old: f64,
+    new: f64,
 }
 
 impl EcuBus {
@@ -116,6 +144,13 @@ impl EcuBus {
             sets: schedule.can.sets.clone(),
             wants_signals: needs_plant_state(bench.plan()),
             signals: [0.0; skyloop_fmu::SIGNAL_COUNT],
+            xcp: None,
+            residual_keys: bench.plan().residuals(),
+            xcp_values: Vec::new(),
+            xcp_seq: 0,
+            changes: Vec::new(),
+            changes_overflow: 0,
+            changes_refused: 0,
             bench,
             frames: None,
         })
@@ -125,6 +160,82 @@ impl EcuBus {
     /// the recording's `/can/frames`: without allocating, a full tap counting a drop.
     pub fn record_frames(&mut self, tap: FrameTap) {
         self.frames = Some(tap);
+    }
+
+    /// The table an XCP slave sets the residual signals in, from now on read
+    /// once a cycle.
+    pub fn tune_over_xcp(&mut self) -> Arc<Residuals> {
+        let r = Arc::new(Residuals::of(self.bench.plan()));
+        self.xcp_values = (0..r.len()).map(|k| r.value(k)).collect();
+        self.changes = Vec::with_capacity(KEPT);
+        self.xcp = Some(r.clone());
+        r
+    }
+
+    /// What XCP did to the residual bus.
+    pub fn residual_changes(&self) -> ResidualChanges {
+        let plan = self.bench.plan();
+        ResidualChanges {
+            applied: self
+                .changes
+                .iter()
+                .map(|c| {
+                    let (i, k) = self.residual_keys[c.residual];
+                    let m = &plan.messages[i];
+                    ResidualChange {
+                        seq: c.seq,
+                        cycle: c.cycle,
+                        signal: format!("{}.{}", m.codec.name, m.codec.signals[k].name),
+                        old: c.old,
+                        new: c.new,
+                    }
+                })
+                .collect(),
+            overflow: self.changes_overflow,
+            refused: self.changes_refused,
+        }
+    }
+
+    /// Applies the newest XCP set, if a new one came: each value that changed
+    /// becomes its signal's own, also under a `[[can.set]]` after its window.
+    /// One atomic load a cycle; no allocation.
+    #[inline]
+    fn apply_xcp(&mut self, cycle: u64) {
+        let Some(r) = &self.xcp else { return };
+        let seq = r.seq();
+        if seq == self.xcp_seq {
+            return;
+        }
+        for k in 0..self.xcp_values.len().min(r.len()) {
+            let new = r.value(k);
+            let old = self.xcp_values[k];
+            if new.to_bits() == old.to_bits() {
+                continue;
+            }
+            self.xcp_values[k] = new;
+            let (i, s) = self.residual_keys[k];
+            if self.bench.set(i, s, new).is_err() {
+                self.changes_refused += 1;
+                continue;
+            }
+            for (e, base) in self.sets.iter().zip(&mut self.set_base) {
+                if (e.message, e.signal) == (i, s) {
+                    *base = new;
+                }
+            }
+            if self.changes.len() < KEPT {
+                self.changes.push(Kept {
+                    seq,
+                    cycle,
+                    residual: k,
+                    old,
+                    new,
+                });
+            } else {
+                self.changes_overflow += 1;
+            }
+        }
+        self.xcp_seq = seq;
     }
 
     /// What each message of the plan did, by name.
@@ -178,6 +289,7 @@ impl PlantLink for EcuBus {
     #[inline]
     fn send_sensor(&mut self, cycle: u64, msg: &SensorMsg) {
         self.cycle = cycle;
+        self.apply_xcp(cycle);
         // `[[can.set]]`: a residual signal's value over its window, its own after.
         for (e, &base) in self.sets.iter().zip(&self.set_base) {
             let v = if (e.from_cycle..=e.to_cycle).contains(&cycle) {
@@ -294,6 +406,11 @@ impl PlantLink for EcuBus {
     #[inline]
     fn wants_signals(&self) -> bool {
         self.wants_signals
+    }
+
+    #[inline]
+    fn residual_seq(&self) -> u32 {
+        self.xcp_seq
     }
 
     #[inline]

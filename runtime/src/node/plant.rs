@@ -80,7 +80,11 @@ pub fn run(args: &NodeArgs) -> Result<()> {
                 None => None,
             };
             // So does the XCP slave's.
-            let xcp = crate::calibrate::start_slave(schedule, &args.run_id)?;
+            let residuals = ecu
+                .as_mut()
+                .filter(|_| schedule.xcp.is_some())
+                .map(EcuBus::tune_over_xcp);
+            let xcp = crate::calibrate::start_slave(schedule, &args.run_id, residuals)?;
             let queue = (cycles as usize + 64).min(if run.mode == Mode::Lockstep {
                 LOCKSTEP_RECORD_QUEUE
             } else {
@@ -199,6 +203,10 @@ pub fn run(args: &NodeArgs) -> Result<()> {
             .as_ref()
             .map(|e| e.message_counts().into_iter().collect()),
         can_frames_dropped: frames.as_ref().map_or(0, FrameTap::dropped),
+        residual_changes: ecu
+            .as_ref()
+            .filter(|_| schedule.xcp.is_some())
+            .map(EcuBus::residual_changes),
     };
     let Ended {
         result,

@@ -95,6 +95,9 @@ pub struct CanSummary {
     /// What each message of an ECU's own bus did (`[can] dbc`), by name.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub messages: Option<std::collections::BTreeMap<String, skyloop_io::can::bench::MessageCounts>>,
+    /// Each residual signal XCP changed, with the plant cycle whose frames first carried it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_changes: Option<crate::calibrate::residual::ResidualChanges>,
     /// Frames the plant sent and received that `run.mcap` holds on `/can/frames`.
     pub frames_recorded: u64,
     /// Frames the plant sent and received that the recording could not take
@@ -445,6 +448,7 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             plant: p.can,
             controller: c.as_ref().and_then(|c| c.can),
             messages: p.can_messages.clone(),
+            residual_changes: p.residual_changes.clone(),
             frames_recorded: p.can_frames_recorded,
             frames_dropped: p.can_frames_dropped,
         }),
