@@ -288,10 +288,7 @@ fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.code() == Some(2)
-            && e.contains(&format!(
-                "FMU {}: cannot read its modelDescription.xml",
-                junk.display()
-            )),
+            && e.contains(&format!("FMU {}: not a zip archive", junk.display())),
         "{e}"
     );
     // Its code needs libpython: without it the load fails, saying so.

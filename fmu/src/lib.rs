@@ -11,8 +11,11 @@
 //!   the sensor channels' true values and whatever ride signals it has
 //!   ([`SIGNALS`]).
 //!
-//! Every error names the FMU, the variable and the FMI status.
+//! An archive is unpacked within a budget ([`MAX_UNPACKED_BYTES`],
+//! [`MAX_MEMBERS`], [`MAX_DESCRIPTION_BYTES`]), its links refused. Every
+//! error names the FMU, the member or variable, and the FMI status.
 
+mod archive;
 mod error;
 mod exchange;
 mod law;
@@ -20,6 +23,7 @@ mod model;
 mod plant;
 mod spec;
 
+pub use archive::{MAX_DESCRIPTION_BYTES, MAX_MEMBERS, MAX_UNPACKED_BYTES};
 pub use error::FmuError;
 pub use law::{FmuLaw, LawBinding};
 pub use model::{Causality, Fmu, Instance, Type, Variable};

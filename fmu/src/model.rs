@@ -11,6 +11,7 @@ use fmi::schema::traits::FmiModelDescription;
 use fmi::schema::MajorVersion;
 use fmi::traits::FmiImport;
 
+use crate::archive::unpack;
 use crate::exchange::{Exchange, Solver};
 use crate::FmuError;
 
@@ -112,12 +113,12 @@ impl Fmu {
 
     fn open_inner(path: &Path) -> Result<Fmu, FmuError> {
         let fail = |what: String| FmuError::new(path, what);
-        let peek = fmi::import::peek_descr_path(path)
+        let (dir, xml) = unpack(path)?;
+        let peek = fmi::schema::minimal::MinModelDescription::deserialize(&xml)
             .map_err(|e| fail(format!("cannot read its modelDescription.xml: {e}")))?;
         let version = peek
             .major_version()
             .map_err(|e| fail(format!("its fmiVersion: {e}")))?;
-        let (dir, xml) = unpack(path)?;
         let (import, model_name, variables, exchange, states) = match version {
             MajorVersion::FMI3 => {
                 let xml = readable::<fmi::fmi3::schema::Fmi3ModelDescription>(&xml)
@@ -340,25 +341,6 @@ fn contained<T>(
             ))
         }
     }
-}
-
-/// The FMU's archive unpacked into a temporary folder (removed with the
-/// import; the zip crate keeps every entry inside it), and its
-/// `modelDescription.xml`.
-fn unpack(path: &Path) -> Result<(tempfile::TempDir, String), FmuError> {
-    let fail = |what: String| FmuError::new(path, what);
-    let file = std::fs::File::open(path).map_err(|e| fail(format!("cannot open: {e}")))?;
-    let mut zip =
-        zip::ZipArchive::new(file).map_err(|e| fail(format!("not a zip archive: {e}")))?;
-    let dir = tempfile::Builder::new()
-        .prefix("skyloop-fmu-")
-        .tempdir()
-        .map_err(|e| fail(format!("cannot make a folder to unpack it: {e}")))?;
-    zip.extract(dir.path())
-        .map_err(|e| fail(format!("cannot unpack it: {e}")))?;
-    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml"))
-        .map_err(|e| fail(format!("its modelDescription.xml: {e}")))?;
-    Ok((dir, xml))
 }
 
 /// The model description as the fmi crate's schema reads it. That schema
