@@ -79,9 +79,9 @@ fn print_table(schedule: &Schedule, runs: &[(SimSummary, Trace)]) {
         "{:<26} {:>12} {:>12} {:>9} {:>12} {:>9}",
         "figure", "passive", "skyhook", "change", "nnpid", "change"
     );
-    let base = runs[0].0.ride.named();
-    let sky = runs[1].0.ride.named();
-    let nn = runs[2].0.ride.named();
+    let base = runs[0].0.ride.unwrap_or_default().named();
+    let sky = runs[1].0.ride.unwrap_or_default().named();
+    let nn = runs[2].0.ride.unwrap_or_default().named();
     for i in 0..base.len() {
         let pct = |v: f64| {
             if base[i].1 != 0.0 {

@@ -118,6 +118,11 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     })
 }
 
+/// A count, or `-` when it is unknown.
+fn shown(v: Option<u64>) -> String {
+    v.map_or_else(|| "-".into(), |v| v.to_string())
+}
+
 fn report(s: &RunSummary, out: &Path) {
     let t = &s.timing;
     println!(
@@ -146,9 +151,13 @@ fn report(s: &RunSummary, out: &Path) {
     println!("{}", table_row("end-to-end latency", &t.e2e_latency_us));
     println!("{}", table_row("frame latency", &t.frame_latency_us));
     println!("{}", table_row("unexplained", &t.unexplained_us));
+    let (rt, ipc) = (
+        t.rt_allocations.unwrap_or_default(),
+        t.transport_allocations.unwrap_or_default(),
+    );
     println!(
         "overruns {}, deadline misses {}, records {} ({} dropped), allocations in the loops plant {} controller {} (iceoryx2: {} and {})",
-        t.overruns, t.deadline_misses, s.recording.records, s.recording.dropped, t.rt_allocations.plant, t.rt_allocations.controller, t.transport_allocations.plant, t.transport_allocations.controller
+        shown(t.overruns), shown(t.deadline_misses), shown(s.recording.records), shown(s.recording.dropped), rt.plant, rt.controller, ipc.plant, ipc.controller
     );
     if let Some(m) = &t.misses_by_cause {
         println!(

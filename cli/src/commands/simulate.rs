@@ -59,7 +59,7 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
         wall_s,
         summary.duration_s / wall_s
     );
-    for (name, v) in summary.ride.named() {
+    for (name, v) in summary.ride.iter().flat_map(|r| r.named()) {
         println!("{name:<26} {v:>12.5}");
     }
     eprintln!(

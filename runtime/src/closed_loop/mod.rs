@@ -103,8 +103,9 @@ pub struct SimSummary {
     pub cycles: u64,
     /// Cycles with the fail-safe engaged.
     pub failsafe_cycles: u64,
-    /// Ride and handling figures, as the run summarised them.
-    pub ride: crate::ride::Ride,
+    /// Ride and handling figures, as the run summarised them; null when
+    /// the run stopped before its first cycle (nothing was measured).
+    pub ride: Option<crate::ride::Ride>,
     /// Where the plant's state went non-finite (the run stopped there).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub non_finite: Option<String>,
@@ -123,7 +124,7 @@ impl SimSummary {
             duration_s: trace.time_s.len() as f64 * skyloop_schedule::limits::PLANT_STEP_S,
             cycles: trace.time_s.len() as u64,
             failsafe_cycles: trace.failsafe_cycles,
-            ride: trace.ride,
+            ride: (!trace.time_s.is_empty()).then_some(trace.ride),
             non_finite: trace
                 .non_finite
                 .map(|(k, field, v)| format!("cycle {k}: {field} = {v}")),

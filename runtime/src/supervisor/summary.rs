@@ -1,6 +1,10 @@
 //! `summary.json`: what a run's nodes, processes and folder say, gathered
 //! into one record. [`summarise`] makes it whole from what was collected;
 //! nothing in it is patched afterwards.
+//!
+//! A figure nobody measured is null, never 0: a histogram without a sample,
+//! and every count the plant keeps when the plant left no result (it was
+//! killed, or its `plant.json` was refused), whatever ended the run.
 
 use std::path::Path;
 
@@ -27,12 +31,12 @@ pub struct RunSummary {
     pub run_id: String,
     /// Simulated time (s).
     pub duration_s: f64,
-    /// Plant cycles run.
+    /// Plant cycles run (without the plant's result, the last the supervisor saw).
     pub cycles: u64,
     /// Cycles the controller's fail-safe held the passive current.
-    pub failsafe_cycles: u64,
+    pub failsafe_cycles: Option<u64>,
     /// Cycles the plant's own fail-safe held it (controller silent, link bad).
-    pub plant_failsafe_cycles: u64,
+    pub plant_failsafe_cycles: Option<u64>,
     /// The machine's own wake-up latency, measured just before a realtime run.
     pub floor: Option<Floor>,
     /// Ride figures; null when the plant left no result to take them from
@@ -106,16 +110,21 @@ pub struct CanSummary {
 #[derive(Debug, Serialize)]
 pub struct Timing {
     /// Plant wake-up latency.
+    #[serde(serialize_with = "measured")]
     pub wake_latency_us: Stats,
     /// Controller wake-up latency.
+    #[serde(serialize_with = "measured")]
     pub controller_wake_latency_us: Stats,
     /// Sensor frame published to command taken up by the plant.
+    #[serde(serialize_with = "measured")]
     pub e2e_latency_us: Stats,
     /// A plant cycle's planned start to its frame's publication.
+    #[serde(serialize_with = "measured")]
     pub frame_latency_us: Stats,
     /// Each cycle's time where no wake-up and no execution is measured: its
     /// frame's publication, and its command's delivery beyond the plant's
     /// own absence from the link ([`crate::misses`]).
+    #[serde(serialize_with = "measured")]
     pub unexplained_us: Stats,
     /// The plant's period (us).
     pub plant_period_us: f64,
@@ -126,28 +135,30 @@ pub struct Timing {
     /// Execution time per task.
     pub exec_us: ExecTimes,
     /// Age of the applied command (cycles).
+    #[serde(serialize_with = "measured")]
     pub command_age_cycles: Stats,
     /// Plant cycles.
     pub cycles: u64,
     /// Cycles that ran past their period.
-    pub overruns: u64,
+    pub overruns: Option<u64>,
     /// Commands that missed their deadline.
-    pub deadline_misses: u64,
+    pub deadline_misses: Option<u64>,
     /// Those misses by cause ([`crate::misses`]); null when the run's timing
     /// could not be read.
     pub misses_by_cause: Option<crate::misses::MissCauses>,
     /// Controller wake-ups skipped because its previous cycle ran past them.
     pub controller_skipped_periods: u64,
     /// Commands refused because they answer no frame the plant sent.
-    pub unmatched_commands: u64,
+    pub unmatched_commands: Option<u64>,
     /// The plant's scheduling policy.
     pub sched_policy: crate::rt::SchedPolicy,
     /// The controller's scheduling policy (none without a controller process).
     pub controller_sched_policy: Option<crate::rt::SchedPolicy>,
-    /// skyloop's own allocations in the real-time loops after start.
-    pub rt_allocations: PerNode,
+    /// skyloop's own allocations in the real-time loops after start (null
+    /// when the plant left no result).
+    pub rt_allocations: Option<PerNode>,
     /// Allocations inside iceoryx2 in those loops.
-    pub transport_allocations: PerNode,
+    pub transport_allocations: Option<PerNode>,
 }
 
 /// A count of each node.
@@ -163,8 +174,10 @@ pub struct PerNode {
 #[derive(Debug, Serialize)]
 pub struct ExecTimes {
     /// The plant task.
+    #[serde(serialize_with = "measured")]
     pub plant: Stats,
     /// The controller task.
+    #[serde(serialize_with = "measured")]
     pub controller: Stats,
 }
 
@@ -183,20 +196,31 @@ pub struct RecordingSummary {
     pub every_cycles: u32,
     /// The file's size (bytes).
     pub bytes: u64,
-    /// Records written.
-    pub records: u64,
+    /// Records written (null when the plant left no result, as for every
+    /// count of the plant's below).
+    pub records: Option<u64>,
     /// Of those, the records in chunks known complete: at least what the file gives back after a
     /// failed or killed recording (`skyloop mcap-recover` makes such a file whole).
-    pub records_kept: u64,
+    pub records_kept: Option<u64>,
     /// Why the recording failed, naming the file.
     pub error: Option<String>,
     /// Records dropped for a full queue.
-    pub dropped: u64,
+    pub dropped: Option<u64>,
     /// Command take-ups beyond what one cycle's record holds, not on `/plant/take_up`.
-    pub take_ups_unrecorded: u64,
+    pub take_ups_unrecorded: Option<u64>,
     /// Where the live view listened, and the records it sent to viewers.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<LiveSummary>,
+}
+
+/// A histogram's figures, or null when it has no sample (nothing was
+/// measured: 0 would claim a latency of 0).
+fn measured<S: serde::Serializer>(s: &Stats, ser: S) -> Result<S::Ok, S::Error> {
+    if s.count == 0 {
+        ser.serialize_none()
+    } else {
+        ser.serialize_some(s)
+    }
 }
 
 /// The live view of a run.
@@ -336,6 +360,8 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
     }
     let misses = misses.ok();
     let run = &schedule.run;
+    // The plant's own counts, known only from its result.
+    let known = |v: u64| plant_reported.then_some(v);
     RunSummary {
         schedule: source.display().to_string(),
         mode: run.mode.name(),
@@ -343,10 +369,10 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         run_id,
         duration_s: p.cycles as f64 * PLANT_STEP_S,
         cycles: p.cycles,
-        failsafe_cycles: p.controller_failsafe_cycles,
-        plant_failsafe_cycles: p.plant_failsafe_cycles,
+        failsafe_cycles: known(p.controller_failsafe_cycles),
+        plant_failsafe_cycles: known(p.plant_failsafe_cycles),
         floor,
-        ride: plant_reported.then_some(p.ride),
+        ride: (plant_reported && p.cycles > 0).then_some(p.ride),
         timing: Timing {
             wake_latency_us: p.wake_latency_us,
             controller_wake_latency_us: c
@@ -371,21 +397,21 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             },
             command_age_cycles: p.command_age_cycles,
             cycles: p.cycles,
-            overruns: p.overruns,
-            deadline_misses: p.deadline_misses,
+            overruns: known(p.overruns),
+            deadline_misses: known(p.deadline_misses),
             misses_by_cause: misses.as_ref().map(|m| m.causes),
             controller_skipped_periods: c.as_ref().map(|c| c.skipped_periods).unwrap_or(0),
-            unmatched_commands: p.unmatched_commands,
+            unmatched_commands: known(p.unmatched_commands),
             sched_policy: p.sched_policy,
             controller_sched_policy: c.as_ref().map(|c| c.sched_policy),
-            rt_allocations: PerNode {
+            rt_allocations: plant_reported.then(|| PerNode {
                 plant: p.rt_allocations,
                 controller: c.as_ref().map(|c| c.rt_allocations).unwrap_or(0),
-            },
-            transport_allocations: PerNode {
+            }),
+            transport_allocations: plant_reported.then(|| PerNode {
                 plant: p.transport_allocations,
                 controller: c.as_ref().map(|c| c.transport_allocations).unwrap_or(0),
-            },
+            }),
         },
         phases,
         recording: RecordingSummary {
@@ -396,11 +422,11 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             topics: schedule.record.topics(),
             every_cycles: schedule.record.options.every_cycles,
             bytes: recording_bytes,
-            records: p.records_written,
-            records_kept: p.records_kept,
+            records: known(p.records_written),
+            records_kept: known(p.records_kept),
             error: p.record_error.clone(),
-            dropped: p.records_dropped,
-            take_ups_unrecorded: p.take_ups_unrecorded,
+            dropped: known(p.records_dropped),
+            take_ups_unrecorded: known(p.take_ups_unrecorded),
             live: schedule.live.as_ref().map(|l| LiveSummary {
                 listen: l.listen.clone(),
                 rate_hz: l.rate_hz,
@@ -448,5 +474,95 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
             frames_recorded: p.can_frames_recorded,
             frames_dropped: p.can_frames_dropped,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn schedule() -> Schedule {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/snaking_50kmh.toml");
+        Schedule::resolve(&path, &[], None).unwrap().schedule
+    }
+
+    fn collected(schedule: &Schedule, plant: PlantResult, reported: bool) -> Collected<'_> {
+        Collected {
+            schedule,
+            source: Path::new("s.toml"),
+            run_id: "t".into(),
+            plant,
+            controller: None,
+            processes: Processes::default(),
+            floor: None,
+            recording_bytes: 0,
+            phases: None,
+            interrupted: false,
+            degraded_reasons: vec![],
+            misses: Err("no misses.json".into()),
+            plant_reported: reported,
+        }
+    }
+
+    #[test]
+    fn without_the_plants_result_its_figures_are_null_not_zero() {
+        let s = schedule();
+        // What the supervisor makes of a plant that died: the cycles it saw, nothing else.
+        let dead = PlantResult {
+            cycles: 1200,
+            ..PlantResult::default()
+        };
+        let v = serde_json::to_value(summarise(collected(&s, dead, false))).unwrap();
+        assert_eq!(v["cycles"], 1200);
+        for path in [
+            "/ride",
+            "/failsafe_cycles",
+            "/plant_failsafe_cycles",
+            "/timing/wake_latency_us",
+            "/timing/controller_wake_latency_us",
+            "/timing/e2e_latency_us",
+            "/timing/frame_latency_us",
+            "/timing/unexplained_us",
+            "/timing/exec_us/plant",
+            "/timing/exec_us/controller",
+            "/timing/command_age_cycles",
+            "/timing/overruns",
+            "/timing/deadline_misses",
+            "/timing/misses_by_cause",
+            "/timing/unmatched_commands",
+            "/timing/rt_allocations",
+            "/timing/transport_allocations",
+            "/recording/records",
+            "/recording/records_kept",
+            "/recording/dropped",
+            "/recording/take_ups_unrecorded",
+        ] {
+            assert!(
+                v.pointer(path).unwrap().is_null(),
+                "{path}: {}",
+                v.pointer(path).unwrap()
+            );
+        }
+        // Schedule figures are known whatever happened.
+        assert_eq!(v["timing"]["plant_period_us"], 1000.0);
+    }
+
+    #[test]
+    fn a_result_gives_its_measured_figures_and_nulls_only_the_unmeasured() {
+        let s = schedule();
+        let mut wake = crate::timing::Hist::new();
+        wake.record_ns(12_000);
+        let ran = PlantResult {
+            cycles: 3,
+            wake_latency_us: wake.stats_us(),
+            ..PlantResult::default()
+        };
+        let v = serde_json::to_value(summarise(collected(&s, ran, true))).unwrap();
+        assert_eq!(v["timing"]["wake_latency_us"]["count"], 1);
+        assert_eq!(v["timing"]["overruns"], 0);
+        assert_eq!(v["recording"]["dropped"], 0);
+        assert!(v["ride"].is_object());
+        // Nothing measured the end-to-end latency: unknown, not 0 us.
+        assert!(v["timing"]["e2e_latency_us"].is_null());
     }
 }
