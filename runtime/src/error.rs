@@ -107,6 +107,9 @@ pub enum RunError {
         /// Which node, and what became of it.
         why: String,
     },
+    /// A file could not be written (the message names it and says why).
+    #[error("{0}")]
+    Write(String),
     /// A result file (a manifest, a record) cannot be read.
     #[error("{}: {why}", path.display())]
     Results {

@@ -135,22 +135,14 @@ impl OutRoot {
     }
 }
 
-/// Writes `bytes` to `path` through `path`'s temporary sibling, renamed over
-/// it: a link at `path` is replaced, and a reader never sees half a file.
+/// Writes `bytes` to `path` as [`skyloop_core::files::write_new`] does:
+/// through a temporary sibling made afresh and renamed over it, so a link at
+/// `path` is replaced, a reader never sees half a file, and a device, FIFO or
+/// folder at `path` is refused.
 pub fn write_replacing(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let _ = std::fs::remove_file(&tmp);
-    let written = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .and_then(|mut f| std::io::Write::write_all(&mut f, bytes));
-    written.map_err(RunError::io(&tmp, "write"))?;
-    std::fs::rename(&tmp, path).map_err(RunError::io(path, "write"))
+    skyloop_core::files::write_new(path, bytes)
+        .map(|_| ())
+        .map_err(RunError::Write)
 }
 
 /// Writes `value` as pretty JSON to `path` (its folder created), through a
@@ -224,6 +216,23 @@ mod tests {
                 }
             });
         }
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_device_or_folder_in_a_files_place_is_refused_naming_it() {
+        let d = scratch("device");
+        let e = write_replacing(Path::new("/dev/null"), b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/dev/null") && e.contains("a device"), "{e}");
+        let e = write_json(&d, &1).unwrap_err().to_string();
+        assert!(e.contains("a folder"), "{e}");
+        assert_eq!(
+            std::fs::read_dir(&d).unwrap().count(),
+            0,
+            "nothing left behind"
+        );
         let _ = std::fs::remove_dir_all(&d);
     }
 
