@@ -7,12 +7,24 @@
 //! "absolute ODT number"): a DTO's first byte is its list's first PID plus
 //! the ODT's index. The first ODT of a list in timestamp mode carries a 4-byte
 //! timestamp after the PID.
+//!
+//! Sampling is split so that the slave's lock is held only for what is
+//! shared: [`Daq::tick`] (under the lock) says which lists an event fires,
+//! [`Daq::plan_into`] copies the lists into a [`Plan`] when they changed, and
+//! [`Plan::sample`] makes the DTOs outside the lock from a copy of the memory.
+//! None of them allocates.
 
 use super::packet::XcpError;
 use super::slave::Memory;
 
-/// DTO packet identifiers go up to 0xFB; above are the CTO identifiers.
-pub const MAX_ODTS: usize = 0xFC;
+/// ODTs over all lists (each one DTO, one send, when its event fires).
+/// The cost of a cycle's DAQ is its sends: about 10 us each on loopback on a
+/// busy machine, so 252 ODTs of one event (what the PIDs could number) took
+/// the recorder 2.5 ms a cycle, past the 1 ms period (`skyloop bench --only
+/// xcp`). 32 DTOs carry up to 44 KB a cycle, some 70 times the whole
+/// measurement map, and keep the worst cycle's sampling to about a third of
+/// the period.
+pub const MAX_ODTS: usize = 32;
 /// Entries an ODT may hold.
 pub const MAX_ENTRIES: usize = 0xFF;
 /// The largest element one entry may name (bytes).
@@ -66,8 +78,85 @@ pub struct Daq {
     /// SET_DAQ_PTR's list, ODT and entry: where WRITE_DAQ writes next.
     ptr: Option<(usize, usize, usize)>,
     max_dto: usize,
-    /// DTOs made and handed on.
-    pub sent: u64,
+    /// Counts every change to the lists, so that a [`Plan`] knows it is old.
+    version: u64,
+}
+
+/// One ODT as a [`Plan`] keeps it: its PID, whether it starts with the
+/// timestamp, and its entries' span in [`Plan::entries`].
+#[derive(Debug, Clone, Copy)]
+struct PlanOdt {
+    pid: u8,
+    timestamp: bool,
+    first: u16,
+    end: u16,
+}
+
+/// A copy of the DAQ lists for sampling outside the slave's lock: made with
+/// room for the most lists, ODTs and entries a session may have, so that
+/// refreshing it never allocates.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Each list's ODTs' span in `odts`, by list number.
+    lists: Vec<(u16, u16)>,
+    odts: Vec<PlanOdt>,
+    entries: Vec<Entry>,
+    /// The [`Daq`] version copied (`u64::MAX`: none yet).
+    version: u64,
+}
+
+impl Default for Plan {
+    fn default() -> Self {
+        Plan {
+            lists: Vec::with_capacity(MAX_LISTS as usize),
+            odts: Vec::with_capacity(MAX_ODTS),
+            entries: Vec::with_capacity(MAX_TOTAL_ENTRIES),
+            version: u64::MAX,
+        }
+    }
+}
+
+impl Plan {
+    /// The DTOs the lists in `fired` (bit `i`: list `i`) make.
+    pub fn dtos(&self, fired: u64) -> u64 {
+        self.lists
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| fired >> i & 1 == 1)
+            .map(|(_, (a, b))| (b - a) as u64)
+            .sum()
+    }
+
+    /// The DTOs of the lists in `fired`, at `timestamp`, read from `mem`,
+    /// each given to `send`; `dto` has room for the largest.
+    pub fn sample(
+        &self,
+        fired: u64,
+        timestamp: u32,
+        mem: &dyn Memory,
+        dto: &mut Vec<u8>,
+        send: &mut dyn FnMut(&[u8]),
+    ) {
+        for (i, &(a, b)) in self.lists.iter().enumerate() {
+            if fired >> i & 1 == 0 {
+                continue;
+            }
+            for odt in &self.odts[a as usize..b as usize] {
+                dto.clear();
+                dto.push(odt.pid);
+                if odt.timestamp {
+                    dto.extend_from_slice(&timestamp.to_le_bytes());
+                }
+                for e in &self.entries[odt.first as usize..odt.end as usize] {
+                    let at = dto.len();
+                    dto.resize(at + e.size as usize, 0);
+                    // Checked readable when written; a map never shrinks.
+                    let _ = mem.read(e.ext, e.address, &mut dto[at..]);
+                }
+                send(dto);
+            }
+        }
+    }
 }
 
 fn err<T>(e: XcpError) -> Result<T, XcpError> {
@@ -82,7 +171,7 @@ impl Daq {
             stage: Stage::Freed,
             ptr: None,
             max_dto,
-            sent: 0,
+            version: 0,
         }
     }
 
@@ -101,6 +190,7 @@ impl Daq {
 
     /// FREE_DAQ: every list gone, DAQ stopped.
     pub fn free(&mut self) {
+        self.version += 1;
         self.lists.clear();
         self.stage = Stage::Freed;
         self.ptr = None;
@@ -108,6 +198,7 @@ impl Daq {
 
     /// ALLOC_DAQ.
     pub fn alloc_lists(&mut self, count: u16) -> Result<(), XcpError> {
+        self.version += 1;
         self.refuse_while_running()?;
         if self.stage != Stage::Freed {
             return err(XcpError::Sequence);
@@ -128,6 +219,7 @@ impl Daq {
 
     /// ALLOC_ODT.
     pub fn alloc_odts(&mut self, list: u16, count: u8) -> Result<(), XcpError> {
+        self.version += 1;
         if !(Stage::Lists..=Stage::Odts).contains(&self.stage) {
             return err(XcpError::Sequence);
         }
@@ -147,6 +239,7 @@ impl Daq {
 
     /// ALLOC_ODT_ENTRY.
     pub fn alloc_entries(&mut self, list: u16, odt: u8, count: u8) -> Result<(), XcpError> {
+        self.version += 1;
         if !(Stage::Odts..=Stage::Entries).contains(&self.stage) {
             return err(XcpError::Sequence);
         }
@@ -206,6 +299,7 @@ impl Daq {
         address: u32,
         mem: &dyn Memory,
     ) -> Result<(), XcpError> {
+        self.version += 1;
         self.refuse_while_running()?;
         let (l, o, e) = self.ptr.ok_or(XcpError::Sequence)?;
         if bit_offset != 0xFF || size == 0 {
@@ -239,6 +333,7 @@ impl Daq {
         prescaler: u8,
         events: u16,
     ) -> Result<(), XcpError> {
+        self.version += 1;
         self.refuse_while_running()?;
         if mode & (MODE_ALTERNATING | MODE_STIM | MODE_PID_OFF) != 0 {
             return err(XcpError::ModeNotValid);
@@ -258,6 +353,7 @@ impl Daq {
 
     /// START_STOP_DAQ_LIST: 0 stop, 1 start, 2 select; the list's first PID.
     pub fn start_stop_list(&mut self, mode: u8, list: u16) -> Result<u8, XcpError> {
+        self.version += 1;
         let l = self
             .lists
             .get_mut(list as usize)
@@ -279,6 +375,7 @@ impl Daq {
 
     /// START_STOP_SYNCH: 0 stop all, 1 start the selected, 2 stop the selected.
     pub fn start_stop_synch(&mut self, mode: u8) -> Result<(), XcpError> {
+        self.version += 1;
         match mode {
             0 => self.lists.iter_mut().for_each(|l| l.running = false),
             1 | 2 => {
@@ -293,9 +390,53 @@ impl Daq {
         Ok(())
     }
 
-    /// Event `event` happened at `timestamp` (the slave's clock ticks): every
-    /// running list on it, at its prescaler, gives its DTOs to `send`.
-    pub fn sample(
+    /// Event `event` happened: the running lists on it whose prescaler is
+    /// due, as bits (list `i`: bit `i`; there are at most [`MAX_LISTS`]).
+    pub fn tick(&mut self, event: u16) -> u64 {
+        let mut fired = 0;
+        for (i, l) in self.lists.iter_mut().enumerate() {
+            if !(l.running && l.event == event) {
+                continue;
+            }
+            l.ticks += 1;
+            if l.ticks >= l.prescaler {
+                l.ticks = 0;
+                fired |= 1 << i;
+            }
+        }
+        fired
+    }
+
+    /// Makes `plan` a copy of the lists, unless it already is one.
+    pub fn plan_into(&self, plan: &mut Plan) {
+        if plan.version == self.version {
+            return;
+        }
+        plan.lists.clear();
+        plan.odts.clear();
+        plan.entries.clear();
+        for l in &self.lists {
+            let first = plan.odts.len() as u16;
+            for (j, odt) in l.odts.iter().enumerate() {
+                let start = plan.entries.len() as u16;
+                plan.entries.extend_from_slice(odt);
+                plan.odts.push(PlanOdt {
+                    pid: l.first_pid + j as u8,
+                    timestamp: j == 0 && l.mode & MODE_TIMESTAMP != 0,
+                    first: start,
+                    end: plan.entries.len() as u16,
+                });
+            }
+            plan.lists.push((first, plan.odts.len() as u16));
+        }
+        plan.version = self.version;
+    }
+
+    /// Event `event` happened at `timestamp`: the DTOs of every list it
+    /// fires, sampled at once from `mem` (the slave's tests; the server
+    /// samples outside its lock with [`Daq::tick`] and a [`Plan`]).
+    #[cfg(test)]
+    pub(crate) fn sample(
         &mut self,
         event: u16,
         timestamp: u32,
@@ -303,32 +444,10 @@ impl Daq {
         dto: &mut Vec<u8>,
         send: &mut dyn FnMut(&[u8]),
     ) {
-        for l in self
-            .lists
-            .iter_mut()
-            .filter(|l| l.running && l.event == event)
-        {
-            l.ticks += 1;
-            if l.ticks < l.prescaler {
-                continue;
-            }
-            l.ticks = 0;
-            for (j, odt) in l.odts.iter().enumerate() {
-                dto.clear();
-                dto.push(l.first_pid + j as u8);
-                if j == 0 && l.mode & MODE_TIMESTAMP != 0 {
-                    dto.extend_from_slice(&timestamp.to_le_bytes());
-                }
-                for e in odt {
-                    let at = dto.len();
-                    dto.resize(at + e.size as usize, 0);
-                    // Checked readable when written; a map never shrinks.
-                    let _ = mem.read(e.ext, e.address, &mut dto[at..]);
-                }
-                send(dto);
-                self.sent += 1;
-            }
-        }
+        let fired = self.tick(event);
+        let mut plan = Plan::default();
+        self.plan_into(&mut plan);
+        plan.sample(fired, timestamp, mem, dto, send);
     }
 }
 
@@ -337,19 +456,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn entries_over_all_lists_stop_at_their_ceiling() {
+    fn odts_and_entries_over_all_lists_stop_at_their_ceilings() {
         let mut d = Daq::new(1400);
         d.alloc_lists(MAX_LISTS).unwrap();
-        for l in 0..MAX_LISTS {
-            d.alloc_odts(l, 3).unwrap();
+        // 16 lists of 2 ODTs take all 32; one more ODT in another list does not fit.
+        for l in 0..16 {
+            d.alloc_odts(l, 2).unwrap();
         }
-        // 64 lists of 3 ODTs: 1024 entries fit in 192 ODTs, one more does not.
+        assert_eq!(d.alloc_odts(16, 1), Err(XcpError::MemoryOverflow));
+        // 40 entries an ODT: 25 ODTs take 1000, the 26th would pass 1024.
         let mut taken = 0;
         let mut refused = None;
-        'all: for l in 0..MAX_LISTS {
-            for o in 0..3 {
-                match d.alloc_entries(l, o, 6) {
-                    Ok(()) => taken += 6,
+        'all: for l in 0..16 {
+            for o in 0..2 {
+                match d.alloc_entries(l, o, 40) {
+                    Ok(()) => taken += 40,
                     Err(e) => {
                         refused = Some((taken, e));
                         break 'all;
@@ -357,7 +478,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(refused, Some((1020, XcpError::MemoryOverflow)));
+        assert_eq!(refused, Some((1000, XcpError::MemoryOverflow)));
         assert!(taken <= MAX_TOTAL_ENTRIES);
     }
 }

@@ -519,6 +519,69 @@ impl Map {
     }
 }
 
+/// A copy of a [`Map`]'s bytes, for DAQ sampling outside the slave's lock:
+/// sized when made, so that refreshing it never allocates. It reads as the
+/// map does, and takes no writes.
+#[derive(Debug, Clone, Default)]
+pub struct Image {
+    measurement: Vec<u8>,
+    /// Each parameter's slot, as [`Map`] reads it.
+    calibration: Vec<u8>,
+    /// The map's changes when `calibration` was copied (`usize::MAX`: never).
+    changes: usize,
+}
+
+impl Image {
+    /// An image the size of `map`'s, not yet copied.
+    pub fn of(map: &Map) -> Image {
+        Image {
+            measurement: vec![0; map.image.len()],
+            calibration: vec![0; map.params.len() * SLOT as usize],
+            changes: usize::MAX,
+        }
+    }
+
+    /// Copies `map`'s newest measurements, and its calibration if it changed.
+    pub fn copy_from(&mut self, map: &Map) {
+        self.measurement.copy_from_slice(&map.image);
+        if self.changes != map.changes.len() {
+            map.param_bytes(CALIBRATION_BASE, &mut self.calibration);
+            self.changes = map.changes.len();
+        }
+    }
+}
+
+impl Memory for Image {
+    fn readable(&self, ext: u8, address: u32, len: usize) -> bool {
+        let within = |base: u32, bytes: &[u8]| {
+            address
+                .checked_sub(base)
+                .is_some_and(|at| at as usize + len <= bytes.len())
+        };
+        ext == 0
+            && (within(MEASUREMENT_BASE, &self.measurement)
+                || within(CALIBRATION_BASE, &self.calibration))
+    }
+
+    fn read(&self, ext: u8, address: u32, out: &mut [u8]) -> Result<(), XcpError> {
+        if !self.readable(ext, address, out.len()) {
+            return Err(XcpError::AccessDenied);
+        }
+        let (base, bytes) = if address >= CALIBRATION_BASE {
+            (CALIBRATION_BASE, &self.calibration)
+        } else {
+            (MEASUREMENT_BASE, &self.measurement)
+        };
+        let at = (address - base) as usize;
+        out.copy_from_slice(&bytes[at..at + out.len()]);
+        Ok(())
+    }
+
+    fn write(&mut self, _: u8, _: u32, _: &[u8]) -> Result<(), XcpError> {
+        Err(XcpError::WriteProtected)
+    }
+}
+
 impl Memory for Map {
     fn readable(&self, ext: u8, address: u32, len: usize) -> bool {
         let m = address
@@ -655,6 +718,54 @@ mod tests {
             u64::from_le_bytes(read(&m, "command.answers_cycle")),
             u64::MAX
         );
+    }
+
+    #[test]
+    fn an_image_reads_every_byte_the_map_reads() {
+        let mut m = Map::new(params());
+        let mut r = CycleRecord::at(7, 0, 0);
+        r.state.heave_m = 0.25;
+        m.store(&r);
+        m.write(0, Param::address(0), &3000.0f64.to_le_bytes())
+            .unwrap();
+        let mut img = Image::of(&m);
+        img.copy_from(&m);
+        let calibration_end = Param::address(m.params.len());
+        let mut checked = 0;
+        for (address, len) in [
+            (MEASUREMENT_BASE, m.image.len()),
+            (
+                CALIBRATION_BASE,
+                (calibration_end - CALIBRATION_BASE) as usize,
+            ),
+        ] {
+            for at in address..address + len as u32 {
+                for n in [1usize, 3, 8] {
+                    let (mut a, mut b) = ([0u8; 8], [1u8; 8]);
+                    assert_eq!(m.readable(0, at, n), img.readable(0, at, n), "{at:#x}+{n}");
+                    if m.readable(0, at, n) {
+                        m.read(0, at, &mut a[..n]).unwrap();
+                        img.read(0, at, &mut b[..n]).unwrap();
+                        assert_eq!(a[..n], b[..n], "{at:#x}+{n}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 1000);
+        // One past each end, and a write, are refused as by the map.
+        assert!(!img.readable(0, calibration_end, 1));
+        assert!(!img.readable(1, MEASUREMENT_BASE, 1));
+        assert_eq!(
+            img.write(0, CALIBRATION_BASE, &[0]),
+            Err(XcpError::WriteProtected)
+        );
+        // A later change is copied with the next cycle.
+        m.write(0, Param::address(1), &[0]).unwrap();
+        img.copy_from(&m);
+        let mut b = [9u8; 1];
+        img.read(0, Param::address(1), &mut b).unwrap();
+        assert_eq!(b, [0]);
     }
 
     #[test]

@@ -2,9 +2,15 @@
 //! the recorder's thread ([`crate::record`]) stores each cycle it drains and
 //! fires the events, so that neither real-time loop ever waits on a master.
 //!
-//! One master at a time: the last to CONNECT gets the answers and the DTOs.
+//! One master at a time: the one that CONNECTed gets the answers and the DTOs.
 //! DTOs are sent without waiting (`MSG_DONTWAIT`): a master that cannot keep
 //! up loses DTOs, counted, and the recorder never stalls.
+//!
+//! The recorder holds the slave's lock only to store the cycle, tick the
+//! lists and copy what changed (the lists, the calibration: bounded by
+//! [`super::daq::MAX_TOTAL_ENTRIES`]); it samples and sends outside it, from
+//! copies made at start, so that a DAQ set-up never stalls the commands and
+//! nothing allocates per cycle.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -14,7 +20,8 @@ use std::time::Duration;
 
 use socket2::{SockAddr, SockRef};
 
-use super::map::{Change, Map, Param};
+use super::daq::Plan;
+use super::map::{Change, Image, Map, Param};
 use super::packet::{frame, unframe, XcpError};
 use super::slave::{EventChannel, Identity, Slave};
 use crate::record::CycleRecord;
@@ -73,7 +80,6 @@ struct Shared {
     map: Map,
     master: Option<SocketAddr>,
     ctr: u16,
-    dtos_dropped: u64,
     /// Changes handed to the controller.
     published: usize,
     /// When the master last sent a command.
@@ -100,6 +106,12 @@ pub struct Xcp {
     out: Vec<u8>,
     /// Changes whose take-up has been noted (`recorded`).
     noted: u32,
+    /// The DAQ lists and the memory, copied for sampling outside the lock.
+    plan: Plan,
+    image: Image,
+    /// DTOs sent, and those the socket would not take.
+    dtos: u64,
+    dtos_dropped: u64,
 }
 
 fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -161,12 +173,13 @@ impl Xcp {
                 unit: 6,
             },
         ];
+        let map = Map::new(params);
+        let image = Image::of(&map);
         let shared = Arc::new(Mutex::new(Shared {
             slave: Slave::new(identity, MAX_DTO),
-            map: Map::new(params),
+            map,
             master: None,
             ctr: 0,
-            dtos_dropped: 0,
             published: 0,
             heard: std::time::Instant::now(),
             silent_stops: 0,
@@ -212,6 +225,10 @@ impl Xcp {
             dto: Vec::with_capacity(MAX_DTO as usize),
             out: Vec::with_capacity(MAX_DTO as usize + 4),
             noted: 0,
+            plan: Plan::default(),
+            image,
+            dtos: 0,
+            dtos_dropped: 0,
         })
     }
 
@@ -230,31 +247,22 @@ impl Xcp {
         // Timestamps are simulated time, in microseconds.
         let clock = (r.state.time_s * 1e6).round() as u64 as u32;
         sh.slave.clock = clock;
-        if let Some(master) = sh
+        let master = sh
             .master
-            .filter(|_| sh.slave.connected() && sh.slave.daq.running())
-        {
-            let sock = SockRef::from(&self.socket);
-            let to = SockAddr::from(master);
-            let (out, ctr, dropped) = (&mut self.out, &mut sh.ctr, &mut sh.dtos_dropped);
-            let mut send = |dto: &[u8]| {
-                out.clear();
-                frame(out, *ctr, dto);
-                *ctr = ctr.wrapping_add(1);
-                if sock
-                    .send_to_with_flags(out, &to, libc::MSG_DONTWAIT)
-                    .is_err()
-                {
-                    *dropped += 1;
-                }
-            };
-            sh.slave
-                .daq
-                .sample(0, clock, &sh.map, &mut self.dto, &mut send);
+            .filter(|_| sh.slave.connected() && sh.slave.daq.running());
+        let mut fired = [0u64; 2];
+        let mut ctr = sh.ctr;
+        if master.is_some() {
+            fired[0] = sh.slave.daq.tick(0);
             if r.state.cycle % self.ratio == 0 {
-                sh.slave
-                    .daq
-                    .sample(1, clock, &sh.map, &mut self.dto, &mut send);
+                fired[1] = sh.slave.daq.tick(1);
+            }
+            if fired != [0, 0] {
+                sh.slave.daq.plan_into(&mut self.plan);
+                self.image.copy_from(&sh.map);
+                // The counters of this cycle's DTOs, taken now: answers sent meanwhile go on after them.
+                let n = self.plan.dtos(fired[0]) + self.plan.dtos(fired[1]);
+                sh.ctr = sh.ctr.wrapping_add(n as u16);
             }
         }
         let mut taken = Vec::new();
@@ -267,6 +275,28 @@ impl Xcp {
                     t.task_cycle,
                 ));
                 self.noted += 1;
+            }
+        }
+        drop(guard);
+        if let Some(master) = master.filter(|_| fired != [0, 0]) {
+            let sock = SockRef::from(&self.socket);
+            let to = SockAddr::from(master);
+            let (out, sent, dropped) = (&mut self.out, &mut self.dtos, &mut self.dtos_dropped);
+            let mut send = |dto: &[u8]| {
+                out.clear();
+                frame(out, ctr, dto);
+                ctr = ctr.wrapping_add(1);
+                *sent += 1;
+                if sock
+                    .send_to_with_flags(out, &to, libc::MSG_DONTWAIT)
+                    .is_err()
+                {
+                    *dropped += 1;
+                }
+            };
+            for f in fired.into_iter().filter(|&f| f != 0) {
+                self.plan
+                    .sample(f, clock, &self.image, &mut self.dto, &mut send);
             }
         }
         taken
@@ -292,8 +322,8 @@ impl Xcp {
         XcpStats {
             listen: self.listen.clone(),
             commands: self.commands.load(Ordering::Acquire),
-            dtos: sh.slave.daq.sent,
-            dtos_dropped: sh.dtos_dropped,
+            dtos: self.dtos,
+            dtos_dropped: self.dtos_dropped,
             changes: sh.map.changes.clone(),
             changes_refused: sh.map.changes_refused,
             daq_silent_stops: sh.silent_stops,
@@ -405,5 +435,73 @@ mod tests {
         assert_eq!(ask(&a, at, &[0xFE]), [0xFF]);
         assert_eq!(ask(&b, at, &[0xFF, 0x00])[0], 0xFF);
         drop(xcp);
+    }
+
+    #[test]
+    fn dtos_sampled_outside_the_lock_carry_the_cycle_and_the_calibration() {
+        use super::super::map::{signals, Param, MEASUREMENT_BASE};
+        let param = Param {
+            name: "k".into(),
+            unit: String::new(),
+            doc: String::new(),
+            min: 0.0,
+            max: 10.0,
+            switch: false,
+            writable: true,
+            value: 2.0,
+        };
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut xcp = Xcp::start_on(socket, Identity::default(), vec![param], 1, None).unwrap();
+        let at: SocketAddr = xcp.listen().parse().unwrap();
+        let m = UdpSocket::bind("127.0.0.1:0").unwrap();
+        m.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let heave = signals()
+            .into_iter()
+            .find(|s| s.name == "plant_state.heave_m")
+            .unwrap()
+            .address
+            .to_le_bytes();
+        let k = Param::address(0).to_le_bytes();
+        let steps: &[&[u8]] = &[
+            &[0xFF, 0x00],
+            &[0xD6],
+            &[0xD5, 0x00, 0x01, 0x00],
+            &[0xD4, 0x00, 0x00, 0x00, 0x01],
+            &[0xD3, 0x00, 0x00, 0x00, 0x00, 0x02],
+            &[0xE2, 0x00, 0x00, 0x00, 0x00, 0x00],
+            &[
+                0xE1, 0xFF, 0x08, 0x00, heave[0], heave[1], heave[2], heave[3],
+            ],
+            &[0xE1, 0xFF, 0x08, 0x00, k[0], k[1], k[2], k[3]],
+            &[0xE0, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00],
+            &[0xDE, 0x01, 0x00, 0x00],
+        ];
+        for p in steps {
+            assert_eq!(ask(&m, at, p)[0], 0xFF, "{p:02X?}");
+        }
+        let dto = |xcp: &mut Xcp, heave_m: f64| {
+            let mut r = CycleRecord::at(1, 0, 0);
+            r.state.heave_m = heave_m;
+            xcp.offer(&r);
+            let mut buf = [0u8; 64];
+            let (n, _) = m.recv_from(&mut buf).unwrap();
+            buf[4..n].to_vec()
+        };
+        let mut want = vec![0x00];
+        want.extend_from_slice(&0.125f64.to_le_bytes());
+        want.extend_from_slice(&2.0f64.to_le_bytes());
+        assert_eq!(dto(&mut xcp, 0.125), want);
+        // A calibration between cycles is in the next cycle's DTO.
+        let mut download = vec![0xED, 0x08, 0x00, 0x00];
+        download.extend_from_slice(&k);
+        download.extend_from_slice(&7.5f64.to_le_bytes());
+        assert_eq!(ask(&m, at, &download), [0xFF]);
+        let mut want = vec![0x00];
+        want.extend_from_slice(&(-0.5f64).to_le_bytes());
+        want.extend_from_slice(&7.5f64.to_le_bytes());
+        assert_eq!(dto(&mut xcp, -0.5), want);
+        assert!(MEASUREMENT_BASE < u32::from_le_bytes(heave));
+        let stats = xcp.finish();
+        assert_eq!((stats.dtos, stats.dtos_dropped), (2, 0));
     }
 }
