@@ -13,6 +13,8 @@
 //! - [`live`]: realtime runs with the live view and a viewer (and, for the
 //!   `xcp` part, an XCP master's DAQ on every 1 ms event, [`xcp_master`])
 //!   against runs with none, in alternating pairs.
+//! - [`xcp_cost`]: the recorder thread's time per cycle with the largest DAQ
+//!   set-up the slave accepts against the same cycle without DAQ.
 //!
 //! Every round trip runs through one routine ([`trips`]) against an echo
 //! process (`skyloop bench-echo`, [`echo`]).
@@ -24,6 +26,7 @@ pub mod live;
 pub mod lockstep;
 pub mod trips;
 pub mod wake;
+pub mod xcp_cost;
 pub mod xcp_master;
 
 use std::path::PathBuf;

@@ -24,8 +24,33 @@ pub(super) fn bench(args: &BenchArgs) -> Result<()> {
     watched(args, false)
 }
 
-/// Alternating pairs of 4 s realtime runs, without and with a viewer and an XCP master's DAQ.
+/// Rounds of the recorder's cost with and without DAQ, and cycles in each half.
+const COST_ROUNDS: u64 = 7;
+const COST_CYCLES: u64 = 300;
+
+/// The recorder thread's cost per cycle of the largest DAQ set-ups the slave
+/// accepts, beside the same cycle without DAQ; then alternating pairs of 4 s
+/// realtime runs, without and with a viewer and an XCP master's DAQ.
 pub(super) fn bench_xcp(args: &BenchArgs) -> Result<()> {
+    use skyloop_bench::xcp_cost::{recorder_cost, Layout};
+    println!("the XCP recorder's cost per cycle: {COST_ROUNDS} alternating rounds of {COST_CYCLES} cycles at 1 ms, DAQ running then stopped, of the largest set-ups the slave accepts (on the every-cycle event)");
+    for layout in [Layout::WideOdts, Layout::CalibrationBytes] {
+        let c = recorder_cost(layout, COST_ROUNDS, COST_CYCLES)?;
+        println!("  {}:", layout.describe());
+        super::ratio_row("    offer, DAQ / none", &c.daq, &c.none);
+        println!(
+            "    max {:.1} us vs {:.1} us; of the 1000 us period: {:.1} % at p99",
+            c.daq.max,
+            c.none.max,
+            c.daq.p99 / 10.0
+        );
+        let p50 = spread(c.rounds.iter().map(|r| r.daq.p50 / r.none.p50).collect());
+        let p99 = spread(c.rounds.iter().map(|r| r.daq.p99 / r.none.p99).collect());
+        println!(
+            "    per round, DAQ / none, median (range): p50 {p50}, p99 {p99}; {} DTOs sent, {} refused by the socket, {} received",
+            c.dtos, c.dtos_dropped, c.received
+        );
+    }
     let n = args.live_pairs;
     println!(
         "XCP and the live view's cost: {n} alternating pairs of 4 s realtime runs of {}, recording on, none then a live viewer on every topic and an XCP master with all {} measurements on the 1 ms event",

@@ -12,8 +12,10 @@
 //! 5. `live`: realtime runs with the Foxglove live view and a viewer on every
 //!    topic against runs with none, in alternating pairs: the plant's wake-up
 //!    p50 and p99 and its CPU share, as median ratios with their spread.
-//! 6. `xcp`: the same pairs with an XCP master's DAQ of every measurement on
-//!    each 1 ms event added to the viewer.
+//! 6. `xcp`: the recorder thread's time per cycle with the largest DAQ
+//!    set-ups the slave accepts against the same cycle with the DAQ stopped,
+//!    in alternating rounds; then the `live` pairs with an XCP master's DAQ
+//!    of every measurement on each 1 ms event added to the viewer.
 //!
 //! The measuring is `skyloop_bench`'s; this command picks the parts,
 //! shows progress and prints each figure beside its baseline.
@@ -44,7 +46,7 @@ pub enum Part {
     Can,
     /// Realtime runs with the live view and a viewer against runs with none.
     Live,
-    /// Realtime runs with an XCP master's DAQ on every 1 ms event and a live viewer against runs with neither.
+    /// The recorder's cost of the largest DAQ against none; realtime runs with an XCP master's DAQ and a live viewer against runs with neither.
     Xcp,
 }
 
