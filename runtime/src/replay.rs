@@ -135,6 +135,15 @@ pub fn replay(dir: &Path) -> Result<Replay> {
             })?,
             None => Vec::new(),
         };
+    if let Some(why) = calibrations
+        .iter()
+        .find_map(|c| crate::calibrate::check_change(&schedule, c).err())
+    {
+        return Err(failed(format!(
+            "{}: {why}",
+            dir.join("controller.json").display()
+        )));
+    }
     let mut r = Replayer::new(&schedule, controller_log)?;
     r.calibrations = calibrations;
     if kind == ControllerKind::External {

@@ -56,6 +56,20 @@ impl OutRoot {
     /// The root, created if missing. The root itself is the user's: a link
     /// given as the root is followed, as any path on the command line is.
     pub fn new(root: &Path) -> Result<OutRoot> {
+        if let Some(m) = std::fs::metadata(root).ok().filter(|m| !m.is_dir()) {
+            use std::os::unix::fs::FileTypeExt;
+            let t = m.file_type();
+            let kind = match () {
+                _ if t.is_char_device() || t.is_block_device() => "a device",
+                _ if t.is_fifo() => "a FIFO",
+                _ if t.is_socket() => "a socket",
+                _ => "a file",
+            };
+            return Err(RunError::Write(format!(
+                "{}: is {kind}, not a folder; give a folder to write into",
+                root.display()
+            )));
+        }
         std::fs::create_dir_all(root).map_err(RunError::io(root, "create"))?;
         Ok(OutRoot {
             root: root.to_path_buf(),
@@ -233,6 +247,22 @@ mod tests {
             0,
             "nothing left behind"
         );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_root_that_is_a_device_or_file_is_refused_naming_it() {
+        let e = OutRoot::new(Path::new("/dev/full"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/dev/full: is a device, not a folder; give a folder to write into"
+        );
+        let d = scratch("root-file");
+        std::fs::write(d.join("f"), "x").unwrap();
+        let e = OutRoot::new(&d.join("f")).unwrap_err().to_string();
+        assert!(e.contains("is a file, not a folder"), "{e}");
         let _ = std::fs::remove_dir_all(&d);
     }
 

@@ -175,6 +175,30 @@ impl<'a> Tuner<'a> {
     }
 }
 
+/// Why a change read back from a run's files cannot have been taken (an
+/// unknown parameter, a value outside the bounds the slave enforces, a
+/// switch other than 0 or 1), naming its number and parameter; none for a
+/// change the slave could have taken in `schedule`'s run.
+pub fn check_change(schedule: &Schedule, c: &ControllerChange) -> Result<(), String> {
+    let Some(i) = tune::index(&c.parameter) else {
+        return Err(format!(
+            "calibration {}: no tunable `{}`",
+            c.seq, c.parameter
+        ));
+    };
+    let (min, max) = tune::bounds(i, schedule.calibration.damper.current_max_a);
+    let switch_ok = tune::TABLE[i].kind != TunableKind::Switch || c.new == 0.0 || c.new == 1.0;
+    if !(c.new.is_finite() && c.new >= min && c.new <= max && switch_ok) {
+        return Err(format!(
+            "calibration {}: {} = {} is outside {min} to {max}, which the slave refuses",
+            c.seq,
+            c.parameter,
+            skyloop_core::numbers::exact(c.new)
+        ));
+    }
+    Ok(())
+}
+
 /// Applies to `task` the changes of `applied` made at activation `task_cycle` (replay).
 pub fn apply_at(task: &mut impl Tunable, applied: &[ControllerChange], task_cycle: u64) {
     for a in applied.iter().filter(|a| a.task_cycle == task_cycle) {
@@ -295,4 +319,37 @@ pub fn start_slave(
     skyloop_io::xcp::Xcp::start_on(socket, identity, params, ratio, Some(publish))
         .map(Some)
         .map_err(|e| failed(e.why))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_change_read_back_outside_the_slaves_bounds_is_refused_by_name() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../schedules/ride_grade_b_80kmh.toml");
+        let s = Schedule::resolve(&path, &[], None).unwrap().schedule;
+        let change = |parameter: &str, new: f64| ControllerChange {
+            seq: 3,
+            task_cycle: 10,
+            frame_cycle: 50,
+            parameter: parameter.into(),
+            old: 0.5,
+            new,
+        };
+        assert_eq!(
+            check_change(&s, &change("failsafe.passive_current_a", 0.6)),
+            Ok(())
+        );
+        let e = check_change(&s, &change("failsafe.passive_current_a", 1e300)).unwrap_err();
+        assert!(
+            e.contains("calibration 3: failsafe.passive_current_a = 1e300 is outside"),
+            "{e}"
+        );
+        assert!(check_change(&s, &change("failsafe.passive_current_a", f64::NAN)).is_err());
+        assert!(check_change(&s, &change("nnpid.skyhook_roll_share", 0.5)).is_err());
+        let e = check_change(&s, &change("nobody.knows", 1.0)).unwrap_err();
+        assert!(e.contains("no tunable `nobody.knows`"), "{e}");
+    }
 }
