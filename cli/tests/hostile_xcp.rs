@@ -271,7 +271,8 @@ fn the_largest_daq_during_a_lockstep_run_drops_no_record_and_ends_promptly() {
     .unwrap();
     let mut m = Master::connect(port);
     program_widest_daq(&mut m);
-    // Read every DTO until the run ends.
+    // Read every DTO until the run ends, with a GET_STATUS each 0.5 s, as a
+    // master does, so that the slave never takes it for gone.
     let (stop, dtos) = (
         Arc::new(AtomicBool::new(false)),
         Arc::new(AtomicU64::new(m.dtos)),
@@ -279,9 +280,17 @@ fn the_largest_daq_during_a_lockstep_run_drops_no_record_and_ends_promptly() {
     let reader = {
         let (stop, dtos) = (stop.clone(), dtos.clone());
         let sock = m.sock.try_clone().unwrap();
+        let to = m.to;
         std::thread::spawn(move || {
             let mut buf = vec![0u8; 65536];
+            let mut status = Vec::new();
+            frame(&mut status, 0, &[cmd::GET_STATUS]);
+            let mut asked = Instant::now();
             while !stop.load(Ordering::Acquire) {
+                if asked.elapsed() > Duration::from_millis(500) {
+                    let _ = sock.send_to(&status, to);
+                    asked = Instant::now();
+                }
                 if let Ok(n) = sock.recv(&mut buf) {
                     let n = unframe(&buf[..n])
                         .map_or(0, |ps| ps.iter().filter(|(_, p)| p[0] < 0xFC).count());
@@ -302,6 +311,7 @@ fn the_largest_daq_during_a_lockstep_run_drops_no_record_and_ends_promptly() {
     assert_eq!(s["cycles"], 4000);
     let xcp = &s["xcp"];
     assert!(xcp["dtos"].as_u64().unwrap() > 0, "the DAQ sampled: {xcp}");
+    assert_eq!(xcp["daq_silent_stops"], 0, "the master kept its DAQ: {xcp}");
     assert!(dtos.load(Ordering::Acquire) > 0, "the master received DTOs");
     let shutdown_ms = s["phases"]["shutdown_ms"].as_f64().unwrap();
     assert!(shutdown_ms < 10_000.0, "shutdown took {shutdown_ms} ms");
