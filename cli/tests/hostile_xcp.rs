@@ -178,6 +178,11 @@ fn a_flood_of_calibration_writes_leaves_a_whole_run_that_replays() {
         xcp["changes_refused"].as_u64().unwrap() > 0,
         "the summary counts the refused changes: {xcp}"
     );
+    // Taking thousands of changes allocates nothing in either loop.
+    assert_eq!(
+        s["timing"]["rt_allocations"],
+        serde_json::json!({"plant": 0, "controller": 0})
+    );
     let rec = &s["recording"];
     assert!(rec["error"].is_null(), "{rec}");
     assert_eq!(rec["dropped"], 0, "{rec}");

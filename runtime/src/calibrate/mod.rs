@@ -131,7 +131,9 @@ impl<'a> Tuner<'a> {
     /// the newest set, if a new one came. No allocation, one receive.
     #[inline]
     pub fn poll(&mut self, task: &mut impl Tunable, task_cycle: u64, frame_cycle: u64) {
-        let Some(msg) = self.sub.and_then(shm::latest) else {
+        // iceoryx2 allocates when the slave's publisher first connects: the transport's count.
+        let latest = |sub| crate::alloc_count::in_transport(|| shm::latest(sub));
+        let Some(msg) = self.sub.and_then(latest) else {
             return;
         };
         if msg.seq <= self.seq {
