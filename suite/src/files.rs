@@ -56,6 +56,20 @@ impl OutRoot {
     /// The root, created if missing. The root itself is the user's: a link
     /// given as the root is followed, as any path on the command line is.
     pub fn new(root: &Path) -> Result<OutRoot> {
+        if let Some(m) = std::fs::metadata(root).ok().filter(|m| !m.is_dir()) {
+            use std::os::unix::fs::FileTypeExt;
+            let t = m.file_type();
+            let kind = match () {
+                _ if t.is_char_device() || t.is_block_device() => "a device",
+                _ if t.is_fifo() => "a FIFO",
+                _ if t.is_socket() => "a socket",
+                _ => "a file",
+            };
+            return Err(RunError::Write(format!(
+                "{}: is {kind}, not a folder; give a folder to write into",
+                root.display()
+            )));
+        }
         std::fs::create_dir_all(root).map_err(RunError::io(root, "create"))?;
         Ok(OutRoot {
             root: root.to_path_buf(),
@@ -135,22 +149,14 @@ impl OutRoot {
     }
 }
 
-/// Writes `bytes` to `path` through `path`'s temporary sibling, renamed over
-/// it: a link at `path` is replaced, and a reader never sees half a file.
+/// Writes `bytes` to `path` as [`skyloop_core::files::write_new`] does:
+/// through a temporary sibling made afresh and renamed over it, so a link at
+/// `path` is replaced, a reader never sees half a file, and a device, FIFO or
+/// folder at `path` is refused.
 pub fn write_replacing(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let _ = std::fs::remove_file(&tmp);
-    let written = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .and_then(|mut f| std::io::Write::write_all(&mut f, bytes));
-    written.map_err(RunError::io(&tmp, "write"))?;
-    std::fs::rename(&tmp, path).map_err(RunError::io(path, "write"))
+    skyloop_core::files::write_new(path, bytes)
+        .map(|_| ())
+        .map_err(RunError::Write)
 }
 
 /// Writes `value` as pretty JSON to `path` (its folder created), through a
@@ -224,6 +230,39 @@ mod tests {
                 }
             });
         }
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_device_or_folder_in_a_files_place_is_refused_naming_it() {
+        let d = scratch("device");
+        let e = write_replacing(Path::new("/dev/null"), b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/dev/null") && e.contains("a device"), "{e}");
+        let e = write_json(&d, &1).unwrap_err().to_string();
+        assert!(e.contains("a folder"), "{e}");
+        assert_eq!(
+            std::fs::read_dir(&d).unwrap().count(),
+            0,
+            "nothing left behind"
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_root_that_is_a_device_or_file_is_refused_naming_it() {
+        let e = OutRoot::new(Path::new("/dev/full"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/dev/full: is a device, not a folder; give a folder to write into"
+        );
+        let d = scratch("root-file");
+        std::fs::write(d.join("f"), "x").unwrap();
+        let e = OutRoot::new(&d.join("f")).unwrap_err().to_string();
+        assert!(e.contains("is a file, not a folder"), "{e}");
         let _ = std::fs::remove_dir_all(&d);
     }
 
