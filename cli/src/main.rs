@@ -11,8 +11,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use commands::{
-    a2l, bench, bus, candump, compare, damper_bench, export_fmu, mcap_recover, replay, road, run,
-    simulate, test, train,
+    a2l, bench, bus, candump, compare, damper_bench, export, export_fmu, mcap_recover, replay,
+    road, run, simulate, test, train,
 };
 use skyloop_runtime::alloc_count::CountingAlloc;
 use skyloop_runtime::node::{self, NodeArgs};
@@ -82,6 +82,9 @@ enum Command {
     /// Write a run's CAN frames (`/can/frames` of its run.mcap, every frame the plant sent and
     /// received) as a can-utils log (`candump -L` format) that `canplayer` replays.
     Candump(candump::CandumpArgs),
+    /// Write a run's recording (its run.mcap) as ASAM MDF 4 for measurement tools: one channel
+    /// group per topic, SI units, a master time channel.
+    Export(export::ExportArgs),
     /// Rewrite a killed run's MCAP recording, cut at its last chunk, as a whole indexed file.
     McapRecover(mcap_recover::RecoverArgs),
     /// The plant process of a run (started by `run`, or alone on a bench with --standalone).
@@ -167,6 +170,7 @@ fn main() -> ExitCode {
         Command::A2l(a) => a2l::run(a),
         Command::Bus(a) => bus::run(a),
         Command::Candump(a) => candump::run(a),
+        Command::Export(a) => export::run(a),
         Command::PlantNode(a) => node::plant::run(&a.node_args()).map_err(Into::into),
         Command::ControllerNode(a) => node::controller::run(&a.node_args()).map_err(Into::into),
         Command::Bench(a) => bench::run(a),

@@ -7,7 +7,8 @@
 //! - [`topics`]: the recorded message of each MCAP topic, with its JSON Schema
 //!   generated from the type; [`proto`]: their protobuf twins, the default
 //!   encoding of recordings.
-//! - [`mcap_read`]: reading a damaged or hostile recording without aborting.
+//! - [`mcap_read`]: reading a damaged or hostile recording without aborting;
+//!   [`mdf4`]: a recording as ASAM MDF 4, for measurement tools.
 //! - [`record`]: the MCAP recorder, a non-real-time thread fed by a bounded
 //!   lock-free queue, which also feeds the [`live`] view (Foxglove over
 //!   WebSocket) and the [`xcp`] slave (measurement, DAQ and calibration).
@@ -18,6 +19,7 @@
 pub mod can;
 pub mod live;
 pub mod mcap_read;
+pub mod mdf4;
 pub mod messages;
 pub mod proto;
 pub mod record;

@@ -6,6 +6,7 @@ pub mod bus;
 pub mod candump;
 pub mod compare;
 pub mod damper_bench;
+pub mod export;
 pub mod export_fmu;
 pub mod mcap_recover;
 pub mod replay;

@@ -1,0 +1,153 @@
+//! `skyloop export --mdf4`: a run's recording as ASAM MDF 4, read back with
+//! asammdf, a reader that knows nothing of skyloop, and compared value for
+//! value and unit for unit with the recording read by the Python `mcap`
+//! package (`tests/mdf4_check.py`), for both recording encodings. Bad input
+//! ends in a one-line error naming the file, with exit status 2.
+
+mod common;
+
+use common::{schedules, scratch, scratch_path, skyloop};
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+/// Whether python3 has asammdf and the mcap readers; under CI it must.
+fn readers_installed() -> bool {
+    let probe = Command::new("python3")
+        .args(["-c", "import asammdf, mcap, mcap_protobuf"])
+        .output();
+    if probe.as_ref().is_ok_and(|o| o.status.success()) {
+        return true;
+    }
+    let why = match &probe {
+        Err(e) => format!("python3: {e}"),
+        Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
+    };
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI needs python3 with asammdf, mcap and mcap-protobuf-support (scripts/test installs them): {why}"
+    );
+    eprintln!("asammdf or mcap is not installed: the export is not read back ({why})");
+    false
+}
+
+fn lockstep_run(out: &Path, set: &[&str]) {
+    let schedule = schedules().join("ride_grade_b_80kmh.toml");
+    let mut args = vec![
+        "run",
+        schedule.to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration-s",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    for s in set {
+        args.extend(["--set", s]);
+    }
+    let o = skyloop(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// What `mdf4_check.py` compared, or its failure.
+fn check(mcap: &Path, mf4: &Path) -> Value {
+    let o = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mdf4_check.py"))
+        .arg(mcap)
+        .arg(mf4)
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests"))
+        .output()
+        .expect("python3 runs");
+    assert!(
+        o.status.success(),
+        "the export differs from the recording: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap()
+}
+
+#[test]
+fn an_export_reads_back_in_asammdf_equal_to_the_recording_with_its_units() {
+    if !readers_installed() {
+        return;
+    }
+    for (name, set) in [
+        ("protobuf", &[][..]),
+        ("json", &["record.encoding=json"][..]),
+    ] {
+        let run = scratch(name);
+        lockstep_run(&run, set);
+        let mf4 = run.join("run.mf4");
+        let o = skyloop(&[
+            "export",
+            run.to_str().unwrap(),
+            "--mdf4",
+            mf4.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let c = check(&run.join("run.mcap"), &mf4);
+        assert_eq!(c["groups"], 5, "{name}: {c}");
+        // The channels of the five topics, each of 1000 samples.
+        assert_eq!(c["channels"], 77, "{name}: {c}");
+        assert_eq!(c["values"], 77 * 1000, "{name}: {c}");
+        for unit in [
+            "m", "m/s", "m/s^2", "rad", "rad/s", "rad/s^2", "N", "A", "us",
+        ] {
+            assert!(
+                c["units"][unit].as_u64() > Some(0),
+                "{name}: no {unit}: {c}"
+            );
+        }
+        // A second export replaces the file, whole.
+        let o = skyloop(&[
+            "export",
+            run.to_str().unwrap(),
+            "--mdf4",
+            mf4.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+/// Runs `skyloop export RUN --mdf4 OUT` expecting exit status 2 and a one-line error with `says`.
+fn refused(run: &Path, out: &Path, says: &str) {
+    let o = skyloop(&[
+        "export",
+        run.to_str().unwrap(),
+        "--mdf4",
+        out.to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(e.contains(says), "wanted {says:?}: {e}");
+}
+
+#[test]
+fn a_missing_or_damaged_run_and_a_device_or_folder_as_output_are_refused() {
+    let dir = scratch("bad");
+    let out = dir.join("x.mf4");
+    let missing = scratch_path("no_such_run");
+    refused(
+        &missing,
+        &out,
+        &format!("{}", missing.join("run.mcap").display()),
+    );
+    std::fs::write(dir.join("run.mcap"), b"not a recording").unwrap();
+    refused(&dir, &out, "run.mcap: not an MCAP file");
+    // The magic and then nothing a reader can use.
+    std::fs::write(dir.join("run.mcap"), b"\x89MCAP0\r\n\x01\xff\xff").unwrap();
+    refused(&dir, &out, "run.mcap: ");
+    assert!(!out.exists(), "nothing is left of a failed export");
+    let run = scratch("bad_out");
+    lockstep_run(&run, &[]);
+    refused(&run, Path::new("/dev/null"), "/dev/null: is a device");
+    refused(&run, &dir, "is a folder");
+    let only = std::fs::read_dir(&run).unwrap().count();
+    refused(&run, &run.join("no_dir/x.mf4"), "cannot create");
+    assert_eq!(std::fs::read_dir(&run).unwrap().count(), only);
+}
