@@ -7,8 +7,9 @@
 //! stops it, naming the cycle.
 //!
 //! A pythonfmu FMU runs Python inside the process that loads it, and needs
-//! libpython there: these tests start skyloop with `LD_PRELOAD` set to the
-//! libpython of the `python3` that built the FMU.
+//! libpython there: skyloop loads the library of the `python3` on the path
+//! itself, before the FMU's code, and says so in the run's notes. Without a
+//! `python3` the load fails, naming the FMU and what was tried.
 
 mod common;
 
@@ -27,31 +28,17 @@ fn tests_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
 }
 
-/// The shared library of the `python3` on the path (pythonfmu FMUs need it loaded).
-fn libpython() -> &'static str {
-    static LIB: OnceLock<String> = OnceLock::new();
-    LIB.get_or_init(|| {
-        let o = Command::new("python3")
-            .args(["-c", "import sysconfig as s, os; print(os.path.join(s.get_config_var('LIBDIR'), s.get_config_var('LDLIBRARY')))"])
-            .output()
-            .expect("python3 runs");
-        let lib = String::from_utf8_lossy(&o.stdout).trim().to_string();
-        assert!(lib.ends_with(".so") || lib.contains(".so."), "python3 has no shared libpython ({lib}): pythonfmu FMUs need one");
-        lib
-    })
-}
-
 fn skyloop(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .env("LD_PRELOAD", libpython())
         .args(args)
         .output()
         .expect("skyloop runs")
 }
 
+/// `skyloop` with a `PATH` on which there is no `python3`.
 fn skyloop_without_python(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .env_remove("LD_PRELOAD")
+        .env("PATH", scratch("empty_path"))
         .args(args)
         .output()
         .expect("skyloop runs")
@@ -178,6 +165,15 @@ fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_re
         ]));
         let sum = summary(&out);
         assert_eq!(sum["controller"], "fmu");
+        // The controller loaded the libpython of python3 for the FMU, and says which.
+        let controller: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+                .unwrap();
+        let notes = controller["notes"].to_string();
+        assert!(
+            notes.contains("loaded Python's library /") && notes.contains("libpython3"),
+            "{notes}"
+        );
         let LawCheck {
             checked,
             worst_a,
@@ -294,7 +290,7 @@ fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
             )),
         "{e}"
     );
-    // Its code needs libpython: without it the load fails, saying so.
+    // Its code needs libpython: with no python3 to find it, the load fails, saying so.
     let schedule = ecu_schedule("no_python", ECU_TABLE, "");
     let o = skyloop_without_python(&[
         "simulate",
@@ -305,8 +301,8 @@ fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.code() == Some(2)
-            && e.contains("cannot load its code")
-            && e.contains("LD_PRELOAD=libpython"),
+            && e.contains("Ecu.fmu: its code needs Python's shared library")
+            && e.contains("tried: python3: "),
         "{e}"
     );
 }

@@ -9,12 +9,15 @@
 //!   under skyloop's fail-safe;
 //! - [`FmuPlant`]: a plant FMU stepped under the four damper currents, giving
 //!   the sensor channels' true values and whatever ride signals it has
-//!   ([`SIGNALS`]).
+//!   ([`SIGNALS`]);
+//! - [`host`]: Python's library, loaded for an FMU built by pythonfmu before
+//!   its code, and what was loaded ([`host::notes`]).
 //!
 //! Every error names the FMU, the variable and the FMI status.
 
 mod error;
 mod exchange;
+pub mod host;
 mod law;
 mod model;
 mod plant;

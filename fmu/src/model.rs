@@ -89,6 +89,8 @@ pub struct Fmu {
     states: usize,
     model_name: String,
     variables: Vec<Variable>,
+    /// Where it is unpacked, when its code needs Python from its host.
+    python: Option<PathBuf>,
 }
 
 impl std::fmt::Debug for Fmu {
@@ -118,6 +120,7 @@ impl Fmu {
             .major_version()
             .map_err(|e| fail(format!("its fmiVersion: {e}")))?;
         let (dir, xml) = unpack(path)?;
+        let python = crate::host::needs_python(dir.path()).then(|| dir.path().to_path_buf());
         let (import, model_name, variables, exchange, states) = match version {
             MajorVersion::FMI3 => {
                 let xml = readable::<fmi::fmi3::schema::Fmi3ModelDescription>(&xml)
@@ -164,6 +167,7 @@ impl Fmu {
             states,
             model_name,
             variables,
+            python,
         })
     }
 
@@ -252,6 +256,9 @@ impl Fmu {
     fn instantiate_inner(self, start: &[(u32, f64)], step_s: f64) -> Result<Instance, FmuError> {
         use fmi::fmi3::Fmi3Model;
         let name = "skyloop";
+        if let Some(unpacked) = &self.python {
+            crate::host::provide_python(&self.path, unpacked)?;
+        }
         let load = |e| load_error(&self.path, e);
         let mut inner = match (&self.import, self.exchange) {
             (Import::V3(i), false) => Inner::V3(
@@ -403,16 +410,9 @@ fn strip_attribute(xml: &str, name: &str) -> String {
     out
 }
 
-/// A failed load, with a hint for the common case of an FMU that needs its
-/// host to provide a language runtime.
+/// A failed load, naming what the loader could not find.
 fn load_error(path: &Path, e: fmi::Error) -> FmuError {
-    let text = e.to_string();
-    let hint = if text.contains("undefined symbol: _Py") || text.contains("undefined symbol: Py") {
-        " (the FMU needs libpython in the process, as a pythonfmu FMU does: start skyloop with LD_PRELOAD=libpython3.X.so)"
-    } else {
-        ""
-    };
-    FmuError::new(path, format!("cannot load its code: {text}{hint}"))
+    FmuError::new(path, format!("cannot load its code: {e}"))
 }
 
 fn variable3(v: &fmi::fmi3::schema::Variable) -> Variable {

@@ -41,6 +41,9 @@ pub fn run(args: &SimulateArgs) -> Result<std::process::ExitCode> {
     super::check_writable(&out)?;
     let started = std::time::Instant::now();
     let (summary, trace) = run_one(&schedule, kind)?;
+    for n in skyloop_fmu::host::notes() {
+        eprintln!("simulate: {n}");
+    }
     let wall_s = started.elapsed().as_secs_f64();
     write_json(&out.join("summary.json"), &summary)?;
     let csv = out.join("trace.csv");

@@ -35,6 +35,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
                 }),
             },
         )?;
+    super::note_fmu_host(Role::Controller, &mut shell.notes);
     let shared_cpu =
         super::pin_lockstep(&shell.schedule, Role::Controller.name(), &mut shell.notes);
     let ports = shell.link.controller_ports()?;

@@ -178,6 +178,17 @@ pub fn take_reserve(folder: &Path) -> Result<()> {
     std::fs::write(&path, vec![0u8; RESERVE_BYTES]).map_err(RunError::io(&path, "write"))
 }
 
+/// Adds to a node's notes (and prints) what was loaded for its FMU before
+/// its code: Python's library for a pythonfmu FMU.
+pub fn note_fmu_host(role: Role, notes: &mut Vec<String>) {
+    for n in skyloop_fmu::host::notes() {
+        if !notes.contains(&n) {
+            eprintln!("{}: {n}", role.name());
+            notes.push(n);
+        }
+    }
+}
+
 /// Removes the reserve from `folder`; whether there was one.
 pub fn give_up_reserve(folder: &Path) -> bool {
     std::fs::remove_file(folder.join(RESERVE_FILE)).is_ok()

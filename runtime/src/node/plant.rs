@@ -130,6 +130,7 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         recorder,
         decisions,
     )?;
+    super::note_fmu_host(Role::Plant, &mut shell.notes);
     plant.keep_timing(super::decision_log(
         &args.out.join(crate::decisions::TIMING_FILE),
         cycles,
