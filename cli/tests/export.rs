@@ -2,7 +2,8 @@
 //! asammdf, a reader that knows nothing of skyloop, and compared value for
 //! value and unit for unit with the recording read by the Python `mcap`
 //! package (`tests/mdf4_check.py`), for both recording encodings. Bad input
-//! ends in a one-line error naming the file, with exit status 2.
+//! ends in a one-line error naming the file, with exit status 2; a damaged
+//! recording is exported up to its damage or refused, never an abort.
 
 mod common;
 
@@ -150,4 +151,48 @@ fn a_missing_or_damaged_run_and_a_device_or_folder_as_output_are_refused() {
     let only = std::fs::read_dir(&run).unwrap().count();
     refused(&run, &run.join("no_dir/x.mf4"), "cannot create");
     assert_eq!(std::fs::read_dir(&run).unwrap().count(), only);
+    // Damaged recordings: each one exported up to its damage or refused, never an abort.
+    let good = std::fs::read(run.join("run.mcap")).unwrap();
+    let mutant = scratch("mutant");
+    let mut x = 0x2026_1223_u64;
+    let mut next = move |n: usize| {
+        // xorshift64: the same mutants on every machine.
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x % n.max(1) as u64) as usize
+    };
+    let mut codes = std::collections::BTreeMap::new();
+    for k in 0..60 {
+        let mut b = good.clone();
+        match k % 3 {
+            0 => b.truncate(next(b.len())),
+            1 => {
+                let at = next(b.len() - 8);
+                b[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
+            }
+            _ => {
+                for _ in 0..8 {
+                    let at = next(b.len());
+                    b[at] ^= 1 << next(8);
+                }
+            }
+        }
+        std::fs::write(mutant.join("run.mcap"), &b).unwrap();
+        let o = skyloop(&[
+            "export",
+            mutant.to_str().unwrap(),
+            "--mdf4",
+            mutant.join("x.mf4").to_str().unwrap(),
+        ]);
+        let code = o.status.code();
+        assert!(
+            matches!(code, Some(0) | Some(2)),
+            "mutant {k}: export ended {:?}: {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        );
+        *codes.entry(code).or_insert(0) += 1;
+    }
+    eprintln!("60 damaged recordings: export exit codes {codes:?}");
 }
