@@ -166,12 +166,11 @@ fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_re
         let sum = summary(&out);
         assert_eq!(sum["controller"], "fmu");
         // The controller loaded the libpython of python3 for the FMU, and says which.
-        let controller: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
-                .unwrap();
-        let notes = controller["notes"].to_string();
+        let notes = sum["notes"].to_string();
         assert!(
-            notes.contains("loaded Python's library /") && notes.contains("libpython3"),
+            notes.contains("controller: FMU ")
+                && notes.contains("loaded Python's library /")
+                && notes.contains("libpython3"),
             "{notes}"
         );
         let LawCheck {

@@ -48,6 +48,9 @@ pub struct RunSummary {
     pub degraded: bool,
     /// Why.
     pub degraded_reasons: Vec<String>,
+    /// What the nodes noted at set-up, each after its node's name: real-time
+    /// set-up they could not do, a library loaded for an FMU's code.
+    pub notes: Vec<String>,
     /// A signal (Ctrl-C, SIGTERM) stopped the run before its end.
     pub interrupted: bool,
     /// The plant's state went non-finite: the cycle and the field.
@@ -412,6 +415,15 @@ pub(super) fn summarise(k: Collected<'_>) -> RunSummary {
         },
         degraded: !reasons.is_empty(),
         degraded_reasons: reasons,
+        notes: p
+            .notes
+            .iter()
+            .map(|n| format!("plant: {n}"))
+            .chain(
+                c.iter()
+                    .flat_map(|c| c.notes.iter().map(|n| format!("controller: {n}"))),
+            )
+            .collect(),
         interrupted,
         non_finite: p.non_finite.clone(),
         events: {
