@@ -131,9 +131,9 @@ pub struct Group {
 pub struct Exported {
     /// The groups, in [`TOPICS`] order; a topic without messages has none.
     pub groups: Vec<Group>,
-    /// Messages left out because they do not decode, and the first one's topic and sequence.
+    /// Messages left out because they do not decode.
     pub undecoded: u64,
-    /// The first of them.
+    /// The first of them: its topic and sequence.
     pub first_undecoded: Option<String>,
     /// Why the recording stops short, where it does: what precedes it is exported.
     pub cut: Option<String>,
