@@ -8,8 +8,9 @@
 //!
 //! A pythonfmu FMU runs Python inside the process that loads it, and needs
 //! libpython there: skyloop loads the library of the `python3` on the path
-//! itself, before the FMU's code, and says so in the run's notes. Without a
-//! `python3` the load fails, naming the FMU and what was tried.
+//! itself (or one the FMU ships in its resources), before the FMU's code, and
+//! says so in the run's notes. Without either the load fails, naming the FMU
+//! and what was tried.
 
 mod common;
 
@@ -302,6 +303,46 @@ fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
         o.status.code() == Some(2)
             && e.contains("Ecu.fmu: its code needs Python's shared library")
             && e.contains("tried: python3: "),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_python_fmu_that_ships_libpython_in_its_resources_runs_on_it_without_python3() {
+    // The ECU with the interpreter's library copied into its resources, and no python3 on the path.
+    let fmu = scratch("ecu_own_python").join("Ecu.fmu");
+    std::fs::copy(ecu_fmu(), &fmu).unwrap();
+    let add = r#"
+import os, sys, sysconfig, zipfile
+lib = os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
+with zipfile.ZipFile(sys.argv[1], "a", zipfile.ZIP_DEFLATED) as z:
+    z.write(lib, "resources/" + os.path.basename(lib))
+print(os.path.basename(lib))
+"#;
+    let o = Command::new("python3")
+        .args(["-c", add])
+        .arg(&fmu)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lib = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    let schedule = ecu_schedule("own_python", ECU_TABLE, "[run]\nduration_s = 1.0");
+    let text = std::fs::read_to_string(&schedule)
+        .unwrap()
+        .replace(&ecu_fmu().display().to_string(), &fmu.display().to_string());
+    std::fs::write(&schedule, text).unwrap();
+    let o = skyloop_without_python(&[
+        "simulate",
+        schedule.to_str().unwrap(),
+        "--out",
+        scratch("own_python_out").to_str().unwrap(),
+    ]);
+    ok(&o);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains(&format!(
+            "loaded Python's library resources/{lib} (from the FMU's resources)"
+        )),
         "{e}"
     );
 }
