@@ -114,6 +114,126 @@ fn an_export_reads_back_in_asammdf_equal_to_the_recording_with_its_units() {
     }
 }
 
+/// A bus of a device under test, decoded with its DBC on `/can/signals/MESSAGE`.
+const DBC: &str = r#"VERSION ""
+NS_ :
+BS_:
+BU_: BENCH DUT
+BO_ 288 Acc: 8 BENCH
+ SG_ AccFl : 0|12@1- (0.02,0) [-40|40] "m/s^2" DUT
+ SG_ Speed : 16|16@1+ (0.01,0) [0|655.35] "km/h" DUT
+BO_ 512 Cmd: 8 DUT
+ SG_ IFl : 0|16@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IFr : 16|16@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IRl : 32|16@1+ (1,0) [0|2500] "mA" BENCH
+ SG_ IRr : 48|16@1+ (1,0) [0|2500] "mA" BENCH
+BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;
+BA_ "GenMsgCycleTime" BO_ 288 20;
+BA_ "GenMsgCycleTime" BO_ 512 10;
+"#;
+
+/// Records `run.mcap` in `dir` as a bench facing the DBC's device would:
+/// `cycles` cycles, each with a frame of both messages.
+fn record_bus(dir: &Path, cycles: u64) {
+    use skyloop_io::can::codec::Database;
+    use skyloop_io::can::plan::{BusConfig, BusPlan};
+    use skyloop_io::record::{
+        CanFrameRecord, CycleRecord, FrameTap, RecordOptions, Recorder, Taps,
+    };
+    let db = Database::parse(Path::new("dut.dbc"), DBC).unwrap();
+    let config = BusConfig {
+        dbc: "dut.dbc".into(),
+        ecu: "DUT".into(),
+        map: ["IFl", "IFr", "IRl", "IRr"]
+            .iter()
+            .zip([
+                "current_fl_a",
+                "current_fr_a",
+                "current_rl_a",
+                "current_rr_a",
+            ])
+            .map(|(a, b)| (format!("Cmd.{a}"), b.to_string()))
+            .collect(),
+        timeout_periods: 2.5,
+        ..BusConfig::default()
+    };
+    let tap = FrameTap::with_capacity(1024);
+    let taps = Taps {
+        can: Some(tap.clone()),
+        bus: Some(BusPlan::resolve_in(&db, &config).unwrap()),
+        ..Taps::default()
+    };
+    let rec = Recorder::start_with_taps(
+        &dir.join("run.mcap"),
+        1024,
+        "bus",
+        1_000_000,
+        RecordOptions::default(),
+        taps,
+    )
+    .unwrap();
+    for c in 0..cycles {
+        rec.push(CycleRecord::at(c, c, 0));
+        let k = c as u8;
+        tap.push(CanFrameRecord::new(
+            c,
+            c,
+            288,
+            &[k, 0x0f, k, 0x23, 0, 0, 0, 0],
+            false,
+            false,
+        ));
+        tap.push(CanFrameRecord::new(
+            c,
+            c,
+            512,
+            &[k, 5, 0, k, 0, 0, 0xc4, 9],
+            false,
+            true,
+        ));
+    }
+    // Too short to decode: on /can/frames only.
+    tap.push(CanFrameRecord::new(
+        cycles,
+        cycles,
+        512,
+        &[1, 2],
+        false,
+        true,
+    ));
+    let (_, error) = rec.finish();
+    assert!(error.is_none(), "{error:?}");
+}
+
+#[test]
+fn a_decoded_bus_exports_as_a_group_per_message_in_its_dbc_units() {
+    if !readers_installed() {
+        return;
+    }
+    let run = scratch("bus");
+    record_bus(&run, 50);
+    let mf4 = run.join("run.mf4");
+    let o = skyloop(&[
+        "export",
+        run.to_str().unwrap(),
+        "--mdf4",
+        mf4.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("/can/signals/Acc (3 channels, 50 records)")
+            && e.contains("/can/signals/Cmd (5 channels, 50 records)"),
+        "{e}"
+    );
+    let c = check(&run.join("run.mcap"), &mf4);
+    // Four of the five topics (no command was taken up) and the two messages.
+    assert_eq!(c["groups"], 6, "{c}");
+    for unit in ["km/h", "mA", "m/s^2"] {
+        assert!(c["units"][unit].as_u64() > Some(0), "no {unit}: {c}");
+    }
+}
+
 /// Runs `skyloop export RUN --mdf4 OUT` expecting exit status 2 and a one-line error with `says`.
 fn refused(run: &Path, out: &Path, says: &str) {
     let o = skyloop(&[

@@ -1,15 +1,18 @@
 //! A recording as ASAM MDF 4, the file measurement tools (CANape, INCA,
-//! asammdf) open: one channel group per topic of [`TOPICS`], named after it,
-//! with its master channel `time_s` (the simulated time, s) and one float64
-//! channel per numeric field, in SI with the unit its name ends in
-//! ([`unit_of`]). A per-corner array is one channel per corner
-//! (`wheel_m` gives `wheel_fl_m` … `wheel_rr_m`), a boolean is 0 or 1, and a
-//! value a cycle does not have (JSON null) is NaN. The format is written by
-//! the `mf4-rs` crate.
+//! asammdf) open: one channel group per topic, named after it, with its
+//! master channel `time_s` (the simulated time, s) and one float64 channel
+//! per numeric field. The topics of [`TOPICS`] are in SI, each channel with
+//! the unit its name ends in ([`unit_of`]); a per-corner array is one channel
+//! per corner (`wheel_m` gives `wheel_fl_m` … `wheel_rr_m`), a boolean is 0 or
+//! 1, and a value a cycle does not have (JSON null) is NaN. Each
+//! `/can/signals/MESSAGE` topic (a device under test's bus, decoded with its
+//! DBC) follows them: a channel per signal in the DBC's unit, as its schema
+//! says, NaN where a frame has no finite value. The format is written by the
+//! `mf4-rs` crate.
 //!
-//! The recording is read once to learn each topic's fields from its first
-//! message, then once per topic to write its records: only one message is
-//! held at a time, whatever the run's length.
+//! The recording is read once to learn each topic's channels, then once per
+//! topic to write its records: only one message is held at a time, whatever
+//! the run's length.
 
 use std::io::{Seek, Write};
 
@@ -21,7 +24,7 @@ use serde_json::Value;
 use skyloop_core::corner::{Corner, CORNERS};
 
 use crate::mcap_read::for_each_message;
-use crate::record::TOPICS;
+use crate::record::{topic, TOPICS};
 
 /// The SI unit of each unit token a field name may end in (`heave_rate_mps`:
 /// `mps`), as the project names quantities.
@@ -54,10 +57,11 @@ pub fn unit_of(name: &str) -> &'static str {
         .map_or("", |(_, unit)| unit)
 }
 
-/// One channel: its name and where its value is in a message.
+/// One channel: its name, its unit and where its value is in a message.
 #[derive(Debug, Clone, PartialEq)]
 struct Column {
     name: String,
+    unit: String,
     field: String,
     /// The element of an array field.
     index: Option<usize>,
@@ -88,8 +92,10 @@ fn columns(first: &serde_json::Map<String, Value>) -> Vec<Column> {
         match v {
             Value::Array(a) => {
                 for i in 0..a.len() {
+                    let name = element_name(field, i, a.len());
                     out.push(Column {
-                        name: element_name(field, i, a.len()),
+                        unit: unit_of(&name).into(),
+                        name,
                         field: field.clone(),
                         index: Some(i),
                     });
@@ -97,6 +103,7 @@ fn columns(first: &serde_json::Map<String, Value>) -> Vec<Column> {
             }
             Value::Number(_) | Value::Bool(_) | Value::Null => out.push(Column {
                 name: field.clone(),
+                unit: unit_of(field).into(),
                 field: field.clone(),
                 index: None,
             }),
@@ -104,6 +111,31 @@ fn columns(first: &serde_json::Map<String, Value>) -> Vec<Column> {
         }
     }
     out
+}
+
+/// The channels of a `/can/signals/MESSAGE` topic, from its JSON Schema:
+/// `cycle`, then each signal with the DBC unit its description holds.
+fn signal_columns(schema: &[u8]) -> Option<Vec<Column>> {
+    let schema: Value = serde_json::from_slice(schema).ok()?;
+    let properties = schema.get("properties")?.as_object()?;
+    let column = |(field, p): (&String, &Value)| {
+        let number = p.get("type").and_then(Value::as_str) == Some("number");
+        Column {
+            name: field.clone(),
+            unit: match p.get("description").and_then(Value::as_str) {
+                Some(unit) if number => unit.to_string(),
+                _ => String::new(),
+            },
+            field: field.clone(),
+            index: None,
+        }
+    };
+    let cycle = properties.get_key_value("cycle").map(column);
+    let signals = properties
+        .iter()
+        .filter(|(field, _)| field.as_str() != "cycle")
+        .map(column);
+    Some(cycle.into_iter().chain(signals).collect())
 }
 
 /// A JSON value as the channel's float: null, a missing value or a string is NaN.
@@ -119,7 +151,7 @@ fn number(v: Option<&Value>) -> f64 {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Group {
     /// Its topic, also its name.
-    pub topic: &'static str,
+    pub topic: String,
     /// Its channels besides the master.
     pub channels: usize,
     /// Its records.
@@ -129,7 +161,8 @@ pub struct Group {
 /// What an export wrote.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Exported {
-    /// The groups, in [`TOPICS`] order; a topic without messages has none.
+    /// The groups: [`TOPICS`] in order, then the decoded messages of a bus by
+    /// name; a topic without messages has none.
     pub groups: Vec<Group>,
     /// Messages left out because they do not decode.
     pub undecoded: u64,
@@ -174,39 +207,59 @@ fn write_err(e: impl std::fmt::Display) -> ExportError {
 /// renames it into place).
 pub fn export(bytes: &[u8], out: impl Write + Seek + 'static) -> Result<Exported, ExportError> {
     let mut done = Exported::default();
-    // The first pass: each topic's channels, from its first message.
-    let mut layouts: [Option<Vec<Column>>; TOPICS.len()] = Default::default();
+    // The first pass: each topic's channels, from its schema (a bus's
+    // messages) or its first message.
+    let mut fixed: [Option<Vec<Column>>; TOPICS.len()] = Default::default();
+    let mut signals: std::collections::BTreeMap<String, Vec<Column>> = Default::default();
     let (_, cut) = for_each_message(bytes, |m| {
-        let Some(t) = TOPICS.iter().position(|t| *t == m.channel.topic) else {
+        let t = TOPICS.iter().position(|t| *t == m.channel.topic);
+        let bus = m.channel.topic.starts_with(topic::CAN_SIGNALS);
+        if t.is_none() && !bus {
+            return;
+        }
+        let Some(o) = decoded(m) else {
+            done.undecoded += 1;
+            done.first_undecoded
+                .get_or_insert_with(|| format!("{} message {}", m.channel.topic, m.sequence));
             return;
         };
-        match decoded(m) {
-            Some(o) if layouts[t].is_none() => layouts[t] = Some(columns(&o)),
-            Some(_) => {}
+        match t {
+            Some(t) => {
+                fixed[t].get_or_insert_with(|| columns(&o));
+            }
             None => {
-                done.undecoded += 1;
-                done.first_undecoded
-                    .get_or_insert_with(|| format!("{} message {}", m.channel.topic, m.sequence));
+                signals.entry(m.channel.topic.clone()).or_insert_with(|| {
+                    m.channel
+                        .schema
+                        .as_ref()
+                        .and_then(|s| signal_columns(&s.data))
+                        .unwrap_or_else(|| columns(&o))
+                });
             }
         }
     })
     .map_err(ExportError::Read)?;
     done.cut = cut;
-    if layouts.iter().all(Option::is_none) {
+    let plans: Vec<(String, Vec<Column>)> = TOPICS
+        .iter()
+        .zip(fixed)
+        .filter_map(|(t, c)| Some((t.to_string(), c?)))
+        .chain(signals)
+        .collect();
+    if plans.is_empty() {
         return Err(ExportError::Empty);
     }
 
     let mut w = MdfWriter::new_from_writer(out);
     w.init_mdf_file().map_err(write_err)?;
-    for (t, layout) in layouts.iter().enumerate() {
-        let Some(layout) = layout else { continue };
-        let topic = TOPICS[t];
+    for (topic, layout) in &plans {
         // Each group in a data group of its own, which the writer chains.
         let cg = w.add_channel_group(None, |_| {}).map_err(write_err)?;
         w.set_channel_group_name(&cg, topic).map_err(write_err)?;
         let mut prev_cn: Option<String> = None;
-        let names = std::iter::once(MASTER).chain(layout.iter().map(|c| c.name.as_str()));
-        for (i, name) in names.enumerate() {
+        let names = std::iter::once((MASTER, "s"))
+            .chain(layout.iter().map(|c| (c.name.as_str(), c.unit.as_str())));
+        for (i, (name, unit)) in names.enumerate() {
             let cn = w
                 .add_channel(&cg, prev_cn.as_deref(), |ch| {
                     ch.data_type = DataType::FloatLE;
@@ -217,7 +270,6 @@ pub fn export(bytes: &[u8], out: impl Write + Seek + 'static) -> Result<Exported
             if i == 0 {
                 w.set_time_channel(&cn).map_err(write_err)?;
             }
-            let unit = unit_of(name);
             if !unit.is_empty() {
                 // The unit is a text block the channel links to (cn_md_unit, link 7 of ##CN).
                 const UNIT_LINK_OFFSET: u64 = 72;
@@ -234,12 +286,17 @@ pub fn export(bytes: &[u8], out: impl Write + Seek + 'static) -> Result<Exported
         let mut records = 0u64;
         let mut failed: Option<ExportError> = None;
         for_each_message(bytes, |m| {
-            if m.channel.topic != topic || failed.is_some() {
+            if m.channel.topic != *topic || failed.is_some() {
                 return;
             }
             let Some(o) = decoded(m) else { return };
             row.clear();
-            row.push(DecodedValue::Float(number(o.get(MASTER))));
+            // A bus's messages carry no time of their own: their log time is the cycle's.
+            let time_s = match o.get(MASTER) {
+                Some(t) => number(Some(t)),
+                None => m.log_time as f64 / 1e9,
+            };
+            row.push(DecodedValue::Float(time_s));
             row.extend(layout.iter().map(|c| {
                 let v = o.get(&c.field);
                 DecodedValue::Float(number(match c.index {
@@ -258,7 +315,7 @@ pub fn export(bytes: &[u8], out: impl Write + Seek + 'static) -> Result<Exported
         }
         w.finish_data_block(&cg).map_err(write_err)?;
         done.groups.push(Group {
-            topic,
+            topic: topic.clone(),
             channels: layout.len(),
             records,
         });
@@ -316,6 +373,20 @@ mod tests {
             ]
         );
         assert!(number(Some(&Value::Null)).is_nan() && number(None).is_nan());
+        let schema = br#"{"properties": {"Speed": {"type": "number", "description": "km/h"},
+            "cycle": {"type": "integer", "description": "the plant cycle"}}}"#;
+        let got: Vec<(String, String)> = signal_columns(schema)
+            .unwrap()
+            .into_iter()
+            .map(|c| (c.name, c.unit))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("cycle".into(), String::new()),
+                ("Speed".into(), "km/h".into())
+            ]
+        );
         assert_eq!(number(Some(&Value::Bool(true))), 1.0);
     }
 }
