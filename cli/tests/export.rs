@@ -260,6 +260,19 @@ fn a_missing_or_damaged_run_and_a_device_or_folder_as_output_are_refused() {
     );
     std::fs::write(dir.join("run.mcap"), b"not a recording").unwrap();
     refused(&dir, &out, "run.mcap: not an MCAP file");
+    // A recording of none of the exported topics.
+    let empty = scratch("empty");
+    let rec = skyloop_io::record::Recorder::start_with_taps(
+        &empty.join("run.mcap"),
+        4,
+        "empty",
+        1_000_000,
+        skyloop_io::record::RecordOptions::default(),
+        skyloop_io::record::Taps::default(),
+    )
+    .unwrap();
+    assert!(rec.finish().1.is_none());
+    refused(&empty, &out, "run.mcap: no message on any of /plant/state");
     // The magic and then nothing a reader can use.
     std::fs::write(dir.join("run.mcap"), b"\x89MCAP0\r\n\x01\xff\xff").unwrap();
     refused(&dir, &out, "run.mcap: ");

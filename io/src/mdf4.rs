@@ -182,7 +182,7 @@ pub enum ExportError {
     #[error("cannot write: {0}")]
     Write(String),
     /// The recording holds none of the exported topics.
-    #[error("no message on any of {topics}", topics = TOPICS.join(", "))]
+    #[error("no message on any of {topics} or {bus}MESSAGE", topics = TOPICS.join(", "), bus = topic::CAN_SIGNALS)]
     Empty,
 }
 
