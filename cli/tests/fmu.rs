@@ -7,8 +7,10 @@
 //! stops it, naming the cycle.
 //!
 //! A pythonfmu FMU runs Python inside the process that loads it, and needs
-//! libpython there: these tests start skyloop with `LD_PRELOAD` set to the
-//! libpython of the `python3` that built the FMU.
+//! libpython there: skyloop loads the library of the `python3` on the path
+//! itself (or one the FMU ships in its resources), before the FMU's code, and
+//! says so in the run's notes. Without either the load fails, naming the FMU
+//! and what was tried.
 
 mod common;
 
@@ -27,31 +29,17 @@ fn tests_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
 }
 
-/// The shared library of the `python3` on the path (pythonfmu FMUs need it loaded).
-fn libpython() -> &'static str {
-    static LIB: OnceLock<String> = OnceLock::new();
-    LIB.get_or_init(|| {
-        let o = Command::new("python3")
-            .args(["-c", "import sysconfig as s, os; print(os.path.join(s.get_config_var('LIBDIR'), s.get_config_var('LDLIBRARY')))"])
-            .output()
-            .expect("python3 runs");
-        let lib = String::from_utf8_lossy(&o.stdout).trim().to_string();
-        assert!(lib.ends_with(".so") || lib.contains(".so."), "python3 has no shared libpython ({lib}): pythonfmu FMUs need one");
-        lib
-    })
-}
-
 fn skyloop(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .env("LD_PRELOAD", libpython())
         .args(args)
         .output()
         .expect("skyloop runs")
 }
 
+/// `skyloop` with a `PATH` on which there is no `python3`.
 fn skyloop_without_python(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_skyloop"))
-        .env_remove("LD_PRELOAD")
+        .env("PATH", scratch("empty_path"))
         .args(args)
         .output()
         .expect("skyloop runs")
@@ -178,6 +166,14 @@ fn a_virtual_ecu_fmu_built_by_pythonfmu3_is_the_controller_in_lockstep_and_in_re
         ]));
         let sum = summary(&out);
         assert_eq!(sum["controller"], "fmu");
+        // The controller loaded the libpython of python3 for the FMU, and says which.
+        let notes = sum["notes"].to_string();
+        assert!(
+            notes.contains("controller: FMU ")
+                && notes.contains("loaded Python's library /")
+                && notes.contains("libpython3"),
+            "{notes}"
+        );
         let LawCheck {
             checked,
             worst_a,
@@ -291,7 +287,7 @@ fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
             && e.contains(&format!("FMU {}: not a zip archive", junk.display())),
         "{e}"
     );
-    // Its code needs libpython: without it the load fails, saying so.
+    // Its code needs libpython: with no python3 to find it, the load fails, saying so.
     let schedule = ecu_schedule("no_python", ECU_TABLE, "");
     let o = skyloop_without_python(&[
         "simulate",
@@ -302,8 +298,48 @@ fn a_wrong_fmu_is_refused_before_the_run_naming_the_fmu_and_the_variable() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.code() == Some(2)
-            && e.contains("cannot load its code")
-            && e.contains("LD_PRELOAD=libpython"),
+            && e.contains("Ecu.fmu: its code needs Python's shared library")
+            && e.contains("tried: python3: "),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_python_fmu_that_ships_libpython_in_its_resources_runs_on_it_without_python3() {
+    // The ECU with the interpreter's library copied into its resources, and no python3 on the path.
+    let fmu = scratch("ecu_own_python").join("Ecu.fmu");
+    std::fs::copy(ecu_fmu(), &fmu).unwrap();
+    let add = r#"
+import os, sys, sysconfig, zipfile
+lib = os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
+with zipfile.ZipFile(sys.argv[1], "a", zipfile.ZIP_DEFLATED) as z:
+    z.write(lib, "resources/" + os.path.basename(lib))
+print(os.path.basename(lib))
+"#;
+    let o = Command::new("python3")
+        .args(["-c", add])
+        .arg(&fmu)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lib = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    let schedule = ecu_schedule("own_python", ECU_TABLE, "[run]\nduration_s = 1.0");
+    let text = std::fs::read_to_string(&schedule)
+        .unwrap()
+        .replace(&ecu_fmu().display().to_string(), &fmu.display().to_string());
+    std::fs::write(&schedule, text).unwrap();
+    let o = skyloop_without_python(&[
+        "simulate",
+        schedule.to_str().unwrap(),
+        "--out",
+        scratch("own_python_out").to_str().unwrap(),
+    ]);
+    ok(&o);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains(&format!(
+            "loaded Python's library resources/{lib} (from the FMU's resources)"
+        )),
         "{e}"
     );
 }

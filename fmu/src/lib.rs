@@ -9,7 +9,9 @@
 //!   under skyloop's fail-safe;
 //! - [`FmuPlant`]: a plant FMU stepped under the four damper currents, giving
 //!   the sensor channels' true values and whatever ride signals it has
-//!   ([`SIGNALS`]).
+//!   ([`SIGNALS`]);
+//! - [`host`]: Python's library, loaded for an FMU built by pythonfmu before
+//!   its code, and what was loaded ([`host::notes`]).
 //!
 //! An archive is unpacked within a budget ([`MAX_UNPACKED_BYTES`],
 //! [`MAX_MEMBERS`], [`MAX_DESCRIPTION_BYTES`]), its links refused. Every
@@ -18,6 +20,7 @@
 mod archive;
 mod error;
 mod exchange;
+pub mod host;
 mod law;
 mod model;
 mod plant;
