@@ -950,7 +950,7 @@ fn vcan_a_residual_signal_changed_over_xcp_reaches_the_ecu_and_its_status_is_rec
         (Some(1.0), Some(0.0))
     );
     let at = applied[0]["cycle"].as_u64().unwrap();
-    assert!(at >= 1000 && at < 2000, "applied at {at}");
+    assert!((1000..2000).contains(&at), "applied at {at}");
     // The recording has it on /calibration, at that cycle.
     let cal = json_topic(&out, "/calibration");
     assert_eq!(cal.len(), 1, "{cal:?}");

@@ -283,6 +283,12 @@ pub fn handle_stop_signals() {
     }
 }
 
+/// Forgets a stop a signal requested: for a process that outlives its runs
+/// (the Python package's interpreter), whose next run must not stop at once.
+pub fn clear_stop_request() {
+    STOP.store(false, Ordering::Relaxed);
+}
+
 /// Whether a stop was requested by a signal.
 #[inline]
 pub fn stop_requested() -> bool {

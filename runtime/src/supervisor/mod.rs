@@ -55,6 +55,13 @@ pub const REALTIME_LEAD_NS: u64 = 100_000_000;
 /// The lead of a lockstep start.
 pub const LOCKSTEP_LEAD_NS: u64 = 2_000_000;
 
+/// Makes every later run spawn its nodes from `exe` (a `skyloop` binary)
+/// instead of this process's own executable: for a process that is not
+/// `skyloop` itself, such as the Python package's interpreter.
+pub fn use_node_exe(exe: PathBuf) {
+    nodes::set_node_exe(exe);
+}
+
 /// Runs a schedule: returns its summary and the run folder, where
 /// `summary.json` has been written.
 pub fn run(req: &RunRequest) -> Result<(RunSummary, PathBuf)> {

@@ -1,8 +1,9 @@
 //! The two node processes as the supervisor sees them: spawned on the
 //! resolved schedule, waited for until ready, watched while they run.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use skyloop_io::messages::HeartbeatMsg;
@@ -11,14 +12,29 @@ use skyloop_io::shm::SupervisorPorts;
 use super::summary::ProcessEnd;
 use crate::error::{Result, RunError};
 
+/// The executable whose `plant-node` and `controller-node` subcommands are
+/// the nodes, when it is not this process's own (see [`super::use_node_exe`]).
+static NODE_EXE: Mutex<Option<PathBuf>> = Mutex::new(None);
+
+pub(super) fn set_node_exe(exe: PathBuf) {
+    *NODE_EXE.lock().unwrap_or_else(|e| e.into_inner()) = Some(exe);
+}
+
+fn node_exe(role: &'static str) -> Result<PathBuf> {
+    if let Some(exe) = NODE_EXE.lock().unwrap_or_else(|e| e.into_inner()).clone() {
+        return Ok(exe);
+    }
+    std::env::current_exe().map_err(|source| RunError::Spawn { role, source })
+}
+
 pub(super) fn spawn(
     role: &'static str,
     resolved: &Path,
     run_id: &str,
     out: &Path,
 ) -> Result<Child> {
-    let exe = std::env::current_exe().map_err(|source| RunError::Spawn { role, source })?;
-    Command::new(exe)
+    let exe = node_exe(role)?;
+    Command::new(&exe)
         .arg(role)
         .arg(resolved)
         .arg("--run-id")
@@ -27,7 +43,10 @@ pub(super) fn spawn(
         .arg(out)
         .stdin(Stdio::null())
         .spawn()
-        .map_err(|source| RunError::Spawn { role, source })
+        .map_err(|source| RunError::Spawn {
+            role,
+            source: std::io::Error::new(source.kind(), format!("{}: {source}", exe.display())),
+        })
 }
 
 pub(super) fn ended(child: &mut Child) -> Option<ProcessEnd> {
