@@ -41,7 +41,7 @@ impl Schedule {
         self.cycles
     }
 
-    /// The overrides, as `{key: TOML text of the value}`.
+    /// The overrides, as `(key, TOML text of the value)` pairs.
     #[getter]
     fn overrides(&self) -> Vec<(String, String)> {
         self.overrides
