@@ -906,7 +906,7 @@ fn vcan_a_residual_signal_changed_over_xcp_reaches_the_ecu_and_its_status_is_rec
     );
     let dcu = Dcu::start(&dir.join("dcu.json"));
     let seen = dir.join("master.json");
-    let master = Command::new("python3")
+    let mut master = Command::new("python3")
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .arg(common::repo().join("cli/tests/xcp_client.py"))
         .args([
@@ -918,8 +918,25 @@ fn vcan_a_residual_signal_changed_over_xcp_reaches_the_ecu_and_its_status_is_rec
             "1000",
         ])
         .arg(&seen)
+        .stderr(Stdio::piped())
         .spawn()
         .expect("python3 cli/tests/xcp_client.py");
+    // Its stderr is read to the end, so that its later lines (pyxcp's log
+    // among them) never meet a closed pipe; the run starts once it is ready.
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let err = master.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(err).lines().map_while(|l| l.ok()) {
+            if line.contains("ready") {
+                let _ = ready_tx.send(());
+            }
+            eprintln!("master: {line}");
+        }
+    });
+    ready_rx
+        .recv_timeout(std::time::Duration::from_secs(600))
+        .expect("the XCP master did not start within 600 s");
     let out = dir.join("run");
     let s = run_can(&schedule, "2", &out);
     let master = master.wait_with_output().unwrap();

@@ -214,13 +214,14 @@ def set_one(host, port, name, value, after_cycle, out_path):
     from pyxcp.config import create_application_from_config, set_application
     from pyxcp.types import XcpResponseError
 
-    app = create_application_from_config({"Transport": {"Eth": {"host": host, "port": port, "protocol": "UDP"}, "timeout": 2.0}, "General": {"disable_error_handling": True}})
+    # Generous: under emulation the run takes minutes to come up and answers slowly.
+    app = create_application_from_config({"Transport": {"Eth": {"host": host, "port": port, "protocol": "UDP"}, "timeout": 10.0}, "General": {"disable_error_handling": True}})
     set_application(app)
     got = {}
     # Imports are slow under emulation: the caller starts the run after this.
     print("ready", file=sys.stderr, flush=True)
     with Master("eth", config=app, policy=None) as x:
-        deadline = time.time() + 300
+        deadline = time.time() + 1200
         while True:
             try:
                 x.connect()
