@@ -26,6 +26,21 @@ pub fn is_mcap(bytes: &[u8]) -> bool {
     bytes.starts_with(MAGIC)
 }
 
+/// The whole recording at `path`, read bounded ([`MAX_RECORDING_BYTES`]);
+/// or why not, naming the file: unreadable, too large, not a regular file,
+/// or not an MCAP file at all.
+pub fn read_recording(path: &std::path::Path) -> Result<Vec<u8>, String> {
+    let bytes = skyloop_core::params::read_bounded_bytes(path, MAX_RECORDING_BYTES, "a recording")
+        .map_err(|why| format!("{}: {why}", path.display()))?;
+    if !is_mcap(&bytes) {
+        return Err(format!(
+            "{}: not an MCAP file (no MCAP magic at its start)",
+            path.display()
+        ));
+    }
+    Ok(bytes)
+}
+
 /// The length of the longest prefix of `bytes` made of the magic and whole,
 /// plausible records (the footer and closing magic included when they are
 /// there), and why it stops short of the end, if it does.

@@ -4,7 +4,9 @@
 use std::path::PathBuf;
 
 use pyo3::prelude::*;
-use skyloop_suite::{run_cases, Listing, OutRoot, Outcome, Runner, Suite};
+use skyloop_suite::{
+    is_skipped, listing, run_cases, unknown_skip, Listing, OutRoot, Outcome, Runner, Suite,
+};
 
 use crate::errors::{detached, raise, RunError, ScheduleError};
 
@@ -22,24 +24,15 @@ pub fn test(
 ) -> PyResult<String> {
     detached(py, || {
         let suites = Suite::load_all(&paths).map_err(|e| ScheduleError::new_err(e.to_string()))?;
-        let all: Vec<Listing> = suites
-            .iter()
-            .flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone())))
-            .enumerate()
-            .map(|(i, (s, c))| (i, s, c))
-            .collect();
-        let named = |k: &String, s: &str, c: &str| *k == c || *k == format!("{s}/{c}");
-        if let Some(k) = skip
-            .iter()
-            .find(|k| !all.iter().any(|(_, s, c)| named(k, s, &c.name)))
-        {
+        let all: Vec<Listing> = listing(&suites);
+        if let Some(k) = unknown_skip(&all, &skip) {
             return Err(ScheduleError::new_err(format!(
                 "skip {k}: no case of that name"
             )));
         }
         let cases: Vec<Listing> = all
             .into_iter()
-            .filter(|(_, s, c)| !skip.iter().any(|k| named(k, s, &c.name)))
+            .filter(|(_, s, c)| !is_skipped(&skip, s, &c.name))
             .collect();
         let jobs = jobs.unwrap_or_else(|| {
             std::thread::available_parallelism()

@@ -68,6 +68,6 @@ pub use files::{write_json, write_replacing, OutRoot};
 pub use load::{Case, CaseMode, Suite};
 pub use manifest::{outcome_from_folder, read_manifest, write_manifest, Listed, MANIFEST};
 pub use outcome::{read_value, Outcome, MAX_RESULT_BYTES, RECORD_FILE};
-pub use runner::{run_case, run_cases, Listing, Runner};
+pub use runner::{is_skipped, listing, run_case, run_cases, unknown_skip, Listing, Runner};
 pub use stats::{groups, Figure, Group};
 pub use sweep::MAX_CASES;

@@ -40,6 +40,31 @@ pub struct Runner<'a> {
 /// One case to run: its index in the run's list, its suite and itself.
 pub type Listing = (usize, String, Case);
 
+/// Every case of `suites`, numbered in their order.
+pub fn listing(suites: &[crate::Suite]) -> Vec<Listing> {
+    suites
+        .iter()
+        .flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone())))
+        .enumerate()
+        .map(|(i, (s, c))| (i, s, c))
+        .collect()
+}
+
+/// Whether one of `skip` names case `case` of suite `suite`: by its name
+/// alone, or as `SUITE/CASE`.
+pub fn is_skipped(skip: &[String], suite: &str, case: &str) -> bool {
+    skip.iter()
+        .any(|k| k == case || k.strip_prefix(suite).and_then(|r| r.strip_prefix('/')) == Some(case))
+}
+
+/// The first of `skip` that names no case of `all`.
+pub fn unknown_skip<'a>(all: &[Listing], skip: &'a [String]) -> Option<&'a String> {
+    skip.iter().find(|k| {
+        !all.iter()
+            .any(|(_, s, c)| is_skipped(std::slice::from_ref(k), s, &c.name))
+    })
+}
+
 /// Cases that run with nothing else: realtime ones measure the machine, and
 /// CAN ones share the bus (two at once would each hear the other's frames).
 fn alone(c: &Case) -> bool {
@@ -193,5 +218,21 @@ fn execute(case: &Case, folder: &Path) -> Result<(Value, Option<Trace>)> {
                 None,
             ))
         }
+    }
+}
+
+#[cfg(test)]
+mod skip_tests {
+    use super::is_skipped;
+
+    #[test]
+    fn a_case_is_skipped_by_its_name_or_its_suite_and_name_only() {
+        let skip = |k: &str| vec![k.to_string()];
+        assert!(is_skipped(&skip("wake"), "regression", "wake"));
+        assert!(is_skipped(&skip("regression/wake"), "regression", "wake"));
+        assert!(!is_skipped(&skip("regression-can/wake"), "regression", "wake"));
+        assert!(!is_skipped(&skip("regression/wakeful"), "regression", "wake"));
+        assert!(!is_skipped(&skip("regressionwake"), "regression", "wake"));
+        assert!(!is_skipped(&[], "regression", "wake"));
     }
 }

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use skyloop_io::can::candump;
-use skyloop_io::mcap_read::{for_each_message, has_topic, is_mcap, MAX_RECORDING_BYTES};
+use skyloop_io::mcap_read::{for_each_message, has_topic, read_recording};
 use skyloop_io::record::{topic, CanFrameMsg, CanFrameRecord};
 
 /// Arguments of `skyloop candump`.
@@ -107,14 +107,7 @@ fn dump(bytes: &[u8], iface: &str, out: &mut impl Write) -> Result<Dumped, DumpE
 /// Runs the command.
 pub fn run(args: &CandumpArgs) -> Result<()> {
     let file = args.run.join("run.mcap");
-    let bytes = skyloop_core::params::read_bounded_bytes(&file, MAX_RECORDING_BYTES, "a recording")
-        .map_err(|why| anyhow!("{}: {why}", file.display()))?;
-    if !is_mcap(&bytes) {
-        bail!(
-            "{}: not an MCAP file (no MCAP magic at its start)",
-            file.display()
-        );
-    }
+    let bytes = read_recording(&file).map_err(|why| anyhow!(why))?;
     let iface = args.iface.clone().unwrap_or_else(|| run_iface(&args.run));
     // A named file is written whole or not at all, never through a link.
     let mut target = match &args.out {

@@ -5,9 +5,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 use clap::Args;
-use skyloop_io::mcap_read::{is_mcap, MAX_RECORDING_BYTES};
+use skyloop_io::mcap_read::read_recording;
 use skyloop_io::mdf4::{self, ExportError};
 
 /// Arguments of `skyloop export`.
@@ -23,14 +23,7 @@ pub struct ExportArgs {
 /// Runs the command.
 pub fn run(args: &ExportArgs) -> Result<()> {
     let file = args.run.join("run.mcap");
-    let bytes = skyloop_core::params::read_bounded_bytes(&file, MAX_RECORDING_BYTES, "a recording")
-        .map_err(|why| anyhow!("{}: {why}", file.display()))?;
-    if !is_mcap(&bytes) {
-        bail!(
-            "{}: not an MCAP file (no MCAP magic at its start)",
-            file.display()
-        );
-    }
+    let bytes = read_recording(&file).map_err(|why| anyhow!(why))?;
     // Whole or not at all, never through a link, never onto a device.
     let mut target =
         skyloop_core::files::NewFile::create(&args.mdf4).map_err(anyhow::Error::msg)?;

@@ -26,18 +26,8 @@ pub struct RecoverArgs {
 /// Runs the command. A file that is not an MCAP recording is an error (exit 2);
 /// a damaged one gives back what stands before its first bad record.
 pub fn run(args: &RecoverArgs) -> Result<()> {
-    let bytes = skyloop_core::params::read_bounded_bytes(
-        &args.file,
-        skyloop_io::mcap_read::MAX_RECORDING_BYTES,
-        "a recording",
-    )
-    .map_err(|why| anyhow::anyhow!("{}: {why}", args.file.display()))?;
-    if !skyloop_io::mcap_read::is_mcap(&bytes) {
-        bail!(
-            "{}: not an MCAP file (no MCAP magic at its start)",
-            args.file.display()
-        );
-    }
+    let bytes =
+        skyloop_io::mcap_read::read_recording(&args.file).map_err(|why| anyhow::anyhow!(why))?;
     let out = args
         .out
         .clone()

@@ -95,25 +95,11 @@ pub fn run(args: &TestArgs) -> Result<ExitCode> {
             named.join(", ")
         );
     }
-    let all: Vec<Listing> = suites
-        .iter()
-        .flat_map(|s| s.cases.iter().map(move |c| (s.name.clone(), c.clone())))
-        .enumerate()
-        .map(|(i, (s, c))| (i, s, c))
-        .collect();
-    for k in &args.skip {
-        if !all
-            .iter()
-            .any(|(_, s, c)| *k == c.name || *k == format!("{s}/{}", c.name))
-        {
-            anyhow::bail!("--skip {k}: no case of that name");
-        }
+    let all: Vec<Listing> = suite::listing(&suites);
+    if let Some(k) = suite::unknown_skip(&all, &args.skip) {
+        anyhow::bail!("--skip {k}: no case of that name");
     }
-    let skipped = |s: &str, c: &Case| {
-        args.skip
-            .iter()
-            .any(|k| *k == c.name || *k == format!("{s}/{}", c.name))
-    };
+    let skipped = |s: &str, c: &Case| suite::is_skipped(&args.skip, s, &c.name);
     let cases: Vec<Listing> = match &args.index {
         Some(given) => {
             let n = pick_index(given, all.len())?;
