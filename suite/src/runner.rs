@@ -230,8 +230,16 @@ mod skip_tests {
         let skip = |k: &str| vec![k.to_string()];
         assert!(is_skipped(&skip("wake"), "regression", "wake"));
         assert!(is_skipped(&skip("regression/wake"), "regression", "wake"));
-        assert!(!is_skipped(&skip("regression-can/wake"), "regression", "wake"));
-        assert!(!is_skipped(&skip("regression/wakeful"), "regression", "wake"));
+        assert!(!is_skipped(
+            &skip("regression-can/wake"),
+            "regression",
+            "wake"
+        ));
+        assert!(!is_skipped(
+            &skip("regression/wakeful"),
+            "regression",
+            "wake"
+        ));
         assert!(!is_skipped(&skip("regressionwake"), "regression", "wake"));
         assert!(!is_skipped(&[], "regression", "wake"));
     }
