@@ -221,6 +221,8 @@ def set_one(host, port, name, value, after_cycle, out_path):
     # Imports are slow under emulation: the caller starts the run after this.
     print("ready", file=sys.stderr, flush=True)
     with Master("eth", config=app, policy=None) as x:
+        # The config's timeout does not reach the transport of pyxcp 0.29: set it there (ns).
+        x.transport.timeout = 10_000_000_000
         deadline = time.time() + 1200
         while True:
             try:
@@ -230,21 +232,41 @@ def set_one(host, port, name, value, after_cycle, out_path):
                 if time.time() > deadline:
                     raise
                 time.sleep(0.2)
-        a2l = x.identifier(4)
+        def patient(call, *args):
+            # Under emulation a loaded slave may answer after pyxcp's timeout:
+            # every request here reads, or writes the same value again.
+            for _ in range(60):
+                try:
+                    return call(*args)
+                except XcpResponseError:
+                    raise
+                except Exception:
+                    # A late answer to the request that timed out must not pass
+                    # for the next one's: let it come, then drop it.
+                    time.sleep(3)
+                    with x.transport.resQueue_condition:
+                        x.transport.resQueue.clear()
+            return call(*args)
+
+        a2l = patient(x.identifier, 4)
         addr = a2l_addresses(a2l)
         block = re.search(r"/begin\s+CHARACTERISTIC\s+%s\s(.*?)/end\s+CHARACTERISTIC" % re.escape(name), a2l, re.S)
         got["characteristic"] = block is not None
         at, cycle_at = addr[name], addr["plant_state.cycle"]
-        while struct.unpack("<Q", x.shortUpload(8, cycle_at, 0))[0] < after_cycle:
+        upload = lambda n, a: patient(x.shortUpload, n, a, 0)
+        while struct.unpack("<Q", upload(8, cycle_at))[0] < after_cycle:
             time.sleep(0.005)
-        got["old"] = struct.unpack("<d", x.shortUpload(8, at, 0))[0]
-        x.setMta(at, 0)
-        x.download(struct.pack("<d", value))
-        got["cycle_at_write"] = struct.unpack("<Q", x.shortUpload(8, cycle_at, 0))[0]
-        got["read_back"] = struct.unpack("<d", x.shortUpload(8, at, 0))[0]
-        try:
+        got["old"] = struct.unpack("<d", upload(8, at))[0]
+
+        def write(v):
             x.setMta(at, 0)
-            x.download(struct.pack("<d", 1e9))
+            x.download(struct.pack("<d", v))
+
+        patient(write, value)
+        got["cycle_at_write"] = struct.unpack("<Q", upload(8, cycle_at))[0]
+        got["read_back"] = struct.unpack("<d", upload(8, at))[0]
+        try:
+            patient(write, 1e9)
             got["out_of_range"] = "accepted"
         except XcpResponseError as e:
             got["out_of_range"] = str(e)
