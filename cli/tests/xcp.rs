@@ -426,3 +426,64 @@ fn a_bad_slave_address_or_a_slave_without_recording_is_refused_before_the_run() 
     assert!(err.contains(&format!("XCP on {at}")), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_ecus_residual_signals_are_writable_characteristics_within_their_dbc_limits() {
+    let dir = common::scratch("a2l-residual");
+    let a2l = dir.join("dcu.a2l");
+    let schedule = common::repo().join("examples/damper-ecu/damper_ecu.toml");
+    ok(&skyloop_command(&[
+        "a2l",
+        schedule.to_str().unwrap(),
+        "--out",
+        a2l.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:5555",
+    ])
+    .output()
+    .unwrap());
+    let check = Command::new(a2ltool())
+        .arg(&a2l)
+        .arg("--strict")
+        .arg("--check")
+        .output()
+        .expect("a2ltool runs (pip install a2ltool)");
+    let said = ok(&check) + &String::from_utf8_lossy(&check.stderr);
+    assert!(said.contains("No problems found"), "{said}");
+    let text = std::fs::read_to_string(&a2l).unwrap();
+    // The DBC's IgnitionOn is 1 bit, [0|1]; the ECU's law has no tunable, so
+    // the residual signals are the only writable characteristics.
+    let ignition = text
+        .split("/begin CHARACTERISTIC ")
+        .find(|c| c.starts_with("Ignition.IgnitionOn "))
+        .expect("Ignition.IgnitionOn is a CHARACTERISTIC");
+    let ignition = &ignition[..ignition.find("/end CHARACTERISTIC").unwrap()];
+    assert!(
+        ignition.contains("RL_float64 0 CM_number 0 1"),
+        "{ignition}"
+    );
+    assert!(!ignition.contains("READ_ONLY"), "{ignition}");
+    let writable: Vec<&str> = text
+        .split("/begin CHARACTERISTIC ")
+        .skip(1)
+        .filter(|c| !c[..c.find("/end CHARACTERISTIC").unwrap()].contains("READ_ONLY"))
+        .map(|c| c.split_whitespace().next().unwrap())
+        .collect();
+    assert!(
+        writable.iter().all(|n| n.contains('.')
+            && !n.starts_with("nnpid.")
+            && !n.starts_with("skyhook.")
+            && !n.starts_with("failsafe.")),
+        "{writable:?}"
+    );
+    assert!(writable.contains(&"Ignition.IgnitionOn"), "{writable:?}");
+    // Mapped signals and the protection's are not residual: the plant and the E2E write them.
+    for mapped in [
+        "VehicleSpeed.VehSpeed",
+        "VehicleSpeed.VehSpeed_Crc",
+        "BodyAcc.AccZ_FL",
+    ] {
+        assert!(!writable.contains(&mapped), "{mapped}: {writable:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

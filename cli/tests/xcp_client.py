@@ -7,11 +7,6 @@ what it saw against the run's MCAP.
         plant's cycle with a measurement, DOWNLOADs a new sky-hook gain and
         reads it back, tries an out-of-range gain, runs a DAQ list on the 1 ms
         event for DAQ_SECONDS, disconnects, reconnects and uploads again.
-    python3 xcp_client.py set HOST PORT NAME VALUE AFTER_CYCLE OUT.json
-        connects (retrying while the run starts), finds the CHARACTERISTIC
-        NAME in the slave's A2L, waits until the plant is past AFTER_CYCLE,
-        DOWNLOADs VALUE (FLOAT64) there and reads it back, tries a value far
-        outside its limits, and writes what it saw.
     python3 xcp_client.py check OUT.json RUN_DIR
         compares what the master saw with RUN_DIR/run.mcap and prints one JSON
         line of figures; exits 1 naming the first disagreement.
@@ -209,76 +204,8 @@ def check(out_path, run_dir):
     }))
 
 
-def set_one(host, port, name, value, after_cycle, out_path):
-    from pyxcp import Master
-    from pyxcp.config import create_application_from_config, set_application
-    from pyxcp.types import XcpResponseError
-
-    # Generous: under emulation the run takes minutes to come up and answers slowly.
-    app = create_application_from_config({"Transport": {"Eth": {"host": host, "port": port, "protocol": "UDP"}, "timeout": 10.0}, "General": {"disable_error_handling": True}})
-    set_application(app)
-    got = {}
-    # Imports are slow under emulation: the caller starts the run after this.
-    print("ready", file=sys.stderr, flush=True)
-    with Master("eth", config=app, policy=None) as x:
-        # The config's timeout does not reach the transport of pyxcp 0.29: set it there (ns).
-        x.transport.timeout = 10_000_000_000
-        deadline = time.time() + 1200
-        while True:
-            try:
-                x.connect()
-                break
-            except Exception:  # the run may not be up yet
-                if time.time() > deadline:
-                    raise
-                time.sleep(0.2)
-        def patient(call, *args):
-            # Under emulation a loaded slave may answer after pyxcp's timeout:
-            # every request here reads, or writes the same value again.
-            for _ in range(60):
-                try:
-                    return call(*args)
-                except XcpResponseError:
-                    raise
-                except Exception:
-                    # A late answer to the request that timed out must not pass
-                    # for the next one's: let it come, then drop it.
-                    time.sleep(3)
-                    with x.transport.resQueue_condition:
-                        x.transport.resQueue.clear()
-            return call(*args)
-
-        a2l = patient(x.identifier, 4)
-        addr = a2l_addresses(a2l)
-        block = re.search(r"/begin\s+CHARACTERISTIC\s+%s\s(.*?)/end\s+CHARACTERISTIC" % re.escape(name), a2l, re.S)
-        got["characteristic"] = block is not None
-        at, cycle_at = addr[name], addr["plant_state.cycle"]
-        upload = lambda n, a: patient(x.shortUpload, n, a, 0)
-        while struct.unpack("<Q", upload(8, cycle_at))[0] < after_cycle:
-            time.sleep(0.005)
-        got["old"] = struct.unpack("<d", upload(8, at))[0]
-
-        def write(v):
-            x.setMta(at, 0)
-            x.download(struct.pack("<d", v))
-
-        patient(write, value)
-        got["cycle_at_write"] = struct.unpack("<Q", upload(8, cycle_at))[0]
-        got["read_back"] = struct.unpack("<d", upload(8, at))[0]
-        try:
-            patient(write, 1e9)
-            got["out_of_range"] = "accepted"
-        except XcpResponseError as e:
-            got["out_of_range"] = str(e)
-        x.disconnect()
-    with open(out_path, "w") as f:
-        json.dump(got, f)
-
-
 if __name__ == "__main__":
     if sys.argv[1] == "talk":
         talk(sys.argv[2], int(sys.argv[3]), sys.argv[4], float(sys.argv[5]))
-    elif sys.argv[1] == "set":
-        set_one(sys.argv[2], int(sys.argv[3]), sys.argv[4], float(sys.argv[5]), int(sys.argv[6]), sys.argv[7])
     else:
         check(sys.argv[2], sys.argv[3])
