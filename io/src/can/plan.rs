@@ -1392,6 +1392,23 @@ BA_ "GenMsgCycleTime" BO_ 512 10;
     }
 
     #[test]
+    fn the_residual_signals_are_the_bench_signals_nothing_maps() {
+        let p = resolve(&config(&[("Acc.Speed", "speed_mps")])).unwrap();
+        let names: Vec<String> = p
+            .residuals()
+            .iter()
+            .map(|&(i, k)| {
+                format!(
+                    "{}.{}",
+                    p.messages[i].codec.name, p.messages[i].codec.signals[k].name
+                )
+            })
+            .collect();
+        // AccFl is left unmapped here too; Speed is the plant's; the command's are the ECU's.
+        assert_eq!(names, ["Acc.AccFl", "Acc.Odd", "NoPeriod.Flag"]);
+    }
+
+    #[test]
     fn any_plant_signal_maps_in_its_unit_and_a_wrong_one_is_named() {
         // A state quantity beyond the sensor channels, in km/h from m/s.
         let p = resolve(&config(&[("Acc.Speed", "heave_rate_mps")])).unwrap();
