@@ -250,40 +250,47 @@ fn a2ltool() -> PathBuf {
     Path::new(String::from_utf8_lossy(&prefix.stdout).trim()).join("bin/a2ltool")
 }
 
+/// `skyloop a2l SCHEDULE` (with `extra` arguments) into `a2l`, checked by
+/// a2ltool `--strict`; its text.
+fn a2l_checked(schedule: &Path, a2l: &Path, extra: &[&str]) -> String {
+    ok(&skyloop_command(&[
+        "a2l",
+        schedule.to_str().unwrap(),
+        "--out",
+        a2l.to_str().unwrap(),
+        "--listen",
+        "127.0.0.1:5555",
+    ])
+    .args(extra)
+    .output()
+    .unwrap());
+    let check = Command::new(a2ltool())
+        .arg(a2l)
+        .arg("--strict")
+        .arg("--check")
+        .output()
+        .expect("a2ltool runs (pip install a2ltool)");
+    let said = ok(&check) + &String::from_utf8_lossy(&check.stderr);
+    assert!(said.contains("No problems found"), "{said}");
+    std::fs::read_to_string(a2l).unwrap()
+}
+
 #[test]
 fn the_a2l_passes_a2ltool_and_marks_what_the_law_cannot_take() {
     let dir = common::scratch("a2l");
     for (law, writable) in [("nnpid", 13), ("constant", 1)] {
         let a2l = dir.join(format!("{law}.a2l"));
-        ok(&skyloop_command(&[
-            "a2l",
-            schedule().to_str().unwrap(),
-            "--out",
-            a2l.to_str().unwrap(),
-            "--listen",
-            "127.0.0.1:5555",
-        ])
-        .args(if law == "constant" {
-            vec![
+        let extra: &[&str] = if law == "constant" {
+            &[
                 "--set",
                 "controller.law=constant",
                 "--set",
                 "controller.currents_a=[0.5, 0.5, 0.5, 0.5]",
             ]
         } else {
-            vec![]
-        })
-        .output()
-        .unwrap());
-        let check = Command::new(a2ltool())
-            .arg(&a2l)
-            .arg("--strict")
-            .arg("--check")
-            .output()
-            .expect("a2ltool runs (pip install a2ltool)");
-        let said = ok(&check) + &String::from_utf8_lossy(&check.stderr);
-        assert!(said.contains("No problems found"), "{said}");
-        let text = std::fs::read_to_string(&a2l).unwrap();
+            &[]
+        };
+        let text = a2l_checked(&schedule(), &a2l, extra);
         assert_eq!(text.matches("/begin MEASUREMENT").count(), 70);
         let characteristics = text.matches("/begin CHARACTERISTIC").count();
         assert_eq!(
@@ -432,25 +439,7 @@ fn an_ecus_residual_signals_are_writable_characteristics_within_their_dbc_limits
     let dir = common::scratch("a2l-residual");
     let a2l = dir.join("dcu.a2l");
     let schedule = common::repo().join("examples/damper-ecu/damper_ecu.toml");
-    ok(&skyloop_command(&[
-        "a2l",
-        schedule.to_str().unwrap(),
-        "--out",
-        a2l.to_str().unwrap(),
-        "--listen",
-        "127.0.0.1:5555",
-    ])
-    .output()
-    .unwrap());
-    let check = Command::new(a2ltool())
-        .arg(&a2l)
-        .arg("--strict")
-        .arg("--check")
-        .output()
-        .expect("a2ltool runs (pip install a2ltool)");
-    let said = ok(&check) + &String::from_utf8_lossy(&check.stderr);
-    assert!(said.contains("No problems found"), "{said}");
-    let text = std::fs::read_to_string(&a2l).unwrap();
+    let text = a2l_checked(&schedule, &a2l, &[]);
     // The DBC's IgnitionOn is 1 bit, [0|1]; the ECU's law has no tunable, so
     // the residual signals are the only writable characteristics.
     let ignition = text
