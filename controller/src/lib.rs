@@ -161,8 +161,19 @@ impl BuiltinLaw {
         }
         if self.p.law == Law::NnPid {
             let share = self.p.nnpid.roll_front_share;
-            if self.p.nnpid.skyhook_roll_share {
-                share_roll(&mut cmd.desired_force_n, &self.corner_y_m, share);
+            // Cornering harder, more of sky-hook's roll moment goes to the
+            // front: less yaw overshoot where it matters, the ride kept where
+            // the car runs straight.
+            let part = if self.p.nnpid.skyhook_roll_share {
+                1.0
+            } else {
+                ramp(
+                    est.lateral_accel_mps2.abs(),
+                    self.p.nnpid.skyhook_roll_share_ramp_mps2,
+                )
+            };
+            if part > 0.0 {
+                share_roll(&mut cmd.desired_force_n, &self.corner_y_m, share, part);
             }
             let condition = nnpid::Condition {
                 speed_mps: est.speed_mps,
@@ -355,7 +366,10 @@ impl Controller<BuiltinLaw> {
 /// Moves the roll part of corner forces between the axles: each axle's
 /// left-right difference becomes its share of the total roll moment, and each
 /// axle's sum (its heave and pitch) stays as it was.
-fn share_roll(force_n: &mut [f64; 4], corner_y_m: &[f64; 4], front_share: f64) {
+/// Moves `part` (0 to 1) of the way from the axles' own split of the roll
+/// moment in `force_n` to `front_share` of it at the front, keeping the
+/// moment and each axle's sum (so heave and pitch are untouched).
+fn share_roll(force_n: &mut [f64; 4], corner_y_m: &[f64; 4], front_share: f64, part: f64) {
     let half_diff = [0, 2].map(|l| 0.5 * (force_n[l] - force_n[l + 1]));
     let moment = 2.0 * (half_diff[0] * corner_y_m[0] + half_diff[1] * corner_y_m[2]);
     for (axle, l) in [(0, 0), (1, 2)] {
@@ -364,9 +378,19 @@ fn share_roll(force_n: &mut [f64; 4], corner_y_m: &[f64; 4], front_share: f64) {
         } else {
             1.0 - front_share
         };
-        let change = share * moment / (2.0 * corner_y_m[l]) - half_diff[axle];
+        let change = part * (share * moment / (2.0 * corner_y_m[l]) - half_diff[axle]);
         force_n[l] += change;
         force_n[l + 1] -= change;
+    }
+}
+
+/// 0 at or below `lo`, 1 at or above `hi`, linear between (0 for NaN).
+fn ramp(x: f64, [lo, hi]: [f64; 2]) -> f64 {
+    let r = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+    if r.is_nan() {
+        0.0
+    } else {
+        r
     }
 }
 
@@ -379,11 +403,32 @@ mod tests {
         let moment = |f: &[f64; 4]| (0..4).map(|i| f[i] * y[i]).sum::<f64>();
         for share in [0.0, 0.5, 0.9, 1.3] {
             let mut f = before;
-            super::share_roll(&mut f, &y, share);
+            super::share_roll(&mut f, &y, share, 1.0);
             assert!((moment(&f) - moment(&before)).abs() < 1e-9);
             assert!((f[0] + f[1] - before[0] - before[1]).abs() < 1e-9);
             assert!((f[2] + f[3] - before[2] - before[3]).abs() < 1e-9);
             assert!(((f[0] - f[1]) * y[0] - share * moment(&before)).abs() < 1e-9);
+            // Part of the way is that part of the front moment's change.
+            let mut half = before;
+            super::share_roll(&mut half, &y, share, 0.25);
+            let front = |f: &[f64; 4]| (f[0] - f[1]) * y[0];
+            let want = front(&before) + 0.25 * (front(&f) - front(&before));
+            assert!((front(&half) - want).abs() < 1e-9);
+            assert!((moment(&half) - moment(&before)).abs() < 1e-9);
+            assert!((half[0] + half[1] - before[0] - before[1]).abs() < 1e-9);
+            let mut none = before;
+            super::share_roll(&mut none, &y, share, 0.0);
+            assert_eq!(none, before);
         }
+    }
+
+    #[test]
+    fn the_share_ramps_with_lateral_acceleration() {
+        let r = |x| super::ramp(x, [2.0, 4.0]);
+        assert_eq!(
+            [r(0.0), r(2.0), r(3.0), r(4.0), r(9.0)],
+            [0.0, 0.0, 0.5, 1.0, 1.0]
+        );
+        assert_eq!(r(f64::NAN), 0.0);
     }
 }

@@ -96,6 +96,13 @@ pub struct NnPidParams {
     /// `roll_front_share` too (off by default: in the ISO 7401 step steer it takes
     /// a quarter off the yaw overshoot, but costs snaking comfort).
     pub skyhook_roll_share: bool,
+    /// Without `skyhook_roll_share`: share sky-hook's roll moment by
+    /// `roll_front_share` in part, from none at the first lateral acceleration
+    /// to all at the second (m/s^2, magnitude, as the ECU's accelerometer
+    /// reads it). Sharing always takes yaw overshoot out but costs comfort
+    /// on a straight road; in a manoeuvre fast enough to need it (snaking at
+    /// 100 km/h is about 3 m/s^2) it takes 3 to 5 % off the yaw-rate peak.
+    pub skyhook_roll_share_ramp_mps2: [f64; 2],
     /// Ask for an axle's share of the roll moment only in cycles where both of its
     /// dampers can give their half (a semi-active damper only resists its own
     /// motion, and half a pair is a heave force).
@@ -130,7 +137,8 @@ impl Default for NnPidParams {
             roll_front_share: 0.9,
             balanced_roll: true,
             skyhook_roll_share: false,
-            roll_rate_gate_radps: 0.0,
+            skyhook_roll_share_ramp_mps2: [2.0, 4.0],
+            roll_rate_gate_radps: 0.03,
             seed: 1,
             adapt_condition: false,
         }

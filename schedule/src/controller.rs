@@ -157,6 +157,8 @@ struct RawNnPid {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     skyhook_roll_share: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    skyhook_roll_share_ramp_mps2: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     roll_rate_gate_radps: Option<f64>,
 }
 
@@ -289,6 +291,14 @@ impl RawController {
             )?,
             balanced_roll: n.balanced_roll.unwrap_or(d.balanced_roll),
             skyhook_roll_share: n.skyhook_roll_share.unwrap_or(d.skyhook_roll_share),
+            skyhook_roll_share_ramp_mps2: {
+                let [lo, hi] = n
+                    .skyhook_roll_share_ramp_mps2
+                    .unwrap_or(d.skyhook_roll_share_ramp_mps2);
+                let lo = nc.within("skyhook_roll_share_ramp_mps2", lo, 0.0, 100.0)?;
+                let hi = nc.within("skyhook_roll_share_ramp_mps2", hi, lo + 1e-3, 100.0)?;
+                [lo, hi]
+            },
             roll_rate_gate_radps: nc.within(
                 "roll_rate_gate_radps",
                 n.roll_rate_gate_radps.unwrap_or(d.roll_rate_gate_radps),
@@ -407,5 +417,43 @@ impl RawController {
                 1e6,
             )?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Schedule;
+    use std::path::Path;
+
+    /// The shipped snaking schedule with `extra` appended, as if read from its file.
+    fn load(extra: &str) -> Result<Schedule, String> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/snaking_50kmh.toml");
+        let text = std::fs::read_to_string(&path).unwrap() + extra;
+        Schedule::resolve_text(&path, &text, &[], None)
+            .map(|r| r.schedule)
+            .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn the_sky_hook_share_ramp_reads_and_must_rise() {
+        let d = skyloop_controller::nnpid::NnPidParams::default();
+        let s = load("").unwrap();
+        assert_eq!(
+            s.controller_params.nnpid.skyhook_roll_share_ramp_mps2,
+            d.skyhook_roll_share_ramp_mps2
+        );
+        let s = load("\n[controller.nnpid]\nskyhook_roll_share_ramp_mps2 = [1.0, 3.0]\n").unwrap();
+        assert_eq!(
+            s.controller_params.nnpid.skyhook_roll_share_ramp_mps2,
+            [1.0, 3.0]
+        );
+        let e =
+            load("\n[controller.nnpid]\nskyhook_roll_share_ramp_mps2 = [3.0, 2.0]\n").unwrap_err();
+        assert!(
+            e.contains("snaking_50kmh.toml")
+                && e.contains("skyhook_roll_share_ramp_mps2")
+                && e.contains("got 2"),
+            "{e}"
+        );
     }
 }
