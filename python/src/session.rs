@@ -26,6 +26,8 @@ use skyloop_runtime::closed_loop::stepper::{Stepper, StepperChange, TuneRefused}
 use skyloop_runtime::closed_loop::SimSummary;
 use skyloop_schedule::Schedule as Checked;
 
+pub(crate) use skyloop_core::params::closest;
+
 use crate::errors::{raise, RunError, ScheduleError};
 use crate::schedule::Schedule;
 
@@ -373,40 +375,3 @@ impl Drop for SimSession {
     }
 }
 
-/// Up to five of `names` closest to `name`: by edit distance, within a third
-/// of its length (at least 3), or sharing its last part (`roll_rad`), or
-/// holding it whole (`skyhook.c_sky`).
-pub(crate) fn closest<'n>(name: &str, names: impl Iterator<Item = &'n str>) -> Vec<String> {
-    let within = (name.chars().count() / 3).max(3);
-    let tail = name.rsplit('.').next().unwrap_or(name);
-    let mut near: Vec<(usize, &str)> = names
-        .filter_map(|n| {
-            let d = distance(name, n);
-            let shares = n.rsplit('.').next() == Some(tail) || n.contains(name);
-            (d <= within || shares).then_some((d, n))
-        })
-        .collect();
-    near.sort();
-    near.into_iter()
-        .take(5)
-        .map(|(_, n)| n.to_string())
-        .collect()
-}
-
-/// Levenshtein distance, in characters.
-fn distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut diagonal = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let above = row[j + 1];
-            row[j + 1] = (above + 1)
-                .min(row[j] + 1)
-                .min(diagonal + (ca != cb) as usize);
-            diagonal = above;
-        }
-    }
-    row[b.len()]
-}

@@ -392,6 +392,8 @@ struct Replayer<'a> {
     first_difference: Option<String>,
     /// Calibrations the run applied, by task cycle.
     calibrations: Vec<crate::calibrate::ControllerChange>,
+    /// The schedule's `tunable.*` stimuli, computed again as the controller computed them.
+    stimuli: crate::calibrate::stimulus::TunableStimuli,
     /// An ECU on the bus: the commands the run took up from it, in order.
     taken: Option<Vec<TakenCommand>>,
     taken_next: usize,
@@ -439,6 +441,7 @@ impl<'a> Replayer<'a> {
             cycles: 0,
             first_difference: None,
             calibrations: Vec::new(),
+            stimuli: crate::calibrate::stimulus::TunableStimuli::new(schedule),
             taken: None,
             taken_next: 0,
         })
@@ -579,7 +582,13 @@ impl<'a> Replayer<'a> {
                 self.differs(|| format!("controller task cycle {}: its input from frame {cycle} (the frame it received was not the one the plant sent: lost or mixed on the link?)", d.task_cycle));
             }
             let controller = self.controller.as_mut().expect("a controller");
-            crate::calibrate::apply_at(controller, &self.calibrations, d.task_cycle);
+            // The calibrations from outside, then the stimuli, as the controller applied them.
+            let mut outside = crate::calibrate::stimulus::Outside {
+                task: controller,
+                stimuli: &mut self.stimuli,
+            };
+            crate::calibrate::apply_at(&mut outside, &self.calibrations, d.task_cycle);
+            self.stimuli.apply(controller, cycle);
             let cmd = controller.process(&input);
             if hash_f64(&cmd.current_cmd_a) != d.command_hash {
                 self.differs(|| {

@@ -62,6 +62,33 @@ impl ControllerKind {
     pub fn runs_in_skyloop(self) -> bool {
         !matches!(self, ControllerKind::Passive | ControllerKind::External)
     }
+
+    /// Why tunable `i` (`skyloop_controller::tune::TABLE`) cannot change in
+    /// a run of this law over `transport`, or `None` where it can: the
+    /// built-in laws have all of them, a constant law or a virtual ECU only
+    /// the fail-safe's current (the plant's side of it); over CAN the
+    /// controller may be a real ECU, tuned by its own tools, so none. What
+    /// the XCP slave serves as writable and what a `tunable.*` stimulus may
+    /// drive, both.
+    pub fn tunable_refused(
+        self,
+        transport: crate::Transport,
+        i: usize,
+    ) -> Option<&'static str> {
+        if transport == crate::Transport::Can {
+            return Some("over CAN the controller may be a real ECU, tuned by its own tools: no tunable changes in the run");
+        }
+        match self {
+            ControllerKind::Skyhook | ControllerKind::NnPid => None,
+            ControllerKind::Constant | ControllerKind::Fmu => {
+                (skyloop_controller::tune::TABLE[i].name != "failsafe.passive_current_a").then_some(
+                    "a constant law or a virtual-ECU FMU has none of the built-in laws' parameters: only failsafe.passive_current_a changes",
+                )
+            }
+            ControllerKind::Passive => Some("law = \"passive\" has no controller to tune"),
+            ControllerKind::External => Some("law = \"external\" is an ECU on the bus, tuned by its own tools"),
+        }
+    }
 }
 
 impl std::str::FromStr for ControllerKind {

@@ -474,7 +474,13 @@ impl RawSchedule {
         let can = self.can.check(&c, text)?;
         let mut realtime = self.realtime_checked(&c)?;
         self.external_ecu(&c, ctl.kind, &can, &mut realtime)?;
-        let stimuli = self.stimuli(&c, &mr_damper, ctl.kind, run_duration_s)?;
+        let stimuli = self.stimuli(
+            &c,
+            &mr_damper,
+            ctl.kind,
+            ctl.calibration.damper.current_max_a,
+            run_duration_s,
+        )?;
         let mut record = self.record.check(&c)?;
         record.options.stimulus = !stimuli.is_empty();
         Ok(Schedule {
@@ -578,17 +584,27 @@ impl RawSchedule {
     }
 
     /// `[[stimulus]]`, each checked, and refused where nothing could feel it:
-    /// a plant FMU has its own road and driver, a passive car no MR damper.
+    /// a plant FMU has its own road and driver, a passive car no MR damper, a
+    /// law without the tunable (or a run whose controller takes no
+    /// calibration) no tunable stimulus. A tunable's bounds are the XCP
+    /// slave's, with the ECU's calibrated `calibrated_current_max_a`.
     fn stimuli(
         &self,
         c: &Checker<'_>,
         mr: &MrParams,
         kind: ControllerKind,
+        calibrated_current_max_a: f64,
         duration_s: f64,
     ) -> Result<Stimuli, ParamError> {
         use stimulus::Target;
         let cycles = (duration_s / limits::PLANT_STEP_S).round() as u64;
-        let stimuli = stimulus::check_all(c, &self.stimulus, mr.current_max_a, cycles)?;
+        let stimuli = stimulus::check_all(
+            c,
+            &self.stimulus,
+            mr.current_max_a,
+            calibrated_current_max_a,
+            cycles,
+        )?;
         for (k, s) in stimuli.list.iter().enumerate() {
             let sc = c.table(&format!("stimulus[{k}]"));
             let outside = matches!(s.target, Target::Steer | Target::Road(_));
@@ -597,6 +613,12 @@ impl RawSchedule {
             }
             if matches!(s.target, Target::Current(_)) && kind == ControllerKind::Passive {
                 return Err(sc.error("target", "law = \"passive\" fits passive dampers: a damper current drives nothing; choose an MR law (law = \"constant\", \"skyhook\", ...)"));
+            }
+            if let Target::Tunable(i) = s.target {
+                if let Some(why) = kind.tunable_refused(self.run.transport, i) {
+                    let name = skyloop_controller::tune::TABLE[i].name;
+                    return Err(sc.error("target", format!("`{name}` cannot change in this run: {why}")));
+                }
             }
         }
         Ok(stimuli)

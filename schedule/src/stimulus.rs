@@ -11,7 +11,23 @@
 //! | `road.fl` .. `road.rr`, `road.all` | a height offset under a wheel (m), its rate following | `add` only | ±0.5 m, a wheel's travel |
 //! | `sensor.<channel>` | a sensor channel as sent (channel units) | `replace` (default) or `add` | twice the channel's physical range, so an out-of-range reading can be inserted |
 //! | `current.fl` .. `current.rr`, `current.all` | the damper current at the plant (A), whatever the controller commands | `replace` (default) or `add` | 0 to the MR damper's maximum |
-//! | `tunable.<name>` | a controller tunable | refused for now | |
+//! | `tunable.<name>` | a controller tunable (`skyloop_controller::tune::TABLE`'s name, `tunable.skyhook.c_sky_ns_per_m`), as a calibration tool's automated sweep sets it; back to its value without the stimulus when the window ends | `replace` only | the tunable's own (the XCP slave's, the ECU's calibrated damper current for a current); a switch 0 or 1 only, from a `step` or a `table` with `interpolate = "hold"` |
+//!
+//! A tunable stimulus is applied by the controller, not the plant: before
+//! the activation that processes the frame of plant cycle `k`, a stimulus
+//! whose window holds `k` sets the tunable to its value at `k`, when the
+//! value's bits change (a constant step is one change). When its window ends
+//! the tunable goes back to its value without the stimulus: the one it had
+//! before the window opened, or the last calibration (XCP, a session's `set`)
+//! that came during the window, which the stimulus overrode there: inside its
+//! window the stimulus wins, as a bench's signal generator holds its channel
+//! until it stops. It is refused where the run's law cannot take the tunable
+//! (`ControllerKind::tunable_refused`). Its changes are not calibrations: a
+//! run's `calibrations` (and a session's `changes`) keep only those from
+//! outside, and a replay computes the stimulus again from the resolved
+//! schedule, so nothing is applied twice. `/stimulus` records the value set
+//! each cycle (`tunable`, in `TABLE` order, null for a tunable no stimulus
+//! drives that cycle).
 //!
 //! The value is a pure function of the plant cycle and the schedule: cycle `k`
 //! (the step from `k` ms to `k + 1` ms) is driven when `start <= k < end`, at the
@@ -34,8 +50,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use skyloop_controller::failsafe::CHANNEL_LIMITS;
+use skyloop_controller::tune::{self, TunableKind};
 use skyloop_core::channel::{Channel, SensorFrame};
-use skyloop_core::params::{echo, read_bounded, Checker, ParamError};
+use skyloop_core::params::{closest, echo, read_bounded, Checker, ParamError};
 use skyloop_plant::manoeuvre::STEER_LIMIT_RAD;
 
 use super::limits::{CYCLES_MAX, MAX_ENTRIES, PLANT_STEP_S, ROAD_EVENT_MAX_M};
@@ -61,6 +78,8 @@ pub enum Target {
     Sensor(Channel),
     /// The damper current applied at the corners whose bits are set (A).
     Current(u8),
+    /// A controller tunable, its index in `skyloop_controller::tune::TABLE`.
+    Tunable(usize),
 }
 
 /// How a stimulus combines with what it drives.
@@ -462,6 +481,7 @@ impl RawStimulus {
         &self,
         c: &Checker<'_>,
         current_max_a: f64,
+        tunable_current_max_a: f64,
         run_cycles: u64,
     ) -> Result<Stimulus, ParamError> {
         let Some((_, allowed)) = KIND_KEYS.iter().find(|(k, _)| *k == self.kind) else {
@@ -487,12 +507,18 @@ impl RawStimulus {
                 ));
             }
         }
-        let (target, lo, hi, default_mode) = self.target(c, current_max_a)?;
+        let (target, lo, hi, default_mode) = self.target(c, current_max_a, tunable_current_max_a)?;
         let mode = self.mode.unwrap_or(default_mode);
         if matches!(target, Target::Road(_)) && mode != Mode::Add {
             return Err(c.error(
                 "mode",
                 "a road stimulus is an offset added to the road's height: mode = \"add\"",
+            ));
+        }
+        if matches!(target, Target::Tunable(_)) && mode != Mode::Replace {
+            return Err(c.error(
+                "mode",
+                "a tunable stimulus sets the tunable's value, as a calibration does: mode = \"replace\"",
             ));
         }
         let (lo, hi) = match (mode, target) {
@@ -509,6 +535,9 @@ impl RawStimulus {
             if dropped && !(matches!(target, Target::Sensor(_)) && mode == Mode::Replace) {
                 return Err(c.error("points", "an empty value (a channel not delivered) is for a sensor target with mode = \"replace\" only"));
             }
+        }
+        if let Target::Tunable(i) = target {
+            check_switch(c, i, &wave)?;
         }
         let (min, max) = wave.extremes();
         let key = wave_key(&wave);
@@ -537,6 +566,7 @@ impl RawStimulus {
         &self,
         c: &Checker<'_>,
         current_max_a: f64,
+        tunable_current_max_a: f64,
     ) -> Result<(Target, f64, f64, Mode), ParamError> {
         let (head, tail) = self
             .target
@@ -593,10 +623,28 @@ impl RawStimulus {
                 (Target::Sensor(ch), -range, range, Mode::Replace)
             }
             "tunable" => {
-                return Err(c.error("target", "a tunable stimulus is not yet supported: drive steer, road.*, sensor.* or current.*, or change a tunable with `skyloop tune`"));
+                let i = tune::index(tail).ok_or_else(|| {
+                    let near = closest(tail, tune::TABLE.iter().map(|t| t.name));
+                    let all: Vec<_> = tune::TABLE.iter().map(|t| t.name).collect();
+                    let near = if near.is_empty() {
+                        String::new()
+                    } else {
+                        format!("did you mean {}? ", near.join(", "))
+                    };
+                    c.error(
+                        "target",
+                        format!(
+                            "unknown tunable `{}`; {near}known: {}",
+                            echo(tail),
+                            all.join(", ")
+                        ),
+                    )
+                })?;
+                let (lo, hi) = tune::bounds(i, tunable_current_max_a);
+                (Target::Tunable(i), lo, hi, Mode::Replace)
             }
             _ => {
-                return Err(c.error("target", format!("unknown target `{}`; known: steer, road.CORNER, sensor.CHANNEL, current.CORNER (CORNER: fl, fr, rl, rr, all)", echo(&self.target))));
+                return Err(c.error("target", format!("unknown target `{}`; known: steer, road.CORNER, sensor.CHANNEL, current.CORNER (CORNER: fl, fr, rl, rr, all), tunable.NAME", echo(&self.target))));
             }
         })
     }
@@ -720,6 +768,37 @@ impl RawStimulus {
     }
 }
 
+/// A switch tunable takes 0 or 1 only: a step, or a table held between its
+/// points, of those values. A sine, ramp or an interpolated table would pass
+/// through the values between.
+fn check_switch(c: &Checker<'_>, i: usize, wave: &Wave) -> Result<(), ParamError> {
+    let t = &tune::TABLE[i];
+    if t.kind != TunableKind::Switch {
+        return Ok(());
+    }
+    let values: &[f64] = match wave {
+        Wave::Step { value } => std::slice::from_ref(value),
+        Wave::Table {
+            value,
+            interpolate: Interpolate::Hold,
+            ..
+        } => value,
+        Wave::Table { .. } => {
+            return Err(c.error("interpolate", format!("`{}` is a switch (0 or 1): a table drives it with interpolate = \"hold\", never a value between", t.name)));
+        }
+        _ => {
+            return Err(c.error("kind", format!("`{}` is a switch (0 or 1): drive it with kind = \"step\", or a \"table\" with interpolate = \"hold\"", t.name)));
+        }
+    };
+    if let Some(v) = values.iter().find(|&&v| v != 0.0 && v != 1.0) {
+        return Err(c.error(
+            wave_key(wave),
+            format!("`{}` is a switch: 0 (off) or 1 (on), got {v}", t.name),
+        ));
+    }
+    Ok(())
+}
+
 /// The key that holds a wave's values, for naming a bound it breaks.
 fn wave_key(w: &Wave) -> &'static str {
     match w {
@@ -807,6 +886,7 @@ pub(crate) fn check_all(
     c: &Checker<'_>,
     raw: &[RawStimulus],
     current_max_a: f64,
+    tunable_current_max_a: f64,
     run_cycles: u64,
 ) -> Result<Stimuli, ParamError> {
     if raw.len() > MAX_ENTRIES {
@@ -822,6 +902,7 @@ pub(crate) fn check_all(
             s.check(
                 &c.table(&format!("stimulus[{k}]")),
                 current_max_a,
+                tunable_current_max_a,
                 run_cycles,
             )
         })
@@ -996,6 +1077,118 @@ mod tests {
         assert_eq!(at(1200), (4.0, 1));
     }
 
+    /// [`load`] with `overrides` (`--set`) applied.
+    fn load_set(tag: &str, extra: &str, overrides: &[&str]) -> Result<Schedule, ParamError> {
+        let repo = std::fs::canonicalize(Path::new(env!("CARGO_MANIFEST_DIR")).join("..")).unwrap();
+        let text = std::fs::read_to_string(repo.join("schedules/step_steer_80kmh.toml"))
+            .unwrap()
+            .replace("\"../", &format!("\"{}/", repo.display()))
+            + "\n"
+            + extra;
+        let dir =
+            std::env::temp_dir().join(format!("skyloop-stimulus-{}-{tag}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let set: Vec<crate::Override> = overrides.iter().map(|o| o.parse().unwrap()).collect();
+        let r = Schedule::resolve_text(&dir.join("s.toml"), &text, &set, None);
+        std::fs::remove_dir_all(&dir).unwrap();
+        r.map(|r| r.schedule)
+    }
+
+    fn set_error(tag: &str, extra: &str, overrides: &[&str]) -> String {
+        match load_set(tag, extra, overrides) {
+            Ok(_) => panic!("{tag}: loaded"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_tunable_stimulus_names_its_tunable_within_the_slaves_bounds() {
+        let sky = tune::index("skyhook.c_sky_ns_per_m").unwrap();
+        let s = one("tunable", "[[stimulus]]\nkind = \"sine\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nstart_cycle = 2000\nend_cycle = 3000\noffset = 4000.0\namplitude = 1500.0\nfrequency_hz = 2.0\n");
+        assert_eq!(
+            (s.target, s.mode, s.start_cycle, s.end_cycle),
+            (Target::Tunable(sky), Mode::Replace, 2000, 3000)
+        );
+        assert_eq!(s.at(2000), Some(4000.0));
+        // A quarter period (125 ms) in: the crest.
+        assert!((s.at(2125).unwrap() - 5500.0).abs() < 1e-9);
+        // A switch from a held table of 0 and 1, and the fail-safe's current
+        // up to the ECU's calibrated maximum.
+        let s = load("switch", "[[stimulus]]\nkind = \"table\"\ntarget = \"tunable.nnpid.balanced_roll\"\ninterpolate = \"hold\"\npoints = [[0.0, 0.0], [1.0, 1.0]]\n\n[[stimulus]]\nkind = \"ramp\"\ntarget = \"tunable.failsafe.passive_current_a\"\nto = 0.5\nramp_s = 1.0\n", &[]).unwrap();
+        let list = &s.stimuli.list;
+        assert_eq!(
+            list[0].target,
+            Target::Tunable(tune::index("nnpid.balanced_roll").unwrap())
+        );
+        assert_eq!([list[0].at(999), list[0].at(1000)], [Some(0.0), Some(1.0)]);
+        let max_a = s.calibration.damper.current_max_a;
+        let e = error("current_max", &format!("[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.failsafe.passive_current_a\"\nvalue = {}\n", max_a + 0.25), &[]);
+        assert!(
+            e.contains("key `stimulus[0].value`") && e.contains(&format!("[0, {max_a}]")),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bad_tunable_stimuli_are_refused_naming_the_key_and_why() {
+        let e = error("t_bound", "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 2e6\n", &[]);
+        assert!(
+            e.contains("s.toml:")
+                && e.contains("key `stimulus[0].value`")
+                && e.contains("[0, 1000000]"),
+            "{e}"
+        );
+        // A sine's crest past the bound, though its offset is inside.
+        let e = error("t_sine", "[[stimulus]]\nkind = \"sine\"\ntarget = \"tunable.nnpid.roll_front_share\"\noffset = 1.5\namplitude = 0.6\nfrequency_hz = 1.0\n", &[]);
+        assert!(
+            e.contains("key `stimulus[0].amplitude`") && e.contains("2.1") && e.contains("[0, 2]"),
+            "{e}"
+        );
+        let e = error("t_unknown", "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.c_sky\"\nvalue = 1.0\n", &[]);
+        assert!(
+            e.contains("key `stimulus[0].target`")
+                && e.contains("unknown tunable `c_sky`")
+                && e.contains("did you mean skyhook.c_sky_ns_per_m?"),
+            "{e}"
+        );
+        let e = error("t_add", "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nmode = \"add\"\nvalue = 100.0\n", &[]);
+        assert!(
+            e.contains("key `stimulus[0].mode`") && e.contains("mode = \"replace\""),
+            "{e}"
+        );
+        let e = error("t_switch_sine", "[[stimulus]]\nkind = \"sine\"\ntarget = \"tunable.nnpid.skyhook_roll_share\"\noffset = 0.5\namplitude = 0.5\nfrequency_hz = 1.0\n", &[]);
+        assert!(
+            e.contains("key `stimulus[0].kind`") && e.contains("is a switch"),
+            "{e}"
+        );
+        let e = error("t_switch_lin", "[[stimulus]]\nkind = \"table\"\ntarget = \"tunable.nnpid.skyhook_roll_share\"\npoints = [[0.0, 0.0], [1.0, 1.0]]\n", &[]);
+        assert!(
+            e.contains("key `stimulus[0].interpolate`") && e.contains("\"hold\""),
+            "{e}"
+        );
+        let e = error("t_switch_half", "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.nnpid.balanced_roll\"\nvalue = 0.5\n", &[]);
+        assert!(
+            e.contains("key `stimulus[0].value`") && e.contains("0 (off) or 1 (on), got 0.5"),
+            "{e}"
+        );
+        // A law without the tunable, and a run whose controller takes no calibration.
+        let sky = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 4000.0\n";
+        let e = set_error("t_constant", sky, &["controller.law=constant", "controller.currents_a=[1.0, 1.0, 1.0, 1.0]"]);
+        assert!(
+            e.contains("key `stimulus[0].target`")
+                && e.contains("cannot change in this run")
+                && e.contains("only failsafe.passive_current_a"),
+            "{e}"
+        );
+        let fallback = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.failsafe.passive_current_a\"\nvalue = 0.5\n";
+        assert!(load_set("t_constant_ok", fallback, &["controller.law=constant", "controller.currents_a=[1.0, 1.0, 1.0, 1.0]"]).is_ok());
+        let e = set_error("t_passive", fallback, &["controller.law=passive"]);
+        assert!(e.contains("law = \"passive\" has no controller"), "{e}");
+        let e = set_error("t_can", sky, &["run.transport=can"]);
+        assert!(e.contains("over CAN"), "{e}");
+    }
+
     /// The error of a bad schedule, as a person reads it.
     fn error(tag: &str, extra: &str, files: &[(&str, &str)]) -> String {
         match load(tag, extra, files) {
@@ -1051,15 +1244,6 @@ mod tests {
         );
         assert!(
             e.contains("key `stimulus[0].amplitude`") && e.contains("not a key of kind = \"step\""),
-            "{e}"
-        );
-        let e = error(
-            "tunable",
-            "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.c_sky\"\nvalue = 1.0\n",
-            &[],
-        );
-        assert!(
-            e.contains("key `stimulus[0].target`") && e.contains("not yet"),
             "{e}"
         );
         let e = error(

@@ -13,6 +13,7 @@
 
 pub mod a2l;
 pub mod residual;
+pub mod stimulus;
 
 use serde::{Deserialize, Serialize};
 use skyloop_controller::tune::{self, TunableKind, TUNABLES};
@@ -20,7 +21,7 @@ use skyloop_io::messages::CalibrationMsg;
 use skyloop_io::shm::{self, Sub};
 use skyloop_io::xcp::map::Param;
 
-use skyloop_schedule::{ControllerKind, Schedule, Transport};
+use skyloop_schedule::{ControllerKind, Schedule};
 
 /// The iceoryx2 service calibrations travel on.
 pub const SERVICE: &str = "calibration";
@@ -32,16 +33,10 @@ const KEPT: usize = 4096;
 /// have all of them, another law only the fail-safe's current; over CAN the
 /// controller may be a real ECU, tuned by its own tools, so none.
 pub fn writable(schedule: &Schedule, i: usize) -> bool {
-    if schedule.run.transport == Transport::Can {
-        return false;
-    }
-    match schedule.controller {
-        ControllerKind::Skyhook | ControllerKind::NnPid => true,
-        ControllerKind::Constant | ControllerKind::Fmu => {
-            tune::TABLE[i].name == "failsafe.passive_current_a"
-        }
-        ControllerKind::Passive | ControllerKind::External => false,
-    }
+    schedule
+        .controller
+        .tunable_refused(schedule.run.transport, i)
+        .is_none()
 }
 
 /// The tunables of `schedule`'s controller, as the slave serves them, then

@@ -17,6 +17,7 @@ use super::controller_task::{command_msg, controller_input, input_hash, Controll
 use super::link::ControllerLink;
 use super::pacing::{lockstep_pause, periods_behind};
 use crate::alloc_count;
+use crate::calibrate::stimulus::{Outside, TunableStimuli};
 use crate::decisions::{hash_f64, ControllerDecision, DecisionLog, NONE};
 use crate::rt;
 use crate::timing::{Hist, Stats};
@@ -65,6 +66,11 @@ pub struct ControllerResult {
     /// Calibrations applied beyond those kept.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub calibrations_unkept: u64,
+    /// Changes the schedule's `tunable.*` stimuli made (each value a window
+    /// set, each return at a window's end): not calibrations, since a
+    /// replay computes them again from the schedule; `/stimulus` has their values.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tunable_stimulus_changes: u64,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -286,6 +292,8 @@ pub(crate) struct ControllerLoop<'a, C: Clock> {
     model_error: Option<String>,
     /// New calibrations from the XCP slave, applied before a frame is processed.
     tuner: crate::calibrate::Tuner<'a>,
+    /// The schedule's `tunable.*` stimuli, applied after the calibrations, before a frame.
+    stimuli: TunableStimuli,
     /// Regressions planted for the tests of the realtime verdicts.
     pub(crate) planted: crate::planted::Planted,
 }
@@ -318,6 +326,7 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             decisions,
             model_error: None,
             tuner,
+            stimuli: TunableStimuli::new(schedule),
             planted: crate::planted::Planted::default(),
         }
     }
@@ -401,6 +410,7 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             model_error: self.model_error.clone(),
             calibrations: self.tuner.applied(),
             calibrations_unkept: self.tuner.overflow,
+            tunable_stimulus_changes: self.stimuli.changes(),
         };
         let flushed = self.decisions.finish().map(|_| ());
         (result, flushed, self.model_error)
@@ -417,8 +427,14 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
         link: &mut L,
     ) {
         let input = controller_input(m.frame(), m.alive_counter, fresh, link_ok);
-        // A calibration takes effect here, at the period's boundary, before the frame.
-        self.tuner.poll(&mut self.task, self.task_cycle, m.cycle);
+        // A calibration takes effect here, at the period's boundary, before
+        // the frame; a tunable stimulus after it, winning inside its window.
+        let mut outside = Outside {
+            task: &mut self.task,
+            stimuli: &mut self.stimuli,
+        };
+        self.tuner.poll(&mut outside, self.task_cycle, m.cycle);
+        self.stimuli.apply(&mut self.task, m.cycle);
         let cmd = self.task.process(&input);
         if let Some(e) = self.task.fault() {
             // No command answers this frame: the plant's fail-safe, or lockstep's stop, follows.

@@ -9,6 +9,8 @@ use skyloop_fmu::FmuError;
 use skyloop_io::messages::{CommandMsg, SensorMsg};
 
 use super::controller_task::{command_msg, controller_input, ControllerTask};
+use crate::calibrate::stimulus::{Outside, TunableStimuli};
+use crate::calibrate::Tunable;
 
 /// The plant's end: sends sensor frames, receives commands.
 pub trait PlantLink {
@@ -68,12 +70,25 @@ pub enum Answerer<'a> {
     Given(&'a mut Controller),
 }
 
+impl Tunable for Answerer<'_> {
+    fn tune(&mut self, i: usize, value: f64) -> bool {
+        match self {
+            Answerer::Task(t) => t.tune(i, value),
+            Answerer::Given(c) => c.tune(i, value),
+            Answerer::Nobody => false,
+        }
+    }
+}
+
 /// The in-process link (`skyloop simulate`): a frame sent is answered at once
 /// by the controller, on this thread, as the lockstep controller answers it
-/// (every frame, its period index counting each), and the command waits to be
-/// polled. It is the same loop as the nodes', with the link cut to a call.
+/// (every frame, its period index counting each), the schedule's tunable
+/// stimuli applied before it as the controller node applies them, and the
+/// command waits to be polled. It is the same loop as the nodes', with the
+/// link cut to a call.
 pub struct InProcess<'a> {
     answerer: Answerer<'a>,
+    stimuli: TunableStimuli,
     ideal: bool,
     truth: Option<Estimate>,
     pending: Option<CommandMsg>,
@@ -83,11 +98,13 @@ pub struct InProcess<'a> {
 }
 
 impl<'a> InProcess<'a> {
-    /// A link to `answerer`; `ideal` feeds it the true state (`sensors.ideal`).
-    pub fn new(answerer: Answerer<'a>, ideal: bool) -> Self {
+    /// A link to `answerer` under `schedule`: its tunable stimuli, and the
+    /// true state fed where it says `sensors.ideal`.
+    pub fn new(answerer: Answerer<'a>, schedule: &skyloop_schedule::Schedule) -> Self {
         InProcess {
             answerer,
-            ideal,
+            stimuli: TunableStimuli::new(schedule),
+            ideal: schedule.ideal_sensors,
             truth: None,
             pending: None,
             task_cycle: 0,
@@ -103,12 +120,16 @@ impl<'a> InProcess<'a> {
     /// Sets tunable `i` of the controller before the next frame it answers;
     /// false where its law has no such parameter.
     pub fn tune(&mut self, i: usize, value: f64) -> bool {
-        use crate::calibrate::Tunable;
-        match &mut self.answerer {
-            Answerer::Task(t) => t.tune(i, value),
-            Answerer::Given(c) => c.tune(i, value),
-            Answerer::Nobody => false,
+        Outside {
+            task: &mut self.answerer,
+            stimuli: &mut self.stimuli,
         }
+        .tune(i, value)
+    }
+
+    /// The value of tunable `i` the controller holds, where a stimulus drives it.
+    pub fn stimulus_holds(&self, i: usize) -> Option<f64> {
+        self.stimuli.holds(i)
     }
 
     /// Ends the link, handing back the controller task.
@@ -127,6 +148,7 @@ impl PlantLink for InProcess<'_> {
             return;
         }
         let input = controller_input(msg.frame(), msg.alive_counter, true, true);
+        self.stimuli.apply(&mut self.answerer, msg.cycle);
         let truth = self.truth.take().filter(|_| self.ideal);
         let cmd = match (&mut self.answerer, truth) {
             (Answerer::Nobody, _) => return,

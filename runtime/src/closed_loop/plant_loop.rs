@@ -874,7 +874,7 @@ mod tests {
         let task = ControllerTask::new(s, ControllerKind::NnPid)
             .unwrap()
             .unwrap();
-        let mut link = InProcess::new(Answerer::Task(task), false);
+        let mut link = InProcess::new(Answerer::Task(task), s);
         let mut plant = PlantLoop::new(
             s,
             clock,

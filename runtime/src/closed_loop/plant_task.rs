@@ -343,13 +343,19 @@ impl PlantTask {
     pub fn stimulus(&self) -> skyloop_io::record::StimulusMsg {
         let k = self.cycle.saturating_sub(1);
         let mut active = 0u64;
+        let mut tunable = [f64::NAN; skyloop_io::messages::MAX_TUNABLES];
         for (i, s) in self.stimuli.list.iter().enumerate() {
-            if s.at(k).is_some() {
+            if let Some(v) = s.at(k) {
                 active |= 1 << i;
+                if let skyloop_schedule::stimulus::Target::Tunable(t) = s.target {
+                    // The controller applies it before frame k, the one this step sent.
+                    tunable[t] = v;
+                }
             }
         }
         skyloop_io::record::StimulusMsg {
             active,
+            tunable,
             steer_angle_rad: self.steer_speed.0,
             road_offset_m: self.road_offset_m,
             current_a: self.applied_a,

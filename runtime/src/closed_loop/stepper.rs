@@ -146,7 +146,7 @@ impl<'a> Stepper<'a> {
         keep: Keep,
     ) -> Result<Self> {
         check(schedule, kind)?;
-        let link = InProcess::new(answerer, schedule.ideal_sensors);
+        let link = InProcess::new(answerer, schedule);
         let mut plant = PlantLoop::new(
             schedule,
             Monotonic,
@@ -238,9 +238,11 @@ impl<'a> Stepper<'a> {
         self.pacing.last.get()
     }
 
-    /// Tunable `name`'s value as the controller now holds it.
+    /// Tunable `name`'s value as the controller now holds it: a stimulus's
+    /// inside its window (as the last frame processed had it), else the
+    /// schedule's or the last set.
     pub fn tunable(&self, name: &str) -> Option<f64> {
-        tune::index(name).map(|i| self.values[i])
+        tune::index(name).map(|i| self.link.stimulus_holds(i).unwrap_or(self.values[i]))
     }
 
     /// Sets tunable `name` to `value` from the next cycle's frame on, within
@@ -333,7 +335,7 @@ mod tests {
         let task = super::super::ControllerTask::new(s, s.controller)
             .unwrap()
             .unwrap();
-        let mut link = InProcess::new(Answerer::Task(task), s.ideal_sensors);
+        let mut link = InProcess::new(Answerer::Task(task), s);
         let mut plant = PlantLoop::new(
             s,
             Monotonic,
@@ -415,5 +417,108 @@ mod tests {
         // The first hundred cycles equal, the change acting after them.
         assert_eq!(tuned.roll_rad[..101], plain.roll_rad[..101]);
         assert_ne!(tuned.ride, plain.ride);
+    }
+
+    /// The sky-hook ride schedule, `duration_s` long, with `extra` appended
+    /// and `set` applied.
+    fn ride_with(duration_s: f64, extra: &str, set: &[&str]) -> Schedule {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../schedules/ride_grade_b_80kmh.toml");
+        let text = std::fs::read_to_string(&path).unwrap() + "\n" + extra;
+        let mut overrides: Vec<Override> = vec![
+            format!("duration_s={duration_s}").parse().unwrap(),
+            "controller.law=\"skyhook\"".parse().unwrap(),
+        ];
+        overrides.extend(set.iter().map(|o| o.parse::<Override>().unwrap()));
+        Schedule::resolve_text(&path, &text, &overrides, None)
+            .unwrap()
+            .schedule
+    }
+
+    const SKY: &str = "skyhook.c_sky_ns_per_m";
+
+    /// A sky-hook coefficient step, `window` its keys.
+    fn sky_step(window: &str, value: f64) -> String {
+        format!("[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.{SKY}\"\n{window}value = {value:?}\n")
+    }
+
+    /// The whole run stepped, with `set` (cycle, value) of the sky-hook
+    /// coefficient made between cycles as a session makes them.
+    fn stepped(s: &Schedule, set: &[(u64, f64)]) -> (Trace, Vec<StepperChange>) {
+        let mut stepper = Stepper::of(s).unwrap();
+        for &(k, v) in set {
+            stepper.step(k - stepper.cycle());
+            stepper.tune(SKY, v).unwrap();
+        }
+        stepper.step(u64::MAX);
+        let changes = stepper.changes().to_vec();
+        (stepper.finish_trace(), changes)
+    }
+
+    fn same_run(a: &Trace, b: &Trace) {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(a.ride, b.ride);
+        assert_eq!(bits(&a.roll_rad), bits(&b.roll_rad));
+        assert_eq!(bits(&a.heave_accel_mps2), bits(&b.heave_accel_mps2));
+        let flat = |v: &[[f64; 4]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(flat(&a.current_a), flat(&b.current_a));
+    }
+
+    #[test]
+    fn a_tunable_step_over_the_whole_run_equals_its_value_in_the_schedule() {
+        let driven = ride_with(2.5, &sky_step("", 3000.0), &[]);
+        let set = ride_with(2.5, "", &["controller.skyhook.c_sky_ns_per_m=3000.0"]);
+        let plain = ride_with(2.5, "", &[]);
+        assert_eq!(tune::values(&plain.controller_params)[0], 6000.0);
+        let (a, changes) = stepped(&driven, &[]);
+        let (b, _) = stepped(&set, &[]);
+        same_run(&a, &b);
+        assert!(changes.is_empty(), "a stimulus is no session change");
+        assert_ne!(a.ride, stepped(&plain, &[]).0.ride);
+    }
+
+    #[test]
+    fn a_tunable_step_from_a_cycle_on_equals_setting_it_there() {
+        let driven = ride_with(3.0, &sky_step("start_cycle = 2000\n", 3000.0), &[]);
+        let plain = ride_with(3.0, "", &[]);
+        let (a, _) = stepped(&driven, &[]);
+        let (b, _) = stepped(&plain, &[(2000, 3000.0)]);
+        same_run(&a, &b);
+        let (c, _) = stepped(&plain, &[]);
+        assert_eq!(a.roll_rad[..2001], c.roll_rad[..2001]);
+        assert_ne!(a.ride, c.ride);
+    }
+
+    #[test]
+    fn a_window_that_ends_gives_the_tunable_back_and_wins_over_a_set_inside_it() {
+        let window = "start_cycle = 1000\nend_cycle = 2000\n";
+        let driven = ride_with(2.5, &sky_step(window, 3000.0), &[]);
+        let plain = ride_with(2.5, "", &[]);
+        // As reported: the stimulus's inside, the schedule's after.
+        let mut stepper = Stepper::of(&driven).unwrap();
+        let mut seen = Vec::new();
+        for k in [999, 1000, 1001, 1999, 2000, 2001] {
+            stepper.step(k - stepper.cycle());
+            seen.push(stepper.tunable(SKY).unwrap());
+        }
+        assert_eq!(seen, [6000.0, 6000.0, 3000.0, 3000.0, 3000.0, 6000.0]);
+        // As ridden: set at the window's edges, by hand.
+        let (a, _) = stepped(&driven, &[]);
+        let (b, _) = stepped(&plain, &[(1000, 3000.0), (2000, 6000.0)]);
+        same_run(&a, &b);
+        // A set inside the window waits for its end; one after it holds.
+        let (c, changes) = stepped(&driven, &[(1500, 4500.0)]);
+        let (d, _) = stepped(&plain, &[(1000, 3000.0), (2000, 4500.0)]);
+        same_run(&c, &d);
+        assert_eq!(
+            changes,
+            [StepperChange {
+                cycle: 1500,
+                parameter: SKY.into(),
+                old: 6000.0,
+                new: 4500.0
+            }]
+        );
+        assert_ne!(a.ride, c.ride);
     }
 }
