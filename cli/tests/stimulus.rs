@@ -2,7 +2,8 @@
 //! gives the manoeuvre's run; a damper-current override is the current the
 //! plant applies (read back from the recording by the Python `mcap` package,
 //! a reader that knows nothing of skyloop), recorded on `/stimulus`; and a run
-//! with stimuli replays bit for bit.
+//! with stimuli replays bit for bit. A tunable stimulus rides as the value
+//! set in the schedule, replays, and equals `simulate` in lockstep.
 
 mod common;
 
@@ -227,5 +228,138 @@ fn a_bad_stimulus_stops_the_run_before_it_starts_naming_file_line_and_key() {
     assert!(
         err.contains("bad_stimulus.toml:") && err.contains("key `stimulus[0].amplitude`"),
         "{err}"
+    );
+}
+
+/// The ride schedule under the sky-hook law, `duration_s` long, with `extra`
+/// appended.
+fn skyhook_variant(name: &str, duration_s: f64, extra: &str) -> PathBuf {
+    let base = variant("ride_grade_b_80kmh.toml", name, None, extra);
+    let text = std::fs::read_to_string(&base)
+        .unwrap()
+        .replace("duration_s = 40.0", &format!("duration_s = {duration_s:?}"))
+        .replace("law = \"nnpid\"", "law = \"skyhook\"");
+    std::fs::write(&base, text).unwrap();
+    base
+}
+
+const SKY_STEP: &str = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 3000.0\n";
+
+#[test]
+fn a_tunable_step_over_the_whole_run_simulates_as_the_value_in_the_schedule() {
+    // The sky-hook coefficient set to 3000 N s/m by a stimulus from cycle 0
+    // on, and in the schedule: the same run, bit for bit.
+    let driven = skyhook_variant("sky_driven", 5.0, SKY_STEP);
+    let set = skyhook_variant(
+        "sky_set",
+        5.0,
+        "[controller.skyhook]\nc_sky_ns_per_m = 3000.0\n",
+    );
+    let plain = skyhook_variant("sky_plain", 5.0, "");
+    let dirs = [scratch("sky_a"), scratch("sky_b"), scratch("sky_c")];
+    for (s, out) in [&driven, &set, &plain].into_iter().zip(&dirs) {
+        ok(&skyloop(&[
+            "simulate",
+            s.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+    }
+    let trace = |d: &Path| std::fs::read_to_string(d.join("trace.csv")).unwrap();
+    let (a, b, c) = (summary(&dirs[0]), summary(&dirs[1]), summary(&dirs[2]));
+    assert_eq!(a["controller"], "skyhook");
+    // serde_json prints the shortest text that reads back as the same f64: equal text, equal bits.
+    assert_eq!(a["ride"], b["ride"]);
+    assert!(trace(&dirs[0]) == trace(&dirs[1]), "the traces differ");
+    assert_ne!(a["ride"], c["ride"], "the coefficient changes the ride");
+}
+
+#[test]
+fn a_tunable_sweep_in_lockstep_replays_bit_for_bit_equals_simulate_and_is_recorded() {
+    // A step of the sky-hook coefficient over 0.5 s to 1.2 s, a 5 Hz sine of
+    // it over 1.5 s to 1.8 s, the schedule's 6000 N s/m between and after.
+    let sweep = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nstart_s = 0.5\nend_s = 1.2\nvalue = 3000.0\n\
+                 [[stimulus]]\nkind = \"sine\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nstart_cycle = 1500\nend_cycle = 1800\noffset = 5000.0\namplitude = 2000.0\nfrequency_hz = 5.0\n";
+    let s = skyhook_variant("sky_sweep", 2.0, sweep);
+    let out = scratch("sky_sweep_run");
+    ok(&skyloop(&[
+        "run",
+        s.to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let sim = scratch("sky_sweep_sim");
+    ok(&skyloop(&[
+        "simulate",
+        s.to_str().unwrap(),
+        "--out",
+        sim.to_str().unwrap(),
+    ]));
+    let plain = skyhook_variant("sky_sweep_plain", 2.0, "");
+    let plain_dir = scratch("sky_sweep_plain_sim");
+    ok(&skyloop(&[
+        "simulate",
+        plain.to_str().unwrap(),
+        "--out",
+        plain_dir.to_str().unwrap(),
+    ]));
+    let run = summary(&out);
+    assert_eq!(run["ride"], summary(&sim)["ride"], "lockstep and simulate");
+    assert_ne!(run["ride"], summary(&plain_dir)["ride"], "the sweep rides");
+    // Its changes: the step's value and return, 300 values of the sine and its return.
+    let controller: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+            .unwrap();
+    assert_eq!(controller["tunable_stimulus_changes"], 303);
+    assert!(
+        controller.get("calibrations").is_none(),
+        "a stimulus is no calibration: {}",
+        controller["calibrations"]
+    );
+    assert_eq!(summary(&out)["timing"]["rt_allocations"]["controller"], 0);
+    // `/stimulus` carries the value set for each cycle's frame, null outside the windows.
+    let (_, stim) = recorded(&out.join("run.mcap"));
+    assert_eq!(stim.len(), 2000);
+    for (k, m) in stim.iter().enumerate() {
+        let v = &m["tunable"][0];
+        let t = (k as f64 - 1500.0) * 1e-3;
+        match k {
+            500..=1199 => assert_eq!(v.as_f64(), Some(3000.0), "cycle {k}"),
+            1500..=1799 => {
+                let want = 5000.0 + 2000.0 * (std::f64::consts::TAU * 5.0 * t).sin();
+                assert!((v.as_f64().unwrap() - want).abs() < 1e-9, "cycle {k}: {v}");
+            }
+            _ => assert!(v.is_null(), "cycle {k}: {v}"),
+        }
+        assert!(m["tunable"][1].is_null(), "cycle {k}");
+    }
+    // The MDF 4 export carries it, read back by asammdf.
+    let mf4 = out.join("run.mf4");
+    ok(&skyloop(&[
+        "export",
+        out.to_str().unwrap(),
+        "--mdf4",
+        mf4.to_str().unwrap(),
+    ]));
+    let script = "import sys, math\nfrom asammdf import MDF\nm = MDF(sys.argv[1])\n\
+        g = [g.channel_group.acq_name for g in m.groups].index('/stimulus')\n\
+        c = m.get('tunable_0', group=g).samples\n\
+        print(len(c), sum(1 for v in c[500:1200] if v == 3000.0), sum(1 for v in c if math.isnan(v)))\n";
+    let o = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&mf4)
+        .output()
+        .unwrap();
+    ok(&o);
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "2000 700 1000");
+    let o = skyloop(&["replay", out.to_str().unwrap()]);
+    ok(&o);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("equals the run bit for bit"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
     );
 }
