@@ -243,7 +243,8 @@ fn skyhook_variant(name: &str, duration_s: f64, extra: &str) -> PathBuf {
     base
 }
 
-const SKY_STEP: &str = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 3000.0\n";
+const SKY_STEP: &str =
+    "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 3000.0\n";
 
 #[test]
 fn a_tunable_step_over_the_whole_run_simulates_as_the_value_in_the_schedule() {
@@ -355,6 +356,38 @@ fn a_tunable_sweep_in_lockstep_replays_bit_for_bit_equals_simulate_and_is_record
         .unwrap();
     ok(&o);
     assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "2000 700 1000");
+    let o = skyloop(&["replay", out.to_str().unwrap()]);
+    ok(&o);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("equals the run bit for bit"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
+#[test]
+fn a_tunable_step_in_real_time_replays_bit_for_bit() {
+    // Whatever the wall clock did to the activations, the controller set the
+    // coefficient before the frames the window names, and back after it.
+    let s = skyhook_variant(
+        "sky_realtime",
+        1.0,
+        "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nstart_cycle = 300\nend_cycle = 700\nvalue = 2000.0\n",
+    );
+    let out = scratch("sky_realtime_run");
+    ok(&skyloop(&[
+        "run",
+        s.to_str().unwrap(),
+        "--mode",
+        "realtime",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let controller: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+            .unwrap();
+    assert_eq!(controller["tunable_stimulus_changes"], 2);
+    assert_eq!(summary(&out)["timing"]["rt_allocations"]["controller"], 0);
     let o = skyloop(&["replay", out.to_str().unwrap()]);
     ok(&o);
     assert!(

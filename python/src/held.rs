@@ -393,7 +393,14 @@ impl HeldSession {
             });
         }
         match tune::index(name) {
-            Some(i) => Ok(self.values[i]),
+            // A stimulus's value where its window held the last frame, as the one-process session says.
+            Some(i) => Ok(self
+                .stepped
+                .checked_sub(1)
+                .and_then(|k| {
+                    skyloop_runtime::calibrate::stimulus::driven_value(&self.schedule, i, k)
+                })
+                .unwrap_or(self.values[i])),
             None => Err(self.unknown(name)),
         }
     }

@@ -374,4 +374,3 @@ impl Drop for SimSession {
         drop(unsafe { Box::from_raw(self.owned.as_ptr()) });
     }
 }
-

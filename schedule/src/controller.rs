@@ -70,11 +70,7 @@ impl ControllerKind {
     /// controller may be a real ECU, tuned by its own tools, so none. What
     /// the XCP slave serves as writable and what a `tunable.*` stimulus may
     /// drive, both.
-    pub fn tunable_refused(
-        self,
-        transport: crate::Transport,
-        i: usize,
-    ) -> Option<&'static str> {
+    pub fn tunable_refused(self, transport: crate::Transport, i: usize) -> Option<&'static str> {
         if transport == crate::Transport::Can {
             return Some("over CAN the controller may be a real ECU, tuned by its own tools: no tunable changes in the run");
         }

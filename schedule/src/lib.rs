@@ -617,7 +617,10 @@ impl RawSchedule {
             if let Target::Tunable(i) = s.target {
                 if let Some(why) = kind.tunable_refused(self.run.transport, i) {
                     let name = skyloop_controller::tune::TABLE[i].name;
-                    return Err(sc.error("target", format!("`{name}` cannot change in this run: {why}")));
+                    return Err(sc.error(
+                        "target",
+                        format!("`{name}` cannot change in this run: {why}"),
+                    ));
                 }
             }
         }

@@ -507,7 +507,8 @@ impl RawStimulus {
                 ));
             }
         }
-        let (target, lo, hi, default_mode) = self.target(c, current_max_a, tunable_current_max_a)?;
+        let (target, lo, hi, default_mode) =
+            self.target(c, current_max_a, tunable_current_max_a)?;
         let mode = self.mode.unwrap_or(default_mode);
         if matches!(target, Target::Road(_)) && mode != Mode::Add {
             return Err(c.error(
@@ -1145,7 +1146,11 @@ mod tests {
             e.contains("key `stimulus[0].amplitude`") && e.contains("2.1") && e.contains("[0, 2]"),
             "{e}"
         );
-        let e = error("t_unknown", "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.c_sky\"\nvalue = 1.0\n", &[]);
+        let e = error(
+            "t_unknown",
+            "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.c_sky\"\nvalue = 1.0\n",
+            &[],
+        );
         assert!(
             e.contains("key `stimulus[0].target`")
                 && e.contains("unknown tunable `c_sky`")
@@ -1174,7 +1179,14 @@ mod tests {
         );
         // A law without the tunable, and a run whose controller takes no calibration.
         let sky = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 4000.0\n";
-        let e = set_error("t_constant", sky, &["controller.law=constant", "controller.currents_a=[1.0, 1.0, 1.0, 1.0]"]);
+        let e = set_error(
+            "t_constant",
+            sky,
+            &[
+                "controller.law=constant",
+                "controller.currents_a=[1.0, 1.0, 1.0, 1.0]",
+            ],
+        );
         assert!(
             e.contains("key `stimulus[0].target`")
                 && e.contains("cannot change in this run")
@@ -1182,7 +1194,15 @@ mod tests {
             "{e}"
         );
         let fallback = "[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.failsafe.passive_current_a\"\nvalue = 0.5\n";
-        assert!(load_set("t_constant_ok", fallback, &["controller.law=constant", "controller.currents_a=[1.0, 1.0, 1.0, 1.0]"]).is_ok());
+        assert!(load_set(
+            "t_constant_ok",
+            fallback,
+            &[
+                "controller.law=constant",
+                "controller.currents_a=[1.0, 1.0, 1.0, 1.0]"
+            ]
+        )
+        .is_ok());
         let e = set_error("t_passive", fallback, &["controller.law=passive"]);
         assert!(e.contains("law = \"passive\" has no controller"), "{e}");
         let e = set_error("t_can", sky, &["run.transport=can"]);

@@ -88,11 +88,6 @@ impl TunableStimuli {
         }
     }
 
-    /// The value of tunable `i` the law holds, where a stimulus drives it.
-    pub fn holds(&self, i: usize) -> Option<f64> {
-        (self.driven & (1 << i) != 0).then(|| self.held[i])
-    }
-
     /// Changes the stimuli made so far.
     pub fn changes(&self) -> u64 {
         self.changes
@@ -104,6 +99,19 @@ impl TunableStimuli {
         self.base[i] = value;
         self.held[i] = value;
     }
+}
+
+/// The value `schedule`'s stimuli give tunable `i` for the frame of plant
+/// cycle `frame_cycle`, where a window holds it (the last in file order):
+/// what a session reports of a tunable a stimulus drives.
+pub fn driven_value(schedule: &Schedule, i: usize, frame_cycle: u64) -> Option<f64> {
+    schedule
+        .stimuli
+        .list
+        .iter()
+        .rev()
+        .filter(|s| s.target == Target::Tunable(i))
+        .find_map(|s| s.at(frame_cycle))
 }
 
 /// A law changed from outside the stimuli (a calibration, a session's

@@ -127,11 +127,6 @@ impl<'a> InProcess<'a> {
         .tune(i, value)
     }
 
-    /// The value of tunable `i` the controller holds, where a stimulus drives it.
-    pub fn stimulus_holds(&self, i: usize) -> Option<f64> {
-        self.stimuli.holds(i)
-    }
-
     /// Ends the link, handing back the controller task.
     pub fn finish(self) -> Option<ControllerTask> {
         match self.answerer {

@@ -238,11 +238,16 @@ impl<'a> Stepper<'a> {
         self.pacing.last.get()
     }
 
-    /// Tunable `name`'s value as the controller now holds it: a stimulus's
-    /// inside its window (as the last frame processed had it), else the
-    /// schedule's or the last set.
+    /// Tunable `name`'s value as the controller now holds it: a
+    /// `tunable.*` stimulus's where its window held the last frame processed,
+    /// else the schedule's or the last set.
     pub fn tunable(&self, name: &str) -> Option<f64> {
-        tune::index(name).map(|i| self.link.stimulus_holds(i).unwrap_or(self.values[i]))
+        let i = tune::index(name)?;
+        let driven = self
+            .k
+            .checked_sub(1)
+            .and_then(|k| crate::calibrate::stimulus::driven_value(self.schedule, i, k));
+        Some(driven.unwrap_or(self.values[i]))
     }
 
     /// Sets tunable `name` to `value` from the next cycle's frame on, within
