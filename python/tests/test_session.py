@@ -424,3 +424,73 @@ def test_ctrl_c_stops_a_lockstep_session_and_gives_python_its_handler_back():
             after.step(200)
         assert not after.run.summary["interrupted"] and after.run.summary["cycles"] == 200
     assert not left_behind(before), left_behind(before)
+
+
+def with_stimulus(folder, stimulus, duration_s):
+    """The ride schedule with ``stimulus`` appended, written into ``folder``
+    (its file names absolute), loaded ``duration_s`` long."""
+    text = RIDE.read_text().replace('"../', f'"{RIDE.parent.parent}/') + "\n" + stimulus
+    path = folder / "stimulus.toml"
+    path.write_text(text)
+    return skyloop.load(path, set={"duration_s": duration_s})
+
+
+def gain_step(window, value):
+    return f'[[stimulus]]\nkind = "step"\ntarget = "tunable.{GAIN}"\n{window}value = {value!r}\n'
+
+
+def trace(folder):
+    with open(folder / "trace.csv") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def test_a_tunable_stimulus_from_cycle_2000_rides_as_a_session_that_sets_it_there():
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        driven = with_stimulus(tmp, gain_step("start_cycle = 2000\n", 3000.0), 3.0)
+        with skyloop.Session(driven, out=tmp / "driven") as a:
+            a.step(2000)
+            was = a.get(GAIN)
+            a.step(1)
+            # Frame 2000 was processed with it.
+            assert (was, a.get(GAIN)) == (6000.0, 3000.0)
+            a.finish()
+        assert a.changes == []
+        with skyloop.Session(skyloop.load(RIDE, set={"duration_s": 3.0}), out=tmp / "set") as b:
+            b.step(2000)
+            b.set(GAIN, 3000.0)
+            b.finish()
+        assert a.run.ride == b.run.ride
+        assert trace(tmp / "driven") == trace(tmp / "set")
+        cli, rows = cli_simulate(driven, tmp / "cli")
+        assert cli["ride"] == a.run.ride and rows == trace(tmp / "driven")
+
+
+def test_a_lockstep_session_that_sets_a_driven_gain_inside_its_window_rides_as_simulate_and_replays():
+    # The stimulus holds 3000 N s/m over cycles 1000 to 2000; the 4500 set at
+    # 1500 waits for the window's end, as the XCP slave's would.
+    before = shm_files()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        driven = with_stimulus(tmp, gain_step("start_cycle = 1000\nend_cycle = 2000\n", 3000.0), 2.5)
+        with skyloop.Session(driven, mode="lockstep", out=tmp / "held", bin=BIN) as held:
+            held.step(1500)
+            held.set(GAIN, 4500.0)
+            assert held.get(GAIN) == 3000.0
+            held.step(501)
+            assert held.get(GAIN) == 4500.0
+        got = held.run
+        [change] = got.summary["calibrations"]
+        assert (change["frame_cycle"], change["parameter"], change["new"]) == (1500, GAIN, 4500.0)
+        replayed = got.replay()
+        assert replayed["equal"], replayed["differences"]
+        # By hand, in one process: the window's edges set as a session sets them.
+        with skyloop.Session(skyloop.load(RIDE, set={"duration_s": 2.5})) as one:
+            one.step(1000)
+            one.set(GAIN, 3000.0)
+            one.step(1000)
+            one.set(GAIN, 4500.0)
+            one.finish()
+        assert got.ride == one.run.ride
+        assert gone(got.dir)
+    assert not left_behind(before), left_behind(before)

@@ -278,8 +278,9 @@ impl Stimulus {
     }
 }
 
-/// Every stimulus of a run, applied by the plant task each cycle. Nothing here
-/// allocates: each call walks the list (at most [`MAX_ENTRIES`]).
+/// Every stimulus of a run, applied by the plant task each cycle (a tunable
+/// one by the controller, `skyloop_runtime::calibrate::stimulus`). Nothing
+/// here allocates: each call walks the list (at most [`MAX_ENTRIES`]).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Stimuli {
     /// In file order.
