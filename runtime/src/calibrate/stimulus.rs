@@ -15,6 +15,11 @@
 //! the resolved schedule; the kept calibrations it applies are only those
 //! from outside.
 //!
+//! A schedule's law takes every tunable its stimuli drive (the schedule's
+//! load refuses the others); a law given at run time instead
+//! (`simulate --controller`, `compare`'s laws) that has not one leaves that
+//! stimulus doing nothing, as a calibration of it would.
+//!
 //! Everything is set up by [`TunableStimuli::new`]: `apply` allocates
 //! nothing and takes no lock.
 
@@ -81,9 +86,15 @@ impl TunableStimuli {
         while bits != 0 {
             let i = bits.trailing_zeros() as usize;
             bits &= bits - 1;
-            if want[i].to_bits() != self.held[i].to_bits() && task.tune(i, want[i]) {
+            if want[i].to_bits() == self.held[i].to_bits() {
+                continue;
+            }
+            if task.tune(i, want[i]) {
                 self.held[i] = want[i];
                 self.changes += 1;
+            } else {
+                // A law given at run time without it (`simulate --controller`, `compare`'s).
+                self.driven &= !(1 << i);
             }
         }
     }
