@@ -132,10 +132,12 @@ pub struct StimulusMsg {
     pub road_offset_m: [f64; 4],
     /// The damper currents applied, commanded or overridden, fl fr rl rr (A).
     pub current_a: [f64; 4],
-    /// The value each `tunable.*` stimulus set for the frame of this cycle,
+    /// The value each `tunable.*` stimulus asks for the frame of this cycle,
     /// in the controller's tunable order (`skyloop_controller::tune::TABLE`,
-    /// its units); null (NaN) for a tunable no stimulus drives this cycle.
-    pub tunable: [f64; crate::messages::MAX_TUNABLES],
+    /// its units): the controller takes it at its activation on that frame
+    /// (every frame when it runs at the plant's rate); null for a tunable no
+    /// stimulus drives this cycle.
+    pub tunable: [Option<f64>; crate::messages::MAX_TUNABLES],
 }
 
 /// `/controller/command`: the command applied in the cycle's step.

@@ -480,6 +480,7 @@ impl RawSchedule {
             ctl.kind,
             ctl.calibration.damper.current_max_a,
             run_duration_s,
+            realtime.ratio(),
         )?;
         let mut record = self.record.check(&c)?;
         record.options.stimulus = !stimuli.is_empty();
@@ -595,6 +596,7 @@ impl RawSchedule {
         kind: ControllerKind,
         calibrated_current_max_a: f64,
         duration_s: f64,
+        controller_ratio: u64,
     ) -> Result<Stimuli, ParamError> {
         use stimulus::Target;
         let cycles = (duration_s / limits::PLANT_STEP_S).round() as u64;
@@ -615,6 +617,13 @@ impl RawSchedule {
                 return Err(sc.error("target", "law = \"passive\" fits passive dampers: a damper current drives nothing; choose an MR law (law = \"constant\", \"skyhook\", ...)"));
             }
             if let Target::Tunable(i) = s.target {
+                // The controller takes a tunable at its activations only: a
+                // window between them would be recorded but not ridden.
+                let r = controller_ratio.max(1);
+                let on_activation = |k: u64| k % r == 0 || k >= cycles;
+                if !(on_activation(s.start_cycle) && on_activation(s.end_cycle)) {
+                    return Err(sc.error("target", format!("a tunable stimulus's window must open and close on a controller activation, every {r} plant cycles here (the realtime controller period): got cycles {} to {}", s.start_cycle, s.end_cycle)));
+                }
                 if let Some(why) = kind.tunable_refused(self.run.transport, i) {
                     let name = skyloop_controller::tune::TABLE[i].name;
                     return Err(sc.error(

@@ -25,9 +25,14 @@
 //! (`ControllerKind::tunable_refused`). Its changes are not calibrations: a
 //! run's `calibrations` (and a session's `changes`) keep only those from
 //! outside, and a replay computes the stimulus again from the resolved
-//! schedule, so nothing is applied twice. `/stimulus` records the value set
-//! each cycle (`tunable`, in `TABLE` order, null for a tunable no stimulus
-//! drives that cycle).
+//! schedule, so nothing is applied twice; a calibration that came inside
+//! the window is kept with the frame it arrived at, though the law rides it
+//! only from the window's end. `/stimulus` records the value asked for each
+//! cycle's frame (`tunable`, in `TABLE` order, null for a tunable no stimulus
+//! drives that cycle). With a realtime controller period of several plant
+//! cycles the controller takes the value at its activations only, so the
+//! window must open and close on one (a cycle that is a multiple of the
+//! period), and a waveform between activations is recorded as asked.
 //!
 //! The value is a pure function of the plant cycle and the schedule: cycle `k`
 //! (the step from `k` ms to `k + 1` ms) is driven when `start <= k < end`, at the
@@ -543,8 +548,9 @@ impl RawStimulus {
         }
         let (min, max) = wave.extremes();
         let key = wave_key(&wave);
-        for v in [min, max] {
-            if v.is_finite() && !(lo..=hi).contains(&v) {
+        // min > max: a table of empty cells only, which drives no value.
+        for v in [min, max].into_iter().filter(|_| min <= max) {
+            if !(lo..=hi).contains(&v) {
                 return Err(c.error(
                     key,
                     format!(
@@ -1216,6 +1222,33 @@ mod tests {
             Ok(_) => panic!("{tag}: loaded"),
             Err(e) => e.to_string(),
         }
+    }
+
+    #[test]
+    fn a_tunable_window_must_open_and_close_on_a_controller_activation() {
+        let rt = "[[realtime.task]]\nname = \"controller\"\nperiod_us = 2000\n";
+        let stim = |start: u64, end: u64| {
+            format!("{rt}[[stimulus]]\nkind = \"step\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\nvalue = 4000.0\nstart_cycle = {start}\nend_cycle = {end}\n")
+        };
+        let e = error("ratio", &stim(1001, 2000), &[]);
+        assert!(
+            e.contains("key `stimulus[0].target`")
+                && e.contains("every 2 plant cycles")
+                && e.contains("1001 to 2000"),
+            "{e}"
+        );
+        assert!(error("ratio-end", &stim(1000, 1999), &[]).contains("1000 to 1999"));
+        load("ratio-ok", &stim(1000, 2000), &[]).unwrap();
+    }
+
+    #[test]
+    fn a_sine_whose_extremes_overflow_is_refused() {
+        let e = error(
+            "overflow",
+            "[[stimulus]]\nkind = \"sine\"\ntarget = \"tunable.skyhook.c_sky_ns_per_m\"\noffset = 1e308\namplitude = 1e308\nfrequency_hz = 1.0\n",
+            &[],
+        );
+        assert!(e.contains("reaches inf, outside"), "{e}");
     }
 
     #[test]

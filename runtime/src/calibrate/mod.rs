@@ -29,6 +29,10 @@ pub const SERVICE: &str = "calibration";
 /// Changes a controller keeps; one more is counted, not kept.
 const KEPT: usize = 4096;
 
+// A calibration set, `/stimulus` and a stimulus's `driven` bits hold every
+// tunable: a longer table must grow them first.
+const _: () = assert!(TUNABLES <= skyloop_io::messages::MAX_TUNABLES && TUNABLES <= 32);
+
 /// Whether tunable `i` can be changed in `schedule`'s run: the built-in laws
 /// have all of them, another law only the fail-safe's current; over CAN the
 /// controller may be a real ECU, tuned by its own tools, so none.

@@ -343,13 +343,14 @@ impl PlantTask {
     pub fn stimulus(&self) -> skyloop_io::record::StimulusMsg {
         let k = self.cycle.saturating_sub(1);
         let mut active = 0u64;
-        let mut tunable = [f64::NAN; skyloop_io::messages::MAX_TUNABLES];
+        let mut tunable = [None; skyloop_io::messages::MAX_TUNABLES];
         for (i, s) in self.stimuli.list.iter().enumerate() {
             if let Some(v) = s.at(k) {
                 active |= 1 << i;
                 if let skyloop_schedule::stimulus::Target::Tunable(t) = s.target {
-                    // The controller applies it before frame k, the one this step sent.
-                    tunable[t] = v;
+                    // Asked for frame k, the one this step sent; the controller
+                    // takes it at its activation on that frame.
+                    tunable[t] = Some(v);
                 }
             }
         }
