@@ -1001,8 +1001,10 @@ fn a_schedules_run_table_holds_unless_a_flag_names_its_key() {
 /// They hold for x86_64-unknown-linux-gnu release builds of this Cargo.lock
 /// on glibc's libm; a change to the physics, the controller, the weights or
 /// the encoding changes them on purpose: then update both here and say why.
-const GOLDEN_RIDE: &str = "19d9546c806569c7";
-const GOLDEN_MESSAGES: &str = "c96443c3bc7dc818";
+/// Last changed with the NN-PID's roll-rate gate, its sky-hook roll moment
+/// shared when cornering, and weights retrained on the envelope.
+const GOLDEN_RIDE: &str = "1ec8f2ef653828ee";
+const GOLDEN_MESSAGES: &str = "db412e0bd98bcb58";
 
 #[test]
 fn a_short_lockstep_run_gives_the_golden_digests() {

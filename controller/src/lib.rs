@@ -173,7 +173,14 @@ impl BuiltinLaw {
                 )
             };
             if part > 0.0 {
-                share_roll(&mut cmd.desired_force_n, &self.corner_y_m, share, part);
+                let mut shared = cmd.desired_force_n;
+                share_roll(&mut shared, &self.corner_y_m, share, part);
+                // Only where every damper can give its shared force: one that
+                // cannot falls to its 0 A force, and the axles' sums, heave
+                // and pitch, would move with it.
+                if (0..4).all(|i| shared[i] * est.deflection_rate_mps[i] >= 0.0) {
+                    cmd.desired_force_n = shared;
+                }
             }
             let condition = nnpid::Condition {
                 speed_mps: est.speed_mps,
@@ -190,6 +197,7 @@ impl BuiltinLaw {
             let rolling = gate <= 0.0
                 || (out.roll_moment_nm * est.roll_rate_radps < 0.0
                     && est.roll_rate_radps.abs() > gate);
+            let mut acted = false;
             for left in [0, 2] {
                 let axle_moment = out.roll_moment_nm * if left == 0 { share } else { 1.0 - share };
                 let pair = [left, left + 1]
@@ -199,15 +207,14 @@ impl BuiltinLaw {
                 // half; one half alone would be a heave kick, not a roll moment.
                 let both =
                     rolling && (0..2).all(|k| pair[k] * est.deflection_rate_mps[left + k] >= 0.0);
+                let asked = both || !self.p.nnpid.balanced_roll;
+                acted |= asked && axle_moment != 0.0;
                 for k in 0..2 {
-                    cmd.desired_force_n[left + k] += 0.25 * out.heave_force_n
-                        + if both || !self.p.nnpid.balanced_roll {
-                            pair[k]
-                        } else {
-                            0.0
-                        };
+                    cmd.desired_force_n[left + k] +=
+                        0.25 * out.heave_force_n + if asked { pair[k] } else { 0.0 };
                 }
             }
+            self.nnpid.roll_acted(acted);
             cmd.gains = out.gains;
             cmd.roll_moment_nm = out.roll_moment_nm;
             cmd.heave_force_n = out.heave_force_n;

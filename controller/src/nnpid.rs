@@ -43,6 +43,13 @@
 //! outweighs what it costs in force. And the weights relax towards those the
 //! controller started from at `weight_leak_per_s`, so that hours of adaptation
 //! on one kind of road cannot walk the gains to their limits.
+//!
+//! A roll moment the law did not ask of the dampers (gated by roll rate, or
+//! no axle able to give its pair, see [`NnPid::roll_acted`]) did not act on the
+//! car: the next cycle's roll error then says nothing of the roll gains, and
+//! they are not adapted on it. Without this, the error a gated loop leaves
+//! standing reads as a call for more gain, and training walks the roll Kp to
+//! its limit.
 
 use crate::lowpass::LowPass;
 use crate::nn::{Activations, Network, OUTPUTS};
@@ -102,6 +109,8 @@ pub struct NnPidParams {
     /// reads it). Sharing always takes yaw overshoot out but costs comfort
     /// on a straight road; in a manoeuvre fast enough to need it (snaking at
     /// 100 km/h is about 3 m/s^2) it takes 3 to 5 % off the yaw-rate peak.
+    /// Either way a cycle's forces are shared only where all four dampers can
+    /// give theirs (each force of its damper's compression rate's sign).
     pub skyhook_roll_share_ramp_mps2: [f64; 2],
     /// Ask for an axle's share of the roll moment only in cycles where both of its
     /// dampers can give their half (a semi-active damper only resists its own
@@ -207,6 +216,7 @@ pub struct NnPid {
     last: Option<(Activations, [f64; OUTPUTS])>,
     last_n: [f64; 2],
     roll_lowpass: LowPass,
+    roll_acted: bool,
 }
 
 impl NnPid {
@@ -222,6 +232,7 @@ impl NnPid {
             last: None,
             last_n: [0.0; 2],
             roll_lowpass: LowPass::new(p.roll_lowpass_hz, p.dt_s),
+            roll_acted: true,
         }
     }
 
@@ -243,6 +254,14 @@ impl NnPid {
         self.last = None;
         self.last_n = [0.0; 2];
         self.roll_lowpass.reset();
+        self.roll_acted = true;
+    }
+
+    /// Whether the last step's roll moment was asked of the dampers (the
+    /// law may gate it): a cycle whose moment did not act on the car says
+    /// nothing of the roll gains, so the next adaptation leaves them be.
+    pub fn roll_acted(&mut self, acted: bool) {
+        self.roll_acted = acted;
     }
 
     /// One cycle with the roll angle (rad) and heave acceleration (m/s^2)
@@ -273,6 +292,9 @@ impl NnPid {
                     (1, self.p.heave_force_max_n)
                 };
                 dloss[l] = (-n[lp] + self.p.effort_weight * effort[lp]) * sens[l] / u_scale;
+            }
+            if !self.roll_acted {
+                dloss[..3].fill(0.0);
             }
             // The condition inputs seen as zero give their weights no gradient.
             let mut learn = act;
