@@ -42,6 +42,28 @@ fn ok(o: &std::process::Output) {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+/// What `script` prints, run by python3 on `file`.
+fn python(script: &str, file: &Path) -> String {
+    let o = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(file)
+        .output()
+        .unwrap();
+    ok(&o);
+    String::from_utf8_lossy(&o.stdout).trim().to_string()
+}
+
+/// `skyloop replay` of the run in `out` says it equals the run bit for bit.
+fn replays_bit_for_bit(out: &Path) {
+    let o = skyloop(&["replay", out.to_str().unwrap()]);
+    ok(&o);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("equals the run bit for bit"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
 
 /// One column of a run's `trace.csv`.
 fn column(dir: &Path, name: &str) -> Vec<f64> {
@@ -190,23 +212,10 @@ fn a_damper_current_override_is_what_the_plant_applies_recorded_and_replayed() {
         g = [g.channel_group.acq_name for g in m.groups].index('/stimulus')\n\
         c = m.get('current_fl_a', group=g).samples\n\
         print(len(c), sum(1 for v in c[500:1500] if v == 2.0))\n";
-    let o = Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&mf4)
-        .output()
-        .unwrap();
-    ok(&o);
-    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "2000 1000");
+    assert_eq!(python(script, &mf4), "2000 1000");
     // Every stimulus is worked out in the loop without allocating.
     assert_eq!(summary(&out)["timing"]["rt_allocations"]["plant"], 0);
-    let o = skyloop(&["replay", out.to_str().unwrap()]);
-    ok(&o);
-    assert!(
-        String::from_utf8_lossy(&o.stdout).contains("equals the run bit for bit"),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    replays_bit_for_bit(&out);
 }
 
 #[test]
@@ -348,21 +357,8 @@ fn a_tunable_sweep_in_lockstep_replays_bit_for_bit_equals_simulate_and_is_record
         g = [g.channel_group.acq_name for g in m.groups].index('/stimulus')\n\
         c = m.get('tunable_0', group=g).samples\n\
         print(len(c), sum(1 for v in c[500:1200] if v == 3000.0), sum(1 for v in c if math.isnan(v)))\n";
-    let o = Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&mf4)
-        .output()
-        .unwrap();
-    ok(&o);
-    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "2000 700 1000");
-    let o = skyloop(&["replay", out.to_str().unwrap()]);
-    ok(&o);
-    assert!(
-        String::from_utf8_lossy(&o.stdout).contains("equals the run bit for bit"),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert_eq!(python(script, &mf4), "2000 700 1000");
+    replays_bit_for_bit(&out);
 }
 
 #[test]
@@ -388,11 +384,5 @@ fn a_tunable_step_in_real_time_replays_bit_for_bit() {
             .unwrap();
     assert_eq!(controller["tunable_stimulus_changes"], 2);
     assert_eq!(summary(&out)["timing"]["rt_allocations"]["controller"], 0);
-    let o = skyloop(&["replay", out.to_str().unwrap()]);
-    ok(&o);
-    assert!(
-        String::from_utf8_lossy(&o.stdout).contains("equals the run bit for bit"),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    replays_bit_for_bit(&out);
 }
