@@ -700,3 +700,21 @@ held_out = true
         .any(|x| x.as_f64() != Some(0.0))));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_envelope_loads_whole_with_its_six_laws() {
+    // 4 manoeuvres x 4 speeds x 3 classes x 2 loads x 6 laws x 20 seeds, each
+    // case checked at load; under the suite's limit of cases.
+    let suite = common::schedules().join("envelope/suite.toml");
+    let o = skyloop(&["test", suite.to_str().unwrap(), "--list"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let list = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(list.lines().count(), 4 * 4 * 3 * 2 * 6 * 20);
+    for law in ["passive", "skyhook", "nnpid", "skyhook_on_off"] {
+        let n = list
+            .lines()
+            .filter(|l| l.contains(&format!(".controller={law}.")))
+            .count();
+        assert_eq!(n, 4 * 4 * 3 * 2 * 20, "{law}");
+    }
+}

@@ -355,7 +355,9 @@ fn a_tunable_sweep_in_lockstep_replays_bit_for_bit_equals_simulate_and_is_record
     ]));
     let script = "import sys, math\nfrom asammdf import MDF\nm = MDF(sys.argv[1])\n\
         g = [g.channel_group.acq_name for g in m.groups].index('/stimulus')\n\
-        c = m.get('tunable_0', group=g).samples\n\
+        c = m.get('tunable.skyhook.c_sky_ns_per_m', group=g)\n\
+        assert c.unit == 'N s/m', c.unit\n\
+        c = c.samples\n\
         print(len(c), sum(1 for v in c[500:1200] if v == 3000.0), sum(1 for v in c if math.isnan(v)))\n";
     assert_eq!(python(script, &mf4), "2000 700 1000");
     replays_bit_for_bit(&out);

@@ -8,8 +8,9 @@
 //! `/can/signals/MESSAGE` topic (a device under test's bus, decoded with its
 //! DBC) follows them: a channel per signal in the DBC's unit, as its schema
 //! says, NaN where a frame has no finite value; `/stimulus` (what a
-//! schedule's stimuli drove) comes last, in SI as the topics of [`TOPICS`]. The format is written by the
-//! `mf4-rs` crate.
+//! schedule's stimuli drove) comes last, in SI as the topics of [`TOPICS`],
+//! its tunables named by the caller ([`ElementNames`]). The format is written
+//! by the `mf4-rs` crate.
 //!
 //! The recording is read once to learn each topic's channels, then once per
 //! topic to write its records: only one message is held at a time, whatever
@@ -139,6 +140,33 @@ fn signal_columns(schema: &[u8]) -> Option<Vec<Column>> {
     Some(cycle.into_iter().chain(signals).collect())
 }
 
+/// Names and units for the elements of an array field that the recording
+/// does not name: `/stimulus`'s `tunable` holds the controller's tunables in
+/// their table's order, which skyloop-io does not know. Element `i` becomes
+/// the channel `FIELD.NAME` (`tunable.skyhook.c_sky_ns_per_m`, as a stimulus
+/// names its target) in `names[i]`'s unit.
+#[derive(Debug, Clone, Copy)]
+pub struct ElementNames<'a> {
+    /// The topic (`/stimulus`).
+    pub topic: &'a str,
+    /// The array field (`tunable`).
+    pub field: &'a str,
+    /// Each element's name and SI unit ("" for a pure number).
+    pub names: &'a [(&'a str, &'a str)],
+}
+
+/// Renames the channels of `topic` that `elements` names.
+fn name_elements(topic: &str, columns: &mut [Column], elements: &[ElementNames<'_>]) {
+    for e in elements.iter().filter(|e| e.topic == topic) {
+        for c in columns.iter_mut().filter(|c| c.field == e.field) {
+            if let Some((name, unit)) = c.index.and_then(|i| e.names.get(i)) {
+                c.name = format!("{}.{name}", e.field);
+                c.unit = unit.to_string();
+            }
+        }
+    }
+}
+
 /// A JSON value as the channel's float: null, a missing value or a string is NaN.
 fn number(v: Option<&Value>) -> f64 {
     match v {
@@ -205,8 +233,12 @@ fn write_err(e: impl std::fmt::Display) -> ExportError {
 }
 
 /// Writes the topics of the MCAP `bytes` as MDF 4 to `out`, whole (the caller
-/// renames it into place).
-pub fn export(bytes: &[u8], out: impl Write + Seek + 'static) -> Result<Exported, ExportError> {
+/// renames it into place), with the array elements `elements` names.
+pub fn export(
+    bytes: &[u8],
+    out: impl Write + Seek + 'static,
+    elements: &[ElementNames<'_>],
+) -> Result<Exported, ExportError> {
     let mut done = Exported::default();
     // The first pass: each topic's channels, from its schema (a bus's
     // messages) or its first message.
@@ -230,9 +262,11 @@ pub fn export(bytes: &[u8], out: impl Write + Seek + 'static) -> Result<Exported
                 fixed[t].get_or_insert_with(|| columns(&o));
             }
             None if stimulus => {
-                signals
-                    .entry(m.channel.topic.clone())
-                    .or_insert_with(|| columns(&o));
+                signals.entry(m.channel.topic.clone()).or_insert_with(|| {
+                    let mut c = columns(&o);
+                    name_elements(&m.channel.topic, &mut c, elements);
+                    c
+                });
             }
             None => {
                 signals.entry(m.channel.topic.clone()).or_insert_with(|| {
@@ -395,5 +429,39 @@ mod tests {
             ]
         );
         assert_eq!(number(Some(&Value::Bool(true))), 1.0);
+    }
+
+    #[test]
+    fn named_elements_take_their_names_and_units_and_the_rest_keep_their_index() {
+        let first = serde_json::json!({"cycle": 1, "tunable": [null, 2.0, null], "levels": [1, 2]});
+        let mut c = columns(first.as_object().unwrap());
+        let names = [
+            ("skyhook.c_sky_ns_per_m", "N s/m"),
+            ("nnpid.learning_rate", ""),
+        ];
+        let e = ElementNames {
+            topic: "/stimulus",
+            field: "tunable",
+            names: &names,
+        };
+        name_elements("/other", &mut c, &[e]);
+        assert_eq!(c[3].name, "tunable_0");
+        name_elements("/stimulus", &mut c, &[e]);
+        let got: Vec<(&str, &str)> = c
+            .iter()
+            .map(|c| (c.name.as_str(), c.unit.as_str()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("cycle", ""),
+                ("levels_0", ""),
+                ("levels_1", ""),
+                ("tunable.skyhook.c_sky_ns_per_m", "N s/m"),
+                ("tunable.nnpid.learning_rate", ""),
+                // An element the caller does not name keeps its index.
+                ("tunable_2", ""),
+            ]
+        );
     }
 }

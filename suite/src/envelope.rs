@@ -55,6 +55,10 @@ pub struct Bound {
     /// Whether either constant current does significantly better than passive:
     /// then the loss is the laws', not the dampers' physics.
     pub constant_beats_passive: bool,
+    /// A reference law of the cell (neither a control law nor a constant one,
+    /// such as Eq. 8's on-off sky-hook) that does significantly better than
+    /// passive: a law of these dampers can, at the cost its other figures show.
+    pub reference_beats_passive: Option<String>,
 }
 
 /// One figure of one cell.
@@ -98,7 +102,10 @@ pub struct Cell {
 }
 
 /// The law a case ran, from its swept values: `controller.law`, with a
-/// constant law named by its currents. None when the law is not swept.
+/// constant law named by its currents, and a law whose other `controller.*`
+/// keys are swept named with them (`skyhook (skyhook.law=on_off)`): a
+/// reference beside the control laws, never one of them. None when the law is
+/// not swept.
 fn law_of(sweep: &[(String, String)]) -> Option<String> {
     let law = sweep.iter().find(|(k, _)| k == "controller.law")?.1.clone();
     if law == "constant" {
@@ -109,7 +116,18 @@ fn law_of(sweep: &[(String, String)]) -> Option<String> {
             .unwrap_or("?");
         return Some(constant_name(currents));
     }
-    Some(law)
+    let variant: Vec<String> = sweep
+        .iter()
+        .filter_map(|(k, v)| {
+            let key = k.strip_prefix("controller.")?;
+            (key != "law").then(|| format!("{key}={v}"))
+        })
+        .collect();
+    if variant.is_empty() {
+        Some(law)
+    } else {
+        Some(format!("{law} ({})", variant.join(", ")))
+    }
 }
 
 fn is_seed(key: &str) -> bool {
@@ -274,13 +292,19 @@ pub fn cell_figure(
     };
     let beats_passive = best_vs_passive.is_some_and(|c| c.high < 0.0);
     let constants: Vec<&LawFigure> = laws.iter().filter(|l| l.law.starts_with("all ")).collect();
+    let beats = |law: &str, passive: &BTreeMap<String, f64>| {
+        paired(series(law).unwrap(), passive, false).is_some_and(|d| d.high < 0.0)
+    };
     let bound = match (passive, constants.first(), constants.last()) {
         (Some(p), Some(floor), Some(ceiling)) if !beats_passive => Some(Bound {
             floor_mean: floor.value.mean,
             ceiling_mean: ceiling.value.mean,
-            constant_beats_passive: constants
+            constant_beats_passive: constants.iter().any(|c| beats(&c.law, p)),
+            reference_beats_passive: laws
                 .iter()
-                .any(|c| paired(series(&c.law).unwrap(), p, false).is_some_and(|d| d.high < 0.0)),
+                .filter(|l| !CONTROL_LAWS.contains(&l.law.as_str()) && !l.law.starts_with("all "))
+                .find(|l| beats(&l.law, p))
+                .map(|l| l.law.clone()),
         }),
         _ => None,
     };
@@ -463,6 +487,52 @@ mod tests {
         assert!(f.bound.as_ref().unwrap().constant_beats_passive);
         let counts = best_counts(&cells);
         assert_eq!(counts[0].1[0], ("passive".to_string(), 0, 1));
+    }
+
+    #[test]
+    fn a_law_with_other_controller_keys_is_a_reference_named_by_them() {
+        // On-off sky-hook beside the control laws: listed after them, never
+        // "best", and named where it beats passive, which no law here does.
+        const ON_OFF: &[(&str, &str)] = &[
+            ("controller.law", "skyhook"),
+            ("controller.skyhook.law", "on_off"),
+        ];
+        let mut o = Vec::new();
+        for s in 1..=4u32 {
+            let road = 1.0 + 0.1 * s as f64;
+            o.push(outcome(PASSIVE, s, road, false));
+            o.push(outcome(SKYHOOK, s, road + 0.02, false));
+            o.push(outcome(NNPID, s, road + 0.03, false));
+            o.push(outcome(ON_OFF, s, road - 0.1, false));
+            o.push(outcome(ZERO, s, road + 0.3, false));
+            o.push(outcome(TWO, s, road + 0.5, false));
+        }
+        let c = cells_of(&o);
+        let f = wk(&c);
+        let names: Vec<&str> = f.laws.iter().map(|l| l.law.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "passive",
+                "skyhook",
+                "nnpid",
+                "all 0.0 A",
+                "all 2.0 A",
+                "skyhook (skyhook.law=on_off)"
+            ]
+        );
+        assert_eq!(f.best.as_deref(), Some("passive"));
+        let b = f.bound.as_ref().unwrap();
+        assert!(!b.constant_beats_passive);
+        assert_eq!(
+            b.reference_beats_passive.as_deref(),
+            Some("skyhook (skyhook.law=on_off)")
+        );
+        let counts = best_counts(&[c]);
+        assert!(counts[0]
+            .1
+            .iter()
+            .all(|(law, _, _)| !law.contains("on_off")));
     }
 
     fn cells_of(o: &[Outcome]) -> Cell {

@@ -466,4 +466,39 @@ held_out = true
         // Without the key, nothing is held out.
         assert!(load(SWEEP).unwrap().cases.iter().all(|c| !c.held_out));
     }
+
+    #[test]
+    fn the_shipped_sweeps_load_with_their_laws() {
+        // Every case checked at load (parameter files found, keys and values
+        // in bounds): the envelope's CI part and the bounds suite. (The whole
+        // envelope, 11520 cases, is listed by the CLI's test `the_envelope`.)
+        let schedules = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules");
+        let count = |f: &str| Suite::load(&schedules.join(f)).unwrap().cases;
+        assert_eq!(count("envelope/ci.toml").len(), 2 * 6 * 5);
+        let bounds = count("bounds/suite.toml");
+        assert_eq!(bounds.len(), 6 * 3 * 20 + 6 * 20);
+        // The what-if dampers reach both the plant and the ECU.
+        let half = bounds
+            .iter()
+            .find(|c| c.name.starts_with("ride_floor_half"))
+            .unwrap()
+            .resolve()
+            .unwrap();
+        assert!(half
+            .text()
+            .contains("plant/params/mr_damper_floor_half.toml"));
+        assert!(half
+            .text()
+            .contains("controller/params/ecu_light_bus_floor_half.toml"));
+        let on_off = bounds
+            .iter()
+            .find(|c| {
+                c.sweep
+                    .iter()
+                    .any(|(k, v)| k == "controller.skyhook.law" && v == "on_off")
+            })
+            .unwrap();
+        let resolved = on_off.resolve().unwrap();
+        assert!(resolved.text().contains("on_off"), "{}", resolved.text());
+    }
 }

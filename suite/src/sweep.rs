@@ -4,7 +4,7 @@
 use skyloop_core::params::{Checker, ParamError};
 
 /// The most cases one suite may hold.
-pub const MAX_CASES: usize = 10_000;
+pub const MAX_CASES: usize = 20_000;
 
 /// The values of one swept key: an array, or `{ range = [first, last] }` of integers.
 fn sweep_values(
@@ -17,7 +17,7 @@ fn sweep_values(
         toml::Value::Array(a) => a.clone(),
         toml::Value::Table(t) => match (t.len(), t.get("range").and_then(|r| r.as_array()).map(|r| r.as_slice())) {
             (1, Some([toml::Value::Integer(a), toml::Value::Integer(b)])) if a <= b && b - a < MAX_CASES as i64 => (*a..=*b).map(toml::Value::Integer).collect(),
-            _ => return Err(c.error(&field, "must be `{ range = [first, last] }` with integers, first <= last, at most 10000 apart")),
+            _ => return Err(c.error(&field, format!("must be `{{ range = [first, last] }}` with integers, first <= last, at most {MAX_CASES} apart"))),
         },
         _ => return Err(c.error(&field, "must be an array of values or `{ range = [first, last] }`")),
     };

@@ -32,10 +32,21 @@ pub fn run(args: &ExportArgs) -> Result<()> {
         .file()
         .try_clone()
         .map_err(|e| anyhow!("{tmp}: cannot write: {e}"))?;
-    let done = mdf4::export(&bytes, std::io::BufWriter::new(out)).map_err(|e| match e {
-        ExportError::Write(_) => anyhow!("{}: {e}", args.mdf4.display()),
-        ExportError::Read(_) | ExportError::Empty => anyhow!("{}: {e}", file.display()),
-    })?;
+    // `/stimulus`'s tunables by name, in the controller's table order.
+    let tunables: Vec<(&str, &str)> = skyloop_controller::tune::TABLE
+        .iter()
+        .map(|t| (t.name, t.unit))
+        .collect();
+    let elements = [mdf4::ElementNames {
+        topic: skyloop_io::record::topic::STIMULUS,
+        field: "tunable",
+        names: &tunables,
+    }];
+    let done =
+        mdf4::export(&bytes, std::io::BufWriter::new(out), &elements).map_err(|e| match e {
+            ExportError::Write(_) => anyhow!("{}: {e}", args.mdf4.display()),
+            ExportError::Read(_) | ExportError::Empty => anyhow!("{}: {e}", file.display()),
+        })?;
     target.finish().map_err(anyhow::Error::msg)?;
     if let Some(first) = &done.first_undecoded {
         eprintln!(

@@ -64,6 +64,12 @@ fn verdict(f: &CellFigure) -> String {
                 ", neither beats passive"
             }
         );
+        if let Some(r) = &b.reference_beats_passive {
+            let _ = write!(
+                s,
+                "; {r} beats passive: a law of these dampers can, at the cost its other figures show"
+            );
+        }
     }
     s
 }
@@ -79,7 +85,9 @@ pub(super) fn write(root: &OutRoot, cells: &[Cell]) -> Result<()> {
           (passive grey, sky-hook blue, NN-PID green): full where its paired difference from the next law over the \
           same roads has a 95 % interval below zero (significant), pale where not. The dampers held at 0 A and at 2 A \
           are the physical envelope: where no control law is significantly better than passive, the note gives what \
-          they measure. <i>Held-out</i> cells (yellow) are never trained on.</p>";
+          they measure. Any other law (one named with more of its keys, such as Eq. 8's on-off sky-hook) is a \
+          reference, never the best; where it beats passive, the note says so: a law of these dampers can, at the \
+          cost its other figures show. <i>Held-out</i> cells (yellow) are never trained on.</p>";
     // Counts first: how often each law is best, per figure.
     h += "<h2>Cells where each law is best</h2><table><tr><th>figure</th>";
     for law in skyloop_suite::envelope::CONTROL_LAWS {

@@ -51,7 +51,7 @@ pub struct RunRequest {
 }
 
 /// The most a result file (`verdicts.json`, `summary.json`, a manifest, a
-/// baseline) may hold: a few kB each, a manifest some MB at 10 000 cases.
+/// baseline) may hold: a few kB each, a manifest some MB at 20 000 cases.
 pub const MAX_RESULT_BYTES: u64 = 64 << 20;
 
 /// The lead of a real-time start: every node must have the time base before it.
