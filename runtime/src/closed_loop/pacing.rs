@@ -57,7 +57,9 @@ impl StopReason {
     }
 }
 
-/// The pacing of the plant's loop.
+/// The pacing of the plant's loop. No method has a default: a pacing that
+/// wraps another (one process's `Keeping`, a held session's `Held`) must say
+/// what it does with each, so a method added here cannot pass one by.
 pub trait PlantPacing {
     /// Waits for the cycle's start; returns the wake-up time and its latency (ns).
     fn start(&mut self) -> (u64, i64);
@@ -80,14 +82,10 @@ pub trait PlantPacing {
     /// Cycles whose work ran past the next wake-up.
     fn overruns(&self) -> u64;
     /// Wake-ups the last cycle's overrun skipped.
-    fn skipped_last(&self) -> u32 {
-        0
-    }
+    fn skipped_last(&self) -> u32;
     /// Whether `[[inject]]` delays are spun: not in one process, where
     /// nothing waits on the wall clock.
-    fn injects_delays(&self) -> bool {
-        true
-    }
+    fn injects_delays(&self) -> bool;
 }
 
 /// The wake-ups a cycle that ended at `now_ns` ran past, the one planned at
@@ -187,6 +185,10 @@ impl<C: Clock> PlantPacing for Periodic<C> {
 
     fn skipped_last(&self) -> u32 {
         self.skipped_last
+    }
+
+    fn injects_delays(&self) -> bool {
+        true
     }
 }
 
@@ -318,6 +320,11 @@ impl<C: Clock> PlantPacing for Lockstep<C> {
     }
 
     fn overruns(&self) -> u64 {
+        0
+    }
+
+    /// No clock, no overrun.
+    fn skipped_last(&self) -> u32 {
         0
     }
 

@@ -63,6 +63,9 @@ impl PlantPacing for Keeping {
     fn overruns(&self) -> u64 {
         self.inner.overruns()
     }
+    fn skipped_last(&self) -> u32 {
+        self.inner.skipped_last()
+    }
     fn injects_delays(&self) -> bool {
         self.inner.injects_delays()
     }
