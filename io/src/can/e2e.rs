@@ -111,6 +111,10 @@ pub struct LinkCounters {
     pub refused: u64,
     /// Sends the socket refused (bus off, buffer full).
     pub send_errors: u64,
+    /// Messages the receiving socket's full queue dropped, as the kernel
+    /// counts them (`SO_RXQ_OVFL`): the cause of most `lost` on a stalled node.
+    #[serde(default)]
+    pub dropped: u64,
 }
 
 impl LinkCounters {
