@@ -234,6 +234,69 @@ impl Record for ControllerDecision {
     }
 }
 
+/// The controller's inputs in a run folder, over CAN (`controller.inputs`).
+pub const INPUTS_FILE: &str = "controller.inputs";
+
+/// What one controller activation took as input, as it took it: one record
+/// per [`ControllerDecision`], in the same order, kept on CAN only.
+///
+/// Replay rebuilds each input from the plant's frames through the wire model,
+/// which holds while every sensor message reached the controller. When its
+/// socket lost messages (a receive queue that overflowed while the process
+/// was stalled) the frame it assembled is one the model cannot know; replay
+/// then feeds this record to the replayed controller, and still checks the
+/// command it computes from it ([`crate::replay`]). Over shared memory the
+/// frame the decision names is always the one taken, so no record is kept.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputRecord {
+    /// The activation's period index, as its decision says.
+    pub task_cycle: u64,
+    /// The input it processed.
+    pub input: skyloop_controller::failsafe::ControllerInput,
+    /// Sensor-socket messages the kernel had dropped by then (SO_RXQ_OVFL,
+    /// cumulative; 0 where the kernel does not say).
+    pub dropped: u64,
+}
+
+impl Record for InputRecord {
+    const KIND: u32 = 5;
+    const BYTES: usize = 144;
+    fn put(&self, o: &mut [u8]) {
+        use skyloop_core::channel::CHANNELS;
+        let i = &self.input;
+        o[0..8].copy_from_slice(&self.task_cycle.to_le_bytes());
+        o[8..16].copy_from_slice(&i.frame.time_s.to_bits().to_le_bytes());
+        for (k, v) in i.frame.values.iter().enumerate() {
+            o[16 + 8 * k..24 + 8 * k].copy_from_slice(&v.to_bits().to_le_bytes());
+        }
+        let at = 16 + 8 * CHANNELS;
+        o[at..at + 4].copy_from_slice(&i.frame.valid.to_le_bytes());
+        o[at + 4] = i.alive_counter;
+        o[at + 5] = i.fresh as u8;
+        o[at + 6] = i.link_ok as u8;
+        o[at + 7] = 0;
+        o[at + 8..at + 16].copy_from_slice(&self.dropped.to_le_bytes());
+    }
+    fn get(b: &[u8]) -> Self {
+        use skyloop_core::channel::CHANNELS;
+        let at = 16 + 8 * CHANNELS;
+        InputRecord {
+            task_cycle: u64_at(b, 0),
+            input: skyloop_controller::failsafe::ControllerInput {
+                frame: skyloop_core::channel::SensorFrame {
+                    time_s: f64::from_bits(u64_at(b, 8)),
+                    values: std::array::from_fn(|k| f64::from_bits(u64_at(b, 16 + 8 * k))),
+                    valid: u32_at(b, at),
+                },
+                alive_counter: b[at + 4],
+                fresh: b[at + 5] != 0,
+                link_ok: b[at + 6] != 0,
+            },
+            dropped: u64_at(b, at + 8),
+        }
+    }
+}
+
 /// The plant's timing file in a run folder (`plant.timing`): one
 /// [`PlantTiming`] a cycle, what [`crate::misses`] gives each deadline miss
 /// its cause from.
@@ -592,6 +655,36 @@ mod tests {
             .unwrap_err()
             .contains("not a skyloop decision file"));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_input_reads_back_bit_for_bit() {
+        use skyloop_core::channel::{SensorFrame, CHANNELS};
+        let r = InputRecord {
+            task_cycle: 417,
+            input: skyloop_controller::failsafe::ControllerInput {
+                frame: SensorFrame {
+                    time_s: 0.394,
+                    values: std::array::from_fn(|k| -0.0 + k as f64 * 1.5e-3 - 0.01),
+                    valid: (1 << CHANNELS) - 2,
+                },
+                alive_counter: 11,
+                fresh: true,
+                link_ok: false,
+            },
+            dropped: 113,
+        };
+        let mut b = [0u8; InputRecord::BYTES];
+        r.put(&mut b);
+        let back = InputRecord::get(&b);
+        assert_eq!(back, r);
+        assert!(back
+            .input
+            .frame
+            .values
+            .iter()
+            .zip(&r.input.frame.values)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]

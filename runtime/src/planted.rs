@@ -19,7 +19,17 @@ pub struct Planted {
     pub late_publish: bool,
     /// `drop_command`: the plant's slot drops every 20th command it receives.
     pub drop_command: bool,
+    /// `lose_sensor`: the controller's CAN socket loses the sensor messages
+    /// it receives as numbers [`LOSE_SENSOR_FROM`] on, [`LOSE_SENSOR_COUNT`] of
+    /// them, counted as the kernel counts a full queue's drops: what a
+    /// controller stalled past its socket's queue sees, made certain.
+    pub lose_sensor: bool,
 }
+
+/// The first received sensor message `lose_sensor` loses (0: the first).
+pub const LOSE_SENSOR_FROM: u64 = 1500;
+/// How many `lose_sensor` loses in a row.
+pub const LOSE_SENSOR_COUNT: u64 = 9;
 
 /// How long `controller_sleep` waits (ns).
 pub const CONTROLLER_SLEEP_NS: u64 = 300_000;
@@ -43,9 +53,10 @@ impl Planted {
                 "controller_sleep" => p.controller_sleep = true,
                 "late_publish" => p.late_publish = true,
                 "drop_command" => p.drop_command = true,
+                "lose_sensor" => p.lose_sensor = true,
                 other => {
                     return Err(format!(
-                        "{VAR}: `{other}` is no planted regression (controller_sleep, late_publish, drop_command)"
+                        "{VAR}: `{other}` is no planted regression (controller_sleep, late_publish, drop_command, lose_sensor)"
                     ))
                 }
             }

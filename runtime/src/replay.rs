@@ -10,6 +10,22 @@
 //! faults), the controller, the command slot. Each cycle is checked against
 //! the digests the run wrote, so a replay that leaves its run says where.
 //!
+//! On CAN the controller's input is rebuilt from the plant's frames through
+//! the wire model, which holds while every sensor message reached the
+//! controller. A controller whose socket lost messages (its receive queue
+//! full while the process was stalled) assembled frames the model cannot
+//! know. Frames lost whole only shift the count of frames the controller
+//! assembled, which replay follows (each activation still takes the frame it
+//! names). A frame assembled from the messages of two (the 4-bit alive
+//! counter repeats 16 frames on) cannot be rebuilt: for such activations, and
+//! only where the run shows the loss (the controller had assembled fewer
+//! frames than the replayed bus, its E2E check refused a frame the bus's
+//! passed, or its socket counted drops since the activation before), replay takes the input the controller recorded
+//! (`controller.inputs`, [`InputRecord`]), checks it against the decision's
+//! input digest, and computes the command from it, which must still equal the
+//! command the run computed. The summary counts them (`recorded_inputs`). An
+//! input that differs with no loss to explain it stays a difference.
+//!
 //! Realtime anomalies (a miss, an overrun, a kill) can so be studied offline,
 //! with the same schedule and any tool that reads a run folder.
 
@@ -28,10 +44,11 @@ use crate::closed_loop::{
     command_msg, controller_input, input_hash, CommandSlot, ControllerTask, PlantTask, Trace,
 };
 use crate::decisions::{
-    self, hash_f64, ControllerDecision, PlantDecision, TakenCommand, CAN_TAG, NONE,
+    self, hash_f64, ControllerDecision, InputRecord, PlantDecision, TakenCommand, CAN_TAG, NONE,
 };
 use crate::error::{Result, RunError};
 use crate::ride::Ride;
+use skyloop_controller::failsafe::ControllerInput;
 use skyloop_schedule::{ControllerKind, Schedule, Transport, RESOLVED_FILE};
 
 /// What a replay gives: the run's figures computed again.
@@ -55,6 +72,11 @@ pub struct ReplaySummary {
     pub misses_by_cause: Option<crate::misses::MissCauses>,
     /// Ride figures.
     pub ride: Ride,
+    /// Controller activations (CAN) that took the input the controller
+    /// recorded, because the link lost messages before them: their commands
+    /// are still checked, their inputs are not rebuilt from the plant's frames.
+    #[serde(default)]
+    pub recorded_inputs: u64,
     /// The first place where the replay left the run's decisions, if it did.
     pub first_difference: Option<String>,
 }
@@ -144,7 +166,12 @@ pub fn replay(dir: &Path) -> Result<Replay> {
             dir.join("controller.json").display()
         )));
     }
+    let inputs = match (&schedule.run.transport, controller_log.is_empty()) {
+        (Transport::Can, false) => read_inputs(dir, &controller_log)?,
+        _ => None,
+    };
     let mut r = Replayer::new(&schedule, controller_log)?;
+    r.inputs = inputs;
     r.calibrations = calibrations;
     if kind == ControllerKind::External {
         // The ECU cannot be replayed: the commands the plant took from it are.
@@ -169,6 +196,39 @@ pub fn replay(dir: &Path) -> Result<Replay> {
         trace,
         decisions: plant_log,
     })
+}
+
+/// The controller's recorded inputs (`controller.inputs`), one per decision:
+/// None for a run folder from before they were kept.
+fn read_inputs(dir: &Path, log: &[ControllerDecision]) -> Result<Option<Vec<InputRecord>>> {
+    let path = dir.join(decisions::INPUTS_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let inputs = decisions::read::<InputRecord>(&path).map_err(failed)?;
+    if inputs.len() != log.len() {
+        return Err(failed(format!(
+            "{}: holds {} inputs for the {} activations of {}",
+            path.display(),
+            inputs.len(),
+            log.len(),
+            decisions::CONTROLLER_FILE
+        )));
+    }
+    if let Some((i, d)) = inputs
+        .iter()
+        .zip(log)
+        .find(|(i, d)| i.task_cycle != d.task_cycle)
+    {
+        return Err(failed(format!(
+            "{}: an input of task cycle {} stands where {} has task cycle {}",
+            path.display(),
+            i.task_cycle,
+            decisions::CONTROLLER_FILE,
+            d.task_cycle
+        )));
+    }
+    Ok(Some(inputs))
 }
 
 /// The run's own figures, from `summary.json`, or `plant.json` for a node run on its own.
@@ -283,8 +343,9 @@ struct Bus {
 }
 
 impl Bus {
-    /// Sends frame k over the bus: the frame the controller assembles from it, if it completes.
-    fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8)> {
+    /// Sends frame k over the bus: the frame the controller assembles from it,
+    /// if it completes, with whether it passed the link's checks.
+    fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8, bool)> {
         let messages = self
             .wire
             .sensor_messages(k, &frame.values, frame.valid, &mut self.counters);
@@ -299,7 +360,7 @@ impl Bus {
             };
             for _ in 0..messages.faulted.copies {
                 if let Some(f) = self.wire.sensor.take(&r, &mut self.asm, &mut self.counters) {
-                    whole = Some((f.cycle, sensor_frame(&f), f.counter));
+                    whole = Some((f.cycle, sensor_frame(&f), f.counter, f.link_ok));
                 }
             }
         }
@@ -397,6 +458,15 @@ struct Replayer<'a> {
     /// An ECU on the bus: the commands the run took up from it, in order.
     taken: Option<Vec<TakenCommand>>,
     taken_next: usize,
+    /// The controller's recorded inputs, one per decision (CAN).
+    inputs: Option<Vec<InputRecord>>,
+    /// Whole frames the replayed bus assembled that the controller never did:
+    /// lost on the link (CAN).
+    frames_lost: i64,
+    /// The socket's drop count at the activation before.
+    last_dropped: u64,
+    /// Activations that took their recorded input.
+    recorded_inputs: u64,
 }
 
 /// Commands kept for matching against the plant's take-ups: the plant takes up
@@ -444,6 +514,10 @@ impl<'a> Replayer<'a> {
             stimuli: crate::calibrate::stimulus::TunableStimuli::new(schedule),
             taken: None,
             taken_next: 0,
+            inputs: None,
+            frames_lost: 0,
+            last_dropped: 0,
+            recorded_inputs: 0,
         })
     }
 
@@ -556,31 +630,49 @@ impl<'a> Replayer<'a> {
 
     /// Runs the controller activations that processed frame k: on shared
     /// memory those that name its cycle, on CAN those that took the whole frame
-    /// the bus assembled from it (a garbled one may name the last cycle).
+    /// the bus assembled from it (a garbled one may name the last cycle). On
+    /// CAN the controller's count of frames assembled falls behind the bus's
+    /// by each frame the link lost; an activation whose count is behind by more
+    /// than before, at the frame it names, is the first after a loss.
     fn answer(&mut self, k: u64, frame: &SensorFrame) {
         let input_frame = match &mut self.bus {
-            None => Some((k, *frame, k as u8)),
+            None => Some((k, *frame, k as u8, true)),
             Some(bus) => bus.carry(k, frame),
         };
-        let Some((cycle, frame, alive_counter)) = input_frame else {
+        let Some((cycle, frame, alive_counter, link_ok)) = input_frame else {
             return;
         };
         self.arrivals += 1;
         let can = self.bus.is_some();
         while let Some(d) = self.log.get(self.next).copied() {
-            let this_frame = if can {
-                d.arrival as u64 == self.arrivals
+            let input = if can {
+                let behind = self.arrivals as i64 - (d.arrival as i64 + self.frames_lost);
+                // A frame not carried yet; or the controller ahead, or at this
+                // count with another frame: it lost frames, the bus will catch up.
+                if d.frame_cycle > cycle || behind < 0 || (behind == 0 && d.frame_cycle != cycle) {
+                    break;
+                }
+                self.frames_lost += behind;
+                let ours = controller_input(frame, alive_counter, d.fresh, d.link_ok);
+                self.input_of(&d, ours, d.frame_cycle == cycle, link_ok, behind > 0)
             } else {
-                d.frame_cycle == cycle
+                if d.frame_cycle != cycle {
+                    break;
+                }
+                let input = controller_input(frame, alive_counter, d.fresh, d.link_ok);
+                if input_hash(&input) != d.input_hash {
+                    self.differs(|| {
+                        format!(
+                            "controller task cycle {}: its input from frame {cycle}",
+                            d.task_cycle
+                        )
+                    });
+                }
+                input
             };
-            if !this_frame {
-                break;
-            }
             self.next += 1;
-            let input = controller_input(frame, alive_counter, d.fresh, d.link_ok);
-            if input_hash(&input) != d.input_hash {
-                self.differs(|| format!("controller task cycle {}: its input from frame {cycle} (the frame it received was not the one the plant sent: lost or mixed on the link?)", d.task_cycle));
-            }
+            let cycle = d.frame_cycle;
+            let frame = input.frame;
             let controller = self.controller.as_mut().expect("a controller");
             // The calibrations from outside, then the stimuli, as the controller applied them.
             let mut outside = crate::calibrate::stimulus::Outside {
@@ -630,6 +722,58 @@ impl<'a> Replayer<'a> {
         }
     }
 
+    /// The input activation `d` took on CAN: `ours`, the one the bus rebuilt
+    /// from the plant's frames, when it is of the frame the activation names
+    /// (`same_frame`) and the one the run hashed; else, where the link lost or
+    /// mixed messages before it, the one the controller recorded. The
+    /// evidence: the controller had assembled fewer frames than the bus by
+    /// this frame (`frames_lost`), its E2E check refused a frame the bus's
+    /// passed (`bus_ok`: messages missing from a sequence), or its socket
+    /// counted drops since the activation before (16 frames lost are one turn
+    /// of the 4-bit counters, which E2E cannot see).
+    fn input_of(
+        &mut self,
+        d: &ControllerDecision,
+        ours: ControllerInput,
+        same_frame: bool,
+        bus_ok: bool,
+        frames_lost: bool,
+    ) -> ControllerInput {
+        let rebuilt = same_frame.then_some(ours);
+        let record = self.inputs.as_ref().map(|i| i[self.next]);
+        let dropped = record.map_or(false, |r| r.dropped > self.last_dropped);
+        if let Some(r) = record {
+            self.last_dropped = r.dropped;
+        }
+        let lost = dropped || frames_lost || (bus_ok && !d.link_ok);
+        if let Some(i) = rebuilt.filter(|i| input_hash(i) == d.input_hash) {
+            return i;
+        }
+        match record {
+            Some(r) if lost => {
+                if input_hash(&r.input) != d.input_hash {
+                    self.differs(|| format!("controller task cycle {}: {} holds another input than the one its decision hashed", d.task_cycle, decisions::INPUTS_FILE));
+                }
+                self.recorded_inputs += 1;
+                r.input
+            }
+            _ => {
+                let why = match (record.is_some(), lost) {
+                    (true, _) => "the frame it received was not the one the plant sent, and the link lost no message before it",
+                    (false, true) => "the link lost messages before it, and the run kept no controller.inputs to take it from",
+                    (false, false) => "the frame it received was not the one the plant sent: lost or mixed on the link?",
+                };
+                self.differs(|| {
+                    format!(
+                        "controller task cycle {}: its input from frame {} ({why})",
+                        d.task_cycle, d.frame_cycle
+                    )
+                });
+                ours
+            }
+        }
+    }
+
     fn finish(self, dir: &Path) -> (ReplaySummary, Trace) {
         let mut first_difference = self.first_difference;
         if first_difference.is_none() && self.next < self.log.len() {
@@ -646,6 +790,7 @@ impl<'a> Replayer<'a> {
             deadline_misses: self.misses,
             misses_by_cause: None,
             ride: outcome.ride,
+            recorded_inputs: self.recorded_inputs,
             first_difference,
         };
         (summary, outcome.trace.expect("the replay keeps a trace"))
@@ -655,6 +800,229 @@ impl<'a> Replayer<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::closed_loop::Keep;
+    use skyloop_io::can::protocol::SensorFromBus;
+
+    /// The decisions and inputs of a run over CAN whose controller received
+    /// every sensor message but the ones numbered `lost` (1 the first), its
+    /// socket counting them as dropped: the
+    /// nodes' steps in one loop, the plant taking up no command (the slot's
+    /// fail-safe then acts, as replay judges it too), the link the wire model
+    /// with those messages taken out, as a full socket queue would.
+    fn run_over_can(
+        schedule: &Schedule,
+        lost: std::ops::RangeInclusive<u64>,
+    ) -> (
+        Vec<PlantDecision>,
+        Vec<ControllerDecision>,
+        Vec<InputRecord>,
+    ) {
+        let kind = schedule.controller;
+        let mut plant = PlantTask::new(schedule, kind, Keep::Trace).unwrap();
+        let mut controller = ControllerTask::new(schedule, kind).unwrap().unwrap();
+        let rt = &schedule.realtime;
+        let mut slot = CommandSlot::new(
+            rt.ratio(),
+            rt.command_timeout_cycles as u64,
+            schedule.controller_params.failsafe.recover_cycles as u64,
+            plant.passive_current_a(),
+        );
+        let wire = CanWire::new(schedule).unwrap();
+        let (mut sent, mut asm, mut received) = (
+            LinkCounters::default(),
+            SensorAssembly::default(),
+            LinkCounters::default(),
+        );
+        let (mut plant_log, mut log, mut inputs) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut applied, mut messages, mut arrivals) = (slot.passive(), 0u64, 0u32);
+        let mut last_cycle = None;
+        for k in 0..schedule.cycles() {
+            let mut flags = 0;
+            if k > 0 {
+                applied = slot.select(k, 0);
+                flags |= PlantDecision::DEADLINE_MISS * applied.deadline_miss as u32
+                    | PlantDecision::PLANT_FAILSAFE * applied.plant_failsafe as u32;
+            }
+            let frame = plant.step(applied.current_a);
+            plant_log.push(PlantDecision {
+                applied_hash: hash_f64(&applied.current_a),
+                state_hash: plant.state_hash(),
+                flags,
+                ..PlantDecision::empty()
+            });
+            let on_wire = wire.sensor_messages(k, &frame.values, frame.valid, &mut sent);
+            let mut newest = None;
+            for (data, id, len) in on_wire.iter() {
+                for _ in 0..on_wire.faulted.copies {
+                    messages += 1;
+                    if lost.contains(&messages) {
+                        continue;
+                    }
+                    let r = Received {
+                        id,
+                        data: *data,
+                        len,
+                        fd: len > 8,
+                        kernel_rx_ns: None,
+                    };
+                    if let Some(f) = wire.sensor.take(&r, &mut asm, &mut received) {
+                        arrivals += 1;
+                        let ok = f.link_ok && newest.map_or(true, |n: SensorFromBus| n.link_ok);
+                        newest = Some(SensorFromBus { link_ok: ok, ..f });
+                    }
+                }
+            }
+            let Some(f) = newest else { continue };
+            let task_cycle = log.len() as u64;
+            let fresh = Some(f.cycle) != last_cycle;
+            last_cycle = Some(f.cycle);
+            let input = controller_input(sensor_frame(&f), f.counter, fresh, f.link_ok);
+            let cmd = controller.process(&input);
+            log.push(ControllerDecision {
+                task_cycle,
+                frame_cycle: f.cycle,
+                input_hash: input_hash(&input),
+                command_hash: hash_f64(&cmd.current_cmd_a),
+                arrival: arrivals,
+                fresh,
+                link_ok: f.link_ok,
+                wire_counter: ((task_cycle + 1) % 16) as u8,
+                ..Default::default()
+            });
+            // The socket's drop count, as the kernel gives it with each frame.
+            let dropped = lost.clone().filter(|m| *m <= messages).count() as u64;
+            inputs.push(InputRecord {
+                task_cycle,
+                input,
+                dropped,
+            });
+        }
+        (plant_log, log, inputs)
+    }
+
+    fn replayed(
+        schedule: &Schedule,
+        plant_log: &[PlantDecision],
+        log: Vec<ControllerDecision>,
+        inputs: Option<Vec<InputRecord>>,
+    ) -> ReplaySummary {
+        let mut r = Replayer::new(schedule, log).unwrap();
+        r.inputs = inputs;
+        for (k, d) in plant_log.iter().enumerate() {
+            r.cycle(k as u64, d);
+        }
+        r.finish(Path::new("run")).0
+    }
+
+    fn can_schedule() -> Schedule {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/ride_grade_b_80kmh.toml");
+        let mut s = Schedule::resolve(&path, &["duration_s=0.4".parse().unwrap()], None)
+            .unwrap()
+            .schedule;
+        s.run.transport = Transport::Can;
+        s
+    }
+
+    /// Sensor messages a frame takes on the schedule's bus.
+    fn per_frame(schedule: &Schedule) -> u64 {
+        let m = CanWire::new(schedule).unwrap().sensor_messages(
+            0,
+            &[0.0; skyloop_core::channel::CHANNELS],
+            0,
+            &mut LinkCounters::default(),
+        );
+        m.iter().count() as u64
+    }
+
+    #[test]
+    fn frames_the_link_lost_whole_shift_the_controllers_count_and_replay_follows() {
+        let schedule = can_schedule();
+        let p = per_frame(&schedule);
+        // Frames 101 to 103, every message.
+        let (plant_log, log, inputs) = run_over_can(&schedule, 101 * p + 1..=104 * p);
+        assert_eq!(log.len() as u64, schedule.cycles() - 3);
+        let after = log.iter().position(|d| d.frame_cycle == 104).unwrap();
+        assert!(!log[after].link_ok, "the gap fails the E2E check");
+        assert_eq!(log[after].arrival, 102, "the controller's 102nd frame");
+        for kept in [Some(inputs), None] {
+            let s = replayed(&schedule, &plant_log, log.clone(), kept);
+            assert_eq!((s.first_difference, s.recorded_inputs), (None, 0));
+            assert_eq!(s.activations, log.len() as u64);
+        }
+    }
+
+    #[test]
+    fn a_frame_mixed_from_two_is_taken_as_recorded_and_its_command_still_checked() {
+        let schedule = can_schedule();
+        let p = per_frame(&schedule);
+        assert!(p >= 2, "classic CAN carries a frame in several messages");
+        // Frame 100's last message to frame 116's last but one: frame 116's
+        // last message completes what frame 100 began (one alive counter).
+        let (plant_log, log, inputs) = run_over_can(&schedule, 101 * p..=117 * p - 1);
+        let n = log.len() as u64;
+        assert_eq!(
+            n,
+            schedule.cycles() - 16,
+            "17 frames lost, one assembled of two"
+        );
+        // Its E2E check passes: 16 frames lost are one turn of the 4-bit
+        // counters; the socket's drop count tells.
+        let mixed = inputs.iter().position(|i| i.dropped > 0).unwrap();
+        assert!(log[mixed].link_ok);
+        let frame = log[mixed].frame_cycle;
+        assert!(frame == 100 || frame == 116, "{frame}");
+        let task = log[mixed].task_cycle;
+
+        // The lossless run replays with no recorded input taken.
+        let (p0, l0, i0) = run_over_can(&schedule, 1..=0);
+        let s0 = replayed(&schedule, &p0, l0, Some(i0));
+        assert_eq!((s0.first_difference, s0.recorded_inputs), (None, 0));
+
+        // With the inputs: the mixed frame's activation takes its recorded
+        // input; every command equals the run's.
+        let s = replayed(&schedule, &plant_log, log.clone(), Some(inputs.clone()));
+        assert_eq!(s.first_difference, None);
+        assert_eq!((s.recorded_inputs, s.activations), (1, n));
+
+        // Without them, as from a run folder before they were kept: there it leaves the run.
+        let s = replayed(&schedule, &plant_log, log.clone(), None);
+        let d = s.first_difference.unwrap();
+        assert!(
+            d.starts_with(&format!(
+                "controller task cycle {task}: its input from frame {frame}"
+            )) && d.contains("kept no controller.inputs"),
+            "{d}"
+        );
+
+        // A controller that computed another command from the recorded input is caught.
+        let mut tampered = log.clone();
+        tampered[mixed].command_hash ^= 1;
+        let s = replayed(&schedule, &plant_log, tampered, Some(inputs.clone()));
+        assert_eq!(
+            s.first_difference.unwrap(),
+            format!("controller task cycle {task}: the currents it commanded for frame {frame}")
+        );
+
+        // And so is a recorded input that is not the one its decision hashed.
+        let mut forged = inputs.clone();
+        forged[mixed].input.frame.values[0] += 1.0;
+        let s = replayed(&schedule, &plant_log, log.clone(), Some(forged));
+        assert!(s.first_difference.unwrap().contains("holds another input"));
+
+        // Where the link lost nothing, an input other than the plant's frame
+        // gives stays a difference, recorded or not.
+        let (mut other, mut other_inputs, at) = (log, inputs, 40);
+        other_inputs[at].input.frame.values[0] += 1.0;
+        other[at].input_hash = input_hash(&other_inputs[at].input);
+        let s = replayed(&schedule, &plant_log, other, Some(other_inputs));
+        let d = s.first_difference.unwrap();
+        assert!(
+            d.starts_with("controller task cycle 40: its input from frame 40")
+                && d.contains("the link lost no message before it"),
+            "{d}"
+        );
+    }
 
     fn sent(task_cycle: u64, frame_cycle: u64, wire_counter: u8, wire_last: u64) -> Sent {
         Sent {

@@ -50,10 +50,17 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         root.write_json(Path::new(skyloop_runtime::misses::MISSES_FILE), &m.file())?;
     }
     let differences = replay::compare(summary, &figures);
-    let what = format!(
+    let mut what = format!(
         "{} cycles, {} controller activations",
         summary.cycles, summary.activations
     );
+    if summary.recorded_inputs > 0 {
+        // Their commands were still computed again and checked.
+        what += &format!(
+            " ({} activations took the recorded input: the link lost messages)",
+            summary.recorded_inputs
+        );
+    }
     if differences.is_empty() {
         println!("replay of {}: {what}: equals the run bit for bit (ride, fail-safe cycles, deadline misses of {})", args.run.display(), figures_path.display());
         println!(

@@ -18,7 +18,7 @@ use super::link::ControllerLink;
 use super::pacing::{lockstep_pause, periods_behind};
 use crate::alloc_count;
 use crate::calibrate::stimulus::{Outside, TunableStimuli};
-use crate::decisions::{hash_f64, ControllerDecision, DecisionLog, NONE};
+use crate::decisions::{hash_f64, ControllerDecision, DecisionLog, InputRecord, NONE};
 use crate::rt;
 use crate::timing::{Hist, Stats};
 use skyloop_schedule::{Delay, Schedule, Task};
@@ -288,6 +288,8 @@ pub(crate) struct ControllerLoop<'a, C: Clock> {
     /// Frame-triggered over shared memory: wake the plant after each command.
     sleep_on_events: bool,
     decisions: DecisionLog<ControllerDecision>,
+    /// Each activation's input as taken (CAN; none kept elsewhere).
+    inputs: DecisionLog<InputRecord>,
     /// The law's FMU failed answering this frame's cycle: the loop ends.
     model_error: Option<String>,
     /// New calibrations from the XCP slave, applied before a frame is processed.
@@ -324,11 +326,17 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             skipped_periods: 0,
             sleep_on_events: super::sleeps_on_events(schedule),
             decisions,
+            inputs: DecisionLog::none(std::path::Path::new("")),
             model_error: None,
             tuner,
             stimuli: TunableStimuli::new(schedule),
             planted: crate::planted::Planted::default(),
         }
+    }
+
+    /// Keeps each activation's input in `log` (`controller.inputs`, on CAN).
+    pub(crate) fn keep_inputs(&mut self, log: DecisionLog<InputRecord>) {
+        self.inputs = log;
     }
 
     /// Whether commands wake the plant (frame-triggered over shared memory).
@@ -412,7 +420,11 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             calibrations_unkept: self.tuner.overflow,
             tunable_stimulus_changes: self.stimuli.changes(),
         };
-        let flushed = self.decisions.finish().map(|_| ());
+        let flushed = self
+            .decisions
+            .finish()
+            .and(self.inputs.finish())
+            .map(|_| ());
         (result, flushed, self.model_error)
     }
 
@@ -458,6 +470,13 @@ impl<'a, C: Clock> ControllerLoop<'a, C> {
             frame_ns: wake.frame_ns,
             sent_ns: NONE,
         });
+        if self.inputs.keeps() {
+            self.inputs.push(&InputRecord {
+                task_cycle: self.task_cycle,
+                input,
+                dropped: link.dropped(),
+            });
+        }
         let extra = Delay::at(&self.schedule.realtime.controller_delays, self.task_cycle);
         if extra > 0 {
             self.clock.spin_until(self.clock.now_ns() + extra);

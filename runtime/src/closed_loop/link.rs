@@ -210,6 +210,11 @@ pub trait ControllerLink {
     fn arrivals(&self) -> u64 {
         0
     }
+    /// Sensor messages the receiving socket dropped so far, as the kernel
+    /// counts them (CAN; 0 where nothing is dropped or the kernel does not say).
+    fn dropped(&self) -> u64 {
+        0
+    }
     /// After each frame dealt with (lockstep over CAN: says so to the plant).
     fn done_with_frame(&mut self) {}
 }

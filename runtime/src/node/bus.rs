@@ -165,7 +165,9 @@ impl PlantCan {
     #[inline]
     pub fn poll(&mut self) -> Option<FromBus> {
         loop {
-            let r = self.port.recv()?;
+            let r = self.port.recv();
+            self.counters.dropped = self.port.dropped();
+            let r = r?;
             // Every frame on the bus, also those that are not the command.
             if let Some(t) = &self.frames {
                 t.push_received(self.last_sent.unwrap_or(0), &r);
@@ -258,6 +260,10 @@ pub struct ControllerCan {
     pub arrivals: u64,
     /// Command messages put on the bus so far.
     pub messages_sent: u64,
+    /// Sensor messages received so far, lost ones not counted.
+    received: u64,
+    /// `lose_sensor` is planted ([`crate::planted`]): messages it lost so far.
+    planted_loss: Option<u64>,
 }
 
 impl ControllerCan {
@@ -274,7 +280,34 @@ impl ControllerCan {
             out: [0; 64],
             arrivals: 0,
             messages_sent: 0,
+            received: 0,
+            planted_loss: None,
         })
+    }
+
+    /// Loses sensor messages as `lose_sensor` says ([`crate::planted`]).
+    pub fn plant_loss(&mut self) {
+        self.planted_loss = Some(0);
+    }
+
+    /// Sensor messages lost before they were read: the kernel's drops, and
+    /// those a planted loss took.
+    #[inline]
+    pub fn dropped(&self) -> u64 {
+        self.port.dropped() + self.planted_loss.unwrap_or(0)
+    }
+
+    /// Whether message `received` (0 the first) is one a planted loss takes.
+    #[inline]
+    fn lost_on_purpose(&mut self) -> bool {
+        use crate::planted::{LOSE_SENSOR_COUNT, LOSE_SENSOR_FROM};
+        let Some(n) = self.planted_loss.as_mut() else {
+            return false;
+        };
+        let k = self.received + *n;
+        let lose = (LOSE_SENSOR_FROM..LOSE_SENSOR_FROM + LOSE_SENSOR_COUNT).contains(&k);
+        *n += lose as u64;
+        lose
     }
 
     /// The newest whole sensor frame waiting, if any.
@@ -282,6 +315,12 @@ impl ControllerCan {
     pub fn poll(&mut self) -> Option<SensorFromBus> {
         let mut newest = None;
         while let Some(r) = self.port.recv() {
+            if self.wire.sensor.messages().any(|m| m.id == r.id) {
+                if self.lost_on_purpose() {
+                    continue;
+                }
+                self.received += 1;
+            }
             if let Some(f) = self.wire.sensor.take(&r, &mut self.asm, &mut self.counters) {
                 self.arrivals += 1;
                 // An older bad frame still taints the link check of the newest.
@@ -289,6 +328,7 @@ impl ControllerCan {
                 newest = Some(SensorFromBus { link_ok: ok, ..f });
             }
         }
+        self.counters.dropped = self.dropped();
         newest
     }
 

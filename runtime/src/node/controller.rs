@@ -61,6 +61,15 @@ pub fn run(args: &NodeArgs) -> Result<()> {
         capacity,
         &mut shell.notes,
     );
+    // What each activation took in, on CAN: a socket that loses messages
+    // leaves inputs the plant's frames cannot give again (see `InputRecord`).
+    let inputs = bus.is_some().then(|| {
+        super::decision_log(
+            &args.out.join(crate::decisions::INPUTS_FILE),
+            capacity,
+            &mut shell.notes,
+        )
+    });
     let Shell {
         schedule,
         notes,
@@ -80,7 +89,13 @@ pub fn run(args: &NodeArgs) -> Result<()> {
     );
     let clock = Monotonic;
     let mut controller = ControllerLoop::new(&schedule, clock, &control, task, decisions, tuner);
+    if let Some(log) = inputs {
+        controller.keep_inputs(log);
+    }
     controller.planted = crate::planted::Planted::from_env().map_err(RunError::Planted)?;
+    if let (true, Some(b)) = (controller.planted.lose_sensor, bus.as_mut()) {
+        b.plant_loss();
+    }
     let ratio = schedule.realtime.ratio();
     let mut periodic = ControllerPeriodic::new(start_ns, schedule.realtime.controller, ratio);
     let mut lockstep = ControllerLockstep {

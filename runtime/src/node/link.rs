@@ -159,6 +159,10 @@ impl ControllerLink for ControllerCan {
     fn arrivals(&self) -> u64 {
         self.arrivals
     }
+
+    fn dropped(&self) -> u64 {
+        ControllerCan::dropped(self)
+    }
 }
 
 /// The controller's end of the CAN link in lockstep: the bus, and its
@@ -187,6 +191,10 @@ impl ControllerLink for LockstepCanController<'_> {
 
     fn arrivals(&self) -> u64 {
         self.bus.arrivals
+    }
+
+    fn dropped(&self) -> u64 {
+        self.bus.dropped()
     }
 
     #[inline]
