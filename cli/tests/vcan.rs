@@ -348,9 +348,9 @@ fn vcan_a_realtime_run_with_misses_and_a_late_command_replays_bit_for_bit() {
         // the controller then skips to the newest frame. The plant judges each
         // as its layout allows (on classic CAN one that ends a silence of 16
         // frames is refused: its 4-bit answer cannot tell its frame), and what
-        // it took up must be what the replayed controller sent. Longer delays
-        // overflow the controller's socket, and the frames lost there cannot
-        // be replayed.
+        // it took up must be what the replayed controller sent. A loaded
+        // machine may stall the controller past its socket's queue: the
+        // frames lost there replay too (see the `lose_sensor` test).
         let schedule = variant(
             "ride_grade_b_80kmh.toml",
             &format!("rt_{layout}"),
@@ -364,8 +364,99 @@ fn vcan_a_realtime_run_with_misses_and_a_late_command_replays_bit_for_bit() {
         let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
         let p = &s["can"]["plant"];
         eprintln!("{layout}: realtime over CAN with {misses} misses, {} overruns, link errors {}; the plant refused {} stale and {} unmatched", s["timing"]["overruns"], s["can"]["link_errors"], p["stale"], p["unmatched"]);
+        let c: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+                .unwrap();
+        eprintln!(
+            "{layout}: the controller's socket dropped {} sensor messages",
+            c["can"]["dropped"]
+        );
         assert!(misses >= 1, "{layout}: the injected delay must show");
         replays_bit_for_bit(&out);
+    }
+}
+
+#[test]
+fn vcan_a_realtime_run_whose_controller_lost_sensor_messages_replays_and_a_changed_command_does_not(
+) {
+    use skyloop_runtime::decisions::{self, ControllerDecision, InputRecord};
+    if !vcan_ready() {
+        return;
+    }
+    for (layout, per_frame) in [("classic", 5), ("fd", 1)] {
+        // The controller's socket loses 16 frames' worth of sensor messages
+        // (planted: what a queue that overflowed drops, made certain). On
+        // classic CAN the frame 16 later completes the one the loss cut (one
+        // alive counter), a frame no replayed bus can assemble: the replay
+        // takes the controller's recorded input there, and follows the count
+        // of frames lost for the rest.
+        let schedule = variant(
+            "ride_grade_b_80kmh.toml",
+            &format!("lose_{layout}"),
+            &format!("[can]\nlayout = \"{layout}\"\n"),
+        );
+        let out = scratch_kept(&format!("lose_sensor_{layout}"));
+        let o = common::skyloop_command(&[
+            "run",
+            schedule.to_str().unwrap(),
+            "--transport",
+            "can",
+            "--can-iface",
+            "vcan0",
+            "--mode",
+            "realtime",
+            "--duration-s",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env(skyloop_runtime::planted::VAR, "lose_sensor")
+        .output()
+        .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let c: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+                .unwrap();
+        let dropped = c["can"]["dropped"].as_u64().unwrap();
+        assert!(
+            dropped >= 16 * per_frame,
+            "{layout}: the planted loss is counted as dropped: {}",
+            c["can"]
+        );
+        let replay = skyloop(&["replay", out.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&replay.stdout);
+        eprintln!("{layout}: {text}");
+        assert!(
+            replay.status.success() && text.contains("equals the run bit for bit"),
+            "{layout}: {text}{}",
+            String::from_utf8_lossy(&replay.stderr)
+        );
+        // The first activation after the loss: with its command changed the
+        // replay must leave the run there.
+        let path = out.join(decisions::CONTROLLER_FILE);
+        let log = decisions::read::<ControllerDecision>(&path).unwrap();
+        let inputs = decisions::read::<InputRecord>(&out.join(decisions::INPUTS_FILE)).unwrap();
+        let after = inputs.iter().position(|i| i.dropped > 0).unwrap();
+        let mut changed =
+            decisions::DecisionLog::<ControllerDecision>::create(&path, log.len() as u64).unwrap();
+        for (i, d) in log.iter().enumerate() {
+            let mut d = *d;
+            if i == after {
+                d.command_hash ^= 1;
+            }
+            changed.push(&d);
+        }
+        changed.finish().unwrap();
+        let replay = skyloop(&["replay", out.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&replay.stdout);
+        assert_eq!(replay.status.code(), Some(1), "{layout}: {text}");
+        assert!(
+            text.contains(&format!(
+                "controller task cycle {}: the currents it commanded",
+                log[after].task_cycle
+            )),
+            "{layout}: {text}"
+        );
     }
 }
 

@@ -19,17 +19,21 @@ pub struct Planted {
     pub late_publish: bool,
     /// `drop_command`: the plant's slot drops every 20th command it receives.
     pub drop_command: bool,
-    /// `lose_sensor`: the controller's CAN socket loses the sensor messages
-    /// it receives as numbers [`LOSE_SENSOR_FROM`] on, [`LOSE_SENSOR_COUNT`] of
-    /// them, counted as the kernel counts a full queue's drops: what a
-    /// controller stalled past its socket's queue sees, made certain.
+    /// `lose_sensor`: the controller's CAN socket loses 16 frames' worth of
+    /// sensor messages in a row, from the last message of the
+    /// [`LOSE_SENSOR_FRAME`]th frame on, counted as the kernel counts a full
+    /// queue's drops: what a controller stalled past its socket's queue sees,
+    /// made certain. On classic CAN (a frame in several messages) the frame
+    /// 16 later then completes what that frame began (one alive counter): a
+    /// frame mixed from two; on CAN FD 16 frames are lost whole.
     pub lose_sensor: bool,
 }
 
-/// The first received sensor message `lose_sensor` loses (0: the first).
-pub const LOSE_SENSOR_FROM: u64 = 1500;
-/// How many `lose_sensor` loses in a row.
-pub const LOSE_SENSOR_COUNT: u64 = 9;
+/// The frame (counted from 1 as the controller receives them) whose last
+/// message `lose_sensor` loses first.
+pub const LOSE_SENSOR_FRAME: u64 = 200;
+/// Frames' worth of messages `lose_sensor` loses.
+pub const LOSE_SENSOR_FRAMES: u64 = 16;
 
 /// How long `controller_sleep` waits (ns).
 pub const CONTROLLER_SLEEP_NS: u64 = 300_000;

@@ -56,9 +56,14 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     );
     if summary.recorded_inputs > 0 {
         // Their commands were still computed again and checked.
+        let n = summary.recorded_inputs;
         what += &format!(
-            " ({} activations took the recorded input: the link lost messages)",
-            summary.recorded_inputs
+            " ({n} {} the recorded input: the link lost messages)",
+            if n == 1 {
+                "activation took"
+            } else {
+                "activations took"
+            }
         );
     }
     if differences.is_empty() {

@@ -300,12 +300,14 @@ impl ControllerCan {
     /// Whether message `received` (0 the first) is one a planted loss takes.
     #[inline]
     fn lost_on_purpose(&mut self) -> bool {
-        use crate::planted::{LOSE_SENSOR_COUNT, LOSE_SENSOR_FROM};
+        use crate::planted::{LOSE_SENSOR_FRAME, LOSE_SENSOR_FRAMES};
+        let per_frame = self.wire.sensor.messages().count() as u64;
         let Some(n) = self.planted_loss.as_mut() else {
             return false;
         };
         let k = self.received + *n;
-        let lose = (LOSE_SENSOR_FROM..LOSE_SENSOR_FROM + LOSE_SENSOR_COUNT).contains(&k);
+        let from = LOSE_SENSOR_FRAME * per_frame - 1;
+        let lose = (from..from + LOSE_SENSOR_FRAMES * per_frame).contains(&k);
         *n += lose as u64;
         lose
     }
