@@ -91,6 +91,7 @@ impl PlantCan {
         let port = CanPort::open(iface)?;
         let wire = CanWire::new(schedule)?;
         announce_load(schedule, iface)?;
+        warn_small_queue(&port, "plant");
         Ok(PlantCan {
             port,
             wire,
@@ -220,6 +221,22 @@ impl PlantCan {
     }
 }
 
+/// Says so when the kernel granted a receive queue smaller than asked: a
+/// stalled node then loses frames sooner (replay still follows them).
+fn warn_small_queue(port: &CanPort, role: &str) {
+    use skyloop_io::can::socket::RCVBUF_BYTES;
+    // The kernel reports twice what it grants, half of it its bookkeeping.
+    let granted = port.rcvbuf_bytes() / 2;
+    if granted < RCVBUF_BYTES as usize {
+        eprintln!(
+            "can: {}: the {role}'s receive queue is {} kB, not the {} kB asked (net.core.rmem_max caps it without CAP_NET_ADMIN; sysctl -w net.core.rmem_max={RCVBUF_BYTES} raises it)",
+            port.iface(),
+            granted / 1024,
+            RCVBUF_BYTES / 1024
+        );
+    }
+}
+
 fn announce_load(schedule: &Schedule, iface: &str) -> Result<()> {
     let load = load_of(schedule)?;
     let fd = schedule.can.layout.is_fd();
@@ -271,6 +288,7 @@ impl ControllerCan {
     pub fn open(iface: &str, schedule: &Schedule) -> Result<Self> {
         let port = CanPort::open(iface)?;
         let wire = CanWire::new(schedule)?;
+        warn_small_queue(&port, "controller");
         Ok(ControllerCan {
             port,
             wire,
