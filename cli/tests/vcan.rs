@@ -461,6 +461,67 @@ fn vcan_a_realtime_run_whose_controller_lost_sensor_messages_replays_and_a_chang
 }
 
 #[test]
+fn vcan_a_receive_queue_that_overflows_counts_every_frame_the_kernel_dropped() {
+    use skyloop_io::can::socket::{CanPort, RCVBUF_BYTES};
+    if !vcan_ready() {
+        return;
+    }
+    // Frames sent to a socket nobody reads: what its queue cannot hold the
+    // kernel drops, and each frame read after says how many so far. Every
+    // frame sent is either read or dropped.
+    let (tx, rx) = (
+        CanPort::open("vcan0").unwrap(),
+        CanPort::open("vcan0").unwrap(),
+    );
+    eprintln!(
+        "receive queue: {} bytes granted for {RCVBUF_BYTES} asked (the kernel reports twice)",
+        rx.rcvbuf_bytes()
+    );
+    let sent = 30_000u64;
+    for k in 0..sent {
+        let data = k.to_le_bytes();
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while tx.send(0x7A1, &data, false).is_err() {
+            assert!(std::time::Instant::now() < until, "vcan0 took no frame {k}");
+            std::thread::yield_now();
+        }
+    }
+    let (mut read, mut last) = (0u64, None);
+    while let Some(r) = rx.recv() {
+        assert_eq!(r.id, 0x7A1);
+        last = Some(u64::from_le_bytes(r.data[..8].try_into().unwrap()));
+        read += 1;
+    }
+    // The kernel stamps its count on each frame it queues: a frame sent now
+    // carries every drop so far.
+    tx.send(0x7A1, &sent.to_le_bytes(), false).unwrap();
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    let after = loop {
+        if let Some(r) = rx.recv() {
+            break r;
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "the frame after came not"
+        );
+        std::thread::yield_now();
+    };
+    assert_eq!(after.data[..8], sent.to_le_bytes());
+    let dropped = rx.dropped();
+    eprintln!("{read} frames read, {dropped} dropped");
+    assert!(
+        dropped > 0,
+        "{read} read: the queue held them all; send more"
+    );
+    assert_eq!(read + dropped, sent);
+    assert_eq!(
+        last,
+        Some(read - 1),
+        "those read are the first sent, in order"
+    );
+}
+
+#[test]
 fn vcan_errors_name_the_interface() {
     if !vcan_ready() {
         return;

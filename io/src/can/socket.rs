@@ -5,7 +5,7 @@
 //! A node that stalls (a preempted process on a loaded machine) leaves its
 //! frames in the socket's receive queue; once the queue's memory
 //! (`SO_RCVBUF`) is full the kernel drops what comes next. The kernel's
-//! default, some 200 kB, holds about 50 ms of skyloop's classic-CAN traffic;
+//! default, some 200 kB, holds about 55 ms of skyloop's classic-CAN traffic;
 //! each port asks for [`RCVBUF_BYTES`] (by `SO_RCVBUFFORCE` where the process
 //! may, else `SO_RCVBUF`, which `net.core.rmem_max` caps), and counts the
 //! drops the kernel reports with each frame (`SO_RXQ_OVFL`), so that a run
@@ -18,8 +18,9 @@ use std::os::fd::AsRawFd;
 use embedded_can::{Frame as _, StandardId};
 use socketcan::{CanDataFrame, CanFdFrame, CanFdSocket, Socket, SocketOptions};
 
-/// The receive-queue memory each port asks for (bytes): some 4 s of skyloop's
-/// classic-CAN traffic at 1 kHz, as the kernel accounts a frame (about 1 kB).
+/// The receive-queue memory each port asks for (bytes): about 10 900 classic
+/// frames as the kernel accounts them (768 bytes each, measured on vcan), 2 s
+/// of skyloop's classic-CAN loop at 1 kHz, where the default holds 55 ms.
 pub const RCVBUF_BYTES: i32 = 4 << 20;
 
 /// Why a CAN interface cannot be used.
