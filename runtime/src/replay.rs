@@ -741,7 +741,7 @@ impl<'a> Replayer<'a> {
     ) -> ControllerInput {
         let rebuilt = same_frame.then_some(ours);
         let record = self.inputs.as_ref().map(|i| i[self.next]);
-        let dropped = record.map_or(false, |r| r.dropped > self.last_dropped);
+        let dropped = record.is_some_and(|r| r.dropped > self.last_dropped);
         if let Some(r) = record {
             self.last_dropped = r.dropped;
         }
@@ -840,8 +840,8 @@ mod tests {
             let mut flags = 0;
             if k > 0 {
                 applied = slot.select(k, 0);
-                flags |= PlantDecision::DEADLINE_MISS * applied.deadline_miss as u32
-                    | PlantDecision::PLANT_FAILSAFE * applied.plant_failsafe as u32;
+                flags |= (PlantDecision::DEADLINE_MISS * applied.deadline_miss as u32)
+                    | (PlantDecision::PLANT_FAILSAFE * applied.plant_failsafe as u32);
             }
             let frame = plant.step(applied.current_a);
             plant_log.push(PlantDecision {
@@ -867,7 +867,7 @@ mod tests {
                     };
                     if let Some(f) = wire.sensor.take(&r, &mut asm, &mut received) {
                         arrivals += 1;
-                        let ok = f.link_ok && newest.map_or(true, |n: SensorFromBus| n.link_ok);
+                        let ok = f.link_ok && newest.is_none_or(|n: SensorFromBus| n.link_ok);
                         newest = Some(SensorFromBus { link_ok: ok, ..f });
                     }
                 }
@@ -975,7 +975,8 @@ mod tests {
         let task = log[mixed].task_cycle;
 
         // The lossless run replays with no recorded input taken.
-        let (p0, l0, i0) = run_over_can(&schedule, 1..=0);
+        // (Messages count from 1: none is lost.)
+        let (p0, l0, i0) = run_over_can(&schedule, 0..=0);
         let s0 = replayed(&schedule, &p0, l0, Some(i0));
         assert_eq!((s0.first_difference, s0.recorded_inputs), (None, 0));
 

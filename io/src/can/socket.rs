@@ -194,7 +194,7 @@ impl CanPort {
 
 /// One `recvmsg` on a CAN_RAW socket: the frame, and the drop count with it.
 struct RawReceived {
-    /// None for a remote or error frame, or an extended id.
+    /// None for a remote or error frame.
     frame: Option<Received>,
     /// The socket's drop count, when the kernel attached it.
     dropped: Option<u32>,
@@ -259,13 +259,17 @@ fn recv_raw(fd: std::os::fd::RawFd) -> Option<RawReceived> {
     let can_id = u32::from_ne_bytes(buf.0[0..4].try_into().expect("4 bytes"));
     let fd_frame = n == libc::CANFD_MTU;
     let plain = n == libc::CAN_MTU || fd_frame;
-    let flags = libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG | libc::CAN_ERR_FLAG;
-    let frame = (plain && can_id & flags == 0).then(|| {
+    let frame = (plain && can_id & (libc::CAN_RTR_FLAG | libc::CAN_ERR_FLAG) == 0).then(|| {
         let len = (buf.0[4] as usize).min(if fd_frame { 64 } else { 8 });
         let mut data = [0u8; 64];
         data[..len].copy_from_slice(&buf.0[8..8 + len]);
         Received {
-            id: (can_id & libc::CAN_SFF_MASK) as u16,
+            // An extended id matches no 11-bit codec.
+            id: if can_id & libc::CAN_EFF_FLAG != 0 {
+                u16::MAX
+            } else {
+                (can_id & libc::CAN_SFF_MASK) as u16
+            },
             data,
             len,
             fd: fd_frame,
