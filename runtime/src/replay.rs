@@ -20,11 +20,12 @@
 //! counter repeats 16 frames on) cannot be rebuilt: for such activations, and
 //! only where the run shows the loss (the controller had assembled fewer
 //! frames than the replayed bus, its E2E check refused a frame the bus's
-//! passed, or its socket counted drops since the activation before), replay takes the input the controller recorded
-//! (`controller.inputs`, [`InputRecord`]), checks it against the decision's
-//! input digest, and computes the command from it, which must still equal the
-//! command the run computed. The summary counts them (`recorded_inputs`). An
-//! input that differs with no loss to explain it stays a difference.
+//! passed, or its socket counted drops since the activation before), replay
+//! takes the input the controller recorded (`controller.inputs`,
+//! [`InputRecord`]), checks it against the decision's input digest, and
+//! computes the command from it, which must still equal the command the run
+//! computed. The summary counts them (`recorded_inputs`). An input that
+//! differs with no loss to explain it stays a difference.
 //!
 //! Realtime anomalies (a miss, an overrun, a kill) can so be studied offline,
 //! with the same schedule and any tool that reads a run folder.
@@ -805,10 +806,10 @@ mod tests {
 
     /// The decisions and inputs of a run over CAN whose controller received
     /// every sensor message but the ones numbered `lost` (1 the first), its
-    /// socket counting them as dropped: the
-    /// nodes' steps in one loop, the plant taking up no command (the slot's
-    /// fail-safe then acts, as replay judges it too), the link the wire model
-    /// with those messages taken out, as a full socket queue would.
+    /// socket counting them as dropped: the nodes' steps in one loop, the
+    /// plant taking up no command (the slot's fail-safe then acts, as replay
+    /// judges it too), the link the wire model with those messages taken out,
+    /// as a full socket queue would.
     fn run_over_can(
         schedule: &Schedule,
         lost: std::ops::RangeInclusive<u64>,
