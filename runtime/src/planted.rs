@@ -19,7 +19,21 @@ pub struct Planted {
     pub late_publish: bool,
     /// `drop_command`: the plant's slot drops every 20th command it receives.
     pub drop_command: bool,
+    /// `lose_sensor`: the controller's CAN socket loses 16 frames' worth of
+    /// sensor messages in a row, from the last message of the
+    /// [`LOSE_SENSOR_FRAME`]th frame on, counted as the kernel counts a full
+    /// queue's drops: what a controller stalled past its socket's queue sees,
+    /// made certain. On classic CAN (a frame in several messages) the frame
+    /// 16 later then completes what that frame began (one alive counter): a
+    /// frame mixed from two; on CAN FD 16 frames are lost whole.
+    pub lose_sensor: bool,
 }
+
+/// The frame (counted from 1 as the controller receives them) whose last
+/// message `lose_sensor` loses first.
+pub const LOSE_SENSOR_FRAME: u64 = 200;
+/// Frames' worth of messages `lose_sensor` loses.
+pub const LOSE_SENSOR_FRAMES: u64 = 16;
 
 /// How long `controller_sleep` waits (ns).
 pub const CONTROLLER_SLEEP_NS: u64 = 300_000;
@@ -43,9 +57,10 @@ impl Planted {
                 "controller_sleep" => p.controller_sleep = true,
                 "late_publish" => p.late_publish = true,
                 "drop_command" => p.drop_command = true,
+                "lose_sensor" => p.lose_sensor = true,
                 other => {
                     return Err(format!(
-                        "{VAR}: `{other}` is no planted regression (controller_sleep, late_publish, drop_command)"
+                        "{VAR}: `{other}` is no planted regression (controller_sleep, late_publish, drop_command, lose_sensor)"
                     ))
                 }
             }
