@@ -258,6 +258,9 @@ pub struct InputRecord {
     pub dropped: u64,
 }
 
+// The layout of `InputRecord::put`: cycle, time, the channels, then 16 bytes.
+const _: () = assert!(InputRecord::BYTES == 32 + 8 * skyloop_core::channel::CHANNELS);
+
 impl Record for InputRecord {
     const KIND: u32 = 5;
     const BYTES: usize = 144;

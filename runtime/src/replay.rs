@@ -17,11 +17,11 @@
 //! know. Frames lost whole only shift the count of frames the controller
 //! assembled, which replay follows (each activation still takes the frame it
 //! names). A frame assembled from the messages of two (the 4-bit alive
-//! counter repeats 16 frames on) cannot be rebuilt: for such activations, and
-//! only where the run shows the loss (the controller had assembled fewer
-//! frames than the replayed bus, its E2E check refused a frame the bus's
-//! passed, or its socket counted drops since the activation before), replay
-//! takes the input the controller recorded (`controller.inputs`,
+//! counter repeats 16 frames on) cannot be rebuilt: for such activations, on
+//! classic CAN only, and only where the run shows the loss (the controller
+//! had assembled fewer frames than the replayed bus, or its socket counted
+//! drops since the last input replay rebuilt), replay takes the input the
+//! controller recorded (`controller.inputs`,
 //! [`InputRecord`]), checks it against the decision's input digest, and
 //! computes the command from it, which must still equal the command the run
 //! computed. The summary counts them (`recorded_inputs`). An input that
@@ -207,7 +207,9 @@ fn read_inputs(dir: &Path, log: &[ControllerDecision]) -> Result<Option<Vec<Inpu
         return Ok(None);
     }
     let inputs = decisions::read::<InputRecord>(&path).map_err(failed)?;
-    if inputs.len() != log.len() {
+    // A controller killed between its decision and its input leaves one
+    // decision without its input.
+    if inputs.len() != log.len() && inputs.len() + 1 != log.len() {
         return Err(failed(format!(
             "{}: holds {} inputs for the {} activations of {}",
             path.display(),
@@ -344,9 +346,8 @@ struct Bus {
 }
 
 impl Bus {
-    /// Sends frame k over the bus: the frame the controller assembles from it,
-    /// if it completes, with whether it passed the link's checks.
-    fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8, bool)> {
+    /// Sends frame k over the bus: the frame the controller assembles from it, if it completes.
+    fn carry(&mut self, k: u64, frame: &SensorFrame) -> Option<(u64, SensorFrame, u8)> {
         let messages = self
             .wire
             .sensor_messages(k, &frame.values, frame.valid, &mut self.counters);
@@ -361,7 +362,7 @@ impl Bus {
             };
             for _ in 0..messages.faulted.copies {
                 if let Some(f) = self.wire.sensor.take(&r, &mut self.asm, &mut self.counters) {
-                    whole = Some((f.cycle, sensor_frame(&f), f.counter, f.link_ok));
+                    whole = Some((f.cycle, sensor_frame(&f), f.counter));
                 }
             }
         }
@@ -464,8 +465,9 @@ struct Replayer<'a> {
     /// Whole frames the replayed bus assembled that the controller never did:
     /// lost on the link (CAN).
     frames_lost: i64,
-    /// The socket's drop count at the activation before.
-    last_dropped: u64,
+    /// The socket's drop count at the last activation whose input the
+    /// replayed bus rebuilt: a drop since then may have mixed a frame.
+    last_good_dropped: u64,
     /// Activations that took their recorded input.
     recorded_inputs: u64,
 }
@@ -517,7 +519,7 @@ impl<'a> Replayer<'a> {
             taken_next: 0,
             inputs: None,
             frames_lost: 0,
-            last_dropped: 0,
+            last_good_dropped: 0,
             recorded_inputs: 0,
         })
     }
@@ -637,10 +639,10 @@ impl<'a> Replayer<'a> {
     /// than before, at the frame it names, is the first after a loss.
     fn answer(&mut self, k: u64, frame: &SensorFrame) {
         let input_frame = match &mut self.bus {
-            None => Some((k, *frame, k as u8, true)),
+            None => Some((k, *frame, k as u8)),
             Some(bus) => bus.carry(k, frame),
         };
-        let Some((cycle, frame, alive_counter, link_ok)) = input_frame else {
+        let Some((cycle, frame, alive_counter)) = input_frame else {
             return;
         };
         self.arrivals += 1;
@@ -655,7 +657,7 @@ impl<'a> Replayer<'a> {
                 }
                 self.frames_lost += behind;
                 let ours = controller_input(frame, alive_counter, d.fresh, d.link_ok);
-                self.input_of(&d, ours, d.frame_cycle == cycle, link_ok, behind > 0)
+                self.input_of(&d, ours, d.frame_cycle == cycle, behind > 0)
             } else {
                 if d.frame_cycle != cycle {
                     break;
@@ -725,31 +727,39 @@ impl<'a> Replayer<'a> {
 
     /// The input activation `d` took on CAN: `ours`, the one the bus rebuilt
     /// from the plant's frames, when it is of the frame the activation names
-    /// (`same_frame`) and the one the run hashed; else, where the link lost or
-    /// mixed messages before it, the one the controller recorded. The
-    /// evidence: the controller had assembled fewer frames than the bus by
-    /// this frame (`frames_lost`), its E2E check refused a frame the bus's
-    /// passed (`bus_ok`: messages missing from a sequence), or its socket
-    /// counted drops since the activation before (16 frames lost are one turn
-    /// of the 4-bit counters, which E2E cannot see).
+    /// (`same_frame`) and the one the run hashed; else, where the link lost
+    /// messages before it, the one the controller recorded. The evidence
+    /// comes from outside the controller's own decoding: it had assembled
+    /// fewer frames than the bus by this frame (`frames_lost`), or its
+    /// socket counted drops since the last input the bus rebuilt (a frame
+    /// mixed from messages 16 frames apart is one turn of the 4-bit counters,
+    /// which E2E cannot see; a made-do repeat of it comes later still). Only
+    /// classic CAN can mix a frame: on CAN FD a frame is one message, lost
+    /// whole or not at all, and the record is never taken.
+    ///
+    /// The record is checked against the hash its decision holds, not
+    /// against the plant's frames: a controller that decoded wrongly just
+    /// after a loss passes here, and is caught at the next rebuilt input.
     fn input_of(
         &mut self,
         d: &ControllerDecision,
         ours: ControllerInput,
         same_frame: bool,
-        bus_ok: bool,
         frames_lost: bool,
     ) -> ControllerInput {
         let rebuilt = same_frame.then_some(ours);
-        let record = self.inputs.as_ref().map(|i| i[self.next]);
-        let dropped = record.is_some_and(|r| r.dropped > self.last_dropped);
-        if let Some(r) = record {
-            self.last_dropped = r.dropped;
-        }
-        let lost = dropped || frames_lost || (bus_ok && !d.link_ok);
+        // A controller killed between its decision and its input leaves the
+        // last decision without one.
+        let record = self.inputs.as_ref().and_then(|i| i.get(self.next)).copied();
         if let Some(i) = rebuilt.filter(|i| input_hash(i) == d.input_hash) {
+            if let Some(r) = record {
+                self.last_good_dropped = r.dropped;
+            }
             return i;
         }
+        let mixes = !self.schedule.can.layout.is_fd();
+        let dropped = record.is_some_and(|r| r.dropped > self.last_good_dropped);
+        let lost = mixes && (dropped || frames_lost);
         match record {
             Some(r) if lost => {
                 if input_hash(&r.input) != d.input_hash {

@@ -209,7 +209,13 @@ pub fn decision_log<R: crate::decisions::Record>(
     match crate::decisions::DecisionLog::create(path, capacity) {
         Ok(log) => log,
         Err(e) => {
-            let note = format!("decisions: {e}; this run cannot be replayed");
+            // Without its inputs a run still replays, but for a frame the link mixed.
+            let lost = if path.ends_with(crate::decisions::INPUTS_FILE) {
+                "an input the link mixed cannot be replayed"
+            } else {
+                "this run cannot be replayed"
+            };
+            let note = format!("decisions: {e}; {lost}");
             eprintln!("{note}");
             notes.push(note);
             crate::decisions::DecisionLog::none(path)
