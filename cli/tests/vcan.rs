@@ -46,8 +46,9 @@ fn run_can(schedule: &Path, duration: &str, out: &Path) -> Value {
     run_can_in(schedule, "lockstep", duration, out)
 }
 
-fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value {
-    let o = skyloop(&[
+/// `skyloop run` of `schedule` over CAN on vcan0, not yet started.
+fn run_can_command(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Command {
+    common::skyloop_command(&[
         "run",
         schedule.to_str().unwrap(),
         "--transport",
@@ -60,7 +61,13 @@ fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value 
         duration,
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ])
+}
+
+fn run_can_in(schedule: &Path, mode: &str, duration: &str, out: &Path) -> Value {
+    let o = run_can_command(schedule, mode, duration, out)
+        .output()
+        .expect("skyloop runs");
     assert!(
         o.status.success(),
         "{}\n{}",
@@ -396,23 +403,10 @@ fn vcan_a_realtime_run_whose_controller_lost_sensor_messages_replays_and_a_chang
             &format!("[can]\nlayout = \"{layout}\"\n"),
         );
         let out = scratch_kept(&format!("lose_sensor_{layout}"));
-        let o = common::skyloop_command(&[
-            "run",
-            schedule.to_str().unwrap(),
-            "--transport",
-            "can",
-            "--can-iface",
-            "vcan0",
-            "--mode",
-            "realtime",
-            "--duration-s",
-            "1",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env(skyloop_runtime::planted::VAR, "lose_sensor")
-        .output()
-        .unwrap();
+        let o = run_can_command(&schedule, "realtime", "1", &out)
+            .env(skyloop_runtime::planted::VAR, "lose_sensor")
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let c: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())

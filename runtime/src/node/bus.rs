@@ -277,7 +277,7 @@ pub struct ControllerCan {
     pub arrivals: u64,
     /// Command messages put on the bus so far.
     pub messages_sent: u64,
-    /// Sensor messages received so far, lost ones not counted.
+    /// Sensor messages received so far while a loss is planted, lost ones not counted.
     received: u64,
     /// `lose_sensor` is planted ([`crate::planted`]): messages it lost so far.
     planted_loss: Option<u64>,
@@ -335,7 +335,8 @@ impl ControllerCan {
     pub fn poll(&mut self) -> Option<SensorFromBus> {
         let mut newest = None;
         while let Some(r) = self.port.recv() {
-            if self.wire.sensor.messages().any(|m| m.id == r.id) {
+            // Only a planted loss counts sensor messages: no work in the loop otherwise.
+            if self.planted_loss.is_some() && self.wire.sensor.messages().any(|m| m.id == r.id) {
                 if self.lost_on_purpose() {
                     continue;
                 }
