@@ -785,6 +785,27 @@ fn a_frame_triggered_controller_answers_each_frame_on_its_arrival() {
 }
 
 /// The controller's pid once the run has written it.
+/// Returns once the plant has stepped: its first decision (`plant.decisions`,
+/// after the 32-byte header) holds the state's hash, at byte 24 of the record.
+fn wait_for_the_first_step(out: &Path) {
+    use std::io::{Read, Seek, SeekFrom};
+    let path = out.join("plant.decisions");
+    let until = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < until {
+        let mut hash = [0u8; 8];
+        let stepped = std::fs::File::open(&path).is_ok_and(|mut f| {
+            f.seek(SeekFrom::Start(32 + 24)).is_ok()
+                && f.read_exact(&mut hash).is_ok()
+                && hash != [0; 8]
+        });
+        if stepped {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    panic!("the plant of {} never stepped", out.display());
+}
+
 fn controller_pid(out: &Path) -> u64 {
     let pids = out.join("pids.json");
     let until = Instant::now() + Duration::from_secs(30);
@@ -823,9 +844,11 @@ fn lockstep_waits_for_a_stopped_or_slowed_controller_and_gives_the_same_result()
             .spawn()
             .unwrap();
         if stop_controller {
-            // Stopped for 2 s while the slowed start of the loop is under way.
+            // Stopped for 2 s while the slowed start of the loop is under way:
+            // from the plant's first step on, however long a loaded machine
+            // takes to get there.
             let pid = controller_pid(&out).to_string();
-            std::thread::sleep(Duration::from_millis(300));
+            wait_for_the_first_step(&out);
             assert!(Command::new("kill")
                 .args(["-STOP", &pid])
                 .status()
